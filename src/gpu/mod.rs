@@ -1,0 +1,37 @@
+//! The Vulkan backend on raw ash. It knows nothing of voxels: passes build on it.
+//!
+//! - [`instance`]: loader, validation layers, debug messenger ([`ValidationLog`])
+//! - [`device`]: listing, selection, feature checks
+//! - [`context`]: [`GpuContext`] (created or adopted), allocator, command pool
+//! - [`buffer`], [`image`]: RAII resources, upload/readback (direct or staging)
+//! - [`descriptor`], [`pipeline`]: set layouts/sets, compute + dynamic-rendering pipelines
+//! - [`command`]: one-shot submission, synchronization2 barriers
+//! - [`timing`]: timestamp queries
+//! - [`shaders`]: SPIR-V generated from glsl/
+//! - [`testing`]: the validation-checked GPU test harness
+
+pub mod buffer;
+pub mod command;
+pub mod context;
+pub mod descriptor;
+pub mod device;
+pub mod error;
+pub mod image;
+pub mod instance;
+pub mod pipeline;
+pub mod shaders;
+pub mod testing;
+pub mod timing;
+
+pub use ash::vk;
+pub use buffer::Buffer;
+pub use command::{Barriers, Scope, barrier};
+pub use context::{AdoptedHandles, ContextOptions, GpuContext};
+pub use descriptor::{Binding, DescriptorSet, DescriptorSetLayout};
+pub use device::{DeviceInfo, DeviceSelector, Feature, REQUIRED_FEATURES};
+pub use error::{GpuError, GpuResult};
+pub use gpu_allocator::MemoryLocation;
+pub use image::Image;
+pub use instance::{InstanceOptions, ValidationLog, ValidationMessage};
+pub use pipeline::{ComputePipeline, GraphicsDesc, GraphicsPipeline, PipelineLayout, RenderTargets, Specialization};
+pub use timing::{GpuTimer, Timing};

@@ -1,0 +1,12 @@
+//! vastworld: a Vulkan-native renderer for large virtual worlds.
+//!
+//! Data flows one way: scene → voxel → dag → passes → image. The [`gpu`] backend knows
+//! nothing of voxels; each pass in [`passes`] owns its pipelines and has its CPU
+//! reference beside it.
+
+pub mod camera;
+pub mod hash;
+pub mod gpu;
+pub mod image_io;
+pub mod mesh;
+pub mod passes;

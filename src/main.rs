@@ -1,0 +1,188 @@
+//! The `vastworld` command line.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use clap::{Args, Parser, Subcommand};
+
+use vastworld::gpu::device::{self, REQUIRED_FEATURES};
+use vastworld::gpu::instance::{Instance, InstanceOptions};
+use vastworld::gpu::{ContextOptions, DeviceSelector, GpuContext};
+use vastworld::image_io;
+use vastworld::passes::selftest::{SelftestReport, run_selftest};
+
+#[derive(Parser)]
+#[command(name = "vastworld", version, about = "Vulkan renderer for large virtual worlds")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Args, Clone)]
+struct GpuArgs {
+    /// Vulkan device: index or (part of) its name; default prefers discrete, integrated, CPU.
+    #[arg(long, default_value = "auto")]
+    device: DeviceSelector,
+    /// Use the staging upload/readback path even where memory is host-visible.
+    #[arg(long)]
+    force_staging: bool,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// List every Vulkan device with its limits; mark the one that would be selected.
+    Devices {
+        #[arg(long, default_value = "auto")]
+        device: DeviceSelector,
+    },
+    /// Run both reference pipelines with validation on and compare them with the CPU.
+    Selftest {
+        #[command(flatten)]
+        gpu: GpuArgs,
+    },
+    /// Self-test plus a rendered PNG (and depth EXR) of the procedural mesh.
+    Demo {
+        #[command(flatten)]
+        gpu: GpuArgs,
+        /// Output directory.
+        #[arg(short, long, default_value = "out")]
+        out: PathBuf,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let r = match cli.command {
+        Command::Devices { device } => devices(&device),
+        Command::Selftest { gpu } => selftest(&gpu).map(|_| ()),
+        Command::Demo { gpu, out } => demo(&gpu, &out),
+    };
+    match r {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn mib(b: u64) -> String {
+    format!("{} MiB", b >> 20)
+}
+
+fn devices(sel: &DeviceSelector) -> Result<()> {
+    let instance = Instance::new(&InstanceOptions::default()).context("creating the Vulkan instance")?;
+    let list = device::enumerate(&instance.raw, REQUIRED_FEATURES)?;
+    if list.is_empty() {
+        anyhow::bail!("no Vulkan device found (install mesa-vulkan-drivers for lavapipe)");
+    }
+    let chosen = device::select(&list, sel);
+    for d in &list {
+        let mark = matches!(&chosen, Ok(c) if c.index == d.index);
+        let l = &d.limits;
+        println!(
+            "{} [{}] {}{}",
+            if mark { "*" } else { " " },
+            d.index,
+            d.name,
+            if mark { "  (selected)" } else { "" }
+        );
+        println!("      type           {}", d.type_name());
+        println!("      driver         {} — {}", d.driver_name, d.driver_info);
+        println!("      api            Vulkan {}", d.api_string());
+        println!("      subgroup size  {}", d.subgroup_size);
+        println!(
+            "      storage range  {}   max allocation {}",
+            mib(l.max_storage_buffer_range as u64),
+            mib(d.max_memory_allocation_size)
+        );
+        println!(
+            "      shared memory  {} KiB   workgroup invocations {}   push constants {} B",
+            l.max_compute_shared_memory_size / 1024,
+            l.max_compute_work_group_invocations,
+            l.max_push_constants_size
+        );
+        println!(
+            "      image 2D       {}   sub-pixel bits {}   timestamp period {} ns ({} valid bits)",
+            l.max_image_dimension2_d, l.sub_pixel_precision_bits, l.timestamp_period, d.timestamp_valid_bits
+        );
+        let optional: Vec<_> = d.optional.iter().map(|f| f.name()).collect();
+        println!("      optional       {}", if optional.is_empty() { "-".into() } else { optional.join(", ") });
+        if !d.usable() {
+            let why: Vec<_> = d.missing.iter().map(|f| f.name().to_string()).collect();
+            println!("      NOT USABLE     missing: {}", why.join(", "));
+        }
+    }
+    if let Err(e) = chosen {
+        anyhow::bail!("no device selected: {e}");
+    }
+    Ok(())
+}
+
+fn validated_options(gpu: &GpuArgs) -> ContextOptions {
+    ContextOptions {
+        instance: InstanceOptions {
+            validation: true,
+            sync_validation: true,
+        },
+        device: gpu.device.clone(),
+        force_staging: gpu.force_staging,
+    }
+}
+
+/// Runs the self-test with validation; fails on any mismatch or validation message.
+fn selftest(gpu: &GpuArgs) -> Result<SelftestReport> {
+    let ctx = GpuContext::new(&validated_options(gpu)).context("creating the GPU context")?;
+    let log = ctx.validation_log();
+    println!(
+        "device: {} ({}, Vulkan {}){}",
+        ctx.info().name,
+        ctx.info().type_name(),
+        ctx.info().api_string(),
+        if ctx.force_staging { ", staging path forced" } else { "" }
+    );
+    let report = run_selftest(&ctx, 256, 256)?;
+    drop(ctx); // teardown inside validation: leaks are reported now
+    println!(
+        "compute: {} elements, {} queued, {} mismatches vs CPU",
+        report.compact_n, report.compact_queued, report.compact_mismatches
+    );
+    println!(
+        "raster:  {}x{}, {} px covered, triangle ids agree on {:.4}%, max depth error {:.2e}",
+        report.image.width,
+        report.image.height,
+        report.raster_covered,
+        report.raster_id_agreement * 100.0,
+        report.raster_max_depth_error
+    );
+    println!("GPU timings:");
+    for t in &report.timings {
+        println!("  {:<32} {:>9.3} ms", t.name, t.ms);
+    }
+    let messages = log.take();
+    for m in &messages {
+        eprintln!("validation: {m}");
+    }
+    let mut failures = report.failures();
+    if !messages.is_empty() {
+        failures.push(format!("{} validation message(s)", messages.len()));
+    }
+    if !failures.is_empty() {
+        anyhow::bail!("self-test FAILED:\n  {}", failures.join("\n  "));
+    }
+    println!("self-test passed (validation + synchronization validation: 0 messages)");
+    Ok(report)
+}
+
+fn demo(gpu: &GpuArgs, out: &Path) -> Result<()> {
+    let report = selftest(gpu)?;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let img = &report.image;
+    let png = out.join("selftest_mesh.png");
+    image_io::write_png_rgba8(&png, img.width, img.height, &img.color)?;
+    let exr = out.join("selftest_depth.exr");
+    image_io::write_exr_depth(&exr, img.width, img.height, &img.depth)?;
+    println!("wrote {} and {}", png.display(), exr.display());
+    Ok(())
+}

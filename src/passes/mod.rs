@@ -1,0 +1,4 @@
+//! GPU passes. Each owns its pipelines and resources and has its CPU reference beside it
+//! (`*_cpu.rs` or `cpu.rs`).
+
+pub mod selftest;

@@ -1,0 +1,11 @@
+//! The two reference pipelines of the backend self-test, seeds of the later passes:
+//! a work-queue compute kernel ([`compact`]) and an indexed-mesh raster pass ([`raster`]),
+//! each checked against its CPU reference.
+
+pub mod compact;
+pub mod compact_cpu;
+pub mod raster;
+pub mod raster_cpu;
+pub mod run;
+
+pub use run::{SelftestReport, run_selftest};
