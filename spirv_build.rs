@@ -164,21 +164,13 @@ fn compile(src: &Path, include: &Path, spv: &Path) -> Result<Vec<u32>, String> {
         base: PathBuf,
     }
     impl IncludeHandler for Includes<'_> {
-        fn include(
-            &mut self,
-            _ty: IncludeType,
-            name: &str,
-            _includer: &str,
-            _depth: usize,
-        ) -> Option<IncludeResult> {
-            [self.base.join(name), self.dir.join(name)]
-                .into_iter()
-                .find_map(|p| {
-                    std::fs::read_to_string(&p).ok().map(|data| IncludeResult {
-                        name: p.display().to_string(),
-                        data,
-                    })
+        fn include(&mut self, _ty: IncludeType, name: &str, _includer: &str, _depth: usize) -> Option<IncludeResult> {
+            [self.base.join(name), self.dir.join(name)].into_iter().find_map(|p| {
+                std::fs::read_to_string(&p).ok().map(|data| IncludeResult {
+                    name: p.display().to_string(),
+                    data,
                 })
+            })
         }
     }
 

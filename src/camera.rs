@@ -152,7 +152,15 @@ mod tests {
     use super::*;
 
     fn cam() -> Camera {
-        Camera::look_at(Vec3::new(1.0, 2.0, 5.0), Vec3::new(0.0, 0.5, 0.0), Vec3::Y, 50.0, 64, 48).unwrap()
+        Camera::look_at(
+            Vec3::new(1.0, 2.0, 5.0),
+            Vec3::new(0.0, 0.5, 0.0),
+            Vec3::Y,
+            50.0,
+            64,
+            48,
+        )
+        .unwrap()
     }
 
     #[test]
@@ -180,18 +188,31 @@ mod tests {
         // Depth bounds: near → 0, far → 1.
         let pn = m * (c.eye + c.forward * 0.1).extend(1.0);
         let pf = m * (c.eye + c.forward * 100.0).extend(1.0);
-        assert!((pn.z / pn.w).abs() < 1e-6 && (pf.z / pf.w - 1.0).abs() < 1e-5);
+        // (f32 cancellation: d = f·p − f·e with |e| ≈ 5.5 costs ~1e-6 absolute in d.)
+        assert!((pn.z / pn.w).abs() < 1e-4 && (pf.z / pf.w - 1.0).abs() < 1e-5);
     }
 
     #[test]
     fn bad_parameters_are_errors() {
         let e = Vec3::ZERO;
-        assert_eq!(Camera::look_at(e, e, Vec3::Y, 45.0, 8, 8), Err(CameraError::ZeroForward));
-        assert_eq!(Camera::look_at(e, Vec3::Y, Vec3::Y, 45.0, 8, 8), Err(CameraError::ParallelUp));
-        assert_eq!(Camera::look_at(e, Vec3::X, Vec3::Y, 180.0, 8, 8), Err(CameraError::Fovy(180.0)));
+        assert_eq!(
+            Camera::look_at(e, e, Vec3::Y, 45.0, 8, 8),
+            Err(CameraError::ZeroForward)
+        );
+        assert_eq!(
+            Camera::look_at(e, Vec3::Y, Vec3::Y, 45.0, 8, 8),
+            Err(CameraError::ParallelUp)
+        );
+        assert_eq!(
+            Camera::look_at(e, Vec3::X, Vec3::Y, 180.0, 8, 8),
+            Err(CameraError::Fovy(180.0))
+        );
         assert!(Camera::look_at(e, Vec3::X, Vec3::Y, f32::NAN, 8, 8).is_err());
         assert!(Camera::look_at(Vec3::splat(f32::NAN), Vec3::X, Vec3::Y, 45.0, 8, 8).is_err());
-        assert_eq!(Camera::look_at(e, Vec3::X, Vec3::Y, 45.0, 0, 8), Err(CameraError::Size(0, 8)));
+        assert_eq!(
+            Camera::look_at(e, Vec3::X, Vec3::Y, 45.0, 0, 8),
+            Err(CameraError::Size(0, 8))
+        );
         assert!(cam().proj(0.0, 1.0).is_err() && cam().proj(2.0, 1.0).is_err());
         assert!(parse_vec3("1,2").is_err() && parse_vec3("1,x,2").is_err() && parse_vec3("1,inf,2").is_err());
         assert_eq!(parse_vec3(" 1, 2.5,-3").unwrap(), Vec3::new(1.0, 2.5, -3.0));

@@ -208,7 +208,10 @@ mod tests {
         write_png_linear(&png, w, h, &px).unwrap();
         let back = image::open(&png).unwrap().to_rgba8();
         assert_eq!(back.dimensions(), (w, h));
-        assert_eq!(back.get_pixel(1, 0).0, [encode_srgb8(1.0 / 15.0), encode_srgb8(0.25), 255, 255]);
+        assert_eq!(
+            back.get_pixel(1, 0).0,
+            [encode_srgb8(1.0 / 15.0), encode_srgb8(0.25), 255, 255]
+        );
 
         let exr_path = dir.path().join("a.exr");
         write_exr_rgba(&exr_path, w, h, &px).unwrap();
@@ -254,7 +257,11 @@ mod tests {
         );
         assert!(r.is_err());
         assert_eq!(std::fs::read(&png).unwrap(), b"precious");
-        let names: Vec<_> = std::fs::read_dir(dir.path()).unwrap().flatten().map(|e| e.file_name()).collect();
+        let names: Vec<_> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .flatten()
+            .map(|e| e.file_name())
+            .collect();
         assert_eq!(names.len(), 1, "temporary file left behind: {names:?}");
     }
 }

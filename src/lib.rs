@@ -5,8 +5,8 @@
 //! reference beside it.
 
 pub mod camera;
-pub mod hash;
 pub mod gpu;
+pub mod hash;
 pub mod image_io;
 pub mod mesh;
 pub mod passes;

@@ -108,7 +108,14 @@ fn devices(sel: &DeviceSelector) -> Result<()> {
             l.max_image_dimension2_d, l.sub_pixel_precision_bits, l.timestamp_period, d.timestamp_valid_bits
         );
         let optional: Vec<_> = d.optional.iter().map(|f| f.name()).collect();
-        println!("      optional       {}", if optional.is_empty() { "-".into() } else { optional.join(", ") });
+        println!(
+            "      optional       {}",
+            if optional.is_empty() {
+                "-".into()
+            } else {
+                optional.join(", ")
+            }
+        );
         if !d.usable() {
             let why: Vec<_> = d.missing.iter().map(|f| f.name().to_string()).collect();
             println!("      NOT USABLE     missing: {}", why.join(", "));

@@ -37,9 +37,16 @@ impl Mesh {
             .enumerate()
             .find(|&(_, &i)| i as usize >= self.vertices.len())
         {
-            return Err(format!("index {k} = {i} is out of range ({} vertices)", self.vertices.len()));
+            return Err(format!(
+                "index {k} = {i} is out of range ({} vertices)",
+                self.vertices.len()
+            ));
         }
-        if let Some(v) = self.vertices.iter().position(|v| !v.position.iter().all(|c| c.is_finite())) {
+        if let Some(v) = self
+            .vertices
+            .iter()
+            .position(|v| !v.position.iter().all(|c| c.is_finite()))
+        {
             return Err(format!("vertex {v} has a non-finite position"));
         }
         Ok(())
@@ -77,13 +84,18 @@ impl Mesh {
     /// all within |x|, |z| ≤ 3 and 0 ≤ y ≤ 2.
     pub fn demo() -> Self {
         let mut m = Mesh::default();
-        // Ground: 12×12 quads, checker of two linear greys.
-        m.surface(12, 12, |u, v| {
-            let p = Vec3::new(-3.0 + 6.0 * u, 0.0, -3.0 + 6.0 * v);
-            let checker = ((u * 12.0 - 1e-4).floor() as i32 + (v * 12.0 - 1e-4).floor() as i32) & 1;
-            let c = if checker == 0 { Vec3::splat(0.55) } else { Vec3::splat(0.25) };
-            (p, Vec3::Y, c)
-        });
+        // Ground: 12×12 checkered cells with their own vertices (colors do not blend).
+        for cj in 0..12 {
+            for ci in 0..12 {
+                let c = if (ci + cj) % 2 == 0 {
+                    Vec3::splat(0.55)
+                } else {
+                    Vec3::splat(0.22)
+                };
+                let (x0, z0) = (-3.0 + 0.5 * ci as f32, -3.0 + 0.5 * cj as f32);
+                m.surface(1, 1, |u, v| (Vec3::new(x0 + 0.5 * u, 0.0, z0 + 0.5 * v), Vec3::Y, c));
+            }
+        }
         // Sphere of radius 0.9 at (0, 0.9, 0), colored by latitude.
         let center = Vec3::new(0.0, 0.9, 0.0);
         m.surface(40, 20, |u, v| {

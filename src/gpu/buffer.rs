@@ -185,6 +185,8 @@ impl GpuContext {
             m[offset as usize..offset as usize + bytes.len()].copy_from_slice(bytes);
             return buf.flush();
         }
+        self.staging_transfers
+            .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let mut staging = Buffer::new(
             self,
             "staging upload",
@@ -227,6 +229,8 @@ impl GpuContext {
             bytemuck::cast_slice_mut(&mut out).copy_from_slice(&m[offset as usize..offset as usize + len]);
             return Ok(out);
         }
+        self.staging_transfers
+            .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let mut staging = Buffer::new(
             self,
             "staging readback",
@@ -238,7 +242,10 @@ impl GpuContext {
         self.one_shot(|cmd| {
             let dev = self.device();
             barrier(dev, cmd, Scope::ALL, Scope::TRANSFER_READ);
-            let region = [vk::BufferCopy::default().src_offset(offset).dst_offset(0).size(len as u64)];
+            let region = [vk::BufferCopy::default()
+                .src_offset(offset)
+                .dst_offset(0)
+                .size(len as u64)];
             unsafe { dev.cmd_copy_buffer(cmd, src, staging.raw, &region) };
             Ok(())
         })?;

@@ -26,8 +26,10 @@ impl Scope {
             vk::AccessFlags2::SHADER_STORAGE_READ.as_raw() | vk::AccessFlags2::UNIFORM_READ.as_raw(),
         ),
     );
-    pub const COMPUTE_WRITE: Self =
-        Self::new(vk::PipelineStageFlags2::COMPUTE_SHADER, vk::AccessFlags2::SHADER_STORAGE_WRITE);
+    pub const COMPUTE_WRITE: Self = Self::new(
+        vk::PipelineStageFlags2::COMPUTE_SHADER,
+        vk::AccessFlags2::SHADER_STORAGE_WRITE,
+    );
     pub const COMPUTE_READ_WRITE: Self = Self::new(
         vk::PipelineStageFlags2::COMPUTE_SHADER,
         vk::AccessFlags2::from_raw(
@@ -42,8 +44,7 @@ impl Scope {
     pub const TRANSFER_WRITE: Self = Self::new(vk::PipelineStageFlags2::COPY, vk::AccessFlags2::TRANSFER_WRITE);
     /// vkCmdFillBuffer / vkCmdClear*Image. The spec versions disagree on COPY vs CLEAR for
     /// fills (the 1.3.239 layer tracks them as COPY), so this covers every transfer stage.
-    pub const CLEAR_WRITE: Self =
-        Self::new(vk::PipelineStageFlags2::ALL_TRANSFER, vk::AccessFlags2::TRANSFER_WRITE);
+    pub const CLEAR_WRITE: Self = Self::new(vk::PipelineStageFlags2::ALL_TRANSFER, vk::AccessFlags2::TRANSFER_WRITE);
     pub const HOST_READ: Self = Self::new(vk::PipelineStageFlags2::HOST, vk::AccessFlags2::HOST_READ);
     pub const HOST_WRITE: Self = Self::new(vk::PipelineStageFlags2::HOST, vk::AccessFlags2::HOST_WRITE);
     pub const VERTEX_INPUT: Self = Self::new(
@@ -60,7 +61,8 @@ impl Scope {
     );
     pub const DEPTH_WRITE: Self = Self::new(
         vk::PipelineStageFlags2::from_raw(
-            vk::PipelineStageFlags2::EARLY_FRAGMENT_TESTS.as_raw() | vk::PipelineStageFlags2::LATE_FRAGMENT_TESTS.as_raw(),
+            vk::PipelineStageFlags2::EARLY_FRAGMENT_TESTS.as_raw()
+                | vk::PipelineStageFlags2::LATE_FRAGMENT_TESTS.as_raw(),
         ),
         vk::AccessFlags2::from_raw(
             vk::AccessFlags2::DEPTH_STENCIL_ATTACHMENT_WRITE.as_raw()

@@ -73,6 +73,8 @@ pub struct GpuContext {
     pub queue_family: u32,
     pub(crate) pool: vk::CommandPool,
     pub force_staging: bool,
+    /// Uploads/readbacks that went through a staging buffer (diagnostics and tests).
+    pub staging_transfers: std::sync::atomic::AtomicU64,
 }
 
 impl GpuContext {
@@ -157,6 +159,7 @@ impl GpuContext {
             queue_family,
             pool,
             force_staging,
+            staging_transfers: Default::default(),
         })
     }
 

@@ -34,8 +34,8 @@ impl DescriptorSetLayout {
             })
             .collect();
         let info = vk::DescriptorSetLayoutCreateInfo::default().bindings(&raw_bindings);
-        let raw = unsafe { ctx.device().create_descriptor_set_layout(&info, None) }
-            .vk("vkCreateDescriptorSetLayout")?;
+        let raw =
+            unsafe { ctx.device().create_descriptor_set_layout(&info, None) }.vk("vkCreateDescriptorSetLayout")?;
         Ok(Self {
             raw,
             bindings: bindings.to_vec(),
@@ -88,7 +88,10 @@ impl DescriptorSet {
         for &(_, ty) in &layout.bindings {
             match sizes.iter_mut().find(|s| s.ty == ty) {
                 Some(s) => s.descriptor_count += 1,
-                None => sizes.push(vk::DescriptorPoolSize { ty, descriptor_count: 1 }),
+                None => sizes.push(vk::DescriptorPoolSize {
+                    ty,
+                    descriptor_count: 1,
+                }),
             }
         }
         let pool_info = vk::DescriptorPoolCreateInfo::default().max_sets(1).pool_sizes(&sizes);

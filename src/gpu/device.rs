@@ -159,7 +159,9 @@ impl FeatureSet {
     fn query(instance: &ash::Instance, pd: vk::PhysicalDevice) -> Self {
         let mut v12 = vk::PhysicalDeviceVulkan12Features::default();
         let mut v13 = vk::PhysicalDeviceVulkan13Features::default();
-        let mut f2 = vk::PhysicalDeviceFeatures2::default().push_next(&mut v12).push_next(&mut v13);
+        let mut f2 = vk::PhysicalDeviceFeatures2::default()
+            .push_next(&mut v12)
+            .push_next(&mut v13);
         unsafe { instance.get_physical_device_features2(pd, &mut f2) };
         let v10 = f2.features;
         v12.p_next = std::ptr::null_mut();
@@ -213,7 +215,12 @@ pub fn enumerate(instance: &ash::Instance, features: &[Feature]) -> GpuResult<Ve
         .collect())
 }
 
-pub(crate) fn describe(instance: &ash::Instance, pd: vk::PhysicalDevice, index: usize, features: &[Feature]) -> DeviceInfo {
+pub(crate) fn describe(
+    instance: &ash::Instance,
+    pd: vk::PhysicalDevice,
+    index: usize,
+    features: &[Feature],
+) -> DeviceInfo {
     let mut driver = vk::PhysicalDeviceDriverProperties::default();
     let mut subgroup = vk::PhysicalDeviceSubgroupProperties::default();
     let mut maint3 = vk::PhysicalDeviceMaintenance3Properties::default();
@@ -334,7 +341,9 @@ pub fn create_device(
         .features(set.v10)
         .push_next(&mut set.v12)
         .push_next(&mut set.v13);
-    let create = vk::DeviceCreateInfo::default().queue_create_infos(&queues).push_next(&mut f2);
+    let create = vk::DeviceCreateInfo::default()
+        .queue_create_infos(&queues)
+        .push_next(&mut f2);
     let device = unsafe { instance.create_device(info.raw, &create, None) }.vk("vkCreateDevice")?;
     let queue = unsafe { device.get_device_queue(family, 0) };
     Ok((device, queue, family))
@@ -342,11 +351,90 @@ pub fn create_device(
 
 /// Names of the device extensions a physical device offers (for diagnostics).
 pub fn extension_names(instance: &ash::Instance, pd: vk::PhysicalDevice) -> GpuResult<Vec<String>> {
-    let exts = unsafe { instance.enumerate_device_extension_properties(pd) }
-        .vk("vkEnumerateDeviceExtensionProperties")?;
+    let exts =
+        unsafe { instance.enumerate_device_extension_properties(pd) }.vk("vkEnumerateDeviceExtensionProperties")?;
     Ok(exts
         .iter()
         .filter_map(|e| e.extension_name_as_c_str().ok().map(CStr::to_string_lossy))
         .map(|s| s.into_owned())
         .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn fake(index: usize, name: &str, ty: vk::PhysicalDeviceType, missing: Vec<Feature>) -> DeviceInfo {
+        DeviceInfo {
+            index,
+            raw: vk::PhysicalDevice::null(),
+            name: name.into(),
+            device_type: ty,
+            driver_name: String::new(),
+            driver_info: String::new(),
+            api_version: API_VERSION,
+            limits: vk::PhysicalDeviceLimits::default(),
+            subgroup_size: 32,
+            max_memory_allocation_size: 1 << 30,
+            queue_family: Some(0),
+            timestamp_valid_bits: 64,
+            missing,
+            optional: vec![],
+        }
+    }
+
+    #[test]
+    fn auto_prefers_discrete_then_integrated_then_cpu() {
+        let cpu = fake(0, "llvmpipe", vk::PhysicalDeviceType::CPU, vec![]);
+        let igpu = fake(1, "Intel", vk::PhysicalDeviceType::INTEGRATED_GPU, vec![]);
+        let dgpu = fake(2, "NVIDIA", vk::PhysicalDeviceType::DISCRETE_GPU, vec![]);
+        let all = vec![cpu.clone(), igpu.clone(), dgpu.clone()];
+        assert_eq!(select(&all, &DeviceSelector::Auto).unwrap().name, "NVIDIA");
+        assert_eq!(select(&all[..2], &DeviceSelector::Auto).unwrap().name, "Intel");
+        assert_eq!(select(&all[..1], &DeviceSelector::Auto).unwrap().name, "llvmpipe");
+        // An unusable discrete GPU is skipped by Auto.
+        let bad = fake(
+            2,
+            "Old",
+            vk::PhysicalDeviceType::DISCRETE_GPU,
+            vec![Feature::Synchronization2],
+        );
+        assert_eq!(select(&[cpu, bad], &DeviceSelector::Auto).unwrap().name, "llvmpipe");
+        assert!(matches!(select(&[], &DeviceSelector::Auto), Err(GpuError::NoDevice)));
+    }
+
+    #[test]
+    fn a_missing_feature_is_named() {
+        let d = fake(
+            0,
+            "Old GPU",
+            vk::PhysicalDeviceType::DISCRETE_GPU,
+            vec![Feature::DynamicRendering],
+        );
+        let e = select(&[d], &"old".parse().unwrap()).unwrap_err().to_string();
+        assert!(e.contains("Old GPU") && e.contains("dynamicRendering"), "{e}");
+        let mut d = fake(0, "Vk12", vk::PhysicalDeviceType::DISCRETE_GPU, vec![]);
+        d.api_version = vk::API_VERSION_1_2;
+        let e = select(&[d], &DeviceSelector::Index(0)).unwrap_err().to_string();
+        assert!(e.contains("Vulkan 1.3") && e.contains("1.2.0"), "{e}");
+    }
+
+    #[test]
+    fn selector_parses() {
+        assert_eq!("auto".parse::<DeviceSelector>().unwrap(), DeviceSelector::Auto);
+        assert_eq!("2".parse::<DeviceSelector>().unwrap(), DeviceSelector::Index(2));
+        assert_eq!(
+            "nvidia".parse::<DeviceSelector>().unwrap(),
+            DeviceSelector::Name("nvidia".into())
+        );
+    }
+
+    #[test]
+    fn feature_flags_round_trip() {
+        for &f in REQUIRED_FEATURES.iter().chain(OPTIONAL_FEATURES) {
+            let s = FeatureSet::enabling(&[f]);
+            assert!(s.has(f), "{}", f.name());
+            assert!(!FeatureSet::default().has(f));
+        }
+    }
 }

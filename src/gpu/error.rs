@@ -8,17 +8,16 @@ pub enum GpuError {
     #[error("cannot load the Vulkan loader (libvulkan.so.1; Debian package libvulkan1): {0}")]
     Loader(String),
     #[error("{call} failed: {result}")]
-    Vk {
-        call: &'static str,
-        result: vk::Result,
-    },
+    Vk { call: &'static str, result: vk::Result },
     #[error("no Vulkan device found (install mesa-vulkan-drivers for lavapipe, or a GPU driver)")]
     NoDevice,
     #[error("no Vulkan device matches `{wanted}`; available: {available}")]
     DeviceNotFound { wanted: String, available: String },
     #[error("device `{device}` lacks required feature {feature}")]
     MissingFeature { device: String, feature: String },
-    #[error("the Khronos validation layer (VK_LAYER_KHRONOS_validation) is not installed; Debian package vulkan-validationlayers")]
+    #[error(
+        "the Khronos validation layer (VK_LAYER_KHRONOS_validation) is not installed; Debian package vulkan-validationlayers"
+    )]
     ValidationLayerMissing,
     #[error("memory allocation of `{name}` ({size} bytes) failed: {source}")]
     Alloc {

@@ -154,7 +154,9 @@ impl GpuContext {
             .ok_or_else(|| GpuError::Invalid(format!("readback of format {:?} is not supported", img.format)))?;
         let bytes = img.texel_count() as u64 * texel as u64;
         if bytes % std::mem::size_of::<T>() as u64 != 0 {
-            return Err(GpuError::Invalid("readback element type does not divide the texel size".into()));
+            return Err(GpuError::Invalid(
+                "readback element type does not divide the texel size".into(),
+            ));
         }
         let mut buf = Buffer::new(
             self,
@@ -175,19 +177,13 @@ impl GpuContext {
                 )
                 .record(dev, cmd);
             let region = [vk::BufferImageCopy::default()
-                .image_subresource(
-                    vk::ImageSubresourceLayers::default()
-                        .aspect_mask(aspect)
-                        .layer_count(1),
-                )
+                .image_subresource(vk::ImageSubresourceLayers::default().aspect_mask(aspect).layer_count(1))
                 .image_extent(vk::Extent3D {
                     width: extent.width,
                     height: extent.height,
                     depth: 1,
                 })];
-            unsafe {
-                dev.cmd_copy_image_to_buffer(cmd, raw, vk::ImageLayout::TRANSFER_SRC_OPTIMAL, buf.raw, &region)
-            };
+            unsafe { dev.cmd_copy_image_to_buffer(cmd, raw, vk::ImageLayout::TRANSFER_SRC_OPTIMAL, buf.raw, &region) };
             Barriers::new()
                 .image(
                     raw,

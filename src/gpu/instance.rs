@@ -100,9 +100,7 @@ unsafe extern "system" fn messenger_callback(
 /// Creates a messenger create-info that reports into `log`.
 pub(crate) fn messenger_info(log: &Arc<ValidationLog>) -> vk::DebugUtilsMessengerCreateInfoEXT<'static> {
     vk::DebugUtilsMessengerCreateInfoEXT::default()
-        .message_severity(
-            vk::DebugUtilsMessageSeverityFlagsEXT::WARNING | vk::DebugUtilsMessageSeverityFlagsEXT::ERROR,
-        )
+        .message_severity(vk::DebugUtilsMessageSeverityFlagsEXT::WARNING | vk::DebugUtilsMessageSeverityFlagsEXT::ERROR)
         .message_type(
             vk::DebugUtilsMessageTypeFlagsEXT::VALIDATION
                 | vk::DebugUtilsMessageTypeFlagsEXT::GENERAL
@@ -150,8 +148,8 @@ impl Instance {
         let entry = unsafe { ash::Entry::load() }.map_err(|e| GpuError::Loader(e.to_string()))?;
         let log = Arc::new(ValidationLog::default());
 
-        let layers_avail = unsafe { entry.enumerate_instance_layer_properties() }
-            .vk("vkEnumerateInstanceLayerProperties")?;
+        let layers_avail =
+            unsafe { entry.enumerate_instance_layer_properties() }.vk("vkEnumerateInstanceLayerProperties")?;
         let has_validation = layers_avail
             .iter()
             .any(|l| l.layer_name_as_c_str().is_ok_and(|n| n == VALIDATION_LAYER));
@@ -193,7 +191,17 @@ impl Instance {
         if opts.validation && opts.sync_validation {
             info = info.push_next(&mut features);
         }
-        let raw = unsafe { entry.create_instance(&info, None) }.vk("vkCreateInstance")?;
+        let raw = match unsafe { entry.create_instance(&info, None) } {
+            Ok(i) => i,
+            // The loader found no driver at all: the same as having no device.
+            Err(vk::Result::ERROR_INCOMPATIBLE_DRIVER) => return Err(GpuError::NoDevice),
+            Err(result) => {
+                return Err(GpuError::Vk {
+                    call: "vkCreateInstance",
+                    result,
+                });
+            }
+        };
         let messenger = if use_messenger {
             match Messenger::new(&entry, &raw, &log) {
                 Ok(m) => Some(m),

@@ -134,11 +134,12 @@ impl ComputePipeline {
             .name(c"main")
             .specialization_info(&spec_info);
         let info = [vk::ComputePipelineCreateInfo::default().stage(stage).layout(layout.raw)];
-        let raw = unsafe { dev.create_compute_pipelines(vk::PipelineCache::null(), &info, None) }
-            .map_err(|(_, result)| GpuError::Vk {
+        let raw = unsafe { dev.create_compute_pipelines(vk::PipelineCache::null(), &info, None) }.map_err(
+            |(_, result)| GpuError::Vk {
                 call: "vkCreateComputePipelines",
                 result,
-            })?[0];
+            },
+        )?[0];
         Ok(Self {
             raw,
             layout,
@@ -255,12 +256,14 @@ impl GraphicsPipeline {
         let attrs: Vec<_> = desc
             .attributes
             .iter()
-            .map(|&(location, binding, format, offset)| vk::VertexInputAttributeDescription {
-                location,
-                binding,
-                format,
-                offset,
-            })
+            .map(
+                |&(location, binding, format, offset)| vk::VertexInputAttributeDescription {
+                    location,
+                    binding,
+                    format,
+                    offset,
+                },
+            )
             .collect();
         let vertex_input = vk::PipelineVertexInputStateCreateInfo::default()
             .vertex_binding_descriptions(&bindings)
@@ -307,11 +310,12 @@ impl GraphicsPipeline {
             .dynamic_state(&dynamic)
             .layout(layout.raw)
             .push_next(&mut rendering)];
-        let raw = unsafe { dev.create_graphics_pipelines(vk::PipelineCache::null(), &info, None) }
-            .map_err(|(_, result)| GpuError::Vk {
+        let raw = unsafe { dev.create_graphics_pipelines(vk::PipelineCache::null(), &info, None) }.map_err(
+            |(_, result)| GpuError::Vk {
                 call: "vkCreateGraphicsPipelines",
                 result,
-            })?[0];
+            },
+        )?[0];
         Ok(Self {
             raw,
             layout,

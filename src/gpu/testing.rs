@@ -98,10 +98,9 @@ pub fn gpu_test_with<T>(
             let report = messages.iter().map(|m| format!("  {m}\n")).collect::<String>();
             match result {
                 Err(e) => panic!("GPU test `{name}` failed: {e:#}\nvalidation messages:\n{report}"),
-                Ok(_) if !messages.is_empty() => panic!(
-                    "GPU test `{name}`: {} validation message(s):\n{report}",
-                    messages.len()
-                ),
+                Ok(_) if !messages.is_empty() => {
+                    panic!("GPU test `{name}`: {} validation message(s):\n{report}", messages.len())
+                }
                 Ok(v) => Some(v),
             }
         }

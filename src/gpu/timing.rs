@@ -58,7 +58,10 @@ impl GpuTimer {
     pub fn begin(&mut self, cmd: vk::CommandBuffer, name: &str) -> GpuResult<u32> {
         let slot = self.names.len() as u32;
         if slot >= self.capacity {
-            return Err(GpuError::Invalid(format!("GPU timer holds only {} spans", self.capacity)));
+            return Err(GpuError::Invalid(format!(
+                "GPU timer holds only {} spans",
+                self.capacity
+            )));
         }
         self.names.push(name.to_string());
         unsafe {

@@ -33,7 +33,9 @@ pub fn compact_reference(values: &[u32], p: Predicate) -> (Vec<u32>, Vec<u32>) {
 
 /// Deterministic test input: `n` pseudo-random values from `seed`.
 pub fn test_values(n: usize, seed: u32) -> Vec<u32> {
-    (0..n as u32).map(|i| hash32(i.wrapping_mul(0x9e37_79b9) ^ seed)).collect()
+    (0..n as u32)
+        .map(|i| hash32(i.wrapping_mul(0x9e37_79b9) ^ seed))
+        .collect()
 }
 
 #[cfg(test)]

@@ -74,7 +74,9 @@ impl RasterPass {
         if mesh.indices.is_empty() {
             return Err(GpuError::Invalid("mesh has no triangles".into()));
         }
-        let view_proj = camera.view_proj(near, far).map_err(|e| GpuError::Invalid(e.to_string()))?;
+        let view_proj = camera
+            .view_proj(near, far)
+            .map_err(|e| GpuError::Invalid(e.to_string()))?;
         let (w, h) = (camera.width, camera.height);
         let vbuf = ctx.buffer_from("mesh vertices", vk::BufferUsageFlags::VERTEX_BUFFER, &mesh.vertices)?;
         let ibuf = ctx.buffer_from("mesh indices", vk::BufferUsageFlags::INDEX_BUFFER, &mesh.indices)?;
@@ -110,7 +112,12 @@ impl RasterPass {
                 cmd,
                 &RenderTargets {
                     color: vec![
-                        (color.view, vk::ClearColorValue { float32: [0.02, 0.02, 0.03, 1.0] }),
+                        (
+                            color.view,
+                            vk::ClearColorValue {
+                                float32: [0.02, 0.02, 0.03, 1.0],
+                            },
+                        ),
                         (ids.view, vk::ClearColorValue { uint32: [u32::MAX; 4] }),
                     ],
                     depth: Some((depth.view, 1.0)),

@@ -59,7 +59,11 @@ pub fn rasterize(mesh: &Mesh, view_proj: Mat4, width: u32, height: u32, subpixel
         let verts: Vec<(i64, i64, f64)> = poly
             .iter()
             .map(|c| {
-                let (x, y, z) = (c.x as f64 / c.w as f64, c.y as f64 / c.w as f64, c.z as f64 / c.w as f64);
+                let (x, y, z) = (
+                    c.x as f64 / c.w as f64,
+                    c.y as f64 / c.w as f64,
+                    c.z as f64 / c.w as f64,
+                );
                 let sx = (x + 1.0) * 0.5 * width as f64;
                 let sy = (y + 1.0) * 0.5 * height as f64;
                 ((sx * scale).round() as i64, (sy * scale).round() as i64, z)
@@ -185,7 +189,10 @@ mod tests {
         let r1 = rasterize(&m, Mat4::IDENTITY, 32, 32, 8);
         m.indices = vec![0, 2, 1];
         let r2 = rasterize(&m, Mat4::IDENTITY, 32, 32, 8);
-        assert_eq!(r1.ids.iter().filter(|&&i| i == 0).count(), r2.ids.iter().filter(|&&i| i == 0).count());
+        assert_eq!(
+            r1.ids.iter().filter(|&&i| i == 0).count(),
+            r2.ids.iter().filter(|&&i| i == 0).count()
+        );
         assert!(r1.depth.iter().all(|&d| (0.0..=1.0).contains(&d)));
         let covered = r1.ids.iter().filter(|&&i| i == 0).count();
         assert!(covered > 50 && covered < 32 * 32 / 2, "clipped part only: {covered}");
