@@ -10,3 +10,4 @@ pub mod hash;
 pub mod image_io;
 pub mod mesh;
 pub mod passes;
+pub mod scene;

@@ -1,0 +1,166 @@
+//! Scene import: glTF 2.0, OBJ + MTL and MagicaVoxel .vox into one scene model.
+//!
+//! Triangle scenes are flattened to world space (node transforms applied, +Y up, meters
+//! as given). Voxel scenes (.vox) are imported directly as voxels in grid space.
+
+pub mod gltf;
+pub mod obj;
+pub mod texture;
+pub mod vox;
+
+use std::path::{Path, PathBuf};
+
+use glam::{Vec2, Vec3, Vec4};
+
+pub use texture::{Texture, Wrap};
+
+/// Errors of scene import. Each names the file and what is wrong with it.
+#[derive(Debug, thiserror::Error)]
+pub enum SceneError {
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path}: unsupported scene format (expected .gltf, .glb, .obj or .vox)")]
+    UnknownFormat { path: PathBuf },
+    #[error("{path}: {msg}")]
+    Invalid { path: PathBuf, msg: String },
+    #[error("{path}: the scene is empty ({msg})")]
+    Empty { path: PathBuf, msg: String },
+}
+
+impl SceneError {
+    pub fn invalid(path: &Path, msg: impl Into<String>) -> Self {
+        Self::Invalid {
+            path: path.to_path_buf(),
+            msg: msg.into(),
+        }
+    }
+}
+
+/// How a material's alpha is used.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum AlphaMode {
+    /// Alpha ignored.
+    Opaque,
+    /// Texels (base color × texture × vertex color) with alpha below the cutoff are empty.
+    /// glTF MASK and BLEND both map here (BLEND with cutoff 0.5): leaf cards voxelize as
+    /// leaves.
+    Cutoff(f32),
+}
+
+/// A material: linear base color factor times an optional texture.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Material {
+    pub name: String,
+    /// Linear RGBA factor.
+    pub base_color: Vec4,
+    /// Index into [`TriangleScene::textures`].
+    pub texture: Option<usize>,
+    pub alpha: AlphaMode,
+}
+
+impl Default for Material {
+    fn default() -> Self {
+        Self {
+            name: "default".into(),
+            base_color: Vec4::ONE,
+            texture: None,
+            alpha: AlphaMode::Opaque,
+        }
+    }
+}
+
+/// A triangle soup in world space. Every per-vertex array has `positions.len()` entries.
+#[derive(Clone, Debug, Default)]
+pub struct TriangleScene {
+    pub positions: Vec<Vec3>,
+    /// Unit normals (computed from faces, area-weighted, when the input has none).
+    pub normals: Vec<Vec3>,
+    /// Texture coordinates (zero when the input has none).
+    pub uvs: Vec<Vec2>,
+    /// Linear RGBA vertex colors (one when the input has none).
+    pub colors: Vec<Vec4>,
+    /// Vertex indices per triangle.
+    pub triangles: Vec<[u32; 3]>,
+    /// Material index per triangle (into `materials`).
+    pub triangle_material: Vec<u32>,
+    pub materials: Vec<Material>,
+    pub textures: Vec<Texture>,
+}
+
+/// Voxels in grid space: DESIGN.md §2 (.vox Z-up converted to +Y up, min corner at 0).
+#[derive(Clone, Debug, Default)]
+pub struct VoxelScene {
+    /// Extent of the occupied box in voxels (x, y, z), each ≥ 1.
+    pub size: [u32; 3],
+    /// Distinct positions (no duplicates), each < size, with a linear RGB color.
+    pub voxels: Vec<([u32; 3], Vec3)>,
+}
+
+/// What an importer produced.
+#[derive(Clone, Debug)]
+pub enum SceneData {
+    Triangles(TriangleScene),
+    Voxels(VoxelScene),
+}
+
+/// An imported scene and the warnings met on the way (e.g. a missing MTL file).
+#[derive(Clone, Debug)]
+pub struct Scene {
+    pub data: SceneData,
+    pub warnings: Vec<String>,
+}
+
+/// Imports `path` by its extension.
+pub fn load(path: &Path) -> Result<Scene, SceneError> {
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase)
+        .unwrap_or_default();
+    match ext.as_str() {
+        "gltf" | "glb" => gltf::load(path),
+        "obj" => obj::load(path),
+        "vox" => vox::load(path),
+        _ => Err(SceneError::UnknownFormat {
+            path: path.to_path_buf(),
+        }),
+    }
+}
+
+impl TriangleScene {
+    /// Axis-aligned bounds of all triangle vertices; None when there are no triangles.
+    pub fn bounds(&self) -> Option<(Vec3, Vec3)> {
+        let mut it = self.triangles.iter().flatten().map(|&i| self.positions[i as usize]);
+        let first = it.next()?;
+        Some(it.fold((first, first), |(lo, hi), p| (lo.min(p), hi.max(p))))
+    }
+
+    /// Checks the invariants every consumer relies on: array lengths, index ranges,
+    /// material/texture ranges, finite positions. Importers call it before returning.
+    pub fn validate(&self, path: &Path) -> Result<(), SceneError> {
+        let n = self.positions.len();
+        if self.normals.len() != n || self.uvs.len() != n || self.colors.len() != n {
+            return Err(SceneError::invalid(path, "per-vertex arrays differ in length"));
+        }
+        if self.triangle_material.len() != self.triangles.len() {
+            return Err(SceneError::invalid(path, "one material index per triangle is required"));
+        }
+        if let Some((t, tri)) = self.triangles.iter().enumerate().find(|(_, t)| t.iter().any(|&i| i as usize >= n)) {
+            return Err(SceneError::invalid(path, format!("triangle {t} has vertex index out of range: {tri:?} ({n} vertices)")));
+        }
+        if let Some(t) = self.triangle_material.iter().position(|&m| m as usize >= self.materials.len()) {
+            return Err(SceneError::invalid(path, format!("triangle {t} has a material index out of range")));
+        }
+        if let Some(m) = self.materials.iter().position(|m| m.texture.is_some_and(|t| t >= self.textures.len())) {
+            return Err(SceneError::invalid(path, format!("material {m} has a texture index out of range")));
+        }
+        if let Some(v) = self.positions.iter().position(|p| !p.is_finite()) {
+            return Err(SceneError::invalid(path, format!("vertex {v} has a non-finite position")));
+        }
+        Ok(())
+    }
+}
