@@ -5,9 +5,11 @@
 //! reference beside it.
 
 pub mod camera;
+pub mod dag;
 pub mod gpu;
 pub mod hash;
 pub mod image_io;
 pub mod mesh;
 pub mod passes;
 pub mod scene;
+pub mod voxel;

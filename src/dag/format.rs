@@ -1,0 +1,469 @@
+//! The `.vwdag` file: little-endian, versioned, sectioned, checksummed.
+//!
+//! ```text
+//! header (32 B)   magic "VWDAG\r\n\x1a" | version u32 | section count u32 | file length u64
+//!                 | CRC-32 of the section table u32 | 0 u32
+//! section table   per section (32 B): kind u32 | 0 u32 | offset u64 | length u64 | CRC-32 u32 | 0 u32
+//! META      (1)   levels u32 | 0 u32 | grid origin 3×f64 | grid scale f64 | Λ u64 | voxels u64
+//! SVO_COUNTS(2)   (levels + 1) × u64: SVO nodes per level, leaves last
+//! NODES     (3)   per level d = 0..levels: nodes n u64 | children c u64 | masks n×u8 (padded to 8)
+//!                 | first n×u32 (padded to 8) | children c×u32 (padded to 8) | offsets c×u64;
+//!                 the lowest level has c = 0 (its leaves are implicit in the masks)
+//! COLORS    (4)   Λ × u32 packed sRGB8 colors, depth-first pre-order
+//! NORMALS   (5)   Λ × u32 packed octahedral normals
+//! BUILD     (6)   UTF-8 JSON: how the file was built
+//! ```
+//!
+//! The loader trusts nothing: lengths and checksums first, then every count against its
+//! section before allocating, masks non-empty, children packed canonically and in range,
+//! and the stored offsets recomputed from subtree sizes (so the offsets sum inside Λ).
+//! Children only point to the next level, so a valid file cannot hold a cycle.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use glam::DVec3;
+
+use super::{Attributes, Dag, DagLevel};
+use crate::voxel::{GridTransform, MAX_LEVELS};
+
+pub const MAGIC: &[u8; 8] = b"VWDAG\r\n\x1a";
+pub const VERSION: u32 = 1;
+const HEADER: usize = 32;
+const ENTRY: usize = 32;
+const MAX_SECTIONS: u32 = 64;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u32)]
+pub enum Section {
+    Meta = 1,
+    SvoCounts = 2,
+    Nodes = 3,
+    Colors = 4,
+    Normals = 5,
+    Build = 6,
+}
+
+const ALL: [Section; 6] = [
+    Section::Meta,
+    Section::SvoCounts,
+    Section::Nodes,
+    Section::Colors,
+    Section::Normals,
+    Section::Build,
+];
+
+impl Section {
+    fn name(self) -> &'static str {
+        match self {
+            Self::Meta => "META",
+            Self::SvoCounts => "SVO_COUNTS",
+            Self::Nodes => "NODES",
+            Self::Colors => "COLORS",
+            Self::Normals => "NORMALS",
+            Self::Build => "BUILD",
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum FormatError {
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path}: {msg}")]
+    Corrupt { path: PathBuf, msg: String },
+}
+
+/// Section bytes plus the bytes written so far (for 8-byte alignment of arrays).
+#[derive(Default)]
+struct Out(Vec<u8>);
+
+impl Out {
+    fn u32(&mut self, v: u32) {
+        self.0.extend_from_slice(&v.to_le_bytes());
+    }
+    fn u64(&mut self, v: u64) {
+        self.0.extend_from_slice(&v.to_le_bytes());
+    }
+    fn f64(&mut self, v: f64) {
+        self.0.extend_from_slice(&v.to_le_bytes());
+    }
+    fn pad8(&mut self) {
+        while self.0.len() % 8 != 0 {
+            self.0.push(0);
+        }
+    }
+}
+
+fn encode_sections(dag: &Dag) -> Vec<(Section, Vec<u8>)> {
+    let mut meta = Out::default();
+    meta.u32(dag.levels);
+    meta.u32(0);
+    for v in dag.grid.origin.to_array() {
+        meta.f64(v);
+    }
+    meta.f64(dag.grid.scale);
+    meta.u64(dag.svo_node_count());
+    meta.u64(dag.voxel_count());
+
+    let mut counts = Out::default();
+    for &c in &dag.svo_counts {
+        counts.u64(c);
+    }
+
+    let mut nodes = Out::default();
+    for l in &dag.nodes {
+        nodes.u64(l.masks.len() as u64);
+        nodes.u64(l.children.len() as u64);
+        nodes.0.extend_from_slice(&l.masks);
+        nodes.pad8();
+        l.first.iter().for_each(|&v| nodes.u32(v));
+        nodes.pad8();
+        l.children.iter().for_each(|&v| nodes.u32(v));
+        nodes.pad8();
+        l.offsets.iter().for_each(|&v| nodes.u64(v));
+    }
+    let words = |v: &[u32]| v.iter().flat_map(|w| w.to_le_bytes()).collect::<Vec<u8>>();
+    vec![
+        (Section::Meta, meta.0),
+        (Section::SvoCounts, counts.0),
+        (Section::Nodes, nodes.0),
+        (Section::Colors, words(&dag.attributes.colors)),
+        (Section::Normals, words(&dag.attributes.normals)),
+        (Section::Build, dag.build_info.as_bytes().to_vec()),
+    ]
+}
+
+/// Serializes `dag` into the bytes of a .vwdag file.
+pub fn to_bytes(dag: &Dag) -> Vec<u8> {
+    let sections = encode_sections(dag);
+    let table_len = ENTRY * sections.len();
+    let mut offset = (HEADER + table_len) as u64;
+    let mut table = Out::default();
+    for (kind, bytes) in &sections {
+        table.u32(*kind as u32);
+        table.u32(0);
+        table.u64(offset);
+        table.u64(bytes.len() as u64);
+        table.u32(crc32fast::hash(bytes));
+        table.u32(0);
+        offset += bytes.len().next_multiple_of(8) as u64;
+    }
+    let mut out = Out::default();
+    out.0.extend_from_slice(MAGIC);
+    out.u32(VERSION);
+    out.u32(sections.len() as u32);
+    out.u64(offset);
+    out.u32(crc32fast::hash(&table.0));
+    out.u32(0);
+    out.0.extend_from_slice(&table.0);
+    for (_, bytes) in sections {
+        out.0.extend_from_slice(&bytes);
+        out.pad8();
+    }
+    out.0
+}
+
+/// Writes `dag` to `path` through a temporary file renamed into place.
+pub fn save(dag: &Dag, path: &Path) -> Result<(), FormatError> {
+    let io = |source| FormatError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let mut tmp = tempfile::Builder::new()
+        .prefix(".vastworld-")
+        .suffix(".tmp")
+        .tempfile_in(dir)
+        .map_err(io)?;
+    tmp.write_all(&to_bytes(dag)).map_err(io)?;
+    tmp.as_file().sync_all().map_err(io)?;
+    tmp.persist(path).map_err(|e| io(e.error))?;
+    Ok(())
+}
+
+/// Bounds-checked little-endian reader over one section.
+struct Reader<'a> {
+    b: &'a [u8],
+    at: usize,
+    what: &'static str,
+}
+
+impl<'a> Reader<'a> {
+    fn take(&mut self, n: u64) -> Result<&'a [u8], String> {
+        let n = usize::try_from(n).map_err(|_| format!("{}: size {n} is absurd", self.what))?;
+        let end = self.at.checked_add(n).filter(|&e| e <= self.b.len()).ok_or_else(|| {
+            format!(
+                "{}: needs {n} more bytes at offset {}, section has {}",
+                self.what,
+                self.at,
+                self.b.len()
+            )
+        })?;
+        let s = &self.b[self.at..end];
+        self.at = end;
+        Ok(s)
+    }
+    fn u32(&mut self) -> Result<u32, String> {
+        Ok(u32::from_le_bytes(self.take(4)?.try_into().expect("4 bytes")))
+    }
+    fn u64(&mut self) -> Result<u64, String> {
+        Ok(u64::from_le_bytes(self.take(8)?.try_into().expect("8 bytes")))
+    }
+    fn f64(&mut self) -> Result<f64, String> {
+        Ok(f64::from_bits(self.u64()?))
+    }
+    fn pad8(&mut self) -> Result<(), String> {
+        let pad = (8 - self.at % 8) % 8;
+        self.take(pad as u64).map(|_| ())
+    }
+    /// `count` elements of `size` bytes, checked against what is left before allocating.
+    fn array(&mut self, count: u64, size: u64) -> Result<&'a [u8], String> {
+        let bytes = count
+            .checked_mul(size)
+            .ok_or_else(|| format!("{}: count {count} overflows", self.what))?;
+        self.take(bytes)
+    }
+    fn done(&self) -> Result<(), String> {
+        if self.at != self.b.len() {
+            return Err(format!("{}: {} trailing bytes", self.what, self.b.len() - self.at));
+        }
+        Ok(())
+    }
+}
+
+fn u32s(b: &[u8]) -> Vec<u32> {
+    b.chunks_exact(4)
+        .map(|c| u32::from_le_bytes(c.try_into().expect("4")))
+        .collect()
+}
+fn u64s(b: &[u8]) -> Vec<u64> {
+    b.chunks_exact(8)
+        .map(|c| u64::from_le_bytes(c.try_into().expect("8")))
+        .collect()
+}
+
+/// Parses and validates the bytes of a .vwdag file.
+pub fn from_bytes(b: &[u8]) -> Result<Dag, String> {
+    let mut h = Reader {
+        b,
+        at: 0,
+        what: "header",
+    };
+    if h.take(8).ok() != Some(MAGIC.as_slice()) {
+        return Err("not a .vwdag file (bad magic)".into());
+    }
+    let version = h.u32()?;
+    if version != VERSION {
+        return Err(format!(
+            "unsupported .vwdag version {version} (this build reads {VERSION})"
+        ));
+    }
+    let count = h.u32()?;
+    if count == 0 || count > MAX_SECTIONS {
+        return Err(format!("section count {count} is out of range (1..={MAX_SECTIONS})"));
+    }
+    let file_len = h.u64()?;
+    if file_len != b.len() as u64 {
+        return Err(format!(
+            "file is {} bytes but its header says {file_len} (truncated or padded)",
+            b.len()
+        ));
+    }
+    let table_crc = h.u32()?;
+    h.u32()?;
+    let mut t = Reader {
+        b: h.take(count as u64 * ENTRY as u64)?,
+        at: 0,
+        what: "section table",
+    };
+    if crc32fast::hash(t.b) != table_crc {
+        return Err("section table checksum mismatch".into());
+    }
+    let mut found: [Option<&[u8]>; 7] = [None; 7];
+    for _ in 0..count {
+        let kind = t.u32()?;
+        t.u32()?;
+        let (offset, length, crc) = (t.u64()?, t.u64()?, t.u32()?);
+        t.u32()?;
+        let end = offset
+            .checked_add(length)
+            .filter(|&e| e <= b.len() as u64 && offset >= (HEADER + ENTRY * count as usize) as u64)
+            .ok_or_else(|| format!("section {kind} at {offset}+{length} lies outside the file"))?;
+        let bytes = &b[offset as usize..end as usize];
+        let Some(sec) = ALL.iter().find(|s| **s as u32 == kind) else {
+            continue; // unknown sections are skipped (forward compatibility)
+        };
+        if crc32fast::hash(bytes) != crc {
+            return Err(format!("section {} checksum mismatch (corrupted)", sec.name()));
+        }
+        if found[kind as usize].replace(bytes).is_some() {
+            return Err(format!("section {} appears twice", sec.name()));
+        }
+    }
+    let get = |s: Section| found[s as usize].ok_or_else(|| format!("section {} is missing", s.name()));
+
+    let mut m = Reader {
+        b: get(Section::Meta)?,
+        at: 0,
+        what: "META",
+    };
+    let levels = m.u32()?;
+    m.u32()?;
+    if levels == 0 || levels > MAX_LEVELS {
+        return Err(format!("META: levels = {levels} (must be 1..={MAX_LEVELS})"));
+    }
+    let origin = DVec3::new(m.f64()?, m.f64()?, m.f64()?);
+    let scale = m.f64()?;
+    if !origin.is_finite() || !(scale.is_finite() && scale > 0.0) {
+        return Err("META: the world→grid transform is not finite and positive".into());
+    }
+    let lambda = m.u64()?;
+    let voxels = m.u64()?;
+    m.done()?;
+
+    let mut c = Reader {
+        b: get(Section::SvoCounts)?,
+        at: 0,
+        what: "SVO_COUNTS",
+    };
+    let svo_counts = u64s(c.array(levels as u64 + 1, 8)?);
+    c.done()?;
+    if svo_counts.last() != Some(&voxels) {
+        return Err("SVO_COUNTS: leaf count differs from META".into());
+    }
+
+    let mut r = Reader {
+        b: get(Section::Nodes)?,
+        at: 0,
+        what: "NODES",
+    };
+    let mut nodes: Vec<DagLevel> = Vec::with_capacity(levels as usize);
+    for d in 0..levels {
+        let n = r.u64()?;
+        let cc = r.u64()?;
+        if d == 0 && n != 1 {
+            return Err(format!("NODES: level 0 has {n} nodes (the root level must have 1)"));
+        }
+        let masks = r.array(n, 1)?.to_vec();
+        r.pad8()?;
+        let first = u32s(r.array(n, 4)?);
+        r.pad8()?;
+        let children = u32s(r.array(cc, 4)?);
+        r.pad8()?;
+        let offsets = u64s(r.array(cc, 8)?);
+        let lowest = d + 1 == levels;
+        let mut expect = 0u64;
+        for (i, (&mk, &f)) in masks.iter().zip(&first).enumerate() {
+            if mk == 0 {
+                return Err(format!("NODES: level {d} node {i} has an empty childmask"));
+            }
+            if !lowest {
+                if f as u64 != expect {
+                    return Err(format!(
+                        "NODES: level {d} node {i} children start at {f}, expected {expect}"
+                    ));
+                }
+                expect += mk.count_ones() as u64;
+            }
+        }
+        if expect != cc {
+            return Err(format!("NODES: level {d} has {cc} children, its masks need {expect}"));
+        }
+        nodes.push(DagLevel {
+            masks,
+            first,
+            children,
+            offsets,
+            sizes: Vec::new(),
+        });
+    }
+    r.done()?;
+    // Children in range, then subtree sizes bottom-up, checking every stored offset.
+    for d in (0..levels as usize).rev() {
+        let lowest = d + 1 == levels as usize;
+        let sizes: Vec<u64> = if lowest {
+            nodes[d].masks.iter().map(|m| 1 + m.count_ones() as u64).collect()
+        } else {
+            let next = &nodes[d + 1].sizes;
+            let l = &nodes[d];
+            let mut sizes = Vec::with_capacity(l.masks.len());
+            for i in 0..l.masks.len() {
+                let f = l.first[i] as usize;
+                let mut acc = 1u64;
+                for j in f..f + l.masks[i].count_ones() as usize {
+                    let child = l.children[j] as usize;
+                    let s = *next.get(child).ok_or_else(|| {
+                        format!(
+                            "NODES: level {d} node {i} points to node {child} of {} at level {}",
+                            next.len(),
+                            d + 1
+                        )
+                    })?;
+                    if l.offsets[j] != acc {
+                        return Err(format!(
+                            "NODES: level {d} node {i} child {} has offset {}, the subtree sizes give {acc}",
+                            j - f,
+                            l.offsets[j]
+                        ));
+                    }
+                    acc = acc.checked_add(s).ok_or("NODES: subtree sizes overflow")?;
+                }
+                sizes.push(acc);
+            }
+            sizes
+        };
+        nodes[d].sizes = sizes;
+    }
+    if nodes[0].sizes[0] != lambda {
+        return Err(format!(
+            "META: Λ = {lambda}, the DAG has {} SVO nodes",
+            nodes[0].sizes[0]
+        ));
+    }
+    let attr = |s: Section| -> Result<Vec<u32>, String> {
+        let b = get(s)?;
+        if b.len() as u64 != lambda.checked_mul(4).ok_or("Λ overflows")? {
+            return Err(format!("{}: {} bytes for Λ = {lambda} entries", s.name(), b.len()));
+        }
+        Ok(u32s(b))
+    };
+    let attributes = Attributes {
+        colors: attr(Section::Colors)?,
+        normals: attr(Section::Normals)?,
+    };
+    let build_info = String::from_utf8(get(Section::Build)?.to_vec()).map_err(|_| "BUILD: not UTF-8")?;
+    Ok(Dag {
+        levels,
+        grid: GridTransform { levels, origin, scale },
+        nodes,
+        attributes,
+        svo_counts,
+        build_info,
+    })
+}
+
+/// Loads and validates a .vwdag file (memory-mapped).
+pub fn load(path: &Path) -> Result<Dag, FormatError> {
+    let file = std::fs::File::open(path).map_err(|source| FormatError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    // SAFETY: the map is read-only and dropped before returning; a concurrent writer could
+    // change bytes under us, which the checksums then report as corruption.
+    let map = unsafe { memmap2::Mmap::map(&file) }.map_err(|source| FormatError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    from_bytes(&map).map_err(|msg| FormatError::Corrupt {
+        path: path.to_path_buf(),
+        msg,
+    })
+}

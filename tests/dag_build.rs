@@ -1,0 +1,342 @@
+//! DAG build properties on random sparse grids and random triangle soups, the streaming
+//! build against the single-cube build, and the .vwdag loader on hostile files.
+
+use std::collections::{BTreeMap, HashMap};
+
+use glam::{Vec2, Vec3, Vec4};
+use proptest::prelude::*;
+use vastworld::dag::attr::{pack_color, pack_normal};
+use vastworld::dag::build::{BuildOptions, build};
+use vastworld::dag::format::{from_bytes, to_bytes};
+use vastworld::dag::verify::verify;
+use vastworld::dag::{Dag, attr};
+use vastworld::scene::{Material, TriangleScene, VoxelScene};
+use vastworld::voxel::{GridTransform, LeafSource, MeshSource, VoxSource, morton};
+
+fn voxel_scene(levels: u32, points: &[(u32, u32, u32, u8)]) -> VoxelScene {
+    let side = 1u32 << levels;
+    let mut map = BTreeMap::new();
+    for &(x, y, z, c) in points {
+        let color = Vec3::new(c as f32 / 255.0, (255 - c) as f32 / 255.0, (c / 2) as f32 / 255.0);
+        map.insert([x % side, y % side, z % side], color);
+    }
+    // Pin the extent so min_levels = levels.
+    map.entry([side - 1, 0, 0]).or_insert(Vec3::ONE);
+    VoxelScene {
+        size: [side; 3],
+        voxels: map.into_iter().collect(),
+    }
+}
+
+fn build_with(source: &dyn LeafSource, grid: GridTransform, sub_levels: u32) -> Dag {
+    build(
+        source,
+        grid,
+        &BuildOptions {
+            sub_levels,
+            batch: 3,
+            ..Default::default()
+        },
+    )
+    .expect("build")
+}
+
+/// The naive reference: the full SVO (as sets of node codes per level) and the number of
+/// distinct subtrees per level found by hashing whole subtree structures.
+fn naive_dag_counts(levels: u32, leaves: &[u64]) -> Vec<usize> {
+    // Canonical id of each node's subtree, level by level from the bottom.
+    let mut ids: BTreeMap<u64, u32> = leaves.iter().map(|&c| (c, 0u32)).collect();
+    let mut counts = vec![0; levels as usize];
+    for d in (0..levels as usize).rev() {
+        let mut groups: BTreeMap<u64, Vec<(u8, u32)>> = BTreeMap::new();
+        for (&code, &id) in &ids {
+            groups.entry(code >> 3).or_default().push(((code & 7) as u8, id));
+        }
+        let mut canon: HashMap<Vec<(u8, u32)>, u32> = HashMap::new();
+        let mut next = BTreeMap::new();
+        for (parent, kids) in groups {
+            let n = canon.len() as u32;
+            let id = *canon.entry(kids).or_insert(n);
+            next.insert(parent, id);
+        }
+        counts[d] = canon.len();
+        ids = next;
+    }
+    counts
+}
+
+/// The naive reference pre-order attribute array of the full SVO (same f32 operations).
+fn naive_preorder(levels: u32, leaves: &BTreeMap<u64, (Vec3, Vec3)>) -> (Vec<u32>, Vec<u32>) {
+    fn rec(
+        levels: u32,
+        d: u32,
+        code: u64,
+        leaves: &BTreeMap<u64, (Vec3, Vec3)>,
+        out: &mut Vec<(Vec3, Vec3)>,
+    ) -> Option<(Vec3, Vec3)> {
+        if d == levels {
+            let a = *leaves.get(&code)?;
+            out.push(a);
+            return Some(a);
+        }
+        // Is there any leaf below?
+        let shift = 3 * (levels - d);
+        let lo = code << shift;
+        leaves.range(lo..lo + (1u64 << shift)).next()?;
+        let slot = out.len();
+        out.push((Vec3::ZERO, Vec3::ZERO));
+        let kids: Vec<(Vec3, Vec3)> = (0..8)
+            .filter_map(|k| rec(levels, d + 1, code * 8 + k, leaves, out))
+            .collect();
+        let n = kids.len() as f32;
+        let color = kids.iter().map(|a| a.0).sum::<Vec3>() / n;
+        let normal = kids.iter().map(|a| a.1).sum::<Vec3>().normalize_or(kids[0].1);
+        out[slot] = (color, normal);
+        Some((color, normal))
+    }
+    let mut out = Vec::new();
+    rec(levels, 0, 0, leaves, &mut out);
+    (
+        out.iter().map(|a| pack_color(a.0)).collect(),
+        out.iter().map(|a| pack_normal(a.1)).collect(),
+    )
+}
+
+fn all_leaves(source: &dyn LeafSource, sub: u32) -> BTreeMap<u64, (Vec3, Vec3)> {
+    let mut m = BTreeMap::new();
+    for (cube, items) in source.cubes(sub) {
+        let l = source.leaves(cube, sub, &items);
+        for (c, a) in l.codes.iter().zip(&l.attrs) {
+            m.insert((cube << (3 * sub)) + c, (a.color, a.normal));
+        }
+    }
+    m
+}
+
+fn check_against_references(source: &dyn LeafSource, grid: GridTransform, levels: u32) {
+    let reference = build_with(source, grid, levels); // one sub-cube: the in-memory build
+    let leaves = all_leaves(source, levels);
+    // Presence and attributes of every voxel through the DAG.
+    let r = verify(&reference, source, levels);
+    assert!(r.ok(), "{r:?}");
+    let got: Vec<u64> = reference
+        .leaves()
+        .iter()
+        .map(|(p, _)| morton::encode(p[0], p[1], p[2]))
+        .collect();
+    assert_eq!(got, leaves.keys().copied().collect::<Vec<_>>());
+    // DAG node counts = naive subtree hashing.
+    let counts: Vec<usize> = reference.nodes.iter().map(|l| l.len()).collect();
+    assert_eq!(counts, naive_dag_counts(levels, &got));
+    // The DAG expands to the identical SVO: same pre-order attribute array.
+    let (colors, normals) = naive_preorder(levels, &leaves);
+    assert_eq!(reference.attributes.colors, colors);
+    assert_eq!(reference.attributes.normals, normals);
+    assert_eq!(reference.svo_node_count() as usize, colors.len());
+    // Streaming in smaller sub-cubes gives the byte-identical file.
+    let bytes = to_bytes(&reference);
+    for sub in 1..levels {
+        assert_eq!(to_bytes(&build_with(source, grid, sub)), bytes, "sub_levels {sub}");
+    }
+    // And the file round-trips.
+    assert_eq!(from_bytes(&bytes).unwrap(), reference);
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 24, .. ProptestConfig::default() })]
+
+    #[test]
+    fn random_sparse_grids(levels in 2u32..6, points in prop::collection::vec((0u32..64, 0u32..64, 0u32..64, any::<u8>()), 1..300)) {
+        let scene = voxel_scene(levels, &points);
+        let source = VoxSource::new(&scene, None).unwrap();
+        check_against_references(&source, GridTransform::identity(levels), levels);
+    }
+
+    #[test]
+    fn random_triangle_soups(levels in 3u32..6, tris in prop::collection::vec(prop::array::uniform9(-1.0f32..1.0), 1..12)) {
+        let mut s = TriangleScene::default();
+        for (t, c) in tris.iter().enumerate() {
+            for k in 0..3 {
+                s.positions.push(Vec3::new(c[3 * k], c[3 * k + 1], c[3 * k + 2]));
+                s.normals.push(Vec3::new(c[k], 1.0, c[3 + k]).normalize());
+                s.uvs.push(Vec2::ZERO);
+                s.colors.push(Vec4::new(0.2 + 0.1 * k as f32, (t % 5) as f32 / 5.0, 0.7, 1.0));
+            }
+            s.triangles.push([3 * t as u32, 3 * t as u32 + 1, 3 * t as u32 + 2]);
+            s.triangle_material.push(0);
+        }
+        s.materials.push(Material::default());
+        if let Ok(source) = MeshSource::new(&s, levels) {
+            let grid = source.grid;
+            check_against_references(&source, grid, levels);
+        }
+    }
+}
+
+#[test]
+fn build_is_identical_for_any_thread_count() {
+    let pts: Vec<_> = (0..2000u32)
+        .map(|i| (i * 7 % 61, i * 13 % 59, i * 29 % 63, (i % 251) as u8))
+        .collect();
+    let scene = voxel_scene(6, &pts);
+    let source = VoxSource::new(&scene, None).unwrap();
+    let run = |threads| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| to_bytes(&build_with(&source, GridTransform::identity(6), 3)))
+    };
+    assert_eq!(run(1), run(2));
+}
+
+#[test]
+fn attributes_of_inner_nodes_are_child_averages() {
+    // Two voxels in one 2×2×2 block: the parent is their mean.
+    let scene = VoxelScene {
+        size: [2, 2, 2],
+        voxels: vec![
+            ([0, 0, 0], Vec3::new(1.0, 0.0, 0.0)),
+            ([1, 1, 1], Vec3::new(0.0, 0.0, 1.0)),
+        ],
+    };
+    let dag = build_with(&VoxSource::new(&scene, None).unwrap(), GridTransform::identity(1), 1);
+    assert_eq!(dag.svo_node_count(), 3);
+    let root = attr::unpack_color(dag.attributes.colors[0]);
+    assert!((root - Vec3::new(0.5, 0.0, 0.5)).abs().max_element() < 0.01, "{root}");
+    let leaf = dag.query(1, 1, 1, 1).unwrap();
+    assert_eq!(leaf.index, 2);
+    assert!(dag.query(1, 0, 0, 1).is_none());
+    assert!(dag.query(2, 0, 0, 1).is_none(), "out of range");
+}
+
+fn sample_dag() -> Dag {
+    let pts: Vec<_> = (0..400u32)
+        .map(|i| (i * 7 % 31, i * 13 % 29, i * 3 % 30, (i % 251) as u8))
+        .collect();
+    let scene = voxel_scene(5, &pts);
+    build_with(&VoxSource::new(&scene, None).unwrap(), GridTransform::identity(5), 3)
+}
+
+#[test]
+fn truncated_files_are_errors() {
+    let bytes = to_bytes(&sample_dag());
+    for cut in (0..bytes.len()).step_by(7).chain([bytes.len() - 1]) {
+        assert!(from_bytes(&bytes[..cut]).is_err(), "cut at {cut} accepted");
+    }
+}
+
+#[test]
+fn corrupted_sections_are_errors() {
+    let bytes = to_bytes(&sample_dag());
+    // Flip one byte in every 8-byte word of the file: the header, table or a section's
+    // checksum must catch it.
+    for at in (0..bytes.len()).step_by(8) {
+        let mut b = bytes.clone();
+        b[at] ^= 0x5a;
+        assert!(from_bytes(&b).is_err(), "flip at {at} accepted");
+    }
+    let mut b = bytes.clone();
+    b[0] = b'X';
+    assert!(from_bytes(&b).unwrap_err().contains("magic"));
+    let mut b = bytes.clone();
+    b[8] = 99;
+    assert!(from_bytes(&b).unwrap_err().contains("version"));
+}
+
+/// Rewrites one section of a valid file (fixing its checksum) to test the semantic checks.
+fn patch_section(bytes: &[u8], kind: u32, mut f: impl FnMut(&mut Vec<u8>)) -> Vec<u8> {
+    let count = u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize;
+    let mut sections = Vec::new();
+    for i in 0..count {
+        let e = 32 + 32 * i;
+        let k = u32::from_le_bytes(bytes[e..e + 4].try_into().unwrap());
+        let off = u64::from_le_bytes(bytes[e + 8..e + 16].try_into().unwrap()) as usize;
+        let len = u64::from_le_bytes(bytes[e + 16..e + 24].try_into().unwrap()) as usize;
+        let mut s = bytes[off..off + len].to_vec();
+        if k == kind {
+            f(&mut s);
+        }
+        sections.push((k, s));
+    }
+    let mut table = Vec::new();
+    let mut offset = 32 + 32 * count;
+    for (k, s) in &sections {
+        table.extend_from_slice(&k.to_le_bytes());
+        table.extend_from_slice(&0u32.to_le_bytes());
+        table.extend_from_slice(&(offset as u64).to_le_bytes());
+        table.extend_from_slice(&(s.len() as u64).to_le_bytes());
+        table.extend_from_slice(&crc32fast::hash(s).to_le_bytes());
+        table.extend_from_slice(&0u32.to_le_bytes());
+        offset += s.len().next_multiple_of(8);
+    }
+    let mut out = bytes[..32].to_vec();
+    out[16..24].copy_from_slice(&(offset as u64).to_le_bytes());
+    out[24..28].copy_from_slice(&crc32fast::hash(&table).to_le_bytes());
+    out.extend_from_slice(&table);
+    for (_, s) in sections {
+        out.extend_from_slice(&s);
+        while out.len() % 8 != 0 {
+            out.push(0);
+        }
+    }
+    out
+}
+
+#[test]
+fn hostile_contents_with_valid_checksums_are_errors() {
+    let dag = sample_dag();
+    let bytes = to_bytes(&dag);
+    assert!(
+        from_bytes(&patch_section(&bytes, 1, |_| {})).is_ok(),
+        "patching itself is sound"
+    );
+    // Levels out of range.
+    let e = from_bytes(&patch_section(&bytes, 1, |s| s[0] = 18)).unwrap_err();
+    assert!(e.contains("levels"), "{e}");
+    // Absurd node count at level 1 (declared, not present).
+    let e = from_bytes(&patch_section(&bytes, 3, |s| {
+        let at = 8 + 8 + 8 + 8; // level 0: n, c, masks (1 → 8), first (4 → 8)
+        let c0 = u64::from_le_bytes(s[8..16].try_into().unwrap()) as usize;
+        let l1 = at + (4 * c0).next_multiple_of(8) + 8 * c0;
+        s[l1..l1 + 8].copy_from_slice(&(u64::MAX / 2).to_le_bytes());
+    }))
+    .unwrap_err();
+    assert!(e.contains("NODES"), "{e}");
+    // A child pointer out of range.
+    let e = from_bytes(&patch_section(&bytes, 3, |s| {
+        s[32..36].copy_from_slice(&1_000_000u32.to_le_bytes());
+    }))
+    .unwrap_err();
+    assert!(e.contains("points to node"), "{e}");
+    // An offset that does not match the subtree sizes.
+    let e = from_bytes(&patch_section(&bytes, 3, |s| {
+        let c0 = u64::from_le_bytes(s[8..16].try_into().unwrap()) as usize;
+        let off = 32 + (4 * c0).next_multiple_of(8);
+        s[off] ^= 1;
+    }))
+    .unwrap_err();
+    assert!(e.contains("offset"), "{e}");
+    // An empty childmask.
+    let e = from_bytes(&patch_section(&bytes, 3, |s| s[16] = 0)).unwrap_err();
+    assert!(e.contains("childmask") || e.contains("children"), "{e}");
+    // Attribute array of the wrong length.
+    let e = from_bytes(&patch_section(&bytes, 4, |s| s.truncate(s.len() - 4))).unwrap_err();
+    assert!(e.contains("COLORS"), "{e}");
+    // A missing section.
+    let e = from_bytes(&patch_section(&bytes, 5, |s| s.clear())).unwrap_err();
+    assert!(e.contains("NORMALS"), "{e}");
+}
+
+#[test]
+fn saved_files_load_and_failed_saves_keep_old_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("a.vwdag");
+    let dag = sample_dag();
+    vastworld::dag::format::save(&dag, &p).unwrap();
+    assert_eq!(vastworld::dag::format::load(&p).unwrap(), dag);
+    std::fs::write(dir.path().join("empty.vwdag"), b"").unwrap();
+    assert!(vastworld::dag::format::load(&dir.path().join("empty.vwdag")).is_err());
+    // Saving into a missing directory fails without touching anything.
+    assert!(vastworld::dag::format::save(&dag, &dir.path().join("no/such/dir/x.vwdag")).is_err());
+}
