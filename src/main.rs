@@ -1,5 +1,7 @@
 //! The `vastworld` command line.
 
+mod cli;
+
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -41,6 +43,14 @@ enum Command {
         #[command(flatten)]
         gpu: GpuArgs,
     },
+    /// Voxelize a scene (.gltf/.glb/.obj/.vox) into a .vwdag file.
+    Build(cli::voxel_cmds::BuildArgs),
+    /// Levels, node counts, Λ, λ, the world→grid transform and section sizes of a .vwdag.
+    Stats(cli::voxel_cmds::StatsArgs),
+    /// Re-voxelize the input and check every voxel and attribute through the DAG.
+    Verify(cli::voxel_cmds::VerifyArgs),
+    /// Ray-cast a .vwdag into a PNG (CPU reference; --aov writes the per-pixel hits).
+    Render(cli::voxel_cmds::RenderArgs),
     /// Self-test plus a rendered PNG (and depth EXR) of the procedural mesh.
     Demo {
         #[command(flatten)]
@@ -57,6 +67,10 @@ fn main() -> ExitCode {
         Command::Devices { device } => devices(&device),
         Command::Selftest { gpu } => selftest(&gpu).map(|_| ()),
         Command::Demo { gpu, out } => demo(&gpu, &out),
+        Command::Build(a) => cli::voxel_cmds::build_cmd(&a),
+        Command::Stats(a) => cli::voxel_cmds::stats_cmd(&a),
+        Command::Verify(a) => cli::voxel_cmds::verify_cmd(&a),
+        Command::Render(a) => cli::voxel_cmds::render_cmd(&a),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,

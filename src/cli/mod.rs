@@ -1,0 +1,2 @@
+//! Subcommands of the CLI beyond the backend ones in main.rs.
+pub mod voxel_cmds;

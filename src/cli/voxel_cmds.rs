@@ -1,0 +1,377 @@
+//! `build`, `stats`, `verify` and `render --cpu`: the voxel/DAG commands.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, ValueEnum};
+use glam::Vec3;
+
+use vastworld::camera::{Camera, parse_vec3};
+use vastworld::dag::Dag;
+use vastworld::dag::build::{BuildOptions, build};
+use vastworld::dag::format;
+use vastworld::dag::trace::{TraceOptions, render};
+use vastworld::dag::verify::verify;
+use vastworld::image_io;
+use vastworld::scene::{self, SceneData};
+use vastworld::voxel::{GridTransform, LeafSource, MeshSource, VoxSource};
+
+#[derive(Args)]
+pub struct BuildArgs {
+    /// Scene file: .gltf, .glb, .obj or .vox.
+    pub input: PathBuf,
+    /// Levels L (2^L voxels per side, 1..=17). Default for .vox: the smallest that fits.
+    #[arg(long)]
+    pub levels: Option<u32>,
+    /// Output .vwdag file.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// log2 of the streaming sub-cube side.
+    #[arg(long, default_value_t = 9)]
+    pub sub_levels: u32,
+}
+
+/// A loaded scene and its leaf source at the chosen level count.
+pub struct Prepared {
+    pub scene: scene::Scene,
+    pub levels: u32,
+}
+
+pub fn prepare(input: &Path, levels: Option<u32>) -> Result<Prepared> {
+    let scene = scene::load(input)?;
+    for w in &scene.warnings {
+        eprintln!("warning: {w}");
+    }
+    let levels = match (&scene.data, levels) {
+        (_, Some(l)) => l,
+        (SceneData::Voxels(v), None) => vastworld::voxel::vox_source::min_levels(v.size),
+        (SceneData::Triangles(_), None) => bail!("--levels is required for triangle scenes"),
+    };
+    vastworld::voxel::grid::check_levels(levels).map_err(anyhow::Error::msg)?;
+    Ok(Prepared { scene, levels })
+}
+
+/// Runs `f` with the scene's leaf source and world→grid transform.
+pub fn with_source<R>(p: &Prepared, f: impl FnOnce(&dyn LeafSource, GridTransform) -> Result<R>) -> Result<R> {
+    match &p.scene.data {
+        SceneData::Triangles(t) => {
+            let src = MeshSource::new(t, p.levels).map_err(anyhow::Error::msg)?;
+            if src.degenerate > 0 {
+                eprintln!("warning: skipped {} zero-area triangles", src.degenerate);
+            }
+            let grid = src.grid;
+            f(&src, grid)
+        }
+        SceneData::Voxels(v) => {
+            let src = VoxSource::new(v, Some(p.levels)).map_err(anyhow::Error::msg)?;
+            f(&src, GridTransform::identity(p.levels))
+        }
+    }
+}
+
+pub fn build_cmd(a: &BuildArgs) -> Result<()> {
+    let t0 = std::time::Instant::now();
+    let p = prepare(&a.input, a.levels)?;
+    let info = serde_json::json!({
+        "input": a.input.display().to_string(),
+        "levels": p.levels,
+        "sub_levels": a.sub_levels,
+        "vastworld": env!("CARGO_PKG_VERSION"),
+    })
+    .to_string();
+    let dag = with_source(&p, |src, grid| {
+        build(
+            src,
+            grid,
+            &BuildOptions {
+                sub_levels: a.sub_levels,
+                progress: true,
+                info,
+                ..Default::default()
+            },
+        )
+        .map_err(anyhow::Error::from)
+    })?;
+    format::save(&dag, &a.output)?;
+    let secs = t0.elapsed().as_secs_f64();
+    println!(
+        "built {}: L = {}, {} voxels, {} SVO nodes (Λ), {} DAG nodes, {} distinct colors (λ)",
+        a.output.display(),
+        dag.levels,
+        dag.voxel_count(),
+        dag.svo_node_count(),
+        dag.dag_node_count(),
+        dag.distinct_colors()
+    );
+    println!(
+        "  {:.2} s, {:.2} M voxels/s, {:.2} M SVO nodes/s",
+        secs,
+        dag.voxel_count() as f64 / secs / 1e6,
+        dag.svo_node_count() as f64 / secs / 1e6
+    );
+    Ok(())
+}
+
+#[derive(Args)]
+pub struct StatsArgs {
+    pub file: PathBuf,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn stats_cmd(a: &StatsArgs) -> Result<()> {
+    let dag = format::load(&a.file)?;
+    let bytes = format::to_bytes(&dag).len();
+    let node_bytes: Vec<u64> = dag
+        .nodes
+        .iter()
+        .map(|l| {
+            16 + l.masks.len().next_multiple_of(8) as u64
+                + (4 * l.first.len()).next_multiple_of(8) as u64
+                + (4 * l.children.len()).next_multiple_of(8) as u64
+                + 8 * l.offsets.len() as u64
+        })
+        .collect();
+    let levels: Vec<_> = (0..=dag.levels as usize)
+        .map(|d| {
+            serde_json::json!({
+                "level": d,
+                "svo_nodes": dag.svo_counts[d],
+                "dag_nodes": dag.nodes.get(d).map(|l| l.len()),
+            })
+        })
+        .collect();
+    let j = serde_json::json!({
+        "file": a.file.display().to_string(),
+        "levels": dag.levels,
+        "voxels": dag.voxel_count(),
+        "svo_nodes_lambda_upper": dag.svo_node_count(),
+        "dag_nodes": dag.dag_node_count(),
+        "distinct_colors_lambda": dag.distinct_colors(),
+        "world_to_grid": { "origin": dag.grid.origin.to_array(), "scale": dag.grid.scale,
+                           "rule": "grid = (world - origin) * scale" },
+        "per_level": levels,
+        "section_bytes": {
+            "NODES": node_bytes.iter().sum::<u64>(),
+            "COLORS": 4 * dag.svo_node_count(),
+            "NORMALS": 4 * dag.svo_node_count(),
+            "BUILD": dag.build_info.len(),
+        },
+        "file_bytes": bytes,
+        "build": serde_json::from_str::<serde_json::Value>(&dag.build_info).unwrap_or(serde_json::Value::Null),
+    });
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&j)?);
+        return Ok(());
+    }
+    println!("{}", a.file.display());
+    println!("  levels L            {}", dag.levels);
+    println!("  voxels              {}", dag.voxel_count());
+    println!("  SVO nodes (Λ)       {}", dag.svo_node_count());
+    println!("  DAG nodes           {}", dag.dag_node_count());
+    println!("  distinct colors (λ) {}", dag.distinct_colors());
+    let o = dag.grid.origin;
+    println!(
+        "  world→grid          grid = (world − ({:.6}, {:.6}, {:.6})) × {:.6}",
+        o.x, o.y, o.z, dag.grid.scale
+    );
+    println!("  level   SVO nodes   DAG nodes  NODES bytes");
+    for d in 0..=dag.levels as usize {
+        match dag.nodes.get(d) {
+            Some(l) => println!(
+                "  {d:>5} {:>11} {:>11} {:>12}",
+                dag.svo_counts[d],
+                l.len(),
+                node_bytes[d]
+            ),
+            None => println!("  {d:>5} {:>11}      (leaves, implicit)", dag.svo_counts[d]),
+        }
+    }
+    println!(
+        "  sections: NODES {} B, COLORS {} B, NORMALS {} B, BUILD {} B; file {} B",
+        node_bytes.iter().sum::<u64>(),
+        4 * dag.svo_node_count(),
+        4 * dag.svo_node_count(),
+        dag.build_info.len(),
+        bytes
+    );
+    Ok(())
+}
+
+#[derive(Args)]
+pub struct VerifyArgs {
+    pub file: PathBuf,
+    /// The scene the file was built from.
+    #[arg(long)]
+    pub against: PathBuf,
+}
+
+pub fn verify_cmd(a: &VerifyArgs) -> Result<()> {
+    let dag = format::load(&a.file)?;
+    let p = prepare(&a.against, Some(dag.levels))?;
+    let report = with_source(&p, |src, grid| {
+        if (grid.origin - dag.grid.origin).abs().max_element() > 1e-9 * grid.origin.abs().max_element().max(1.0)
+            || (grid.scale - dag.grid.scale).abs() > 1e-12 * grid.scale
+        {
+            bail!("the scene's world→grid transform differs from the file's: not the same input");
+        }
+        Ok(verify(&dag, src, 9))
+    })?;
+    println!(
+        "{} voxels from {}, {} in the DAG: {} missing, {} attribute mismatches",
+        report.source_voxels,
+        a.against.display(),
+        report.dag_voxels,
+        report.missing,
+        report.attribute_mismatches
+    );
+    if !report.ok() {
+        bail!("verification FAILED");
+    }
+    println!("verified: every voxel and attribute matches");
+    Ok(())
+}
+
+#[derive(Copy, Clone, PartialEq, Eq, ValueEnum)]
+pub enum Space {
+    World,
+    Grid,
+}
+
+#[derive(Args)]
+pub struct RenderArgs {
+    pub file: PathBuf,
+    /// Use the CPU reference ray caster (the GPU ray caster is not built yet).
+    #[arg(long)]
+    pub cpu: bool,
+    #[arg(long, value_parser = parse_vec3)]
+    pub eye: Vec3,
+    #[arg(long, value_parser = parse_vec3)]
+    pub target: Vec3,
+    #[arg(long, value_parser = parse_vec3, default_value = "0,1,0")]
+    pub up: Vec3,
+    #[arg(long, default_value_t = 60.0)]
+    pub fovy: f32,
+    /// Image size WxH.
+    #[arg(long, default_value = "512x512", value_parser = parse_size)]
+    pub size: (u32, u32),
+    /// Coordinates of --eye/--target: world (the input's) or grid (voxels).
+    #[arg(long, value_enum, default_value = "world")]
+    pub space: Space,
+    /// Stop descending below this projected node size in pixels (0 = full resolution).
+    #[arg(long, default_value_t = 1.0)]
+    pub lod_pixels: f32,
+    #[arg(long, value_parser = parse_vec3, default_value = "0,0,0")]
+    pub background: Vec3,
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Per-pixel hit AOV as EXR (u32 channels x, y, z, level, index_lo, index_hi; f32 depth).
+    #[arg(long)]
+    pub aov: Option<PathBuf>,
+}
+
+pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
+    let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("`{s}`: expected WxH"))?;
+    let p = |v: &str| {
+        v.trim()
+            .parse::<u32>()
+            .map_err(|_| format!("`{s}`: `{v}` is not a size"))
+    };
+    let (w, h) = (p(w)?, p(h)?);
+    if w == 0 || h == 0 || w > 16384 || h > 16384 {
+        return Err(format!("`{s}`: each side must be 1..=16384"));
+    }
+    Ok((w, h))
+}
+
+pub fn render_cmd(a: &RenderArgs) -> Result<()> {
+    if !a.cpu {
+        bail!("the GPU ray caster is not built yet; use --cpu");
+    }
+    if !(a.lod_pixels >= 0.0 && a.lod_pixels.is_finite()) {
+        bail!("--lod-pixels must be a finite number ≥ 0");
+    }
+    let dag: Dag = format::load(&a.file)?;
+    let to_grid = |v: Vec3| match a.space {
+        Space::World => dag.grid.to_grid(v.as_dvec3()).as_vec3(),
+        Space::Grid => v,
+    };
+    let cam = Camera::look_at(to_grid(a.eye), to_grid(a.target), a.up, a.fovy, a.size.0, a.size.1)?;
+    let opts = TraceOptions {
+        lod_pixels: a.lod_pixels,
+        background: a.background,
+        ..Default::default()
+    };
+    let t0 = std::time::Instant::now();
+    let img = render(&dag, &cam, &opts);
+    let hits = img.hits.iter().filter(|h| h.is_some()).count();
+    image_io::write_png_linear(&a.output, img.width, img.height, &img.color)?;
+    println!(
+        "rendered {}x{} in {:.3} s ({} of {} pixels hit) -> {}",
+        img.width,
+        img.height,
+        t0.elapsed().as_secs_f64(),
+        hits,
+        img.hits.len(),
+        a.output.display()
+    );
+    if let Some(aov) = &a.aov {
+        let scale = dag.grid.scale as f32;
+        write_aov(aov, &img, scale).with_context(|| format!("writing {}", aov.display()))?;
+        println!("hit AOV -> {}", aov.display());
+    }
+    Ok(())
+}
+
+/// EXR with u32 channels (misses = 0xFFFFFFFF, i.e. −1 as i32) and f32 world depth.
+fn write_aov(path: &Path, img: &vastworld::dag::trace::TraceImage, grid_scale: f32) -> Result<()> {
+    use exr::prelude::*;
+    let n = img.hits.len();
+    let mut ch: Vec<Vec<u32>> = vec![Vec::with_capacity(n); 6];
+    let mut depth = Vec::with_capacity(n);
+    for h in &img.hits {
+        match h {
+            Some(h) => {
+                let v = [
+                    h.coords[0],
+                    h.coords[1],
+                    h.coords[2],
+                    h.node.level,
+                    h.node.index as u32,
+                    (h.node.index >> 32) as u32,
+                ];
+                for (c, x) in ch.iter_mut().zip(v) {
+                    c.push(x);
+                }
+                depth.push(h.t / grid_scale);
+            }
+            None => {
+                ch.iter_mut().for_each(|c| c.push(u32::MAX));
+                depth.push(-1.0);
+            }
+        }
+    }
+    let names = ["x", "y", "z", "level", "index_lo", "index_hi"];
+    let mut channels: Vec<AnyChannel<FlatSamples>> = names
+        .iter()
+        .zip(ch)
+        .map(|(nm, v)| AnyChannel::new(*nm, FlatSamples::U32(v)))
+        .collect();
+    channels.push(AnyChannel::new("depth", FlatSamples::F32(depth)));
+    let layer = Layer::new(
+        (img.width as usize, img.height as usize),
+        LayerAttributes::named("hits"),
+        Encoding::FAST_LOSSLESS,
+        AnyChannels::sort(channels.into()),
+    );
+    image_io::write_atomic(
+        path,
+        |w| Image::from_layer(layer).write().to_buffered(w),
+        |source| image_io::ImageIoError::Exr {
+            path: path.to_path_buf(),
+            source,
+        },
+    )?;
+    Ok(())
+}
