@@ -195,7 +195,7 @@ fn compile(src: &Path, include: &Path, spv: &Path) -> Result<Vec<u32>, String> {
         version_profile: None,
         messages: ShaderMessage::DEFAULT,
     };
-    let input = ShaderInput::new(&source, stage, &opts, None::<&[MacroDefine]>, Some(&mut inc))
+    let input = ShaderInput::new(&source, stage, &opts, None::<&[(&str, Option<&str>)]>, Some(&mut inc))
         .map_err(|e| format!("error: {}: {e}", src.display()))?;
     let shader = compiler
         .create_shader(input)

@@ -340,3 +340,45 @@ fn saved_files_load_and_failed_saves_keep_old_files() {
     // Saving into a missing directory fails without touching anything.
     assert!(vastworld::dag::format::save(&dag, &dir.path().join("no/such/dir/x.vwdag")).is_err());
 }
+
+/// A brief in-CI mutation fuzz of the loader (the cargo-fuzz target in fuzz/ runs longer):
+/// random byte flips, insertions, deletions and splices of a valid file never panic.
+#[test]
+fn mutation_fuzz_of_the_loader() {
+    let bytes = to_bytes(&sample_dag());
+    let mut rng = 0x1234_5678_9abc_def0u64;
+    let mut next = move || {
+        rng ^= rng << 13;
+        rng ^= rng >> 7;
+        rng ^= rng << 17;
+        rng
+    };
+    let mut loaded = 0;
+    for _ in 0..3000 {
+        let mut b = bytes.clone();
+        for _ in 0..1 + next() % 4 {
+            let at = (next() % b.len() as u64) as usize;
+            match next() % 4 {
+                0 => b[at] = next() as u8,
+                1 => b.insert(at, next() as u8),
+                2 => {
+                    b.remove(at);
+                }
+                _ => {
+                    let len = (next() % 64) as usize;
+                    let from = (next() % b.len() as u64) as usize;
+                    let chunk: Vec<u8> = b[from..(from + len).min(b.len())].to_vec();
+                    b.splice(at..at, chunk);
+                }
+            }
+            if b.is_empty() {
+                break;
+            }
+        }
+        if b != bytes && from_bytes(&b).is_ok() {
+            loaded += 1;
+        }
+    }
+    // Checksums make accepting a mutated file practically impossible.
+    assert!(loaded < 5, "{loaded} mutated files were accepted");
+}

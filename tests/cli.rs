@@ -1,0 +1,141 @@
+//! The voxel commands end to end through the binary, on ../shared/data and on bad input.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn data(rel: &str) -> PathBuf {
+    let base = std::env::var("VASTWORLD_DATA")
+        .map(PathBuf::from)
+        .unwrap_or_else(|_| Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"));
+    let p = base.join(rel);
+    assert!(
+        p.exists(),
+        "test data {} is missing: set VASTWORLD_DATA or provide ../shared/data",
+        p.display()
+    );
+    p
+}
+
+fn run(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_vastworld"))
+        .args(args)
+        .output()
+        .expect("run vastworld")
+}
+
+fn text(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr)
+}
+
+#[test]
+fn build_stats_verify_render_a_vox_scene() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("teapot.vwdag");
+    let vox = data("vox/teapot.vox");
+    let o = run(&["build", vox.to_str().unwrap(), "-o", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+
+    let o = run(&["stats", out.to_str().unwrap(), "--json"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(j["levels"], 7);
+    let voxels = j["voxels"].as_u64().unwrap();
+    assert!(voxels > 10_000);
+    assert_eq!(j["per_level"][7]["svo_nodes"].as_u64().unwrap(), voxels);
+
+    let o = run(&["verify", out.to_str().unwrap(), "--against", vox.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("0 missing, 0 attribute mismatches"));
+
+    let png = dir.path().join("t.png");
+    let aov = dir.path().join("t.exr");
+    let o = run(&[
+        "render",
+        out.to_str().unwrap(),
+        "--cpu",
+        "--space",
+        "grid",
+        "--eye",
+        "180,140,200",
+        "--target",
+        "64,40,64",
+        "--fovy",
+        "45",
+        "--size",
+        "96x64",
+        "-o",
+        png.to_str().unwrap(),
+        "--aov",
+        aov.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let img = image::open(&png).unwrap().to_rgb8();
+    assert_eq!(img.dimensions(), (96, 64));
+    assert!(img.pixels().any(|p| p.0 != [0, 0, 0]), "the teapot is in view");
+    let layers = exr::prelude::read_all_flat_layers_from_file(&aov).unwrap();
+    let names: Vec<String> = layers.layer_data[0]
+        .channel_data
+        .list
+        .iter()
+        .map(|c| c.name.to_string())
+        .collect();
+    for n in ["x", "y", "z", "level", "index_lo", "index_hi", "depth"] {
+        assert!(names.iter().any(|m| m == n), "channel {n} missing: {names:?}");
+    }
+}
+
+#[test]
+fn bad_arguments_are_clear_errors_and_keep_existing_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("keep.vwdag");
+    std::fs::write(&out, b"precious").unwrap();
+    let vox = data("vox/teapot.vox");
+    for (levels, needle) in [("0", "levels"), ("18", "levels"), ("3", "too small")] {
+        let o = run(&[
+            "build",
+            vox.to_str().unwrap(),
+            "--levels",
+            levels,
+            "-o",
+            out.to_str().unwrap(),
+        ]);
+        assert!(!o.status.success());
+        assert!(text(&o).contains(needle), "levels {levels}: {}", text(&o));
+    }
+    let o = run(&["build", "/nonexistent/scene.vox", "-o", out.to_str().unwrap()]);
+    assert!(
+        !o.status.success() && text(&o).contains("/nonexistent/scene.vox"),
+        "{}",
+        text(&o)
+    );
+    let bad = dir.path().join("scene.xyz");
+    std::fs::write(&bad, b"hello").unwrap();
+    let o = run(&["build", bad.to_str().unwrap(), "-o", out.to_str().unwrap()]);
+    assert!(
+        !o.status.success() && text(&o).contains("unsupported scene format"),
+        "{}",
+        text(&o)
+    );
+    assert_eq!(
+        std::fs::read(&out).unwrap(),
+        b"precious",
+        "a failed build must not touch the output"
+    );
+
+    let o = run(&["stats", out.to_str().unwrap()]);
+    assert!(!o.status.success() && text(&o).contains("magic"), "{}", text(&o));
+    let o = run(&[
+        "render",
+        out.to_str().unwrap(),
+        "--cpu",
+        "--eye",
+        "0,0,0",
+        "--target",
+        "1,0,0",
+        "--size",
+        "0x4",
+        "-o",
+        "x.png",
+    ]);
+    assert!(!o.status.success(), "{}", text(&o));
+}
