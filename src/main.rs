@@ -51,6 +51,9 @@ enum Command {
     Verify(cli::voxel_cmds::VerifyArgs),
     /// Ray-cast a .vwdag into a PNG (CPU reference; --aov writes the per-pixel hits).
     Render(cli::voxel_cmds::RenderArgs),
+    /// Benchmarks (see `bench build --help`).
+    #[command(subcommand)]
+    Bench(BenchCommand),
     /// Self-test plus a rendered PNG (and depth EXR) of the procedural mesh.
     Demo {
         #[command(flatten)]
@@ -59,6 +62,12 @@ enum Command {
         #[arg(short, long, default_value = "out")]
         out: PathBuf,
     },
+}
+
+#[derive(Subcommand)]
+enum BenchCommand {
+    /// Voxelization + DAG build throughput (voxels/s) and peak RSS per scene and level.
+    Build(cli::bench_cmds::BenchBuildArgs),
 }
 
 fn main() -> ExitCode {
@@ -71,6 +80,7 @@ fn main() -> ExitCode {
         Command::Stats(a) => cli::voxel_cmds::stats_cmd(&a),
         Command::Verify(a) => cli::voxel_cmds::verify_cmd(&a),
         Command::Render(a) => cli::voxel_cmds::render_cmd(&a),
+        Command::Bench(BenchCommand::Build(a)) => cli::bench_cmds::bench_build(&a),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,

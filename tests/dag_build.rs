@@ -382,3 +382,27 @@ fn mutation_fuzz_of_the_loader() {
     // Checksums make accepting a mutated file practically impossible.
     assert!(loaded < 5, "{loaded} mutated files were accepted");
 }
+
+#[test]
+fn spilled_streaming_save_is_byte_identical_to_the_in_memory_file() {
+    use vastworld::dag::build::build_parts;
+    let pts: Vec<_> = (0..3000u32)
+        .map(|i| (i * 7 % 61, i * 13 % 59, i * 29 % 63, (i % 251) as u8))
+        .collect();
+    let scene = voxel_scene(6, &pts);
+    let source = VoxSource::new(&scene, None).unwrap();
+    let mem = to_bytes(&build_with(&source, GridTransform::identity(6), 3));
+    let dir = tempfile::tempdir().unwrap();
+    let opts = BuildOptions {
+        sub_levels: 3,
+        batch: 3,
+        spill_dir: Some(dir.path().to_path_buf()),
+        ..Default::default()
+    };
+    let path = dir.path().join("s.vwdag");
+    build_parts(&source, GridTransform::identity(6), &opts)
+        .unwrap()
+        .save(&path)
+        .unwrap();
+    assert_eq!(std::fs::read(&path).unwrap(), mem);
+}

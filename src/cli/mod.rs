@@ -1,2 +1,3 @@
 //! Subcommands of the CLI beyond the backend ones in main.rs.
+pub mod bench_cmds;
 pub mod voxel_cmds;

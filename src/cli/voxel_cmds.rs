@@ -8,7 +8,7 @@ use glam::Vec3;
 
 use vastworld::camera::{Camera, parse_vec3};
 use vastworld::dag::Dag;
-use vastworld::dag::build::{BuildOptions, build};
+use vastworld::dag::build::{BuildOptions, build_parts};
 use vastworld::dag::format;
 use vastworld::dag::trace::{TraceOptions, render};
 use vastworld::dag::verify::verify;
@@ -27,8 +27,11 @@ pub struct BuildArgs {
     #[arg(short, long)]
     pub output: PathBuf,
     /// log2 of the streaming sub-cube side.
-    #[arg(long, default_value_t = 9)]
+    #[arg(long, default_value_t = 8)]
     pub sub_levels: u32,
+    /// Also print a one-line JSON summary (used by `bench build`).
+    #[arg(long)]
+    pub summary_json: bool,
 }
 
 /// A loaded scene and its leaf source at the chosen level count.
@@ -79,36 +82,55 @@ pub fn build_cmd(a: &BuildArgs) -> Result<()> {
         "vastworld": env!("CARGO_PKG_VERSION"),
     })
     .to_string();
-    let dag = with_source(&p, |src, grid| {
-        build(
+    // Attribute chunks spill next to the output, so memory holds only the DAG levels.
+    let spill = match a.output.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let built = with_source(&p, |src, grid| {
+        build_parts(
             src,
             grid,
             &BuildOptions {
                 sub_levels: a.sub_levels,
                 progress: true,
                 info,
+                spill_dir: Some(spill),
                 ..Default::default()
             },
         )
         .map_err(anyhow::Error::from)
     })?;
-    format::save(&dag, &a.output)?;
+    let (levels, voxels, lambda) = (
+        built.levels,
+        *built.svo_counts.last().unwrap_or(&0),
+        built.nodes[0].sizes[0],
+    );
+    let dag_nodes: u64 = built.nodes.iter().map(|l| l.len() as u64).sum();
+    built.save(&a.output)?;
     let secs = t0.elapsed().as_secs_f64();
     println!(
-        "built {}: L = {}, {} voxels, {} SVO nodes (Λ), {} DAG nodes, {} distinct colors (λ)",
+        "built {}: L = {levels}, {voxels} voxels, {lambda} SVO nodes (Λ), {dag_nodes} DAG nodes",
         a.output.display(),
-        dag.levels,
-        dag.voxel_count(),
-        dag.svo_node_count(),
-        dag.dag_node_count(),
-        dag.distinct_colors()
     );
     println!(
         "  {:.2} s, {:.2} M voxels/s, {:.2} M SVO nodes/s",
         secs,
-        dag.voxel_count() as f64 / secs / 1e6,
-        dag.svo_node_count() as f64 / secs / 1e6
+        voxels as f64 / secs / 1e6,
+        lambda as f64 / secs / 1e6
     );
+    let rss = super::bench_cmds::peak_rss();
+    if let Some(r) = rss {
+        println!("  peak RSS {} MiB", r >> 20);
+    }
+    if a.summary_json {
+        let j = serde_json::json!({
+            "input": a.input.display().to_string(), "levels": levels, "voxels": voxels,
+            "svo_nodes": lambda, "dag_nodes": dag_nodes, "seconds": secs,
+            "peak_rss": rss, "threads": rayon::current_num_threads(),
+        });
+        println!("{j}");
+    }
     Ok(())
 }
 
@@ -122,17 +144,8 @@ pub struct StatsArgs {
 
 pub fn stats_cmd(a: &StatsArgs) -> Result<()> {
     let dag = format::load(&a.file)?;
-    let bytes = format::to_bytes(&dag).len();
-    let node_bytes: Vec<u64> = dag
-        .nodes
-        .iter()
-        .map(|l| {
-            16 + l.masks.len().next_multiple_of(8) as u64
-                + (4 * l.first.len()).next_multiple_of(8) as u64
-                + (4 * l.children.len()).next_multiple_of(8) as u64
-                + 8 * l.offsets.len() as u64
-        })
-        .collect();
+    let bytes = std::fs::metadata(&a.file)?.len();
+    let node_bytes: Vec<u64> = dag.nodes.iter().map(format::node_section_bytes).collect();
     let levels: Vec<_> = (0..=dag.levels as usize)
         .map(|d| {
             serde_json::json!({
@@ -216,7 +229,7 @@ pub fn verify_cmd(a: &VerifyArgs) -> Result<()> {
         {
             bail!("the scene's world→grid transform differs from the file's: not the same input");
         }
-        Ok(verify(&dag, src, 9))
+        Ok(verify(&dag, src, 8))
     })?;
     println!(
         "{} voxels from {}, {} in the DAG: {} missing, {} attribute mismatches",

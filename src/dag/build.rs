@@ -21,21 +21,26 @@ use crate::voxel::{LeafAttr, LeafSource, Leaves};
 pub struct BuildOptions {
     /// log2 of the sub-cube side (clamped to L).
     pub sub_levels: u32,
-    /// Sub-cubes voxelized in parallel before they are merged.
+    /// Sub-cubes voxelized in parallel before they are merged (0 = one per thread). Peak
+    /// memory grows with it: each sub-cube's SVO is ~40 bytes per voxel while in flight.
     pub batch: usize,
     /// Show a progress bar on stderr.
     pub progress: bool,
     /// Free-form JSON recorded in the file's build section.
     pub info: String,
+    /// Spill the per-sub-cube attribute chunks to temporary files in this directory
+    /// instead of memory (bounded-memory builds; see [`Built::save`]).
+    pub spill_dir: Option<std::path::PathBuf>,
 }
 
 impl Default for BuildOptions {
     fn default() -> Self {
         Self {
-            sub_levels: 9,
-            batch: 32,
+            sub_levels: 8,
+            batch: 0,
             progress: false,
             info: "{}".into(),
+            spill_dir: None,
         }
     }
 }
@@ -46,6 +51,174 @@ pub enum BuildError {
     Empty,
     #[error("{0}")]
     Invalid(String),
+    #[error("attribute spill file: {0}")]
+    Spill(#[from] std::io::Error),
+    #[error(transparent)]
+    Format(#[from] super::format::FormatError),
+}
+
+/// A sequential stream of u32 words: in memory, or spilled to an unnamed temporary file.
+enum Stream {
+    Mem(Vec<u32>, usize),
+    File(std::io::BufWriter<std::fs::File>),
+    Reading(std::io::BufReader<std::fs::File>),
+}
+
+impl Stream {
+    fn new(spill: Option<&std::path::Path>) -> std::io::Result<Self> {
+        Ok(match spill {
+            None => Self::Mem(Vec::new(), 0),
+            Some(dir) => Self::File(std::io::BufWriter::with_capacity(1 << 20, tempfile::tempfile_in(dir)?)),
+        })
+    }
+    fn push(&mut self, words: &[u32]) -> std::io::Result<()> {
+        use std::io::Write;
+        match self {
+            Self::Mem(v, _) => v.extend_from_slice(words),
+            Self::File(w) => w.write_all(bytemuck::cast_slice(words))?,
+            Self::Reading(_) => return Err(std::io::Error::other("stream is being read")),
+        }
+        Ok(())
+    }
+    /// Rewinds for reading from the start.
+    fn rewind(&mut self) -> std::io::Result<()> {
+        use std::io::Seek;
+        match std::mem::replace(self, Self::Mem(Vec::new(), 0)) {
+            Self::Mem(v, _) => *self = Self::Mem(v, 0),
+            Self::File(w) => {
+                let mut f = w.into_inner().map_err(|e| e.into_error())?;
+                f.seek(std::io::SeekFrom::Start(0))?;
+                *self = Self::Reading(std::io::BufReader::with_capacity(1 << 20, f));
+            }
+            Self::Reading(r) => {
+                let mut f = r.into_inner();
+                f.seek(std::io::SeekFrom::Start(0))?;
+                *self = Self::Reading(std::io::BufReader::with_capacity(1 << 20, f));
+            }
+        }
+        Ok(())
+    }
+    /// Reads the next `n` words, passing them to `sink` in pieces.
+    fn read(&mut self, n: u64, sink: &mut dyn FnMut(&[u32])) -> std::io::Result<()> {
+        use std::io::Read;
+        match self {
+            Self::Mem(v, at) => {
+                let end = *at + n as usize;
+                sink(&v[*at..end]);
+                *at = end;
+            }
+            Self::Reading(r) => {
+                let mut left = n;
+                let mut buf = vec![0u32; 1 << 16];
+                while left > 0 {
+                    let k = left.min(buf.len() as u64) as usize;
+                    r.read_exact(bytemuck::cast_slice_mut(&mut buf[..k]))?;
+                    sink(&buf[..k]);
+                    left -= k as u64;
+                }
+            }
+            Self::File(_) => return Err(std::io::Error::other("stream not rewound")),
+        }
+        Ok(())
+    }
+}
+
+/// The result of a build before its attributes are laid out: the DAG levels, the nodes
+/// above the sub-cubes, and the sub-cube attribute chunks in Morton order.
+pub struct Built {
+    pub levels: u32,
+    pub grid: crate::voxel::GridTransform,
+    pub nodes: Vec<DagLevel>,
+    pub svo_counts: Vec<u64>,
+    pub info: String,
+    upper: Vec<Vec<UpperNode>>,
+    colors: Stream,
+    normals: Stream,
+    chunk_lens: Vec<u64>,
+}
+
+impl Built {
+    /// Streams the pre-order array of one attribute: upper nodes interleaved with the
+    /// sub-cube chunks, which the walk meets in the order they were written.
+    fn preorder(&mut self, normals: bool, sink: &mut dyn FnMut(&[u32])) -> std::io::Result<()> {
+        fn walk(
+            upper: &[Vec<UpperNode>],
+            lens: &[u64],
+            stream: &mut Stream,
+            normals: bool,
+            u: usize,
+            i: usize,
+            sink: &mut dyn FnMut(&[u32]),
+        ) -> std::io::Result<()> {
+            let n = upper[u][i];
+            if u + 1 == upper.len() {
+                return stream.read(lens[n.chunk], sink);
+            }
+            sink(&[if normals {
+                pack_normal(n.attr.normal)
+            } else {
+                pack_color(n.attr.color)
+            }]);
+            for j in n.first as usize..n.first as usize + n.mask.count_ones() as usize {
+                walk(upper, lens, stream, normals, u + 1, j, sink)?;
+            }
+            Ok(())
+        }
+        let stream = if normals { &mut self.normals } else { &mut self.colors };
+        stream.rewind()?;
+        walk(&self.upper, &self.chunk_lens, stream, normals, 0, 0, sink)
+    }
+
+    fn lambda(&self) -> u64 {
+        self.nodes[0].sizes[0]
+    }
+
+    /// The in-memory DAG.
+    pub fn into_dag(mut self) -> Result<Dag, BuildError> {
+        let total = self.lambda() as usize;
+        let mut attributes = Attributes {
+            colors: Vec::with_capacity(total),
+            normals: Vec::with_capacity(total),
+        };
+        self.preorder(false, &mut |w| attributes.colors.extend_from_slice(w))?;
+        self.preorder(true, &mut |w| attributes.normals.extend_from_slice(w))?;
+        if attributes.colors.len() != total || attributes.normals.len() != total {
+            return Err(BuildError::Invalid(format!(
+                "internal: {} attributes for {total} SVO nodes",
+                attributes.colors.len()
+            )));
+        }
+        Ok(Dag {
+            levels: self.levels,
+            grid: self.grid,
+            nodes: self.nodes,
+            attributes,
+            svo_counts: self.svo_counts,
+            build_info: self.info,
+        })
+    }
+
+    /// Writes the .vwdag file directly, streaming the attributes: the attribute arrays are
+    /// never held in memory (with `spill_dir` they go disk → disk).
+    pub fn save(mut self, path: &std::path::Path) -> Result<(), BuildError> {
+        use super::format::{FileParts, Section, save_with};
+        let (nodes, counts, info) = (
+            std::mem::take(&mut self.nodes),
+            std::mem::take(&mut self.svo_counts),
+            std::mem::take(&mut self.info),
+        );
+        let parts = FileParts {
+            levels: self.levels,
+            grid: self.grid,
+            nodes: &nodes,
+            svo_counts: &counts,
+            build_info: &info,
+        };
+        save_with(path, &parts, &mut |sec, sink| {
+            self.preorder(sec == Section::Normals, sink)
+        })?;
+        Ok(())
+    }
 }
 
 /// Per-level hash-consing table of DAG nodes.
@@ -189,6 +362,16 @@ pub fn build(
     grid: crate::voxel::GridTransform,
     opts: &BuildOptions,
 ) -> Result<Dag, BuildError> {
+    build_parts(source, grid, opts)?.into_dag()
+}
+
+/// Builds the DAG levels and attribute chunks; lay them out with [`Built::into_dag`] or
+/// stream them to a file with [`Built::save`].
+pub fn build_parts(
+    source: &dyn LeafSource,
+    grid: crate::voxel::GridTransform,
+    opts: &BuildOptions,
+) -> Result<Built, BuildError> {
     use rayon::prelude::*;
 
     let levels = source.levels();
@@ -202,8 +385,15 @@ pub fn build(
     let mut voxels = 0u64;
 
     let mut roots: Vec<UpperNode> = Vec::new();
-    let mut chunks: Vec<Attributes> = Vec::new();
-    for batch in cubes.chunks(opts.batch.max(1)) {
+    let mut colors = Stream::new(opts.spill_dir.as_deref())?;
+    let mut normals = Stream::new(opts.spill_dir.as_deref())?;
+    let mut chunk_lens: Vec<u64> = Vec::new();
+    let batch_size = if opts.batch == 0 {
+        rayon::current_num_threads()
+    } else {
+        opts.batch
+    };
+    for batch in cubes.chunks(batch_size.max(1)) {
         let svos: Vec<Option<LocalSvo>> = batch
             .par_iter()
             .map(|(cube, items)| local_svo(source.leaves(*cube, s, items), s))
@@ -241,9 +431,11 @@ pub fn build(
                 first: 0,
                 id: ids[0],
                 attr: svo.levels[0].attrs[0],
-                chunk: chunks.len(),
+                chunk: chunk_lens.len(),
             });
-            chunks.push(chunk);
+            chunk_lens.push(chunk.colors.len() as u64);
+            colors.push(&chunk.colors)?;
+            normals.push(&chunk.normals)?;
         }
         if let Some(b) = &bar {
             b.inc(batch.len() as u64);
@@ -292,43 +484,19 @@ pub fn build(
         upper[u] = up;
     }
 
-    // Global pre-order: upper nodes interleaved with the sub-cube chunks.
-    let total = tables[0].level.sizes[0];
-    let mut attributes = Attributes {
-        colors: Vec::with_capacity(total as usize),
-        normals: Vec::with_capacity(total as usize),
-    };
-    fn walk(upper: &[Vec<UpperNode>], chunks: &mut [Attributes], u: usize, i: usize, out: &mut Attributes) {
-        let n = upper[u][i];
-        if u + 1 == upper.len() {
-            let c = std::mem::take(&mut chunks[n.chunk]);
-            out.colors.extend_from_slice(&c.colors);
-            out.normals.extend_from_slice(&c.normals);
-            return;
-        }
-        out.colors.push(pack_color(n.attr.color));
-        out.normals.push(pack_normal(n.attr.normal));
-        for j in n.first as usize..n.first as usize + n.mask.count_ones() as usize {
-            walk(upper, chunks, u + 1, j, out);
-        }
-    }
-    walk(&upper, &mut chunks, 0, 0, &mut attributes);
     if let Some(b) = bar {
         b.finish_and_clear();
     }
-    if attributes.colors.len() as u64 != total {
-        return Err(BuildError::Invalid(format!(
-            "internal: {} attributes for {total} SVO nodes",
-            attributes.colors.len()
-        )));
-    }
-    Ok(Dag {
+    Ok(Built {
         levels,
         grid,
         nodes: tables.into_iter().map(|t| t.level).collect(),
-        attributes,
         svo_counts,
-        build_info: opts.info.clone(),
+        info: opts.info.clone(),
+        upper,
+        colors,
+        normals,
+        chunk_lens,
     })
 }
 

@@ -20,6 +20,7 @@
 //! Children only point to the next level, so a valid file cannot hold a cycle.
 
 use std::io::Write;
+
 use std::path::{Path, PathBuf};
 
 use glam::DVec3;
@@ -99,77 +100,186 @@ impl Out {
     }
 }
 
-fn encode_sections(dag: &Dag) -> Vec<(Section, Vec<u8>)> {
-    let mut meta = Out::default();
-    meta.u32(dag.levels);
-    meta.u32(0);
-    for v in dag.grid.origin.to_array() {
-        meta.f64(v);
-    }
-    meta.f64(dag.grid.scale);
-    meta.u64(dag.svo_node_count());
-    meta.u64(dag.voxel_count());
+/// Everything of a file but the attribute arrays, which are streamed.
+pub struct FileParts<'a> {
+    pub levels: u32,
+    pub grid: GridTransform,
+    pub nodes: &'a [DagLevel],
+    pub svo_counts: &'a [u64],
+    pub build_info: &'a str,
+}
 
-    let mut counts = Out::default();
-    for &c in &dag.svo_counts {
-        counts.u64(c);
+impl FileParts<'_> {
+    fn lambda(&self) -> u64 {
+        self.nodes.first().and_then(|l| l.sizes.first()).copied().unwrap_or(0)
     }
 
-    let mut nodes = Out::default();
-    for l in &dag.nodes {
-        nodes.u64(l.masks.len() as u64);
-        nodes.u64(l.children.len() as u64);
-        nodes.0.extend_from_slice(&l.masks);
-        nodes.pad8();
-        l.first.iter().for_each(|&v| nodes.u32(v));
-        nodes.pad8();
-        l.children.iter().for_each(|&v| nodes.u32(v));
-        nodes.pad8();
-        l.offsets.iter().for_each(|&v| nodes.u64(v));
+    fn meta(&self) -> Vec<u8> {
+        let mut meta = Out::default();
+        meta.u32(self.levels);
+        meta.u32(0);
+        for v in self.grid.origin.to_array() {
+            meta.f64(v);
+        }
+        meta.f64(self.grid.scale);
+        meta.u64(self.lambda());
+        meta.u64(self.svo_counts.last().copied().unwrap_or(0));
+        meta.0
     }
-    let words = |v: &[u32]| v.iter().flat_map(|w| w.to_le_bytes()).collect::<Vec<u8>>();
-    vec![
-        (Section::Meta, meta.0),
-        (Section::SvoCounts, counts.0),
-        (Section::Nodes, nodes.0),
-        (Section::Colors, words(&dag.attributes.colors)),
-        (Section::Normals, words(&dag.attributes.normals)),
-        (Section::Build, dag.build_info.as_bytes().to_vec()),
-    ]
+
+    fn counts(&self) -> Vec<u8> {
+        let mut counts = Out::default();
+        self.svo_counts.iter().for_each(|&c| counts.u64(c));
+        counts.0
+    }
+
+    fn node_bytes(&self) -> Vec<u8> {
+        let mut nodes = Out::default();
+        for l in self.nodes {
+            nodes.u64(l.masks.len() as u64);
+            nodes.u64(l.children.len() as u64);
+            nodes.0.extend_from_slice(&l.masks);
+            nodes.pad8();
+            l.first.iter().for_each(|&v| nodes.u32(v));
+            nodes.pad8();
+            l.children.iter().for_each(|&v| nodes.u32(v));
+            nodes.pad8();
+            l.offsets.iter().for_each(|&v| nodes.u64(v));
+        }
+        nodes.0
+    }
+}
+
+/// Bytes of the NODES section per level (for `stats`).
+pub fn node_section_bytes(l: &DagLevel) -> u64 {
+    16 + l.masks.len().next_multiple_of(8) as u64
+        + (4 * l.first.len()).next_multiple_of(8) as u64
+        + (4 * l.children.len()).next_multiple_of(8) as u64
+        + 8 * l.offsets.len() as u64
+}
+
+/// A writer that tracks the CRC and length of the section being written.
+struct SectionWriter<'w, W: Write> {
+    w: &'w mut W,
+    crc: crc32fast::Hasher,
+    len: u64,
+    err: Option<std::io::Error>,
+}
+
+impl<W: Write> SectionWriter<'_, W> {
+    fn put(&mut self, b: &[u8]) {
+        if self.err.is_none() {
+            self.crc.update(b);
+            self.len += b.len() as u64;
+            if let Err(e) = self.w.write_all(b) {
+                self.err = Some(e);
+            }
+        }
+    }
+}
+
+/// Writes a complete file: header and table (patched at the end), META, SVO_COUNTS,
+/// NODES, COLORS and NORMALS streamed from `attrs(section, sink)`, BUILD.
+pub fn write_file<W: Write + std::io::Seek>(
+    parts: &FileParts<'_>,
+    attrs: &mut dyn FnMut(Section, &mut dyn FnMut(&[u32])) -> std::io::Result<()>,
+    w: &mut W,
+) -> std::io::Result<()> {
+    let table_len = ENTRY * ALL.len();
+    w.write_all(&vec![0u8; HEADER + table_len])?;
+    let mut entries = Vec::new();
+    let mut offset = (HEADER + table_len) as u64;
+    for sec in ALL {
+        let mut sw = SectionWriter {
+            w: &mut *w,
+            crc: crc32fast::Hasher::new(),
+            len: 0,
+            err: None,
+        };
+        match sec {
+            Section::Meta => sw.put(&parts.meta()),
+            Section::SvoCounts => sw.put(&parts.counts()),
+            Section::Nodes => sw.put(&parts.node_bytes()),
+            Section::Colors | Section::Normals => {
+                let mut buf = Vec::new();
+                attrs(sec, &mut |words: &[u32]| {
+                    buf.clear();
+                    buf.extend(words.iter().flat_map(|v| v.to_le_bytes()));
+                    sw.put(&buf);
+                })?;
+            }
+            Section::Build => sw.put(parts.build_info.as_bytes()),
+        }
+        if let Some(e) = sw.err {
+            return Err(e);
+        }
+        let (len, crc) = (sw.len, sw.crc.finalize());
+        let pad = len.next_multiple_of(8) - len;
+        w.write_all(&[0u8; 8][..pad as usize])?;
+        entries.push((sec, offset, len, crc));
+        offset += len + pad;
+    }
+    let mut table = Out::default();
+    for (sec, off, len, crc) in entries {
+        table.u32(sec as u32);
+        table.u32(0);
+        table.u64(off);
+        table.u64(len);
+        table.u32(crc);
+        table.u32(0);
+    }
+    let mut head = Out::default();
+    head.0.extend_from_slice(MAGIC);
+    head.u32(VERSION);
+    head.u32(ALL.len() as u32);
+    head.u64(offset);
+    head.u32(crc32fast::hash(&table.0));
+    head.u32(0);
+    head.0.extend_from_slice(&table.0);
+    w.seek(std::io::SeekFrom::Start(0))?;
+    w.write_all(&head.0)?;
+    w.seek(std::io::SeekFrom::Start(offset))?;
+    Ok(())
+}
+
+fn parts_of(dag: &Dag) -> FileParts<'_> {
+    FileParts {
+        levels: dag.levels,
+        grid: dag.grid,
+        nodes: &dag.nodes,
+        svo_counts: &dag.svo_counts,
+        build_info: &dag.build_info,
+    }
+}
+
+fn dag_attrs(dag: &Dag) -> impl FnMut(Section, &mut dyn FnMut(&[u32])) -> std::io::Result<()> + '_ {
+    move |sec, sink| {
+        let words = if sec == Section::Colors {
+            &dag.attributes.colors
+        } else {
+            &dag.attributes.normals
+        };
+        for c in words.chunks(1 << 16) {
+            sink(c);
+        }
+        Ok(())
+    }
 }
 
 /// Serializes `dag` into the bytes of a .vwdag file.
 pub fn to_bytes(dag: &Dag) -> Vec<u8> {
-    let sections = encode_sections(dag);
-    let table_len = ENTRY * sections.len();
-    let mut offset = (HEADER + table_len) as u64;
-    let mut table = Out::default();
-    for (kind, bytes) in &sections {
-        table.u32(*kind as u32);
-        table.u32(0);
-        table.u64(offset);
-        table.u64(bytes.len() as u64);
-        table.u32(crc32fast::hash(bytes));
-        table.u32(0);
-        offset += bytes.len().next_multiple_of(8) as u64;
-    }
-    let mut out = Out::default();
-    out.0.extend_from_slice(MAGIC);
-    out.u32(VERSION);
-    out.u32(sections.len() as u32);
-    out.u64(offset);
-    out.u32(crc32fast::hash(&table.0));
-    out.u32(0);
-    out.0.extend_from_slice(&table.0);
-    for (_, bytes) in sections {
-        out.0.extend_from_slice(&bytes);
-        out.pad8();
-    }
-    out.0
+    let mut cur = std::io::Cursor::new(Vec::new());
+    write_file(&parts_of(dag), &mut dag_attrs(dag), &mut cur).expect("writing to memory cannot fail");
+    cur.into_inner()
 }
 
-/// Writes `dag` to `path` through a temporary file renamed into place.
-pub fn save(dag: &Dag, path: &Path) -> Result<(), FormatError> {
+/// Writes a file at `path` through a temporary file in the same directory that is renamed
+/// into place only when complete.
+pub fn save_with(
+    path: &Path,
+    parts: &FileParts<'_>,
+    attrs: &mut dyn FnMut(Section, &mut dyn FnMut(&[u32])) -> std::io::Result<()>,
+) -> Result<(), FormatError> {
     let io = |source| FormatError::Io {
         path: path.to_path_buf(),
         source,
@@ -178,15 +288,22 @@ pub fn save(dag: &Dag, path: &Path) -> Result<(), FormatError> {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
         _ => PathBuf::from("."),
     };
-    let mut tmp = tempfile::Builder::new()
+    let tmp = tempfile::Builder::new()
         .prefix(".vastworld-")
         .suffix(".tmp")
         .tempfile_in(dir)
         .map_err(io)?;
-    tmp.write_all(&to_bytes(dag)).map_err(io)?;
+    let mut w = std::io::BufWriter::new(tmp);
+    write_file(parts, attrs, &mut w).map_err(io)?;
+    let tmp = w.into_inner().map_err(|e| io(e.into_error()))?;
     tmp.as_file().sync_all().map_err(io)?;
     tmp.persist(path).map_err(|e| io(e.error))?;
     Ok(())
+}
+
+/// Writes `dag` to `path` (atomically: temporary file, then rename).
+pub fn save(dag: &Dag, path: &Path) -> Result<(), FormatError> {
+    save_with(path, &parts_of(dag), &mut dag_attrs(dag))
 }
 
 /// Bounds-checked little-endian reader over one section.
