@@ -52,6 +52,22 @@ impl Mesh {
         Ok(())
     }
 
+    /// The mesh as a scene for the voxelizer (vertex colors carry the albedo).
+    pub fn to_scene(&self) -> crate::scene::TriangleScene {
+        use glam::{Vec2, Vec4};
+        let v = &self.vertices;
+        crate::scene::TriangleScene {
+            positions: v.iter().map(|v| Vec3::from(v.position)).collect(),
+            normals: v.iter().map(|v| Vec3::from(v.normal)).collect(),
+            uvs: vec![Vec2::ZERO; v.len()],
+            colors: v.iter().map(|v| Vec3::from(v.color).extend(1.0)).collect(),
+            triangles: self.indices.chunks_exact(3).map(|t| [t[0], t[1], t[2]]).collect(),
+            triangle_material: vec![0; self.indices.len() / 3],
+            materials: vec![crate::scene::Material::default()],
+            textures: vec![],
+        }
+    }
+
     fn push(&mut self, p: Vec3, n: Vec3, c: Vec3) -> u32 {
         self.vertices.push(Vertex {
             position: p.into(),

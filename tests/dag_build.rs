@@ -406,3 +406,18 @@ fn spilled_streaming_save_is_byte_identical_to_the_in_memory_file() {
         .unwrap();
     assert_eq!(std::fs::read(&path).unwrap(), mem);
 }
+
+/// The streaming build (sub-cubes of 2^6) writes the byte-identical file of the
+/// single-cube (in-memory) build for a mesh at L = 10, and verifies voxel by voxel.
+#[test]
+fn streaming_equals_in_memory_for_a_mesh_at_level_10() {
+    let scene = vastworld::mesh::Mesh::demo().to_scene();
+    let source = MeshSource::new(&scene, 10).unwrap();
+    let grid = source.grid;
+    let streamed = build_with(&source, grid, 6);
+    let whole = build_with(&source, grid, 10);
+    assert!(streamed.voxel_count() > 100_000, "{}", streamed.voxel_count());
+    assert_eq!(to_bytes(&streamed), to_bytes(&whole));
+    let r = verify(&streamed, &source, 7);
+    assert!(r.ok(), "{r:?}");
+}
