@@ -54,7 +54,7 @@ impl Mesh {
 
     /// The mesh as a scene for the voxelizer (vertex colors carry the albedo).
     pub fn to_scene(&self) -> crate::scene::TriangleScene {
-        use glam::{Vec2, Vec4};
+        use glam::Vec2;
         let v = &self.vertices;
         crate::scene::TriangleScene {
             positions: v.iter().map(|v| Vec3::from(v.position)).collect(),

@@ -258,11 +258,11 @@ pub struct RenderArgs {
     /// Use the CPU reference ray caster (the GPU ray caster is not built yet).
     #[arg(long)]
     pub cpu: bool,
-    #[arg(long, value_parser = parse_vec3)]
+    #[arg(long, allow_hyphen_values = true, value_parser = parse_vec3)]
     pub eye: Vec3,
-    #[arg(long, value_parser = parse_vec3)]
+    #[arg(long, allow_hyphen_values = true, value_parser = parse_vec3)]
     pub target: Vec3,
-    #[arg(long, value_parser = parse_vec3, default_value = "0,1,0")]
+    #[arg(long, allow_hyphen_values = true, value_parser = parse_vec3, default_value = "0,1,0")]
     pub up: Vec3,
     #[arg(long, default_value_t = 60.0)]
     pub fovy: f32,
@@ -275,7 +275,7 @@ pub struct RenderArgs {
     /// Stop descending below this projected node size in pixels (0 = full resolution).
     #[arg(long, default_value_t = 1.0)]
     pub lod_pixels: f32,
-    #[arg(long, value_parser = parse_vec3, default_value = "0,0,0")]
+    #[arg(long, allow_hyphen_values = true, value_parser = parse_vec3, default_value = "0,0,0")]
     pub background: Vec3,
     #[arg(short, long)]
     pub output: PathBuf,
