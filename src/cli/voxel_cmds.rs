@@ -190,15 +190,10 @@ pub fn stats_cmd(a: &StatsArgs) -> Result<()> {
         o.x, o.y, o.z, dag.grid.scale
     );
     println!("  level   SVO nodes   DAG nodes  NODES bytes");
-    for d in 0..=dag.levels as usize {
+    for (d, &count) in dag.svo_counts.iter().enumerate() {
         match dag.nodes.get(d) {
-            Some(l) => println!(
-                "  {d:>5} {:>11} {:>11} {:>12}",
-                dag.svo_counts[d],
-                l.len(),
-                node_bytes[d]
-            ),
-            None => println!("  {d:>5} {:>11}      (leaves, implicit)", dag.svo_counts[d]),
+            Some(l) => println!("  {d:>5} {count:>11} {:>11} {:>12}", l.len(), node_bytes[d]),
+            None => println!("  {d:>5} {count:>11}      (leaves, implicit)"),
         }
     }
     println!(
@@ -341,7 +336,7 @@ pub fn render_cmd(a: &RenderArgs) -> Result<()> {
 fn write_aov(path: &Path, img: &vastworld::dag::trace::TraceImage, grid_scale: f32) -> Result<()> {
     use exr::prelude::*;
     let n = img.hits.len();
-    let mut ch: Vec<Vec<u32>> = vec![Vec::with_capacity(n); 6];
+    let mut ch: Vec<Vec<u32>> = (0..6).map(|_| Vec::with_capacity(n)).collect();
     let mut depth = Vec::with_capacity(n);
     for h in &img.hits {
         match h {

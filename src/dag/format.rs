@@ -100,6 +100,9 @@ impl Out {
     }
 }
 
+/// Streams one attribute section's words into the given sink.
+pub type AttrStream<'a> = dyn FnMut(Section, &mut dyn FnMut(&[u32])) -> std::io::Result<()> + 'a;
+
 /// Everything of a file but the attribute arrays, which are streamed.
 pub struct FileParts<'a> {
     pub levels: u32,
@@ -182,7 +185,7 @@ impl<W: Write> SectionWriter<'_, W> {
 /// NODES, COLORS and NORMALS streamed from `attrs(section, sink)`, BUILD.
 pub fn write_file<W: Write + std::io::Seek>(
     parts: &FileParts<'_>,
-    attrs: &mut dyn FnMut(Section, &mut dyn FnMut(&[u32])) -> std::io::Result<()>,
+    attrs: &mut AttrStream<'_>,
     w: &mut W,
 ) -> std::io::Result<()> {
     let table_len = ENTRY * ALL.len();
@@ -252,6 +255,7 @@ fn parts_of(dag: &Dag) -> FileParts<'_> {
     }
 }
 
+#[allow(clippy::type_complexity)]
 fn dag_attrs(dag: &Dag) -> impl FnMut(Section, &mut dyn FnMut(&[u32])) -> std::io::Result<()> + '_ {
     move |sec, sink| {
         let words = if sec == Section::Colors {
@@ -275,11 +279,7 @@ pub fn to_bytes(dag: &Dag) -> Vec<u8> {
 
 /// Writes a file at `path` through a temporary file in the same directory that is renamed
 /// into place only when complete.
-pub fn save_with(
-    path: &Path,
-    parts: &FileParts<'_>,
-    attrs: &mut dyn FnMut(Section, &mut dyn FnMut(&[u32])) -> std::io::Result<()>,
-) -> Result<(), FormatError> {
+pub fn save_with(path: &Path, parts: &FileParts<'_>, attrs: &mut AttrStream<'_>) -> Result<(), FormatError> {
     let io = |source| FormatError::Io {
         path: path.to_path_buf(),
         source,
@@ -439,7 +439,7 @@ pub fn from_bytes(b: &[u8]) -> Result<Dag, String> {
     }
     let origin = DVec3::new(m.f64()?, m.f64()?, m.f64()?);
     let scale = m.f64()?;
-    if !origin.is_finite() || !(scale.is_finite() && scale > 0.0) {
+    if !(origin.is_finite() && scale.is_finite() && scale > 0.0) {
         return Err("META: the world→grid transform is not finite and positive".into());
     }
     let lambda = m.u64()?;

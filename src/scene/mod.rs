@@ -131,6 +131,30 @@ pub fn load(path: &Path) -> Result<Scene, SceneError> {
     }
 }
 
+/// Area-weighted vertex normals: each triangle adds its unnormalized face normal (length =
+/// twice its area) to its three vertices. Vertices touched only by degenerate (or
+/// non-finite) triangles, or by none, get +Y. Triangles with out-of-range indices are ignored.
+pub fn compute_normals(positions: &[Vec3], triangles: &[[u32; 3]]) -> Vec<Vec3> {
+    let mut sum = vec![Vec3::ZERO; positions.len()];
+    for t in triangles {
+        let (Some(&a), Some(&b), Some(&c)) = (
+            positions.get(t[0] as usize),
+            positions.get(t[1] as usize),
+            positions.get(t[2] as usize),
+        ) else {
+            continue;
+        };
+        let n = (b - a).cross(c - a);
+        if !n.is_finite() {
+            continue;
+        }
+        for &i in t {
+            sum[i as usize] += n;
+        }
+    }
+    sum.into_iter().map(|n| n.try_normalize().unwrap_or(Vec3::Y)).collect()
+}
+
 impl TriangleScene {
     /// Axis-aligned bounds of all triangle vertices; None when there are no triangles.
     pub fn bounds(&self) -> Option<(Vec3, Vec3)> {
@@ -149,17 +173,42 @@ impl TriangleScene {
         if self.triangle_material.len() != self.triangles.len() {
             return Err(SceneError::invalid(path, "one material index per triangle is required"));
         }
-        if let Some((t, tri)) = self.triangles.iter().enumerate().find(|(_, t)| t.iter().any(|&i| i as usize >= n)) {
-            return Err(SceneError::invalid(path, format!("triangle {t} has vertex index out of range: {tri:?} ({n} vertices)")));
+        if let Some((t, tri)) = self
+            .triangles
+            .iter()
+            .enumerate()
+            .find(|(_, t)| t.iter().any(|&i| i as usize >= n))
+        {
+            return Err(SceneError::invalid(
+                path,
+                format!("triangle {t} has vertex index out of range: {tri:?} ({n} vertices)"),
+            ));
         }
-        if let Some(t) = self.triangle_material.iter().position(|&m| m as usize >= self.materials.len()) {
-            return Err(SceneError::invalid(path, format!("triangle {t} has a material index out of range")));
+        if let Some(t) = self
+            .triangle_material
+            .iter()
+            .position(|&m| m as usize >= self.materials.len())
+        {
+            return Err(SceneError::invalid(
+                path,
+                format!("triangle {t} has a material index out of range"),
+            ));
         }
-        if let Some(m) = self.materials.iter().position(|m| m.texture.is_some_and(|t| t >= self.textures.len())) {
-            return Err(SceneError::invalid(path, format!("material {m} has a texture index out of range")));
+        if let Some(m) = self
+            .materials
+            .iter()
+            .position(|m| m.texture.is_some_and(|t| t >= self.textures.len()))
+        {
+            return Err(SceneError::invalid(
+                path,
+                format!("material {m} has a texture index out of range"),
+            ));
         }
         if let Some(v) = self.positions.iter().position(|p| !p.is_finite()) {
-            return Err(SceneError::invalid(path, format!("vertex {v} has a non-finite position")));
+            return Err(SceneError::invalid(
+                path,
+                format!("vertex {v} has a non-finite position"),
+            ));
         }
         Ok(())
     }

@@ -38,12 +38,27 @@ impl Texture {
         if width == 0 || height == 0 || rgba.len() != width as usize * height as usize * 4 {
             return None;
         }
-        let lut: Vec<f32> = (0..256).map(|c| crate::image_io::srgb_to_linear(c as f32 / 255.0)).collect();
+        let lut: Vec<f32> = (0..256)
+            .map(|c| crate::image_io::srgb_to_linear(c as f32 / 255.0))
+            .collect();
         let texels = rgba
             .chunks_exact(4)
-            .map(|p| Vec4::new(lut[p[0] as usize], lut[p[1] as usize], lut[p[2] as usize], p[3] as f32 / 255.0))
+            .map(|p| {
+                Vec4::new(
+                    lut[p[0] as usize],
+                    lut[p[1] as usize],
+                    lut[p[2] as usize],
+                    p[3] as f32 / 255.0,
+                )
+            })
             .collect();
-        Some(Self { width, height, texels, wrap_s, wrap_t })
+        Some(Self {
+            width,
+            height,
+            texels,
+            wrap_s,
+            wrap_t,
+        })
     }
 
     fn texel(&self, x: i64, y: i64) -> Vec4 {
@@ -84,8 +99,14 @@ mod tests {
     #[test]
     fn bilinear_is_linear_and_srgb_decoded() {
         // 2×1: black | white (sRGB 255 = linear 1).
-        let t = Texture::from_srgb8(2, 1, &[0, 0, 0, 255, 255, 255, 255, 255], Wrap::ClampToEdge, Wrap::ClampToEdge)
-            .unwrap();
+        let t = Texture::from_srgb8(
+            2,
+            1,
+            &[0, 0, 0, 255, 255, 255, 255, 255],
+            Wrap::ClampToEdge,
+            Wrap::ClampToEdge,
+        )
+        .unwrap();
         assert!((t.sample(Vec2::new(0.25, 0.5)).x - 0.0).abs() < 1e-6);
         assert!((t.sample(Vec2::new(0.75, 0.5)).x - 1.0).abs() < 1e-6);
         assert!((t.sample(Vec2::new(0.5, 0.5)).x - 0.5).abs() < 1e-6);
