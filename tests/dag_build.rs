@@ -421,3 +421,38 @@ fn streaming_equals_in_memory_for_a_mesh_at_level_10() {
     let r = verify(&streamed, &source, 7);
     assert!(r.ok(), "{r:?}");
 }
+
+/// Every .vox scene of ../shared/data: the DAG holds exactly the file's distinct XYZI
+/// voxels (the importer checks those against the file), each with its palette color.
+#[test]
+fn vox_data_builds_hold_every_voxel_with_its_palette_color() {
+    let base = std::env::var("VASTWORLD_DATA")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|_| std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"));
+    let dir = base.join("vox");
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap_or_else(|e| panic!("test data {} is missing ({e}): set VASTWORLD_DATA", dir.display()))
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|x| x == "vox"))
+        .collect();
+    files.sort();
+    assert_eq!(files.len(), 8, "expected the 8 .vox files of the data set");
+    for f in files {
+        let scene = vastworld::scene::load(&f).unwrap();
+        let vastworld::scene::SceneData::Voxels(v) = scene.data else {
+            panic!("{} is not voxels", f.display())
+        };
+        let source = VoxSource::new(&v, None).unwrap();
+        let levels = source.levels();
+        let dag = build_with(&source, GridTransform::identity(levels), 8.min(levels));
+        assert_eq!(dag.voxel_count(), v.voxels.len() as u64, "{}", f.display());
+        for &(p, color) in v.voxels.iter().step_by(97) {
+            let hit = dag.query(p[0], p[1], p[2], levels).expect("voxel present");
+            let (c, _) = dag.attributes_at(hit.index).unwrap();
+            assert_eq!(c, pack_color(color), "{} voxel {p:?}", f.display());
+        }
+        let r = verify(&dag, &source, 6);
+        assert!(r.ok(), "{}: {r:?}", f.display());
+    }
+}
