@@ -8,6 +8,7 @@ pub mod camera;
 pub mod dag;
 pub mod gpu;
 pub mod hash;
+pub mod image_compare;
 pub mod image_io;
 pub mod mesh;
 pub mod passes;

@@ -51,6 +51,8 @@ enum Command {
     Verify(cli::voxel_cmds::VerifyArgs),
     /// Ray-cast a .vwdag into a PNG (CPU reference; --aov writes the per-pixel hits).
     Render(cli::voxel_cmds::RenderArgs),
+    /// SSIM and PSNR of two images (e.g. renders of a lossless and a quantized build).
+    Compare(cli::voxel_cmds::CompareArgs),
     /// Benchmarks (see `bench build --help`).
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -80,6 +82,7 @@ fn main() -> ExitCode {
         Command::Stats(a) => cli::voxel_cmds::stats_cmd(&a),
         Command::Verify(a) => cli::voxel_cmds::verify_cmd(&a),
         Command::Render(a) => cli::voxel_cmds::render_cmd(&a),
+        Command::Compare(a) => cli::voxel_cmds::compare_cmd(&a),
         Command::Bench(BenchCommand::Build(a)) => cli::bench_cmds::bench_build(&a),
     };
     match r {

@@ -7,11 +7,11 @@ use clap::{Args, ValueEnum};
 use glam::Vec3;
 
 use vastworld::camera::{Camera, parse_vec3};
-use vastworld::dag::Dag;
 use vastworld::dag::build::{BuildOptions, build_parts};
 use vastworld::dag::format;
 use vastworld::dag::trace::{TraceOptions, render};
-use vastworld::dag::verify::verify;
+use vastworld::dag::verify::verify_mapped;
+use vastworld::dag::{Dag, attr, quantize};
 use vastworld::image_io;
 use vastworld::scene::{self, SceneData};
 use vastworld::voxel::{GridTransform, LeafSource, MeshSource, VoxSource};
@@ -32,6 +32,12 @@ pub struct BuildArgs {
     /// Also print a one-line JSON summary (used by `bench build`).
     #[arg(long)]
     pub summary_json: bool,
+    /// Color bits: 2^bits CIELAB clusters (24 = lossless).
+    #[arg(long, default_value_t = 24)]
+    pub color_bits: u32,
+    /// Octahedral normal bits (even; 32 ≈ lossless).
+    #[arg(long, default_value_t = 32)]
+    pub normal_bits: u32,
 }
 
 /// A loaded scene and its leaf source at the chosen level count.
@@ -74,14 +80,19 @@ pub fn with_source<R>(p: &Prepared, f: impl FnOnce(&dyn LeafSource, GridTransfor
 
 pub fn build_cmd(a: &BuildArgs) -> Result<()> {
     let t0 = std::time::Instant::now();
+    if !(1..=24).contains(&a.color_bits) {
+        bail!("--color-bits {}: must be 1..=24", a.color_bits);
+    }
+    quantize::check_normal_bits(a.normal_bits).map_err(anyhow::Error::msg)?;
     let p = prepare(&a.input, a.levels)?;
-    let info = serde_json::json!({
+    let mut info = serde_json::json!({
         "input": a.input.display().to_string(),
         "levels": p.levels,
         "sub_levels": a.sub_levels,
+        "color_bits": a.color_bits,
+        "normal_bits": a.normal_bits,
         "vastworld": env!("CARGO_PKG_VERSION"),
-    })
-    .to_string();
+    });
     // Attribute chunks spill next to the output, so memory holds only the DAG levels.
     let spill = match a.output.parent() {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
@@ -94,7 +105,6 @@ pub fn build_cmd(a: &BuildArgs) -> Result<()> {
             &BuildOptions {
                 sub_levels: a.sub_levels,
                 progress: true,
-                info,
                 spill_dir: Some(spill),
                 ..Default::default()
             },
@@ -107,7 +117,42 @@ pub fn build_cmd(a: &BuildArgs) -> Result<()> {
         built.nodes[0].sizes[0],
     );
     let dag_nodes: u64 = built.nodes.iter().map(|l| l.len() as u64).sum();
-    built.save(&a.output)?;
+    let mut built = built;
+    // Quantization: cluster the color histogram, measure the error exactly (per distinct
+    // color × count; normals per entry), record it in the build section, then write.
+    let mut hist = rustc_hash::FxHashMap::default();
+    built.preorder(false, &mut |w| {
+        for &c in w {
+            *hist.entry(c | 0xff00_0000).or_default() += 1u64;
+        }
+    })?;
+    let quant = quantize::ColorQuantizer::from_histogram(&hist, a.color_bits).map_err(anyhow::Error::msg)?;
+    let mut quality = quantize::color_quality(&hist, &quant);
+    let nb = a.normal_bits;
+    if nb < 32 {
+        let (mut sum, mut max) = (0.0f64, 0.0f64);
+        built.preorder(true, &mut |w| {
+            for &n in w {
+                let q = quantize::quantize_normal(n, nb);
+                if q != n {
+                    let d = attr::unpack_normal(n)
+                        .dot(attr::unpack_normal(q))
+                        .clamp(-1.0, 1.0)
+                        .acos()
+                        .to_degrees();
+                    sum += d as f64;
+                    max = max.max(d as f64);
+                }
+            }
+        })?;
+        quality.normal_deg_mean = sum / lambda.max(1) as f64;
+        quality.normal_deg_max = max;
+    }
+    info["quality"] = serde_json::to_value(&quality)?;
+    info["color_clusters"] = quant.clusters.into();
+    info["color_centers_lab"] = serde_json::to_value(&quant.centers)?;
+    built.info = info.to_string();
+    built.save_mapped(&a.output, &|c| quant.apply(c), &|n| quantize::quantize_normal(n, nb))?;
     let secs = t0.elapsed().as_secs_f64();
     println!(
         "built {}: L = {levels}, {voxels} voxels, {lambda} SVO nodes (Λ), {dag_nodes} DAG nodes",
@@ -140,6 +185,9 @@ pub struct StatsArgs {
     /// Print JSON instead of a table.
     #[arg(long)]
     pub json: bool,
+    /// Print the attribute quantization error recorded at build time.
+    #[arg(long)]
+    pub quality: bool,
 }
 
 pub fn stats_cmd(a: &StatsArgs) -> Result<()> {
@@ -196,6 +244,30 @@ pub fn stats_cmd(a: &StatsArgs) -> Result<()> {
             None => println!("  {d:>5} {count:>11}      (leaves, implicit)"),
         }
     }
+    if a.quality {
+        let b: serde_json::Value = serde_json::from_str(&dag.build_info).unwrap_or_default();
+        match serde_json::from_value::<quantize::Quality>(b["quality"].clone()) {
+            Ok(q) => {
+                println!(
+                    "  quantization        {} color bits ({} clusters), {} normal bits",
+                    b["color_bits"], b["color_clusters"], b["normal_bits"]
+                );
+                println!(
+                    "  RGB error (sRGB8)   mean {:.3} / {:.3} / {:.3}, max {} / {} / {}",
+                    q.rgb_mean[0], q.rgb_mean[1], q.rgb_mean[2], q.rgb_max[0], q.rgb_max[1], q.rgb_max[2]
+                );
+                println!(
+                    "  CIE94 ΔE            mean {:.4}, max {:.4}",
+                    q.delta_e94_mean, q.delta_e94_max
+                );
+                println!(
+                    "  normal error        mean {:.4}°, max {:.4}°",
+                    q.normal_deg_mean, q.normal_deg_max
+                );
+            }
+            Err(_) => println!("  quantization        (no quality recorded: built by an older version)"),
+        }
+    }
     println!(
         "  sections: NODES {} B, COLORS {} B, NORMALS {} B, BUILD {} B; file {} B",
         node_bytes.iter().sum::<u64>(),
@@ -224,7 +296,15 @@ pub fn verify_cmd(a: &VerifyArgs) -> Result<()> {
         {
             bail!("the scene's world→grid transform differs from the file's: not the same input");
         }
-        Ok(verify(&dag, src, 8))
+        // A quantized build: expected attributes go through the recorded quantizer.
+        let b: serde_json::Value = serde_json::from_str(&dag.build_info).unwrap_or_default();
+        let centers: Vec<[f32; 3]> = serde_json::from_value(b["color_centers_lab"].clone()).unwrap_or_default();
+        let nb = b["normal_bits"].as_u64().unwrap_or(32) as u32;
+        quantize::check_normal_bits(nb).map_err(anyhow::Error::msg)?;
+        let quant = quantize::ColorQuantizer::from_centers(&centers);
+        Ok(verify_mapped(&dag, src, 8, &|c| quant.apply(c), &|n| {
+            quantize::quantize_normal(n, nb)
+        }))
     })?;
     println!(
         "{} voxels from {}, {} in the DAG: {} missing, {} attribute mismatches",
@@ -381,5 +461,22 @@ fn write_aov(path: &Path, img: &vastworld::dag::trace::TraceImage, grid_scale: f
             source,
         },
     )?;
+    Ok(())
+}
+
+#[derive(Args)]
+pub struct CompareArgs {
+    pub a: PathBuf,
+    pub b: PathBuf,
+}
+
+pub fn compare_cmd(a: &CompareArgs) -> Result<()> {
+    let c = vastworld::image_compare::compare_files(&a.a, &a.b)?;
+    println!("SSIM {:.6}", c.ssim);
+    if c.psnr_db.is_infinite() {
+        println!("PSNR inf dB (identical)");
+    } else {
+        println!("PSNR {:.3} dB", c.psnr_db);
+    }
     Ok(())
 }

@@ -140,7 +140,7 @@ pub struct Built {
 impl Built {
     /// Streams the pre-order array of one attribute: upper nodes interleaved with the
     /// sub-cube chunks, which the walk meets in the order they were written.
-    fn preorder(&mut self, normals: bool, sink: &mut dyn FnMut(&[u32])) -> std::io::Result<()> {
+    pub fn preorder(&mut self, normals: bool, sink: &mut dyn FnMut(&[u32])) -> std::io::Result<()> {
         fn walk(
             upper: &[Vec<UpperNode>],
             lens: &[u64],
@@ -200,7 +200,17 @@ impl Built {
 
     /// Writes the .vwdag file directly, streaming the attributes: the attribute arrays are
     /// never held in memory (with `spill_dir` they go disk → disk).
-    pub fn save(mut self, path: &std::path::Path) -> Result<(), BuildError> {
+    pub fn save(self, path: &std::path::Path) -> Result<(), BuildError> {
+        self.save_mapped(path, &|c| c, &|n| n)
+    }
+
+    /// [`Built::save`] with every color and normal passed through a map (quantization).
+    pub fn save_mapped(
+        mut self,
+        path: &std::path::Path,
+        color: &(dyn Fn(u32) -> u32 + Sync),
+        normal: &(dyn Fn(u32) -> u32 + Sync),
+    ) -> Result<(), BuildError> {
         use super::format::{FileParts, Section, save_with};
         let (nodes, counts, info) = (
             std::mem::take(&mut self.nodes),
@@ -214,8 +224,15 @@ impl Built {
             svo_counts: &counts,
             build_info: &info,
         };
+        let mut mapped = Vec::new();
         save_with(path, &parts, &mut |sec, sink| {
-            self.preorder(sec == Section::Normals, sink)
+            let is_normal = sec == Section::Normals;
+            let f = if is_normal { normal } else { color };
+            self.preorder(is_normal, &mut |w| {
+                mapped.clear();
+                mapped.extend(w.iter().map(|&v| f(v)));
+                sink(&mapped);
+            })
         })?;
         Ok(())
     }

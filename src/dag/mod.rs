@@ -12,6 +12,7 @@
 pub mod attr;
 pub mod build;
 pub mod format;
+pub mod quantize;
 pub mod query;
 pub mod trace;
 pub mod verify;

@@ -23,6 +23,17 @@ impl VerifyReport {
 
 /// Re-generates every sub-cube of `source` and looks each voxel up in `dag`.
 pub fn verify(dag: &Dag, source: &dyn LeafSource, sub_levels: u32) -> VerifyReport {
+    verify_mapped(dag, source, sub_levels, &|c| c, &|n| n)
+}
+
+/// [`verify`] for a quantized build: the expected attributes pass through the maps.
+pub fn verify_mapped(
+    dag: &Dag,
+    source: &dyn LeafSource,
+    sub_levels: u32,
+    color: &(dyn Fn(u32) -> u32 + Sync),
+    normal: &(dyn Fn(u32) -> u32 + Sync),
+) -> VerifyReport {
     use rayon::prelude::*;
     let s = sub_levels.clamp(1, dag.levels);
     let cubes = source.cubes(s);
@@ -35,12 +46,15 @@ pub fn verify(dag: &Dag, source: &dyn LeafSource, sub_levels: u32) -> VerifyRepo
                 source_voxels: leaves.codes.len() as u64,
                 ..Default::default()
             };
+            // Colors repeat: map each distinct one once per sub-cube.
+            let mut memo: rustc_hash::FxHashMap<u32, u32> = Default::default();
             for (code, a) in leaves.codes.iter().zip(&leaves.attrs) {
                 let [x, y, z] = morton::decode(base + code);
                 match dag.query(x, y, z, dag.levels).and_then(|h| dag.attributes_at(h.index)) {
                     None => r.missing += 1,
                     Some((c, n)) => {
-                        if c != pack_color(a.color) || n != pack_normal(a.normal) {
+                        let want = *memo.entry(pack_color(a.color)).or_insert_with_key(|&k| color(k));
+                        if c != want || n != normal(pack_normal(a.normal)) {
                             r.attribute_mismatches += 1;
                         }
                     }
