@@ -206,3 +206,66 @@ impl LeafSource for MeshSource<'_> {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::Material;
+
+    fn scene(points: &[[f32; 3]]) -> TriangleScene {
+        let n = points.len();
+        TriangleScene {
+            positions: points.iter().map(|&p| Vec3::from(p)).collect(),
+            normals: vec![Vec3::Y; n],
+            uvs: vec![Vec2::ZERO; n],
+            colors: vec![Vec4::ONE; n],
+            triangles: (0..n as u32 / 3).map(|t| [3 * t, 3 * t + 1, 3 * t + 2]).collect(),
+            triangle_material: vec![0; n / 3],
+            materials: vec![Material::default()],
+            textures: vec![],
+        }
+    }
+
+    #[test]
+    fn degenerate_and_bad_inputs_are_errors() {
+        // Only zero-area triangles.
+        let s = scene(&[[0.0; 3], [1.0, 1.0, 1.0], [2.0, 2.0, 2.0]]);
+        assert!(MeshSource::new(&s, 4).err().unwrap().contains("zero area"));
+        // Levels out of range.
+        let s = scene(&[[0.0; 3], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]);
+        assert!(MeshSource::new(&s, 0).is_err() && MeshSource::new(&s, 18).is_err());
+        // Empty.
+        assert!(MeshSource::new(&scene(&[]), 4).is_err());
+        // A mix: the degenerate triangle is counted and skipped.
+        let s = scene(&[[0.0; 3], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0; 3], [0.0; 3], [0.0; 3]]);
+        assert_eq!(MeshSource::new(&s, 4).unwrap().degenerate, 1);
+    }
+
+    #[test]
+    fn a_flat_quad_voxelizes_to_one_layer_with_its_color() {
+        // Two triangles spanning the unit square at z = 0.3 → 2^L × 2^L voxels in one layer.
+        let mut s = scene(&[
+            [0.0, 0.0, 0.3],
+            [1.0, 0.0, 0.3],
+            [1.0, 1.0, 0.3],
+            [0.0, 0.0, 0.3],
+            [1.0, 1.0, 0.3],
+            [0.0, 1.0, 0.3],
+        ]);
+        s.colors = vec![Vec4::new(0.25, 0.5, 0.75, 1.0); 6];
+        let src = MeshSource::new(&s, 3).unwrap();
+        let cubes = src.cubes(3);
+        let leaves = src.leaves(cubes[0].0, 3, &cubes[0].1);
+        assert_eq!(
+            leaves.codes.len(),
+            64,
+            "8×8 voxels, one layer (the bounds' z extent is 0)"
+        );
+        assert!(
+            leaves
+                .attrs
+                .iter()
+                .all(|a| (a.color - Vec3::new(0.25, 0.5, 0.75)).abs().max_element() < 1e-6)
+        );
+    }
+}
