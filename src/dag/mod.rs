@@ -11,6 +11,7 @@
 
 pub mod attr;
 pub mod build;
+pub mod encode;
 pub mod format;
 pub mod quantize;
 pub mod query;
