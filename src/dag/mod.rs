@@ -12,7 +12,9 @@
 pub mod attr;
 pub mod build;
 pub mod encode;
+pub mod encoded_load;
 pub mod format;
+pub mod palette;
 pub mod quantize;
 pub mod query;
 pub mod trace;
