@@ -72,7 +72,9 @@ mod tests {
                 z,
             );
             let back = unpack_normal(pack_normal(n));
-            worst = worst.max(n.dot(back).clamp(-1.0, 1.0).acos().to_degrees());
+            // 2·asin(|a − b| / 2) in f64: acos of a dot product near 1 cannot resolve 0.01°.
+            let d = (n.as_dvec3().normalize() - back.as_dvec3()).length();
+            worst = worst.max((2.0 * (d / 2.0).asin()).to_degrees() as f32);
         }
         assert!(worst < 0.01, "worst {worst}°");
         assert!((unpack_normal(pack_normal(-Vec3::Z)) + Vec3::Z).length() < 1e-4);

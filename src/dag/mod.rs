@@ -15,12 +15,23 @@ pub mod encode;
 pub mod encoded_load;
 pub mod format;
 pub mod palette;
+pub mod palette_io;
 pub mod quantize;
 pub mod query;
 pub mod trace;
 pub mod verify;
 
 use crate::voxel::GridTransform;
+
+/// Largest Λ decoded into memory (per attribute array): `VASTWORLD_MAX_ENTRIES`, default
+/// 2^31 (8 GiB per 32-bit array). A DAG compresses space, so a small file can describe an
+/// enormous Λ; loaders refuse beyond this limit instead of allocating it.
+pub fn max_in_memory_entries() -> u64 {
+    std::env::var("VASTWORLD_MAX_ENTRIES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(1 << 31)
+}
 
 /// One level of DAG nodes, packed: node i has `popcount(masks[i])` children at
 /// `children[first[i]..]` (ids into the next level) with the matching `offsets`.
