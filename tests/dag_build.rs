@@ -456,3 +456,73 @@ fn vox_data_builds_hold_every_voxel_with_its_palette_color() {
         assert!(r.ok(), "{}: {r:?}", f.display());
     }
 }
+
+/// v2 files: every geometry encoding × palette on/off round-trips to the identical DAG;
+/// version-1 files (plain sections) still load; corrupted compressed sections with valid
+/// checksums are named errors.
+#[test]
+fn encoded_files_round_trip_and_reject_corruption() {
+    use vastworld::dag::encode::EncodeOptions;
+    use vastworld::dag::format::{FileEncoding, from_bytes_encoded, to_bytes_with};
+    let dag = sample_dag();
+    for bits in [0u32, 1, 2, 4, 8, 16, 31] {
+        for palette in [false, true] {
+            let enc = FileEncoding {
+                geometry: Some(EncodeOptions::from_bits(bits)),
+                palette,
+            };
+            let bytes = to_bytes_with(&dag, enc).unwrap();
+            let (back, got) = from_bytes_encoded(&bytes).unwrap();
+            assert_eq!(back, dag, "encoding {enc:?}");
+            assert_eq!(got, enc);
+        }
+    }
+    // A v1 file is the plain layout with version 1.
+    let mut v1 = to_bytes(&dag);
+    v1[8..12].copy_from_slice(&1u32.to_le_bytes());
+    assert_eq!(from_bytes(&v1).unwrap(), dag);
+    let mut v3 = to_bytes(&dag);
+    v3[8..12].copy_from_slice(&3u32.to_le_bytes());
+    assert!(from_bytes(&v3).unwrap_err().contains("version 3"));
+
+    let enc = FileEncoding {
+        geometry: Some(EncodeOptions::all()),
+        palette: true,
+    };
+    let bytes = to_bytes_with(&dag, enc).unwrap();
+    // Every word of the GEOMETRY, COLORS_PALETTE and NORMALS_PALETTE sections flipped in
+    // turn with the checksums fixed: never a panic. Structure flips in GEOMETRY are mostly
+    // caught by the decoder and the offset checks; a flipped material or index word in a
+    // palette section can be a different valid array, which only the checksum catches
+    // (the palette unit tests cover the structural cases by name).
+    for kind in [7u32, 8, 9] {
+        let mut errors = 0;
+        let mut n = 0;
+        for word in 0.. {
+            let mut in_range = true;
+            let patched = patch_section(&bytes, kind, |s| {
+                if word * 4 + 4 > s.len() {
+                    in_range = false;
+                } else {
+                    s[word * 4] ^= 0x35;
+                }
+            });
+            if !in_range {
+                break;
+            }
+            n += 1;
+            if from_bytes(&patched).is_err() {
+                errors += 1;
+            }
+        }
+        assert!(n > 0);
+        if kind == 7 {
+            assert!(errors > n / 2, "GEOMETRY: only {errors} of {n} corruptions caught");
+        }
+    }
+    // Specific hostile cases name what is wrong.
+    let e = from_bytes(&patch_section(&bytes, 7, |s| s.truncate(6))).unwrap_err();
+    assert!(e.contains("GEOMETRY"), "{e}");
+    let e = from_bytes(&patch_section(&bytes, 8, |s| s.truncate(s.len() - 4))).unwrap_err();
+    assert!(e.contains("COLORS_PALETTE"), "{e}");
+}

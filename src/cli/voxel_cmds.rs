@@ -38,6 +38,42 @@ pub struct BuildArgs {
     /// Octahedral normal bits (even; 32 ≈ lossless).
     #[arg(long, default_value_t = 32)]
     pub normal_bits: u32,
+    /// Geometry encoding: `all`, `plain` (offset-augmented DAG words), `nodes` (the
+    /// uncompressed NODES layout), or a comma list of implicit-offset, byte-offsets,
+    /// byte-pointers, mask8, entropy.
+    #[arg(long, default_value = "all")]
+    pub geometry: String,
+    /// Palette-compress the attribute arrays (seed Algorithm 1). Needs each attribute
+    /// array in memory once while the file is written (4 bytes per SVO node).
+    #[arg(long)]
+    pub palette: bool,
+}
+
+/// `--geometry` → None (NODES section) or the encode options.
+pub fn parse_geometry(s: &str) -> Result<Option<vastworld::dag::encode::EncodeOptions>> {
+    use vastworld::dag::encode::EncodeOptions;
+    Ok(match s {
+        "nodes" => None,
+        "all" => Some(EncodeOptions::all()),
+        "plain" => Some(EncodeOptions::plain()),
+        list => {
+            let mut o = EncodeOptions::plain();
+            for item in list.split(',').map(str::trim) {
+                match item {
+                    "implicit-offset" => o.implicit_first_offset = true,
+                    "byte-offsets" => o.byte_offsets = true,
+                    "byte-pointers" => o.byte_pointers = true,
+                    "mask8" => o.mask8 = true,
+                    "entropy" => o.entropy_pointers = true,
+                    other => bail!(
+                        "--geometry: unknown encoding `{other}` (all, plain, nodes, or a list of implicit-offset, \
+                         byte-offsets, byte-pointers, mask8, entropy)"
+                    ),
+                }
+            }
+            Some(o)
+        }
+    })
 }
 
 /// A loaded scene and its leaf source at the chosen level count.
@@ -152,7 +188,16 @@ pub fn build_cmd(a: &BuildArgs) -> Result<()> {
     info["color_clusters"] = quant.clusters.into();
     info["color_centers_lab"] = serde_json::to_value(&quant.centers)?;
     built.info = info.to_string();
-    built.save_mapped(&a.output, &|c| quant.apply(c), &|n| quantize::quantize_normal(n, nb))?;
+    let encoding = format::FileEncoding {
+        geometry: parse_geometry(&a.geometry)?,
+        palette: a.palette,
+    };
+    built.save_mapped(
+        &a.output,
+        &|c| quant.apply(c),
+        &|n| quantize::quantize_normal(n, nb),
+        encoding,
+    )?;
     let secs = t0.elapsed().as_secs_f64();
     println!(
         "built {}: L = {levels}, {voxels} voxels, {lambda} SVO nodes (Λ), {dag_nodes} DAG nodes",

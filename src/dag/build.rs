@@ -201,7 +201,7 @@ impl Built {
     /// Writes the .vwdag file directly, streaming the attributes: the attribute arrays are
     /// never held in memory (with `spill_dir` they go disk → disk).
     pub fn save(self, path: &std::path::Path) -> Result<(), BuildError> {
-        self.save_mapped(path, &|c| c, &|n| n)
+        self.save_mapped(path, &|c| c, &|n| n, Default::default())
     }
 
     /// [`Built::save`] with every color and normal passed through a map (quantization).
@@ -210,6 +210,7 @@ impl Built {
         path: &std::path::Path,
         color: &(dyn Fn(u32) -> u32 + Sync),
         normal: &(dyn Fn(u32) -> u32 + Sync),
+        encoding: super::format::FileEncoding,
     ) -> Result<(), BuildError> {
         use super::format::{FileParts, Section, save_with};
         let (nodes, counts, info) = (
@@ -223,6 +224,7 @@ impl Built {
             nodes: &nodes,
             svo_counts: &counts,
             build_info: &info,
+            encoding,
         };
         let mut mapped = Vec::new();
         save_with(path, &parts, &mut |sec, sink| {

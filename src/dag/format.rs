@@ -29,7 +29,8 @@ use super::{Attributes, Dag, DagLevel};
 use crate::voxel::{GridTransform, MAX_LEVELS};
 
 pub const MAGIC: &[u8; 8] = b"VWDAG\r\n\x1a";
-pub const VERSION: u32 = 1;
+/// v2 adds the GEOMETRY and *_PALETTE sections; v1 files still load.
+pub const VERSION: u32 = 2;
 const HEADER: usize = 32;
 const ENTRY: usize = 32;
 const MAX_SECTIONS: u32 = 64;
@@ -43,16 +44,58 @@ pub enum Section {
     Colors = 4,
     Normals = 5,
     Build = 6,
+    /// v2: the geometry in one of the [`super::encode`] encodings (replaces NODES).
+    Geometry = 7,
+    /// v2: palette-compressed colors ([`super::palette_io`]; replaces COLORS).
+    ColorsPalette = 8,
+    /// v2: palette-compressed normals (replaces NORMALS).
+    NormalsPalette = 9,
 }
 
-const ALL: [Section; 6] = [
+/// Which encodings a file uses (v2). v1 files are `FileEncoding::default()`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct FileEncoding {
+    /// None: the NODES section (our in-memory layout); Some: a GEOMETRY section.
+    pub geometry: Option<super::encode::EncodeOptions>,
+    /// Palette-compressed attribute sections.
+    pub palette: bool,
+}
+
+const ALL: [Section; 9] = [
     Section::Meta,
     Section::SvoCounts,
     Section::Nodes,
     Section::Colors,
     Section::Normals,
     Section::Build,
+    Section::Geometry,
+    Section::ColorsPalette,
+    Section::NormalsPalette,
 ];
+
+/// The sections a file with `enc` holds, in file order.
+fn sections_for(enc: FileEncoding) -> [Section; 6] {
+    [
+        Section::Meta,
+        Section::SvoCounts,
+        if enc.geometry.is_some() {
+            Section::Geometry
+        } else {
+            Section::Nodes
+        },
+        if enc.palette {
+            Section::ColorsPalette
+        } else {
+            Section::Colors
+        },
+        if enc.palette {
+            Section::NormalsPalette
+        } else {
+            Section::Normals
+        },
+        Section::Build,
+    ]
+}
 
 impl Section {
     fn name(self) -> &'static str {
@@ -63,6 +106,9 @@ impl Section {
             Self::Colors => "COLORS",
             Self::Normals => "NORMALS",
             Self::Build => "BUILD",
+            Self::Geometry => "GEOMETRY",
+            Self::ColorsPalette => "COLORS_PALETTE",
+            Self::NormalsPalette => "NORMALS_PALETTE",
         }
     }
 }
@@ -110,6 +156,7 @@ pub struct FileParts<'a> {
     pub nodes: &'a [DagLevel],
     pub svo_counts: &'a [u64],
     pub build_info: &'a str,
+    pub encoding: FileEncoding,
 }
 
 impl FileParts<'_> {
@@ -134,6 +181,24 @@ impl FileParts<'_> {
         let mut counts = Out::default();
         self.svo_counts.iter().for_each(|&c| counts.u64(c));
         counts.0
+    }
+
+    /// GEOMETRY: header length u32 | words length u32 | header | words.
+    fn geometry_bytes(&self, opts: super::encode::EncodeOptions) -> std::io::Result<Vec<u8>> {
+        let dag = Dag {
+            levels: self.levels,
+            grid: self.grid,
+            nodes: self.nodes.to_vec(),
+            attributes: Attributes::default(),
+            svo_counts: self.svo_counts.to_vec(),
+            build_info: String::new(),
+        };
+        let e = super::encode::encode(&dag, opts).map_err(|e| std::io::Error::other(e.to_string()))?;
+        let mut out = Out::default();
+        out.u32(e.header.len() as u32);
+        out.u32(e.words.len() as u32);
+        e.header.iter().chain(&e.words).for_each(|&w| out.u32(w));
+        Ok(out.0)
     }
 
     fn node_bytes(&self) -> Vec<u8> {
@@ -188,11 +253,12 @@ pub fn write_file<W: Write + std::io::Seek>(
     attrs: &mut AttrStream<'_>,
     w: &mut W,
 ) -> std::io::Result<()> {
-    let table_len = ENTRY * ALL.len();
+    let order = sections_for(parts.encoding);
+    let table_len = ENTRY * order.len();
     w.write_all(&vec![0u8; HEADER + table_len])?;
     let mut entries = Vec::new();
     let mut offset = (HEADER + table_len) as u64;
-    for sec in ALL {
+    for sec in order {
         let mut sw = SectionWriter {
             w: &mut *w,
             crc: crc32fast::Hasher::new(),
@@ -203,6 +269,21 @@ pub fn write_file<W: Write + std::io::Seek>(
             Section::Meta => sw.put(&parts.meta()),
             Section::SvoCounts => sw.put(&parts.counts()),
             Section::Nodes => sw.put(&parts.node_bytes()),
+            Section::Geometry => sw.put(&parts.geometry_bytes(parts.encoding.geometry.unwrap_or_default())?),
+            Section::ColorsPalette | Section::NormalsPalette => {
+                // Algorithm 1 is global: gather the array, compress, write the words.
+                let mut all = Vec::new();
+                let plain = if sec == Section::ColorsPalette {
+                    Section::Colors
+                } else {
+                    Section::Normals
+                };
+                attrs(plain, &mut |words: &[u32]| all.extend_from_slice(words))?;
+                let p = super::palette::compress(&all).map_err(|e| std::io::Error::other(e.to_string()))?;
+                drop(all);
+                let words = super::palette_io::to_words(&p);
+                sw.put(bytemuck::cast_slice(&words));
+            }
             Section::Colors | Section::Normals => {
                 let mut buf = Vec::new();
                 attrs(sec, &mut |words: &[u32]| {
@@ -234,7 +315,7 @@ pub fn write_file<W: Write + std::io::Seek>(
     let mut head = Out::default();
     head.0.extend_from_slice(MAGIC);
     head.u32(VERSION);
-    head.u32(ALL.len() as u32);
+    head.u32(order.len() as u32);
     head.u64(offset);
     head.u32(crc32fast::hash(&table.0));
     head.u32(0);
@@ -245,8 +326,9 @@ pub fn write_file<W: Write + std::io::Seek>(
     Ok(())
 }
 
-fn parts_of(dag: &Dag) -> FileParts<'_> {
+fn parts_of(dag: &Dag, encoding: FileEncoding) -> FileParts<'_> {
     FileParts {
+        encoding,
         levels: dag.levels,
         grid: dag.grid,
         nodes: &dag.nodes,
@@ -270,11 +352,17 @@ fn dag_attrs(dag: &Dag) -> impl FnMut(Section, &mut dyn FnMut(&[u32])) -> std::i
     }
 }
 
-/// Serializes `dag` into the bytes of a .vwdag file.
+/// Serializes `dag` into the bytes of a .vwdag file (plain sections).
 pub fn to_bytes(dag: &Dag) -> Vec<u8> {
+    to_bytes_with(dag, FileEncoding::default()).expect("plain sections cannot fail to encode")
+}
+
+/// Serializes `dag` with the given encodings (an encoding can fail, e.g. a level too big for
+/// 30-bit entropy pointers).
+pub fn to_bytes_with(dag: &Dag, encoding: FileEncoding) -> std::io::Result<Vec<u8>> {
     let mut cur = std::io::Cursor::new(Vec::new());
-    write_file(&parts_of(dag), &mut dag_attrs(dag), &mut cur).expect("writing to memory cannot fail");
-    cur.into_inner()
+    write_file(&parts_of(dag, encoding), &mut dag_attrs(dag), &mut cur)?;
+    Ok(cur.into_inner())
 }
 
 /// Writes a file at `path` through a temporary file in the same directory that is renamed
@@ -303,7 +391,11 @@ pub fn save_with(path: &Path, parts: &FileParts<'_>, attrs: &mut AttrStream<'_>)
 
 /// Writes `dag` to `path` (atomically: temporary file, then rename).
 pub fn save(dag: &Dag, path: &Path) -> Result<(), FormatError> {
-    save_with(path, &parts_of(dag), &mut dag_attrs(dag))
+    save_encoded(dag, path, FileEncoding::default())
+}
+
+pub fn save_encoded(dag: &Dag, path: &Path, encoding: FileEncoding) -> Result<(), FormatError> {
+    save_with(path, &parts_of(dag, encoding), &mut dag_attrs(dag))
 }
 
 /// Bounds-checked little-endian reader over one section.
@@ -367,98 +459,10 @@ fn u64s(b: &[u8]) -> Vec<u64> {
         .collect()
 }
 
-/// Parses and validates the bytes of a .vwdag file.
-pub fn from_bytes(b: &[u8]) -> Result<Dag, String> {
-    let mut h = Reader {
-        b,
-        at: 0,
-        what: "header",
-    };
-    if h.take(8).ok() != Some(MAGIC.as_slice()) {
-        return Err("not a .vwdag file (bad magic)".into());
-    }
-    let version = h.u32()?;
-    if version != VERSION {
-        return Err(format!(
-            "unsupported .vwdag version {version} (this build reads {VERSION})"
-        ));
-    }
-    let count = h.u32()?;
-    if count == 0 || count > MAX_SECTIONS {
-        return Err(format!("section count {count} is out of range (1..={MAX_SECTIONS})"));
-    }
-    let file_len = h.u64()?;
-    if file_len != b.len() as u64 {
-        return Err(format!(
-            "file is {} bytes but its header says {file_len} (truncated or padded)",
-            b.len()
-        ));
-    }
-    let table_crc = h.u32()?;
-    h.u32()?;
-    let mut t = Reader {
-        b: h.take(count as u64 * ENTRY as u64)?,
-        at: 0,
-        what: "section table",
-    };
-    if crc32fast::hash(t.b) != table_crc {
-        return Err("section table checksum mismatch".into());
-    }
-    let mut found: [Option<&[u8]>; 7] = [None; 7];
-    for _ in 0..count {
-        let kind = t.u32()?;
-        t.u32()?;
-        let (offset, length, crc) = (t.u64()?, t.u64()?, t.u32()?);
-        t.u32()?;
-        let end = offset
-            .checked_add(length)
-            .filter(|&e| e <= b.len() as u64 && offset >= (HEADER + ENTRY * count as usize) as u64)
-            .ok_or_else(|| format!("section {kind} at {offset}+{length} lies outside the file"))?;
-        let bytes = &b[offset as usize..end as usize];
-        let Some(sec) = ALL.iter().find(|s| **s as u32 == kind) else {
-            continue; // unknown sections are skipped (forward compatibility)
-        };
-        if crc32fast::hash(bytes) != crc {
-            return Err(format!("section {} checksum mismatch (corrupted)", sec.name()));
-        }
-        if found[kind as usize].replace(bytes).is_some() {
-            return Err(format!("section {} appears twice", sec.name()));
-        }
-    }
-    let get = |s: Section| found[s as usize].ok_or_else(|| format!("section {} is missing", s.name()));
-
-    let mut m = Reader {
-        b: get(Section::Meta)?,
-        at: 0,
-        what: "META",
-    };
-    let levels = m.u32()?;
-    m.u32()?;
-    if levels == 0 || levels > MAX_LEVELS {
-        return Err(format!("META: levels = {levels} (must be 1..={MAX_LEVELS})"));
-    }
-    let origin = DVec3::new(m.f64()?, m.f64()?, m.f64()?);
-    let scale = m.f64()?;
-    if !(origin.is_finite() && scale.is_finite() && scale > 0.0) {
-        return Err("META: the world→grid transform is not finite and positive".into());
-    }
-    let lambda = m.u64()?;
-    let voxels = m.u64()?;
-    m.done()?;
-
-    let mut c = Reader {
-        b: get(Section::SvoCounts)?,
-        at: 0,
-        what: "SVO_COUNTS",
-    };
-    let svo_counts = u64s(c.array(levels as u64 + 1, 8)?);
-    c.done()?;
-    if svo_counts.last() != Some(&voxels) {
-        return Err("SVO_COUNTS: leaf count differs from META".into());
-    }
-
+/// The NODES section: per level counts, masks, first, children, offsets (canonical packing).
+fn parse_nodes(b: &[u8], levels: u32) -> Result<Vec<DagLevel>, String> {
     let mut r = Reader {
-        b: get(Section::Nodes)?,
+        b: b,
         at: 0,
         what: "NODES",
     };
@@ -503,6 +507,137 @@ pub fn from_bytes(b: &[u8]) -> Result<Dag, String> {
         });
     }
     r.done()?;
+    Ok(nodes)
+}
+
+/// Parses and validates the bytes of a .vwdag file.
+pub fn from_bytes(b: &[u8]) -> Result<Dag, String> {
+    from_bytes_encoded(b).map(|(d, _)| d)
+}
+
+/// [`from_bytes`], also telling which encodings the file used.
+pub fn from_bytes_encoded(b: &[u8]) -> Result<(Dag, FileEncoding), String> {
+    let mut h = Reader {
+        b,
+        at: 0,
+        what: "header",
+    };
+    if h.take(8).ok() != Some(MAGIC.as_slice()) {
+        return Err("not a .vwdag file (bad magic)".into());
+    }
+    let version = h.u32()?;
+    if version == 0 || version > VERSION {
+        return Err(format!(
+            "unsupported .vwdag version {version} (this build reads versions 1..={VERSION})"
+        ));
+    }
+    let count = h.u32()?;
+    if count == 0 || count > MAX_SECTIONS {
+        return Err(format!("section count {count} is out of range (1..={MAX_SECTIONS})"));
+    }
+    let file_len = h.u64()?;
+    if file_len != b.len() as u64 {
+        return Err(format!(
+            "file is {} bytes but its header says {file_len} (truncated or padded)",
+            b.len()
+        ));
+    }
+    let table_crc = h.u32()?;
+    h.u32()?;
+    let mut t = Reader {
+        b: h.take(count as u64 * ENTRY as u64)?,
+        at: 0,
+        what: "section table",
+    };
+    if crc32fast::hash(t.b) != table_crc {
+        return Err("section table checksum mismatch".into());
+    }
+    let mut found: [Option<&[u8]>; 10] = [None; 10];
+    for _ in 0..count {
+        let kind = t.u32()?;
+        t.u32()?;
+        let (offset, length, crc) = (t.u64()?, t.u64()?, t.u32()?);
+        t.u32()?;
+        let end = offset
+            .checked_add(length)
+            .filter(|&e| e <= b.len() as u64 && offset >= (HEADER + ENTRY * count as usize) as u64)
+            .ok_or_else(|| format!("section {kind} at {offset}+{length} lies outside the file"))?;
+        let bytes = &b[offset as usize..end as usize];
+        let Some(sec) = ALL
+            .iter()
+            .find(|s| **s as u32 == kind && (version >= 2 || **s as u32 <= 6))
+        else {
+            continue; // unknown sections are skipped (forward compatibility)
+        };
+        if crc32fast::hash(bytes) != crc {
+            return Err(format!("section {} checksum mismatch (corrupted)", sec.name()));
+        }
+        if found[kind as usize].replace(bytes).is_some() {
+            return Err(format!("section {} appears twice", sec.name()));
+        }
+    }
+    let get = |s: Section| found[s as usize].ok_or_else(|| format!("section {} is missing", s.name()));
+
+    let mut m = Reader {
+        b: get(Section::Meta)?,
+        at: 0,
+        what: "META",
+    };
+    let levels = m.u32()?;
+    m.u32()?;
+    if levels == 0 || levels > MAX_LEVELS {
+        return Err(format!("META: levels = {levels} (must be 1..={MAX_LEVELS})"));
+    }
+    let origin = DVec3::new(m.f64()?, m.f64()?, m.f64()?);
+    let scale = m.f64()?;
+    if !(origin.is_finite() && scale.is_finite() && scale > 0.0) {
+        return Err("META: the world→grid transform is not finite and positive".into());
+    }
+    let lambda = m.u64()?;
+    let voxels = m.u64()?;
+    m.done()?;
+
+    let mut c = Reader {
+        b: get(Section::SvoCounts)?,
+        at: 0,
+        what: "SVO_COUNTS",
+    };
+    let svo_counts = u64s(c.array(levels as u64 + 1, 8)?);
+    c.done()?;
+    if svo_counts.last() != Some(&voxels) {
+        return Err("SVO_COUNTS: leaf count differs from META".into());
+    }
+
+    let has = |s: Section| found[s as usize].is_some();
+    if has(Section::Nodes) == has(Section::Geometry) {
+        return Err("exactly one of the sections NODES and GEOMETRY must be present".into());
+    }
+    let mut encoding = FileEncoding::default();
+    let mut nodes: Vec<DagLevel> = if has(Section::Geometry) {
+        let g = get(Section::Geometry)?;
+        if g.len() < 8 || g.len() % 4 != 0 {
+            return Err("GEOMETRY: section is truncated".into());
+        }
+        let w = u32s(g);
+        let (hl, wl) = (w[0] as u64, w[1] as u64);
+        if 2 + hl + wl != w.len() as u64 {
+            return Err(format!(
+                "GEOMETRY: {hl} header + {wl} data words do not fill {} words",
+                w.len() - 2
+            ));
+        }
+        let (opts, levels_decoded) = super::encoded_load::decode_levels(&w[2..2 + hl as usize], &w[2 + hl as usize..])?;
+        if levels_decoded.len() != levels as usize {
+            return Err(format!("GEOMETRY: {} levels, META says {levels}", levels_decoded.len()));
+        }
+        if levels_decoded[0].masks.len() != 1 {
+            return Err("GEOMETRY: the root level must have exactly 1 node".into());
+        }
+        encoding.geometry = Some(opts);
+        levels_decoded
+    } else {
+        parse_nodes(get(Section::Nodes)?, levels)?
+    };
     // Children in range, then subtree sizes bottom-up, checking every stored offset.
     for d in (0..levels as usize).rev() {
         let lowest = d + 1 == levels as usize;
@@ -552,19 +687,47 @@ pub fn from_bytes(b: &[u8]) -> Result<Dag, String> {
         }
         Ok(u32s(b))
     };
-    let attributes = Attributes {
-        colors: attr(Section::Colors)?,
-        normals: attr(Section::Normals)?,
+    let pal = |s: Section, what: &str| -> Result<Vec<u32>, String> {
+        let b = get(s)?;
+        if b.len() % 4 != 0 {
+            return Err(format!("{what}: section length is not whole words"));
+        }
+        let (_, values) = super::palette_io::from_words(&u32s(b), what)?;
+        if values.len() as u64 != lambda {
+            return Err(format!("{what}: {} entries for Λ = {lambda}", values.len()));
+        }
+        Ok(values)
+    };
+    encoding.palette = has(Section::ColorsPalette);
+    if has(Section::ColorsPalette) != has(Section::NormalsPalette)
+        || has(Section::Colors) == has(Section::ColorsPalette)
+        || has(Section::Normals) == has(Section::NormalsPalette)
+    {
+        return Err("the attribute sections must be COLORS + NORMALS or COLORS_PALETTE + NORMALS_PALETTE".into());
+    }
+    let attributes = if encoding.palette {
+        Attributes {
+            colors: pal(Section::ColorsPalette, "COLORS_PALETTE")?,
+            normals: pal(Section::NormalsPalette, "NORMALS_PALETTE")?,
+        }
+    } else {
+        Attributes {
+            colors: attr(Section::Colors)?,
+            normals: attr(Section::Normals)?,
+        }
     };
     let build_info = String::from_utf8(get(Section::Build)?.to_vec()).map_err(|_| "BUILD: not UTF-8")?;
-    Ok(Dag {
-        levels,
-        grid: GridTransform { levels, origin, scale },
-        nodes,
-        attributes,
-        svo_counts,
-        build_info,
-    })
+    Ok((
+        Dag {
+            levels,
+            grid: GridTransform { levels, origin, scale },
+            nodes,
+            attributes,
+            svo_counts,
+            build_info,
+        },
+        encoding,
+    ))
 }
 
 /// Loads and validates a .vwdag file (memory-mapped).
