@@ -462,7 +462,7 @@ fn u64s(b: &[u8]) -> Vec<u64> {
 /// The NODES section: per level counts, masks, first, children, offsets (canonical packing).
 fn parse_nodes(b: &[u8], levels: u32) -> Result<Vec<DagLevel>, String> {
     let mut r = Reader {
-        b: b,
+        b,
         at: 0,
         what: "NODES",
     };
