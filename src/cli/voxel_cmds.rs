@@ -233,10 +233,22 @@ pub struct StatsArgs {
     /// Print the attribute quantization error recorded at build time.
     #[arg(long)]
     pub quality: bool,
+    /// Compute and print the seed's Tables 2.1–2.4 for this scene (with --json: as JSON).
+    #[arg(long)]
+    pub tables: bool,
 }
 
 pub fn stats_cmd(a: &StatsArgs) -> Result<()> {
     let dag = format::load(&a.file)?;
+    if a.tables {
+        let t = vastworld::dag::tables::tables(&dag, &[24, 14, 12], &[32, 12], 12).map_err(anyhow::Error::msg)?;
+        if a.json {
+            println!("{}", serde_json::to_string_pretty(&t)?);
+        } else {
+            vastworld::dag::tables::print(&t);
+        }
+        return Ok(());
+    }
     let bytes = std::fs::metadata(&a.file)?.len();
     let node_bytes: Vec<u64> = dag.nodes.iter().map(format::node_section_bytes).collect();
     let levels: Vec<_> = (0..=dag.levels as usize)

@@ -18,6 +18,7 @@ pub mod palette;
 pub mod palette_io;
 pub mod quantize;
 pub mod query;
+pub mod tables;
 pub mod trace;
 pub mod verify;
 
