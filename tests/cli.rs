@@ -139,3 +139,58 @@ fn bad_arguments_are_clear_errors_and_keep_existing_files() {
     ]);
     assert!(!o.status.success(), "{}", text(&o));
 }
+
+/// The errors `--quality` reports are recomputed here independently: per entry, from the
+/// lossless and the quantized builds of the same scene (same geometry → same pre-order).
+#[test]
+fn quantization_quality_is_recomputed_independently() {
+    let dir = tempfile::tempdir().unwrap();
+    let vox = data("vox/monu16.vox");
+    let (exact, lossy) = (dir.path().join("e.vwdag"), dir.path().join("q.vwdag"));
+    let o = run(&[
+        "build",
+        vox.to_str().unwrap(),
+        "-o",
+        exact.to_str().unwrap(),
+        "--palette",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let o = run(&[
+        "build",
+        vox.to_str().unwrap(),
+        "-o",
+        lossy.to_str().unwrap(),
+        "--color-bits",
+        "5",
+        "--normal-bits",
+        "8",
+        "--geometry",
+        "byte-offsets,mask8",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let e = vastworld::dag::format::load(&exact).unwrap();
+    let q = vastworld::dag::format::load(&lossy).unwrap();
+    assert_eq!(e.nodes, q.nodes);
+    let mine = vastworld::dag::quantize::quality(
+        &e.attributes.colors,
+        &q.attributes.colors,
+        &e.attributes.normals,
+        &q.attributes.normals,
+    );
+    let o = run(&["stats", lossy.to_str().unwrap(), "--json"]);
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let rep: vastworld::dag::quantize::Quality = serde_json::from_value(j["build"]["quality"].clone()).unwrap();
+    assert!(mine.delta_e94_mean > 0.0, "5-bit colors must lose something");
+    let close = |a: f64, b: f64| (a - b).abs() <= 1e-6 * a.abs().max(1.0);
+    assert!(close(mine.delta_e94_mean, rep.delta_e94_mean), "{mine:?} vs {rep:?}");
+    assert!(close(mine.delta_e94_max, rep.delta_e94_max), "{mine:?} vs {rep:?}");
+    assert_eq!(mine.rgb_max, rep.rgb_max);
+    for k in 0..3 {
+        assert!(close(mine.rgb_mean[k], rep.rgb_mean[k]));
+    }
+    assert!(close(mine.normal_deg_mean, rep.normal_deg_mean) && close(mine.normal_deg_max, rep.normal_deg_max));
+    let distinct: std::collections::HashSet<u32> = q.attributes.colors.iter().copied().collect();
+    assert!(distinct.len() <= 32);
+    let o = run(&["stats", lossy.to_str().unwrap(), "--quality"]);
+    assert!(text(&o).contains("CIE94"), "{}", text(&o));
+}

@@ -333,3 +333,34 @@ fn monu1_colors_round_trip() {
         100.0 * s.bits_per_entry() / 24.0
     );
 }
+
+/// The seed's Fig. 2.3 example, scaled so that the 128-bit directory entries amortize:
+/// 7 materials in 4 blocks — B0 one value (ω = 0), B1 two values (ω = 1), B2 four values
+/// (ω = 2), B3 the same two values as B1 — giving 3 palettes, one shared by B1 and B3.
+#[test]
+fn seed_figure_2_3_example() {
+    let m = [0x10u32, 0x20, 0x30, 0x40, 0x50, 0x60, 0x70];
+    let block =
+        |vals: &[u32], n: usize, run: usize| -> Vec<u32> { (0..n).map(|i| vals[(i / run) % vals.len()]).collect() };
+    let mut input = block(&m[0..1], 2000, 1);
+    input.extend(block(&m[1..3], 2000, 20));
+    input.extend(block(&m[3..7], 2000, 20));
+    input.extend(block(&m[1..3], 2000, 20));
+    let a = round_trip(&input);
+    assert_eq!(a.materials, m.to_vec());
+    assert_eq!(
+        a.block_count(),
+        4,
+        "{:?}",
+        (0..a.block_count()).map(|b| a.block(b)).collect::<Vec<_>>()
+    );
+    let blocks: Vec<_> = (0..4).map(|b| a.block(b)).collect();
+    assert_eq!(blocks.iter().map(|b| b.omega).collect::<Vec<_>>(), vec![0, 1, 2, 1]);
+    assert_eq!(
+        blocks.iter().map(|b| b.start).collect::<Vec<_>>(),
+        vec![0, 2000, 4000, 6000]
+    );
+    assert_eq!(a.palette_count, 3);
+    assert_eq!(blocks[1].palette, blocks[3].palette, "B1 and B3 share their palette");
+    assert_ne!(blocks[0].palette, blocks[1].palette);
+}
