@@ -12,7 +12,14 @@
 //! COLORS    (4)   Λ × u32 packed sRGB8 colors, depth-first pre-order
 //! NORMALS   (5)   Λ × u32 packed octahedral normals
 //! BUILD     (6)   UTF-8 JSON: how the file was built
+//! GEOMETRY  (7)   v2, instead of NODES: header words h u32 | data words w u32 | header | data
+//!                 (an [`super::encode`] encoding; decoded and checked on load)
+//! COLORS_PALETTE (8), NORMALS_PALETTE (9)
+//!                 v2, instead of COLORS / NORMALS: [`super::palette_io`] sections
 //! ```
+//!
+//! Version 2 files write NODES or GEOMETRY and plain or palette attribute sections as the
+//! build chose; version 1 files (plain sections only) still load.
 //!
 //! The loader trusts nothing: lengths and checksums first, then every count against its
 //! section before allocating, masks non-empty, children packed canonically and in range,
