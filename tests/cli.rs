@@ -153,6 +153,10 @@ fn quantization_quality_is_recomputed_independently() {
         "-o",
         exact.to_str().unwrap(),
         "--palette",
+        "--color-bits",
+        "24",
+        "--normal-bits",
+        "32",
     ]);
     assert!(o.status.success(), "{}", text(&o));
     let o = run(&[
@@ -188,7 +192,10 @@ fn quantization_quality_is_recomputed_independently() {
     for k in 0..3 {
         assert!(close(mine.rgb_mean[k], rep.rgb_mean[k]));
     }
-    assert!(close(mine.normal_deg_mean, rep.normal_deg_mean) && close(mine.normal_deg_max, rep.normal_deg_max));
+    assert!(
+        close(mine.normal_deg_mean, rep.normal_deg_mean) && close(mine.normal_deg_max, rep.normal_deg_max),
+        "{mine:?} vs {rep:?}"
+    );
     let distinct: std::collections::HashSet<u32> = q.attributes.colors.iter().copied().collect();
     assert!(distinct.len() <= 32);
     let o = run(&["stats", lossy.to_str().unwrap(), "--quality"]);

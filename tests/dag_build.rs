@@ -526,3 +526,42 @@ fn encoded_files_round_trip_and_reject_corruption() {
     let e = from_bytes(&patch_section(&bytes, 8, |s| s.truncate(s.len() - 4))).unwrap_err();
     assert!(e.contains("COLORS_PALETTE"), "{e}");
 }
+
+/// The optional 8-bit reflectance attribute: averaged like colors, stored only when some
+/// voxel reflects, and round-tripped through plain and palette-compressed files.
+#[test]
+fn reflectance_attribute_round_trips() {
+    use vastworld::dag::format::{FileEncoding, from_bytes_encoded, to_bytes_with};
+    let mut scene = vastworld::mesh::Mesh::demo().to_scene();
+    let shiny = Material {
+        reflectance: 0.6,
+        ..Default::default()
+    };
+    scene.materials.push(shiny);
+    // The second half of the triangles reflect.
+    let n = scene.triangle_material.len();
+    for m in &mut scene.triangle_material[n / 2..] {
+        *m = 1;
+    }
+    let src = MeshSource::new(&scene, 6).unwrap();
+    let dag = build_with(&src, src.grid, 4);
+    let r = &dag.attributes.reflectance;
+    assert_eq!(r.len() as u64, dag.svo_node_count());
+    assert!(r.contains(&153) && r.contains(&0), "pure voxels of both kinds");
+    assert!(
+        r.iter().any(|&v| v > 0 && v < 153),
+        "mixed voxels and inner nodes average"
+    );
+    for palette in [false, true] {
+        let enc = FileEncoding {
+            geometry: None,
+            palette,
+        };
+        let (back, _) = from_bytes_encoded(&to_bytes_with(&dag, enc).unwrap()).unwrap();
+        assert_eq!(back, dag);
+    }
+    // A scene without reflective materials stores no reflectance.
+    let plain = vastworld::mesh::Mesh::demo().to_scene();
+    let src = MeshSource::new(&plain, 5).unwrap();
+    assert!(build_with(&src, src.grid, 5).attributes.reflectance.is_empty());
+}

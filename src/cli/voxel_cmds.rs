@@ -7,7 +7,7 @@ use clap::{Args, ValueEnum};
 use glam::Vec3;
 
 use vastworld::camera::{Camera, parse_vec3};
-use vastworld::dag::build::{BuildOptions, build_parts};
+use vastworld::dag::build::{AttrKind, BuildOptions, build_parts};
 use vastworld::dag::format;
 use vastworld::dag::trace::{TraceOptions, render};
 use vastworld::dag::verify::verify_mapped;
@@ -33,10 +33,10 @@ pub struct BuildArgs {
     #[arg(long)]
     pub summary_json: bool,
     /// Color bits: 2^bits CIELAB clusters (24 = lossless).
-    #[arg(long, default_value_t = 24)]
+    #[arg(long, default_value_t = 12)]
     pub color_bits: u32,
     /// Octahedral normal bits (even; 32 ≈ lossless).
-    #[arg(long, default_value_t = 32)]
+    #[arg(long, default_value_t = 12)]
     pub normal_bits: u32,
     /// Geometry encoding: `all`, `plain` (offset-augmented DAG words), `nodes` (the
     /// uncompressed NODES layout), or a comma list of implicit-offset, byte-offsets,
@@ -157,7 +157,7 @@ pub fn build_cmd(a: &BuildArgs) -> Result<()> {
     // Quantization: cluster the color histogram, measure the error exactly (per distinct
     // color × count; normals per entry), record it in the build section, then write.
     let mut hist = rustc_hash::FxHashMap::default();
-    built.preorder(false, &mut |w| {
+    built.preorder(AttrKind::Color, &mut |w| {
         for &c in w {
             *hist.entry(c | 0xff00_0000).or_default() += 1u64;
         }
@@ -167,7 +167,7 @@ pub fn build_cmd(a: &BuildArgs) -> Result<()> {
     let nb = a.normal_bits;
     if nb < 32 {
         let (mut sum, mut max) = (0.0f64, 0.0f64);
-        built.preorder(true, &mut |w| {
+        built.preorder(AttrKind::Normal, &mut |w| {
             for &n in w {
                 let q = quantize::quantize_normal(n, nb);
                 if q != n {
@@ -326,7 +326,7 @@ pub fn stats_cmd(a: &StatsArgs) -> Result<()> {
         }
     }
     println!(
-        "  sections: NODES {} B, COLORS {} B, NORMALS {} B, BUILD {} B; file {} B",
+        "  sections (as decoded): NODES {} B, COLORS {} B, NORMALS {} B, BUILD {} B; file {} B",
         node_bytes.iter().sum::<u64>(),
         4 * dag.svo_node_count(),
         4 * dag.svo_node_count(),

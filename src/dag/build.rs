@@ -134,18 +134,42 @@ pub struct Built {
     upper: Vec<Vec<UpperNode>>,
     colors: Stream,
     normals: Stream,
+    reflectance: Stream,
+    /// Some voxel has a reflectance > 0 (the attribute is stored only then).
+    pub has_reflectance: bool,
     chunk_lens: Vec<u64>,
+}
+
+/// One of the attribute arrays.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum AttrKind {
+    Color,
+    Normal,
+    Reflectance,
+}
+
+/// 8-bit reflectance (kept in a u32 word while streaming).
+pub fn pack_reflectance(r: f32) -> u32 {
+    (r.clamp(0.0, 1.0) * 255.0).round() as u32
+}
+
+fn pack(kind: AttrKind, a: &Attr) -> u32 {
+    match kind {
+        AttrKind::Color => pack_color(a.color),
+        AttrKind::Normal => pack_normal(a.normal),
+        AttrKind::Reflectance => pack_reflectance(a.reflectance),
+    }
 }
 
 impl Built {
     /// Streams the pre-order array of one attribute: upper nodes interleaved with the
     /// sub-cube chunks, which the walk meets in the order they were written.
-    pub fn preorder(&mut self, normals: bool, sink: &mut dyn FnMut(&[u32])) -> std::io::Result<()> {
+    pub fn preorder(&mut self, kind: AttrKind, sink: &mut dyn FnMut(&[u32])) -> std::io::Result<()> {
         fn walk(
             upper: &[Vec<UpperNode>],
             lens: &[u64],
             stream: &mut Stream,
-            normals: bool,
+            kind: AttrKind,
             u: usize,
             i: usize,
             sink: &mut dyn FnMut(&[u32]),
@@ -154,19 +178,19 @@ impl Built {
             if u + 1 == upper.len() {
                 return stream.read(lens[n.chunk], sink);
             }
-            sink(&[if normals {
-                pack_normal(n.attr.normal)
-            } else {
-                pack_color(n.attr.color)
-            }]);
+            sink(&[pack(kind, &n.attr)]);
             for j in n.first as usize..n.first as usize + n.mask.count_ones() as usize {
-                walk(upper, lens, stream, normals, u + 1, j, sink)?;
+                walk(upper, lens, stream, kind, u + 1, j, sink)?;
             }
             Ok(())
         }
-        let stream = if normals { &mut self.normals } else { &mut self.colors };
+        let stream = match kind {
+            AttrKind::Color => &mut self.colors,
+            AttrKind::Normal => &mut self.normals,
+            AttrKind::Reflectance => &mut self.reflectance,
+        };
         stream.rewind()?;
-        walk(&self.upper, &self.chunk_lens, stream, normals, 0, 0, sink)
+        walk(&self.upper, &self.chunk_lens, stream, kind, 0, 0, sink)
     }
 
     fn lambda(&self) -> u64 {
@@ -179,9 +203,16 @@ impl Built {
         let mut attributes = Attributes {
             colors: Vec::with_capacity(total),
             normals: Vec::with_capacity(total),
+            reflectance: Vec::new(),
         };
-        self.preorder(false, &mut |w| attributes.colors.extend_from_slice(w))?;
-        self.preorder(true, &mut |w| attributes.normals.extend_from_slice(w))?;
+        self.preorder(AttrKind::Color, &mut |w| attributes.colors.extend_from_slice(w))?;
+        self.preorder(AttrKind::Normal, &mut |w| attributes.normals.extend_from_slice(w))?;
+        if self.has_reflectance {
+            attributes.reflectance.reserve(total);
+            self.preorder(AttrKind::Reflectance, &mut |w| {
+                attributes.reflectance.extend(w.iter().map(|&v| v as u8))
+            })?;
+        }
         if attributes.colors.len() != total || attributes.normals.len() != total {
             return Err(BuildError::Invalid(format!(
                 "internal: {} attributes for {total} SVO nodes",
@@ -225,12 +256,17 @@ impl Built {
             svo_counts: &counts,
             build_info: &info,
             encoding,
+            reflectance: self.has_reflectance,
         };
         let mut mapped = Vec::new();
+        let same = |v: u32| v;
         save_with(path, &parts, &mut |sec, sink| {
-            let is_normal = sec == Section::Normals;
-            let f = if is_normal { normal } else { color };
-            self.preorder(is_normal, &mut |w| {
+            let (kind, f): (AttrKind, &(dyn Fn(u32) -> u32 + Sync)) = match sec {
+                Section::Normals => (AttrKind::Normal, normal),
+                Section::Reflectance => (AttrKind::Reflectance, &same),
+                _ => (AttrKind::Color, color),
+            };
+            self.preorder(kind, &mut |w| {
                 mapped.clear();
                 mapped.extend(w.iter().map(|&v| f(v)));
                 sink(&mapped);
@@ -282,6 +318,7 @@ impl Table {
 struct Attr {
     color: Vec3,
     normal: Vec3,
+    reflectance: f32,
 }
 
 impl From<LeafAttr> for Attr {
@@ -289,6 +326,7 @@ impl From<LeafAttr> for Attr {
         Self {
             color: a.color,
             normal: a.normal,
+            reflectance: a.reflectance,
         }
     }
 }
@@ -301,6 +339,7 @@ fn average(children: &[Attr]) -> Attr {
     let normal = children.iter().map(|a| a.normal).sum::<Vec3>();
     Attr {
         color,
+        reflectance: children.iter().map(|a| a.reflectance).sum::<f32>() / n,
         normal: normal.normalize_or(children[0].normal),
     }
 }
@@ -354,6 +393,7 @@ fn emit_preorder(svo: &LocalSvo, d: usize, i: usize, out: &mut Attributes) {
     let a = l.attrs[i];
     out.colors.push(pack_color(a.color));
     out.normals.push(pack_normal(a.normal));
+    out.reflectance.push(pack_reflectance(a.reflectance) as u8);
     if d + 1 == svo.levels.len() {
         return;
     }
@@ -406,6 +446,8 @@ pub fn build_parts(
     let mut roots: Vec<UpperNode> = Vec::new();
     let mut colors = Stream::new(opts.spill_dir.as_deref())?;
     let mut normals = Stream::new(opts.spill_dir.as_deref())?;
+    let mut reflectance = Stream::new(opts.spill_dir.as_deref())?;
+    let mut has_reflectance = false;
     let mut chunk_lens: Vec<u64> = Vec::new();
     let batch_size = if opts.batch == 0 {
         rayon::current_num_threads()
@@ -455,6 +497,9 @@ pub fn build_parts(
             chunk_lens.push(chunk.colors.len() as u64);
             colors.push(&chunk.colors)?;
             normals.push(&chunk.normals)?;
+            has_reflectance |= chunk.reflectance.iter().any(|&r| r > 0);
+            let words: Vec<u32> = chunk.reflectance.iter().map(|&r| r as u32).collect();
+            reflectance.push(&words)?;
         }
         if let Some(b) = &bar {
             b.inc(batch.len() as u64);
@@ -515,6 +560,8 @@ pub fn build_parts(
         upper,
         colors,
         normals,
+        reflectance,
+        has_reflectance,
         chunk_lens,
     })
 }

@@ -966,6 +966,7 @@ mod tests {
             attributes: Attributes {
                 colors: vec![5, 5, 1, 9, 5, 1, 9],
                 normals: vec![0; 7],
+                reflectance: vec![],
             },
             svo_counts: vec![1, 2, 4],
             build_info: "{}".into(),

@@ -57,6 +57,10 @@ pub enum Section {
     ColorsPalette = 8,
     /// v2: palette-compressed normals (replaces NORMALS).
     NormalsPalette = 9,
+    /// v2, optional: Λ × u8 mirror reflectance.
+    Reflectance = 10,
+    /// v2, optional: palette-compressed reflectance (with palette-compressed files).
+    ReflectancePalette = 11,
 }
 
 /// Which encodings a file uses (v2). v1 files are `FileEncoding::default()`.
@@ -68,7 +72,7 @@ pub struct FileEncoding {
     pub palette: bool,
 }
 
-const ALL: [Section; 9] = [
+const ALL: [Section; 11] = [
     Section::Meta,
     Section::SvoCounts,
     Section::Nodes,
@@ -78,30 +82,25 @@ const ALL: [Section; 9] = [
     Section::Geometry,
     Section::ColorsPalette,
     Section::NormalsPalette,
+    Section::Reflectance,
+    Section::ReflectancePalette,
 ];
 
 /// The sections a file with `enc` holds, in file order.
-fn sections_for(enc: FileEncoding) -> [Section; 6] {
-    [
+fn sections_for(enc: FileEncoding, reflectance: bool) -> Vec<Section> {
+    let pick = |on: bool, a: Section, b: Section| if on { a } else { b };
+    let mut v = vec![
         Section::Meta,
         Section::SvoCounts,
-        if enc.geometry.is_some() {
-            Section::Geometry
-        } else {
-            Section::Nodes
-        },
-        if enc.palette {
-            Section::ColorsPalette
-        } else {
-            Section::Colors
-        },
-        if enc.palette {
-            Section::NormalsPalette
-        } else {
-            Section::Normals
-        },
-        Section::Build,
-    ]
+        pick(enc.geometry.is_some(), Section::Geometry, Section::Nodes),
+        pick(enc.palette, Section::ColorsPalette, Section::Colors),
+        pick(enc.palette, Section::NormalsPalette, Section::Normals),
+    ];
+    if reflectance {
+        v.push(pick(enc.palette, Section::ReflectancePalette, Section::Reflectance));
+    }
+    v.push(Section::Build);
+    v
 }
 
 impl Section {
@@ -116,6 +115,8 @@ impl Section {
             Self::Geometry => "GEOMETRY",
             Self::ColorsPalette => "COLORS_PALETTE",
             Self::NormalsPalette => "NORMALS_PALETTE",
+            Self::Reflectance => "REFLECTANCE",
+            Self::ReflectancePalette => "REFLECTANCE_PALETTE",
         }
     }
 }
@@ -164,6 +165,8 @@ pub struct FileParts<'a> {
     pub svo_counts: &'a [u64],
     pub build_info: &'a str,
     pub encoding: FileEncoding,
+    /// Write the reflectance attribute.
+    pub reflectance: bool,
 }
 
 impl FileParts<'_> {
@@ -260,12 +263,12 @@ pub fn write_file<W: Write + std::io::Seek>(
     attrs: &mut AttrStream<'_>,
     w: &mut W,
 ) -> std::io::Result<()> {
-    let order = sections_for(parts.encoding);
+    let order = sections_for(parts.encoding, parts.reflectance);
     let table_len = ENTRY * order.len();
     w.write_all(&vec![0u8; HEADER + table_len])?;
     let mut entries = Vec::new();
     let mut offset = (HEADER + table_len) as u64;
-    for sec in order {
+    for &sec in &order {
         let mut sw = SectionWriter {
             w: &mut *w,
             crc: crc32fast::Hasher::new(),
@@ -277,13 +280,21 @@ pub fn write_file<W: Write + std::io::Seek>(
             Section::SvoCounts => sw.put(&parts.counts()),
             Section::Nodes => sw.put(&parts.node_bytes()),
             Section::Geometry => sw.put(&parts.geometry_bytes(parts.encoding.geometry.unwrap_or_default())?),
-            Section::ColorsPalette | Section::NormalsPalette => {
+            Section::Reflectance => {
+                let mut bytes = Vec::new();
+                attrs(sec, &mut |words: &[u32]| {
+                    bytes.clear();
+                    bytes.extend(words.iter().map(|&v| v as u8));
+                    sw.put(&bytes);
+                })?;
+            }
+            Section::ColorsPalette | Section::NormalsPalette | Section::ReflectancePalette => {
                 // Algorithm 1 is global: gather the array, compress, write the words.
                 let mut all = Vec::new();
-                let plain = if sec == Section::ColorsPalette {
-                    Section::Colors
-                } else {
-                    Section::Normals
+                let plain = match sec {
+                    Section::ColorsPalette => Section::Colors,
+                    Section::NormalsPalette => Section::Normals,
+                    _ => Section::Reflectance,
                 };
                 attrs(plain, &mut |words: &[u32]| all.extend_from_slice(words))?;
                 let p = super::palette::compress(&all).map_err(|e| std::io::Error::other(e.to_string()))?;
@@ -336,6 +347,7 @@ pub fn write_file<W: Write + std::io::Seek>(
 fn parts_of(dag: &Dag, encoding: FileEncoding) -> FileParts<'_> {
     FileParts {
         encoding,
+        reflectance: !dag.attributes.reflectance.is_empty(),
         levels: dag.levels,
         grid: dag.grid,
         nodes: &dag.nodes,
@@ -347,6 +359,12 @@ fn parts_of(dag: &Dag, encoding: FileEncoding) -> FileParts<'_> {
 #[allow(clippy::type_complexity)]
 fn dag_attrs(dag: &Dag) -> impl FnMut(Section, &mut dyn FnMut(&[u32])) -> std::io::Result<()> + '_ {
     move |sec, sink| {
+        if sec == Section::Reflectance {
+            for c in dag.attributes.reflectance.chunks(1 << 16) {
+                sink(&c.iter().map(|&r| r as u32).collect::<Vec<_>>());
+            }
+            return Ok(());
+        }
         let words = if sec == Section::Colors {
             &dag.attributes.colors
         } else {
@@ -559,7 +577,7 @@ pub fn from_bytes_encoded(b: &[u8]) -> Result<(Dag, FileEncoding), String> {
     if crc32fast::hash(t.b) != table_crc {
         return Err("section table checksum mismatch".into());
     }
-    let mut found: [Option<&[u8]>; 10] = [None; 10];
+    let mut found: [Option<&[u8]>; 12] = [None; 12];
     for _ in 0..count {
         let kind = t.u32()?;
         t.u32()?;
@@ -712,15 +730,35 @@ pub fn from_bytes_encoded(b: &[u8]) -> Result<(Dag, FileEncoding), String> {
     {
         return Err("the attribute sections must be COLORS + NORMALS or COLORS_PALETTE + NORMALS_PALETTE".into());
     }
+    if has(Section::Reflectance) && has(Section::ReflectancePalette) {
+        return Err("REFLECTANCE and REFLECTANCE_PALETTE are exclusive".into());
+    }
+    let reflectance: Vec<u8> = if has(Section::Reflectance) {
+        let b = get(Section::Reflectance)?;
+        if b.len() as u64 != lambda {
+            return Err(format!("REFLECTANCE: {} bytes for Λ = {lambda} entries", b.len()));
+        }
+        b.to_vec()
+    } else if has(Section::ReflectancePalette) {
+        let v = pal(Section::ReflectancePalette, "REFLECTANCE_PALETTE")?;
+        if v.iter().any(|&r| r > 255) {
+            return Err("REFLECTANCE_PALETTE: a value exceeds 8 bits".into());
+        }
+        v.into_iter().map(|r| r as u8).collect()
+    } else {
+        Vec::new()
+    };
     let attributes = if encoding.palette {
         Attributes {
             colors: pal(Section::ColorsPalette, "COLORS_PALETTE")?,
             normals: pal(Section::NormalsPalette, "NORMALS_PALETTE")?,
+            reflectance,
         }
     } else {
         Attributes {
             colors: attr(Section::Colors)?,
             normals: attr(Section::Normals)?,
+            reflectance,
         }
     };
     let build_info = String::from_utf8(get(Section::Build)?.to_vec()).map_err(|_| "BUILD: not UTF-8")?;

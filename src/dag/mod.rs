@@ -63,6 +63,8 @@ pub struct Attributes {
     pub colors: Vec<u32>,
     /// Octahedral 16:16 normals ([`attr::pack_normal`]).
     pub normals: Vec<u32>,
+    /// Optional 8-bit mirror reflectance (0..=255); empty when no voxel reflects.
+    pub reflectance: Vec<u8>,
 }
 
 /// A built DAG.

@@ -723,6 +723,13 @@ impl Importer<'_> {
                 base_color,
                 texture,
                 alpha,
+                // Metals are the mirrors of a metallic-roughness material.
+                reflectance: if sg.is_some() {
+                    0.0
+                } else {
+                    let f = m.pbr_metallic_roughness.metallic_factor.0;
+                    if f.is_finite() { f.clamp(0.0, 1.0) } else { 0.0 }
+                },
             },
             info.map_or(0, |t| t.tex_coord),
         )

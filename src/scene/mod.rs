@@ -60,6 +60,8 @@ pub struct Material {
     /// Index into [`TriangleScene::textures`].
     pub texture: Option<usize>,
     pub alpha: AlphaMode,
+    /// Mirror reflectance in [0, 1] (glTF metallicFactor; OBJ mean Ks when illum ≥ 3).
+    pub reflectance: f32,
 }
 
 impl Default for Material {
@@ -69,6 +71,7 @@ impl Default for Material {
             base_color: Vec4::ONE,
             texture: None,
             alpha: AlphaMode::Opaque,
+            reflectance: 0.0,
         }
     }
 }

@@ -104,6 +104,13 @@ pub fn load(path: &Path) -> Result<Scene, SceneError> {
             base_color: kd.extend(1.0),
             texture,
             alpha: AlphaMode::Opaque,
+            // illum 3..=7 are the reflective illumination models of the MTL format.
+            reflectance: match (m.illumination_model, m.specular) {
+                (Some(3..=7), Some(ks)) if ks.iter().all(|c| c.is_finite()) => {
+                    (ks.iter().sum::<f32>() / 3.0).clamp(0.0, 1.0)
+                }
+                _ => 0.0,
+            },
         });
     }
     let mut default_material = None;

@@ -21,6 +21,8 @@ pub struct LeafAttr {
     pub color: Vec3,
     /// Unit normal.
     pub normal: Vec3,
+    /// Mirror reflectance in [0, 1].
+    pub reflectance: f32,
 }
 
 /// The leaves of one sub-cube: local Morton codes (ascending) and their attributes.

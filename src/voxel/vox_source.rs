@@ -67,7 +67,14 @@ impl VoxSource {
                 } else {
                     Vec3::Y
                 };
-                (morton::encode(p[0], p[1], p[2]), LeafAttr { color, normal })
+                (
+                    morton::encode(p[0], p[1], p[2]),
+                    LeafAttr {
+                        color,
+                        normal,
+                        reflectance: 0.0,
+                    },
+                )
             })
             .collect();
         voxels.sort_by_key(|v| v.0);

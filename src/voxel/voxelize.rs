@@ -125,7 +125,7 @@ impl<'a> MeshSource<'a> {
     }
 
     fn voxel_attr(&self, tris: &[usize], lo: DVec3, hi: DVec3) -> Option<LeafAttr> {
-        let (mut wsum, mut csum, mut nsum) = (0.0f64, DVec3::ZERO, DVec3::ZERO);
+        let (mut wsum, mut csum, mut nsum, mut rsum) = (0.0f64, DVec3::ZERO, DVec3::ZERO, 0.0f64);
         for &k in tris {
             let (t, corners) = &self.tris[k];
             let (area, centroid) = clipped_area(corners[0], corners[1], corners[2], lo, hi);
@@ -140,6 +140,7 @@ impl<'a> MeshSource<'a> {
             wsum += w;
             csum += color.truncate().as_dvec3() * w;
             nsum += n.as_dvec3() * w;
+            rsum += m.reflectance as f64 * w;
         }
         if wsum <= 0.0 {
             return None;
@@ -152,6 +153,7 @@ impl<'a> MeshSource<'a> {
         Some(LeafAttr {
             color: (csum / wsum).as_vec3().clamp(Vec3::ZERO, Vec3::ONE),
             normal,
+            reflectance: (rsum / wsum).clamp(0.0, 1.0) as f32,
         })
     }
 }
