@@ -205,6 +205,25 @@ mod tests {
     }
 
     #[test]
+    fn an_entropy_index_beyond_the_table_is_a_named_error() {
+        let d = dag();
+        let e = encode(&d, EncodeOptions::from_bits(16)).unwrap();
+        // Shrink the table of every entropy-coded level that has one.
+        let mut h = e.header.clone();
+        let mut shrunk = false;
+        for lv in 0..h[1] as usize {
+            let r = HEADER_WORDS + LEVEL_WORDS * lv;
+            if h[r + F_POINTER_MODE] == POINTERS_ENTROPY && h[r + F_TABLE_LEN] > 0 {
+                h[r + F_TABLE_LEN] = 0;
+                shrunk = true;
+            }
+        }
+        assert!(shrunk, "the sample must use an entropy table");
+        let err = decode_levels(&h, &e.words).unwrap_err();
+        assert!(err.contains("entropy pointer index") && err.contains("beyond its table"), "{err}");
+    }
+
+    #[test]
     fn corrupted_words_are_errors_not_panics() {
         let d = dag();
         for bits in [0, 31, 16, 9] {
