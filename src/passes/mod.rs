@@ -1,4 +1,5 @@
 //! GPU passes. Each owns its pipelines and resources and has its CPU reference beside it
 //! (`*_cpu.rs` or `cpu.rs`).
 
+pub mod dag_raycast;
 pub mod selftest;

@@ -1,0 +1,54 @@
+// Attribute arrays: plain (one u32 per SVO node) or palette-compressed (src/dag/palette.rs:
+// binary search of the block directory → ω-bit local index → palette entry → material).
+#ifndef VW_DAG_ATTRIBUTES_GLSL
+#define VW_DAG_ATTRIBUTES_GLSL
+
+#include "dag_geometry.glsl"
+
+struct VwAttr {
+    uint64_t addr;   // one buffer: plain words, or materials | pool | directory | bits
+    uint mode;       // 0 plain, 1 palette
+    uint c;          // material index bits
+    uint mat_off;    // word offsets of the parts
+    uint pal_off;
+    uint dir_off;
+    uint bits_off;
+    uint dir_count;
+    uint pad0;
+    uint64_t len;
+};
+
+uint vw_bits(VwWords w, uint off, uint64_t pos, uint width) {
+    if (width == 0u) return 0u;
+    uint word = off + uint(pos >> 5u);
+    uint s = uint(pos & 31ul);
+    uint64_t v = uint64_t(w.w[word]) >> s;
+    if (s + width > 32u) v |= uint64_t(w.w[word + 1u]) << (32u - s);
+    return uint(v & ((1ul << width) - 1ul));
+}
+
+uint64_t vw_dir_start(VwWords w, uint dir_off, uint b) {
+    uint at = dir_off + 4u * b;
+    return uint64_t(w.w[at]) | (uint64_t(w.w[at + 1u] & 0xffu) << 32u);
+}
+
+uint vw_attr_get(VwAttr a, uint64_t i) {
+    VwWords w = VwWords(a.addr);
+    if (a.mode == 0u) return w.w[uint(i)];
+    // Last block whose start ≤ i (the first start is 0).
+    uint lo = 0u, hi = a.dir_count;
+    while (hi - lo > 1u) {
+        uint mid = (lo + hi) >> 1u;
+        if (vw_dir_start(w, a.dir_off, mid) <= i) lo = mid; else hi = mid;
+    }
+    uint at = a.dir_off + 4u * lo;
+    uint y = w.w[at + 1u];
+    uint omega = (y >> 8u) & 0xfu;
+    uint64_t bit_offset = uint64_t(w.w[at + 2u]) | (uint64_t(y >> 12u) << 32u);
+    uint palette = w.w[at + 3u];
+    uint local = vw_bits(w, a.bits_off, bit_offset + (i - vw_dir_start(w, a.dir_off, lo)) * uint64_t(omega), omega);
+    uint m = vw_bits(w, a.pal_off, uint64_t(palette + local) * uint64_t(a.c), a.c);
+    return w.w[a.mat_off + m];
+}
+
+#endif

@@ -1,0 +1,272 @@
+//! GPU ray casting of an encoded DAG (`glsl/dag/raycast.comp`), checked against the CPU
+//! reference ray caster ([`cpu`]). Every geometry encoding of [`crate::dag::encode`] and both
+//! attribute layouts (plain, palette) are read directly by one shader; the buffers are
+//! reached by device address, so arrays larger than one storage-buffer binding (128 MiB on
+//! lavapipe) need no splitting.
+
+pub mod cpu;
+
+use glam::Vec3;
+
+use crate::camera::Camera;
+use crate::dag::encode::{EncodeOptions, EncodedDag, encode};
+use crate::dag::palette::PaletteArray;
+use crate::dag::{Dag, palette};
+use crate::gpu::pipeline::groups_for;
+use crate::gpu::{
+    Binding, Buffer, ComputePipeline, DescriptorSet, DescriptorSetLayout, GpuContext, GpuError, GpuResult, GpuTimer,
+    MemoryLocation, Specialization, Timing, shaders, vk,
+};
+
+/// One attribute array as the shader sees it (`VwAttr` in glsl/include/dag_attributes.glsl).
+#[repr(C)]
+#[derive(Clone, Copy, Default, bytemuck::Pod, bytemuck::Zeroable)]
+struct AttrDesc {
+    addr: u64,
+    mode: u32,
+    c: u32,
+    mat_off: u32,
+    pal_off: u32,
+    dir_off: u32,
+    bits_off: u32,
+    dir_count: u32,
+    pad0: u32,
+    len: u64,
+}
+const _: () = assert!(std::mem::size_of::<AttrDesc>() == 48);
+
+/// `Params` of glsl/dag/raycast.comp (std430).
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct Params {
+    header_addr: u64,
+    words_addr: u64,
+    out_addr: u64,
+    levels: u32,
+    flags: u32,
+    color: AttrDesc,
+    normal: AttrDesc,
+    eye: [f32; 4],
+    forward: [f32; 4],
+    right: [f32; 4],
+    up: [f32; 4],
+    light: [f32; 4],
+    background: [f32; 4],
+    width: u32,
+    height: u32,
+    tan_half: f32,
+    aspect: f32,
+    pixel_size: f32,
+    lod_pixels: f32,
+    pad0: u32,
+    pad1: u32,
+}
+const _: () = assert!(std::mem::size_of::<Params>() == 256);
+const _: () = assert!(std::mem::offset_of!(Params, color) == 32);
+const _: () = assert!(std::mem::offset_of!(Params, eye) == 128);
+const _: () = assert!(std::mem::offset_of!(Params, width) == 224);
+
+/// How attributes are laid out on the GPU.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum AttrLayout {
+    Plain,
+    Palette,
+}
+
+/// A DAG uploaded for ray casting: geometry in one encoding, attributes in one layout.
+pub struct GpuDag {
+    header: Buffer,
+    words: Buffer,
+    color: (Buffer, AttrDesc),
+    normal: (Buffer, AttrDesc),
+    pub levels: u32,
+    pub options: EncodeOptions,
+    /// Bytes on the GPU (geometry + attributes).
+    pub bytes: u64,
+}
+
+fn storage(ctx: &GpuContext, name: &str, words: &[u32]) -> GpuResult<Buffer> {
+    ctx.buffer_from(name, vk::BufferUsageFlags::STORAGE_BUFFER, words)
+}
+
+fn upload_attr(ctx: &GpuContext, name: &str, values: &[u32], layout: AttrLayout) -> GpuResult<(Buffer, AttrDesc)> {
+    match layout {
+        AttrLayout::Plain => {
+            let b = storage(ctx, name, values)?;
+            let d = AttrDesc {
+                addr: b.address.unwrap_or(0),
+                len: values.len() as u64,
+                ..Default::default()
+            };
+            Ok((b, d))
+        }
+        AttrLayout::Palette => {
+            let p: PaletteArray = palette::compress(values).map_err(|e| GpuError::Invalid(e.to_string()))?;
+            let mut words = p.materials.clone();
+            let pal_off = words.len() as u32;
+            words.extend_from_slice(&p.palettes);
+            let dir_off = words.len() as u32;
+            p.directory.iter().for_each(|e| words.extend_from_slice(e));
+            let bits_off = words.len() as u32;
+            words.extend_from_slice(&p.bits);
+            words.push(0); // a straddling read of the last field may touch one word more
+            let b = storage(ctx, name, &words)?;
+            let d = AttrDesc {
+                addr: b.address.unwrap_or(0),
+                mode: 1,
+                c: p.material_bits,
+                mat_off: 0,
+                pal_off,
+                dir_off,
+                bits_off,
+                dir_count: p.directory.len() as u32,
+                pad0: 0,
+                len: p.len,
+            };
+            Ok((b, d))
+        }
+    }
+}
+
+impl GpuDag {
+    /// Encodes and uploads `dag`. Fails with a clear error before upload when the scene
+    /// does not fit the device (word indices are 32-bit: 16 GiB per array).
+    pub fn upload(ctx: &GpuContext, dag: &Dag, options: EncodeOptions, layout: AttrLayout) -> GpuResult<Self> {
+        let e: EncodedDag = encode(dag, options).map_err(|e| GpuError::Invalid(e.to_string()))?;
+        let lambda = dag.svo_node_count();
+        if lambda > u32::MAX as u64 || e.words.len() as u64 >= u32::MAX as u64 {
+            return Err(GpuError::Invalid(format!(
+                "Λ = {lambda} or {} geometry words exceed the ray caster's 32-bit word indices",
+                e.words.len()
+            )));
+        }
+        let need = 4 * (e.header.len() + e.words.len()) as u64 + 8 * lambda;
+        let max = ctx.info().max_memory_allocation_size;
+        if layout == AttrLayout::Plain && max != 0 && (4 * lambda > max || 4 * e.words.len() as u64 > max) {
+            return Err(GpuError::Invalid(format!(
+                "the scene needs {need} bytes; one of its arrays exceeds maxMemoryAllocationSize ({max}) of {}",
+                ctx.info().name
+            )));
+        }
+        let header = storage(ctx, "dag header", &e.header)?;
+        let words = storage(ctx, "dag words", if e.words.is_empty() { &[0] } else { &e.words })?;
+        let color = upload_attr(ctx, "dag colors", &dag.attributes.colors, layout)?;
+        let normal = upload_attr(ctx, "dag normals", &dag.attributes.normals, layout)?;
+        let bytes = header.size + words.size + color.0.size + normal.0.size;
+        Ok(Self {
+            header,
+            words,
+            color,
+            normal,
+            levels: dag.levels,
+            options,
+            bytes,
+        })
+    }
+}
+
+/// Shading and level-of-detail options (the same as [`crate::dag::trace::TraceOptions`]).
+pub use crate::dag::trace::TraceOptions;
+
+/// Per-pixel output of the GPU (row-major, j = 0 on top).
+pub struct GpuImage {
+    pub width: u32,
+    pub height: u32,
+    /// sRGB8 packed color per pixel.
+    pub color: Vec<u32>,
+    /// (x, y, z, level, index, t) per pixel; None for misses.
+    pub hits: Vec<Option<([u32; 3], u32, u64, f32)>>,
+    pub timings: Vec<Timing>,
+}
+
+pub struct DagRaycastPass {
+    layout: DescriptorSetLayout,
+    pipeline: ComputePipeline,
+}
+
+impl DagRaycastPass {
+    pub fn new(ctx: &GpuContext) -> GpuResult<Self> {
+        let layout = DescriptorSetLayout::storage_buffers(ctx, 1, vk::ShaderStageFlags::COMPUTE)?;
+        let pipeline = ComputePipeline::new(
+            ctx,
+            shaders::DAG_RAYCAST_COMP,
+            &[&layout],
+            0,
+            &Specialization::default(),
+        )?;
+        Ok(Self { layout, pipeline })
+    }
+
+    /// Renders `dag` from `camera` (grid space).
+    pub fn render(&self, ctx: &GpuContext, dag: &GpuDag, camera: &Camera, opts: &TraceOptions) -> GpuResult<GpuImage> {
+        let (w, h) = (camera.width, camera.height);
+        let pixels = w as u64 * h as u64;
+        let mut out = Buffer::new(
+            ctx,
+            "raycast output",
+            pixels * 32,
+            vk::BufferUsageFlags::STORAGE_BUFFER,
+            MemoryLocation::GpuOnly,
+        )?;
+        let v4 = |v: Vec3, w: f32| [v.x, v.y, v.z, w];
+        let params = Params {
+            header_addr: dag.header.address.unwrap_or(0),
+            words_addr: dag.words.address.unwrap_or(0),
+            out_addr: out.address.unwrap_or(0),
+            levels: dag.levels,
+            flags: dag.options.bits(),
+            color: dag.color.1,
+            normal: dag.normal.1,
+            eye: v4(camera.eye, 0.0),
+            forward: v4(camera.forward, 0.0),
+            right: v4(camera.right, 0.0),
+            up: v4(camera.up, 0.0),
+            light: v4(opts.light_dir, opts.ambient),
+            background: v4(opts.background, 0.0),
+            width: w,
+            height: h,
+            tan_half: (camera.fovy * 0.5).tan(),
+            aspect: camera.aspect(),
+            pixel_size: 2.0 * (camera.fovy * 0.5).tan() / h as f32,
+            lod_pixels: opts.lod_pixels,
+            pad0: 0,
+            pad1: 0,
+        };
+        let pbuf = ctx.buffer_from("raycast params", vk::BufferUsageFlags::STORAGE_BUFFER, &[params])?;
+        let set = DescriptorSet::new(ctx, &self.layout, &[Binding::Buffer(&pbuf)])?;
+        let mut timer = GpuTimer::new(ctx, 1)?;
+        ctx.one_shot(|cmd| {
+            let t = timer.begin(cmd, "dag raycast")?;
+            self.pipeline.bind(cmd, &[set.raw]);
+            unsafe {
+                ctx.device()
+                    .cmd_dispatch(cmd, groups_for(w as u64, 8), groups_for(h as u64, 8), 1)
+            };
+            timer.end(cmd, t);
+            Ok(())
+        })?;
+        let raw: Vec<u32> = ctx.readback(&mut out, 0, (pixels * 8) as usize)?;
+        let mut color = Vec::with_capacity(pixels as usize);
+        let mut hits = Vec::with_capacity(pixels as usize);
+        for p in raw.chunks_exact(8) {
+            color.push(p[0]);
+            hits.push(if p[4] == u32::MAX {
+                None
+            } else {
+                Some((
+                    [p[1], p[2], p[3]],
+                    p[4],
+                    p[5] as u64 | (p[6] as u64) << 32,
+                    f32::from_bits(p[7]),
+                ))
+            });
+        }
+        Ok(GpuImage {
+            width: w,
+            height: h,
+            color,
+            hits,
+            timings: timer.results()?,
+        })
+    }
+}
