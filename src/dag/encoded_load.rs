@@ -220,7 +220,10 @@ mod tests {
         }
         assert!(shrunk, "the sample must use an entropy table");
         let err = decode_levels(&h, &e.words).unwrap_err();
-        assert!(err.contains("entropy pointer index") && err.contains("beyond its table"), "{err}");
+        assert!(
+            err.contains("entropy pointer index") && err.contains("beyond its table"),
+            "{err}"
+        );
     }
 
     #[test]

@@ -168,6 +168,9 @@ impl GpuDag {
 /// Shading and level-of-detail options (the same as [`crate::dag::trace::TraceOptions`]).
 pub use crate::dag::trace::TraceOptions;
 
+/// A pixel's hit: grid coordinates at its level, the level, attribute index, distance.
+pub type PixelHit = ([u32; 3], u32, u64, f32);
+
 /// Per-pixel output of the GPU (row-major, j = 0 on top).
 pub struct GpuImage {
     pub width: u32,
@@ -175,7 +178,7 @@ pub struct GpuImage {
     /// sRGB8 packed color per pixel.
     pub color: Vec<u32>,
     /// (x, y, z, level, index, t) per pixel; None for misses.
-    pub hits: Vec<Option<([u32; 3], u32, u64, f32)>>,
+    pub hits: Vec<Option<PixelHit>>,
     pub timings: Vec<Timing>,
 }
 
