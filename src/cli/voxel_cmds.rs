@@ -9,9 +9,9 @@ use glam::Vec3;
 use vastworld::camera::{Camera, parse_vec3};
 use vastworld::dag::build::{AttrKind, BuildOptions, build_parts};
 use vastworld::dag::format;
-use vastworld::dag::trace::{TraceOptions, render};
+use vastworld::dag::trace::TraceOptions;
 use vastworld::dag::verify::verify_mapped;
-use vastworld::dag::{Dag, attr, quantize};
+use vastworld::dag::{attr, quantize};
 use vastworld::image_io;
 use vastworld::scene::{self, SceneData};
 use vastworld::voxel::{GridTransform, LeafSource, MeshSource, VoxSource};
@@ -387,9 +387,21 @@ pub enum Space {
 #[derive(Args)]
 pub struct RenderArgs {
     pub file: PathBuf,
-    /// Use the CPU reference ray caster (the GPU ray caster is not built yet).
+    /// Use the CPU reference ray caster.
     #[arg(long)]
     pub cpu: bool,
+    /// Use the GPU ray caster (the default).
+    #[arg(long)]
+    pub gpu: bool,
+    /// Vulkan device for --gpu: index or part of its name.
+    #[arg(long, default_value = "auto")]
+    pub device: vastworld::gpu::DeviceSelector,
+    /// Run the GPU with the validation layer (fails on any message).
+    #[arg(long)]
+    pub validation: bool,
+    /// Print per-pass GPU timings.
+    #[arg(long)]
+    pub timings: bool,
     #[arg(long, allow_hyphen_values = true, value_parser = parse_vec3)]
     pub eye: Vec3,
     #[arg(long, allow_hyphen_values = true, value_parser = parse_vec3)]
@@ -431,13 +443,17 @@ pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
 }
 
 pub fn render_cmd(a: &RenderArgs) -> Result<()> {
-    if !a.cpu {
-        bail!("the GPU ray caster is not built yet; use --cpu");
-    }
+    use vastworld::passes::dag_raycast::{AttrLayout, DagRaycastPass, GpuDag, GpuImage, cpu};
     if !(a.lod_pixels >= 0.0 && a.lod_pixels.is_finite()) {
         bail!("--lod-pixels must be a finite number ≥ 0");
     }
-    let dag: Dag = format::load(&a.file)?;
+    if a.cpu && a.gpu {
+        bail!("--cpu and --gpu exclude each other");
+    }
+    let bytes = std::fs::read(&a.file).with_context(|| format!("reading {}", a.file.display()))?;
+    let (dag, enc) =
+        format::from_bytes_encoded(&bytes).map_err(|m| anyhow::anyhow!("{}: {m}", a.file.display()))?;
+    drop(bytes);
     let to_grid = |v: Vec3| match a.space {
         Space::World => dag.grid.to_grid(v.as_dvec3()).as_vec3(),
         Space::Grid => v,
@@ -449,13 +465,48 @@ pub fn render_cmd(a: &RenderArgs) -> Result<()> {
         ..Default::default()
     };
     let t0 = std::time::Instant::now();
-    let img = render(&dag, &cam, &opts);
+    let img: GpuImage = if a.cpu {
+        cpu::reference(&dag, &cam, &opts)
+    } else {
+        let ctx = vastworld::gpu::GpuContext::new(&vastworld::gpu::ContextOptions {
+            instance: vastworld::gpu::InstanceOptions {
+                validation: a.validation,
+                sync_validation: a.validation,
+            },
+            device: a.device.clone(),
+            force_staging: false,
+        })
+        .context("creating the GPU context (use --cpu for the CPU reference)")?;
+        // The GPU reads the file's encodings (all compressions for NODES files).
+        let geometry = enc.geometry.unwrap_or_else(vastworld::dag::encode::EncodeOptions::all);
+        let layout = if enc.palette { AttrLayout::Palette } else { AttrLayout::Plain };
+        let gdag = GpuDag::upload(&ctx, &dag, geometry, layout)?;
+        let img = DagRaycastPass::new(&ctx)?.render(&ctx, &gdag, &cam, &opts)?;
+        println!("GPU: {} ({} MiB of scene data)", ctx.info().name, gdag.bytes >> 20);
+        if a.timings {
+            for t in &img.timings {
+                println!("  {:<24} {:>9.3} ms", t.name, t.ms);
+            }
+        }
+        let log = ctx.validation_log();
+        drop(ctx);
+        let messages = log.take();
+        for m in &messages {
+            eprintln!("validation: {m}");
+        }
+        if !messages.is_empty() {
+            bail!("{} validation message(s)", messages.len());
+        }
+        img
+    };
     let hits = img.hits.iter().filter(|h| h.is_some()).count();
-    image_io::write_png_linear(&a.output, img.width, img.height, &img.color)?;
+    let rgba: Vec<u8> = img.color.iter().flat_map(|c| c.to_le_bytes()).collect();
+    image_io::write_png_rgba8(&a.output, img.width, img.height, &rgba)?;
     println!(
-        "rendered {}x{} in {:.3} s ({} of {} pixels hit) -> {}",
+        "rendered {}x{} on the {} in {:.3} s ({} of {} pixels hit) -> {}",
         img.width,
         img.height,
+        if a.cpu { "CPU" } else { "GPU" },
         t0.elapsed().as_secs_f64(),
         hits,
         img.hits.len(),
@@ -470,26 +521,19 @@ pub fn render_cmd(a: &RenderArgs) -> Result<()> {
 }
 
 /// EXR with u32 channels (misses = 0xFFFFFFFF, i.e. −1 as i32) and f32 world depth.
-fn write_aov(path: &Path, img: &vastworld::dag::trace::TraceImage, grid_scale: f32) -> Result<()> {
+fn write_aov(path: &Path, img: &vastworld::passes::dag_raycast::GpuImage, grid_scale: f32) -> Result<()> {
     use exr::prelude::*;
     let n = img.hits.len();
     let mut ch: Vec<Vec<u32>> = (0..6).map(|_| Vec::with_capacity(n)).collect();
     let mut depth = Vec::with_capacity(n);
     for h in &img.hits {
         match h {
-            Some(h) => {
-                let v = [
-                    h.coords[0],
-                    h.coords[1],
-                    h.coords[2],
-                    h.node.level,
-                    h.node.index as u32,
-                    (h.node.index >> 32) as u32,
-                ];
+            Some((coords, level, index, t)) => {
+                let v = [coords[0], coords[1], coords[2], *level, *index as u32, (*index >> 32) as u32];
                 for (c, x) in ch.iter_mut().zip(v) {
                     c.push(x);
                 }
-                depth.push(h.t / grid_scale);
+                depth.push(t / grid_scale);
             }
             None => {
                 ch.iter_mut().for_each(|c| c.push(u32::MAX));
