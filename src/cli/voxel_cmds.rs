@@ -451,8 +451,7 @@ pub fn render_cmd(a: &RenderArgs) -> Result<()> {
         bail!("--cpu and --gpu exclude each other");
     }
     let bytes = std::fs::read(&a.file).with_context(|| format!("reading {}", a.file.display()))?;
-    let (dag, enc) =
-        format::from_bytes_encoded(&bytes).map_err(|m| anyhow::anyhow!("{}: {m}", a.file.display()))?;
+    let (dag, enc) = format::from_bytes_encoded(&bytes).map_err(|m| anyhow::anyhow!("{}: {m}", a.file.display()))?;
     drop(bytes);
     let to_grid = |v: Vec3| match a.space {
         Space::World => dag.grid.to_grid(v.as_dvec3()).as_vec3(),
@@ -479,7 +478,11 @@ pub fn render_cmd(a: &RenderArgs) -> Result<()> {
         .context("creating the GPU context (use --cpu for the CPU reference)")?;
         // The GPU reads the file's encodings (all compressions for NODES files).
         let geometry = enc.geometry.unwrap_or_else(vastworld::dag::encode::EncodeOptions::all);
-        let layout = if enc.palette { AttrLayout::Palette } else { AttrLayout::Plain };
+        let layout = if enc.palette {
+            AttrLayout::Palette
+        } else {
+            AttrLayout::Plain
+        };
         let gdag = GpuDag::upload(&ctx, &dag, geometry, layout)?;
         let img = DagRaycastPass::new(&ctx)?.render(&ctx, &gdag, &cam, &opts)?;
         println!("GPU: {} ({} MiB of scene data)", ctx.info().name, gdag.bytes >> 20);
@@ -529,7 +532,14 @@ fn write_aov(path: &Path, img: &vastworld::passes::dag_raycast::GpuImage, grid_s
     for h in &img.hits {
         match h {
             Some((coords, level, index, t)) => {
-                let v = [coords[0], coords[1], coords[2], *level, *index as u32, (*index >> 32) as u32];
+                let v = [
+                    coords[0],
+                    coords[1],
+                    coords[2],
+                    *level,
+                    *index as u32,
+                    (*index >> 32) as u32,
+                ];
                 for (c, x) in ch.iter_mut().zip(v) {
                     c.push(x);
                 }
