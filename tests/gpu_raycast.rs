@@ -74,3 +74,84 @@ fn gpu_raycast_matches_cpu_for_every_encoding() {
         Ok(())
     });
 }
+
+/// Shadows, mirror reflections and color bleeding on the GPU vs the CPU: the same sample
+/// sequence (hash twins), the same secondary-ray rules.
+#[test]
+fn gpu_effects_match_cpu() {
+    use vastworld::dag::encode::EncodeOptions;
+    use vastworld::scene::Material;
+    let mut scene = vastworld::mesh::Mesh::demo().to_scene();
+    scene.materials.push(Material {
+        reflectance: 0.7,
+        ..Default::default()
+    });
+    // The sphere (after the 144 ground cells of 2 triangles) reflects.
+    for m in &mut scene.triangle_material[288..288 + 1600] {
+        *m = 1;
+    }
+    let src = vastworld::voxel::MeshSource::new(&scene, 7).unwrap();
+    let dag = vastworld::dag::build::build(&src, src.grid, &Default::default()).unwrap();
+    assert!(!dag.attributes.reflectance.is_empty());
+    let g = |v: Vec3| dag.grid.to_grid(v.as_dvec3()).as_vec3();
+    let cam = Camera::look_at(
+        g(Vec3::new(4.2, 3.4, 5.2)),
+        g(Vec3::new(0.0, 0.5, 0.0)),
+        Vec3::Y,
+        45.0,
+        80,
+        80,
+    )
+    .unwrap();
+    gpu_test("gpu_effects_match_cpu", |ctx| {
+        let pass = DagRaycastPass::new(ctx)?;
+        let gdag = GpuDag::upload(ctx, &dag, EncodeOptions::all(), AttrLayout::Palette)?;
+        // Each effect changes the image (the test would be empty otherwise).
+        let mut previous = reference(&dag, &cam, &TraceOptions::default()).color;
+        for (shadows, reflections, gi) in [(true, false, 0), (true, true, 0), (true, true, 4)] {
+            let opts = TraceOptions {
+                shadows,
+                reflections,
+                gi_samples: gi,
+                ..Default::default()
+            };
+            let c = reference(&dag, &cam, &opts).color;
+            let changed = c.iter().zip(&previous).filter(|(a, b)| a != b).count();
+            assert!(
+                changed > 50,
+                "effect ({shadows}, {reflections}, {gi}) changed only {changed} pixels"
+            );
+            previous = c;
+        }
+        for (shadows, reflections, gi) in [(true, false, 0), (true, true, 0), (true, true, 4)] {
+            let opts = TraceOptions {
+                shadows,
+                reflections,
+                gi_samples: gi,
+                ..Default::default()
+            };
+            let cpu = reference(&dag, &cam, &opts);
+            let img = pass.render(ctx, &gdag, &cam, &opts)?;
+            let (same, worst) = agreement(&img, &cpu);
+            let close = img
+                .color
+                .iter()
+                .zip(&cpu.color)
+                .filter(|(a, b)| {
+                    [0, 8, 16]
+                        .iter()
+                        .all(|s| ((**a >> s) as u8).abs_diff((**b >> s) as u8) <= 2)
+                })
+                .count() as f64
+                / img.color.len() as f64;
+            println!(
+                "shadows {shadows} reflections {reflections} gi {gi}: {:.3}% hits, {:.3}% colors ≤ 2/255, worst {worst}",
+                same * 100.0,
+                close * 100.0
+            );
+            assert!(same >= 0.999);
+            assert!(close >= 0.99, "colors within 2/255 on only {:.3}%", close * 100.0);
+        }
+        Ok(())
+    });
+}

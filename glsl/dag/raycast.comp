@@ -1,10 +1,12 @@
 #version 460
-// Primary rays through an encoded DAG: one thread per pixel, the DESIGN.md §2 camera in grid
-// space, depth-first descent in k ^ octant child order, the level-of-detail stop and nearest
-// hit of src/dag/trace.rs (its CPU reference), attributes fetched by the summed offsets.
+// Ray casting of an encoded DAG: one thread per pixel, the DESIGN.md §2 camera in grid space,
+// depth-first descent in k ^ octant child order, the level-of-detail stop and nearest hit of
+// src/dag/trace.rs (its CPU reference), attributes fetched by the summed offsets; then hard
+// shadows, single-bounce color bleeding and one mirror bounce, as Dag::shade does.
 #extension GL_GOOGLE_include_directive : require
 #include "dag_attributes.glsl"
 #include "shading.glsl"
+#include "hash.glsl"
 
 layout(local_size_x = 8, local_size_y = 8) in;
 
@@ -16,6 +18,7 @@ layout(std430, set = 0, binding = 0) readonly buffer Params {
     uint flags;            // encode options (bit 0: implicit first offset)
     VwAttr color;
     VwAttr normal;
+    VwAttr reflect;
     vec4 eye;
     vec4 forward;
     vec4 right;
@@ -28,11 +31,23 @@ layout(std430, set = 0, binding = 0) readonly buffer Params {
     float aspect;
     float pixel_size;
     float lod_pixels;
+    uint shadows;
+    uint reflections;
+    uint gi_samples;
     uint pad0;
     uint pad1;
+    uint pad2;
 } P;
 
 layout(buffer_reference, std430, buffer_reference_align = 4) writeonly buffer VwOut { uint o[]; };
+
+struct Hit {
+    bool found;
+    uint level;
+    uvec3 coords;
+    uint64_t index;
+    float t;
+};
 
 void slab(vec3 o, vec3 inv, vec3 lo, vec3 hi, out float tin, out float tout) {
     vec3 t0 = (lo - o) * inv;
@@ -45,101 +60,167 @@ void slab(vec3 o, vec3 inv, vec3 lo, vec3 hi, out float tin, out float tout) {
 
 float safe(float d) { return abs(d) < 1e-20 ? (d < 0.0 ? -1e-20 : 1e-20) : d; }
 
-void main() {
-    uvec2 px = gl_GlobalInvocationID.xy;
-    if (px.x >= P.width || px.y >= P.height) return;
-    float sx = (2.0 * (float(px.x) + 0.5) / float(P.width) - 1.0) * P.tan_half * P.aspect;
-    float sy = (1.0 - 2.0 * (float(px.y) + 0.5) / float(P.height)) * P.tan_half;
-    vec3 dir = normalize(P.forward.xyz + sx * P.right.xyz + sy * P.up.xyz);
-    vec3 o = P.eye.xyz;
+// Dag::trace: the nearest node that is a leaf or below the LOD threshold.
+Hit trace(vec3 o, vec3 dir, float pixel_size, float lod_pixels) {
+    Hit h;
+    h.found = false;
+    h.level = 0u;
+    h.coords = uvec3(0u);
+    h.index = 0ul;
+    h.t = 0.0;
     vec3 inv = vec3(1.0) / vec3(safe(dir.x), safe(dir.y), safe(dir.z));
     uint octant = uint(dir.x < 0.0) | (uint(dir.y < 0.0) << 1u) | (uint(dir.z < 0.0) << 2u);
-
     VwWords header = VwWords(P.header_addr);
     VwWords words = VwWords(P.words_addr);
     bool implicit_first = (P.flags & 1u) != 0u;
     uint L = P.levels;
 
-    // Explicit stack of the recursive CPU traversal: per depth the node, its coordinates,
-    // attribute index and the next child slot.
     uint s_node[18];
     uvec3 s_coords[18];
     uint64_t s_index[18];
     uint s_next[18];
 
-    bool hit = false;
-    uint hit_level = 0u;
-    uvec3 hit_coords = uvec3(0u);
-    uint64_t hit_index = 0ul;
-    float hit_t = 0.0;
-
     float side = float(1u << L);
     float t0, t1;
     slab(o, inv, vec3(0.0), vec3(side), t0, t1);
-    if (t0 <= t1 && t1 >= 0.0) {
-        float th = max(t0, 0.0);
-        if (P.lod_pixels > 0.0 && side < P.lod_pixels * P.pixel_size * th) {
-            hit = true;
-            hit_t = th;
-        } else {
-            int d = 0;
-            s_node[0] = 0u;
-            s_coords[0] = uvec3(0u);
-            s_index[0] = 0ul;
-            s_next[0] = 0u;
-            while (d >= 0 && !hit) {
-                uint du = uint(d);
-                if (s_next[du] == 8u) {
-                    d--;
-                    continue;
-                }
-                uint k = s_next[du] ^ octant;
-                s_next[du]++;
-                uint child;
-                uint64_t off;
-                VwLevel lv = vw_level(header, du);
-                if (!vw_child(words, lv, implicit_first, s_node[du], k, child, off)) continue;
-                uvec3 c = s_coords[du] * 2u + uvec3(k & 1u, (k >> 1u) & 1u, (k >> 2u) & 1u);
-                float half_size = float(1u << (L - du - 1u));
-                vec3 lo = vec3(c) * half_size;
-                slab(o, inv, lo, lo + vec3(half_size), t0, t1);
-                if (t0 > t1 || t1 < 0.0) continue;
-                float th = max(t0, 0.0);
-                uint64_t index = s_index[du] + off;
-                if (du + 1u == L || (P.lod_pixels > 0.0 && half_size < P.lod_pixels * P.pixel_size * th)) {
-                    hit = true;
-                    hit_level = du + 1u;
-                    hit_coords = c;
-                    hit_index = index;
-                    hit_t = th;
-                    break;
-                }
-                d++;
-                s_node[du + 1u] = child;
-                s_coords[du + 1u] = c;
-                s_index[du + 1u] = index;
-                s_next[du + 1u] = 0u;
-            }
-        }
+    if (t0 > t1 || t1 < 0.0) return h;
+    float th0 = max(t0, 0.0);
+    if (lod_pixels > 0.0 && side < lod_pixels * pixel_size * th0) {
+        h.found = true;
+        h.t = th0;
+        return h;
     }
+    int d = 0;
+    s_node[0] = 0u;
+    s_coords[0] = uvec3(0u);
+    s_index[0] = 0ul;
+    s_next[0] = 0u;
+    while (d >= 0) {
+        uint du = uint(d);
+        if (s_next[du] == 8u) {
+            d--;
+            continue;
+        }
+        uint k = s_next[du] ^ octant;
+        s_next[du]++;
+        uint child;
+        uint64_t off;
+        VwLevel lv = vw_level(header, du);
+        if (!vw_child(words, lv, implicit_first, s_node[du], k, child, off)) continue;
+        uvec3 c = s_coords[du] * 2u + uvec3(k & 1u, (k >> 1u) & 1u, (k >> 2u) & 1u);
+        float half_size = float(1u << (L - du - 1u));
+        vec3 lo = vec3(c) * half_size;
+        slab(o, inv, lo, lo + vec3(half_size), t0, t1);
+        if (t0 > t1 || t1 < 0.0) continue;
+        float th = max(t0, 0.0);
+        uint64_t index = s_index[du] + off;
+        if (du + 1u == L || (lod_pixels > 0.0 && half_size < lod_pixels * pixel_size * th)) {
+            h.found = true;
+            h.level = du + 1u;
+            h.coords = c;
+            h.index = index;
+            h.t = th;
+            return h;
+        }
+        d++;
+        s_node[du + 1u] = child;
+        s_coords[du + 1u] = c;
+        s_index[du + 1u] = index;
+        s_next[du + 1u] = 0u;
+    }
+    return h;
+}
 
+vec3 exit_point(vec3 o, vec3 dir, Hit h) {
+    float size = float(1u << (P.levels - h.level));
+    return o + dir * (h.t - 1e-3 * size);
+}
+
+// N·L, zeroed by a full-resolution shadow ray when shadows are on.
+float direct(vec3 p, vec3 n) {
+    float d = max(dot(n, P.light.xyz), 0.0);
+    if (d > 0.0 && P.shadows != 0u && trace(p, P.light.xyz, 0.0, 0.0).found) return 0.0;
+    return d;
+}
+
+// Twin of trace::sample.
+float vw_rand(uint pixel, uint s, uint dim) {
+    uint h = vw_hash32((pixel * 0x9e3779b9u) ^ vw_hash32(s * 2u + dim));
+    return float(h >> 8u) / 16777216.0;
+}
+
+vec3 hemisphere(vec3 n, uint pixel, uint s, uint count) {
+    float u1 = (float(s) + vw_rand(pixel, s, 0u)) / float(count);
+    float u2 = vw_rand(pixel, s, 1u);
+    float r = sqrt(u1);
+    float phi = 6.2831853071795864 * u2;
+    vec3 a = abs(n.x) > 0.5 ? vec3(0.0, 1.0, 0.0) : vec3(1.0, 0.0, 0.0);
+    vec3 t = normalize(cross(a, n));
+    vec3 b = cross(n, t);
+    return t * (r * cos(phi)) + b * (r * sin(phi)) + n * sqrt(max(1.0 - u1, 0.0));
+}
+
+void surface(uint64_t index, out vec3 albedo, out vec3 n, out float refl) {
+    albedo = vw_unpack_color(vw_attr_get(P.color, index));
+    n = vw_unpack_normal(vw_attr_get(P.normal, index));
+    refl = float(vw_attr_get(P.reflect, index)) / 255.0;
+}
+
+void main() {
+    uvec2 px = gl_GlobalInvocationID.xy;
+    if (px.x >= P.width || px.y >= P.height) return;
+    uint pixel = px.y * P.width + px.x;
+    float sx = (2.0 * (float(px.x) + 0.5) / float(P.width) - 1.0) * P.tan_half * P.aspect;
+    float sy = (1.0 - 2.0 * (float(px.y) + 0.5) / float(P.height)) * P.tan_half;
+    vec3 dir = normalize(P.forward.xyz + sx * P.right.xyz + sy * P.up.xyz);
+    vec3 o = P.eye.xyz;
+
+    Hit h = trace(o, dir, P.pixel_size, P.lod_pixels);
     VwOut out_buf = VwOut(P.out_addr);
-    uint at = 8u * (px.y * P.width + px.x);
-    if (!hit) {
+    uint at = 8u * pixel;
+    if (!h.found) {
         out_buf.o[at + 0u] = vw_pack_srgb8(P.background.xyz);
         for (uint i = 1u; i < 7u; i++) out_buf.o[at + i] = 0xffffffffu;
         out_buf.o[at + 7u] = floatBitsToUint(-1.0);
         return;
     }
-    vec3 albedo = vw_unpack_color(vw_attr_get(P.color, hit_index));
-    vec3 n = vw_unpack_normal(vw_attr_get(P.normal, hit_index));
-    float light = min(P.light.w + max(dot(n, P.light.xyz), 0.0), 1.0);
-    out_buf.o[at + 0u] = vw_pack_srgb8(albedo * light);
-    out_buf.o[at + 1u] = hit_coords.x;
-    out_buf.o[at + 2u] = hit_coords.y;
-    out_buf.o[at + 3u] = hit_coords.z;
-    out_buf.o[at + 4u] = hit_level;
-    out_buf.o[at + 5u] = uint(hit_index);
-    out_buf.o[at + 6u] = uint(hit_index >> 32u);
-    out_buf.o[at + 7u] = floatBitsToUint(hit_t);
+    vec3 albedo, n;
+    float refl;
+    surface(h.index, albedo, n, refl);
+    vec3 p = exit_point(o, dir, h);
+    vec3 color = albedo * min(P.light.w + direct(p, n), 1.0);
+    if (P.gi_samples > 0u) {
+        vec3 gi = vec3(0.0);
+        for (uint s = 0u; s < P.gi_samples; s++) {
+            vec3 d = hemisphere(n, pixel, s, P.gi_samples);
+            Hit h2 = trace(p, d, 0.0, 0.0);
+            if (h2.found) {
+                vec3 a2, n2;
+                float r2;
+                surface(h2.index, a2, n2, r2);
+                gi += a2 * direct(exit_point(p, d, h2), n2);
+            }
+        }
+        color += albedo * (gi / float(P.gi_samples));
+    }
+    if (P.reflections != 0u && refl > 0.0) {
+        vec3 rd = dir - 2.0 * dot(dir, n) * n;
+        Hit h3 = trace(p, rd, 0.0, 0.0);
+        vec3 rc = P.background.xyz;
+        if (h3.found) {
+            vec3 a3, n3;
+            float r3;
+            surface(h3.index, a3, n3, r3);
+            rc = a3 * min(P.light.w + direct(exit_point(p, rd, h3), n3), 1.0);
+        }
+        color = color * (1.0 - refl) + rc * refl;
+    }
+    out_buf.o[at + 0u] = vw_pack_srgb8(color);
+    out_buf.o[at + 1u] = h.coords.x;
+    out_buf.o[at + 2u] = h.coords.y;
+    out_buf.o[at + 3u] = h.coords.z;
+    out_buf.o[at + 4u] = h.level;
+    out_buf.o[at + 5u] = uint(h.index);
+    out_buf.o[at + 6u] = uint(h.index >> 32u);
+    out_buf.o[at + 7u] = floatBitsToUint(h.t);
 }

@@ -7,7 +7,7 @@
 
 struct VwAttr {
     uint64_t addr;   // one buffer: plain words, or materials | pool | directory | bits
-    uint mode;       // 0 plain, 1 palette
+    uint mode;       // 0 plain, 1 palette, 2 absent (reads 0)
     uint c;          // material index bits
     uint mat_off;    // word offsets of the parts
     uint pal_off;
@@ -33,6 +33,7 @@ uint64_t vw_dir_start(VwWords w, uint dir_off, uint b) {
 }
 
 uint vw_attr_get(VwAttr a, uint64_t i) {
+    if (a.mode == 2u) return 0u;
     VwWords w = VwWords(a.addr);
     if (a.mode == 0u) return w.w[uint(i)];
     // Last block whose start ≤ i (the first start is 0).

@@ -402,6 +402,15 @@ pub struct RenderArgs {
     /// Print per-pass GPU timings.
     #[arg(long)]
     pub timings: bool,
+    /// Hard shadows (a shadow ray per lit hit).
+    #[arg(long)]
+    pub shadows: bool,
+    /// One mirror bounce for voxels with reflectance.
+    #[arg(long)]
+    pub reflections: bool,
+    /// Single-bounce color bleeding: stratified hemisphere samples per pixel (0 = off).
+    #[arg(long, default_value_t = 0)]
+    pub gi_samples: u32,
     #[arg(long, allow_hyphen_values = true, value_parser = parse_vec3)]
     pub eye: Vec3,
     #[arg(long, allow_hyphen_values = true, value_parser = parse_vec3)]
@@ -458,9 +467,15 @@ pub fn render_cmd(a: &RenderArgs) -> Result<()> {
         Space::Grid => v,
     };
     let cam = Camera::look_at(to_grid(a.eye), to_grid(a.target), a.up, a.fovy, a.size.0, a.size.1)?;
+    if a.gi_samples > 4096 {
+        bail!("--gi-samples {}: at most 4096", a.gi_samples);
+    }
     let opts = TraceOptions {
         lod_pixels: a.lod_pixels,
         background: a.background,
+        shadows: a.shadows,
+        reflections: a.reflections,
+        gi_samples: a.gi_samples,
         ..Default::default()
     };
     let t0 = std::time::Instant::now();

@@ -12,6 +12,10 @@
 //!   `lod_pixels > 0` and its projected size at t_hit, side / (t_hit · pixel_size), is
 //!   below `lod_pixels`, where pixel_size = 2·tan(fovy/2)/H; leaves are always hits.
 //! - Shading: attribute color × min(1, ambient + max(0, N·L)); misses get the background.
+//!   Options: hard shadows (N·L zeroed when a ray toward the light hits), single-bounce
+//!   color bleeding (albedo × mean over stratified cosine samples of the bounce's albedo ×
+//!   its shadowed N·L), one mirror bounce weighted by the reflectance. Secondary rays start
+//!   1e-3 node sizes before the hit, on the incoming side, and descend to the leaves.
 //! - All arithmetic in f32, as on the GPU.
 
 use glam::Vec3;
@@ -31,6 +35,13 @@ pub struct TraceOptions {
     /// Unit direction towards the light (grid space = world orientation).
     pub light_dir: Vec3,
     pub ambient: f32,
+    /// Hard shadows: a shadow ray toward the light from every lit hit.
+    pub shadows: bool,
+    /// One mirror bounce for voxels with reflectance.
+    pub reflections: bool,
+    /// Single-bounce color bleeding: stratified cosine-weighted hemisphere samples per
+    /// pixel, each with a tertiary shadow ray when `shadows` is on (0 = off).
+    pub gi_samples: u32,
 }
 
 impl Default for TraceOptions {
@@ -40,6 +51,9 @@ impl Default for TraceOptions {
             background: Vec3::ZERO,
             light_dir: Vec3::new(0.4, 0.8, 0.3).normalize(),
             ambient: 0.25,
+            shadows: false,
+            reflections: false,
+            gi_samples: 0,
         }
     }
 }
@@ -155,28 +169,111 @@ pub struct TraceImage {
     pub hits: Vec<Option<RayHit>>,
 }
 
+/// Deterministic sample in [0, 1) for (pixel, sample, dimension); twin of `vw_rand` in
+/// glsl/dag/raycast.comp, so CPU and GPU draw the same sequence.
+pub fn sample(pixel: u32, s: u32, dim: u32) -> f32 {
+    let h =
+        crate::hash::hash32(pixel.wrapping_mul(0x9e37_79b9) ^ crate::hash::hash32(s.wrapping_mul(2).wrapping_add(dim)));
+    (h >> 8) as f32 / 16_777_216.0
+}
+
+/// Cosine-weighted direction around `n` for stratum `s` of `count`.
+pub fn hemisphere(n: Vec3, pixel: u32, s: u32, count: u32) -> Vec3 {
+    let u1 = (s as f32 + sample(pixel, s, 0)) / count as f32;
+    let u2 = sample(pixel, s, 1);
+    let r = u1.sqrt();
+    let phi = std::f32::consts::TAU * u2;
+    let a = if n.x.abs() > 0.5 { Vec3::Y } else { Vec3::X };
+    let t = a.cross(n).normalize();
+    let b = n.cross(t);
+    t * (r * phi.cos()) + b * (r * phi.sin()) + n * (1.0 - u1).max(0.0).sqrt()
+}
+
+impl Dag {
+    /// Albedo (linear), normal and reflectance of attribute `index`.
+    fn surface(&self, index: u64) -> (Vec3, Vec3, f32) {
+        let (c, n) = self.attributes_at(index).unwrap_or((0, 0));
+        let r = self
+            .attributes
+            .reflectance
+            .get(index as usize)
+            .map_or(0.0, |&r| r as f32 / 255.0);
+        (unpack_color(c), unpack_normal(n), r)
+    }
+
+    /// A point just outside the hit node, on the side the ray came from.
+    fn exit_point(o: Vec3, dir: Vec3, h: &RayHit, levels: u32) -> Vec3 {
+        let size = (1u64 << (levels - h.node.level)) as f32;
+        o + dir * (h.t - 1e-3 * size)
+    }
+
+    /// Direct light at a hit: N·L, zeroed by a shadow ray (full resolution) when asked.
+    fn direct(&self, p: Vec3, n: Vec3, opts: &TraceOptions) -> f32 {
+        let d = n.dot(opts.light_dir).max(0.0);
+        if d > 0.0 && opts.shadows && self.trace(p, opts.light_dir, 0.0, 0.0).is_some() {
+            return 0.0;
+        }
+        d
+    }
+
+    /// Shades the primary ray of `pixel`: diffuse + shadows + color bleeding + reflection.
+    /// Secondary rays descend to the leaves (no level of detail).
+    pub fn shade(
+        &self,
+        o: Vec3,
+        dir: Vec3,
+        pixel: u32,
+        pixel_size: f32,
+        opts: &TraceOptions,
+    ) -> (Option<RayHit>, Vec3) {
+        let Some(h) = self.trace(o, dir, pixel_size, opts.lod_pixels) else {
+            return (None, opts.background);
+        };
+        let (albedo, n, refl) = self.surface(h.node.index);
+        let p = Self::exit_point(o, dir, &h, self.levels);
+        let light = (opts.ambient + self.direct(p, n, opts)).min(1.0);
+        let mut color = albedo * light;
+        if opts.gi_samples > 0 {
+            let mut gi = Vec3::ZERO;
+            for s in 0..opts.gi_samples {
+                let d = hemisphere(n, pixel, s, opts.gi_samples);
+                if let Some(h2) = self.trace(p, d, 0.0, 0.0) {
+                    let (a2, n2, _) = self.surface(h2.node.index);
+                    let p2 = Self::exit_point(p, d, &h2, self.levels);
+                    gi += a2 * self.direct(p2, n2, opts);
+                }
+            }
+            color += albedo * (gi / opts.gi_samples as f32);
+        }
+        if opts.reflections && refl > 0.0 {
+            let rd = dir - 2.0 * dir.dot(n) * n;
+            let rc = match self.trace(p, rd, 0.0, 0.0) {
+                None => opts.background,
+                Some(h3) => {
+                    let (a3, n3, _) = self.surface(h3.node.index);
+                    let p3 = Self::exit_point(p, rd, &h3, self.levels);
+                    a3 * (opts.ambient + self.direct(p3, n3, opts)).min(1.0)
+                }
+            };
+            color = color * (1.0 - refl) + rc * refl;
+        }
+        (Some(h), color)
+    }
+}
+
 /// Renders `dag` from `camera` (grid space). Rows are traced in parallel; each pixel is
 /// independent, so the result does not depend on the thread count.
 pub fn render(dag: &Dag, camera: &Camera, opts: &TraceOptions) -> TraceImage {
     use rayon::prelude::*;
     let pixel_size = 2.0 * (camera.fovy * 0.5).tan() / camera.height as f32;
     let (w, h) = (camera.width, camera.height);
-    let hits: Vec<Option<RayHit>> = (0..w * h)
+    let (hits, color): (Vec<Option<RayHit>>, Vec<[f32; 4]>) = (0..w * h)
         .into_par_iter()
-        .map(|p| dag.trace(camera.eye, camera.ray_dir(p % w, p / w), pixel_size, opts.lod_pixels))
-        .collect();
-    let color = hits
-        .iter()
-        .map(|h| match h {
-            None => opts.background.extend(1.0).into(),
-            Some(h) => {
-                let (c, n) = dag.attributes_at(h.node.index).unwrap_or((0, 0));
-                let (c, n) = (unpack_color(c), unpack_normal(n));
-                let light = (opts.ambient + n.dot(opts.light_dir).max(0.0)).min(1.0);
-                (c * light).extend(1.0).into()
-            }
+        .map(|p| {
+            let (hit, c) = dag.shade(camera.eye, camera.ray_dir(p % w, p / w), p, pixel_size, opts);
+            (hit, c.extend(1.0).to_array())
         })
-        .collect();
+        .unzip();
     TraceImage {
         width: w,
         height: h,

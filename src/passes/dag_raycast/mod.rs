@@ -46,6 +46,7 @@ struct Params {
     flags: u32,
     color: AttrDesc,
     normal: AttrDesc,
+    reflect: AttrDesc,
     eye: [f32; 4],
     forward: [f32; 4],
     right: [f32; 4],
@@ -58,13 +59,16 @@ struct Params {
     aspect: f32,
     pixel_size: f32,
     lod_pixels: f32,
-    pad0: u32,
-    pad1: u32,
+    shadows: u32,
+    reflections: u32,
+    gi_samples: u32,
+    pad: [u32; 3],
 }
-const _: () = assert!(std::mem::size_of::<Params>() == 256);
+const _: () = assert!(std::mem::size_of::<Params>() == 320);
 const _: () = assert!(std::mem::offset_of!(Params, color) == 32);
-const _: () = assert!(std::mem::offset_of!(Params, eye) == 128);
-const _: () = assert!(std::mem::offset_of!(Params, width) == 224);
+const _: () = assert!(std::mem::offset_of!(Params, eye) == 176);
+const _: () = assert!(std::mem::offset_of!(Params, width) == 272);
+const _: () = assert!(std::mem::offset_of!(Params, shadows) == 296);
 
 /// How attributes are laid out on the GPU.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -79,6 +83,8 @@ pub struct GpuDag {
     words: Buffer,
     color: (Buffer, AttrDesc),
     normal: (Buffer, AttrDesc),
+    /// None when no voxel reflects.
+    reflect: Option<(Buffer, AttrDesc)>,
     pub levels: u32,
     pub options: EncodeOptions,
     /// Bytes on the GPU (geometry + attributes).
@@ -152,12 +158,19 @@ impl GpuDag {
         let words = storage(ctx, "dag words", if e.words.is_empty() { &[0] } else { &e.words })?;
         let color = upload_attr(ctx, "dag colors", &dag.attributes.colors, layout)?;
         let normal = upload_attr(ctx, "dag normals", &dag.attributes.normals, layout)?;
-        let bytes = header.size + words.size + color.0.size + normal.0.size;
+        let reflect = if dag.attributes.reflectance.is_empty() {
+            None
+        } else {
+            let words: Vec<u32> = dag.attributes.reflectance.iter().map(|&r| r as u32).collect();
+            Some(upload_attr(ctx, "dag reflectance", &words, layout)?)
+        };
+        let bytes = header.size + words.size + color.0.size + normal.0.size + reflect.as_ref().map_or(0, |r| r.0.size);
         Ok(Self {
             header,
             words,
             color,
             normal,
+            reflect,
             levels: dag.levels,
             options,
             bytes,
@@ -220,6 +233,13 @@ impl DagRaycastPass {
             flags: dag.options.bits(),
             color: dag.color.1,
             normal: dag.normal.1,
+            reflect: dag.reflect.as_ref().map_or(
+                AttrDesc {
+                    mode: 2,
+                    ..Default::default()
+                },
+                |r| r.1,
+            ),
             eye: v4(camera.eye, 0.0),
             forward: v4(camera.forward, 0.0),
             right: v4(camera.right, 0.0),
@@ -232,8 +252,10 @@ impl DagRaycastPass {
             aspect: camera.aspect(),
             pixel_size: 2.0 * (camera.fovy * 0.5).tan() / h as f32,
             lod_pixels: opts.lod_pixels,
-            pad0: 0,
-            pad1: 0,
+            shadows: opts.shadows as u32,
+            reflections: opts.reflections as u32,
+            gi_samples: opts.gi_samples,
+            pad: [0; 3],
         };
         let pbuf = ctx.buffer_from("raycast params", vk::BufferUsageFlags::STORAGE_BUFFER, &[params])?;
         let set = DescriptorSet::new(ctx, &self.layout, &[Binding::Buffer(&pbuf)])?;
