@@ -56,7 +56,9 @@ enum Command {
     /// Benchmarks (see `bench build --help`).
     #[command(subcommand)]
     Bench(BenchCommand),
-    /// Self-test plus a rendered PNG (and depth EXR) of the procedural mesh.
+    /// Self-test, the rendered procedural mesh (PNG + depth EXR), and the embedded courtyard
+    /// built into a compressed DAG and ray cast on the GPU with shadows, reflections and
+    /// color bleeding (out/courtyard.png).
     Demo {
         #[command(flatten)]
         gpu: GpuArgs,
@@ -143,6 +145,10 @@ fn devices(sel: &DeviceSelector) -> Result<()> {
                 optional.join(", ")
             }
         );
+        println!(
+            "      device memory  {} (largest device-local heap)",
+            mib(d.device_local_bytes)
+        );
         if !d.usable() {
             let why: Vec<_> = d.missing.iter().map(|f| f.name().to_string()).collect();
             println!("      NOT USABLE     missing: {}", why.join(", "));
@@ -218,5 +224,42 @@ fn demo(gpu: &GpuArgs, out: &Path) -> Result<()> {
     let exr = out.join("selftest_depth.exr");
     image_io::write_exr_depth(&exr, img.width, img.height, &img.depth)?;
     println!("wrote {} and {}", png.display(), exr.display());
+
+    // The embedded courtyard: voxelized into a compressed DAG and ray cast on the GPU with
+    // shadows, reflections and color bleeding.
+    use cli::voxel_cmds::{BuildArgs, RenderArgs, Space, build_cmd, render_cmd};
+    let dag = out.join("courtyard.vwdag");
+    build_cmd(&BuildArgs {
+        input: PathBuf::from("@courtyard"),
+        levels: Some(10),
+        output: dag.clone(),
+        sub_levels: 8,
+        summary_json: false,
+        color_bits: 12,
+        normal_bits: 12,
+        geometry: "all".into(),
+        palette: true,
+    })?;
+    render_cmd(&RenderArgs {
+        file: dag,
+        cpu: false,
+        gpu: true,
+        device: gpu.device.clone(),
+        validation: true,
+        timings: true,
+        shadows: true,
+        reflections: true,
+        gi_samples: 8,
+        eye: glam::Vec3::new(8.0, 5.0, 9.0),
+        target: glam::Vec3::new(0.0, 0.8, 0.0),
+        up: glam::Vec3::Y,
+        fovy: 60.0,
+        size: (480, 320),
+        space: Space::World,
+        lod_pixels: 1.0,
+        background: glam::Vec3::new(0.55, 0.7, 0.9),
+        output: out.join("courtyard.png"),
+        aov: Some(out.join("courtyard_hits.exr")),
+    })?;
     Ok(())
 }

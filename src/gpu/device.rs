@@ -51,6 +51,8 @@ pub struct DeviceInfo {
     pub missing: Vec<Feature>,
     /// Optional features this device has (enabled on the logical device).
     pub optional: Vec<Feature>,
+    /// Size of the largest device-local memory heap.
+    pub device_local_bytes: u64,
 }
 
 impl DeviceInfo {
@@ -244,8 +246,16 @@ pub(crate) fn describe(
         Vec::new()
     };
     let optional = OPTIONAL_FEATURES.iter().copied().filter(|&f| have.has(f)).collect();
+    let mem = unsafe { instance.get_physical_device_memory_properties(pd) };
+    let device_local_bytes = mem.memory_heaps[..mem.memory_heap_count.min(16) as usize]
+        .iter()
+        .filter(|h| h.flags.contains(vk::MemoryHeapFlags::DEVICE_LOCAL))
+        .map(|h| h.size)
+        .max()
+        .unwrap_or(0);
     DeviceInfo {
         optional,
+        device_local_bytes,
         index,
         raw: pd,
         name: cstr_field(&props.device_name),
@@ -380,6 +390,7 @@ mod tests {
             timestamp_valid_bits: 64,
             missing,
             optional: vec![],
+            device_local_bytes: 1 << 30,
         }
     }
 

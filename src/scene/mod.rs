@@ -5,6 +5,7 @@
 
 pub mod gltf;
 pub mod obj;
+pub mod procedural;
 pub mod texture;
 pub mod vox;
 
@@ -117,8 +118,17 @@ pub struct Scene {
     pub warnings: Vec<String>,
 }
 
-/// Imports `path` by its extension.
+/// Imports `path` by its extension; `@name` is an embedded procedural scene
+/// ([`procedural::NAMES`]).
 pub fn load(path: &Path) -> Result<Scene, SceneError> {
+    if let Some(name) = path.to_str().and_then(|s| s.strip_prefix('@')) {
+        return procedural::load(name).ok_or_else(|| {
+            SceneError::invalid(
+                path,
+                format!("no embedded scene `{name}` (known: {})", procedural::NAMES.join(", ")),
+            )
+        });
+    }
     let ext = path
         .extension()
         .and_then(|e| e.to_str())

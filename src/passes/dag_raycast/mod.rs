@@ -147,6 +147,13 @@ impl GpuDag {
             )));
         }
         let need = 4 * (e.header.len() + e.words.len()) as u64 + 8 * lambda;
+        let heap = ctx.info().device_local_bytes;
+        if layout == AttrLayout::Plain && heap != 0 && need > heap {
+            return Err(GpuError::Invalid(format!(
+                "the scene needs {need} bytes of device memory, {} has {heap}; use palette-compressed attributes",
+                ctx.info().name
+            )));
+        }
         let max = ctx.info().max_memory_allocation_size;
         if layout == AttrLayout::Plain && max != 0 && (4 * lambda > max || 4 * e.words.len() as u64 > max) {
             return Err(GpuError::Invalid(format!(
