@@ -24,6 +24,17 @@ struct Builder {
     s: TriangleScene,
 }
 
+/// An arcaded wall (before its rotation about Y).
+#[derive(Clone, Copy)]
+struct Arcade {
+    x0: f32,
+    x1: f32,
+    z: f32,
+    depth: f32,
+    height: f32,
+    bays: u32,
+}
+
 impl Builder {
     fn material(&mut self, m: Material) -> u32 {
         self.s.materials.push(m);
@@ -135,8 +146,16 @@ impl Builder {
         }
     }
 
-    /// A wall along x from x0 to x1 at z, with round arches of `n` bays.
-    fn arcade(&mut self, x0: f32, x1: f32, z: f32, depth: f32, height: f32, n: u32, rot: Mat3, color: Vec4, m: u32) {
+    /// A wall along x from `a.x0` to `a.x1` at `a.z`, with round arches of `a.bays` bays.
+    fn arcade(&mut self, a: &Arcade, rot: Mat3, color: Vec4, m: u32) {
+        let Arcade {
+            x0,
+            x1,
+            z,
+            depth,
+            height,
+            bays: n,
+        } = *a;
         let bay = (x1 - x0) / n as f32;
         let pier = bay * 0.25;
         let arch_r = (bay - pier) * 0.5;
@@ -283,7 +302,15 @@ pub fn courtyard() -> TriangleScene {
     // Four arcades, 6 m high, 1 m deep, 6 bays, facing the center.
     for k in 0..4 {
         let rot = Mat3::from_rotation_y(k as f32 * std::f32::consts::FRAC_PI_2);
-        b.arcade(-12.0, 12.0, 11.0, 1.0, 6.0, 6, rot, white, wall);
+        let a = Arcade {
+            x0: -12.0,
+            x1: 12.0,
+            z: 11.0,
+            depth: 1.0,
+            height: 6.0,
+            bays: 6,
+        };
+        b.arcade(&a, rot, white, wall);
         // A cornice on top.
         b.rotated_cuboid(
             Vec3::new(-12.5, 6.0, 10.8),
