@@ -250,8 +250,8 @@ fn demo(gpu: &GpuArgs, out: &Path) -> Result<()> {
         shadows: true,
         reflections: true,
         gi_samples: 8,
-        eye: glam::Vec3::new(8.0, 5.0, 9.0),
-        target: glam::Vec3::new(0.0, 0.8, 0.0),
+        eye: Some(glam::Vec3::new(8.0, 5.0, 9.0)),
+        target: Some(glam::Vec3::new(0.0, 0.8, 0.0)),
         up: glam::Vec3::Y,
         fovy: 60.0,
         size: (480, 320),
@@ -260,6 +260,7 @@ fn demo(gpu: &GpuArgs, out: &Path) -> Result<()> {
         background: glam::Vec3::new(0.55, 0.7, 0.9),
         output: out.join("courtyard.png"),
         aov: Some(out.join("courtyard_hits.exr")),
+        camera_path: None,
     })?;
     Ok(())
 }

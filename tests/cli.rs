@@ -201,3 +201,49 @@ fn quantization_quality_is_recomputed_independently() {
     let o = run(&["stats", lossy.to_str().unwrap(), "--quality"]);
     assert!(text(&o).contains("CIE94"), "{}", text(&o));
 }
+
+#[test]
+fn camera_paths_render_numbered_frames_and_bad_paths_are_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let dag = dir.path().join("c.vwdag");
+    let o = run(&["build", "@courtyard", "--levels", "6", "-o", dag.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    let path = dir.path().join("path.csv");
+    std::fs::write(&path, "# eye, target, fovy\n8,5,9,0,1,0\n\n-8,5,9,0,1,0,40\n").unwrap();
+    let out = dir.path().join("f.png");
+    let o = run(&[
+        "render",
+        dag.to_str().unwrap(),
+        "--cpu",
+        "--camera-path",
+        path.to_str().unwrap(),
+        "--size",
+        "32x24",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    for f in ["f_0000.png", "f_0001.png"] {
+        assert_eq!(
+            image::open(dir.path().join(f)).unwrap().to_rgb8().dimensions(),
+            (32, 24)
+        );
+    }
+    for bad in ["1,2,3\n", "1,2,3,4,5,x\n", "# nothing\n", "1,2,3,4,5,6,inf\n"] {
+        std::fs::write(&path, bad).unwrap();
+        let o = run(&[
+            "render",
+            dag.to_str().unwrap(),
+            "--cpu",
+            "--camera-path",
+            path.to_str().unwrap(),
+            "-o",
+            "x.png",
+        ]);
+        assert!(
+            !o.status.success() && text(&o).contains("path.csv"),
+            "{bad:?}: {}",
+            text(&o)
+        );
+    }
+}

@@ -411,10 +411,10 @@ pub struct RenderArgs {
     /// Single-bounce color bleeding: stratified hemisphere samples per pixel (0 = off).
     #[arg(long, default_value_t = 0)]
     pub gi_samples: u32,
-    #[arg(long, allow_hyphen_values = true, value_parser = parse_vec3)]
-    pub eye: Vec3,
-    #[arg(long, allow_hyphen_values = true, value_parser = parse_vec3)]
-    pub target: Vec3,
+    #[arg(long, allow_hyphen_values = true, value_parser = parse_vec3, required_unless_present = "camera_path")]
+    pub eye: Option<Vec3>,
+    #[arg(long, allow_hyphen_values = true, value_parser = parse_vec3, required_unless_present = "camera_path")]
+    pub target: Option<Vec3>,
     #[arg(long, allow_hyphen_values = true, value_parser = parse_vec3, default_value = "0,1,0")]
     pub up: Vec3,
     #[arg(long, default_value_t = 60.0)]
@@ -435,6 +435,10 @@ pub struct RenderArgs {
     /// Per-pixel hit AOV as EXR (u32 channels x, y, z, level, index_lo, index_hi; f32 depth).
     #[arg(long)]
     pub aov: Option<PathBuf>,
+    /// Render a numbered sequence (OUT_0000.png, …) from a CSV camera path:
+    /// eye_x,eye_y,eye_z,target_x,target_y,target_z[,fovy] per line.
+    #[arg(long)]
+    pub camera_path: Option<PathBuf>,
 }
 
 pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
@@ -466,7 +470,43 @@ pub fn render_cmd(a: &RenderArgs) -> Result<()> {
         Space::World => dag.grid.to_grid(v.as_dvec3()).as_vec3(),
         Space::Grid => v,
     };
-    let cam = Camera::look_at(to_grid(a.eye), to_grid(a.target), a.up, a.fovy, a.size.0, a.size.1)?;
+    // One camera, or a numbered sequence from --camera-path.
+    let frames: Vec<(Camera, PathBuf, Option<PathBuf>)> = match &a.camera_path {
+        None => vec![(
+            Camera::look_at(
+                to_grid(a.eye.context("--eye is required")?),
+                to_grid(a.target.context("--target is required")?),
+                a.up,
+                a.fovy,
+                a.size.0,
+                a.size.1,
+            )?,
+            a.output.clone(),
+            a.aov.clone(),
+        )],
+        Some(path) => {
+            let keys = parse_camera_path(path, a.fovy)?;
+            let numbered = |p: &Path, i: usize| {
+                let stem = p
+                    .file_stem()
+                    .map(|s| s.to_string_lossy().into_owned())
+                    .unwrap_or_default();
+                let ext = p
+                    .extension()
+                    .map(|e| e.to_string_lossy().into_owned())
+                    .unwrap_or_default();
+                p.with_file_name(format!("{stem}_{i:04}.{ext}"))
+            };
+            keys.iter()
+                .enumerate()
+                .map(|(i, &(eye, target, fovy))| {
+                    let cam = Camera::look_at(to_grid(eye), to_grid(target), a.up, fovy, a.size.0, a.size.1)
+                        .with_context(|| format!("{} frame {i}", path.display()))?;
+                    Ok((cam, numbered(&a.output, i), a.aov.as_ref().map(|p| numbered(p, i))))
+                })
+                .collect::<Result<_>>()?
+        }
+    };
     if a.gi_samples > 4096 {
         bail!("--gi-samples {}: at most 4096", a.gi_samples);
     }
@@ -478,64 +518,116 @@ pub fn render_cmd(a: &RenderArgs) -> Result<()> {
         gi_samples: a.gi_samples,
         ..Default::default()
     };
-    let t0 = std::time::Instant::now();
-    let img: GpuImage = if a.cpu {
-        cpu::reference(&dag, &cam, &opts)
-    } else {
-        let ctx = vastworld::gpu::GpuContext::new(&vastworld::gpu::ContextOptions {
-            instance: vastworld::gpu::InstanceOptions {
-                validation: a.validation,
-                sync_validation: a.validation,
+    let write = |img: &GpuImage, out: &Path, aov: &Option<PathBuf>, secs: f64| -> Result<()> {
+        let hits = img.hits.iter().filter(|h| h.is_some()).count();
+        let rgba: Vec<u8> = img.color.iter().flat_map(|c| c.to_le_bytes()).collect();
+        image_io::write_png_rgba8(out, img.width, img.height, &rgba)?;
+        let gpu_ms: f64 = img.timings.iter().map(|t| t.ms).sum();
+        println!(
+            "rendered {}x{} on the {} in {:.3} s{} ({} of {} pixels hit) -> {}",
+            img.width,
+            img.height,
+            if a.cpu { "CPU" } else { "GPU" },
+            secs,
+            if a.cpu {
+                String::new()
+            } else {
+                format!(", GPU time {gpu_ms:.3} ms")
             },
-            device: a.device.clone(),
-            force_staging: false,
-        })
-        .context("creating the GPU context (use --cpu for the CPU reference)")?;
-        // The GPU reads the file's encodings (all compressions for NODES files).
-        let geometry = enc.geometry.unwrap_or_else(vastworld::dag::encode::EncodeOptions::all);
-        let layout = if enc.palette {
-            AttrLayout::Palette
-        } else {
-            AttrLayout::Plain
-        };
-        let gdag = GpuDag::upload(&ctx, &dag, geometry, layout)?;
-        let img = DagRaycastPass::new(&ctx)?.render(&ctx, &gdag, &cam, &opts)?;
-        println!("GPU: {} ({} MiB of scene data)", ctx.info().name, gdag.bytes >> 20);
+            hits,
+            img.hits.len(),
+            out.display()
+        );
         if a.timings {
             for t in &img.timings {
                 println!("  {:<24} {:>9.3} ms", t.name, t.ms);
             }
         }
-        let log = ctx.validation_log();
-        drop(ctx);
-        let messages = log.take();
-        for m in &messages {
-            eprintln!("validation: {m}");
+        if let Some(aov) = aov {
+            write_aov(aov, img, dag.grid.scale as f32).with_context(|| format!("writing {}", aov.display()))?;
+            println!("hit AOV -> {}", aov.display());
         }
-        if !messages.is_empty() {
-            bail!("{} validation message(s)", messages.len());
-        }
-        img
+        Ok(())
     };
-    let hits = img.hits.iter().filter(|h| h.is_some()).count();
-    let rgba: Vec<u8> = img.color.iter().flat_map(|c| c.to_le_bytes()).collect();
-    image_io::write_png_rgba8(&a.output, img.width, img.height, &rgba)?;
-    println!(
-        "rendered {}x{} on the {} in {:.3} s ({} of {} pixels hit) -> {}",
-        img.width,
-        img.height,
-        if a.cpu { "CPU" } else { "GPU" },
-        t0.elapsed().as_secs_f64(),
-        hits,
-        img.hits.len(),
-        a.output.display()
-    );
-    if let Some(aov) = &a.aov {
-        let scale = dag.grid.scale as f32;
-        write_aov(aov, &img, scale).with_context(|| format!("writing {}", aov.display()))?;
-        println!("hit AOV -> {}", aov.display());
+    if a.cpu {
+        for (cam, out, aov) in &frames {
+            let t0 = std::time::Instant::now();
+            let img = cpu::reference(&dag, cam, &opts);
+            write(&img, out, aov, t0.elapsed().as_secs_f64())?;
+        }
+        return Ok(());
+    }
+    let ctx = vastworld::gpu::GpuContext::new(&vastworld::gpu::ContextOptions {
+        instance: vastworld::gpu::InstanceOptions {
+            validation: a.validation,
+            sync_validation: a.validation,
+        },
+        device: a.device.clone(),
+        force_staging: false,
+    })
+    .context("creating the GPU context (use --cpu for the CPU reference)")?;
+    // The GPU reads the file's encodings (all compressions for NODES files).
+    let geometry = enc.geometry.unwrap_or_else(vastworld::dag::encode::EncodeOptions::all);
+    let layout = if enc.palette {
+        AttrLayout::Palette
+    } else {
+        AttrLayout::Plain
+    };
+    let gdag = GpuDag::upload(&ctx, &dag, geometry, layout)?;
+    println!("GPU: {} ({} MiB of scene data)", ctx.info().name, gdag.bytes >> 20);
+    let pass = DagRaycastPass::new(&ctx)?;
+    for (cam, out, aov) in &frames {
+        let t0 = std::time::Instant::now();
+        let img = pass.render(&ctx, &gdag, cam, &opts)?;
+        write(&img, out, aov, t0.elapsed().as_secs_f64())?;
+    }
+    let log = ctx.validation_log();
+    drop((pass, gdag, ctx));
+    let messages = log.take();
+    for m in &messages {
+        eprintln!("validation: {m}");
+    }
+    if !messages.is_empty() {
+        bail!("{} validation message(s)", messages.len());
     }
     Ok(())
+}
+
+/// A camera path: one frame per line, `eye_x,eye_y,eye_z,target_x,target_y,target_z[,fovy]`
+/// (in the --space of the command); blank lines and lines starting with `#` are skipped.
+pub fn parse_camera_path(path: &Path, default_fovy: f32) -> Result<Vec<(Vec3, Vec3, f32)>> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut out = Vec::new();
+    for (n, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let v: Vec<f32> = line
+            .split(',')
+            .map(|f| f.trim().parse::<f32>())
+            .collect::<Result<_, _>>()
+            .map_err(|_| anyhow::anyhow!("{}:{}: not a list of numbers: `{line}`", path.display(), n + 1))?;
+        if !(v.len() == 6 || v.len() == 7) || v.iter().any(|x| !x.is_finite()) {
+            bail!(
+                "{}:{}: expected 6 or 7 finite numbers (eye, target[, fovy]), got `{line}`",
+                path.display(),
+                n + 1
+            );
+        }
+        if out.len() >= 100_000 {
+            bail!("{}: more than 100000 frames", path.display());
+        }
+        out.push((
+            Vec3::new(v[0], v[1], v[2]),
+            Vec3::new(v[3], v[4], v[5]),
+            v.get(6).copied().unwrap_or(default_fovy),
+        ));
+    }
+    if out.is_empty() {
+        bail!("{}: no frames", path.display());
+    }
+    Ok(out)
 }
 
 /// EXR with u32 channels (misses = 0xFFFFFFFF, i.e. −1 as i32) and f32 world depth.
