@@ -72,6 +72,8 @@ enum Command {
 enum BenchCommand {
     /// Voxelization + DAG build throughput (voxels/s) and peak RSS per scene and level.
     Build(cli::bench_cmds::BenchBuildArgs),
+    /// GPU ray casting time of every geometry encoding × attribute layout, side by side.
+    Raycast(cli::bench_cmds::BenchRaycastArgs),
 }
 
 fn main() -> ExitCode {
@@ -86,6 +88,7 @@ fn main() -> ExitCode {
         Command::Render(a) => cli::voxel_cmds::render_cmd(&a),
         Command::Compare(a) => cli::voxel_cmds::compare_cmd(&a),
         Command::Bench(BenchCommand::Build(a)) => cli::bench_cmds::bench_build(&a),
+        Command::Bench(BenchCommand::Raycast(a)) => cli::bench_cmds::bench_raycast(&a),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,

@@ -85,3 +85,103 @@ pub fn bench_build(a: &BenchBuildArgs) -> Result<()> {
     println!("wrote {}", a.json.display());
     Ok(())
 }
+
+#[derive(Args)]
+pub struct BenchRaycastArgs {
+    pub file: PathBuf,
+    /// Image size WxH.
+    #[arg(long, default_value = "256x256", value_parser = super::voxel_cmds::parse_size)]
+    pub size: (u32, u32),
+    /// Timed frames per camera and configuration (after one warm-up frame).
+    #[arg(long, default_value_t = 5)]
+    pub frames: u32,
+    #[arg(long, default_value = "auto")]
+    pub device: vastworld::gpu::DeviceSelector,
+    #[arg(long, default_value = "out/bench_raycast.json")]
+    pub json: PathBuf,
+}
+
+/// Median GPU time of every geometry encoding × attribute layout over a fixed orbit of four
+/// cameras, side by side in one run (ratios against the uncompressed encoding).
+pub fn bench_raycast(a: &BenchRaycastArgs) -> Result<()> {
+    use glam::Vec3;
+    use vastworld::camera::Camera;
+    use vastworld::dag::encode::EncodeOptions;
+    use vastworld::passes::dag_raycast::{AttrLayout, DagRaycastPass, GpuDag, TraceOptions};
+    if a.frames == 0 {
+        bail!("--frames must be ≥ 1");
+    }
+    let dag = vastworld::dag::format::load(&a.file)?;
+    let ctx = vastworld::gpu::GpuContext::new(&vastworld::gpu::ContextOptions {
+        device: a.device.clone(),
+        ..Default::default()
+    })?;
+    println!(
+        "device {} ({}), LP_NUM_THREADS={}",
+        ctx.info().name,
+        ctx.info().type_name(),
+        std::env::var("LP_NUM_THREADS").unwrap_or_else(|_| "unset".into())
+    );
+    let side = (1u64 << dag.levels) as f32;
+    let c = Vec3::splat(side * 0.5);
+    let cams: Vec<Camera> = (0..4)
+        .map(|i| {
+            let t = i as f32 * std::f32::consts::FRAC_PI_2 + 0.4;
+            let eye = c + Vec3::new(t.cos(), 0.55, t.sin()) * side * 0.9;
+            Camera::look_at(eye, c, Vec3::Y, 55.0, a.size.0, a.size.1)
+        })
+        .collect::<Result<_, _>>()?;
+    let pass = DagRaycastPass::new(&ctx)?;
+    let opts = TraceOptions::default();
+    let mut rows = Vec::new();
+    println!(
+        "{:<22} {:<8} {:>10} {:>12} {:>8}",
+        "geometry", "attrs", "MiB", "median ms", "ratio"
+    );
+    let mut base = None;
+    for (name, o) in EncodeOptions::table_2_3_rows() {
+        for layout in [AttrLayout::Plain, AttrLayout::Palette] {
+            let g = GpuDag::upload(&ctx, &dag, o, layout)?;
+            let mut times = Vec::new();
+            for cam in &cams {
+                pass.render(&ctx, &g, cam, &opts)?; // warm-up
+                for _ in 0..a.frames {
+                    times.push(
+                        pass.render(&ctx, &g, cam, &opts)?
+                            .timings
+                            .iter()
+                            .map(|t| t.ms)
+                            .sum::<f64>(),
+                    );
+                }
+            }
+            times.sort_by(|x, y| x.total_cmp(y));
+            let median = times[times.len() / 2];
+            let b = *base.get_or_insert(median);
+            println!(
+                "{name:<22} {:<8} {:>10.2} {:>12.3} {:>8.2}",
+                format!("{layout:?}"),
+                g.bytes as f64 / (1 << 20) as f64,
+                median,
+                median / b
+            );
+            rows.push(serde_json::json!({
+                "geometry": name, "attributes": format!("{layout:?}"), "bytes": g.bytes,
+                "median_ms": median, "ratio_vs_uncompressed_plain": median / b,
+            }));
+        }
+    }
+    if let Some(dir) = a.json.parent() {
+        std::fs::create_dir_all(dir)?;
+    }
+    let body = serde_json::to_string_pretty(&serde_json::json!({
+        "bench": "raycast", "file": a.file.display().to_string(), "device": ctx.info().name,
+        "lp_num_threads": std::env::var("LP_NUM_THREADS").ok(), "size": [a.size.0, a.size.1],
+        "frames": a.frames, "rows": rows,
+    }))?;
+    let tmpf = tempfile::NamedTempFile::new_in(a.json.parent().unwrap_or(std::path::Path::new(".")))?;
+    std::fs::write(tmpf.path(), body)?;
+    tmpf.persist(&a.json)?;
+    println!("wrote {}", a.json.display());
+    Ok(())
+}
