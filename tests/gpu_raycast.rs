@@ -155,3 +155,47 @@ fn gpu_effects_match_cpu() {
         Ok(())
     });
 }
+
+/// The colored-DAG baseline layout renders the same image (geometry and colors; it has no
+/// attribute indices).
+#[test]
+fn gpu_cdag_matches_cpu() {
+    let dag = monu1();
+    gpu_test("gpu_cdag_matches_cpu", |ctx| {
+        let pass = DagRaycastPass::new(ctx)?;
+        let cam = Camera::look_at(
+            Vec3::new(120.0, 100.0, 130.0),
+            Vec3::new(40.0, 55.0, 40.0),
+            Vec3::Y,
+            50.0,
+            96,
+            80,
+        )?;
+        for (lod, shadows) in [(0.0f32, false), (1.5, true)] {
+            let opts = TraceOptions {
+                lod_pixels: lod,
+                shadows,
+                ..Default::default()
+            };
+            let cpu = reference(&dag, &cam, &opts);
+            let g = GpuDag::upload_cdag(ctx, &dag, 1 << 24)?;
+            assert!(g.cdag);
+            let img = pass.render(ctx, &g, &cam, &opts)?;
+            let n = img.hits.len();
+            let mut same = 0;
+            let mut worst = 0u8;
+            for i in 0..n {
+                let geo = |h: Option<vastworld::passes::dag_raycast::PixelHit>| h.map(|h| (h.0, h.1));
+                if geo(img.hits[i]) == geo(cpu.hits[i]) {
+                    same += 1;
+                    for s in [0, 8, 16] {
+                        worst = worst.max(((img.color[i] >> s) as u8).abs_diff((cpu.color[i] >> s) as u8));
+                    }
+                }
+            }
+            assert!(same as f64 / n as f64 >= 0.999, "{same} of {n}");
+            assert!(worst <= 2, "color difference {worst}");
+        }
+        Ok(())
+    });
+}

@@ -9,6 +9,9 @@
 #include "hash.glsl"
 
 layout(local_size_x = 8, local_size_y = 8) in;
+// 0: an encoded DAG (src/dag/encode.rs) with separate attribute arrays; 1: the colored DAG
+// baseline (src/dag/cdag.rs), attributes in the nodes.
+layout(constant_id = 0) const uint LAYOUT = 0u;
 
 layout(std430, set = 0, binding = 0) readonly buffer Params {
     uint64_t header_addr;
@@ -44,6 +47,7 @@ layout(buffer_reference, std430, buffer_reference_align = 4) writeonly buffer Vw
 struct Hit {
     bool found;
     uint level;
+    uint node;             // word address of the hit node in its level (CDAG)
     uvec3 coords;
     uint64_t index;
     float t;
@@ -65,6 +69,7 @@ Hit trace(vec3 o, vec3 dir, float pixel_size, float lod_pixels) {
     Hit h;
     h.found = false;
     h.level = 0u;
+    h.node = 0u;
     h.coords = uvec3(0u);
     h.index = 0ul;
     h.t = 0.0;
@@ -104,9 +109,16 @@ Hit trace(vec3 o, vec3 dir, float pixel_size, float lod_pixels) {
         uint k = s_next[du] ^ octant;
         s_next[du]++;
         uint child;
-        uint64_t off;
-        VwLevel lv = vw_level(header, du);
-        if (!vw_child(words, lv, implicit_first, s_node[du], k, child, off)) continue;
+        uint64_t off = 0ul;
+        if (LAYOUT == 1u) {
+            uint a = header.w[du] + s_node[du];
+            uint mask = words.w[a];
+            if (((mask >> k) & 1u) == 0u) continue;
+            child = words.w[a + 3u + bitCount(mask & ((1u << k) - 1u))];
+        } else {
+            VwLevel lv = vw_level(header, du);
+            if (!vw_child(words, lv, implicit_first, s_node[du], k, child, off)) continue;
+        }
         uvec3 c = s_coords[du] * 2u + uvec3(k & 1u, (k >> 1u) & 1u, (k >> 2u) & 1u);
         float half_size = float(1u << (L - du - 1u));
         vec3 lo = vec3(c) * half_size;
@@ -117,6 +129,7 @@ Hit trace(vec3 o, vec3 dir, float pixel_size, float lod_pixels) {
         if (du + 1u == L || (lod_pixels > 0.0 && half_size < lod_pixels * pixel_size * th)) {
             h.found = true;
             h.level = du + 1u;
+            h.node = child;
             h.coords = c;
             h.index = index;
             h.t = th;
@@ -160,10 +173,19 @@ vec3 hemisphere(vec3 n, uint pixel, uint s, uint count) {
     return t * (r * cos(phi)) + b * (r * sin(phi)) + n * sqrt(max(1.0 - u1, 0.0));
 }
 
-void surface(uint64_t index, out vec3 albedo, out vec3 n, out float refl) {
-    albedo = vw_unpack_color(vw_attr_get(P.color, index));
-    n = vw_unpack_normal(vw_attr_get(P.normal, index));
-    refl = float(vw_attr_get(P.reflect, index)) / 255.0;
+void surface(Hit h, out vec3 albedo, out vec3 n, out float refl) {
+    if (LAYOUT == 1u) {
+        VwWords header = VwWords(P.header_addr);
+        VwWords words = VwWords(P.words_addr);
+        uint a = header.w[h.level] + h.node + (h.level == P.levels ? 0u : 1u);
+        albedo = vw_unpack_color(words.w[a]);
+        n = vw_unpack_normal(words.w[a + 1u]);
+        refl = 0.0;
+        return;
+    }
+    albedo = vw_unpack_color(vw_attr_get(P.color, h.index));
+    n = vw_unpack_normal(vw_attr_get(P.normal, h.index));
+    refl = float(vw_attr_get(P.reflect, h.index)) / 255.0;
 }
 
 void main() {
@@ -186,7 +208,7 @@ void main() {
     }
     vec3 albedo, n;
     float refl;
-    surface(h.index, albedo, n, refl);
+    surface(h, albedo, n, refl);
     vec3 p = exit_point(o, dir, h);
     vec3 color = albedo * min(P.light.w + direct(p, n), 1.0);
     if (P.gi_samples > 0u) {
@@ -197,7 +219,7 @@ void main() {
             if (h2.found) {
                 vec3 a2, n2;
                 float r2;
-                surface(h2.index, a2, n2, r2);
+                surface(h2, a2, n2, r2);
                 gi += a2 * direct(exit_point(p, d, h2), n2);
             }
         }
@@ -210,7 +232,7 @@ void main() {
         if (h3.found) {
             vec3 a3, n3;
             float r3;
-            surface(h3.index, a3, n3, r3);
+            surface(h3, a3, n3, r3);
             rc = a3 * min(P.light.w + direct(exit_point(p, rd, h3), n3), 1.0);
         }
         color = color * (1.0 - refl) + rc * refl;

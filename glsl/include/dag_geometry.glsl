@@ -36,13 +36,21 @@ uint vw_byte(VwWords words, uint base, uint a) {
     return (words.w[base + (a >> 2u)] >> (8u * (a & 3u))) & 0xffu;
 }
 
-// Little-endian integer of n ≤ 8 bytes at byte a.
+// Little-endian integer of n ≤ 8 bytes at byte a: at most three word loads (a field only
+// touches the words its bytes lie in, so no read goes past the array).
 uint64_t vw_le(VwWords words, uint base, uint a, uint n) {
-    uint64_t v = 0ul;
-    for (uint i = 0u; i < n; i++) {
-        v |= uint64_t(vw_byte(words, base, a + i)) << (8u * i);
+    if (n == 0u) return 0ul;
+    uint w = base + (a >> 2u);
+    uint s = 8u * (a & 3u);
+    uint need = 8u * n;
+    uint64_t v = uint64_t(words.w[w]) >> s;
+    uint got = 32u - s;
+    if (got < need) {
+        v |= uint64_t(words.w[w + 1u]) << got;
+        got += 32u;
     }
-    return v;
+    if (got < need) v |= uint64_t(words.w[w + 2u]) << got;
+    return need >= 64u ? v : (v & ((1ul << need) - 1ul));
 }
 
 // Child k of the node at byte address `node` of a level: false when absent; else the

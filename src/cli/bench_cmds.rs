@@ -101,8 +101,9 @@ pub struct BenchRaycastArgs {
     pub json: PathBuf,
 }
 
-/// Median GPU time of every geometry encoding × attribute layout over a fixed orbit of four
-/// cameras, side by side in one run (ratios against the uncompressed encoding).
+/// Median GPU time per frame over a fixed orbit of four cameras, side by side in one run:
+/// the CDAG baseline, the seed's Fig. 2.7 steps, and every geometry encoding alone; ratios
+/// against the CDAG and Mrays/s.
 pub fn bench_raycast(a: &BenchRaycastArgs) -> Result<()> {
     use glam::Vec3;
     use vastworld::camera::Camera;
@@ -134,42 +135,64 @@ pub fn bench_raycast(a: &BenchRaycastArgs) -> Result<()> {
     let pass = DagRaycastPass::new(&ctx)?;
     let opts = TraceOptions::default();
     let mut rows = Vec::new();
-    println!(
-        "{:<22} {:<8} {:>10} {:>12} {:>8}",
-        "geometry", "attrs", "MiB", "median ms", "ratio"
-    );
-    let mut base = None;
+    // The seed's Fig. 2.7 comparison first, then every geometry encoding alone.
+    let byte_offsets = EncodeOptions {
+        implicit_first_offset: true,
+        byte_offsets: true,
+        ..EncodeOptions::plain()
+    };
+    let mut configs: Vec<(String, Option<(EncodeOptions, AttrLayout)>)> = vec![
+        ("CDAG (colors in nodes)".into(), None),
+        (
+            "offset DAG + palette".into(),
+            Some((EncodeOptions::plain(), AttrLayout::Palette)),
+        ),
+        (
+            "+ byte-precise offsets".into(),
+            Some((byte_offsets, AttrLayout::Palette)),
+        ),
+        (
+            "+ all compression (entropy)".into(),
+            Some((EncodeOptions::all(), AttrLayout::Palette)),
+        ),
+    ];
     for (name, o) in EncodeOptions::table_2_3_rows() {
-        for layout in [AttrLayout::Plain, AttrLayout::Palette] {
-            let g = GpuDag::upload(&ctx, &dag, o, layout)?;
-            let mut times = Vec::new();
-            for cam in &cams {
-                pass.render(&ctx, &g, cam, &opts)?; // warm-up
-                for _ in 0..a.frames {
-                    times.push(
-                        pass.render(&ctx, &g, cam, &opts)?
-                            .timings
-                            .iter()
-                            .map(|t| t.ms)
-                            .sum::<f64>(),
-                    );
-                }
+        configs.push((format!("{name} (plain attrs)"), Some((o, AttrLayout::Plain))));
+    }
+    println!(
+        "{:<34} {:>10} {:>12} {:>9} {:>10}",
+        "configuration", "MiB", "median ms", "× CDAG", "Mrays/s"
+    );
+    let rays = a.size.0 as f64 * a.size.1 as f64;
+    let mut cdag_ms = None;
+    for (name, cfg) in configs {
+        let g = match cfg {
+            None => GpuDag::upload_cdag(&ctx, &dag, 1 << 28)?,
+            Some((o, layout)) => GpuDag::upload(&ctx, &dag, o, layout)?,
+        };
+        let mut times = Vec::new();
+        for cam in &cams {
+            pass.render(&ctx, &g, cam, &opts)?; // warm-up
+            for _ in 0..a.frames {
+                let img = pass.render(&ctx, &g, cam, &opts)?;
+                times.push(img.timings.iter().map(|t| t.ms).sum::<f64>());
             }
-            times.sort_by(|x, y| x.total_cmp(y));
-            let median = times[times.len() / 2];
-            let b = *base.get_or_insert(median);
-            println!(
-                "{name:<22} {:<8} {:>10.2} {:>12.3} {:>8.2}",
-                format!("{layout:?}"),
-                g.bytes as f64 / (1 << 20) as f64,
-                median,
-                median / b
-            );
-            rows.push(serde_json::json!({
-                "geometry": name, "attributes": format!("{layout:?}"), "bytes": g.bytes,
-                "median_ms": median, "ratio_vs_uncompressed_plain": median / b,
-            }));
         }
+        times.sort_by(|x, y| x.total_cmp(y));
+        let median = times[times.len() / 2];
+        let base = *cdag_ms.get_or_insert(median);
+        let mrays = rays / (median / 1e3) / 1e6;
+        println!(
+            "{name:<34} {:>10.2} {:>12.3} {:>9.2} {:>10.3}",
+            g.bytes as f64 / (1 << 20) as f64,
+            median,
+            median / base,
+            mrays
+        );
+        rows.push(serde_json::json!({
+            "configuration": name, "bytes": g.bytes, "median_ms": median,
+            "ratio_vs_cdag": median / base, "mrays_per_s": mrays,
+        }));
     }
     if let Some(dir) = a.json.parent() {
         std::fs::create_dir_all(dir)?;

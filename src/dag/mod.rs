@@ -11,6 +11,7 @@
 
 pub mod attr;
 pub mod build;
+pub mod cdag;
 pub mod encode;
 pub mod encoded_load;
 pub mod format;

@@ -89,6 +89,8 @@ pub struct GpuDag {
     pub options: EncodeOptions,
     /// Bytes on the GPU (geometry + attributes).
     pub bytes: u64,
+    /// The colored-DAG baseline layout (attributes in the nodes) instead of an encoding.
+    pub cdag: bool,
 }
 
 fn storage(ctx: &GpuContext, name: &str, words: &[u32]) -> GpuResult<Buffer> {
@@ -181,6 +183,43 @@ impl GpuDag {
             levels: dag.levels,
             options,
             bytes,
+            cdag: false,
+        })
+    }
+
+    /// Uploads the colored DAG of `dag` (the seed's baseline): built by walking the full SVO,
+    /// refused beyond `max_svo_nodes`.
+    pub fn upload_cdag(ctx: &GpuContext, dag: &Dag, max_svo_nodes: u64) -> GpuResult<Self> {
+        let c = crate::dag::cdag::build(dag, max_svo_nodes).map_err(GpuError::Invalid)?;
+        let heap = ctx.info().device_local_bytes;
+        if heap != 0 && c.size_bytes() > heap {
+            return Err(GpuError::Invalid(format!(
+                "the CDAG needs {} bytes, the device has {heap}",
+                c.size_bytes()
+            )));
+        }
+        let header = storage(ctx, "cdag header", &c.header)?;
+        let words = storage(ctx, "cdag words", &c.words)?;
+        let none = || -> GpuResult<(Buffer, AttrDesc)> {
+            Ok((
+                storage(ctx, "no attribute", &[0])?,
+                AttrDesc {
+                    mode: 2,
+                    ..Default::default()
+                },
+            ))
+        };
+        let bytes = header.size + words.size;
+        Ok(Self {
+            header,
+            words,
+            color: none()?,
+            normal: none()?,
+            reflect: None,
+            levels: dag.levels,
+            options: EncodeOptions::plain(),
+            bytes,
+            cdag: true,
         })
     }
 }
@@ -204,20 +243,25 @@ pub struct GpuImage {
 
 pub struct DagRaycastPass {
     layout: DescriptorSetLayout,
-    pipeline: ComputePipeline,
+    /// Specialized for the encoded DAG (LAYOUT = 0) and the CDAG baseline (LAYOUT = 1).
+    encoded: ComputePipeline,
+    cdag: ComputePipeline,
 }
 
 impl DagRaycastPass {
     pub fn new(ctx: &GpuContext) -> GpuResult<Self> {
         let layout = DescriptorSetLayout::storage_buffers(ctx, 1, vk::ShaderStageFlags::COMPUTE)?;
-        let pipeline = ComputePipeline::new(
-            ctx,
-            shaders::DAG_RAYCAST_COMP,
-            &[&layout],
-            0,
-            &Specialization::default(),
-        )?;
-        Ok(Self { layout, pipeline })
+        let make = |v: u32| {
+            ComputePipeline::new(
+                ctx,
+                shaders::DAG_RAYCAST_COMP,
+                &[&layout],
+                0,
+                &Specialization(vec![(0, v)]),
+            )
+        };
+        let (encoded, cdag) = (make(0)?, make(1)?);
+        Ok(Self { layout, encoded, cdag })
     }
 
     /// Renders `dag` from `camera` (grid space).
@@ -269,7 +313,8 @@ impl DagRaycastPass {
         let mut timer = GpuTimer::new(ctx, 1)?;
         ctx.one_shot(|cmd| {
             let t = timer.begin(cmd, "dag raycast")?;
-            self.pipeline.bind(cmd, &[set.raw]);
+            let pipeline = if dag.cdag { &self.cdag } else { &self.encoded };
+            pipeline.bind(cmd, &[set.raw]);
             unsafe {
                 ctx.device()
                     .cmd_dispatch(cmd, groups_for(w as u64, 8), groups_for(h as u64, 8), 1)
