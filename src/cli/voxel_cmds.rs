@@ -165,19 +165,35 @@ pub fn build_cmd(a: &BuildArgs) -> Result<()> {
     let quant = quantize::ColorQuantizer::from_histogram(&hist, a.color_bits).map_err(anyhow::Error::msg)?;
     let mut quality = quantize::color_quality(&hist, &quant);
     let nb = a.normal_bits;
+    // Normals repeat (flat walls share one): quantize each distinct normal once, and keep
+    // the map for writing (bounded; beyond it values are quantized on the fly).
+    let mut nmap: rustc_hash::FxHashMap<u32, (u32, f64)> = Default::default();
+    const NMAP_LIMIT: usize = 1 << 24;
     if nb < 32 {
         let (mut sum, mut max) = (0.0f64, 0.0f64);
+        let angle = |n: u32, q: u32| {
+            attr::unpack_normal(n)
+                .dot(attr::unpack_normal(q))
+                .clamp(-1.0, 1.0)
+                .acos()
+                .to_degrees() as f64
+        };
         built.preorder(AttrKind::Normal, &mut |w| {
             for &n in w {
-                let q = quantize::quantize_normal(n, nb);
+                let (q, d) = match nmap.get(&n) {
+                    Some(&e) => e,
+                    None => {
+                        let q = quantize::quantize_normal(n, nb);
+                        let e = (q, if q != n { angle(n, q) } else { 0.0 });
+                        if nmap.len() < NMAP_LIMIT {
+                            nmap.insert(n, e);
+                        }
+                        e
+                    }
+                };
                 if q != n {
-                    let d = attr::unpack_normal(n)
-                        .dot(attr::unpack_normal(q))
-                        .clamp(-1.0, 1.0)
-                        .acos()
-                        .to_degrees();
-                    sum += d as f64;
-                    max = max.max(d as f64);
+                    sum += d;
+                    max = max.max(d);
                 }
             }
         })?;
