@@ -81,9 +81,15 @@ Hit trace(vec3 o, vec3 dir, float pixel_size, float lod_pixels) {
     uint L = P.levels;
 
     uint s_node[18];
+    uint s_mask[18];
     uvec3 s_coords[18];
     uint64_t s_index[18];
     uint s_next[18];
+    // Level records read once per ray, not once per child step.
+    VwLevel lv[17];
+    if (LAYOUT == 0u) {
+        for (uint d = 0u; d < L; d++) lv[d] = vw_level(header, d);
+    }
 
     float side = float(1u << L);
     float t0, t1;
@@ -97,6 +103,7 @@ Hit trace(vec3 o, vec3 dir, float pixel_size, float lod_pixels) {
     }
     int d = 0;
     s_node[0] = 0u;
+    s_mask[0] = LAYOUT == 1u ? words.w[header.w[0]] : vw_byte(words, lv[0].base, 0u);
     s_coords[0] = uvec3(0u);
     s_index[0] = 0ul;
     s_next[0] = 0u;
@@ -108,16 +115,14 @@ Hit trace(vec3 o, vec3 dir, float pixel_size, float lod_pixels) {
         }
         uint k = s_next[du] ^ octant;
         s_next[du]++;
+        uint mask = s_mask[du];
+        if (((mask >> k) & 1u) == 0u) continue;
         uint child;
         uint64_t off = 0ul;
         if (LAYOUT == 1u) {
-            uint a = header.w[du] + s_node[du];
-            uint mask = words.w[a];
-            if (((mask >> k) & 1u) == 0u) continue;
-            child = words.w[a + 3u + bitCount(mask & ((1u << k) - 1u))];
+            child = words.w[header.w[du] + s_node[du] + 3u + bitCount(mask & ((1u << k) - 1u))];
         } else {
-            VwLevel lv = vw_level(header, du);
-            if (!vw_child(words, lv, implicit_first, s_node[du], k, child, off)) continue;
+            vw_child_of(words, lv[du], implicit_first, s_node[du], mask, k, child, off);
         }
         uvec3 c = s_coords[du] * 2u + uvec3(k & 1u, (k >> 1u) & 1u, (k >> 2u) & 1u);
         float half_size = float(1u << (L - du - 1u));
@@ -137,6 +142,7 @@ Hit trace(vec3 o, vec3 dir, float pixel_size, float lod_pixels) {
         }
         d++;
         s_node[du + 1u] = child;
+        s_mask[du + 1u] = LAYOUT == 1u ? words.w[header.w[du + 1u] + child] : vw_byte(words, lv[du + 1u].base, child);
         s_coords[du + 1u] = c;
         s_index[du + 1u] = index;
         s_next[du + 1u] = 0u;

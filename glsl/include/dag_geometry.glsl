@@ -53,16 +53,15 @@ uint64_t vw_le(VwWords words, uint base, uint a, uint n) {
     return need >= 64u ? v : (v & ((1ul << need) - 1ul));
 }
 
-// Child k of the node at byte address `node` of a level: false when absent; else the
-// child's address (VW_LEAF for leaf voxels) and its offset.
-bool vw_child(VwWords words, VwLevel l, bool implicit_first, uint node, uint k, out uint child, out uint64_t offset) {
-    uint mask = vw_byte(words, l.base, node);
-    if (((mask >> k) & 1u) == 0u) return false;
+// Child k (present in `mask`, the node's childmask) of the node at byte address `node` of a
+// level: the child's address (VW_LEAF for leaf voxels) and its offset.
+void vw_child_of(VwWords words, VwLevel l, bool implicit_first, uint node, uint mask, uint k, out uint child,
+                 out uint64_t offset) {
     uint r = bitCount(mask & ((1u << k) - 1u));
     if (l.mode == 0u) {
         child = VW_LEAF;
         offset = uint64_t(r + 1u);
-        return true;
+        return;
     }
     uint n = bitCount(mask);
     uint i = implicit_first ? 1u : 0u;
@@ -76,6 +75,13 @@ bool vw_child(VwWords words, VwLevel l, bool implicit_first, uint node, uint k, 
     } else {
         child = uint(vw_le(words, l.base, p + r * l.mode, l.mode));
     }
+}
+
+// Child k of the node at byte address `node`: false when absent.
+bool vw_child(VwWords words, VwLevel l, bool implicit_first, uint node, uint k, out uint child, out uint64_t offset) {
+    uint mask = vw_byte(words, l.base, node);
+    if (((mask >> k) & 1u) == 0u) return false;
+    vw_child_of(words, l, implicit_first, node, mask, k, child, offset);
     return true;
 }
 

@@ -168,7 +168,7 @@ pub fn build_cmd(a: &BuildArgs) -> Result<()> {
     // Normals repeat (flat walls share one): quantize each distinct normal once, and keep
     // the map for writing (bounded; beyond it values are quantized on the fly).
     let mut nmap: rustc_hash::FxHashMap<u32, (u32, f64)> = Default::default();
-    const NMAP_LIMIT: usize = 1 << 24;
+    const NMAP_LIMIT: usize = 1 << 22;
     if nb < 32 {
         let (mut sum, mut max) = (0.0f64, 0.0f64);
         let angle = |n: u32, q: u32| {
