@@ -1,20 +1,10 @@
 //! The voxel commands end to end through the binary, on ../shared/data and on bad input.
 
-use std::path::{Path, PathBuf};
+mod common;
+
 use std::process::{Command, Output};
 
-fn data(rel: &str) -> PathBuf {
-    let base = std::env::var("VASTWORLD_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|_| Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"));
-    let p = base.join(rel);
-    assert!(
-        p.exists(),
-        "test data {} is missing: set VASTWORLD_DATA or provide ../shared/data",
-        p.display()
-    );
-    p
-}
+use common::data;
 
 fn run(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_vastworld"))

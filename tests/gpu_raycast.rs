@@ -6,6 +6,8 @@
 //! voxel edge: the GPU compiler may contract the ray-direction arithmetic (fused
 //! multiply-add), so the two rays can differ in the last bit and fall on either side.
 
+mod common;
+
 use glam::Vec3;
 use vastworld::camera::Camera;
 use vastworld::dag::encode::EncodeOptions;
@@ -15,10 +17,7 @@ use vastworld::passes::dag_raycast::{AttrLayout, DagRaycastPass, GpuDag, TraceOp
 use vastworld::voxel::{GridTransform, VoxSource};
 
 fn monu1() -> vastworld::dag::Dag {
-    let base = std::env::var("VASTWORLD_DATA")
-        .map(std::path::PathBuf::from)
-        .unwrap_or_else(|_| std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"));
-    let p = base.join("vox/monu1.vox");
+    let p = common::data("vox/monu1.vox");
     let scene = vastworld::scene::load(&p).unwrap_or_else(|e| panic!("test data {}: {e}", p.display()));
     let vastworld::scene::SceneData::Voxels(v) = scene.data else {
         panic!("not voxels")

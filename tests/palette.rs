@@ -2,8 +2,11 @@
 //! directory's invariants, palette sharing, size accounting against MEMORY(), edge cases, a
 //! 10M-entry array and the colors of a real .vox DAG.
 
+mod common;
+
 use std::collections::BTreeSet;
-use std::path::{Path, PathBuf};
+
+use common::data;
 
 use proptest::prelude::*;
 use vastworld::dag::palette::{
@@ -275,19 +278,6 @@ fn ten_million_coherent_entries() {
         let i = rng.below(v.len() as u64);
         assert_eq!(a.get(i), v[i as usize]);
     }
-}
-
-fn data(rel: &str) -> PathBuf {
-    let base = std::env::var("VASTWORLD_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|_| Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"));
-    let p = base.join(rel);
-    assert!(
-        p.exists(),
-        "test data {} is missing: set VASTWORLD_DATA or provide ../shared/data",
-        p.display()
-    );
-    p
 }
 
 #[test]
