@@ -41,7 +41,7 @@ pub struct BuildArgs {
     /// Geometry encoding: `all`, `plain` (offset-augmented DAG words), `nodes` (the
     /// uncompressed NODES layout), or a comma list of implicit-offset, byte-offsets,
     /// byte-pointers, mask8, entropy.
-    #[arg(long, default_value = "all")]
+    #[arg(long, alias = "encoding", default_value = "all")]
     pub geometry: String,
     /// Palette-compress the attribute arrays (seed Algorithm 1). Needs each attribute
     /// array in memory once while the file is written (4 bytes per SVO node).
