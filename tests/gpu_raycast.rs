@@ -178,7 +178,7 @@ fn gpu_cdag_matches_cpu() {
             };
             let cpu = reference(&dag, &cam, &opts);
             let g = GpuDag::upload_cdag(ctx, &dag, 1 << 24)?;
-            assert!(g.cdag);
+            assert_eq!(g.kind, vastworld::passes::dag_raycast::GeometryKind::Cdag);
             let img = pass.render(ctx, &g, &cam, &opts)?;
             let n = img.hits.len();
             let mut same = 0;
@@ -194,6 +194,34 @@ fn gpu_cdag_matches_cpu() {
             }
             assert!(same as f64 / n as f64 >= 0.999, "{same} of {n}");
             assert!(worst <= 2, "color difference {worst}");
+        }
+        Ok(())
+    });
+}
+
+/// The plain SVO layout: the identical hits, attribute indices included.
+#[test]
+fn gpu_svo_matches_cpu() {
+    let dag = monu1();
+    gpu_test("gpu_svo_matches_cpu", |ctx| {
+        let pass = DagRaycastPass::new(ctx)?;
+        let cam = Camera::look_at(
+            Vec3::new(120.0, 100.0, 130.0),
+            Vec3::new(40.0, 55.0, 40.0),
+            Vec3::Y,
+            50.0,
+            96,
+            80,
+        )?;
+        let g = GpuDag::upload_svo(ctx, &dag, 1 << 24)?;
+        for lod in [0.0f32, 1.5] {
+            let opts = TraceOptions {
+                lod_pixels: lod,
+                shadows: true,
+                ..Default::default()
+            };
+            let (same, worst) = agreement(&pass.render(ctx, &g, &cam, &opts)?, &reference(&dag, &cam, &opts));
+            assert!(same >= 0.999 && worst <= 2, "{same} {worst}");
         }
         Ok(())
     });

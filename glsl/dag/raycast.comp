@@ -10,7 +10,8 @@
 
 layout(local_size_x = 8, local_size_y = 8) in;
 // 0: an encoded DAG (src/dag/encode.rs) with separate attribute arrays; 1: the colored DAG
-// baseline (src/dag/cdag.rs), attributes in the nodes.
+// baseline (src/dag/cdag.rs) and 2: the plain SVO (src/dag/svo_layout.rs), attributes in
+// the nodes.
 layout(constant_id = 0) const uint LAYOUT = 0u;
 
 layout(std430, set = 0, binding = 0) readonly buffer Params {
@@ -103,7 +104,7 @@ Hit trace(vec3 o, vec3 dir, float pixel_size, float lod_pixels) {
     }
     int d = 0;
     s_node[0] = 0u;
-    s_mask[0] = LAYOUT == 1u ? words.w[header.w[0]] : vw_byte(words, lv[0].base, 0u);
+    s_mask[0] = LAYOUT != 0u ? words.w[header.w[0]] : vw_byte(words, lv[0].base, 0u);
     s_coords[0] = uvec3(0u);
     s_index[0] = 0ul;
     s_next[0] = 0u;
@@ -121,6 +122,9 @@ Hit trace(vec3 o, vec3 dir, float pixel_size, float lod_pixels) {
         uint64_t off = 0ul;
         if (LAYOUT == 1u) {
             child = words.w[header.w[du] + s_node[du] + 3u + bitCount(mask & ((1u << k) - 1u))];
+        } else if (LAYOUT == 2u) {
+            uint rec = du + 1u == L ? 4u : 6u;
+            child = words.w[header.w[du] + s_node[du] + 1u] + bitCount(mask & ((1u << k) - 1u)) * rec;
         } else {
             vw_child_of(words, lv[du], implicit_first, s_node[du], mask, k, child, off);
         }
@@ -137,12 +141,16 @@ Hit trace(vec3 o, vec3 dir, float pixel_size, float lod_pixels) {
             h.node = child;
             h.coords = c;
             h.index = index;
+            if (LAYOUT == 2u) {
+                uint a = header.w[du + 1u] + child + (du + 1u == L ? 2u : 4u);
+                h.index = uint64_t(words.w[a]) | (uint64_t(words.w[a + 1u]) << 32u);
+            }
             h.t = th;
             return h;
         }
         d++;
         s_node[du + 1u] = child;
-        s_mask[du + 1u] = LAYOUT == 1u ? words.w[header.w[du + 1u] + child] : vw_byte(words, lv[du + 1u].base, child);
+        s_mask[du + 1u] = LAYOUT != 0u ? words.w[header.w[du + 1u] + child] : vw_byte(words, lv[du + 1u].base, child);
         s_coords[du + 1u] = c;
         s_index[du + 1u] = index;
         s_next[du + 1u] = 0u;
@@ -180,10 +188,12 @@ vec3 hemisphere(vec3 n, uint pixel, uint s, uint count) {
 }
 
 void surface(Hit h, out vec3 albedo, out vec3 n, out float refl) {
-    if (LAYOUT == 1u) {
+    if (LAYOUT != 0u) {
         VwWords header = VwWords(P.header_addr);
         VwWords words = VwWords(P.words_addr);
-        uint a = header.w[h.level] + h.node + (h.level == P.levels ? 0u : 1u);
+        // CDAG: mask first (colors at +1); SVO: mask and first child first (+2).
+        uint skip = h.level == P.levels ? 0u : (LAYOUT == 1u ? 1u : 2u);
+        uint a = header.w[h.level] + h.node + skip;
         albedo = vw_unpack_color(words.w[a]);
         n = vw_unpack_normal(words.w[a + 1u]);
         refl = 0.0;

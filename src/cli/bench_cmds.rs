@@ -141,23 +141,29 @@ pub fn bench_raycast(a: &BenchRaycastArgs) -> Result<()> {
         byte_offsets: true,
         ..EncodeOptions::plain()
     };
-    let mut configs: Vec<(String, Option<(EncodeOptions, AttrLayout)>)> = vec![
-        ("CDAG (colors in nodes)".into(), None),
+    enum Config {
+        Cdag,
+        Svo,
+        Encoded(EncodeOptions, AttrLayout),
+    }
+    let mut configs: Vec<(String, Config)> = vec![
+        ("CDAG (colors in nodes)".into(), Config::Cdag),
+        ("SVO (attributes in nodes)".into(), Config::Svo),
         (
             "offset DAG + palette".into(),
-            Some((EncodeOptions::plain(), AttrLayout::Palette)),
+            Config::Encoded(EncodeOptions::plain(), AttrLayout::Palette),
         ),
         (
             "+ byte-precise offsets".into(),
-            Some((byte_offsets, AttrLayout::Palette)),
+            Config::Encoded(byte_offsets, AttrLayout::Palette),
         ),
         (
             "+ all compression (entropy)".into(),
-            Some((EncodeOptions::all(), AttrLayout::Palette)),
+            Config::Encoded(EncodeOptions::all(), AttrLayout::Palette),
         ),
     ];
     for (name, o) in EncodeOptions::table_2_3_rows() {
-        configs.push((format!("{name} (plain attrs)"), Some((o, AttrLayout::Plain))));
+        configs.push((format!("{name} (plain attrs)"), Config::Encoded(o, AttrLayout::Plain)));
     }
     println!(
         "{:<34} {:>10} {:>12} {:>9} {:>10}",
@@ -167,8 +173,15 @@ pub fn bench_raycast(a: &BenchRaycastArgs) -> Result<()> {
     let mut cdag_ms = None;
     for (name, cfg) in configs {
         let g = match cfg {
-            None => GpuDag::upload_cdag(&ctx, &dag, 1 << 28)?,
-            Some((o, layout)) => GpuDag::upload(&ctx, &dag, o, layout)?,
+            Config::Cdag => GpuDag::upload_cdag(&ctx, &dag, 1 << 28)?,
+            Config::Svo => match GpuDag::upload_svo(&ctx, &dag, 1 << 27) {
+                Ok(g) => g,
+                Err(e) => {
+                    println!("{name:<34} skipped: {e}");
+                    continue;
+                }
+            },
+            Config::Encoded(o, layout) => GpuDag::upload(&ctx, &dag, o, layout)?,
         };
         let mut times = Vec::new();
         for cam in &cams {

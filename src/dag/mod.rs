@@ -19,6 +19,7 @@ pub mod palette;
 pub mod palette_io;
 pub mod quantize;
 pub mod query;
+pub mod svo_layout;
 pub mod tables;
 pub mod trace;
 pub mod verify;

@@ -89,8 +89,18 @@ pub struct GpuDag {
     pub options: EncodeOptions,
     /// Bytes on the GPU (geometry + attributes).
     pub bytes: u64,
-    /// The colored-DAG baseline layout (attributes in the nodes) instead of an encoding.
-    pub cdag: bool,
+    pub kind: GeometryKind,
+}
+
+/// Which geometry layout a [`GpuDag`] holds (the shader's LAYOUT specialization constant).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GeometryKind {
+    /// An [`crate::dag::encode`] encoding with separate attribute arrays.
+    Encoded = 0,
+    /// The colored DAG baseline, attributes in the nodes.
+    Cdag = 1,
+    /// The plain SVO, attributes in the nodes.
+    Svo = 2,
 }
 
 fn storage(ctx: &GpuContext, name: &str, words: &[u32]) -> GpuResult<Buffer> {
@@ -183,7 +193,7 @@ impl GpuDag {
             levels: dag.levels,
             options,
             bytes,
-            cdag: false,
+            kind: GeometryKind::Encoded,
         })
     }
 
@@ -191,15 +201,28 @@ impl GpuDag {
     /// refused beyond `max_svo_nodes`.
     pub fn upload_cdag(ctx: &GpuContext, dag: &Dag, max_svo_nodes: u64) -> GpuResult<Self> {
         let c = crate::dag::cdag::build(dag, max_svo_nodes).map_err(GpuError::Invalid)?;
+        Self::upload_nodes(ctx, dag, &c.header, &c.words, GeometryKind::Cdag)
+    }
+
+    /// Uploads the plain SVO of `dag` (every node stored), refused beyond `max_svo_nodes`.
+    pub fn upload_svo(ctx: &GpuContext, dag: &Dag, max_svo_nodes: u64) -> GpuResult<Self> {
+        let s = crate::dag::svo_layout::build(dag, max_svo_nodes).map_err(GpuError::Invalid)?;
+        Self::upload_nodes(ctx, dag, &s.header, &s.words, GeometryKind::Svo)
+    }
+
+    /// A layout with the attributes in its nodes.
+    fn upload_nodes(ctx: &GpuContext, dag: &Dag, header: &[u32], words: &[u32], kind: GeometryKind) -> GpuResult<Self> {
+        let need = 4 * (header.len() + words.len()) as u64;
         let heap = ctx.info().device_local_bytes;
-        if heap != 0 && c.size_bytes() > heap {
+        let max = ctx.info().max_memory_allocation_size;
+        if (heap != 0 && need > heap) || (max != 0 && need > max) {
             return Err(GpuError::Invalid(format!(
-                "the CDAG needs {} bytes, the device has {heap}",
-                c.size_bytes()
+                "the {kind:?} layout needs {need} bytes; {} allows {max} per allocation, {heap} in all",
+                ctx.info().name
             )));
         }
-        let header = storage(ctx, "cdag header", &c.header)?;
-        let words = storage(ctx, "cdag words", &c.words)?;
+        let header = storage(ctx, "node layout header", header)?;
+        let words = storage(ctx, "node layout words", words)?;
         let none = || -> GpuResult<(Buffer, AttrDesc)> {
             Ok((
                 storage(ctx, "no attribute", &[0])?,
@@ -219,7 +242,7 @@ impl GpuDag {
             levels: dag.levels,
             options: EncodeOptions::plain(),
             bytes,
-            cdag: true,
+            kind,
         })
     }
 }
@@ -243,9 +266,8 @@ pub struct GpuImage {
 
 pub struct DagRaycastPass {
     layout: DescriptorSetLayout,
-    /// Specialized for the encoded DAG (LAYOUT = 0) and the CDAG baseline (LAYOUT = 1).
-    encoded: ComputePipeline,
-    cdag: ComputePipeline,
+    /// One specialization per [`GeometryKind`] (LAYOUT = 0, 1, 2).
+    pipelines: Vec<ComputePipeline>,
 }
 
 impl DagRaycastPass {
@@ -260,8 +282,8 @@ impl DagRaycastPass {
                 &Specialization(vec![(0, v)]),
             )
         };
-        let (encoded, cdag) = (make(0)?, make(1)?);
-        Ok(Self { layout, encoded, cdag })
+        let pipelines = vec![make(0)?, make(1)?, make(2)?];
+        Ok(Self { layout, pipelines })
     }
 
     /// Renders `dag` from `camera` (grid space).
@@ -313,7 +335,7 @@ impl DagRaycastPass {
         let mut timer = GpuTimer::new(ctx, 1)?;
         ctx.one_shot(|cmd| {
             let t = timer.begin(cmd, "dag raycast")?;
-            let pipeline = if dag.cdag { &self.cdag } else { &self.encoded };
+            let pipeline = &self.pipelines[dag.kind as usize];
             pipeline.bind(cmd, &[set.raw]);
             unsafe {
                 ctx.device()
