@@ -444,17 +444,29 @@ fn synthetic_forest_uses_every_entropy_type() {
     assert!((r[F_TABLE_LEN] as usize) < used.len(), "no absolute pointers");
 }
 
-/// Table 2.3 for every .vox scene of the data set, and monu1 with every voxel scaled to
-/// 2^s leaves per side (deeper trees, as in the seed's 64K³ scenes). Slow; run with
-/// `--ignored --nocapture` to see the numbers.
+/// Table 2.3 for every .vox scene of the data set and for monu1 scaled one level deeper:
+/// sizes never grow when an option is added. `--nocapture` prints the numbers.
 #[test]
-#[ignore]
 fn vox_tables() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/vox");
     let mut files: Vec<_> = std::fs::read_dir(&dir).unwrap().flatten().map(|e| e.path()).collect();
     files.sort();
     let mut runs: Vec<(std::path::PathBuf, Option<u32>)> = files.into_iter().map(|f| (f, None)).collect();
-    runs.extend([9, 10].map(|l| (dir.join("monu1.vox"), Some(l))));
+    runs.push((dir.join("monu1.vox"), Some(8)));
+    vox_table_rows(runs);
+}
+
+/// The same at benchmark size: monu1 with every voxel scaled to 4³ and 8³ leaves (L = 9, 10;
+/// 10M and 80M voxels, deeper trees as in the seed's 64K³ scenes). Ignored because it takes
+/// minutes in the test profile; run `cargo test --release --test encode -- --ignored --nocapture`.
+#[test]
+#[ignore = "benchmark-size (80M voxels); run with --release -- --ignored"]
+fn vox_tables_deep() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/vox");
+    vox_table_rows([9, 10].map(|l| (dir.join("monu1.vox"), Some(l))).to_vec());
+}
+
+fn vox_table_rows(runs: Vec<(std::path::PathBuf, Option<u32>)>) {
     println!("scene L nodes Λ | plain implicit offsets pointers mask8 entropy combined (bytes) | combined/plain");
     for (f, levels) in runs {
         let vastworld::scene::SceneData::Voxels(v) = vastworld::scene::load(&f).unwrap().data else {
