@@ -226,3 +226,45 @@ fn gpu_svo_matches_cpu() {
         Ok(())
     });
 }
+
+/// A file's compressed sections uploaded as loaded render exactly what a fresh encoding
+/// and compression of the decoded DAG renders.
+#[test]
+fn loaded_compressed_sections_upload_as_they_are() {
+    use vastworld::dag::format::{FileEncoding, from_bytes_compressed, to_bytes_with};
+    let dag = monu1();
+    let enc = FileEncoding {
+        geometry: Some(EncodeOptions::all()),
+        palette: true,
+    };
+    let (loaded, got, pre) = from_bytes_compressed(&to_bytes_with(&dag, enc).unwrap()).unwrap();
+    assert_eq!(got, enc);
+    assert!(pre.geometry.is_some() && pre.colors.is_some() && pre.normals.is_some());
+    gpu_test("loaded_compressed_sections_upload_as_they_are", |ctx| {
+        let pass = DagRaycastPass::new(ctx)?;
+        let cam = Camera::look_at(
+            Vec3::new(120.0, 100.0, 130.0),
+            Vec3::new(40.0, 55.0, 40.0),
+            Vec3::Y,
+            50.0,
+            64,
+            48,
+        )?;
+        let opts = TraceOptions::default();
+        let a = pass.render(
+            ctx,
+            &GpuDag::upload_with(ctx, &loaded, EncodeOptions::all(), AttrLayout::Palette, &pre)?,
+            &cam,
+            &opts,
+        )?;
+        let b = pass.render(
+            ctx,
+            &GpuDag::upload(ctx, &dag, EncodeOptions::all(), AttrLayout::Palette)?,
+            &cam,
+            &opts,
+        )?;
+        assert_eq!(a.color, b.color);
+        assert_eq!(a.hits, b.hits);
+        Ok(())
+    });
+}

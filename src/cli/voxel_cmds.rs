@@ -480,7 +480,8 @@ pub fn render_cmd(a: &RenderArgs) -> Result<()> {
         bail!("--cpu and --gpu exclude each other");
     }
     let bytes = std::fs::read(&a.file).with_context(|| format!("reading {}", a.file.display()))?;
-    let (dag, enc) = format::from_bytes_encoded(&bytes).map_err(|m| anyhow::anyhow!("{}: {m}", a.file.display()))?;
+    let (dag, enc, compressed) =
+        format::from_bytes_compressed(&bytes).map_err(|m| anyhow::anyhow!("{}: {m}", a.file.display()))?;
     drop(bytes);
     let to_grid = |v: Vec3| match a.space {
         Space::World => dag.grid.to_grid(v.as_dvec3()).as_vec3(),
@@ -589,7 +590,8 @@ pub fn render_cmd(a: &RenderArgs) -> Result<()> {
     } else {
         AttrLayout::Plain
     };
-    let gdag = GpuDag::upload(&ctx, &dag, geometry, layout)?;
+    // The file's compressed sections go up as loaded (no second encoding or compression).
+    let gdag = GpuDag::upload_with(&ctx, &dag, geometry, layout, &compressed)?;
     println!("GPU: {} ({} MiB of scene data)", ctx.info().name, gdag.bytes >> 20);
     let pass = DagRaycastPass::new(&ctx)?;
     for (cam, out, aov) in &frames {

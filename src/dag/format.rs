@@ -542,6 +542,22 @@ pub fn from_bytes(b: &[u8]) -> Result<Dag, String> {
 
 /// [`from_bytes`], also telling which encodings the file used.
 pub fn from_bytes_encoded(b: &[u8]) -> Result<(Dag, FileEncoding), String> {
+    from_bytes_compressed(b).map(|(d, e, _)| (d, e))
+}
+
+/// The compressed sections as they were loaded (validated), so a GPU upload can use them
+/// as they are instead of encoding and palette-compressing the decoded DAG again.
+#[derive(Clone, Debug, Default)]
+pub struct Compressed {
+    pub geometry: Option<super::encode::EncodedDag>,
+    pub colors: Option<super::palette::PaletteArray>,
+    pub normals: Option<super::palette::PaletteArray>,
+    pub reflectance: Option<super::palette::PaletteArray>,
+}
+
+/// [`from_bytes_encoded`], also keeping the compressed sections.
+pub fn from_bytes_compressed(b: &[u8]) -> Result<(Dag, FileEncoding, Compressed), String> {
+    let mut compressed = Compressed::default();
     let mut h = Reader {
         b,
         at: 0,
@@ -659,6 +675,10 @@ pub fn from_bytes_encoded(b: &[u8]) -> Result<(Dag, FileEncoding), String> {
             return Err("GEOMETRY: the root level must have exactly 1 node".into());
         }
         encoding.geometry = Some(opts);
+        compressed.geometry = Some(
+            super::encode::EncodedDag::from_parts(w[2..2 + hl as usize].to_vec(), w[2 + hl as usize..].to_vec())
+                .map_err(|e| format!("GEOMETRY: {e}"))?,
+        );
         levels_decoded
     } else {
         parse_nodes(get(Section::Nodes)?, levels)?
@@ -712,16 +732,16 @@ pub fn from_bytes_encoded(b: &[u8]) -> Result<(Dag, FileEncoding), String> {
         }
         Ok(u32s(b))
     };
-    let pal = |s: Section, what: &str| -> Result<Vec<u32>, String> {
+    let pal = |s: Section, what: &str| -> Result<(super::palette::PaletteArray, Vec<u32>), String> {
         let b = get(s)?;
         if b.len() % 4 != 0 {
             return Err(format!("{what}: section length is not whole words"));
         }
-        let (_, values) = super::palette_io::from_words(&u32s(b), what)?;
+        let (arr, values) = super::palette_io::from_words(&u32s(b), what)?;
         if values.len() as u64 != lambda {
             return Err(format!("{what}: {} entries for Λ = {lambda}", values.len()));
         }
-        Ok(values)
+        Ok((arr, values))
     };
     encoding.palette = has(Section::ColorsPalette);
     if has(Section::ColorsPalette) != has(Section::NormalsPalette)
@@ -740,7 +760,8 @@ pub fn from_bytes_encoded(b: &[u8]) -> Result<(Dag, FileEncoding), String> {
         }
         b.to_vec()
     } else if has(Section::ReflectancePalette) {
-        let v = pal(Section::ReflectancePalette, "REFLECTANCE_PALETTE")?;
+        let (arr, v) = pal(Section::ReflectancePalette, "REFLECTANCE_PALETTE")?;
+        compressed.reflectance = Some(arr);
         if v.iter().any(|&r| r > 255) {
             return Err("REFLECTANCE_PALETTE: a value exceeds 8 bits".into());
         }
@@ -749,9 +770,12 @@ pub fn from_bytes_encoded(b: &[u8]) -> Result<(Dag, FileEncoding), String> {
         Vec::new()
     };
     let attributes = if encoding.palette {
+        let (ca, colors) = pal(Section::ColorsPalette, "COLORS_PALETTE")?;
+        let (na, normals) = pal(Section::NormalsPalette, "NORMALS_PALETTE")?;
+        (compressed.colors, compressed.normals) = (Some(ca), Some(na));
         Attributes {
-            colors: pal(Section::ColorsPalette, "COLORS_PALETTE")?,
-            normals: pal(Section::NormalsPalette, "NORMALS_PALETTE")?,
+            colors,
+            normals,
             reflectance,
         }
     } else {
@@ -772,6 +796,7 @@ pub fn from_bytes_encoded(b: &[u8]) -> Result<(Dag, FileEncoding), String> {
             build_info,
         },
         encoding,
+        compressed,
     ))
 }
 

@@ -10,6 +10,7 @@ use glam::Vec3;
 
 use crate::camera::Camera;
 use crate::dag::encode::{EncodeOptions, EncodedDag, encode};
+use crate::dag::format::Compressed;
 use crate::dag::palette::PaletteArray;
 use crate::dag::{Dag, palette};
 use crate::gpu::pipeline::groups_for;
@@ -107,7 +108,15 @@ fn storage(ctx: &GpuContext, name: &str, words: &[u32]) -> GpuResult<Buffer> {
     ctx.buffer_from(name, vk::BufferUsageFlags::STORAGE_BUFFER, words)
 }
 
-fn upload_attr(ctx: &GpuContext, name: &str, values: &[u32], layout: AttrLayout) -> GpuResult<(Buffer, AttrDesc)> {
+/// Uploads one attribute array; a palette layout uses `pre` (as loaded from a file) when
+/// given, else compresses `values`.
+fn upload_attr(
+    ctx: &GpuContext,
+    name: &str,
+    values: &[u32],
+    layout: AttrLayout,
+    pre: Option<&PaletteArray>,
+) -> GpuResult<(Buffer, AttrDesc)> {
     match layout {
         AttrLayout::Plain => {
             let b = storage(ctx, name, values)?;
@@ -119,7 +128,14 @@ fn upload_attr(ctx: &GpuContext, name: &str, values: &[u32], layout: AttrLayout)
             Ok((b, d))
         }
         AttrLayout::Palette => {
-            let p: PaletteArray = palette::compress(values).map_err(|e| GpuError::Invalid(e.to_string()))?;
+            let owned;
+            let p: &PaletteArray = match pre {
+                Some(p) => p,
+                None => {
+                    owned = palette::compress(values).map_err(|e| GpuError::Invalid(e.to_string()))?;
+                    &owned
+                }
+            };
             let mut words = p.materials.clone();
             let pal_off = words.len() as u32;
             words.extend_from_slice(&p.palettes);
@@ -150,7 +166,26 @@ impl GpuDag {
     /// Encodes and uploads `dag`. Fails with a clear error before upload when the scene
     /// does not fit the device (word indices are 32-bit: 16 GiB per array).
     pub fn upload(ctx: &GpuContext, dag: &Dag, options: EncodeOptions, layout: AttrLayout) -> GpuResult<Self> {
-        let e: EncodedDag = encode(dag, options).map_err(|e| GpuError::Invalid(e.to_string()))?;
+        Self::upload_with(ctx, dag, options, layout, &Compressed::default())
+    }
+
+    /// [`GpuDag::upload`] that takes the compressed sections a file already held (`pre`,
+    /// from [`crate::dag::format::from_bytes_compressed`]) instead of computing them again.
+    pub fn upload_with(
+        ctx: &GpuContext,
+        dag: &Dag,
+        options: EncodeOptions,
+        layout: AttrLayout,
+        pre: &Compressed,
+    ) -> GpuResult<Self> {
+        let owned;
+        let e: &EncodedDag = match &pre.geometry {
+            Some(g) if g.options == options => g,
+            _ => {
+                owned = encode(dag, options).map_err(|e| GpuError::Invalid(e.to_string()))?;
+                &owned
+            }
+        };
         let lambda = dag.svo_node_count();
         if lambda > u32::MAX as u64 || e.words.len() as u64 >= u32::MAX as u64 {
             return Err(GpuError::Invalid(format!(
@@ -175,13 +210,25 @@ impl GpuDag {
         }
         let header = storage(ctx, "dag header", &e.header)?;
         let words = storage(ctx, "dag words", if e.words.is_empty() { &[0] } else { &e.words })?;
-        let color = upload_attr(ctx, "dag colors", &dag.attributes.colors, layout)?;
-        let normal = upload_attr(ctx, "dag normals", &dag.attributes.normals, layout)?;
+        let color = upload_attr(ctx, "dag colors", &dag.attributes.colors, layout, pre.colors.as_ref())?;
+        let normal = upload_attr(
+            ctx,
+            "dag normals",
+            &dag.attributes.normals,
+            layout,
+            pre.normals.as_ref(),
+        )?;
         let reflect = if dag.attributes.reflectance.is_empty() {
             None
         } else {
             let words: Vec<u32> = dag.attributes.reflectance.iter().map(|&r| r as u32).collect();
-            Some(upload_attr(ctx, "dag reflectance", &words, layout)?)
+            Some(upload_attr(
+                ctx,
+                "dag reflectance",
+                &words,
+                layout,
+                pre.reflectance.as_ref(),
+            )?)
         };
         let bytes = header.size + words.size + color.0.size + normal.0.size + reflect.as_ref().map_or(0, |r| r.0.size);
         Ok(Self {
