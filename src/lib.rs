@@ -5,6 +5,7 @@
 //! reference beside it.
 
 pub mod camera;
+pub mod city;
 pub mod dag;
 pub mod gpu;
 pub mod hash;
