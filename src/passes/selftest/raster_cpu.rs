@@ -42,16 +42,47 @@ pub fn rasterize(mesh: &Mesh, view_proj: Mat4, width: u32, height: u32, subpixel
     let (w, h) = (width as usize, height as usize);
     let mut ids = vec![NO_TRIANGLE; w * h];
     let mut depth = vec![1.0f32; w * h];
+    let clip: Vec<[Vec4; 3]> = mesh
+        .indices
+        .chunks_exact(3)
+        .map(|idx| idx_clip(mesh, idx, view_proj))
+        .collect();
+    rasterize_fragments(&clip, width, height, subpixel_bits, |tri, o, z| {
+        if z < depth[o] {
+            depth[o] = z;
+            ids[o] = tri as u32;
+        }
+    });
+    CpuRaster {
+        width,
+        height,
+        ids,
+        depth,
+    }
+}
+
+fn idx_clip(mesh: &Mesh, idx: &[u32], view_proj: Mat4) -> [Vec4; 3] {
+    let p = |k: usize| view_proj * glam::Vec3::from(mesh.vertices[idx[k] as usize].position).extend(1.0);
+    [p(0), p(1), p(2)]
+}
+
+/// Rasterizes clip-space triangles in order and calls `frag(triangle, pixel, depth)` for
+/// every covered pixel center (pixel = j·width + i) whose depth lies in [0, 1], in API
+/// order like the GPU; the caller does its own depth test (or a custom one).
+pub fn rasterize_fragments(
+    triangles: &[[Vec4; 3]],
+    width: u32,
+    height: u32,
+    subpixel_bits: u32,
+    mut frag: impl FnMut(usize, usize, f32),
+) {
+    let (w, h) = (width as usize, height as usize);
     let scale = (1i64 << subpixel_bits) as f64;
     let half = 1i64 << subpixel_bits.saturating_sub(1); // pixel center offset in grid units
     let one = 1i64 << subpixel_bits;
 
-    for (tri, idx) in mesh.indices.chunks_exact(3).enumerate() {
-        let clip: Vec<Vec4> = idx
-            .iter()
-            .map(|&i| view_proj * glam::Vec3::from(mesh.vertices[i as usize].position).extend(1.0))
-            .collect();
-        let poly = clip_near(&clip);
+    for (tri, clip) in triangles.iter().enumerate() {
+        let poly = clip_near(clip);
         if poly.len() < 3 {
             continue;
         }
@@ -119,21 +150,10 @@ pub fn rasterize(mesh: &Mesh, view_proj: Mat4, width: u32, height: u32, subpixel
                     if !(0.0..=1.0).contains(&z) {
                         continue;
                     }
-                    let o = j as usize * w + i as usize;
-                    let z = z as f32;
-                    if z < depth[o] {
-                        depth[o] = z;
-                        ids[o] = tri as u32;
-                    }
+                    frag(tri, j as usize * w + i as usize, z as f32);
                 }
             }
         }
-    }
-    CpuRaster {
-        width,
-        height,
-        ids,
-        depth,
     }
 }
 

@@ -1,0 +1,245 @@
+//! Canonical-angle city views on lavapipe (validation on) against the CPU reference:
+//! the footprint mask and the final building ids of both passes agree on ≥ 99.9 % of
+//! pixels. A pixel may differ where two triangles meet exactly at its center and the
+//! GPU's vertex arithmetic (fused multiply-add, its own atan/sin/cos in the shear) moves
+//! an edge by a rounding step.
+
+use glam::Vec3;
+use vastworld::camera::Camera;
+use vastworld::city::{Building, City, Footprint};
+use vastworld::gpu::testing::gpu_test;
+use vastworld::mesh::{Mesh, Vertex};
+use vastworld::passes::city::cpu::{reference, transformed_positions};
+use vastworld::passes::city::{CONTEXT_ID, CityGeometry, CityPass, CityView, GpuCity, NONE_ID};
+use vastworld::passes::selftest::raster_cpu::rasterize_fragments;
+
+/// A box building with flat-shaded faces and a square footprint.
+fn box_building(name: &str, lo: Vec3, hi: Vec3, color: [f32; 3]) -> Building {
+    let mut mesh = Mesh::default();
+    let c = |k: u32| {
+        Vec3::new(
+            if k & 1 == 0 { lo.x } else { hi.x },
+            if k & 2 == 0 { lo.y } else { hi.y },
+            if k & 4 == 0 { lo.z } else { hi.z },
+        )
+    };
+    let faces = [
+        [0, 1, 3, 2],
+        [4, 6, 7, 5],
+        [0, 4, 5, 1],
+        [2, 3, 7, 6],
+        [0, 2, 6, 4],
+        [1, 5, 7, 3],
+    ];
+    for f in faces {
+        let p: Vec<Vec3> = f.iter().map(|&k| c(k)).collect();
+        let n = (p[1] - p[0]).cross(p[2] - p[0]).normalize();
+        let base = mesh.vertices.len() as u32;
+        for q in &p {
+            mesh.vertices.push(Vertex {
+                position: (*q).into(),
+                normal: n.into(),
+                color,
+            });
+        }
+        mesh.indices
+            .extend([base, base + 1, base + 2, base, base + 2, base + 3]);
+    }
+    Building {
+        name: name.into(),
+        mesh,
+        bbox_min: lo.into(),
+        bbox_max: hi.into(),
+        footprint: Footprint {
+            rings: vec![vec![[lo.x, lo.z], [hi.x, lo.z], [hi.x, hi.z], [lo.x, hi.z]]],
+        },
+    }
+}
+
+fn ground(half: f32) -> Mesh {
+    let v = |x: f32, z: f32| Vertex {
+        position: [x, 0.0, z],
+        normal: [0.0, 1.0, 0.0],
+        color: [0.35, 0.38, 0.33],
+    };
+    Mesh {
+        vertices: vec![v(-half, -half), v(half, -half), v(half, half), v(-half, half)],
+        indices: vec![0, 1, 2, 0, 2, 3],
+    }
+}
+
+/// Seed Fig. 4.7: a low building right in front of a skyscraper, plus a few neighbours.
+fn low_and_tower() -> City {
+    City {
+        buildings: vec![
+            box_building(
+                "low",
+                Vec3::new(-6.0, 0.0, 4.0),
+                Vec3::new(6.0, 6.0, 12.0),
+                [0.9, 0.6, 0.5],
+            ),
+            box_building(
+                "tower",
+                Vec3::new(-5.0, 0.0, -8.0),
+                Vec3::new(5.0, 60.0, 2.0),
+                [0.6, 0.7, 0.9],
+            ),
+            box_building(
+                "east",
+                Vec3::new(10.0, 0.0, -6.0),
+                Vec3::new(18.0, 20.0, 8.0),
+                [0.7, 0.9, 0.6],
+            ),
+            box_building(
+                "west",
+                Vec3::new(-20.0, 0.0, -4.0),
+                Vec3::new(-10.0, 12.0, 10.0),
+                [0.9, 0.9, 0.6],
+            ),
+        ],
+        context: ground(60.0),
+        origin: [0.0; 3],
+    }
+}
+
+fn agreement(a: &[u32], b: &[u32]) -> f64 {
+    a.iter().zip(b).filter(|(x, y)| x == y).count() as f64 / a.len() as f64
+}
+
+fn views() -> Vec<(String, CityView)> {
+    let mut out = vec![];
+    for (k, eye) in [
+        Vec3::new(4.0, 45.0, 70.0),
+        Vec3::new(-30.0, 90.0, 40.0),
+        Vec3::new(8.0, 14.0, 48.0),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let cam = Camera::look_at(eye, Vec3::new(0.0, 8.0, 0.0), Vec3::Y, 55.0, 96, 72).unwrap();
+        for canonical in [true, false] {
+            out.push((
+                format!("camera {k} canonical {canonical}"),
+                CityView::new(cam, canonical),
+            ));
+        }
+    }
+    out
+}
+
+#[test]
+fn gpu_city_passes_match_cpu() {
+    let city = low_and_tower();
+    let geo = CityGeometry::pack(&city).unwrap();
+    gpu_test("gpu_city_passes_match_cpu", |ctx| {
+        let pass = CityPass::new(ctx)?;
+        let gpu_city = GpuCity::upload(ctx, &city)?;
+        let bits = ctx.limits().sub_pixel_precision_bits.clamp(1, 16);
+        for (name, view) in views() {
+            let gpu = pass.render(ctx, &gpu_city, &view)?;
+            let cpu = reference(&geo, &view, bits).map_err(anyhow::Error::msg)?;
+            let buildings = cpu.ids.iter().filter(|&&i| i < 4).count();
+            assert!(
+                buildings > cpu.ids.len() / 10,
+                "{name}: buildings must fill the view ({buildings})"
+            );
+            let (m, i) = (agreement(&gpu.mask, &cpu.mask), agreement(&gpu.ids, &cpu.ids));
+            eprintln!("{name}: mask {:.4}%, ids {:.4}%", 100.0 * m, 100.0 * i);
+            assert!(m >= 0.999 && i >= 0.999, "{name}: mask {m}, ids {i}");
+            if view.canonical {
+                assert!(gpu.mask.iter().any(|&b| b < 4), "{name}: the mask is empty");
+            } else {
+                assert!(gpu.mask.iter().all(|&b| b == NONE_ID));
+            }
+            assert!(gpu.ids.contains(&CONTEXT_ID), "{name}: the ground shows");
+            assert_eq!(gpu.color.len(), gpu.ids.len() * 4);
+            assert_eq!(gpu.timings.len(), if view.canonical { 2 } else { 1 });
+        }
+        Ok(())
+    });
+}
+
+/// Seed Fig. 4.7: with the shear alone the tall tower, leaning back less steeply than the
+/// low building, pokes through it under the ordinary z-buffer; the footprint mask gives
+/// every pixel the low building covers to the low building (its footprint is nearer).
+#[test]
+fn footprint_mask_puts_the_low_building_in_front_of_the_tower() {
+    let city = low_and_tower();
+    let geo = CityGeometry::pack(&city).unwrap();
+    let cam = Camera::look_at(
+        Vec3::new(2.0, 70.0, 40.0),
+        Vec3::new(0.0, 5.0, 0.0),
+        Vec3::Y,
+        50.0,
+        128,
+        96,
+    )
+    .unwrap();
+    let view = CityView::new(cam, true);
+    let out = reference(&geo, &view, 8).unwrap();
+    // Coverage of the sheared low building (id 0) and ordinary z-buffer winners.
+    let pos = transformed_positions(&geo, &view);
+    let f = vastworld::passes::city::frame::setup(&geo, &view).unwrap();
+    let clip: Vec<_> = geo
+        .indices
+        .chunks_exact(3)
+        .map(|t| {
+            let p = |k: usize| f.view_proj * pos[t[k] as usize].extend(1.0);
+            [p(0), p(1), p(2)]
+        })
+        .collect();
+    let n = out.ids.len();
+    let (mut low, mut zbuf, mut zid) = (vec![false; n], vec![1.0f32; n], vec![NONE_ID; n]);
+    rasterize_fragments(&clip[..geo.building_indices as usize / 3], 128, 96, 8, |t, o, z| {
+        let b = geo.triangle_building(t);
+        low[o] |= b == 0;
+        if z < zbuf[o] {
+            zbuf[o] = z;
+            zid[o] = b;
+        }
+    });
+    let covered = low.iter().filter(|&&c| c).count();
+    assert!(covered > 200, "the low building is in view ({covered} px)");
+    let artifacts = (0..n).filter(|&o| low[o] && zid[o] == 1).count();
+    assert!(
+        artifacts > 0,
+        "the configuration must show the z-buffer artifact of Fig. 4.7a"
+    );
+    for (o, &covers) in low.iter().enumerate() {
+        if covers {
+            assert_eq!(out.mask[o], 0, "pixel {o}: the low building's footprint is nearer");
+            assert_eq!(out.ids[o], 0, "pixel {o}");
+        }
+    }
+    eprintln!("{covered} px of the low building, {artifacts} of them hidden by the tower without the mask");
+}
+
+#[test]
+fn bad_views_and_cities_are_rejected() {
+    let city = low_and_tower();
+    let geo = CityGeometry::pack(&city).unwrap();
+    let cam = Camera::look_at(Vec3::new(0.0, 30.0, 60.0), Vec3::ZERO, Vec3::Y, 50.0, 32, 32).unwrap();
+    for (angle, what) in [(f32::NAN, "NaN"), (-0.1, "negative"), (1.6, "≥ π/2")] {
+        let mut v = CityView::new(cam, true);
+        v.canonical_angle = angle;
+        let e = reference(&geo, &v, 8).unwrap_err();
+        assert!(e.contains("canonical angle"), "{what}: {e}");
+    }
+    let mut v = CityView::new(cam, true);
+    v.light_dir = Vec3::ZERO;
+    assert!(reference(&geo, &v, 8).unwrap_err().contains("light direction"));
+    let mut bad = low_and_tower();
+    bad.buildings[1].footprint.rings.clear();
+    assert!(
+        CityGeometry::pack(&bad)
+            .unwrap_err()
+            .contains("`tower` has an empty footprint")
+    );
+    let mut bad = low_and_tower();
+    bad.buildings[2].mesh.indices.push(9999);
+    let e = CityGeometry::pack(&bad).unwrap_err();
+    assert!(e.contains("`east`"), "{e}");
+    let mut bad = low_and_tower();
+    bad.buildings[0].bbox_max[1] = f32::NAN;
+    assert!(CityGeometry::pack(&bad).unwrap_err().contains("non-finite"));
+}
