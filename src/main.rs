@@ -53,6 +53,9 @@ enum Command {
     Render(cli::voxel_cmds::RenderArgs),
     /// SSIM and PSNR of two images (e.g. renders of a lossless and a quantized build).
     Compare(cli::voxel_cmds::CompareArgs),
+    /// Canonical-angle city views: `city prep` and `city render`.
+    #[command(subcommand)]
+    City(cli::city_cmds::CityCommand),
     /// Benchmarks (see `bench build --help`).
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -74,6 +77,8 @@ enum BenchCommand {
     Build(cli::bench_cmds::BenchBuildArgs),
     /// GPU ray casting time of every geometry encoding × attribute layout, side by side.
     Raycast(cli::bench_cmds::BenchRaycastArgs),
+    /// Canonical view (both passes) vs the plain view of a city, side by side, and prep time.
+    City(cli::city_cmds::BenchCityArgs),
 }
 
 fn main() -> ExitCode {
@@ -89,6 +94,8 @@ fn main() -> ExitCode {
         Command::Compare(a) => cli::voxel_cmds::compare_cmd(&a),
         Command::Bench(BenchCommand::Build(a)) => cli::bench_cmds::bench_build(&a),
         Command::Bench(BenchCommand::Raycast(a)) => cli::bench_cmds::bench_raycast(&a),
+        Command::Bench(BenchCommand::City(a)) => cli::city_cmds::bench_city(&a),
+        Command::City(c) => cli::city_cmds::city_cmd(&c),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,
@@ -265,5 +272,6 @@ fn demo(gpu: &GpuArgs, out: &Path) -> Result<()> {
         aov: Some(out.join("courtyard_hits.exr")),
         camera_path: None,
     })?;
+    cli::city_cmds::demo_city(&gpu.device, out)?;
     Ok(())
 }
