@@ -30,7 +30,7 @@ use json::accessor::{ComponentType, GenericComponentType, IndexComponentType, Ty
 use json::mesh::{Mode, Semantic};
 use json::validation::Checked;
 
-use super::{AlphaMode, Material, Scene, SceneData, SceneError, Texture, TriangleScene, Wrap, compute_normals};
+use super::{AlphaMode, Material, Scene, SceneData, SceneError, SceneObjects, Texture, TriangleScene, Wrap, compute_normals};
 
 /// Output caps (instancing can multiply a small file): ~3 GB of vertex data.
 const MAX_VERTICES: usize = 1 << 26;
@@ -45,16 +45,26 @@ const MAX_NODE_DEPTH: usize = 256;
 const UNSUPPORTED_GEOMETRY: &[&str] = &["KHR_draco_mesh_compression", "EXT_meshopt_compression"];
 
 pub fn load(path: &Path) -> Result<Scene, SceneError> {
+    load_objects(path).map(|(s, _)| s)
+}
+
+/// [`load`], also returning which node (mesh instance) each triangle came from.
+pub fn load_objects(path: &Path) -> Result<(Scene, SceneObjects), SceneError> {
     let bytes = std::fs::read(path).map_err(|source| SceneError::Io {
         path: path.to_path_buf(),
         source,
     })?;
-    parse(&bytes, path)
+    parse_objects(&bytes, path)
 }
 
 /// Imports glTF (JSON or GLB) held in memory; relative URIs resolve against `path`'s
 /// directory, and `path` names the file in errors.
 pub fn parse(bytes: &[u8], path: &Path) -> Result<Scene, SceneError> {
+    parse_objects(bytes, path).map(|(s, _)| s)
+}
+
+/// [`parse`], also returning which node (mesh instance) each triangle came from.
+pub fn parse_objects(bytes: &[u8], path: &Path) -> Result<(Scene, SceneObjects), SceneError> {
     let invalid = |msg: String| SceneError::invalid(path, msg);
     let (json_bytes, blob) = if bytes.starts_with(b"glTF") {
         split_glb(bytes).map_err(invalid)?
@@ -80,9 +90,12 @@ pub fn parse(bytes: &[u8], path: &Path) -> Result<Scene, SceneError> {
         warnings,
         materials: HashMap::new(),
         textures: HashMap::new(),
+        objects: SceneObjects::default(),
     };
     imp.walk().map_err(invalid)?;
-    let Importer { out, warnings, .. } = imp;
+    let Importer {
+        out, warnings, objects, ..
+    } = imp;
     if out.triangles.is_empty() {
         return Err(SceneError::Empty {
             path: path.to_path_buf(),
@@ -90,10 +103,13 @@ pub fn parse(bytes: &[u8], path: &Path) -> Result<Scene, SceneError> {
         });
     }
     out.validate(path)?;
-    Ok(Scene {
-        data: SceneData::Triangles(out),
-        warnings,
-    })
+    Ok((
+        Scene {
+            data: SceneData::Triangles(out),
+            warnings,
+        },
+        objects,
+    ))
 }
 
 // ---------------------------------------------------------------------------------------
@@ -296,6 +312,8 @@ struct Importer<'a> {
     materials: HashMap<Option<usize>, (u32, u32)>,
     /// (texture, wrap s, wrap t) → scene texture, None when it failed to load.
     textures: HashMap<(usize, u8, u8), Option<usize>>,
+    /// One object per visited node with a mesh.
+    objects: SceneObjects,
 }
 
 impl Importer<'_> {
@@ -535,6 +553,8 @@ impl Importer<'_> {
         on_path[n] = true;
         let world = parent * node_matrix(node).map_err(|e| format!("node {n}: {e}"))?;
         if let Some(m) = node.mesh {
+            let name = node.name.clone().unwrap_or_else(|| format!("node {n}"));
+            self.objects.names.push(name);
             self.mesh(m.value(), &world).map_err(|e| format!("node {n}: {e}"))?;
         }
         for c in node.children.iter().flatten() {
@@ -664,6 +684,10 @@ impl Importer<'_> {
             self.out
                 .triangle_material
                 .extend(std::iter::repeat_n(material, tris.len()));
+            let object = self.objects.names.len().saturating_sub(1) as u32;
+            self.objects
+                .triangle_object
+                .extend(std::iter::repeat_n(object, tris.len()));
             self.out.triangles.extend(tris.into_iter().map(|t| t.map(|i| i + base)));
         }
         Ok(())

@@ -3,6 +3,7 @@
 //! Triangle scenes are flattened to world space (node transforms applied, +Y up, meters
 //! as given). Voxel scenes (.vox) are imported directly as voxels in grid space.
 
+pub mod cityjson;
 pub mod gltf;
 pub mod obj;
 pub mod procedural;
@@ -138,6 +139,32 @@ pub fn load(path: &Path) -> Result<Scene, SceneError> {
         "gltf" | "glb" => gltf::load(path),
         "obj" => obj::load(path),
         "vox" => vox::load(path),
+        _ => Err(SceneError::UnknownFormat {
+            path: path.to_path_buf(),
+        }),
+    }
+}
+
+/// Which object each triangle of a triangle scene came from (a glTF node with a mesh,
+/// an OBJ object), for importers that keep objects apart (city buildings).
+#[derive(Clone, Debug, Default)]
+pub struct SceneObjects {
+    /// Object names (glTF node name or `node N`; OBJ object name).
+    pub names: Vec<String>,
+    /// Index into `names` per triangle (parallel to [`TriangleScene::triangles`]).
+    pub triangle_object: Vec<u32>,
+}
+
+/// Like [`load`] for .gltf/.glb/.obj, also telling which object each triangle belongs to.
+pub fn load_objects(path: &Path) -> Result<(Scene, SceneObjects), SceneError> {
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase)
+        .unwrap_or_default();
+    match ext.as_str() {
+        "gltf" | "glb" => gltf::load_objects(path),
+        "obj" => obj::load_objects(path),
         _ => Err(SceneError::UnknownFormat {
             path: path.to_path_buf(),
         }),

@@ -21,11 +21,16 @@ use std::path::{Path, PathBuf};
 
 use glam::{Vec2, Vec3, Vec4};
 
-use super::{AlphaMode, Material, Scene, SceneData, SceneError, Texture, TriangleScene, Wrap, compute_normals};
+use super::{AlphaMode, Material, Scene, SceneData, SceneError, SceneObjects, Texture, TriangleScene, Wrap, compute_normals};
 
 const MAX_VERTICES: usize = 1 << 26;
 
 pub fn load(path: &Path) -> Result<Scene, SceneError> {
+    load_objects(path).map(|(s, _)| s)
+}
+
+/// [`load`], also returning which OBJ object each triangle came from.
+pub fn load_objects(path: &Path) -> Result<(Scene, SceneObjects), SceneError> {
     let invalid = |msg: String| SceneError::invalid(path, msg);
     let bytes = std::fs::read(path).map_err(|source| SceneError::Io {
         path: path.to_path_buf(),
@@ -114,6 +119,7 @@ pub fn load(path: &Path) -> Result<Scene, SceneError> {
         });
     }
     let mut default_material = None;
+    let mut objects = SceneObjects::default();
 
     for model in &models {
         let mesh = &model.mesh;
@@ -194,6 +200,10 @@ pub fn load(path: &Path) -> Result<Scene, SceneError> {
         out.positions.extend(positions);
         out.normals.extend(normals);
         out.triangle_material.extend(std::iter::repeat_n(material, tris.len()));
+        objects
+            .triangle_object
+            .extend(std::iter::repeat_n(objects.names.len() as u32, tris.len()));
+        objects.names.push(model.name.clone());
         out.triangles.extend(tris.into_iter().map(|t| t.map(|i| i + base)));
     }
     if out.triangles.is_empty() {
@@ -203,10 +213,13 @@ pub fn load(path: &Path) -> Result<Scene, SceneError> {
         });
     }
     out.validate(path)?;
-    Ok(Scene {
-        data: SceneData::Triangles(out),
-        warnings,
-    })
+    Ok((
+        Scene {
+            data: SceneData::Triangles(out),
+            warnings,
+        },
+        objects,
+    ))
 }
 
 /// Checks every face index (1-based; negative = relative to the elements read so far;
