@@ -5,7 +5,36 @@
 //! `(x − cx, z − z_min, −(y − cy))`, the origin at the center of the city's bounding box
 //! on the ground. Footprints live in the ground plane as world (x, z) pairs.
 
+pub mod file;
+pub mod flat;
+pub mod footprint;
+pub mod fuse;
+pub mod generate;
+pub mod prep;
+
+use std::path::PathBuf;
+
 use crate::mesh::Mesh;
+use crate::scene::SceneError;
+
+/// Errors of city preparation and of `.vwcity` files; each names the file.
+#[derive(Debug, thiserror::Error)]
+pub enum CityError {
+    #[error(transparent)]
+    Scene(#[from] SceneError),
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path}: unsupported city format (expected .json, .city.json, .gltf, .glb or .obj)")]
+    UnknownFormat { path: PathBuf },
+    #[error("{path}: no usable building ({msg})")]
+    NoBuildings { path: PathBuf, msg: String },
+    #[error("{path}: invalid .vwcity file: {msg}")]
+    File { path: PathBuf, msg: String },
+}
 
 /// A prepared city: what `vastworld city prep` writes and the viewer loads.
 #[derive(Clone, Debug, Default)]
@@ -28,6 +57,27 @@ pub struct Building {
     pub bbox_min: [f32; 3],
     pub bbox_max: [f32; 3],
     pub footprint: Footprint,
+}
+
+impl Building {
+    /// Sets `bbox_min`/`bbox_max` to the bounds of the mesh's vertices (zero when empty).
+    pub fn update_bbox(&mut self) {
+        let (lo, hi) = mesh_bounds(&self.mesh).unwrap_or(([0.0; 3], [0.0; 3]));
+        self.bbox_min = lo;
+        self.bbox_max = hi;
+    }
+}
+
+/// Axis-aligned bounds of a mesh's vertices; None when it has none.
+pub fn mesh_bounds(mesh: &Mesh) -> Option<([f32; 3], [f32; 3])> {
+    let mut it = mesh.vertices.iter().map(|v| v.position);
+    let first = it.next()?;
+    Some(it.fold((first, first), |(lo, hi), p| {
+        (
+            [0, 1, 2].map(|k| lo[k].min(p[k])),
+            [0, 1, 2].map(|k| hi[k].max(p[k])),
+        )
+    }))
 }
 
 /// The outline of a building projected to the ground: closed rings of world (x, z)
