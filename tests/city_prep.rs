@@ -93,6 +93,21 @@ fn delft_prepares_with_footprints_on_the_ground() {
     assert!(report.context_triangles > 1000);
     assert!(report.world_frame.starts_with("world = (x − cx, z − z_min, −(y − cy)) with cx="));
     check_city(&city, opts.max_footprint_vertices);
+    // Largest overlap between any two prepared buildings: below the fusion threshold.
+    let mut worst = 0.0f64;
+    for (i, a) in city.buildings.iter().enumerate() {
+        for b in &city.buildings[i + 1..] {
+            if a.bbox_min[0] < b.bbox_max[0]
+                && b.bbox_min[0] < a.bbox_max[0]
+                && a.bbox_min[2] < b.bbox_max[2]
+                && b.bbox_min[2] < a.bbox_max[2]
+            {
+                worst = worst.max(footprint::intersection_area(&a.footprint, &b.footprint));
+            }
+        }
+    }
+    println!("delft: largest footprint overlap after fusion {worst:.4} m²");
+    assert!(worst <= vastworld::city::fuse::MIN_OVERLAP_AREA);
 
     // The prepared city survives a .vwcity round trip.
     let dir = tempfile::tempdir().unwrap();
@@ -239,5 +254,47 @@ fn obj_objects_are_buildings() {
     assert_eq!(city.buildings[0].name, "house0");
     assert_eq!(report.origin, [5.5, 0.5, 2.0]);
     assert_eq!(city.buildings[0].bbox_min, [-5.5, 0.0, -0.5]);
+    check_city(&city, 64);
+}
+
+fn base64(data: &[u8]) -> String {
+    const A: &[u8] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+    let mut out = String::new();
+    for c in data.chunks(3) {
+        let n = (c[0] as u32) << 16 | (*c.get(1).unwrap_or(&0) as u32) << 8 | *c.get(2).unwrap_or(&0) as u32;
+        for k in 0..4 {
+            out.push(if k <= c.len() { A[(n >> (18 - 6 * k) & 63) as usize] as char } else { '=' });
+        }
+    }
+    out
+}
+
+#[test]
+fn gltf_nodes_are_buildings() {
+    // One 2×2 roof quad at y = 3 and its floor at y = 0, instanced by two translated nodes.
+    let pos: [f32; 24] = [0., 3., 0., 2., 3., 0., 2., 3., 2., 0., 3., 2., 0., 0., 0., 2., 0., 0., 2., 0., 2., 0., 0., 2.];
+    let idx: [u16; 12] = [0, 3, 2, 0, 2, 1, 4, 5, 6, 4, 6, 7];
+    let mut buf: Vec<u8> = pos.iter().flat_map(|f| f.to_le_bytes()).collect();
+    buf.extend(idx.iter().flat_map(|i| i.to_le_bytes()));
+    let json = format!(
+        r#"{{"asset":{{"version":"2.0"}},"scene":0,"scenes":[{{"nodes":[0,1]}}],
+        "nodes":[{{"name":"west","mesh":0,"translation":[-10,0,0]}},{{"mesh":0,"translation":[10,0,4]}}],
+        "meshes":[{{"primitives":[{{"attributes":{{"POSITION":0}},"indices":1}}]}}],
+        "buffers":[{{"byteLength":{},"uri":"data:application/octet-stream;base64,{}"}}],
+        "bufferViews":[{{"buffer":0,"byteOffset":0,"byteLength":96}},{{"buffer":0,"byteOffset":96,"byteLength":24}}],
+        "accessors":[{{"bufferView":0,"componentType":5126,"count":8,"type":"VEC3","min":[0,0,0],"max":[2,3,2]}},
+                     {{"bufferView":1,"componentType":5123,"count":12,"type":"SCALAR"}}]}}"#,
+        buf.len(),
+        base64(&buf)
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("two.gltf");
+    std::fs::write(&path, json).unwrap();
+    let (city, report) = prepare(&path, &PrepOptions::default()).unwrap();
+    let names: Vec<&str> = city.buildings.iter().map(|b| b.name.as_str()).collect();
+    assert_eq!(names, ["west", "node 1"]);
+    assert_eq!(report.origin, [1.0, 3.0, 0.0]);
+    assert_eq!(city.buildings[0].bbox_min, [-11.0, 0.0, -3.0]);
+    assert!((footprint::area(&city.buildings[1].footprint) - 4.0).abs() < 1e-4);
     check_city(&city, 64);
 }
