@@ -34,7 +34,12 @@ fn check_city(city: &City, max_vertices: usize) {
         assert!(b.footprint.edge_count() <= max_vertices.max(4), "{}", b.name);
         b.mesh.validate().unwrap();
         let (mlo, mhi) = vastworld::city::mesh_bounds(&b.mesh).unwrap();
-        assert_eq!((mlo, mhi), (b.bbox_min, b.bbox_max), "{}: bbox matches the mesh", b.name);
+        assert_eq!(
+            (mlo, mhi),
+            (b.bbox_min, b.bbox_max),
+            "{}: bbox matches the mesh",
+            b.name
+        );
         for p in b.footprint.rings.iter().flatten() {
             assert!(
                 p[0] >= b.bbox_min[0] - 1e-3
@@ -67,7 +72,10 @@ fn check_city(city: &City, max_vertices: usize) {
             hi[k] = hi[k].max(v.position[k]);
         }
     }
-    assert!((lo[0] + hi[0]).abs() < 0.01 && (lo[2] + hi[2]).abs() < 0.01, "centered: {lo:?} {hi:?}");
+    assert!(
+        (lo[0] + hi[0]).abs() < 0.01 && (lo[2] + hi[2]).abs() < 0.01,
+        "centered: {lo:?} {hi:?}"
+    );
     assert!(lo[1].abs() < 1e-3, "ground at 0: {lo:?}");
 }
 
@@ -80,8 +88,13 @@ fn delft_prepares_with_footprints_on_the_ground() {
     let secs = t.elapsed().as_secs_f64();
     println!(
         "delft: {} buildings read, {} after fusion ({} groups, {} fused away), {} skipped, {} context triangles, {:.2} s",
-        report.input_buildings, report.buildings, report.fused_groups, report.fusions, report.skipped,
-        report.context_triangles, secs
+        report.input_buildings,
+        report.buildings,
+        report.fused_groups,
+        report.fusions,
+        report.skipped,
+        report.context_triangles,
+        secs
     );
     println!("{}", report.world_frame);
     for w in &report.warnings {
@@ -91,7 +104,11 @@ fn delft_prepares_with_footprints_on_the_ground() {
     assert!(city.buildings.len() >= 150, "{} buildings", city.buildings.len());
     assert_eq!(report.buildings, city.buildings.len());
     assert!(report.context_triangles > 1000);
-    assert!(report.world_frame.starts_with("world = (x − cx, z − z_min, −(y − cy)) with cx="));
+    assert!(
+        report
+            .world_frame
+            .starts_with("world = (x − cx, z − z_min, −(y − cy)) with cx=")
+    );
     check_city(&city, opts.max_footprint_vertices);
     // Largest overlap between any two prepared buildings: below the fusion threshold.
     let mut worst = 0.0f64;
@@ -127,7 +144,10 @@ fn grid_city_passes_the_same_checks() {
 
 /// A CityJSON document with `objects` over the given (integer, mm) vertices.
 fn doc(vertices: &[[i64; 3]], objects: &str) -> String {
-    let v: Vec<String> = vertices.iter().map(|p| format!("[{},{},{}]", p[0], p[1], p[2])).collect();
+    let v: Vec<String> = vertices
+        .iter()
+        .map(|p| format!("[{},{},{}]", p[0], p[1], p[2]))
+        .collect();
     format!(
         r#"{{"type":"CityJSON","version":"2.0","transform":{{"scale":[0.001,0.001,0.001],"translate":[0,0,0]}},
         "vertices":[{}],"CityObjects":{{{objects}}}}}"#,
@@ -169,10 +189,17 @@ fn l_shape_and_courtyard_footprints() {
         [45 * m, 15 * m, 0],
         [45 * m, 5 * m, 0],
     ];
-    let objects = format!("{},{}", flat_building("L", &[(0..6).collect()]), flat_building("court", &[(6..10).collect(), (10..14).collect()]));
+    let objects = format!(
+        "{},{}",
+        flat_building("L", &[(0..6).collect()]),
+        flat_building("court", &[(6..10).collect(), (10..14).collect()])
+    );
     let (city, _) = prep_str(&doc(&v, &objects)).unwrap();
     let l = city.buildings.iter().find(|b| b.name == "L").unwrap();
-    assert!((footprint::area(&l.footprint) - 64.0).abs() < 1e-3, "L area, not the hull's 82");
+    assert!(
+        (footprint::area(&l.footprint) - 64.0).abs() < 1e-3,
+        "L area, not the hull's 82"
+    );
     assert_eq!(l.footprint.rings.len(), 1);
     assert_eq!(l.footprint.rings[0].len(), 6);
     let c = city.buildings.iter().find(|b| b.name == "court").unwrap();
@@ -186,7 +213,14 @@ fn l_shape_and_courtyard_footprints() {
 #[test]
 fn overlapping_buildings_fuse_touching_ones_do_not() {
     let m = 1000;
-    let sq = |x0: i64, y0: i64, x1: i64, y1: i64| [[x0 * m, y0 * m, 0], [x1 * m, y0 * m, 0], [x1 * m, y1 * m, 0], [x0 * m, y1 * m, 0]];
+    let sq = |x0: i64, y0: i64, x1: i64, y1: i64| {
+        [
+            [x0 * m, y0 * m, 0],
+            [x1 * m, y0 * m, 0],
+            [x1 * m, y1 * m, 0],
+            [x0 * m, y1 * m, 0],
+        ]
+    };
     let mut v = Vec::new();
     v.extend(sq(0, 0, 4, 4)); // a
     v.extend(sq(3, 1, 7, 3)); // b overlaps a
@@ -209,9 +243,17 @@ fn bad_input_is_a_clear_error_or_a_named_skip() {
     let v = [[0, 0, 0], [1000, 0, 0], [1000, 1000, 0], [0, 1000, 0], [0, 0, 1000]];
     let good = flat_building("good", &[vec![0, 1, 2, 3]]);
     // Whole-file problems.
-    assert!(prep_str("{\"type\": \"CityJSON\", ").unwrap_err().contains("invalid JSON"));
+    assert!(
+        prep_str("{\"type\": \"CityJSON\", ")
+            .unwrap_err()
+            .contains("invalid JSON")
+    );
     let no_transform = doc(&v, &good).replace(r#""transform":{"scale":[0.001,0.001,0.001],"translate":[0,0,0]},"#, "");
-    assert!(prep_str(&no_transform).unwrap_err().contains("missing member `transform`"));
+    assert!(
+        prep_str(&no_transform)
+            .unwrap_err()
+            .contains("missing member `transform`")
+    );
     // Object problems: skipped with a warning naming the object.
     let objects = [
         good.clone(),
@@ -228,8 +270,17 @@ fn bad_input_is_a_clear_error_or_a_named_skip() {
     assert!(w.contains("building wall: empty footprint"), "{w}");
     assert!(w.contains("building empty: no geometry"), "{w}");
     // Nothing usable at all.
-    assert!(prep_str(&doc(&v, &flat_building("wall", &[vec![0, 1, 4]]))).unwrap_err().contains("no usable building"));
-    assert!(prepare(Path::new("x.txt"), &PrepOptions::default()).unwrap_err().to_string().contains("unsupported city format"));
+    assert!(
+        prep_str(&doc(&v, &flat_building("wall", &[vec![0, 1, 4]])))
+            .unwrap_err()
+            .contains("no usable building")
+    );
+    assert!(
+        prepare(Path::new("x.txt"), &PrepOptions::default())
+            .unwrap_err()
+            .to_string()
+            .contains("unsupported city format")
+    );
 }
 
 #[test]
@@ -246,7 +297,17 @@ fn obj_objects_are_buildings() {
             }
         }
         let b = k * 8;
-        s += &format!("f {} {} {} {}\nf {} {} {} {}\n", b + 1, b + 4, b + 3, b + 2, b + 5, b + 6, b + 7, b + 8);
+        s += &format!(
+            "f {} {} {} {}\nf {} {} {} {}\n",
+            b + 1,
+            b + 4,
+            b + 3,
+            b + 2,
+            b + 5,
+            b + 6,
+            b + 7,
+            b + 8
+        );
     }
     std::fs::write(&path, s).unwrap();
     let (city, report) = prepare(&path, &PrepOptions::default()).unwrap();
@@ -263,7 +324,11 @@ fn base64(data: &[u8]) -> String {
     for c in data.chunks(3) {
         let n = (c[0] as u32) << 16 | (*c.get(1).unwrap_or(&0) as u32) << 8 | *c.get(2).unwrap_or(&0) as u32;
         for k in 0..4 {
-            out.push(if k <= c.len() { A[(n >> (18 - 6 * k) & 63) as usize] as char } else { '=' });
+            out.push(if k <= c.len() {
+                A[(n >> (18 - 6 * k) & 63) as usize] as char
+            } else {
+                '='
+            });
         }
     }
     out
@@ -272,7 +337,9 @@ fn base64(data: &[u8]) -> String {
 #[test]
 fn gltf_nodes_are_buildings() {
     // One 2×2 roof quad at y = 3 and its floor at y = 0, instanced by two translated nodes.
-    let pos: [f32; 24] = [0., 3., 0., 2., 3., 0., 2., 3., 2., 0., 3., 2., 0., 0., 0., 2., 0., 0., 2., 0., 2., 0., 0., 2.];
+    let pos: [f32; 24] = [
+        0., 3., 0., 2., 3., 0., 2., 3., 2., 0., 3., 2., 0., 0., 0., 2., 0., 0., 2., 0., 2., 0., 0., 2.,
+    ];
     let idx: [u16; 12] = [0, 3, 2, 0, 2, 1, 4, 5, 6, 4, 6, 7];
     let mut buf: Vec<u8> = pos.iter().flat_map(|f| f.to_le_bytes()).collect();
     buf.extend(idx.iter().flat_map(|i| i.to_le_bytes()));

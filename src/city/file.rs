@@ -116,7 +116,10 @@ impl<'a> Reader<'a> {
     fn take(&mut self, n: usize, what: &str) -> Result<&'a [u8], String> {
         let left = self.b.len() - self.at;
         if n > left {
-            return Err(format!("truncated: {what} needs {n} bytes, {left} remain at offset {}", self.at));
+            return Err(format!(
+                "truncated: {what} needs {n} bytes, {left} remain at offset {}",
+                self.at
+            ));
         }
         let s = &self.b[self.at..self.at + n];
         self.at += n;
@@ -127,18 +130,29 @@ impl<'a> Reader<'a> {
     }
     fn f32(&mut self, what: &str) -> Result<f32, String> {
         let v = f32::from_le_bytes(self.take(4, what)?.try_into().unwrap_or_default());
-        if v.is_finite() { Ok(v) } else { Err(format!("{what} is not finite")) }
+        if v.is_finite() {
+            Ok(v)
+        } else {
+            Err(format!("{what} is not finite"))
+        }
     }
     fn f64(&mut self, what: &str) -> Result<f64, String> {
         let v = f64::from_le_bytes(self.take(8, what)?.try_into().unwrap_or_default());
-        if v.is_finite() { Ok(v) } else { Err(format!("{what} is not finite")) }
+        if v.is_finite() {
+            Ok(v)
+        } else {
+            Err(format!("{what} is not finite"))
+        }
     }
     /// A count of elements of `size` bytes each that must fit in the remaining bytes.
     fn count(&mut self, size: usize, what: &str) -> Result<usize, String> {
         let n = self.u32(what)? as usize;
         let left = self.b.len() - self.at;
         if n.saturating_mul(size) > left {
-            return Err(format!("{what} = {n} needs {} bytes but only {left} remain", n.saturating_mul(size)));
+            return Err(format!(
+                "{what} = {n} needs {} bytes but only {left} remain",
+                n.saturating_mul(size)
+            ));
         }
         Ok(n)
     }
@@ -194,7 +208,9 @@ fn decode(bytes: &[u8]) -> Result<City, String> {
     }
     let actual = crc32fast::hash(&bytes[r.at..]);
     if actual != crc {
-        return Err(format!("checksum mismatch (stored {crc:08x}, computed {actual:08x}): the file is corrupt"));
+        return Err(format!(
+            "checksum mismatch (stored {crc:08x}, computed {actual:08x}): the file is corrupt"
+        ));
     }
     let origin = [r.f64("origin")?, r.f64("origin")?, r.f64("origin")?];
     // A building takes at least 4 + 24 + 4 + 8 bytes.
@@ -238,7 +254,10 @@ fn decode(bytes: &[u8]) -> Result<City, String> {
     }
     let context = r.mesh("context mesh")?;
     if r.at != bytes.len() {
-        return Err(format!("{} unexpected bytes after the context mesh", bytes.len() - r.at));
+        return Err(format!(
+            "{} unexpected bytes after the context mesh",
+            bytes.len() - r.at
+        ));
     }
     Ok(City {
         buildings,
@@ -294,7 +313,11 @@ mod tests {
         let path = dir.path().join("c.vwcity");
         save(&city, &path).unwrap();
         assert!(same(&load(&path).unwrap(), &city));
-        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1, "no temporary left behind");
+        assert_eq!(
+            std::fs::read_dir(dir.path()).unwrap().count(),
+            1,
+            "no temporary left behind"
+        );
     }
 
     #[test]

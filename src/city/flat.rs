@@ -7,7 +7,11 @@ use crate::mesh::{Mesh, Vertex};
 pub fn push_triangle(mesh: &mut Mesh, p: [[f32; 3]; 3], color: [f32; 3]) {
     let e1 = [0, 1, 2].map(|k| p[1][k] - p[0][k]);
     let e2 = [0, 1, 2].map(|k| p[2][k] - p[0][k]);
-    let n = [e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0]];
+    let n = [
+        e1[1] * e2[2] - e1[2] * e2[1],
+        e1[2] * e2[0] - e1[0] * e2[2],
+        e1[0] * e2[1] - e1[1] * e2[0],
+    ];
     let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
     let normal = if len > 0.0 && len.is_finite() {
         n.map(|c| c / len)
@@ -34,7 +38,14 @@ pub fn push_box(mesh: &mut Mesh, lo: [f32; 3], hi: [f32; 3], color: [f32; 3]) {
         ]
     };
     // Faces as corner quads (counter-clockwise seen from outside).
-    for q in [[0, 4, 6, 2], [1, 3, 7, 5], [0, 1, 5, 4], [2, 6, 7, 3], [0, 2, 3, 1], [4, 5, 7, 6]] {
+    for q in [
+        [0, 4, 6, 2],
+        [1, 3, 7, 5],
+        [0, 1, 5, 4],
+        [2, 6, 7, 3],
+        [0, 2, 3, 1],
+        [4, 5, 7, 6],
+    ] {
         push_triangle(mesh, [c(q[0]), c(q[1]), c(q[2])], color);
         push_triangle(mesh, [c(q[0]), c(q[2]), c(q[3])], color);
     }

@@ -26,7 +26,11 @@ pub fn ground_triangles(mesh: &Mesh) -> Vec<[[f64; 2]; 3]> {
     for t in mesh.indices.chunks_exact(3) {
         let Some(p) = t
             .iter()
-            .map(|&i| mesh.vertices.get(i as usize).map(|v| [v.position[0] as f64, v.position[2] as f64]))
+            .map(|&i| {
+                mesh.vertices
+                    .get(i as usize)
+                    .map(|v| [v.position[0] as f64, v.position[2] as f64])
+            })
             .collect::<Option<Vec<_>>>()
         else {
             continue;
@@ -87,7 +91,12 @@ fn clean(mp: MultiPolygon<f64>) -> MultiPolygon<f64> {
 /// Vertices of all rings (closing points not counted).
 pub fn vertex_count(mp: &MultiPolygon<f64>) -> usize {
     mp.iter()
-        .map(|p| std::iter::once(p.exterior()).chain(p.interiors()).map(|r| r.0.len().saturating_sub(1)).sum::<usize>())
+        .map(|p| {
+            std::iter::once(p.exterior())
+                .chain(p.interiors())
+                .map(|r| r.0.len().saturating_sub(1))
+                .sum::<usize>()
+        })
         .sum()
 }
 
@@ -108,7 +117,10 @@ pub fn simplify_to(mp: MultiPolygon<f64>, max_vertices: usize) -> MultiPolygon<f
                 .filter(|p| p.exterior().0.len() >= 4 && ring_area(p.exterior()) > 0.0)
                 .map(|p| {
                     let (e, h) = p.into_inner();
-                    Polygon::new(e, h.into_iter().filter(|h| h.0.len() >= 4 && ring_area(h) > 0.0).collect())
+                    Polygon::new(
+                        e,
+                        h.into_iter().filter(|h| h.0.len() >= 4 && ring_area(h) > 0.0).collect(),
+                    )
                 })
                 .collect(),
         );

@@ -59,9 +59,9 @@ pub fn grid_city(blocks_x: u32, blocks_z: u32, seed: u64) -> GridCity {
     let half = STREET_WIDTH / 2.0;
     let lot = (BLOCK_SIZE - LOT_GAP) / 2.0;
     let mut buildings = Vec::new();
-    for bi in 0..blocks_x as usize {
-        for bj in 0..blocks_z as usize {
-            let (bx, bz) = (street_x[bi] + half, street_z[bj] + half);
+    for (bi, &sx) in street_x[..blocks_x as usize].iter().enumerate() {
+        for (bj, &sz) in street_z[..blocks_z as usize].iter().enumerate() {
+            let (bx, bz) = (sx + half, sz + half);
             for k in 0..4 {
                 if rng.chance(0.1) {
                     continue; // an empty lot (a square)
@@ -130,9 +130,22 @@ mod tests {
         let g = grid_city(3, 2, 7);
         let again = grid_city(3, 2, 7);
         assert_eq!(g.city.buildings.len(), again.city.buildings.len());
-        assert!(g.city.buildings.iter().zip(&again.city.buildings).all(|(a, b)| a.mesh.vertices == b.mesh.vertices));
+        assert!(
+            g.city
+                .buildings
+                .iter()
+                .zip(&again.city.buildings)
+                .all(|(a, b)| a.mesh.vertices == b.mesh.vertices)
+        );
         let other = grid_city(3, 2, 8);
-        assert!(other.city.buildings.iter().zip(&g.city.buildings).any(|(a, b)| a.bbox_max != b.bbox_max));
+        assert!(
+            other
+                .city
+                .buildings
+                .iter()
+                .zip(&g.city.buildings)
+                .any(|(a, b)| a.bbox_max != b.bbox_max)
+        );
         assert_eq!(g.street_x.len(), 4);
         assert_eq!(g.street_z.len(), 3);
         assert!(g.city.buildings.len() >= 12);

@@ -73,10 +73,7 @@ pub fn mesh_bounds(mesh: &Mesh) -> Option<([f32; 3], [f32; 3])> {
     let mut it = mesh.vertices.iter().map(|v| v.position);
     let first = it.next()?;
     Some(it.fold((first, first), |(lo, hi), p| {
-        (
-            [0, 1, 2].map(|k| lo[k].min(p[k])),
-            [0, 1, 2].map(|k| hi[k].max(p[k])),
-        )
+        ([0, 1, 2].map(|k| lo[k].min(p[k])), [0, 1, 2].map(|k| hi[k].max(p[k])))
     }))
 }
 

@@ -65,7 +65,11 @@ pub fn context_color(kind: &str) -> [f32; 3] {
 /// Reads `path` by extension (.json/.city.json: CityJSON; .gltf/.glb/.obj: one building
 /// per glTF node or OBJ object) and prepares the city.
 pub fn prepare(path: &Path, opts: &PrepOptions) -> Result<(City, PrepReport), CityError> {
-    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("").to_ascii_lowercase();
+    let name = path
+        .file_name()
+        .and_then(|n| n.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
     if name.ends_with(".json") {
         let bytes = std::fs::read(path).map_err(|source| CityError::Io {
             path: path.to_path_buf(),
@@ -186,7 +190,9 @@ fn finish(
         }
         let fp = footprint::footprint_of_mesh(&mesh, opts.max_footprint_vertices);
         if fp.rings.is_empty() || footprint::area(&fp) <= 0.0 {
-            report.warnings.push(format!("building {name}: empty footprint (no area seen from above); skipped"));
+            report.warnings.push(format!(
+                "building {name}: empty footprint (no area seen from above); skipped"
+            ));
             report.skipped += 1;
             continue;
         }
@@ -235,7 +241,8 @@ mod tests {
         prepare_cityjson(s.as_bytes(), Path::new("t.json"), &PrepOptions::default()).map_err(|e| e.to_string())
     }
 
-    const SQUARE: &str = "[0,0,0],[10000,0,0],[10000,10000,0],[0,10000,0],[0,0,3000],[10000,0,3000],[10000,10000,3000],[0,10000,3000]";
+    const SQUARE: &str =
+        "[0,0,0],[10000,0,0],[10000,10000,0],[0,10000,0],[0,0,3000],[10000,0,3000],[10000,10000,3000],[0,10000,3000]";
 
     #[test]
     fn world_frame_and_flat_shading() {
@@ -262,9 +269,19 @@ mod tests {
         let (city, report) = prep(&doc(objects, SQUARE)).unwrap();
         assert_eq!(city.buildings.len(), 1);
         assert_eq!(report.skipped, 1);
-        assert!(report.warnings.iter().any(|w| w.contains("building wall") && w.contains("empty footprint")));
-        let only_wall = r#""wall":{"type":"Building","geometry":[{"type":"MultiSurface","lod":"1","boundaries":[[[0,1,5,4]]]}]}"#;
-        assert!(prep(&doc(only_wall, SQUARE)).unwrap_err().contains("no usable building"));
+        assert!(
+            report
+                .warnings
+                .iter()
+                .any(|w| w.contains("building wall") && w.contains("empty footprint"))
+        );
+        let only_wall =
+            r#""wall":{"type":"Building","geometry":[{"type":"MultiSurface","lod":"1","boundaries":[[[0,1,5,4]]]}]}"#;
+        assert!(
+            prep(&doc(only_wall, SQUARE))
+                .unwrap_err()
+                .contains("no usable building")
+        );
     }
 
     #[test]
@@ -273,6 +290,11 @@ mod tests {
             "w":{"type":"WaterBody","geometry":[{"type":"MultiSurface","lod":"1","boundaries":[[[4,5,6,7]]]}]}"#;
         let (city, report) = prep(&doc(objects, SQUARE)).unwrap();
         assert_eq!(report.context_triangles, 2);
-        assert!(city.context.vertices.iter().all(|v| v.color == context_color("WaterBody")));
+        assert!(
+            city.context
+                .vertices
+                .iter()
+                .all(|v| v.color == context_color("WaterBody"))
+        );
     }
 }

@@ -139,7 +139,11 @@ pub fn parse(bytes: &[u8], path: &Path, opts: &CityJsonOptions) -> Result<CityJs
         };
         let Some(geometry) = geometry else {
             // Buildings are often split into parts that carry the geometry.
-            if kind == "Building" && !obj.get("children").is_some_and(|c| c.as_array().is_some_and(|c| !c.is_empty())) {
+            let has_parts = obj
+                .get("children")
+                .and_then(Value::as_array)
+                .is_some_and(|c| !c.is_empty());
+            if kind == "Building" && !has_parts {
                 warnings.push(format!("building {id}: no geometry; skipped"));
                 model.skipped += 1;
             }
@@ -218,7 +222,10 @@ impl Warnings {
 }
 
 fn read_vec3(v: &Value, what: &str) -> Result<[f64; 3], String> {
-    let a = v.as_array().filter(|a| a.len() == 3).ok_or_else(|| format!("`{what}` is not an array of 3 numbers"))?;
+    let a = v
+        .as_array()
+        .filter(|a| a.len() == 3)
+        .ok_or_else(|| format!("`{what}` is not an array of 3 numbers"))?;
     let mut out = [0.0; 3];
     for (o, x) in out.iter_mut().zip(a) {
         *o = x
@@ -261,7 +268,12 @@ fn building_owners(objects: &serde_json::Map<String, Value>) -> HashMap<&str, &s
     let kind = |id: &str| objects.get(id).and_then(|o| o.get("type")).and_then(Value::as_str);
     let mut parent: HashMap<&str, &str> = HashMap::new();
     for (id, o) in objects {
-        if let Some(p) = o.get("parents").and_then(Value::as_array).and_then(|p| p.first()).and_then(Value::as_str) {
+        if let Some(p) = o
+            .get("parents")
+            .and_then(Value::as_array)
+            .and_then(|p| p.first())
+            .and_then(Value::as_str)
+        {
             parent.insert(id.as_str(), p);
         }
         for c in o.get("children").and_then(Value::as_array).into_iter().flatten() {
@@ -272,7 +284,11 @@ fn building_owners(objects: &serde_json::Map<String, Value>) -> HashMap<&str, &s
     }
     let mut owner = HashMap::new();
     for (id, o) in objects {
-        if !o.get("type").and_then(Value::as_str).is_some_and(|t| t.starts_with("Building")) {
+        if !o
+            .get("type")
+            .and_then(Value::as_str)
+            .is_some_and(|t| t.starts_with("Building"))
+        {
             continue;
         }
         let mut cur = id.as_str();
@@ -314,11 +330,21 @@ fn object_triangles(
     out: &mut Vec<Tri64>,
     degenerate: &mut usize,
 ) -> Result<bool, String> {
-    const SURFACE_TYPES: &[&str] = &["MultiSurface", "CompositeSurface", "Solid", "MultiSolid", "CompositeSolid"];
+    const SURFACE_TYPES: &[&str] = &[
+        "MultiSurface",
+        "CompositeSurface",
+        "Solid",
+        "MultiSolid",
+        "CompositeSolid",
+    ];
     let usable: Vec<(usize, &Value, String)> = geometry
         .iter()
         .enumerate()
-        .filter(|(_, g)| g.get("type").and_then(Value::as_str).is_some_and(|t| SURFACE_TYPES.contains(&t)))
+        .filter(|(_, g)| {
+            g.get("type")
+                .and_then(Value::as_str)
+                .is_some_and(|t| SURFACE_TYPES.contains(&t))
+        })
         .map(|(i, g)| (i, g, lod_of(g).unwrap_or_default()))
         .collect();
     let chosen = match &opts.lod {
@@ -333,7 +359,9 @@ fn object_triangles(
         let _ = lod;
         any = true;
         let kind = g.get("type").and_then(Value::as_str).unwrap_or("");
-        let b = g.get("boundaries").ok_or_else(|| format!("geometry {gi}: missing `boundaries`"))?;
+        let b = g
+            .get("boundaries")
+            .ok_or_else(|| format!("geometry {gi}: missing `boundaries`"))?;
         // Nesting depth above the surface level: surfaces, shells→surfaces, solids→….
         let depth = match kind {
             "MultiSurface" | "CompositeSurface" => 0,
@@ -355,7 +383,9 @@ fn object_triangles(
 }
 
 fn collect_surfaces<'a>(v: &'a Value, depth: usize, out: &mut Vec<&'a Value>) -> Result<(), String> {
-    let a = v.as_array().ok_or("are not nested arrays as the geometry type requires")?;
+    let a = v
+        .as_array()
+        .ok_or("are not nested arrays as the geometry type requires")?;
     if depth == 0 {
         out.extend(a);
     } else {
@@ -374,14 +404,19 @@ fn read_surface(s: &Value, vertices: &[[f64; 3]]) -> Result<Vec<Vec<[f64; 3]>>, 
     }
     let mut out = Vec::with_capacity(rings.len());
     for (ri, r) in rings.iter().enumerate() {
-        let r = r.as_array().ok_or_else(|| format!("ring {ri} is not an array of vertex indices"))?;
+        let r = r
+            .as_array()
+            .ok_or_else(|| format!("ring {ri} is not an array of vertex indices"))?;
         let mut pts: Vec<[f64; 3]> = Vec::with_capacity(r.len());
         for i in r {
             let i = i
                 .as_u64()
                 .ok_or_else(|| format!("ring {ri}: vertex index {i} is not a non-negative integer"))?;
             let p = usize::try_from(i).ok().and_then(|i| vertices.get(i)).ok_or_else(|| {
-                format!("ring {ri}: vertex index {i} is out of range ({} vertices)", vertices.len())
+                format!(
+                    "ring {ri}: vertex index {i} is out of range ({} vertices)",
+                    vertices.len()
+                )
             })?;
             if pts.last() != Some(p) {
                 pts.push(*p);
@@ -402,7 +437,11 @@ fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
     [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
 }
 fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
 }
 fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
@@ -427,7 +466,7 @@ pub fn triangulate(rings: &[Vec<[f64; 3]>], out: &mut Vec<Tri64>) {
     let n = newell(outer);
     let len = dot(n, n).sqrt();
     // Zero or sub-mm² area: collinear or repeated points.
-    if !(len > 1e-9) {
+    if len.is_nan() || len <= 1e-9 {
         return;
     }
     let n = n.map(|c| c / len);
@@ -440,7 +479,11 @@ pub fn triangulate(rings: &[Vec<[f64; 3]>], out: &mut Vec<Tri64>) {
         return;
     }
     // Orthonormal basis (u, v) of the plane, with u × v = n so the winding is preserved.
-    let helper = if n[0].abs() < 0.9 { [1.0, 0.0, 0.0] } else { [0.0, 1.0, 0.0] };
+    let helper = if n[0].abs() < 0.9 {
+        [1.0, 0.0, 0.0]
+    } else {
+        [0.0, 1.0, 0.0]
+    };
     let u = cross(helper, n);
     let ul = dot(u, u).sqrt();
     let u = u.map(|c| c / ul);
@@ -460,7 +503,9 @@ pub fn triangulate(rings: &[Vec<[f64; 3]>], out: &mut Vec<Tri64>) {
             pts.push(p);
         }
     }
-    let Ok(idx) = earcutr::earcut(&flat, &holes, 2) else { return };
+    let Ok(idx) = earcutr::earcut(&flat, &holes, 2) else {
+        return;
+    };
     for t in idx.chunks_exact(3) {
         let (Some(&a), Some(&b), Some(&c)) = (pts.get(t[0]), pts.get(t[1]), pts.get(t[2])) else {
             continue;
@@ -520,7 +565,10 @@ mod tests {
         hole.reverse();
         let mut out = Vec::new();
         triangulate(&[sq(2.0), hole], &mut out);
-        let area: f64 = out.iter().map(|t| 0.5 * cross(sub(t[1], t[0]), sub(t[2], t[0]))[2]).sum();
+        let area: f64 = out
+            .iter()
+            .map(|t| 0.5 * cross(sub(t[1], t[0]), sub(t[2], t[0]))[2])
+            .sum();
         assert!((area - 12.0).abs() < 1e-9, "area {area}");
         let mut out = Vec::new();
         triangulate(&[vec![[0.0; 3], [1.0, 0.0, 0.0], [2.0, 0.0, 0.0]]], &mut out);
@@ -554,11 +602,26 @@ mod tests {
     #[test]
     fn bad_files_are_clear_errors() {
         let doc = box_doc("");
-        let no_transform = doc.replace(r#""transform":{"scale":[0.01,0.01,0.01],"translate":[1000,2000,0]},"#, "");
-        assert!(parse_str(&no_transform).unwrap_err().contains("missing member `transform`"));
+        let no_transform = doc.replace(
+            r#""transform":{"scale":[0.01,0.01,0.01],"translate":[1000,2000,0]},"#,
+            "",
+        );
+        assert!(
+            parse_str(&no_transform)
+                .unwrap_err()
+                .contains("missing member `transform`")
+        );
         assert!(parse_str("{\"type\":").unwrap_err().contains("invalid JSON"));
-        assert!(parse_str(&doc.replace("\"2.0\"", "\"9.9\"")).unwrap_err().contains("version \"9.9\""));
-        assert!(parse_str(&doc.replace("[1000,1000,500]", "[1000,\"x\",500]")).unwrap_err().contains("vertices[6]"));
+        assert!(
+            parse_str(&doc.replace("\"2.0\"", "\"9.9\""))
+                .unwrap_err()
+                .contains("version \"9.9\"")
+        );
+        assert!(
+            parse_str(&doc.replace("[1000,1000,500]", "[1000,\"x\",500]"))
+                .unwrap_err()
+                .contains("vertices[6]")
+        );
         assert!(parse_str("[]").unwrap_err().contains("not a JSON object"));
     }
 
@@ -587,7 +650,9 @@ mod tests {
         }
         let mut state = 0x1234_5678_u64;
         for _ in 0..2000 {
-            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             let mut b = bytes.to_vec();
             let at = (state >> 33) as usize % b.len();
             b[at] = b"0123456789-[]{},\":e.9"[(state >> 20) as usize % 21];

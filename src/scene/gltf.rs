@@ -30,7 +30,9 @@ use json::accessor::{ComponentType, GenericComponentType, IndexComponentType, Ty
 use json::mesh::{Mode, Semantic};
 use json::validation::Checked;
 
-use super::{AlphaMode, Material, Scene, SceneData, SceneError, SceneObjects, Texture, TriangleScene, Wrap, compute_normals};
+use super::{
+    AlphaMode, Material, Scene, SceneData, SceneError, SceneObjects, Texture, TriangleScene, Wrap, compute_normals,
+};
 
 /// Output caps (instancing can multiply a small file): ~3 GB of vertex data.
 const MAX_VERTICES: usize = 1 << 26;

@@ -21,7 +21,9 @@ use std::path::{Path, PathBuf};
 
 use glam::{Vec2, Vec3, Vec4};
 
-use super::{AlphaMode, Material, Scene, SceneData, SceneError, SceneObjects, Texture, TriangleScene, Wrap, compute_normals};
+use super::{
+    AlphaMode, Material, Scene, SceneData, SceneError, SceneObjects, Texture, TriangleScene, Wrap, compute_normals,
+};
 
 const MAX_VERTICES: usize = 1 << 26;
 
