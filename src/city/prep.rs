@@ -50,6 +50,20 @@ pub struct PrepReport {
     pub world_frame: String,
 }
 
+/// Largest extent of a city (m): beyond it f32 world coordinates lose centimeters.
+pub const MAX_EXTENT: f64 = 1.0e6;
+
+fn check_extent(lo: [f64; 3], hi: [f64; 3], path: &Path) -> Result<(), CityError> {
+    if (0..3).all(|k| hi[k] - lo[k] <= MAX_EXTENT) {
+        return Ok(());
+    }
+    Err(SceneError::invalid(
+        path,
+        format!("the geometry spans {lo:?} to {hi:?}, more than {MAX_EXTENT} m (wrong transform or units?)"),
+    )
+    .into())
+}
+
 /// Linear RGB of context geometry by CityJSON type.
 pub fn context_color(kind: &str) -> [f32; 3] {
     match kind {
@@ -99,6 +113,7 @@ pub fn prepare_cityjson(bytes: &[u8], path: &Path, opts: &PrepOptions) -> Result
             }
         }
     }
+    check_extent(lo, hi, path)?;
     let (cx, cy, z_min) = (0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]), lo[2]);
     // Computed in f64 (source coordinates are large), stored in f32.
     let world = |t: &Tri64| t.map(|p| [(p[0] - cx) as f32, (p[2] - z_min) as f32, (-(p[1] - cy)) as f32]);
@@ -135,6 +150,7 @@ fn prepare_mesh_file(path: &Path, opts: &PrepOptions) -> Result<(City, PrepRepor
         path: path.to_path_buf(),
         msg: "no triangles".into(),
     })?;
+    check_extent(lo.to_array().map(f64::from), hi.to_array().map(f64::from), path)?;
     let (cx, y_min, cz) = (
         0.5 * (lo.x as f64 + hi.x as f64),
         lo.y as f64,
@@ -282,6 +298,33 @@ mod tests {
                 .unwrap_err()
                 .contains("no usable building")
         );
+    }
+
+    #[test]
+    fn huge_extent_and_mutated_documents_fail_cleanly() {
+        let objects = r#""a":{"type":"Building","geometry":[{"type":"MultiSurface","lod":"1","boundaries":[[[0,3,2,1]],[[4,5,6,7]]]}]},
+            "r":{"type":"Road","geometry":[{"type":"MultiSurface","lod":"1","boundaries":[[[0,1,5,4]]]}]}"#;
+        let huge = doc(
+            objects,
+            &SQUARE.replace("[10000,10000,3000]", "[100000000000,10000,3000]"),
+        );
+        assert!(prep(&huge).unwrap_err().contains("more than"));
+        let base = doc(objects, SQUARE);
+        let mut state = 99u64;
+        for _ in 0..400 {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let mut b = base.clone().into_bytes();
+            for _ in 0..3 {
+                state = state
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                let at = (state >> 33) as usize % b.len();
+                b[at] = b"0123456789-,]e"[(state >> 20) as usize % 14];
+            }
+            let _ = prepare_cityjson(&b, Path::new("m.json"), &PrepOptions::default());
+        }
     }
 
     #[test]

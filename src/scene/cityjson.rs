@@ -22,6 +22,8 @@ use super::SceneError;
 const VERSIONS: &[&str] = &["1.0", "1.1", "2.0"];
 /// Longest `parents` chain followed (guards against cycles).
 const MAX_PARENT_DEPTH: usize = 32;
+/// Largest coordinate magnitude accepted (m), after the transform.
+const MAX_COORDINATE: f64 = 1e9;
 /// Warnings kept in full; later ones are counted in a summary line.
 const MAX_WARNINGS: usize = 200;
 
@@ -258,6 +260,12 @@ fn read_vertices(v: Option<&Value>, scale: [f64; 3], translate: [f64; 3]) -> Res
         if !w.iter().all(|c| c.is_finite()) {
             return Err(format!("vertices[{i}] is not finite after the transform"));
         }
+        // Beyond this, products in the triangulation lose all precision or overflow.
+        if w.iter().any(|c| c.abs() > MAX_COORDINATE) {
+            return Err(format!(
+                "vertices[{i}] = {w:?} is implausibly far from the origin (> {MAX_COORDINATE} m)"
+            ));
+        }
         out.push(w);
     }
     Ok(out)
@@ -466,7 +474,7 @@ pub fn triangulate(rings: &[Vec<[f64; 3]>], out: &mut Vec<Tri64>) {
     let n = newell(outer);
     let len = dot(n, n).sqrt();
     // Zero or sub-mm² area: collinear or repeated points.
-    if len.is_nan() || len <= 1e-9 {
+    if !len.is_finite() || len <= 1e-9 {
         return;
     }
     let n = n.map(|c| c / len);
@@ -623,6 +631,11 @@ mod tests {
                 .contains("vertices[6]")
         );
         assert!(parse_str("[]").unwrap_err().contains("not a JSON object"));
+        assert!(
+            parse_str(&doc.replace("[1000,1000,500]", "[1e300,1000,500]"))
+                .unwrap_err()
+                .contains("implausibly far")
+        );
     }
 
     #[test]
