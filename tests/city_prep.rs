@@ -123,6 +123,26 @@ fn delft_prepares_with_footprints_on_the_ground() {
             }
         }
     }
+    let unlimited = PrepOptions {
+        max_footprint_vertices: usize::MAX,
+        ..PrepOptions::default()
+    };
+    let (full, _) = prepare(&path, &unlimited).unwrap();
+    let simplified = full
+        .buildings
+        .iter()
+        .filter(|b| b.footprint.edge_count() > opts.max_footprint_vertices)
+        .count();
+    let most = full
+        .buildings
+        .iter()
+        .map(|b| b.footprint.edge_count())
+        .max()
+        .unwrap_or(0);
+    println!(
+        "delft: {simplified} footprints over {} vertices before simplification (most: {most})",
+        opts.max_footprint_vertices
+    );
     println!("delft: largest footprint overlap after fusion {worst:.4} m²");
     assert!(worst <= vastworld::city::fuse::MIN_OVERLAP_AREA);
 

@@ -608,6 +608,18 @@ mod tests {
     }
 
     #[test]
+    fn multi_solid_and_composite_surface() {
+        let extra = r#","ms":{"type":"Building","geometry":[{"type":"MultiSolid","lod":"1","boundaries":[
+                [[[[0,3,2,1]],[[4,5,6,7]]]], [[[[0,1,5,4]]]]]}]},
+            "cs":{"type":"PlantCover","geometry":[{"type":"CompositeSurface","lod":"1","boundaries":[[[8,9,10]],[[0,1,2]]]}]}"#;
+        let m = parse_str(&box_doc(extra)).unwrap();
+        let ms = m.buildings.iter().find(|b| b.id == "ms").unwrap();
+        assert_eq!(ms.triangles.len(), 6);
+        let cs = m.context.iter().find(|o| o.id == "cs").unwrap();
+        assert_eq!((cs.kind.as_str(), cs.triangles.len()), ("PlantCover", 2));
+    }
+
+    #[test]
     fn bad_files_are_clear_errors() {
         let doc = box_doc("");
         let no_transform = doc.replace(
