@@ -4,68 +4,36 @@
 //! GPU's vertex arithmetic (fused multiply-add, its own atan/sin/cos in the shear) moves
 //! an edge by a rounding step.
 
+mod common;
+
 use glam::Vec3;
 use vastworld::camera::Camera;
-use vastworld::city::{Building, City, Footprint};
+use vastworld::city::footprint::footprint_of_mesh;
+use vastworld::city::{Building, City, flat};
 use vastworld::gpu::testing::gpu_test;
-use vastworld::mesh::{Mesh, Vertex};
+use vastworld::mesh::Mesh;
 use vastworld::passes::city::cpu::{reference, transformed_positions};
 use vastworld::passes::city::{CONTEXT_ID, CityGeometry, CityPass, CityView, GpuCity, NONE_ID};
 use vastworld::passes::selftest::raster_cpu::rasterize_fragments;
 
-/// A box building with flat-shaded faces and a square footprint.
+/// A box building with its footprint computed by the prep code.
 fn box_building(name: &str, lo: Vec3, hi: Vec3, color: [f32; 3]) -> Building {
     let mut mesh = Mesh::default();
-    let c = |k: u32| {
-        Vec3::new(
-            if k & 1 == 0 { lo.x } else { hi.x },
-            if k & 2 == 0 { lo.y } else { hi.y },
-            if k & 4 == 0 { lo.z } else { hi.z },
-        )
-    };
-    let faces = [
-        [0, 1, 3, 2],
-        [4, 6, 7, 5],
-        [0, 4, 5, 1],
-        [2, 3, 7, 6],
-        [0, 2, 6, 4],
-        [1, 5, 7, 3],
-    ];
-    for f in faces {
-        let p: Vec<Vec3> = f.iter().map(|&k| c(k)).collect();
-        let n = (p[1] - p[0]).cross(p[2] - p[0]).normalize();
-        let base = mesh.vertices.len() as u32;
-        for q in &p {
-            mesh.vertices.push(Vertex {
-                position: (*q).into(),
-                normal: n.into(),
-                color,
-            });
-        }
-        mesh.indices
-            .extend([base, base + 1, base + 2, base, base + 2, base + 3]);
-    }
+    flat::push_box(&mut mesh, lo.into(), hi.into(), color);
+    let footprint = footprint_of_mesh(&mesh, 64);
     Building {
         name: name.into(),
         mesh,
         bbox_min: lo.into(),
         bbox_max: hi.into(),
-        footprint: Footprint {
-            rings: vec![vec![[lo.x, lo.z], [hi.x, lo.z], [hi.x, hi.z], [lo.x, hi.z]]],
-        },
+        footprint,
     }
 }
 
 fn ground(half: f32) -> Mesh {
-    let v = |x: f32, z: f32| Vertex {
-        position: [x, 0.0, z],
-        normal: [0.0, 1.0, 0.0],
-        color: [0.35, 0.38, 0.33],
-    };
-    Mesh {
-        vertices: vec![v(-half, -half), v(half, -half), v(half, half), v(-half, half)],
-        indices: vec![0, 1, 2, 0, 2, 3],
-    }
+    let mut m = Mesh::default();
+    flat::push_ground_quad(&mut m, -half, -half, half, half, 0.0, [0.35, 0.38, 0.33]);
+    m
 }
 
 /// Seed Fig. 4.7: a low building right in front of a skyscraper, plus a few neighbours.
@@ -242,4 +210,121 @@ fn bad_views_and_cities_are_rejected() {
     let mut bad = low_and_tower();
     bad.buildings[0].bbox_max[1] = f32::NAN;
     assert!(CityGeometry::pack(&bad).unwrap_err().contains("non-finite"));
+}
+
+/// Renders `view` on the GPU and the CPU; checks they agree and returns the GPU ids.
+fn both(ctx: &vastworld::gpu::GpuContext, city: &City, views: &[CityView]) -> anyhow::Result<Vec<Vec<u32>>> {
+    let geo = CityGeometry::pack(city).map_err(anyhow::Error::msg)?;
+    let pass = CityPass::new(ctx)?;
+    let gpu_city = GpuCity::upload(ctx, city)?;
+    let bits = ctx.limits().sub_pixel_precision_bits.clamp(1, 16);
+    let mut out = vec![];
+    for (k, view) in views.iter().enumerate() {
+        let gpu = pass.render(ctx, &gpu_city, view)?;
+        let cpu = reference(&geo, view, bits).map_err(anyhow::Error::msg)?;
+        let (m, i) = (agreement(&gpu.mask, &cpu.mask), agreement(&gpu.ids, &cpu.ids));
+        assert!(m >= 0.999 && i >= 0.999, "view {k}: mask {m}, ids {i}");
+        out.push(gpu.ids);
+    }
+    Ok(out)
+}
+
+/// A camera straight above `(x, z)` looking down, odd width so that the middle column's
+/// pixel centers see the line x = const through the nadir (up = +z on screen).
+fn above(x: f32, z: f32, height: f32, size: u32, canonical: bool) -> CityView {
+    let cam = Camera::look_at(Vec3::new(x, height, z), Vec3::new(x, 0.0, z), Vec3::Z, 70.0, size, size).unwrap();
+    CityView::new(cam, canonical)
+}
+
+/// Seed Fig. 4.13: seen from straight above a street, every building leans away from the
+/// camera, so none covers the street's center line — on GPU and CPU alike. (A shear of
+/// the wrong sign leans the buildings over the street and fails this.)
+#[test]
+fn no_building_covers_the_street_below_the_camera_on_a_grid_city() {
+    let grid = vastworld::city::generate::grid_city(3, 3, 11);
+    let top = grid.city.buildings.iter().map(|b| b.bbox_max[1]).fold(0.0, f32::max);
+    let size = 65u32;
+    let mid = (size / 2) as usize;
+    gpu_test("no_building_covers_the_street_below_the_camera_on_a_grid_city", |ctx| {
+        let mut views = vec![];
+        for &x in &grid.street_x[1..grid.street_x.len() - 1] {
+            for &z in &[grid.street_z[1] + 17.0, 0.0] {
+                views.push(above(x, z, 1.5 * top, size, true));
+            }
+        }
+        let ids = both(ctx, &grid.city, &views)?;
+        for (k, ids) in ids.iter().enumerate() {
+            let on_line = (0..size as usize).map(|j| ids[j * size as usize + mid]);
+            let covered = on_line.clone().filter(|&b| b < CONTEXT_ID).count();
+            assert_eq!(covered, 0, "view {k}: {covered} center-line pixels show a building");
+            let buildings = ids.iter().filter(|&&b| b < CONTEXT_ID).count();
+            assert!(
+                buildings > ids.len() / 10,
+                "view {k}: buildings must be in view ({buildings})"
+            );
+        }
+        Ok(())
+    });
+}
+
+/// The same on Delft: cameras straight above points of its roads (Road surfaces, known
+/// by their context color) 0.5–2.5 m from the nearest footprint — near enough that a building
+/// leaning the wrong way would cover them; the nadir pixel never shows a building in the
+/// canonical view.
+#[test]
+fn no_building_covers_a_delft_road_below_the_camera() {
+    let path = common::data("city/delft.json");
+    let (city, _) = vastworld::city::prep::prepare(&path, &Default::default()).unwrap();
+    let road = vastworld::city::prep::context_color("Road");
+    let top = city.buildings.iter().map(|b| b.bbox_max[1]).fold(0.0, f32::max);
+    // Distance to the nearest footprint (0 inside one).
+    let footprint_distance = |p: glam::Vec2| {
+        let mut best = f32::INFINITY;
+        for b in &city.buildings {
+            if b.footprint.contains(p.into()) {
+                return 0.0;
+            }
+            for (a, c) in b.footprint.edges() {
+                let (a, c) = (glam::Vec2::from(a), glam::Vec2::from(c));
+                let ab = c - a;
+                let w = ((p - a).dot(ab) / ab.length_squared().max(1e-12)).clamp(0.0, 1.0);
+                best = best.min((a + w * ab - p).length());
+            }
+        }
+        best
+    };
+    let mut points = vec![];
+    for t in city.context.indices.chunks_exact(3) {
+        let v = |k: usize| &city.context.vertices[t[k] as usize];
+        if v(0).color != road {
+            continue;
+        }
+        let c = (Vec3::from(v(0).position) + Vec3::from(v(1).position) + Vec3::from(v(2).position)) / 3.0;
+        let p = glam::Vec2::new(c.x, c.z);
+        if (0.5..2.5).contains(&footprint_distance(p)) {
+            points.push(p);
+        }
+    }
+    assert!(
+        points.len() > 50,
+        "Delft has road points beside buildings ({})",
+        points.len()
+    );
+    let step = points.len() / 12;
+    let picks: Vec<_> = points.iter().step_by(step).take(12).copied().collect();
+    gpu_test("no_building_covers_a_delft_road_below_the_camera", |ctx| {
+        let size = 33u32;
+        let views: Vec<_> = picks.iter().map(|p| above(p.x, p.y, 1.5 * top, size, true)).collect();
+        let ids = both(ctx, &city, &views)?;
+        let nadir = (size / 2 * size + size / 2) as usize;
+        for (k, ids) in ids.iter().enumerate() {
+            assert!(
+                ids[nadir] >= CONTEXT_ID,
+                "view {k} above {}: building {} at the nadir",
+                picks[k],
+                ids[nadir]
+            );
+        }
+        Ok(())
+    });
 }

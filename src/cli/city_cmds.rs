@@ -195,7 +195,12 @@ pub fn id_color(id: u32) -> [u8; 4] {
         CONTEXT_ID => [90, 90, 90, 255],
         b => {
             let h = vastworld::hash::hash32(b.wrapping_add(0x9e37_79b9));
-            [64 + (h & 0xBF) as u8, 64 + ((h >> 8) & 0xBF) as u8, 64 + ((h >> 16) & 0xBF) as u8, 255]
+            [
+                64 + (h & 0xBF) as u8,
+                64 + ((h >> 8) & 0xBF) as u8,
+                64 + ((h >> 16) & 0xBF) as u8,
+                255,
+            ]
         }
     }
 }
@@ -216,8 +221,14 @@ fn side_by_side(w: u32, h: u32, left: &[u8], right: &[u8]) -> Vec<u8> {
 }
 
 fn numbered(p: &Path, i: usize) -> PathBuf {
-    let stem = p.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
-    let ext = p.extension().map(|e| e.to_string_lossy().into_owned()).unwrap_or_default();
+    let stem = p
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let ext = p
+        .extension()
+        .map(|e| e.to_string_lossy().into_owned())
+        .unwrap_or_default();
     p.with_file_name(format!("{stem}_{i:04}.{ext}"))
 }
 
@@ -384,13 +395,7 @@ pub fn bench_city(a: &BenchCityArgs) -> Result<()> {
             }
         }
         let (pm, m1, m2, cm) = (median(&mut plain), median(&mut p1), median(&mut p2), median(&mut canon));
-        pb.suspend(|| {
-            println!(
-                "{:<8} {pm:>12.3} {m1:>12.3} {m2:>12.3} {cm:>12.3} {:>6.2}x",
-                k,
-                cm / pm
-            )
-        });
+        pb.suspend(|| println!("{:<8} {pm:>12.3} {m1:>12.3} {m2:>12.3} {cm:>12.3} {:>6.2}x", k, cm / pm));
         rows.push(serde_json::json!({
             "camera": k, "eye": cam.eye.to_array(), "plain_ms": pm, "pass1_ms": m1,
             "pass2_ms": m2, "canonical_ms": cm, "ratio": cm / pm,
