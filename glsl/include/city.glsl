@@ -53,30 +53,28 @@ float city_cross(vec2 a, vec2 b) { return a.x * b.y - a.y * b.x; }
 float city_footprint_distance(uint b, vec3 dir) {
     vec2 o = frame.eye.xz;
     uint first = buildings[b].edges.x, count = buildings[b].edges.y;
+    float len = length(dir.xz);
+    bool has_dir = len > 1e-6;
+    vec2 u = has_dir ? dir.xz / len : vec2(0.0);
+    // One pass over the edges: the even–odd inside test and the nearest crossing.
     bool inside = false;
+    float best = 1.0 / 0.0;
     for (uint k = 0u; k < count; ++k) {
         vec4 e = edges[first + k];
         if ((e.y > o.y) != (e.w > o.y)) {
             float x = e.x + (o.y - e.y) / (e.w - e.y) * (e.z - e.x);
             if (o.x < x) inside = !inside;
         }
-    }
-    if (inside) return 0.0;
-    float len = length(dir.xz);
-    float best = 1.0 / 0.0;
-    if (len > 1e-6) {
-        vec2 u = dir.xz / len;
-        for (uint k = 0u; k < count; ++k) {
-            vec4 e = edges[first + k];
-            vec2 a = e.xy, ab = e.zw - e.xy;
-            float denom = city_cross(u, ab);
-            if (abs(denom) < 1e-12) continue;
+        vec2 a = e.xy, ab = e.zw - e.xy;
+        float denom = city_cross(u, ab);
+        if (has_dir && abs(denom) >= 1e-12) {
             vec2 ao = a - o;
             float t = city_cross(ao, ab) / denom;
             float w = city_cross(ao, u) / denom;
             if (t >= 0.0 && w >= 0.0 && w <= 1.0) best = min(best, t);
         }
     }
+    if (inside) return 0.0;
     if (isinf(best)) {
         for (uint k = 0u; k < count; ++k) {
             vec4 e = edges[first + k];

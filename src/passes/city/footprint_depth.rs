@@ -28,7 +28,13 @@ fn cross(a: Vec2, b: Vec2) -> f32 {
 /// nearest footprint point, and an empty edge list gives +∞.
 pub fn footprint_distance(edges: &[[f32; 4]], eye: Vec3, dir: Vec3) -> f32 {
     let o = Vec2::new(eye.x, eye.z);
+    let d = Vec2::new(dir.x, dir.z);
+    let len = d.length();
+    let has_dir = len > 1e-6;
+    let u = if has_dir { d / len } else { Vec2::ZERO };
+    // One pass over the edges: the even–odd inside test and the nearest crossing.
     let mut inside = false;
+    let mut best = f32::INFINITY;
     for e in edges {
         if (e[1] > o.y) != (e[3] > o.y) {
             let x = e[0] + (o.y - e[1]) / (e[3] - e[1]) * (e[2] - e[0]);
@@ -36,21 +42,9 @@ pub fn footprint_distance(edges: &[[f32; 4]], eye: Vec3, dir: Vec3) -> f32 {
                 inside = !inside;
             }
         }
-    }
-    if inside {
-        return 0.0;
-    }
-    let d = Vec2::new(dir.x, dir.z);
-    let len = d.length();
-    let mut best = f32::INFINITY;
-    if len > 1e-6 {
-        let u = d / len;
-        for e in edges {
-            let (a, ab) = (Vec2::new(e[0], e[1]), Vec2::new(e[2] - e[0], e[3] - e[1]));
-            let denom = cross(u, ab);
-            if denom.abs() < 1e-12 {
-                continue;
-            }
+        let (a, ab) = (Vec2::new(e[0], e[1]), Vec2::new(e[2] - e[0], e[3] - e[1]));
+        let denom = cross(u, ab);
+        if has_dir && denom.abs() >= 1e-12 {
             let ao = a - o;
             let t = cross(ao, ab) / denom;
             let w = cross(ao, u) / denom;
@@ -58,6 +52,9 @@ pub fn footprint_distance(edges: &[[f32; 4]], eye: Vec3, dir: Vec3) -> f32 {
                 best = best.min(t);
             }
         }
+    }
+    if inside {
+        return 0.0;
     }
     if best.is_infinite() {
         for e in edges {
