@@ -237,3 +237,90 @@ fn camera_paths_render_numbered_frames_and_bad_paths_are_errors() {
         );
     }
 }
+
+/// `city prep` + `city render` end to end on Delft (small image, lavapipe), and bad input.
+#[test]
+fn city_prep_and_render_and_bad_city_input() {
+    if vastworld::gpu::testing::allow_no_gpu() && std::env::var("VK_ICD_FILENAMES").is_ok_and(|v| v.is_empty()) {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let city = dir.path().join("delft.vwcity");
+    let o = run(&[
+        "city",
+        "prep",
+        data("city/delft.json").to_str().unwrap(),
+        "-o",
+        city.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let t = text(&o);
+    assert!(t.contains("world = (x − cx, z − z_min, −(y − cy))"), "{t}");
+    assert!(t.contains("160 buildings read"), "{t}");
+
+    let png = dir.path().join("d.png");
+    let ids = dir.path().join("ids.png");
+    let o = run(&[
+        "city",
+        "render",
+        city.to_str().unwrap(),
+        "--eye",
+        "30,90,70",
+        "--target",
+        "0,0,-10",
+        "--size",
+        "96x64",
+        "--side-by-side",
+        "--ids",
+        ids.to_str().unwrap(),
+        "--validation",
+        "-o",
+        png.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let img = image::open(&png).unwrap();
+    assert_eq!((img.width(), img.height()), (192, 64), "side by side doubles the width");
+    assert!(ids.exists());
+
+    // Bad input: clear errors, and an existing output is kept.
+    let bad = dir.path().join("bad.json");
+    std::fs::write(
+        &bad,
+        br#"{"type": "CityJSON", "version": "2.0", "CityObjects": {}, "vertices": []"#,
+    )
+    .unwrap();
+    let keep = dir.path().join("keep.vwcity");
+    std::fs::write(&keep, b"precious").unwrap();
+    let o = run(&["city", "prep", bad.to_str().unwrap(), "-o", keep.to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert!(text(&o).contains("bad.json"), "{}", text(&o));
+    assert_eq!(std::fs::read(&keep).unwrap(), b"precious");
+    let o = run(&[
+        "city",
+        "render",
+        keep.to_str().unwrap(),
+        "--eye",
+        "0,9,9",
+        "--target",
+        "0,0,0",
+        "-o",
+        "x.png",
+    ]);
+    assert!(!o.status.success());
+    assert!(text(&o).contains("invalid .vwcity"), "{}", text(&o));
+    let o = run(&[
+        "city",
+        "render",
+        city.to_str().unwrap(),
+        "--eye",
+        "0,9,9",
+        "--target",
+        "0,0,0",
+        "--canonical-angle",
+        "NaN",
+        "-o",
+        png.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    assert!(text(&o).contains("--canonical-angle"), "{}", text(&o));
+}

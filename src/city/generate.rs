@@ -104,10 +104,10 @@ pub fn grid_city(blocks_x: u32, blocks_z: u32, seed: u64) -> GridCity {
     // Streets just above the ground (no z-fighting), darker.
     let street = [0.16, 0.16, 0.17];
     for &x in &street_x {
-        push_ground_quad(&mut context, x - half, za, x + half, zb, 0.02, street);
+        push_ground_quad(&mut context, x - half, za, x + half, zb, 0.15, street);
     }
     for &z in &street_z {
-        push_ground_quad(&mut context, xa, z - half, xb, z + half, 0.02, street);
+        push_ground_quad(&mut context, xa, z - half, xb, z + half, 0.15, street);
     }
     GridCity {
         city: City {

@@ -89,7 +89,7 @@ pub fn setup(geo: &CityGeometry, view: &CityView) -> Result<FrameSetup, String> 
         horizontal = horizontal.max(glam::Vec2::new(c.x - cam.eye.x, c.z - cam.eye.z).length());
     }
     let far = far * 1.01 + 1.0;
-    let near = (far * 1e-5).max(0.05).min(far * 0.5);
+    let near = (far * 1e-4).max(0.05).min(far * 0.5);
     let inv_depth_range = 1.0 / (horizontal * 1.01 + 1.0);
     let view_proj = cam.view_proj(near, far).map_err(|e| e.to_string())?;
     let t = (cam.fovy * 0.5).tan();
