@@ -282,6 +282,30 @@ fn city_prep_and_render_and_bad_city_input() {
     assert_eq!((img.width(), img.height()), (192, 64), "side by side doubles the width");
     assert!(ids.exists());
 
+    // A camera path renders a numbered sequence.
+    let path = dir.path().join("path.csv");
+    std::fs::write(&path, "# eye, target\n30,90,70,0,0,-10\n-40,60,50,0,0,0,45\n").unwrap();
+    let seq = dir.path().join("seq.png");
+    let o = run(&[
+        "city",
+        "render",
+        city.to_str().unwrap(),
+        "--camera-path",
+        path.to_str().unwrap(),
+        "--size",
+        "48x32",
+        "-o",
+        seq.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(dir.path().join("seq_0000.png").exists() && dir.path().join("seq_0001.png").exists());
+    assert_eq!(
+        text(&o).matches("(GPU ").count(),
+        2,
+        "per-frame GPU times: {}",
+        text(&o)
+    );
+
     // Bad input: clear errors, and an existing output is kept.
     let bad = dir.path().join("bad.json");
     std::fs::write(
