@@ -4,3 +4,4 @@
 pub mod city;
 pub mod dag_raycast;
 pub mod selftest;
+pub mod shafts;
