@@ -61,7 +61,9 @@ pub fn epipolar_dilate(map: &Map, l: Vec3, kernel: u32) -> Result<Map, ShaftsErr
     for j in 0..map.height {
         for i in 0..map.width {
             let mut z = map.get(i, j);
-            walk(map, l, kernel, i, j, 1.0, |zs, dt, ds| z = z.min(dt / ds * (zs - l.z) + l.z));
+            walk(map, l, kernel, i, j, 1.0, |zs, dt, ds| {
+                z = z.min(dt / ds * (zs - l.z) + l.z)
+            });
             out.set(i, j, z);
         }
     }
@@ -79,7 +81,9 @@ pub fn epipolar_erode(map: &Map, l: Vec3, kernel: u32) -> Result<Map, ShaftsErro
     for j in 0..map.height {
         for i in 0..map.width {
             let mut z = map.get(i, j);
-            walk(map, l, kernel, i, j, -1.0, |zt, ds, dt| z = z.max(ds / dt * (zt - l.z) + l.z));
+            walk(map, l, kernel, i, j, -1.0, |zt, ds, dt| {
+                z = z.max(ds / dt * (zt - l.z) + l.z)
+            });
             out.set(i, j, z);
         }
     }
@@ -157,17 +161,35 @@ mod tests {
         let mesh = Mesh::demo();
         let light = Vec3::new(0.3, 1.0, 0.2);
         let sm = ShadowMap::render(&mesh, light, 128).unwrap();
-        let cam = Camera::look_at(Vec3::new(0.5, 0.6, 5.0), Vec3::new(0.0, 0.8, 0.0), Vec3::Y, 50.0, 48, 32).unwrap();
+        let cam = Camera::look_at(
+            Vec3::new(0.5, 0.6, 5.0),
+            Vec3::new(0.0, 0.8, 0.0),
+            Vec3::Y,
+            50.0,
+            48,
+            32,
+        )
+        .unwrap();
         let (near, far) = (0.1, 20.0);
         let r = rasterize(&mesh, cam.view_proj(near, far).unwrap(), 48, 32, 8);
-        let depth = Map { width: 48, height: 32, data: r.depth };
+        let depth = Map {
+            width: 48,
+            height: 32,
+            data: r.depth,
+        };
         let rays = ray_lengths_from_depth(&cam, &depth, near, far);
         let l = epipole(&sm, cam.eye);
-        let dilated = ShadowMap { depth: epipolar_dilate(&sm.depth, l, 24).unwrap(), ..sm.clone() };
+        let dilated = ShadowMap {
+            depth: epipolar_dilate(&sm.depth, l, 24).unwrap(),
+            ..sm.clone()
+        };
         let v0 = visibility_minmax(&sm, &MinMaxMips::build(&sm.depth), &cam, &rays, 1e-3).unwrap();
         let v1 = visibility_minmax(&dilated, &MinMaxMips::build(&dilated.depth), &cam, &rays, 1e-3).unwrap();
         let shadow = |v: &Map| v.data.iter().map(|x| 1.0 - x).sum::<f32>();
-        assert!(v1.data.iter().zip(&v0.data).all(|(a, b)| a <= &(b + 1e-6)), "never brighter");
+        assert!(
+            v1.data.iter().zip(&v0.data).all(|(a, b)| a <= &(b + 1e-6)),
+            "never brighter"
+        );
         // (The ground's own shadow is part of both sums: +7 % overall here.)
         assert!(shadow(&v1) > 1.05 * shadow(&v0), "{} vs {}", shadow(&v1), shadow(&v0));
         let darker = v1.data.iter().zip(&v0.data).filter(|(a, b)| **a < **b - 0.01).count();
@@ -178,7 +200,12 @@ mod tests {
     fn bad_kernel_is_an_error() {
         let m = single(0.5);
         assert!(epipolar_dilate(&m, Vec3::ZERO, 0).is_err());
-        assert!(epipolar_dilate(&m, Vec3::ZERO, 17).unwrap_err().to_string().contains("map side"));
+        assert!(
+            epipolar_dilate(&m, Vec3::ZERO, 17)
+                .unwrap_err()
+                .to_string()
+                .contains("map side")
+        );
         assert!(epipolar_closing(&m, Vec3::splat(f32::NAN), 3).is_err());
     }
 }

@@ -31,7 +31,10 @@ impl Volume {
         if size == 0 || size > MAX_VOLUME_SIDE {
             return param(format!("volume size {size} must lie in 1..={MAX_VOLUME_SIDE}"));
         }
-        Ok(Self { size, data: vec![value; (size as usize).pow(3)] })
+        Ok(Self {
+            size,
+            data: vec![value; (size as usize).pow(3)],
+        })
     }
 
     fn idx(&self, x: u32, y: u32, z: u32) -> usize {
@@ -53,7 +56,9 @@ impl Volume {
         let mut acc = 0.0;
         for k in 0..8u32 {
             let (dx, dy, dz) = (k & 1, (k >> 1) & 1, (k >> 2) & 1);
-            let w = (if dx == 1 { f.x } else { 1.0 - f.x }) * (if dy == 1 { f.y } else { 1.0 - f.y }) * (if dz == 1 { f.z } else { 1.0 - f.z });
+            let w = (if dx == 1 { f.x } else { 1.0 - f.x })
+                * (if dy == 1 { f.y } else { 1.0 - f.y })
+                * (if dz == 1 { f.z } else { 1.0 - f.z });
             acc += w * self.get((x0 + dx).min(m), (y0 + dy).min(m), (z0 + dz).min(m));
         }
         acc
@@ -62,14 +67,21 @@ impl Volume {
     /// The next mip level: 2×2×2 box average (odd sides clamp).
     pub fn half(&self) -> Volume {
         let s = self.size.div_ceil(2);
-        let mut v = Volume { size: s, data: vec![0.0; (s as usize).pow(3)] };
+        let mut v = Volume {
+            size: s,
+            data: vec![0.0; (s as usize).pow(3)],
+        };
         let m = self.size - 1;
         for z in 0..s {
             for y in 0..s {
                 for x in 0..s {
                     let mut acc = 0.0;
                     for k in 0..8u32 {
-                        acc += self.get((2 * x + (k & 1)).min(m), (2 * y + ((k >> 1) & 1)).min(m), (2 * z + (k >> 2)).min(m));
+                        acc += self.get(
+                            (2 * x + (k & 1)).min(m),
+                            (2 * y + ((k >> 1) & 1)).min(m),
+                            (2 * z + (k >> 2)).min(m),
+                        );
                     }
                     let i = v.idx(x, y, z);
                     v.data[i] = acc / 8.0;
@@ -235,7 +247,11 @@ impl BlendVolumes {
                     for x in 0..n {
                         let p = bounds.to_world((Vec3::new(x as f32, y as f32, z as f32) + 0.5) / n as f32);
                         let d = p - center;
-                        let e = Vec3::new(d.dot(cam.right) / st.size[0], d.dot(cam.up) / st.size[1], d.dot(cam.forward) / st.size[2]);
+                        let e = Vec3::new(
+                            d.dot(cam.right) / st.size[0],
+                            d.dot(cam.up) / st.size[1],
+                            d.dot(cam.forward) / st.size[2],
+                        );
                         let rho = e.length();
                         if rho >= 1.0 {
                             continue;
@@ -259,11 +275,23 @@ fn smoothstep(a: f32, b: f32, x: f32) -> f32 {
 }
 
 /// h along the ray origin + t·dir, t ∈ [0, s], by `steps` midpoint samples.
-pub fn average_heterogeneity(noise: &NoiseVolume, blend: &BlendVolumes, bounds: &Bounds, origin: Vec3, dir: Vec3, s: f32, steps: u32) -> f32 {
+pub fn average_heterogeneity(
+    noise: &NoiseVolume,
+    blend: &BlendVolumes,
+    bounds: &Bounds,
+    origin: Vec3,
+    dir: Vec3,
+    s: f32,
+    steps: u32,
+) -> f32 {
     let sum: f32 = (0..steps)
         .map(|k| {
             let u = bounds.to_unit(origin + dir * (s * (k as f32 + 0.5) / steps as f32));
-            let (a, f, i) = (blend.alpha.sample(u), blend.frequency.sample(u), blend.intensity.sample(u));
+            let (a, f, i) = (
+                blend.alpha.sample(u),
+                blend.frequency.sample(u),
+                blend.intensity.sample(u),
+            );
             i * (a * noise.sample(u, f) + 1.0 - a)
         })
         .sum();
@@ -271,7 +299,14 @@ pub fn average_heterogeneity(noise: &NoiseVolume, blend: &BlendVolumes, bounds: 
 }
 
 /// h per pixel; multiply the homogeneous scattering image by it.
-pub fn heterogeneity_image(noise: &NoiseVolume, blend: &BlendVolumes, bounds: &Bounds, cam: &Camera, ray_len: &Map, steps: u32) -> Result<Map, ShaftsError> {
+pub fn heterogeneity_image(
+    noise: &NoiseVolume,
+    blend: &BlendVolumes,
+    bounds: &Bounds,
+    cam: &Camera,
+    ray_len: &Map,
+    steps: u32,
+) -> Result<Map, ShaftsError> {
     if steps == 0 {
         return param("hetero steps must be ≥ 1");
     }
@@ -279,7 +314,15 @@ pub fn heterogeneity_image(noise: &NoiseVolume, blend: &BlendVolumes, bounds: &B
         return param("ray-length map does not match the camera");
     }
     Map::from_fn(cam.width, cam.height, |i, j| {
-        average_heterogeneity(noise, blend, bounds, cam.eye, cam.ray_dir(i, j), ray_len.get(i, j), steps)
+        average_heterogeneity(
+            noise,
+            blend,
+            bounds,
+            cam.eye,
+            cam.ray_dir(i, j),
+            ray_len.get(i, j),
+            steps,
+        )
     })
 }
 
@@ -288,14 +331,26 @@ mod tests {
     use super::*;
 
     fn setup() -> (Bounds, Camera) {
-        let b = Bounds { min: Vec3::splat(-1.0), max: Vec3::splat(1.0) };
+        let b = Bounds {
+            min: Vec3::splat(-1.0),
+            max: Vec3::splat(1.0),
+        };
         let cam = Camera::look_at(Vec3::new(0.0, 0.0, 5.0), Vec3::ZERO, Vec3::Y, 40.0, 33, 33).unwrap();
         (b, cam)
     }
 
     fn stroke(hardness: f32) -> Strokes {
         Strokes {
-            strokes: vec![Stroke { volume: Target::Alpha, pixel: [16.5, 16.5], depth: 5.0, size: [0.5, 0.5, 0.5], opacity: 0.8, hardness, value: 1.0, erase: false }],
+            strokes: vec![Stroke {
+                volume: Target::Alpha,
+                pixel: [16.5, 16.5],
+                depth: 5.0,
+                size: [0.5, 0.5, 0.5],
+                opacity: 0.8,
+                hardness,
+                value: 1.0,
+                erase: false,
+            }],
         }
     }
 
@@ -350,7 +405,10 @@ mod tests {
         assert_eq!(noise.levels.len(), 6);
         assert!(noise.levels[0].data.iter().all(|&v| (0.0..=1.0).contains(&v)));
         let (l0, l1) = (&noise.levels[0], &noise.levels[1]);
-        let mean: f32 = (0..8u32).map(|k| l0.get(2 + (k & 1), 4 + ((k >> 1) & 1), 6 + (k >> 2))).sum::<f32>() / 8.0;
+        let mean: f32 = (0..8u32)
+            .map(|k| l0.get(2 + (k & 1), 4 + ((k >> 1) & 1), 6 + (k >> 2)))
+            .sum::<f32>()
+            / 8.0;
         assert!((l1.get(1, 2, 3) - mean).abs() < 1e-6);
         // f = 0.5 is halfway between levels 0 and 1.
         let p = Vec3::new(0.3, 0.6, 0.2);
@@ -371,10 +429,28 @@ mod tests {
     fn stroke_json_is_validated() {
         let ok = r#"{"strokes":[{"volume":"intensity","pixel":[3,4],"depth":2,"size":[1,1,2],"opacity":0.5,"hardness":0.2,"value":3}]}"#;
         assert_eq!(Strokes::from_json(ok).unwrap().strokes[0].volume, Target::Intensity);
-        assert!(matches!(Strokes::from_json("{\"strokes\":[").unwrap_err(), ShaftsError::Json(_)));
-        assert!(Strokes::from_json(&ok.replace("intensity", "color")).unwrap_err().to_string().contains("unknown variant"));
-        assert!(Strokes::from_json(&ok.replace("\"opacity\":0.5", "\"opacity\":1.5")).unwrap_err().to_string().contains("strokes[0].opacity"));
-        assert!(Strokes::from_json(&ok.replace("[1,1,2]", "[1,0,2]")).unwrap_err().to_string().contains("strokes[0].size[1]"));
+        assert!(matches!(
+            Strokes::from_json("{\"strokes\":[").unwrap_err(),
+            ShaftsError::Json(_)
+        ));
+        assert!(
+            Strokes::from_json(&ok.replace("intensity", "color"))
+                .unwrap_err()
+                .to_string()
+                .contains("unknown variant")
+        );
+        assert!(
+            Strokes::from_json(&ok.replace("\"opacity\":0.5", "\"opacity\":1.5"))
+                .unwrap_err()
+                .to_string()
+                .contains("strokes[0].opacity")
+        );
+        assert!(
+            Strokes::from_json(&ok.replace("[1,1,2]", "[1,0,2]"))
+                .unwrap_err()
+                .to_string()
+                .contains("strokes[0].size[1]")
+        );
         assert!(Strokes::from_json(&ok.replace("\"depth\":2", "\"depth\":NaN")).is_err());
         assert!(Volume::new(0, 0.0).is_err() && NoiseVolume::perlin(4, f32::NAN, 0).is_err());
     }

@@ -79,7 +79,7 @@ mod tests {
     /// texels around texel (32, 32), over a far background (1.0).
     fn ring() -> Map {
         Map::from_fn(64, 64, |i, j| {
-            let rho = (((i as f32 - 32.0).powi(2) + (j as f32 - 32.0).powi(2)) as f32).sqrt();
+            let rho = ((i as f32 - 32.0).powi(2) + (j as f32 - 32.0).powi(2)).sqrt();
             if (6.0..=10.0).contains(&rho) { 0.5 } else { 1.0 }
         })
         .unwrap()
@@ -125,7 +125,10 @@ mod tests {
         x.set(4, 4, 0.2);
         let d = dilate(&x, 1.0).unwrap();
         // Radius 1: the 4-neighborhood (a plus), not the diagonals.
-        assert_eq!((d.get(4, 3), d.get(5, 4), d.get(5, 5), d.get(4, 6)), (0.2, 0.2, 1.0, 1.0));
+        assert_eq!(
+            (d.get(4, 3), d.get(5, 4), d.get(5, 5), d.get(4, 6)),
+            (0.2, 0.2, 1.0, 1.0)
+        );
         assert_eq!(erode(&d, 1.0).unwrap(), x);
         assert_eq!(disc(1.5).len(), 9);
     }

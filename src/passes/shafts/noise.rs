@@ -170,7 +170,10 @@ pub fn hole_map(w: u32, h: u32, p: &HoleParams, angle: Option<f32>) -> Result<Ma
 
 fn same_size(a: &Map, b: &Map) -> Result<(), ShaftsError> {
     if (a.width, a.height) != (b.width, b.height) {
-        return param(format!("map sizes {}x{} and {}x{} differ", a.width, a.height, b.width, b.height));
+        return param(format!(
+            "map sizes {}x{} and {}x{} differ",
+            a.width, a.height, b.width, b.height
+        ));
     }
     Ok(())
 }
@@ -255,15 +258,38 @@ mod tests {
         }
         let frac = h.data.iter().sum::<f32>() / h.data.len() as f32;
         assert!(frac > 0.05 && frac < 0.95, "{frac}");
-        assert!(hole_map(8, 8, &HoleParams { threshold: 0.0, ..p }, None).unwrap().data.iter().all(|&v| v == 0.0));
-        assert!(hole_map(8, 8, &HoleParams { threshold: 2.0, ..p }, None).unwrap().data.iter().all(|&v| v == 1.0));
+        assert!(
+            hole_map(8, 8, &HoleParams { threshold: 0.0, ..p }, None)
+                .unwrap()
+                .data
+                .iter()
+                .all(|&v| v == 0.0)
+        );
+        assert!(
+            hole_map(8, 8, &HoleParams { threshold: 2.0, ..p }, None)
+                .unwrap()
+                .data
+                .iter()
+                .all(|&v| v == 1.0)
+        );
         // Applying: holes go to the far plane, the rest keeps its depth; min composition.
         let obj = Map::new(48, 40, 0.4).unwrap();
         let holed = apply_holes(&obj, &h).unwrap();
-        assert!(holed.data.iter().zip(&h.data).all(|(z, m)| *z == if *m == 1.0 { 1.0 } else { 0.4 }));
+        assert!(
+            holed
+                .data
+                .iter()
+                .zip(&h.data)
+                .all(|(z, m)| *z == if *m == 1.0 { 1.0 } else { 0.4 })
+        );
         let scene = Map::new(48, 40, 0.7).unwrap();
         let c = compose_min(&scene, &holed).unwrap();
-        assert!(c.data.iter().zip(&h.data).all(|(z, m)| *z == if *m == 1.0 { 0.7 } else { 0.4 }));
+        assert!(
+            c.data
+                .iter()
+                .zip(&h.data)
+                .all(|(z, m)| *z == if *m == 1.0 { 0.7 } else { 0.4 })
+        );
     }
 
     #[test]
@@ -283,7 +309,20 @@ mod tests {
     #[test]
     fn bad_parameters_are_errors() {
         let p = params();
-        assert!(hole_map(8, 8, &HoleParams { frequency: f32::NAN, ..p }, None).unwrap_err().to_string().contains("frequency"));
+        assert!(
+            hole_map(
+                8,
+                8,
+                &HoleParams {
+                    frequency: f32::NAN,
+                    ..p
+                },
+                None
+            )
+            .unwrap_err()
+            .to_string()
+            .contains("frequency")
+        );
         assert!(hole_map(8, 8, &HoleParams { octaves: 0, ..p }, None).is_err());
         assert!(hole_map(8, 8, &HoleParams { persistence: 1.5, ..p }, None).is_err());
         assert!(hole_map(8, 8, &p, Some(f32::INFINITY)).is_err());

@@ -74,7 +74,9 @@ fn check_pixels(cam: &Camera, ray_len: &Map) -> Result<(), ShaftsError> {
         )));
     }
     if let Some(k) = ray_len.data.iter().position(|s| !s.is_finite() || *s < 0.0) {
-        return Err(ShaftsError::Param(format!("ray length of pixel {k} is negative or not finite")));
+        return Err(ShaftsError::Param(format!(
+            "ray length of pixel {k} is negative or not finite"
+        )));
     }
     Ok(())
 }
@@ -198,7 +200,13 @@ pub fn segment_lit_fraction(mips: &MinMaxMips, a: Vec3, b: Vec3, bias: f32) -> f
 /// average of the shadow test, which the naive N-step march converges to: per pixel
 /// |V̄_naive − V̄_minmax| ≤ K / (2N) for a ray with K lit/shadow transitions (midpoint
 /// sampling misjudges at most half a step per transition).
-pub fn visibility_minmax(sm: &ShadowMap, mips: &MinMaxMips, cam: &Camera, ray_len: &Map, bias: f32) -> Result<Map, ShaftsError> {
+pub fn visibility_minmax(
+    sm: &ShadowMap,
+    mips: &MinMaxMips,
+    cam: &Camera,
+    ray_len: &Map,
+    bias: f32,
+) -> Result<Map, ShaftsError> {
     check_pixels(cam, ray_len)?;
     let mut out = ray_len.clone();
     for j in 0..cam.height {
@@ -242,7 +250,11 @@ mod tests {
 
     #[test]
     fn closed_form_matches_numerical_integration_of_eq_5_1() {
-        let m = Medium { sigma_t: 0.7, albedo: 0.8, g: 0.4 };
+        let m = Medium {
+            sigma_t: 0.7,
+            albedo: 0.8,
+            g: 0.4,
+        };
         let (s, le, cos) = (3.0f32, 2.0, 0.25);
         let n = 100_000;
         let f = hg_phase(m.g, cos) as f64;
@@ -274,7 +286,15 @@ mod tests {
             if roof && !hole { 0.3 } else { 0.9 }
         })
         .unwrap();
-        let cam = Camera::look_at(Vec3::new(3.0, -0.5, 3.5), Vec3::new(0.0, 0.0, 0.0), Vec3::Y, 60.0, 32, 24).unwrap();
+        let cam = Camera::look_at(
+            Vec3::new(3.0, -0.5, 3.5),
+            Vec3::new(0.0, 0.0, 0.0),
+            Vec3::Y,
+            60.0,
+            32,
+            24,
+        )
+        .unwrap();
         (ShadowMap { light, depth }, cam)
     }
 

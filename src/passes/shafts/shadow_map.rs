@@ -118,7 +118,8 @@ impl ShadowMap {
         if mesh.triangle_count() == 0 {
             return param("shadow-map mesh has no triangles");
         }
-        mesh.validate().map_err(|e| ShaftsError::Param(format!("shadow-map mesh: {e}")))?;
+        mesh.validate()
+            .map_err(|e| ShaftsError::Param(format!("shadow-map mesh: {e}")))?;
         let (lo, hi) = mesh_bounds(mesh).expect("a mesh with triangles has vertices");
         let light = LightView::fit(light_dir, lo, hi)?;
         let r = rasterize(mesh, light.view_proj, size, size, SUBPIXEL_BITS);
@@ -199,8 +200,14 @@ mod tests {
         assert!(sm.visibility(Vec3::new(0.0, 0.0, 0.0), 1e-4) == 0.0);
         assert!(sm.visibility(Vec3::new(1.5, 0.0, 1.5), 1e-4) == 1.0);
         assert!(sm.visibility(Vec3::new(0.0, 1.5, 0.0), 1e-4) == 1.0);
-        assert!(sm.visibility(Vec3::new(0.0, 1.0, 0.0), 1e-4) == 1.0, "the roof lights itself");
-        assert!(sm.visibility(Vec3::new(9.0, 0.0, 0.0), 1e-4) == 1.0, "outside the map is lit");
+        assert!(
+            sm.visibility(Vec3::new(0.0, 1.0, 0.0), 1e-4) == 1.0,
+            "the roof lights itself"
+        );
+        assert!(
+            sm.visibility(Vec3::new(9.0, 0.0, 0.0), 1e-4) == 1.0,
+            "outside the map is lit"
+        );
     }
 
     #[test]
@@ -225,10 +232,25 @@ mod tests {
     #[test]
     fn bad_input_is_an_error() {
         let m = roof_and_ground();
-        assert!(ShadowMap::render(&m, Vec3::ZERO, 64).unwrap_err().to_string().contains("light direction"));
+        assert!(
+            ShadowMap::render(&m, Vec3::ZERO, 64)
+                .unwrap_err()
+                .to_string()
+                .contains("light direction")
+        );
         assert!(ShadowMap::render(&m, Vec3::new(f32::NAN, 1.0, 0.0), 64).is_err());
-        assert!(ShadowMap::render(&m, Vec3::Y, 0).unwrap_err().to_string().contains("size"));
+        assert!(
+            ShadowMap::render(&m, Vec3::Y, 0)
+                .unwrap_err()
+                .to_string()
+                .contains("size")
+        );
         assert!(ShadowMap::render(&m, Vec3::Y, 16385).is_err());
-        assert!(ShadowMap::render(&Mesh::default(), Vec3::Y, 64).unwrap_err().to_string().contains("no triangles"));
+        assert!(
+            ShadowMap::render(&Mesh::default(), Vec3::Y, 64)
+                .unwrap_err()
+                .to_string()
+                .contains("no triangles")
+        );
     }
 }

@@ -41,15 +41,28 @@ pub struct Constraint {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
 pub enum LayerKind {
-    Solid { color: Rgba },
+    Solid {
+        color: Rgba,
+    },
     /// Linear ramp from color0 at `from` to color1 at `to` (parameter-space points),
     /// clamped beyond them.
-    Gradient { from: [f32; 2], to: [f32; 2], color0: Rgba, color1: Rgba },
+    Gradient {
+        from: [f32; 2],
+        to: [f32; 2],
+        color0: Rgba,
+        color1: Rgba,
+    },
     /// Constraints diffused over the layer: the membrane (Laplace) interpolant with the
     /// constraint texels fixed and free (Neumann) borders.
-    Diffusion { constraints: Vec<Constraint> },
+    Diffusion {
+        constraints: Vec<Constraint>,
+    },
     /// An RGBA image stretched over the parameter domain (row 0 = depth 0).
-    Image { width: u32, height: u32, pixels: Vec<Rgba> },
+    Image {
+        width: u32,
+        height: u32,
+        pixels: Vec<Rgba>,
+    },
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -93,13 +106,21 @@ impl TransferFunction {
     /// (e.g. `layers[1].constraints[0].color[2]`).
     pub fn validate(&self) -> Result<(), ShaftsError> {
         if self.width == 0 || self.height == 0 || self.width > MAX_TF_SIDE || self.height > MAX_TF_SIDE {
-            return param(format!("TF size {}x{} must lie in 1..={MAX_TF_SIDE}", self.width, self.height));
+            return param(format!(
+                "TF size {}x{} must lie in 1..={MAX_TF_SIDE}",
+                self.width, self.height
+            ));
         }
         for (n, l) in self.layers.iter().enumerate() {
             let at = format!("layers[{n}]");
             match &l.layer {
                 LayerKind::Solid { color } => check_color(&format!("{at}.color"), color)?,
-                LayerKind::Gradient { from, to, color0, color1 } => {
+                LayerKind::Gradient {
+                    from,
+                    to,
+                    color0,
+                    color1,
+                } => {
                     check_pos(&format!("{at}.from"), from)?;
                     check_pos(&format!("{at}.to"), to)?;
                     check_color(&format!("{at}.color0"), color0)?;
@@ -119,10 +140,15 @@ impl TransferFunction {
                 }
                 LayerKind::Image { width, height, pixels } => {
                     if *width == 0 || *height == 0 || *width > MAX_TF_SIDE || *height > MAX_TF_SIDE {
-                        return param(format!("{at}: image size {width}x{height} must lie in 1..={MAX_TF_SIDE}"));
+                        return param(format!(
+                            "{at}: image size {width}x{height} must lie in 1..={MAX_TF_SIDE}"
+                        ));
                     }
                     if pixels.len() != (*width * *height) as usize {
-                        return param(format!("{at}.pixels has {} entries, expected {width}x{height}", pixels.len()));
+                        return param(format!(
+                            "{at}.pixels has {} entries, expected {width}x{height}",
+                            pixels.len()
+                        ));
                     }
                     for (k, c) in pixels.iter().enumerate() {
                         check_color(&format!("{at}.pixels[{k}]"), c)?;
@@ -174,7 +200,11 @@ impl TransferFunction {
                 }
             }
         }
-        Ok(TfTexture { width: w, height: h, data: out })
+        Ok(TfTexture {
+            width: w,
+            height: h,
+            data: out,
+        })
     }
 }
 
@@ -186,7 +216,12 @@ fn layer_texels(kind: &LayerKind, w: u32, h: u32) -> Result<Vec<Rgba>, ShaftsErr
     let n = (w * h) as usize;
     Ok(match kind {
         LayerKind::Solid { color } => vec![*color; n],
-        LayerKind::Gradient { from, to, color0, color1 } => {
+        LayerKind::Gradient {
+            from,
+            to,
+            color0,
+            color1,
+        } => {
             let (d0, d1) = (to[0] - from[0], to[1] - from[1]);
             let len2 = d0 * d0 + d1 * d1;
             (0..n as u32)
@@ -199,7 +234,11 @@ fn layer_texels(kind: &LayerKind, w: u32, h: u32) -> Result<Vec<Rgba>, ShaftsErr
         }
         LayerKind::Diffusion { constraints } => diffuse(constraints, w, h)?,
         LayerKind::Image { width, height, pixels } => {
-            let img = TfTexture { width: *width, height: *height, data: pixels.clone() };
+            let img = TfTexture {
+                width: *width,
+                height: *height,
+                data: pixels.clone(),
+            };
             (0..n as u32)
                 .map(|k| img.lookup(texel_param(k % w, w), texel_param(k / w, h)))
                 .collect()
@@ -219,7 +258,8 @@ pub fn diffuse(constraints: &[Constraint], w: u32, h: u32) -> Result<Vec<Rgba>, 
         let j = ((c.pos[1] * h as f32) as u32).min(h - 1);
         fixed[(j * w + i) as usize] = Some(c.color);
     }
-    let mean: Rgba = std::array::from_fn(|k| constraints.iter().map(|c| c.color[k]).sum::<f32>() / constraints.len() as f32);
+    let mean: Rgba =
+        std::array::from_fn(|k| constraints.iter().map(|c| c.color[k]).sum::<f32>() / constraints.len() as f32);
     let mut x: Vec<Rgba> = fixed.iter().map(|f| f.unwrap_or(mean)).collect();
     let omega = 2.0 / (1.0 + (std::f32::consts::PI / w.max(h) as f32).sin());
     let max_iter = 200 * (w.max(h) as usize + 10);
@@ -284,11 +324,23 @@ pub fn linearize_depth(z: f32, near: f32, far: f32) -> f32 {
 
 /// A constraint at the view-ray parameters of screen pixel (i, j): its average visibility
 /// and linearized depth.
-pub fn constraint_from_pixel(vis: &Map, depth_lin: &Map, i: u32, j: u32, color: Rgba) -> Result<Constraint, ShaftsError> {
+pub fn constraint_from_pixel(
+    vis: &Map,
+    depth_lin: &Map,
+    i: u32,
+    j: u32,
+    color: Rgba,
+) -> Result<Constraint, ShaftsError> {
     if i >= vis.width || j >= vis.height || (vis.width, vis.height) != (depth_lin.width, depth_lin.height) {
-        return param(format!("pixel ({i}, {j}) is outside the {}x{} image or the maps differ", vis.width, vis.height));
+        return param(format!(
+            "pixel ({i}, {j}) is outside the {}x{} image or the maps differ",
+            vis.width, vis.height
+        ));
     }
-    let c = Constraint { pos: [vis.get(i, j).clamp(0.0, 1.0), depth_lin.get(i, j).clamp(0.0, 1.0)], color };
+    let c = Constraint {
+        pos: [vis.get(i, j).clamp(0.0, 1.0), depth_lin.get(i, j).clamp(0.0, 1.0)],
+        color,
+    };
     check_pos("pixel parameters", &c.pos)?;
     check_color("constraint color", &c.color)?;
     Ok(c)
@@ -316,7 +368,9 @@ impl KeyframedTf {
         }
         for (k, key) in self.keys.iter().enumerate() {
             check_range(&format!("keys[{k}].time"), key.time, -1e9, 1e9)?;
-            key.tf.validate().map_err(|e| ShaftsError::Param(format!("keys[{k}].tf: {e}")))?;
+            key.tf
+                .validate()
+                .map_err(|e| ShaftsError::Param(format!("keys[{k}].tf: {e}")))?;
             if k > 0 && key.time <= self.keys[k - 1].time {
                 return param(format!("keys[{k}].time must be greater than the previous key's"));
             }
@@ -360,11 +414,18 @@ mod tests {
     use super::*;
 
     fn solid(blend: Blend, color: Rgba) -> Layer {
-        Layer { blend, layer: LayerKind::Solid { color } }
+        Layer {
+            blend,
+            layer: LayerKind::Solid { color },
+        }
     }
 
     fn tf(layers: Vec<Layer>) -> TransferFunction {
-        TransferFunction { width: 16, height: 8, layers }
+        TransferFunction {
+            width: 16,
+            height: 8,
+            layers,
+        }
     }
 
     fn close(a: Rgba, b: Rgba, tol: f32) -> bool {
@@ -383,14 +444,23 @@ mod tests {
         .unwrap();
         // (0.8, 0.4, 0.2) → ×(0.5, 0.5, 1) = (0.4, 0.2, 0.2) → +0.1 = (0.5, 0.3, 0.3) →
         // 25 % blue over it: (0.375, 0.225, 0.475).
-        assert!(close(t.lookup(0.3, 0.7), [0.375, 0.225, 0.475, 1.0], 1e-6), "{:?}", t.lookup(0.3, 0.7));
+        assert!(
+            close(t.lookup(0.3, 0.7), [0.375, 0.225, 0.475, 1.0], 1e-6),
+            "{:?}",
+            t.lookup(0.3, 0.7)
+        );
     }
 
     #[test]
     fn gradient_runs_along_visibility() {
         let t = tf(vec![Layer {
             blend: Blend::Alpha,
-            layer: LayerKind::Gradient { from: [0.0, 0.5], to: [1.0, 0.5], color0: [0.0, 0.0, 0.0, 1.0], color1: [1.0, 0.5, 0.0, 1.0] },
+            layer: LayerKind::Gradient {
+                from: [0.0, 0.5],
+                to: [1.0, 0.5],
+                color0: [0.0, 0.0, 0.0, 1.0],
+                color1: [1.0, 0.5, 0.0, 1.0],
+            },
         }])
         .bake()
         .unwrap();
@@ -403,7 +473,10 @@ mod tests {
 
     #[test]
     fn diffusion_interpolates_constraints() {
-        let c = |u, v, x: f32| Constraint { pos: [u, v], color: [x, 1.0 - x, 0.5, 1.0] };
+        let c = |u, v, x: f32| Constraint {
+            pos: [u, v],
+            color: [x, 1.0 - x, 0.5, 1.0],
+        };
         // One constraint: uniform.
         let one = diffuse(&[c(0.2, 0.7, 0.3)], 16, 8).unwrap();
         assert!(one.iter().all(|p| close(*p, [0.3, 0.7, 0.5, 1.0], 1e-5)));
@@ -426,11 +499,21 @@ mod tests {
     fn keyframes_interpolate_linearly() {
         let k = KeyframedTf {
             keys: vec![
-                Keyframe { time: 0.0, tf: tf(vec![solid(Blend::Alpha, [1.0, 0.0, 0.0, 1.0])]) },
-                Keyframe { time: 2.0, tf: tf(vec![solid(Blend::Alpha, [0.0, 0.0, 1.0, 1.0])]) },
+                Keyframe {
+                    time: 0.0,
+                    tf: tf(vec![solid(Blend::Alpha, [1.0, 0.0, 0.0, 1.0])]),
+                },
+                Keyframe {
+                    time: 2.0,
+                    tf: tf(vec![solid(Blend::Alpha, [0.0, 0.0, 1.0, 1.0])]),
+                },
             ],
         };
-        assert!(close(k.eval(0.5).unwrap().lookup(0.5, 0.5), [0.75, 0.0, 0.25, 1.0], 1e-6));
+        assert!(close(
+            k.eval(0.5).unwrap().lookup(0.5, 0.5),
+            [0.75, 0.0, 0.25, 1.0],
+            1e-6
+        ));
         assert!(close(k.eval(-1.0).unwrap().data[0], [1.0, 0.0, 0.0, 1.0], 0.0));
         assert!(close(k.eval(9.0).unwrap().data[0], [0.0, 0.0, 1.0, 1.0], 0.0));
         let mut bad = k.clone();
@@ -445,8 +528,23 @@ mod tests {
             height: 4,
             layers: vec![
                 solid(Blend::Alpha, [0.1, 0.2, 0.3, 1.0]),
-                Layer { blend: Blend::Add, layer: LayerKind::Diffusion { constraints: vec![Constraint { pos: [0.5, 0.5], color: [1.0, 0.0, 0.0, 0.5] }] } },
-                Layer { blend: Blend::Multiply, layer: LayerKind::Image { width: 1, height: 1, pixels: vec![[1.0; 4]] } },
+                Layer {
+                    blend: Blend::Add,
+                    layer: LayerKind::Diffusion {
+                        constraints: vec![Constraint {
+                            pos: [0.5, 0.5],
+                            color: [1.0, 0.0, 0.0, 0.5],
+                        }],
+                    },
+                },
+                Layer {
+                    blend: Blend::Multiply,
+                    layer: LayerKind::Image {
+                        width: 1,
+                        height: 1,
+                        pixels: vec![[1.0; 4]],
+                    },
+                },
             ],
         };
         let dir = tempfile::tempdir().unwrap();
@@ -455,14 +553,38 @@ mod tests {
         assert_eq!(TransferFunction::load(&p).unwrap(), t);
         let e = TransferFunction::from_json("{\"width\": 8,").unwrap_err();
         assert!(matches!(e, ShaftsError::Json(_)), "{e}");
-        let e = TransferFunction::from_json(r#"{"width":8,"height":4,"layers":[{"blend":"alpha","layer":{"type":"plasma"}}]}"#).unwrap_err();
+        let e = TransferFunction::from_json(
+            r#"{"width":8,"height":4,"layers":[{"blend":"alpha","layer":{"type":"plasma"}}]}"#,
+        )
+        .unwrap_err();
         assert!(e.to_string().contains("unknown variant `plasma`"), "{e}");
-        let e = TransferFunction::from_json(r#"{"width":8,"height":4,"layers":[{"blend":"alpha","layer":{"type":"solid","color":[0,2,0,7]}}]}"#).unwrap_err();
+        let e = TransferFunction::from_json(
+            r#"{"width":8,"height":4,"layers":[{"blend":"alpha","layer":{"type":"solid","color":[0,2,0,7]}}]}"#,
+        )
+        .unwrap_err();
         assert!(e.to_string().contains("layers[0].color[3]"), "{e}");
-        assert!(TransferFunction::from_json(r#"{"width":8,"height":4,"layers":[{"blend":"alpha","layer":{"type":"solid","color":[NaN,0,0,1]}}]}"#).is_err());
+        assert!(
+            TransferFunction::from_json(
+                r#"{"width":8,"height":4,"layers":[{"blend":"alpha","layer":{"type":"solid","color":[NaN,0,0,1]}}]}"#
+            )
+            .is_err()
+        );
         let mut nan = t.clone();
-        nan.layers[1] = Layer { blend: Blend::Add, layer: LayerKind::Diffusion { constraints: vec![Constraint { pos: [f32::NAN, 0.5], color: [0.0; 4] }] } };
-        assert!(nan.to_json().unwrap_err().to_string().contains("layers[1].constraints[0].pos[0]"));
+        nan.layers[1] = Layer {
+            blend: Blend::Add,
+            layer: LayerKind::Diffusion {
+                constraints: vec![Constraint {
+                    pos: [f32::NAN, 0.5],
+                    color: [0.0; 4],
+                }],
+            },
+        };
+        assert!(
+            nan.to_json()
+                .unwrap_err()
+                .to_string()
+                .contains("layers[1].constraints[0].pos[0]")
+        );
         assert!(TransferFunction { width: 0, ..t.clone() }.bake().is_err());
         let e = TransferFunction::from_json(r#"{"width":8,"height":4,"layers":[],"extra":1}"#).unwrap_err();
         assert!(e.to_string().contains("extra"), "{e}");
