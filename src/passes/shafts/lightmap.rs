@@ -31,9 +31,16 @@ pub fn rays_from_pixels(cam: &Camera, ray_len: &Map, pixels: &[(u32, u32)]) -> R
         .iter()
         .map(|&(i, j)| {
             if i >= cam.width || j >= cam.height || (ray_len.width, ray_len.height) != (cam.width, cam.height) {
-                return param(format!("constraint pixel ({i}, {j}) is outside the {}x{} view", cam.width, cam.height));
+                return param(format!(
+                    "constraint pixel ({i}, {j}) is outside the {}x{} view",
+                    cam.width, cam.height
+                ));
             }
-            Ok(Ray { origin: cam.eye, dir: cam.ray_dir(i, j), length: ray_len.get(i, j) })
+            Ok(Ray {
+                origin: cam.eye,
+                dir: cam.ray_dir(i, j),
+                length: ray_len.get(i, j),
+            })
         })
         .collect()
 }
@@ -63,16 +70,35 @@ fn dot(a: &[f32], b: &[f32]) -> f64 {
 }
 
 impl<'a> LightTransport<'a> {
-    pub fn new(sm: &'a ShadowMap, medium: Medium, width: u32, height: u32, steps: u32, bias: f32, rays: Vec<Ray>) -> Result<Self, ShaftsError> {
+    pub fn new(
+        sm: &'a ShadowMap,
+        medium: Medium,
+        width: u32,
+        height: u32,
+        steps: u32,
+        bias: f32,
+        rays: Vec<Ray>,
+    ) -> Result<Self, ShaftsError> {
         check_size(width, height)?;
         medium.validate()?;
         if steps == 0 {
             return param("light-map marching steps must be ≥ 1");
         }
-        if let Some(k) = rays.iter().position(|r| !r.origin.is_finite() || !r.dir.is_finite() || !(r.length >= 0.0 && r.length.is_finite())) {
-            return param(format!("constraint ray {k} is not finite"));
+        if let Some(k) = rays
+            .iter()
+            .position(|r| !(r.origin.is_finite() && r.dir.is_finite() && r.length.is_finite() && r.length >= 0.0))
+        {
+            return param(format!("constraint ray {k} is not finite or has a negative length"));
         }
-        Ok(Self { sm, medium, width, height, steps, bias, rays })
+        Ok(Self {
+            sm,
+            medium,
+            width,
+            height,
+            steps,
+            bias,
+            rays,
+        })
     }
 
     /// Calls `f(texel, weight)` for every marching step of ray `k` inside the light map.
@@ -125,7 +151,13 @@ impl<'a> LightTransport<'a> {
     /// ‖b − Tx‖ non-increasing), from `x0`, until ‖Tᵀ r‖ ≤ tol · ‖Tᵀ b‖ or `max_iter`.
     pub fn solve(&self, b: &[f32], x0: &[f32], max_iter: usize, tol: f64) -> Result<Solution, ShaftsError> {
         if b.len() != self.rays.len() || x0.len() != self.texels() {
-            return param(format!("CG sizes: b {} (rays {}), x0 {} (texels {})", b.len(), self.rays.len(), x0.len(), self.texels()));
+            return param(format!(
+                "CG sizes: b {} (rays {}), x0 {} (texels {})",
+                b.len(),
+                self.rays.len(),
+                x0.len(),
+                self.texels()
+            ));
         }
         let mut x = x0.to_vec();
         let tx = self.apply(&x);
@@ -149,11 +181,17 @@ impl<'a> LightTransport<'a> {
             let g2 = dot(&s, &s);
             let beta = g2 / gamma;
             gamma = g2;
-            p.iter_mut().zip(&s).for_each(|(p, s)| *p = *s + (beta * *p as f64) as f32);
+            p.iter_mut()
+                .zip(&s)
+                .for_each(|(p, s)| *p = *s + (beta * *p as f64) as f32);
             residuals.push(dot(&r, &r).sqrt());
             iterations += 1;
         }
-        Ok(Solution { x, residuals, iterations })
+        Ok(Solution {
+            x,
+            residuals,
+            iterations,
+        })
     }
 }
 
@@ -170,16 +208,44 @@ mod tests {
     /// Light from the top over [−2, 2]³, a small roof shadowing part of the volume;
     /// every pixel of a 24×16 view is a constraint; a 4×4 light map.
     fn problem(sm: &ShadowMap) -> LightTransport<'_> {
-        let cam = Camera::look_at(Vec3::new(0.5, 3.0, 5.0), Vec3::new(0.0, -0.5, 0.0), Vec3::Y, 60.0, 24, 16).unwrap();
+        let cam = Camera::look_at(
+            Vec3::new(0.5, 3.0, 5.0),
+            Vec3::new(0.0, -0.5, 0.0),
+            Vec3::Y,
+            60.0,
+            24,
+            16,
+        )
+        .unwrap();
         let len = Map::new(24, 16, 8.0).unwrap();
         let px: Vec<(u32, u32)> = (0..16).flat_map(|j| (0..24).map(move |i| (i, j))).collect();
         let rays = rays_from_pixels(&cam, &len, &px).unwrap();
-        LightTransport::new(sm, Medium { sigma_t: 0.3, albedo: 0.9, g: 0.2 }, 4, 4, 96, 1e-4, rays).unwrap()
+        LightTransport::new(
+            sm,
+            Medium {
+                sigma_t: 0.3,
+                albedo: 0.9,
+                g: 0.2,
+            },
+            4,
+            4,
+            96,
+            1e-4,
+            rays,
+        )
+        .unwrap()
     }
 
     fn shadow() -> ShadowMap {
         let light = LightView::fit(Vec3::Y, Vec3::splat(-2.0), Vec3::splat(2.0)).unwrap();
-        let depth = Map::from_fn(32, 32, |i, j| if (8..14).contains(&i) && (10..20).contains(&j) { 0.2 } else { 1.0 }).unwrap();
+        let depth = Map::from_fn(32, 32, |i, j| {
+            if (8..14).contains(&i) && (10..20).contains(&j) {
+                0.2
+            } else {
+                1.0
+            }
+        })
+        .unwrap();
         ShadowMap { light, depth }
     }
 
@@ -210,7 +276,11 @@ mod tests {
         for w in sol.residuals.windows(2) {
             assert!(w[1] <= w[0] * (1.0 + 1e-6), "residual rose: {:?}", sol.residuals);
         }
-        assert!(*sol.residuals.last().unwrap() < 1e-4 * sol.residuals[0], "{:?}", sol.residuals);
+        assert!(
+            *sol.residuals.last().unwrap() < 1e-4 * sol.residuals[0],
+            "{:?}",
+            sol.residuals
+        );
         let err = sol.x.iter().zip(&truth).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
         assert!(err < 1e-2, "light map error {err} after {} iterations", sol.iterations);
         assert!(sol.iterations <= 40);
