@@ -6,6 +6,7 @@
 
 pub mod epipolar;
 pub mod error;
+pub mod gpu_map;
 pub mod hetero;
 pub mod lightmap;
 pub mod map;
