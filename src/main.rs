@@ -53,6 +53,8 @@ enum Command {
     Render(cli::voxel_cmds::RenderArgs),
     /// SSIM and PSNR of two images (e.g. renders of a lossless and a quantized build).
     Compare(cli::voxel_cmds::CompareArgs),
+    /// Stylized light shafts (single scattering with occluder manipulation) of a scene.
+    Shafts(Box<cli::shafts_cmds::ShaftArgs>),
     /// Canonical-angle city views: `city prep` and `city render`.
     #[command(subcommand)]
     City(cli::city_cmds::CityCommand),
@@ -96,6 +98,7 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::Raycast(a)) => cli::bench_cmds::bench_raycast(&a),
         Command::Bench(BenchCommand::City(a)) => cli::city_cmds::bench_city(&a),
         Command::City(c) => cli::city_cmds::city_cmd(&c),
+        Command::Shafts(a) => cli::shafts_cmds::shafts_cmd(&a),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,

@@ -2,7 +2,7 @@
 //! clipping, vertices snapped to the device's sub-pixel grid, exact integer edge functions
 //! with the top-left fill rule, depth interpolated linearly in screen space, LESS test.
 
-use glam::{Mat4, Vec4};
+use glam::{Mat4, Vec3, Vec4};
 
 use crate::mesh::Mesh;
 
@@ -19,18 +19,19 @@ pub struct CpuRaster {
 /// Background id (matches the clear value of the GPU id target).
 pub const NO_TRIANGLE: u32 = u32::MAX;
 
-/// Clips a polygon (clip-space vertices) against z ≥ 0 (Vulkan's near plane).
-fn clip_near(poly: &[Vec4]) -> Vec<Vec4> {
+/// Clips a polygon (clip-space vertices, each with its barycentric coordinates in the
+/// original triangle) against z ≥ 0 (Vulkan's near plane).
+fn clip_near(poly: &[(Vec4, Vec3)]) -> Vec<(Vec4, Vec3)> {
     let mut out = Vec::with_capacity(poly.len() + 1);
     for k in 0..poly.len() {
         let (a, b) = (poly[k], poly[(k + 1) % poly.len()]);
-        let (da, db) = (a.z, b.z);
+        let (da, db) = (a.0.z, b.0.z);
         if da >= 0.0 {
             out.push(a);
         }
         if (da >= 0.0) != (db >= 0.0) {
             let t = da / (da - db);
-            out.push(a + (b - a) * t);
+            out.push((a.0 + (b.0 - a.0) * t, a.1 + (b.1 - a.1) * t));
         }
     }
     out
@@ -76,20 +77,32 @@ pub fn rasterize_fragments(
     subpixel_bits: u32,
     mut frag: impl FnMut(usize, usize, f32),
 ) {
+    rasterize_fragments_bary(triangles, width, height, subpixel_bits, |t, o, z, _| frag(t, o, z));
+}
+
+/// [`rasterize_fragments`] that also passes the fragment's perspective-correct
+/// barycentric coordinates in its original triangle (what interpolated varyings see).
+pub fn rasterize_fragments_bary(
+    triangles: &[[Vec4; 3]],
+    width: u32,
+    height: u32,
+    subpixel_bits: u32,
+    mut frag: impl FnMut(usize, usize, f32, Vec3),
+) {
     let (w, h) = (width as usize, height as usize);
     let scale = (1i64 << subpixel_bits) as f64;
     let half = 1i64 << subpixel_bits.saturating_sub(1); // pixel center offset in grid units
     let one = 1i64 << subpixel_bits;
 
     for (tri, clip) in triangles.iter().enumerate() {
-        let poly = clip_near(clip);
+        let poly = clip_near(&[(clip[0], Vec3::X), (clip[1], Vec3::Y), (clip[2], Vec3::Z)]);
         if poly.len() < 3 {
             continue;
         }
         // Screen-space vertices: fixed-point x, y and depth z/w.
         let verts: Vec<(i64, i64, f64)> = poly
             .iter()
-            .map(|c| {
+            .map(|(c, _)| {
                 let (x, y, z) = (
                     c.x as f64 / c.w as f64,
                     c.y as f64 / c.w as f64,
@@ -103,13 +116,17 @@ pub fn rasterize_fragments(
         // Fan triangulation of the clipped polygon.
         for k in 1..verts.len() - 1 {
             let (mut a, mut b, c) = (verts[0], verts[k], verts[k + 1]);
+            // Barycentrics in the original triangle and 1/w of the three vertices.
+            let (mut pa, mut pb, pc) = (poly[0], poly[k], poly[k + 1]);
             let area = (b.0 - a.0) * (c.1 - a.1) - (b.1 - a.1) * (c.0 - a.0);
             if area == 0 {
                 continue;
             }
             if area < 0 {
                 std::mem::swap(&mut a, &mut b);
+                std::mem::swap(&mut pa, &mut pb);
             }
+            let inv_w = [1.0 / pa.0.w as f64, 1.0 / pb.0.w as f64, 1.0 / pc.0.w as f64];
             let area = area.abs();
             let edges = [(b, c), (c, a), (a, b)]; // edge k is opposite vertex k
             // Bounding box in pixels, clamped to the target.
@@ -150,7 +167,11 @@ pub fn rasterize_fragments(
                     if !(0.0..=1.0).contains(&z) {
                         continue;
                     }
-                    frag(tri, j as usize * w + i as usize, z as f32);
+                    // Perspective-correct: screen weights divided by w, renormalized.
+                    let q = [e[0] as f64 * inv_w[0], e[1] as f64 * inv_w[1], e[2] as f64 * inv_w[2]];
+                    let sum = q[0] + q[1] + q[2];
+                    let bary = (pa.1.as_dvec3() * q[0] + pb.1.as_dvec3() * q[1] + pc.1.as_dvec3() * q[2]) / sum;
+                    frag(tri, j as usize * w + i as usize, z as f32, bary.as_vec3());
                 }
             }
         }

@@ -4,15 +4,22 @@
 //! heterogeneity and light-map optimization. Pure Rust; the GPU passes are checked
 //! against these.
 
+pub mod composite;
 pub mod epipolar;
 pub mod error;
+pub mod frame;
 pub mod gpu_map;
+pub mod gpu_raster;
+pub mod gpu_scatter;
 pub mod hetero;
 pub mod lightmap;
 pub mod map;
 pub mod morph;
 pub mod noise;
+pub mod render;
 pub mod scatter;
+pub mod scene;
+pub mod scene_raster;
 pub mod shadow_map;
 pub mod tf;
 

@@ -1,0 +1,182 @@
+//! `vastworld shafts` and `vastworld bench shafts`: stylized light shafts (seed ch. 5).
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use glam::Vec3;
+use vastworld::camera::{Camera, parse_vec3};
+use vastworld::gpu::{ContextOptions, DeviceSelector, GpuContext, InstanceOptions};
+use vastworld::image_io;
+use vastworld::passes::shafts::frame::ShaftFrame;
+use vastworld::passes::shafts::render::{ShaftOptions, ShaftRenderer, Visibility};
+use vastworld::passes::shafts::scene::ShaftScene;
+
+use super::voxel_cmds::{parse_camera_path, parse_size};
+
+#[derive(Args, Clone)]
+pub struct ShaftArgs {
+    /// Scene: .gltf/.glb/.obj/.vox or @courtyard.
+    pub scene: PathBuf,
+    /// Direction toward the sun.
+    #[arg(long, allow_hyphen_values = true, value_parser = parse_vec3, default_value = "0.3,1,0.2")]
+    pub light_dir: Vec3,
+    #[arg(long, allow_hyphen_values = true, value_parser = parse_vec3, required_unless_present = "camera_path")]
+    pub eye: Option<Vec3>,
+    #[arg(long, allow_hyphen_values = true, value_parser = parse_vec3, required_unless_present = "camera_path")]
+    pub target: Option<Vec3>,
+    #[arg(long, allow_hyphen_values = true, value_parser = parse_vec3, default_value = "0,1,0")]
+    pub up: Vec3,
+    #[arg(long, default_value_t = 60.0)]
+    pub fovy: f32,
+    #[arg(long, default_value = "960x540", value_parser = parse_size)]
+    pub size: (u32, u32),
+    /// Shadow-map resolution (square).
+    #[arg(long, default_value_t = 1024)]
+    pub shadow_size: u32,
+    /// Naive ray marching with N steps instead of min–max mipmaps.
+    #[arg(long)]
+    pub naive: Option<u32>,
+    /// Extinction σt (1/scene unit), scattering albedo ρ, Henyey–Greenstein g.
+    #[arg(long, default_value_t = 0.05)]
+    pub sigma_t: f32,
+    #[arg(long, default_value_t = 0.8)]
+    pub albedo: f32,
+    #[arg(long, default_value_t = 0.6)]
+    pub g: f32,
+    /// Radiance of the light in the medium, and the sun's surface irradiance.
+    #[arg(long, default_value_t = 6.0)]
+    pub light_radiance: f32,
+    #[arg(long, default_value_t = 2.5)]
+    pub sun: f32,
+    /// Shadow bias in light-depth units.
+    #[arg(long, default_value_t = 2e-3)]
+    pub bias: f32,
+    /// Render OUT_0000.png, … from a CSV camera path (eye, target[, fovy] per line).
+    #[arg(long)]
+    pub camera_path: Option<PathBuf>,
+    #[arg(long, default_value = "auto")]
+    pub device: DeviceSelector,
+    #[arg(long)]
+    pub validation: bool,
+    /// Print per-stage GPU times.
+    #[arg(long)]
+    pub timings: bool,
+    /// Linear HDR copy of the image.
+    #[arg(long)]
+    pub exr: Option<PathBuf>,
+    #[arg(short, long)]
+    pub output: PathBuf,
+}
+
+pub fn load_scene(path: &std::path::Path) -> Result<ShaftScene> {
+    let scene = vastworld::scene::load(path)?;
+    for w in &scene.warnings {
+        eprintln!("warning: {w}");
+    }
+    ShaftScene::from_scene(&scene.data).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
+}
+
+pub fn context(device: &DeviceSelector, validation: bool) -> Result<GpuContext> {
+    GpuContext::new(&ContextOptions {
+        instance: InstanceOptions {
+            validation,
+            sync_validation: validation,
+        },
+        device: device.clone(),
+        force_staging: false,
+    })
+    .context("creating the GPU context")
+}
+
+impl ShaftArgs {
+    pub fn frame(&self, scene: &ShaftScene, cam: Camera) -> Result<ShaftFrame> {
+        let (lo, hi) = scene.bounds();
+        let mut f = ShaftFrame::new(cam, self.light_dir, lo, hi)?;
+        f.medium.sigma_t = self.sigma_t;
+        f.medium.albedo = self.albedo;
+        f.medium.g = self.g;
+        f.light_radiance = self.light_radiance;
+        f.sun = self.sun;
+        f.bias = self.bias;
+        f.validate()?;
+        Ok(f)
+    }
+
+    pub fn options(&self) -> Result<ShaftOptions> {
+        if !(16..=16384).contains(&self.shadow_size) {
+            bail!("--shadow-size {}: 16..=16384", self.shadow_size);
+        }
+        Ok(ShaftOptions {
+            shadow_size: self.shadow_size,
+            visibility: match self.naive {
+                Some(n) => Visibility::Naive(n),
+                None => Visibility::MinMax,
+            },
+            intermediates: false,
+        })
+    }
+}
+
+fn numbered(p: &std::path::Path, i: usize) -> PathBuf {
+    let stem = p
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let ext = p
+        .extension()
+        .map(|e| e.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    p.with_file_name(format!("{stem}_{i:04}.{ext}"))
+}
+
+pub fn shafts_cmd(a: &ShaftArgs) -> Result<()> {
+    let opts = a.options()?;
+    let scene = load_scene(&a.scene)?;
+    let (w, h) = a.size;
+    let cams: Vec<Camera> = match &a.camera_path {
+        None => vec![Camera::look_at(
+            a.eye.context("--eye is required")?,
+            a.target.context("--target is required")?,
+            a.up,
+            a.fovy,
+            w,
+            h,
+        )?],
+        Some(p) => parse_camera_path(p, a.fovy)?
+            .into_iter()
+            .map(|(e, t, fovy)| Ok(Camera::look_at(e, t, a.up, fovy, w, h)?))
+            .collect::<Result<_>>()?,
+    };
+    let frames: Vec<ShaftFrame> = cams.into_iter().map(|c| a.frame(&scene, c)).collect::<Result<_>>()?;
+    let ctx = context(&a.device, a.validation)?;
+    let r = ShaftRenderer::new(&ctx)?;
+    let gs = r.upload(&ctx, &scene)?;
+    println!("GPU: {}; {} triangles", ctx.info().name, scene.indices.len() / 3);
+    for (i, f) in frames.iter().enumerate() {
+        let out = r.render(&ctx, &gs, f, &opts)?;
+        let px: Vec<[f32; 4]> = out.color.iter().map(|c| c.to_array()).collect();
+        let path = if a.camera_path.is_some() {
+            numbered(&a.output, i)
+        } else {
+            a.output.clone()
+        };
+        image_io::write_png_linear(&path, w, h, &px)?;
+        if let Some(e) = &a.exr {
+            let e = if a.camera_path.is_some() {
+                numbered(e, i)
+            } else {
+                e.clone()
+            };
+            image_io::write_exr_rgba(&e, w, h, &px)?;
+        }
+        let total: f64 = out.timings.iter().map(|t| t.ms).sum();
+        println!("wrote {} (GPU {total:.3} ms)", path.display());
+        if a.timings {
+            for t in &out.timings {
+                println!("  {:<36} {:>10.3} ms", t.name, t.ms);
+            }
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,206 @@
+//! The light-shaft raster and compute stages on lavapipe (validation on), each against
+//! its CPU reference on the same inputs (the GPU's own upstream results are read back and
+//! fed to the CPU twin, so every stage is checked on its own).
+
+use glam::{Vec2, Vec3, Vec4};
+use vastworld::camera::Camera;
+use vastworld::gpu::testing::gpu_test;
+use vastworld::passes::shafts::composite::composite;
+use vastworld::passes::shafts::frame::ShaftFrame;
+use vastworld::passes::shafts::map::Map;
+use vastworld::passes::shafts::render::{ShaftOptions, ShaftRenderer, Visibility};
+use vastworld::passes::shafts::scatter::{MinMaxMips, visibility_minmax, visibility_naive};
+use vastworld::passes::shafts::scene::{ShaftMaterial, ShaftScene, ShaftTexture, ShaftVertex};
+use vastworld::passes::shafts::scene_raster::{CpuGBuffer, gbuffer, shadow_depth};
+use vastworld::passes::shafts::shadow_map::ShadowMap;
+
+fn quad(s: &mut ShaftScene, corners: [Vec3; 4], color: Vec3, material: u32) {
+    let n = (corners[1] - corners[0]).cross(corners[2] - corners[0]).normalize();
+    let uv = [
+        Vec2::new(0.0, 0.0),
+        Vec2::new(1.0, 0.0),
+        Vec2::new(1.0, 1.0),
+        Vec2::new(0.0, 1.0),
+    ];
+    for k in [0, 1, 2, 0, 2, 3] {
+        s.indices.push(s.vertices.len() as u32);
+        s.vertices.push(ShaftVertex {
+            position: corners[k].into(),
+            normal: n.into(),
+            uv: uv[k].into(),
+            color: color.into(),
+            material,
+        });
+    }
+}
+
+fn slab(s: &mut ShaftScene, x0: f32, z0: f32, x1: f32, z1: f32, y: f32, color: Vec3) {
+    quad(
+        s,
+        [
+            Vec3::new(x0, y, z0),
+            Vec3::new(x1, y, z0),
+            Vec3::new(x1, y, z1),
+            Vec3::new(x0, y, z1),
+        ],
+        color,
+        0,
+    );
+}
+
+/// A ground, a roof with a square opening (sun shafts through it) and a leaf card whose
+/// checkerboard alpha texture lets light through half its texels.
+pub fn roof_scene() -> ShaftScene {
+    let mut s = ShaftScene {
+        materials: vec![
+            ShaftMaterial {
+                cutoff: -1.0,
+                alpha: 1.0,
+                texture: -1,
+                pad: 0,
+            },
+            ShaftMaterial {
+                cutoff: 0.5,
+                alpha: 1.0,
+                texture: 0,
+                pad: 0,
+            },
+        ],
+        textures: vec![ShaftTexture {
+            offset: 0,
+            width: 8,
+            height: 8,
+            wrap: 0,
+        }],
+        ..Default::default()
+    };
+    s.texels = (0..64)
+        .map(|k| {
+            let (x, y) = (k % 8, k / 8);
+            let a = if (x + y) % 2 == 0 { 255u32 } else { 0 };
+            0x00_30_c0_40 | (a << 24)
+        })
+        .collect();
+    slab(&mut s, -12.0, -12.0, 12.0, 12.0, 0.0, Vec3::new(0.6, 0.55, 0.5));
+    let roof = Vec3::new(0.7, 0.3, 0.25);
+    slab(&mut s, -8.0, -8.0, 8.0, -2.0, 6.0, roof);
+    slab(&mut s, -8.0, 2.0, 8.0, 8.0, 6.0, roof);
+    slab(&mut s, -8.0, -2.0, -2.0, 2.0, 6.0, roof);
+    slab(&mut s, 2.0, -2.0, 8.0, 2.0, 6.0, roof);
+    quad(
+        &mut s,
+        [
+            Vec3::new(4.0, 3.0, -6.0),
+            Vec3::new(7.0, 3.0, -6.0),
+            Vec3::new(7.0, 3.0, -3.0),
+            Vec3::new(4.0, 3.0, -3.0),
+        ],
+        Vec3::ONE,
+        1,
+    );
+    s
+}
+
+fn frame(scene: &ShaftScene, w: u32, h: u32) -> ShaftFrame {
+    let cam = Camera::look_at(
+        Vec3::new(-14.0, 5.0, 16.0),
+        Vec3::new(0.0, 2.5, 0.0),
+        Vec3::Y,
+        60.0,
+        w,
+        h,
+    )
+    .unwrap();
+    let (lo, hi) = scene.bounds();
+    let mut f = ShaftFrame::new(cam, Vec3::new(0.25, 1.0, 0.15), lo, hi).unwrap();
+    f.medium.sigma_t = 0.08;
+    f
+}
+
+fn close(a: &[f32], b: &[f32], tol: f32) -> f64 {
+    a.iter().zip(b).filter(|(x, y)| (*x - *y).abs() <= tol).count() as f64 / a.len() as f64
+}
+
+#[test]
+fn shaft_stages_match_their_cpu_references() {
+    let scene = roof_scene();
+    let (w, h, size) = (96u32, 64u32, 128u32);
+    let f = frame(&scene, w, h);
+    gpu_test("shaft_stages_match_their_cpu_references", |ctx| {
+        let r = ShaftRenderer::new(ctx)?;
+        let gs = r.upload(ctx, &scene)?;
+        let bits = ctx.limits().sub_pixel_precision_bits.clamp(1, 16);
+        for vis in [Visibility::Naive(64), Visibility::MinMax] {
+            let opts = ShaftOptions {
+                shadow_size: size,
+                visibility: vis,
+                intermediates: true,
+            };
+            let out = r.render(ctx, &gs, &f, &opts)?;
+            // Shadow map (alpha cutout included).
+            let gpu_shadow = out.shadow.unwrap();
+            let cpu_shadow = shadow_depth(&scene, f.light.view_proj, size, bits);
+            let a = close(&gpu_shadow.data, &cpu_shadow.data, 1e-5);
+            assert!(a >= 0.999, "shadow map agreement {a}");
+            let holes = cpu_shadow.data.iter().filter(|&&d| d == 1.0).count();
+            assert!(holes > 0 && holes < cpu_shadow.data.len(), "the roof has an opening");
+            // G-buffer.
+            let vp = f.camera.view_proj(f.near, f.far).unwrap();
+            let cg = gbuffer(&scene, vp, w, h, bits);
+            let gd = out.depth.unwrap();
+            let a = close(&gd.data, &cg.depth.data, 1e-5);
+            assert!(a >= 0.999, "G-buffer depth agreement {a}");
+            let (ga, gn) = (out.albedo.unwrap(), out.normal.unwrap());
+            let same = |x: &[Vec4], y: &[Vec4]| {
+                x.iter()
+                    .zip(y)
+                    .filter(|(p, q)| (**p - **q).abs().max_element() <= 1e-5)
+                    .count() as f64
+                    / x.len() as f64
+            };
+            assert!(same(&ga, &cg.albedo) >= 0.999 && same(&gn, &cg.normal) >= 0.999);
+            // Visibility from the GPU's own shadow map and depth.
+            let sm = ShadowMap {
+                light: f.light,
+                depth: gpu_shadow.clone(),
+            };
+            let ray_len = Map::from_fn(w, h, |i, j| f.ray_length(i, j, gd.get(i, j))).unwrap();
+            let gv = out.visibility.unwrap();
+            let cv = match vis {
+                Visibility::Naive(n) => visibility_naive(&sm, &f.camera, &ray_len, n, f.bias).unwrap(),
+                Visibility::MinMax => {
+                    visibility_minmax(&sm, &MinMaxMips::build(&gpu_shadow), &f.camera, &ray_len, f.bias).unwrap()
+                }
+            };
+            // Naive: one of 64 samples may fall on the other side of a texel edge or the
+            // depth test under the GPU's fused arithmetic; min–max: float slab clipping.
+            let tol = match vis {
+                Visibility::Naive(n) => 1.01 / n as f32,
+                Visibility::MinMax => 1e-3,
+            };
+            let a = close(&gv.data, &cv.data, tol);
+            assert!(a >= 0.99, "{vis:?}: visibility agreement {a}");
+            let partly = gv.data.iter().filter(|&&v| v > 0.05 && v < 0.95).count();
+            assert!(partly > 50, "{vis:?}: the view sees light shafts ({partly} px)");
+            // Composite from the GPU's inputs.
+            let g = CpuGBuffer {
+                depth: gd,
+                albedo: ga,
+                normal: gn,
+            };
+            let cc = composite(&f, &gpu_shadow, &g, &gv, None, None);
+            let bad = out
+                .color
+                .iter()
+                .zip(&cc)
+                .filter(|(p, q)| (**p - **q).abs().max_element() > 1e-3 * q.max_element().max(1.0))
+                .count();
+            assert!(bad * 1000 <= cc.len(), "{vis:?}: {bad} composite pixels differ");
+            eprintln!(
+                "{vis:?}: {:?}",
+                out.timings.iter().map(|t| (&t.name, t.ms)).collect::<Vec<_>>()
+            );
+        }
+        Ok(())
+    });
+}
