@@ -20,7 +20,7 @@ pub fn epipole(sm: &ShadowMap, eye: Vec3) -> Vec3 {
     sm.to_texel(eye)
 }
 
-fn check(map: &Map, l: Vec3, kernel: u32) -> Result<(), ShaftsError> {
+pub(crate) fn check(map: &Map, l: Vec3, kernel: u32) -> Result<(), ShaftsError> {
     if !l.is_finite() {
         return param(format!("epipole {l} is not finite"));
     }

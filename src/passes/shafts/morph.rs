@@ -26,7 +26,7 @@ pub fn disc(r: f32) -> Vec<(i64, i64)> {
     out
 }
 
-fn check_radius(map: &Map, r: f32) -> Result<(), ShaftsError> {
+pub(crate) fn check_radius(map: &Map, r: f32) -> Result<(), ShaftsError> {
     if !r.is_finite() || r < 0.0 {
         return param(format!("closing radius {r} must be finite and ≥ 0"));
     }

@@ -41,6 +41,11 @@ impl Perlin {
         }
     }
 
+    /// The doubled permutation table (entry i = p[i & 255]), e.g. for a GPU upload.
+    pub fn perm(&self) -> &[u8; 512] {
+        &self.perm
+    }
+
     fn hash(&self, x: i32, y: i32, z: i32) -> usize {
         let p = |v: usize| self.perm[v & 511] as usize;
         p(p(p(x as usize & 255) + (y as usize & 255)) + (z as usize & 255))
