@@ -1,12 +1,17 @@
 //! The GPU occluder-manipulation passes of the light shafts (2D closing, 1D epipolar
 //! dilation/closure, Perlin holes) against their CPU references on lavapipe, validation on.
 //!
-//! Metrics: the 2D morphology and the max/min compositions are exact (min/max of the same
-//! f32 values). The epipolar passes repeat the CPU's f32 operations in order under
-//! `precise` (no fused multiply-add), so they are required to match exactly too. The hole
-//! map: ≥ 99.9 % identical texels and |N_gpu − N_cpu| < 1e-4 — sqrt-free, but the texel
-//! position divides and a GPU may round f32 division differently (Vulkan allows 2.5 ulp),
-//! which can move a lookup by an ulp and flip a texel whose noise sits on the threshold.
+//! Metrics: the 2D morphology and the max/min compositions are exact everywhere (min/max
+//! of the same f32 values). The epipolar and noise shaders repeat the CPU's f32 operations
+//! in order under `precise` (no fused multiply-add, no reassociation) and take the
+//! gradients and octave weights pⁱ from CPU tables (no GPU sin/cos/pow). Left are sqrt and
+//! division, which lavapipe rounds correctly like the CPU, so there the epipolar passes
+//! must match bit for bit (and the hole maps do). Vulkan allows other devices 2.5 ulp for
+//! division and ~3 ulp for sqrt: a sample position can then land an ulp across a texel
+//! edge and pick the neighbor, so off lavapipe (VASTWORLD_DEVICE) the epipolar maps need
+//! ≥ 99.9 % identical texels. Hole maps: ≥ 99.9 % identical texels and
+//! |N_gpu − N_cpu| < 1e-4 on any device (an ulp in the lookup position moves N by ~1e-6
+//! and flips only texels whose noise sits on the threshold).
 
 use glam::{Vec2, Vec3};
 use vastworld::gpu::testing::gpu_test;
@@ -94,6 +99,24 @@ fn differing(a: &Map, b: &Map) -> Vec<(u32, u32, f32, f32)> {
 fn assert_same(gpu: &Map, cpu: &Map, what: &str) {
     let d = differing(gpu, cpu);
     assert!(d.is_empty(), "{what}: GPU ≠ CPU at (i, j, gpu, cpu) {d:?}");
+}
+
+/// lavapipe (llvmpipe) rounds sqrt and division correctly, as the CPU does.
+fn exact_device(ctx: &GpuContext) -> bool {
+    ctx.info().name.contains("llvmpipe")
+}
+
+/// Bit-identical on lavapipe, ≥ 99.9 % identical texels elsewhere (see the header).
+fn assert_epipolar_same(ctx: &GpuContext, gpu: &Map, cpu: &Map, what: &str) {
+    if exact_device(ctx) {
+        return assert_same(gpu, cpu, what);
+    }
+    let same = gpu.data.iter().zip(&cpu.data).filter(|(a, b)| a == b).count();
+    assert!(
+        same as f64 >= 0.999 * cpu.data.len() as f64,
+        "{what}: {same}/{} identical",
+        cpu.data.len()
+    );
 }
 
 fn names(t: &[Timing]) -> Vec<&str> {
@@ -203,7 +226,7 @@ fn epipolar_passes_match_cpu() {
                     ];
                     for (f, cpu) in cases {
                         let gpu = pass.run_filter(ctx, &m, f, l, k)?;
-                        assert_same(&gpu.map, &cpu, &format!("{f:?} {w}x{h} l={l} k={k}"));
+                        assert_epipolar_same(ctx, &gpu.map, &cpu, &format!("{f:?} {w}x{h} l={l} k={k}"));
                     }
                     let gpu = pass.run_closing(ctx, &m, l, k)?;
                     assert_same(
@@ -215,7 +238,10 @@ fn epipolar_passes_match_cpu() {
                 }
             }
         }
-        eprintln!("{total} epipolar maps identical to the CPU");
+        eprintln!(
+            "{total} epipolar maps checked against the CPU (exact: {})",
+            exact_device(ctx)
+        );
         Ok(())
     });
 }

@@ -1,7 +1,8 @@
 //! GPU 1D epipolar dilation (seed Eq. 5.3), its adjoint erosion and the epipolar closure
 //! (CPU reference [`super::epipolar`]). The shader repeats the CPU's f32 operations in the
-//! same order without fused multiply-adds, so it samples the same texels; see
-//! tests/gpu_shafts_occluders.rs for how close the results are.
+//! same order without fused multiply-adds, so where sqrt and division round correctly (as
+//! on lavapipe) it samples the same texels and matches bit for bit; other devices may move
+//! a sample across a texel edge (tests/gpu_shafts_occluders.rs states the tolerance).
 
 use glam::Vec3;
 
