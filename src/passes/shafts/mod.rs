@@ -1,14 +1,18 @@
-//! CPU references of the stylized light-shaft passes (seed chapter 5, issue #6): the
+//! Stylized light shafts (seed chapter 5, issue #6). CPU references in pure Rust — the
 //! light's shadow map, single scattering with naive and min–max accelerated visibility,
 //! occluder manipulation (closing, epipolar dilation, Perlin holes), transfer functions,
-//! heterogeneity and light-map optimization. Pure Rust; the GPU passes are checked
-//! against these.
+//! heterogeneity and light-map optimization — and the GPU passes checked against them
+//! (`gpu_*` on [`gpu_map::GpuMap`]s; [`render`] runs a whole frame in one submission).
 
 pub mod composite;
 pub mod epipolar;
 pub mod error;
 pub mod frame;
+pub mod gpu_epipolar;
 pub mod gpu_map;
+pub mod gpu_morph;
+pub mod gpu_noise;
+pub mod gpu_occluders;
 pub mod gpu_raster;
 pub mod gpu_scatter;
 pub mod hetero;
