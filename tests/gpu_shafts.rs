@@ -128,13 +128,14 @@ fn shaft_stages_match_their_cpu_references() {
     let f = frame(&scene, w, h);
     gpu_test("shaft_stages_match_their_cpu_references", |ctx| {
         let r = ShaftRenderer::new(ctx)?;
-        let gs = r.upload(ctx, &scene)?;
+        let gs = r.upload(ctx, &scene, &[])?;
         let bits = ctx.limits().sub_pixel_precision_bits.clamp(1, 16);
         for vis in [Visibility::Naive(64), Visibility::MinMax] {
             let opts = ShaftOptions {
                 shadow_size: size,
                 visibility: vis,
                 intermediates: true,
+                ..Default::default()
             };
             let out = r.render(ctx, &gs, &f, &opts)?;
             // Shadow map (alpha cutout included).
@@ -201,6 +202,115 @@ fn shaft_stages_match_their_cpu_references() {
                 out.timings.iter().map(|t| (&t.name, t.ms)).collect::<Vec<_>>()
             );
         }
+        Ok(())
+    });
+}
+
+/// The occluder manipulations inside a frame: the scattering shadow map is the CPU's
+/// closing / epipolar closure / hole composition of the GPU's own shadow map, and the
+/// surface image does not change (surfaces keep the original shadow map): with σt = 0
+/// the frames are identical, with σt > 0 the epipolar dilation darkens the shafts.
+#[test]
+fn occluder_manipulations_change_only_the_scattering() {
+    use vastworld::passes::shafts::epipolar::{epipolar_closing, epipolar_dilate, epipole};
+    use vastworld::passes::shafts::morph::closing;
+    use vastworld::passes::shafts::noise::{HoleParams, apply_holes, hole_map};
+    use vastworld::passes::shafts::render::{Epipolar, Occluders};
+    let scene = roof_scene();
+    let (w, h, size) = (64u32, 48u32, 128u32);
+    let f = frame(&scene, w, h);
+    let holes = HoleParams {
+        frequency: 1.5,
+        octaves: 3,
+        persistence: 0.5,
+        threshold: 0.45,
+        grid: 8.0,
+        seed: 3,
+    };
+    gpu_test("occluder_manipulations_change_only_the_scattering", |ctx| {
+        let r = ShaftRenderer::new(ctx)?;
+        let gs = r.upload(ctx, &scene, &[])?;
+        let run = |occ: Occluders, f: &ShaftFrame| {
+            r.render(
+                ctx,
+                &gs,
+                f,
+                &ShaftOptions {
+                    shadow_size: size,
+                    visibility: Visibility::MinMax,
+                    occluders: occ,
+                    intermediates: true,
+                },
+            )
+        };
+        let plain = run(Occluders::default(), &f)?;
+        let sm = plain.shadow.clone().unwrap();
+        let l = epipole(
+            &ShadowMap {
+                light: f.light,
+                depth: sm.clone(),
+            },
+            f.camera.eye,
+        );
+        let cases: Vec<(Occluders, Map)> = vec![
+            (
+                Occluders {
+                    fill: Some(3.0),
+                    ..Default::default()
+                },
+                closing(&sm, 3.0).unwrap(),
+            ),
+            (
+                Occluders {
+                    fill: Some(2.0),
+                    epipolar: Some(Epipolar::Close(9)),
+                    ..Default::default()
+                },
+                epipolar_closing(&closing(&sm, 2.0).unwrap(), l, 9).unwrap(),
+            ),
+            (
+                Occluders {
+                    holes: Some(holes.clone()),
+                    holes_angle: Some(0.7),
+                    ..Default::default()
+                },
+                apply_holes(&sm, &hole_map(size, size, &holes, Some(0.7)).unwrap()).unwrap(),
+            ),
+        ];
+        for (k, (occ, want)) in cases.into_iter().enumerate() {
+            let out = run(occ, &f)?;
+            let got = out.scatter_shadow.unwrap();
+            let same = close(&got.data, &want.data, 0.0);
+            assert!(same >= 0.999, "case {k}: scattering shadow map agreement {same}");
+            assert_eq!(
+                out.shadow.unwrap().data,
+                sm.data,
+                "case {k}: the original map is untouched"
+            );
+        }
+        // Epipolar dilation: surfaces unchanged (σt = 0), shafts darker (σt > 0).
+        let dilate = Occluders {
+            epipolar: Some(Epipolar::Dilate(12)),
+            ..Default::default()
+        };
+        let mut clear = f;
+        clear.medium.sigma_t = 0.0;
+        let (a, b) = (run(Occluders::default(), &clear)?, run(dilate.clone(), &clear)?);
+        assert_eq!(
+            a.color, b.color,
+            "with no medium the dilation must not change the image"
+        );
+        let d = run(dilate, &f)?;
+        let want = epipolar_dilate(&sm, l, 12).unwrap();
+        assert!(close(&d.scatter_shadow.unwrap().data, &want.data, 0.0) >= 0.999);
+        let (v0, v1): (f32, f32) = (
+            plain.visibility.unwrap().data.iter().sum(),
+            d.visibility.unwrap().data.iter().sum(),
+        );
+        assert!(
+            v1 < v0 * 0.99,
+            "the dilated occluders cast longer volumetric shadows: {v1} vs {v0}"
+        );
         Ok(())
     });
 }

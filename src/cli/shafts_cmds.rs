@@ -9,7 +9,8 @@ use vastworld::camera::{Camera, parse_vec3};
 use vastworld::gpu::{ContextOptions, DeviceSelector, GpuContext, InstanceOptions};
 use vastworld::image_io;
 use vastworld::passes::shafts::frame::ShaftFrame;
-use vastworld::passes::shafts::render::{ShaftOptions, ShaftRenderer, Visibility};
+use vastworld::passes::shafts::noise::HoleParams;
+use vastworld::passes::shafts::render::{Epipolar, Occluders, ShaftOptions, ShaftRenderer, Visibility};
 use vastworld::passes::shafts::scene::ShaftScene;
 
 use super::voxel_cmds::{parse_camera_path, parse_size};
@@ -52,6 +53,29 @@ pub struct ShaftArgs {
     /// Shadow bias in light-depth units.
     #[arg(long, default_value_t = 2e-3)]
     pub bias: f32,
+    /// Hole filling: 2D morphological closing of the scattering shadow map, radius in texels.
+    #[arg(long)]
+    pub fill: Option<f32>,
+    /// Silhouette enhancement: 1D epipolar dilation with a kernel of K texels (Eq. 5.3).
+    #[arg(long, conflicts_with = "epipolar_close")]
+    pub epipolar_dilate: Option<u32>,
+    /// The 1D epipolar closure with a kernel of K texels.
+    #[arg(long)]
+    pub epipolar_close: Option<u32>,
+    /// Hole creation: Perlin fBm frequency, octaves, persistence, threshold (Eq. 5.4–5.5).
+    #[arg(long, value_parser = parse_holes)]
+    pub holes: Option<(f32, u32, f32, f32)>,
+    /// Lattice cells across the shadow map at frequency 1, and the noise seed.
+    #[arg(long, default_value_t = 8.0)]
+    pub holes_grid: f32,
+    #[arg(long, default_value_t = 1)]
+    pub holes_seed: u64,
+    /// Animation angle (radians) of the two-step rotated noise lookup.
+    #[arg(long)]
+    pub holes_angle: Option<f32>,
+    /// Restrict hole creation to the triangles of these material indices.
+    #[arg(long, value_delimiter = ',')]
+    pub holes_materials: Vec<u32>,
     /// Render OUT_0000.png, … from a CSV camera path (eye, target[, fovy] per line).
     #[arg(long)]
     pub camera_path: Option<PathBuf>,
@@ -107,11 +131,42 @@ impl ShaftArgs {
         if !(16..=16384).contains(&self.shadow_size) {
             bail!("--shadow-size {}: 16..=16384", self.shadow_size);
         }
+        let holes = self
+            .holes
+            .map(|(frequency, octaves, persistence, threshold)| HoleParams {
+                frequency,
+                octaves,
+                persistence,
+                threshold,
+                grid: self.holes_grid,
+                seed: self.holes_seed,
+            });
+        if let Some(p) = &holes {
+            p.validate()?;
+        }
+        if !self.holes_materials.is_empty() && holes.is_none() {
+            bail!("--holes-materials needs --holes");
+        }
+        if let Some(a) = self.holes_angle
+            && !a.is_finite()
+        {
+            bail!("--holes-angle {a}: must be finite");
+        }
         Ok(ShaftOptions {
             shadow_size: self.shadow_size,
             visibility: match self.naive {
                 Some(n) => Visibility::Naive(n),
                 None => Visibility::MinMax,
+            },
+            occluders: Occluders {
+                fill: self.fill,
+                epipolar: match (self.epipolar_dilate, self.epipolar_close) {
+                    (Some(k), _) => Some(Epipolar::Dilate(k)),
+                    (_, Some(k)) => Some(Epipolar::Close(k)),
+                    _ => None,
+                },
+                holes,
+                holes_angle: self.holes_angle,
             },
             intermediates: false,
         })
@@ -151,7 +206,7 @@ pub fn shafts_cmd(a: &ShaftArgs) -> Result<()> {
     let frames: Vec<ShaftFrame> = cams.into_iter().map(|c| a.frame(&scene, c)).collect::<Result<_>>()?;
     let ctx = context(&a.device, a.validation)?;
     let r = ShaftRenderer::new(&ctx)?;
-    let gs = r.upload(&ctx, &scene)?;
+    let gs = r.upload(&ctx, &scene, &a.holes_materials)?;
     println!("GPU: {}; {} triangles", ctx.info().name, scene.indices.len() / 3);
     for (i, f) in frames.iter().enumerate() {
         let out = r.render(&ctx, &gs, f, &opts)?;
@@ -179,4 +234,22 @@ pub fn shafts_cmd(a: &ShaftArgs) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// "f,o,p,h": frequency, octaves, persistence, threshold.
+pub fn parse_holes(s: &str) -> Result<(f32, u32, f32, f32), String> {
+    let v: Vec<&str> = s.split(',').map(str::trim).collect();
+    if v.len() != 4 {
+        return Err(format!(
+            "`{s}`: expected f,o,p,h (frequency, octaves, persistence, threshold)"
+        ));
+    }
+    let f = |x: &str, what: &str| {
+        x.parse::<f32>()
+            .map_err(|_| format!("`{s}`: {what} `{x}` is not a number"))
+    };
+    let o = v[1]
+        .parse::<u32>()
+        .map_err(|_| format!("`{s}`: octaves `{}` is not a whole number", v[1]))?;
+    Ok((f(v[0], "frequency")?, o, f(v[2], "persistence")?, f(v[3], "threshold")?))
 }

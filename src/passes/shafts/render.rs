@@ -4,12 +4,20 @@
 
 use glam::Vec4;
 
+use super::epipolar::epipole;
 use super::frame::ShaftFrame;
+use super::gpu_epipolar::{EpipolarFilter, EpipolarPass};
 use super::gpu_map::GpuMap;
+use super::gpu_morph::MorphPass;
+use super::gpu_noise::{Compose, GpuNoiseTables, HolesPass};
+use super::gpu_occluders::Recorded;
 use super::gpu_raster::{GBuffer, GpuShaftScene, RasterPasses, ShadowTarget};
 use super::gpu_scatter::{KeepAlive, MinMaxTarget, ScatterPasses};
 use super::map::Map;
+use super::noise::HoleParams;
 use super::scene::ShaftScene;
+use super::shadow_map::ShadowMap;
+use crate::gpu::command::{Scope, barrier};
 use crate::gpu::{Buffer, GpuContext, GpuError, GpuResult, GpuTimer, MemoryLocation, Timing, vk};
 
 /// How V̄ is computed.
@@ -21,10 +29,33 @@ pub enum Visibility {
     MinMax,
 }
 
+/// Silhouette enhancement along epipolar lines (seed §5.4.1).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Epipolar {
+    /// 1D dilation with the sloped kernel of Eq. 5.3 (kernel in texels).
+    Dilate(u32),
+    /// Dilation then the adjoint erosion (the 1D closure).
+    Close(u32),
+}
+
+/// Occluder manipulation of the scattering shadow map only (surfaces keep the original),
+/// applied in this order: hole filling, epipolar enhancement, hole creation.
+#[derive(Clone, Debug, Default)]
+pub struct Occluders {
+    /// 2D morphological closing radius in texels.
+    pub fill: Option<f32>,
+    pub epipolar: Option<Epipolar>,
+    /// Perlin fBm hole creation (Eq. 5.4–5.5) and the animation angle of the two-step
+    /// rotated lookup.
+    pub holes: Option<HoleParams>,
+    pub holes_angle: Option<f32>,
+}
+
 #[derive(Clone, Debug)]
 pub struct ShaftOptions {
     pub shadow_size: u32,
     pub visibility: Visibility,
+    pub occluders: Occluders,
     /// Read every intermediate back (tests); otherwise only the final color.
     pub intermediates: bool,
 }
@@ -34,6 +65,7 @@ impl Default for ShaftOptions {
         Self {
             shadow_size: 1024,
             visibility: Visibility::MinMax,
+            occluders: Occluders::default(),
             intermediates: false,
         }
     }
@@ -43,8 +75,10 @@ impl Default for ShaftOptions {
 pub struct ShaftOutput {
     /// Linear RGBA.
     pub color: Vec<Vec4>,
-    /// Intermediates when asked for: the shadow map, G-buffer depth / albedo / normal, V̄.
+    /// Intermediates when asked for: the shadow map, the manipulated scattering shadow
+    /// map, G-buffer depth / albedo / normal, V̄.
     pub shadow: Option<Map>,
+    pub scatter_shadow: Option<Map>,
     pub depth: Option<Map>,
     pub albedo: Option<Vec<Vec4>>,
     pub normal: Option<Vec<Vec4>>,
@@ -55,6 +89,16 @@ pub struct ShaftOutput {
 pub struct ShaftRenderer {
     pub raster: RasterPasses,
     pub scatter: ScatterPasses,
+    pub morph: MorphPass,
+    pub epipolar: EpipolarPass,
+    pub holes: HolesPass,
+}
+
+/// A scene on the GPU, with the chosen objects of restricted hole creation split off.
+pub struct ShaftGpuScene {
+    pub all: GpuShaftScene,
+    /// (chosen objects, the rest) when holes are restricted to some materials.
+    pub split: Option<(GpuShaftScene, GpuShaftScene)>,
 }
 
 /// A storage buffer of `n` vec4 filled with `value`.
@@ -67,17 +111,47 @@ impl ShaftRenderer {
         Ok(Self {
             raster: RasterPasses::new(ctx)?,
             scatter: ScatterPasses::new(ctx)?,
+            morph: MorphPass::new(ctx)?,
+            epipolar: EpipolarPass::new(ctx)?,
+            holes: HolesPass::new(ctx)?,
         })
     }
 
-    pub fn upload(&self, ctx: &GpuContext, scene: &ShaftScene) -> GpuResult<GpuShaftScene> {
-        GpuShaftScene::upload(ctx, &self.raster, scene)
+    /// Uploads `scene`; `hole_materials` (if not empty) restricts hole creation to the
+    /// triangles of those materials (seed: per-object masks by a separate shadow map).
+    pub fn upload(&self, ctx: &GpuContext, scene: &ShaftScene, hole_materials: &[u32]) -> GpuResult<ShaftGpuScene> {
+        let split = if hole_materials.is_empty() {
+            None
+        } else {
+            if let Some(m) = hole_materials.iter().find(|&&m| m as usize >= scene.materials.len()) {
+                return Err(GpuError::Invalid(format!(
+                    "hole material {m}: the scene has {} materials",
+                    scene.materials.len()
+                )));
+            }
+            let (objects, rest) = (scene.subset(hole_materials, true), scene.subset(hole_materials, false));
+            if objects.indices.is_empty() || rest.indices.is_empty() {
+                return Err(GpuError::Invalid(format!(
+                    "hole materials {hole_materials:?} select {} of {} triangles: need some and not all",
+                    objects.indices.len() / 3,
+                    scene.indices.len() / 3
+                )));
+            }
+            Some((
+                GpuShaftScene::upload(ctx, &self.raster, &objects)?,
+                GpuShaftScene::upload(ctx, &self.raster, &rest)?,
+            ))
+        };
+        Ok(ShaftGpuScene {
+            all: GpuShaftScene::upload(ctx, &self.raster, scene)?,
+            split,
+        })
     }
 
     pub fn render(
         &self,
         ctx: &GpuContext,
-        scene: &GpuShaftScene,
+        scene: &ShaftGpuScene,
         frame: &ShaftFrame,
         opts: &ShaftOptions,
     ) -> GpuResult<ShaftOutput> {
@@ -115,32 +189,138 @@ impl ShaftRenderer {
             vk::BufferUsageFlags::STORAGE_BUFFER,
             MemoryLocation::GpuOnly,
         )?;
-        let mut timer = GpuTimer::new(ctx, 8)?;
+        let occ = &opts.occluders;
+        let maps: Vec<GpuMap> = (0..6)
+            .map(|k| GpuMap::new(ctx, &format!("scatter shadow map {k}"), size, size))
+            .collect::<GpuResult<_>>()?;
+        let split_shadows = match &scene.split {
+            Some(_) if occ.holes.is_some() => Some((ShadowTarget::new(ctx, size)?, ShadowTarget::new(ctx, size)?)),
+            _ => None,
+        };
+        let tables = occ.holes.as_ref().map(|p| GpuNoiseTables::upload(ctx, p)).transpose()?;
+        let epipole = epipole(
+            &ShadowMap {
+                light: frame.light,
+                depth: Map {
+                    width: size,
+                    height: size,
+                    data: vec![],
+                },
+            },
+            cam.eye,
+        );
+        let mut timer = GpuTimer::new(ctx, 24)?;
         let mut keep = KeepAlive::new();
+        let mut recorded: Vec<Recorded> = Vec::new();
+        let mut scatter_index: Option<usize> = None;
         let light_vp = frame.light.view_proj;
         let view_proj = cam
             .view_proj(frame.near, frame.far)
             .map_err(|e| GpuError::Invalid(e.to_string()))?;
         ctx.one_shot(|cmd| {
+            let dev = ctx.device();
             self.raster
-                .record_shadow(ctx, cmd, scene, light_vp, &shadow, &mut timer)?;
-            self.raster.record_gbuffer(ctx, cmd, scene, view_proj, &g, &mut timer)?;
+                .record_shadow(ctx, cmd, &scene.all, light_vp, &shadow, &mut timer)?;
+            self.raster
+                .record_gbuffer(ctx, cmd, &scene.all, view_proj, &g, &mut timer)?;
+            // Hole creation restricted to chosen objects starts from their own shadow maps.
+            let restricted = match (&scene.split, &split_shadows) {
+                (Some((objects, rest)), Some((so, sr))) => {
+                    self.raster.record_shadow(ctx, cmd, objects, light_vp, so, &mut timer)?;
+                    self.raster.record_shadow(ctx, cmd, rest, light_vp, sr, &mut timer)?;
+                    Some((so, sr))
+                }
+                _ => None,
+            };
+            // Fill and epipolar enhancement apply to the whole map, or to the rest only
+            // when holes are restricted (the chosen objects get holes, not filling).
+            let mut cur: Option<usize> = None;
+            let base = restricted.map_or(&shadow.depth, |(_, sr)| &sr.depth);
+            let input = |cur: Option<usize>| cur.map_or(base, |k| &maps[k]);
+            if let Some(r) = occ.fill {
+                recorded.push(
+                    self.morph
+                        .record_closing(ctx, cmd, input(cur), &maps[0], &maps[1], r, &mut timer)?,
+                );
+                cur = Some(1);
+            }
+            if let Some(e) = occ.epipolar {
+                let out = if cur == Some(1) { 3 } else { 1 };
+                recorded.push(match e {
+                    Epipolar::Dilate(k) => self.epipolar.record_filter(
+                        ctx,
+                        cmd,
+                        input(cur),
+                        &maps[out],
+                        EpipolarFilter::Dilate,
+                        epipole,
+                        k,
+                        &mut timer,
+                    )?,
+                    Epipolar::Close(k) => self.epipolar.record_closing(
+                        ctx,
+                        cmd,
+                        input(cur),
+                        &maps[2],
+                        &maps[out],
+                        epipole,
+                        k,
+                        &mut timer,
+                    )?,
+                });
+                cur = Some(out);
+            }
+            if let (Some(p), Some(t)) = (&occ.holes, &tables) {
+                barrier(dev, cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ);
+                match restricted {
+                    Some((so, _)) => recorded.push(self.holes.record_holes_on_objects(
+                        ctx,
+                        cmd,
+                        t,
+                        p,
+                        occ.holes_angle,
+                        &so.depth,
+                        input(cur),
+                        &maps[4],
+                        &maps[2],
+                        &maps[5],
+                        &mut timer,
+                    )?),
+                    None => {
+                        recorded.push(self.holes.record_hole_map(
+                            ctx,
+                            cmd,
+                            t,
+                            p,
+                            occ.holes_angle,
+                            &maps[4],
+                            None,
+                            &mut timer,
+                        )?);
+                        barrier(dev, cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ);
+                        recorded.push(self.holes.record_compose(
+                            ctx,
+                            cmd,
+                            input(cur),
+                            &maps[4],
+                            &maps[5],
+                            Compose::Max,
+                            &mut timer,
+                        )?);
+                    }
+                }
+                cur = Some(5);
+            }
+            barrier(dev, cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ);
+            scatter_index = cur;
+            let scatter_map = input(cur);
             let s = &self.scatter;
             match &mips {
                 Some(m) => {
-                    s.record_minmax_build(ctx, cmd, &shadow.depth, m, &mut timer, &mut keep)?;
+                    s.record_minmax_build(ctx, cmd, scatter_map, m, &mut timer, &mut keep)?;
                     s.record_minmax(ctx, cmd, &frame_buf, m, &g.depth, &vis, &mut timer, &mut keep)?;
                 }
-                None => s.record_naive(
-                    ctx,
-                    cmd,
-                    &frame_buf,
-                    &shadow.depth,
-                    &g.depth,
-                    &vis,
-                    &mut timer,
-                    &mut keep,
-                )?,
+                None => s.record_naive(ctx, cmd, &frame_buf, scatter_map, &g.depth, &vis, &mut timer, &mut keep)?,
             }
             s.record_composite(
                 ctx,
@@ -156,12 +336,14 @@ impl ShaftRenderer {
                 &mut keep,
             )
         })?;
+        drop(recorded);
         let timings = timer.results()?;
         let color: Vec<[f32; 4]> = ctx.readback(&mut out, 0, n)?;
         let color = color.into_iter().map(Vec4::from).collect();
         let mut result = ShaftOutput {
             color,
             shadow: None,
+            scatter_shadow: None,
             depth: None,
             albedo: None,
             normal: None,
@@ -171,7 +353,12 @@ impl ShaftRenderer {
         if opts.intermediates {
             let mut shadow = shadow;
             let mut g = g;
+            let mut maps = maps;
             result.shadow = Some(shadow.depth.download(ctx)?);
+            result.scatter_shadow = Some(match scatter_index {
+                Some(k) => maps[k].download(ctx)?,
+                None => result.shadow.clone().expect("just set"),
+            });
             result.depth = Some(g.depth.download(ctx)?);
             let v4 = |b: &mut Buffer| -> GpuResult<Vec<Vec4>> {
                 Ok(ctx.readback::<[f32; 4]>(b, 0, n)?.into_iter().map(Vec4::from).collect())

@@ -287,3 +287,26 @@ impl ShaftScene {
         Some(color * t.truncate())
     }
 }
+
+impl ShaftScene {
+    /// The triangles whose material is (`keep` = true) or is not in `materials`, for the
+    /// separate shadow maps of hole creation restricted to chosen objects.
+    pub fn subset(&self, materials: &[u32], keep: bool) -> ShaftScene {
+        let mut s = ShaftScene {
+            materials: self.materials.clone(),
+            textures: self.textures.clone(),
+            texels: self.texels.clone(),
+            ..Default::default()
+        };
+        for t in self.indices.chunks_exact(3) {
+            let m = self.vertices[t[0] as usize].material;
+            if materials.contains(&m) == keep {
+                for &i in t {
+                    s.indices.push(s.vertices.len() as u32);
+                    s.vertices.push(self.vertices[i as usize]);
+                }
+            }
+        }
+        s
+    }
+}
