@@ -6,7 +6,12 @@
 
 pub mod epipolar;
 pub mod error;
+pub mod gpu_hetero;
+pub mod gpu_lightmap;
 pub mod gpu_map;
+pub mod gpu_tf;
+pub mod gpu_upsample;
+pub mod gpu_util;
 pub mod hetero;
 pub mod lightmap;
 pub mod map;
@@ -15,6 +20,7 @@ pub mod noise;
 pub mod scatter;
 pub mod shadow_map;
 pub mod tf;
+pub mod upsample;
 
 pub use error::ShaftsError;
 pub use map::Map;

@@ -1,0 +1,194 @@
+//! GPU average heterogeneity (seed §5.4.3): per pixel, h along the view ray of
+//! [`Camera::ray_dir`] with length from a ray-length [`GpuMap`], the noise volume with its
+//! whole mip chain and the α / f / I blend volumes in storage buffers, trilinear and
+//! fractional-mip sampling as [`super::hetero`]. The issue's noise volume is 256³
+//! ([`REAL_NOISE_SIZE`]; its chain is ~73 MiB, one binding); any size whose chain fits
+//! one 128 MiB binding works.
+
+use glam::Vec3;
+
+use crate::camera::Camera;
+use crate::gpu::command::{Scope, barrier};
+use crate::gpu::{Buffer, GpuContext, GpuResult, GpuTimer, Timing, shaders, vk};
+
+use super::Map;
+use super::gpu_map::GpuMap;
+use super::gpu_util::{Kernel, Recorded, invalid, storage_from};
+use super::hetero::{BlendVolumes, Bounds, NoiseVolume};
+
+/// The noise volume side of the issue (256³).
+pub const REAL_NOISE_SIZE: u32 = 256;
+/// Largest `steps` accepted (a runaway loop guard, not a quality limit).
+pub const MAX_STEPS: u32 = 1 << 16;
+
+/// The noise chain and blend volumes on the GPU.
+pub struct GpuHeteroVolumes {
+    /// Every noise level back to back (level 0 first).
+    noise: Buffer,
+    noise_size: u32,
+    levels: u32,
+    alpha: Buffer,
+    frequency: Buffer,
+    intensity: Buffer,
+    blend_size: u32,
+}
+
+impl GpuHeteroVolumes {
+    pub fn upload(ctx: &GpuContext, noise: &NoiseVolume, blend: &BlendVolumes) -> GpuResult<Self> {
+        let Some(base) = noise.levels.first() else {
+            return invalid("noise volume has no levels");
+        };
+        for (l, v) in noise.levels.iter().enumerate() {
+            let want = (0..l).fold(base.size, |n, _| n.div_ceil(2));
+            if v.size != want || v.data.len() != (v.size as usize).pow(3) {
+                return invalid(format!("noise level {l} has side {} (expected {want})", v.size));
+            }
+        }
+        let b = blend.alpha.size;
+        for (name, v) in [
+            ("alpha", &blend.alpha),
+            ("frequency", &blend.frequency),
+            ("intensity", &blend.intensity),
+        ] {
+            if v.size != b || v.data.len() != (b as usize).pow(3) {
+                return invalid(format!("blend volume {name} has side {}, alpha {b}", v.size));
+            }
+        }
+        let chain: Vec<f32> = noise.levels.iter().flat_map(|v| v.data.iter().copied()).collect();
+        Ok(Self {
+            noise: storage_from(ctx, "hetero noise chain", &chain)?,
+            noise_size: base.size,
+            levels: noise.levels.len() as u32,
+            alpha: storage_from(ctx, "hetero alpha", &blend.alpha.data)?,
+            frequency: storage_from(ctx, "hetero frequency", &blend.frequency.data)?,
+            intensity: storage_from(ctx, "hetero intensity", &blend.intensity.data)?,
+            blend_size: b,
+        })
+    }
+}
+
+/// What h is computed for.
+#[derive(Clone, Copy, Debug)]
+pub struct HeteroParams {
+    pub camera: Camera,
+    pub bounds: Bounds,
+    /// Midpoint samples per ray, 1..=[`MAX_STEPS`] (default [`super::hetero::DEFAULT_STEPS`]).
+    pub steps: u32,
+}
+
+impl HeteroParams {
+    pub fn validate(&self) -> GpuResult<()> {
+        if self.steps == 0 || self.steps > MAX_STEPS {
+            return invalid(format!("hetero steps {} must lie in 1..={MAX_STEPS}", self.steps));
+        }
+        let c = &self.camera;
+        let finite = |v: Vec3| v.is_finite();
+        if !(finite(c.eye) && finite(c.forward) && finite(c.right) && finite(c.up) && c.fovy.is_finite()) {
+            return invalid("hetero camera is not finite");
+        }
+        if !(c.fovy > 0.0 && c.fovy < std::f32::consts::PI) {
+            return invalid(format!("hetero camera fovy {} rad must lie in (0, π)", c.fovy));
+        }
+        let b = &self.bounds;
+        if !(finite(b.min) && finite(b.max)) || b.max.cmple(b.min).any() {
+            return invalid(format!(
+                "hetero bounds {}..{} must be finite and non-empty",
+                b.min, b.max
+            ));
+        }
+        Ok(())
+    }
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct Push {
+    eye_tan: [f32; 4],
+    forward: [f32; 4],
+    right: [f32; 4],
+    up: [f32; 4],
+    bmin: [f32; 4],
+    bmax: [f32; 4],
+    dims: [u32; 4],
+    dims2: [u32; 4],
+}
+const _: () = assert!(std::mem::size_of::<Push>() == 128);
+
+pub struct HeteroPass {
+    kernel: Kernel,
+}
+
+impl HeteroPass {
+    pub fn new(ctx: &GpuContext) -> GpuResult<Self> {
+        Ok(Self {
+            kernel: Kernel::new(ctx, shaders::SHAFTS_HETERO_COMP, 6, std::mem::size_of::<Push>())?,
+        })
+    }
+
+    /// Records h per pixel of `params.camera` into `out` (a compute write afterwards).
+    #[allow(clippy::too_many_arguments)]
+    pub fn record(
+        &self,
+        ctx: &GpuContext,
+        cmd: vk::CommandBuffer,
+        volumes: &GpuHeteroVolumes,
+        ray_len: &GpuMap,
+        out: &GpuMap,
+        params: &HeteroParams,
+        timer: &mut GpuTimer,
+    ) -> GpuResult<Recorded> {
+        params.validate()?;
+        let c = &params.camera;
+        if (ray_len.width, ray_len.height) != (c.width, c.height) || (out.width, out.height) != (c.width, c.height) {
+            return invalid(format!(
+                "hetero: ray lengths {}x{} and output {}x{} must match the camera {}x{}",
+                ray_len.width, ray_len.height, out.width, out.height, c.width, c.height
+            ));
+        }
+        let v4 = |v: Vec3, w: f32| [v.x, v.y, v.z, w];
+        let push = Push {
+            eye_tan: v4(c.eye, (c.fovy * 0.5).tan()),
+            forward: v4(c.forward, 0.0),
+            right: v4(c.right, 0.0),
+            up: v4(c.up, 0.0),
+            bmin: v4(params.bounds.min, 0.0),
+            bmax: v4(params.bounds.max, 0.0),
+            dims: [c.width, c.height, params.steps, volumes.noise_size],
+            dims2: [volumes.levels, volumes.blend_size, 0, 0],
+        };
+        let set = self.kernel.set(
+            ctx,
+            &[
+                &ray_len.buffer,
+                &volumes.noise,
+                &volumes.alpha,
+                &volumes.frequency,
+                &volumes.intensity,
+                &out.buffer,
+            ],
+        )?;
+        barrier(ctx.device(), cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ_WRITE);
+        let t = timer.begin(cmd, "shafts heterogeneity")?;
+        self.kernel.dispatch(ctx, cmd, &set, &push, (c.width, c.height), (8, 8));
+        timer.end(cmd, t);
+        barrier(ctx.device(), cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ);
+        Ok(Recorded(vec![set]))
+    }
+
+    /// Uploads, computes and downloads the heterogeneity image.
+    pub fn run(
+        &self,
+        ctx: &GpuContext,
+        volumes: &GpuHeteroVolumes,
+        ray_len: &Map,
+        params: &HeteroParams,
+    ) -> GpuResult<(Map, Vec<Timing>)> {
+        params.validate()?;
+        let rl = GpuMap::upload(ctx, "hetero ray lengths", ray_len)?;
+        let mut out = GpuMap::new(ctx, "hetero h", params.camera.width, params.camera.height)?;
+        let mut timer = GpuTimer::new(ctx, 1)?;
+        let rec = ctx.one_shot(|cmd| self.record(ctx, cmd, volumes, &rl, &out, params, &mut timer))?;
+        drop(rec);
+        Ok((out.download(ctx)?, timer.results()?))
+    }
+}
