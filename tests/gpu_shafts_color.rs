@@ -256,3 +256,135 @@ fn low_res_heterogeneity_upsampled_to_full_res() {
         Ok(())
     });
 }
+
+mod lightmap {
+    use super::*;
+    use vastworld::passes::shafts::gpu_lightmap::LightMapPass;
+    use vastworld::passes::shafts::lightmap::{LightTransport, rays_from_pixels};
+    use vastworld::passes::shafts::scatter::Medium;
+    use vastworld::passes::shafts::shadow_map::{LightView, ShadowMap};
+
+    /// The lightmap.rs unit-test problem: light from the top over [−2, 2]³, a small roof,
+    /// every pixel of a 24×16 view a constraint, a 4×4 light map, 96 steps.
+    fn shadow(light_dir: Vec3) -> ShadowMap {
+        let light = LightView::fit(light_dir, Vec3::splat(-2.0), Vec3::splat(2.0)).unwrap();
+        let depth = Map::from_fn(32, 32, |i, j| {
+            if (8..14).contains(&i) && (10..20).contains(&j) {
+                0.2
+            } else {
+                1.0
+            }
+        })
+        .unwrap();
+        ShadowMap { light, depth }
+    }
+
+    fn problem(sm: &ShadowMap, lm: u32, jitter: f32) -> LightTransport<'_> {
+        let cam = Camera::look_at(
+            Vec3::new(0.5, 3.0, 5.0),
+            Vec3::new(0.0, -0.5, 0.0),
+            Vec3::Y,
+            60.0,
+            24,
+            16,
+        )
+        .unwrap();
+        let len = Map::from_fn(24, 16, |i, j| 8.0 + jitter * ((i + 2 * j) % 7) as f32).unwrap();
+        let px: Vec<(u32, u32)> = (0..16).flat_map(|j| (0..24).map(move |i| (i, j))).collect();
+        let rays = rays_from_pixels(&cam, &len, &px).unwrap();
+        let medium = Medium {
+            sigma_t: 0.3,
+            albedo: 0.9,
+            g: 0.2,
+        };
+        LightTransport::new(sm, medium, lm, lm, 96, 1e-4, rays).unwrap()
+    }
+
+    fn dot(a: &[f32], b: &[f32]) -> f64 {
+        a.iter().zip(b).map(|(x, y)| *x as f64 * *y as f64).sum()
+    }
+
+    #[test]
+    fn operators_match_cpu_and_are_adjoint() {
+        gpu_test("lightmap_operators_match_cpu_and_are_adjoint", |ctx| {
+            let sm = shadow(Vec3::new(0.2, 1.0, 0.1));
+            let lt = problem(&sm, 6, 0.1);
+            let pass = LightMapPass::new(ctx)?;
+            let mut gt = pass.build(ctx, &lt)?;
+            let mut seed = 23;
+            let x: Vec<f32> = (0..lt.texels()).map(|_| rand(&mut seed) - 0.3).collect();
+            let y: Vec<f32> = (0..lt.rays.len()).map(|_| rand(&mut seed) - 0.5).collect();
+            let (tx, _) = pass.apply(ctx, &gt, &x)?;
+            let (tty, _) = pass.apply_t(ctx, &mut gt, &y)?;
+            let (cx, cty) = (lt.apply(&x), lt.apply_t(&y));
+            let scale = |v: &[f32]| v.iter().fold(0.0f32, |m, a| m.max(a.abs()));
+            // f32 weights (exp, the phase's sqrt, FMA) differ by ulps; Tᵀ's fixed point
+            // sums exactly, so only the CPU's own f32 rounding remains.
+            let (e1, e2) = (max_diff(&tx, &cx) / scale(&cx), max_diff(&tty, &cty) / scale(&cty));
+            assert!(e1 <= 1e-5 && e2 <= 1e-5, "T x rel {e1}, Tᵀ y rel {e2}");
+            assert!(cx.iter().filter(|v| **v != 0.0).count() > cx.len() / 2);
+            let (a, b) = (dot(&tx, &y), dot(&x, &tty));
+            assert!(
+                (a - b).abs() <= 1e-5 * a.abs().max(b.abs()),
+                "<Tx, y> {a} vs <x, Tᵀy> {b}"
+            );
+            assert!(pass.apply(ctx, &gt, &x[1..]).is_err());
+            let mut nan = y.clone();
+            nan[3] = f32::NAN;
+            assert!(pass.apply_t(ctx, &mut gt, &nan).is_err());
+            // The fixed-point range check: a huge b overflows and is an error.
+            let huge = vec![1e30f32; y.len()];
+            assert!(pass.apply_t(ctx, &mut gt, &huge).is_err());
+            assert!(pass.apply_t(ctx, &mut gt, &y).is_ok(), "the flag clears");
+            Ok(())
+        });
+    }
+
+    #[test]
+    fn cg_recovers_a_known_light_map() {
+        gpu_test("lightmap_cg_recovers_a_known_light_map", |ctx| {
+            let sm = shadow(Vec3::Y);
+            let lt = problem(&sm, 4, 0.0);
+            let pass = LightMapPass::new(ctx)?;
+            let mut gt = pass.build(ctx, &lt)?;
+            let mut seed = 5;
+            let truth: Vec<f32> = (0..lt.texels()).map(|_| 0.5 + rand(&mut seed)).collect();
+            let b = lt.apply(&truth);
+            let x0 = vec![1.0; lt.texels()];
+            let sol = pass.solve(ctx, &mut gt, &b, &x0, 60, 1e-5)?;
+            let cpu = lt.solve(&b, &x0, 60, 1e-5)?;
+            eprintln!(
+                "GPU CG: {} iterations, residuals {:?} (CPU: {} iterations, {:?})",
+                sol.iterations, sol.residuals, cpu.iterations, cpu.residuals
+            );
+            // f32 dots: allow rounding-level rises once the residual is tiny.
+            let floor = 1e-6 * sol.residuals[0];
+            for w in sol.residuals.windows(2) {
+                assert!(
+                    w[1] <= w[0] * (1.0 + 1e-4) + floor,
+                    "residual rose: {:?}",
+                    sol.residuals
+                );
+            }
+            let last = *sol.residuals.last().unwrap();
+            assert!(last < 1e-3 * sol.residuals[0], "{:?}", sol.residuals);
+            let err = sol.x.iter().zip(&truth).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+            assert!(err < 2e-2, "light map error {err} after {} iterations", sol.iterations);
+            assert!(sol.iterations >= 1 && sol.iterations <= 60);
+            eprintln!(
+                "GPU CG: {} iterations, residual {:.3e} → {:.3e} (CPU: {} iterations, {:.3e})",
+                sol.iterations,
+                sol.residuals[0],
+                last,
+                cpu.iterations,
+                cpu.residuals.last().unwrap()
+            );
+            // Zero iterations leave x0.
+            let none = pass.solve(ctx, &mut gt, &b, &x0, 0, 1e-5)?;
+            assert_eq!((none.iterations, none.x.clone()), (0, x0.clone()));
+            assert!(pass.solve(ctx, &mut gt, &b[1..], &x0, 5, 1e-5).is_err());
+            assert!(pass.solve(ctx, &mut gt, &b, &x0, 5, f64::NAN).is_err());
+            Ok(())
+        });
+    }
+}

@@ -1,1 +1,426 @@
+//! Light-map optimization on the GPU (seed §5.4.2), matching [`LightTransport`]:
+//! - weights: one pass over every (ray, step) stores its light-map texel and weight w_kj
+//!   (the sparse T, rays × steps entries), so the operators below only read them;
+//! - T x: one thread per ray sums its steps in order (as `apply`);
+//! - Tᵀ b: float atomics are unavailable, so a scatter pass adds w_kj b_k to its texel
+//!   as 64-bit fixed point with scale 2^[`FIXED_POINT_BITS`] (quantum 2.3e-10) by
+//!   `atomicAdd`, and a resolve pass converts to f32 and clears. Range check: a
+//!   contribution of magnitude ≥ 2^31 / entries would let a sum overflow int64; such a
+//!   contribution is dropped and flags an overflow, reported as an error;
+//! - CGLS as `solve`, all on the GPU: dot products by a one-workgroup reduction, the
+//!   scalars α, β, γ and the stop test in a one-thread pass (so iterations need no
+//!   readback), axpy passes. The host submits chunks of [`CG_CHUNK`] iterations and reads
+//!   only the done flag between them. Dots are f32 (the CPU's are f64).
 
+use crate::gpu::command::{Scope, barrier};
+use crate::gpu::{Buffer, GpuContext, GpuError, GpuResult, GpuTimer, Timing, shaders, vk};
+
+use super::gpu_map::GpuMap;
+use super::gpu_util::{Kernel, Recorded, invalid, storage, storage_from};
+use super::lightmap::LightTransport;
+
+pub const FIXED_POINT_BITS: u32 = 32;
+/// CG iterations per submission.
+pub const CG_CHUNK: usize = 16;
+/// Most (ray, step) entries: one dispatch of 65535 groups of 64.
+pub const MAX_ENTRIES: u64 = 65535 * 64;
+/// Scalar slots of the CG state buffer (see glsl/shafts/cg_scalars.comp).
+const S_DONE: usize = 8;
+const S_ITER: usize = 9;
+const S_LEN: usize = 10;
+
+/// T on the GPU: the stored weights and the Tᵀ accumulator.
+pub struct GpuLightTransport {
+    idx: Buffer,
+    weights: Buffer,
+    acc: Buffer,
+    overflow: Buffer,
+    pub rays: u32,
+    pub steps: u32,
+    pub texels: u32,
+    /// Per-contribution magnitude limit of the fixed-point scatter.
+    pub limit: f32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct WeightsPush {
+    view_proj: [f32; 16],
+    light_bias: [f32; 4],
+    sizes: [u32; 4],
+    counts: [u32; 4],
+    medium: [f32; 4],
+}
+const _: () = assert!(std::mem::size_of::<WeightsPush>() == 128);
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct Push4 {
+    a: u32,
+    b: u32,
+    c: u32,
+    d: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct ScatterPush {
+    steps: u32,
+    nrays: u32,
+    limit: f32,
+    pad: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct ScalarPush {
+    phase: u32,
+    tol2: f32,
+}
+
+/// Outcome of [`LightMapPass::solve`].
+#[derive(Clone, Debug)]
+pub struct GpuSolution {
+    pub x: Vec<f32>,
+    /// ‖b − Tx‖ before each iteration and after the last.
+    pub residuals: Vec<f64>,
+    pub iterations: usize,
+    pub timings: Vec<Timing>,
+}
+
+pub struct LightMapPass {
+    weights: Kernel,
+    apply: Kernel,
+    scatter: Kernel,
+    resolve: Kernel,
+    dot: Kernel,
+    scalars: Kernel,
+    vec: Kernel,
+}
+
+fn wait(ctx: &GpuContext, cmd: vk::CommandBuffer) {
+    barrier(ctx.device(), cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ_WRITE);
+}
+
+fn f32_vec(ctx: &GpuContext, name: &str, data: &[f32]) -> GpuResult<Buffer> {
+    let mut b = storage(ctx, name, (data.len() * 4) as u64)?;
+    ctx.upload(&mut b, 0, data)?;
+    Ok(b)
+}
+
+impl LightMapPass {
+    pub fn new(ctx: &GpuContext) -> GpuResult<Self> {
+        use std::mem::size_of;
+        Ok(Self {
+            weights: Kernel::new(ctx, shaders::SHAFTS_LM_WEIGHTS_COMP, 4, size_of::<WeightsPush>())?,
+            apply: Kernel::new(ctx, shaders::SHAFTS_LM_APPLY_COMP, 5, size_of::<Push4>())?,
+            scatter: Kernel::new(ctx, shaders::SHAFTS_LM_SCATTER_COMP, 5, size_of::<ScatterPush>())?,
+            resolve: Kernel::new(ctx, shaders::SHAFTS_LM_RESOLVE_COMP, 2, 4)?,
+            dot: Kernel::new(ctx, shaders::SHAFTS_DOT_COMP, 3, 8)?,
+            scalars: Kernel::new(ctx, shaders::SHAFTS_CG_SCALARS_COMP, 2, size_of::<ScalarPush>())?,
+            vec: Kernel::new(ctx, shaders::SHAFTS_CG_VEC_COMP, 6, size_of::<Push4>())?,
+        })
+    }
+
+    /// Uploads the shadow map and rays of `lt` and computes its weights on the GPU.
+    pub fn build(&self, ctx: &GpuContext, lt: &LightTransport) -> GpuResult<GpuLightTransport> {
+        let (rays, steps) = (lt.rays.len() as u64, lt.steps as u64);
+        let entries = rays * steps;
+        if rays == 0 || steps == 0 || entries > MAX_ENTRIES {
+            return invalid(format!(
+                "light transport of {rays} rays × {steps} steps: entries must be 1..={MAX_ENTRIES}"
+            ));
+        }
+        lt.medium.validate().map_err(|e| GpuError::Invalid(e.to_string()))?;
+        if !lt.bias.is_finite() {
+            return invalid(format!("shadow bias {} is not finite", lt.bias));
+        }
+        let texels = lt.width as u64 * lt.height as u64;
+        let ray_data: Vec<[f32; 8]> = lt
+            .rays
+            .iter()
+            .map(|r| {
+                [
+                    r.origin.x, r.origin.y, r.origin.z, r.length, r.dir.x, r.dir.y, r.dir.z, 0.0,
+                ]
+            })
+            .collect();
+        let ray_buf = storage_from(ctx, "lightmap rays", &ray_data)?;
+        let shadow = GpuMap::upload(ctx, "lightmap shadow depth", &lt.sm.depth)?;
+        let t = GpuLightTransport {
+            idx: storage(ctx, "lightmap texel per entry", entries * 4)?,
+            weights: storage(ctx, "lightmap weight per entry", entries * 4)?,
+            acc: storage(ctx, "lightmap fixed-point accumulator", texels * 8)?,
+            overflow: storage(ctx, "lightmap overflow flag", 4)?,
+            rays: rays as u32,
+            steps: steps as u32,
+            texels: texels as u32,
+            limit: 2f32.powi(31) / entries as f32,
+        };
+        let l = &lt.sm.light;
+        let push = WeightsPush {
+            view_proj: l.view_proj.to_cols_array(),
+            light_bias: [l.dir.x, l.dir.y, l.dir.z, lt.bias],
+            sizes: [lt.sm.depth.width, lt.sm.depth.height, lt.width, lt.height],
+            counts: [lt.steps, rays as u32, 0, 0],
+            medium: [lt.medium.sigma_t, lt.medium.albedo, lt.medium.g, 0.0],
+        };
+        let set = self.weights.set(ctx, &[&ray_buf, &shadow.buffer, &t.idx, &t.weights])?;
+        ctx.one_shot(|cmd| {
+            ctx.cmd_fill(cmd, &t.acc, 0);
+            ctx.cmd_fill(cmd, &t.overflow, 0);
+            barrier(ctx.device(), cmd, Scope::CLEAR_WRITE, Scope::COMPUTE_READ_WRITE);
+            self.weights
+                .dispatch(ctx, cmd, &set, &push, (entries as u32, 1), (64, 1));
+            Ok(())
+        })?;
+        Ok(t)
+    }
+
+    fn rec_apply(
+        &self,
+        ctx: &GpuContext,
+        cmd: vk::CommandBuffer,
+        t: &GpuLightTransport,
+        x: &Buffer,
+        residual_of: Option<&Buffer>,
+        out: &Buffer,
+    ) -> GpuResult<Recorded> {
+        let set = self
+            .apply
+            .set(ctx, &[&t.idx, &t.weights, x, residual_of.unwrap_or(x), out])?;
+        let push = Push4 {
+            a: t.steps,
+            b: t.rays,
+            c: residual_of.is_some() as u32,
+            d: 0,
+        };
+        self.apply.dispatch(ctx, cmd, &set, &push, (t.rays, 1), (64, 1));
+        Ok(Recorded(vec![set]))
+    }
+
+    fn rec_apply_t(
+        &self,
+        ctx: &GpuContext,
+        cmd: vk::CommandBuffer,
+        t: &GpuLightTransport,
+        b: &Buffer,
+        out: &Buffer,
+    ) -> GpuResult<Recorded> {
+        let sc = self.scatter.set(ctx, &[&t.idx, &t.weights, b, &t.acc, &t.overflow])?;
+        let rs = self.resolve.set(ctx, &[&t.acc, out])?;
+        let push = ScatterPush {
+            steps: t.steps,
+            nrays: t.rays,
+            limit: t.limit,
+            pad: 0,
+        };
+        self.scatter
+            .dispatch(ctx, cmd, &sc, &push, (t.rays * t.steps, 1), (64, 1));
+        wait(ctx, cmd);
+        self.resolve.dispatch(ctx, cmd, &rs, &t.texels, (t.texels, 1), (64, 1));
+        Ok(Recorded(vec![sc, rs]))
+    }
+
+    /// Records out (rays) = T x (texels); waits on earlier compute writes.
+    pub fn record_apply(
+        &self,
+        ctx: &GpuContext,
+        cmd: vk::CommandBuffer,
+        t: &GpuLightTransport,
+        x: &Buffer,
+        out: &Buffer,
+        timer: &mut GpuTimer,
+    ) -> GpuResult<Recorded> {
+        wait(ctx, cmd);
+        let s = timer.begin(cmd, "shafts light map T x")?;
+        let r = self.rec_apply(ctx, cmd, t, x, None, out)?;
+        timer.end(cmd, s);
+        wait(ctx, cmd);
+        Ok(r)
+    }
+
+    /// Records out (texels) = Tᵀ b (rays); check [`Self::overflowed`] after submission.
+    pub fn record_apply_t(
+        &self,
+        ctx: &GpuContext,
+        cmd: vk::CommandBuffer,
+        t: &GpuLightTransport,
+        b: &Buffer,
+        out: &Buffer,
+        timer: &mut GpuTimer,
+    ) -> GpuResult<Recorded> {
+        wait(ctx, cmd);
+        let s = timer.begin(cmd, "shafts light map Tᵀ b")?;
+        let r = self.rec_apply_t(ctx, cmd, t, b, out)?;
+        timer.end(cmd, s);
+        wait(ctx, cmd);
+        Ok(r)
+    }
+
+    /// Errors when a fixed-point contribution exceeded the range since the last check,
+    /// and clears the flag.
+    pub fn check_overflow(&self, ctx: &GpuContext, t: &mut GpuLightTransport) -> GpuResult<()> {
+        let f = ctx.readback::<u32>(&mut t.overflow, 0, 1)?[0];
+        if f != 0 {
+            ctx.upload(&mut t.overflow, 0, &[0u32])?;
+            return invalid(format!(
+                "Tᵀ b: a contribution |w·b| ≥ {} exceeds the fixed-point range (scale 2^{FIXED_POINT_BITS})",
+                t.limit
+            ));
+        }
+        Ok(())
+    }
+
+    fn check_len(what: &str, v: &[f32], n: u32) -> GpuResult<()> {
+        if v.len() != n as usize {
+            return invalid(format!("{what} has {} values, expected {n}", v.len()));
+        }
+        if let Some(k) = v.iter().position(|x| !x.is_finite()) {
+            return invalid(format!("{what}[{k}] is not finite"));
+        }
+        Ok(())
+    }
+
+    /// T x for a light map `x`.
+    pub fn apply(&self, ctx: &GpuContext, t: &GpuLightTransport, x: &[f32]) -> GpuResult<(Vec<f32>, Vec<Timing>)> {
+        Self::check_len("light map x", x, t.texels)?;
+        let xb = f32_vec(ctx, "lightmap x", x)?;
+        let mut out = storage(ctx, "lightmap T x", t.rays as u64 * 4)?;
+        let mut timer = GpuTimer::new(ctx, 1)?;
+        let rec = ctx.one_shot(|cmd| self.record_apply(ctx, cmd, t, &xb, &out, &mut timer))?;
+        drop(rec);
+        Ok((ctx.readback(&mut out, 0, t.rays as usize)?, timer.results()?))
+    }
+
+    /// Tᵀ b for ray values `b`.
+    pub fn apply_t(
+        &self,
+        ctx: &GpuContext,
+        t: &mut GpuLightTransport,
+        b: &[f32],
+    ) -> GpuResult<(Vec<f32>, Vec<Timing>)> {
+        Self::check_len("ray values b", b, t.rays)?;
+        let bb = f32_vec(ctx, "lightmap b", b)?;
+        let mut out = storage(ctx, "lightmap Tᵀ b", t.texels as u64 * 4)?;
+        let mut timer = GpuTimer::new(ctx, 1)?;
+        let rec = ctx.one_shot(|cmd| self.record_apply_t(ctx, cmd, t, &bb, &out, &mut timer))?;
+        drop(rec);
+        self.check_overflow(ctx, t)?;
+        Ok((ctx.readback(&mut out, 0, t.texels as usize)?, timer.results()?))
+    }
+
+    /// CGLS for min ½‖T x − b‖² from `x0`, as [`LightTransport::solve`]: until
+    /// ‖Tᵀ r‖ ≤ tol · ‖Tᵀ b‖ or `max_iter` iterations.
+    pub fn solve(
+        &self,
+        ctx: &GpuContext,
+        t: &mut GpuLightTransport,
+        b: &[f32],
+        x0: &[f32],
+        max_iter: usize,
+        tol: f64,
+    ) -> GpuResult<GpuSolution> {
+        Self::check_len("ray values b", b, t.rays)?;
+        Self::check_len("initial light map x0", x0, t.texels)?;
+        if !(tol.is_finite() && tol >= 0.0) || max_iter > 1 << 20 {
+            return invalid(format!("CG tol {tol} must be finite ≥ 0, max_iter {max_iter} ≤ 2^20"));
+        }
+        let (nt, nr) = (t.texels, t.rays);
+        let x = f32_vec(ctx, "cg x", x0)?;
+        let bb = f32_vec(ctx, "cg b", b)?;
+        let mut xb = x;
+        let p = storage(ctx, "cg p", nt as u64 * 4)?;
+        let s = storage(ctx, "cg s", nt as u64 * 4)?;
+        let r = storage(ctx, "cg r", nr as u64 * 4)?;
+        let q = storage(ctx, "cg q", nr as u64 * 4)?;
+        let mut sc = f32_vec(ctx, "cg scalars", &[0.0; S_LEN])?;
+        let mut res = storage(ctx, "cg residuals", (max_iter as u64 + 1) * 4)?;
+        let mut keep = Recorded::default();
+        let d = |a: &Buffer, b: &Buffer| self.dot.set(ctx, &[a, b, &sc]);
+        let (dot_qq, dot_ss, dot_rr) = (d(&q, &q)?, d(&s, &s)?, d(&r, &r)?);
+        let scal = self.scalars.set(ctx, &[&sc, &res])?;
+        let vecs = self.vec.set(ctx, &[&xb, &p, &r, &q, &s, &sc])?;
+        let tol2 = (tol * tol) as f32;
+        let n = nt.max(nr);
+        let dot = |cmd, set, len: u32, slot: u32| {
+            self.dot.dispatch(ctx, cmd, set, &[len, slot], (1, 1), (1, 1));
+            wait(ctx, cmd);
+        };
+        let scalars = |cmd, phase: u32| {
+            self.scalars
+                .dispatch(ctx, cmd, &scal, &ScalarPush { phase, tol2 }, (1, 1), (1, 1));
+            wait(ctx, cmd);
+        };
+        let vec = |cmd, phase: u32| {
+            let push = Push4 {
+                a: nt,
+                b: nr,
+                c: phase,
+                d: 0,
+            };
+            self.vec.dispatch(ctx, cmd, &vecs, &push, (n, 1), (64, 1));
+            wait(ctx, cmd);
+        };
+        let mut timer = GpuTimer::new(ctx, (1 + max_iter.div_ceil(CG_CHUNK)) as u32)?;
+        keep.extend(ctx.one_shot(|cmd| {
+            let mut k = Recorded::default();
+            wait(ctx, cmd);
+            let span = timer.begin(cmd, "shafts CG start")?;
+            k.extend(self.rec_apply_t(ctx, cmd, t, &bb, &s)?);
+            wait(ctx, cmd);
+            dot(cmd, &dot_ss, nt, 4);
+            k.extend(self.rec_apply(ctx, cmd, t, &xb, Some(&bb), &r)?);
+            wait(ctx, cmd);
+            k.extend(self.rec_apply_t(ctx, cmd, t, &r, &s)?);
+            wait(ctx, cmd);
+            vec(cmd, 2);
+            dot(cmd, &dot_ss, nt, 0);
+            dot(cmd, &dot_rr, nr, 3);
+            scalars(cmd, 0);
+            timer.end(cmd, span);
+            Ok(k)
+        })?);
+        let mut recorded = 0;
+        while recorded < max_iter {
+            let chunk = CG_CHUNK.min(max_iter - recorded);
+            keep.extend(ctx.one_shot(|cmd| {
+                let mut k = Recorded::default();
+                let span = timer.begin(cmd, "shafts CG iterations")?;
+                for _ in 0..chunk {
+                    k.extend(self.rec_apply(ctx, cmd, t, &p, None, &q)?);
+                    wait(ctx, cmd);
+                    dot(cmd, &dot_qq, nr, 1);
+                    scalars(cmd, 1);
+                    vec(cmd, 0);
+                    k.extend(self.rec_apply_t(ctx, cmd, t, &r, &s)?);
+                    wait(ctx, cmd);
+                    dot(cmd, &dot_ss, nt, 2);
+                    dot(cmd, &dot_rr, nr, 3);
+                    scalars(cmd, 2);
+                    vec(cmd, 1);
+                }
+                timer.end(cmd, span);
+                Ok(k)
+            })?);
+            recorded += chunk;
+            if ctx.readback::<f32>(&mut sc, 0, S_LEN)?[S_DONE] != 0.0 {
+                break;
+            }
+        }
+        drop(keep);
+        self.check_overflow(ctx, t)?;
+        let iterations = ctx.readback::<f32>(&mut sc, 0, S_LEN)?[S_ITER] as usize;
+        let residuals = ctx
+            .readback::<f32>(&mut res, 0, iterations + 1)?
+            .into_iter()
+            .map(f64::from)
+            .collect();
+        Ok(GpuSolution {
+            x: ctx.readback(&mut xb, 0, nt as usize)?,
+            residuals,
+            iterations,
+            timings: timer.results()?,
+        })
+    }
+}

@@ -2,7 +2,8 @@
 //! light's shadow map, single scattering with naive and min–max accelerated visibility,
 //! occluder manipulation (closing, epipolar dilation, Perlin holes), transfer functions,
 //! heterogeneity and light-map optimization. Pure Rust; the GPU passes are checked
-//! against these.
+//! against these. The `gpu_*` modules hold the compute passes (TF lookup, heterogeneity,
+//! depth-aware upsampling, light-map operators and CG), tested in tests/gpu_shafts_color.rs.
 
 pub mod epipolar;
 pub mod error;
