@@ -79,6 +79,7 @@ fn tf_lookup_matches_cpu() {
             }
         }
         // Bilinear in f32 with colors up to 2: a fused multiply-add changes the last bits.
+        eprintln!("TF lookup: max |GPU − CPU| = {worst:e}");
         assert!(worst <= 1e-5, "TF lookup differs by {worst}");
         assert_eq!(times.len(), 1);
         let bad = Map::new(w + 1, h, 0.0).unwrap();
@@ -142,6 +143,7 @@ fn heterogeneity_matches_cpu() {
             let d = max_diff(&gpu.data, &cpu.data);
             // f32 positions (FMA, division order) move sample points by ~1e-7 of the box;
             // trilinear/mip lerps are continuous, so h moves by a few ulps of its ~1–3.
+            eprintln!("hetero steps {steps}: max |GPU − CPU| = {d:e}");
             assert!(d <= 1e-4, "steps {steps}: GPU vs CPU h differ by {d}");
             assert!(
                 cpu.data.iter().any(|&v| (v - cpu.data[0]).abs() > 0.05),
@@ -196,6 +198,7 @@ fn upsampling_matches_cpu_and_respects_depth_edges() {
             let cpu = upsample::upsample(&low, &ld, &depth, sigma)?;
             let d = max_diff(&gpu.data, &cpu.data);
             // exp on the GPU is within a few ulps; the weights are normalized.
+            eprintln!("upsample factor {f}: max |GPU − CPU| = {d:e}");
             assert!(d <= 1e-5, "factor {f}: GPU vs CPU differ by {d}");
             // No bleeding: every full-res pixel stays on its own side's values.
             for j in 0..h {
@@ -321,6 +324,7 @@ mod lightmap {
             // f32 weights (exp, the phase's sqrt, FMA) differ by ulps; Tᵀ's fixed point
             // sums exactly, so only the CPU's own f32 rounding remains.
             let (e1, e2) = (max_diff(&tx, &cx) / scale(&cx), max_diff(&tty, &cty) / scale(&cty));
+            eprintln!("light map: T x rel {e1:e}, Tᵀ y rel {e2:e}");
             assert!(e1 <= 1e-5 && e2 <= 1e-5, "T x rel {e1}, Tᵀ y rel {e2}");
             assert!(cx.iter().filter(|v| **v != 0.0).count() > cx.len() / 2);
             let (a, b) = (dot(&tx, &y), dot(&x, &tty));
