@@ -270,7 +270,7 @@ fn occluder_manipulations_change_only_the_scattering() {
             ),
             (
                 Occluders {
-                    holes: Some(holes.clone()),
+                    holes: Some(holes),
                     holes_angle: Some(0.7),
                     ..Default::default()
                 },
