@@ -314,3 +314,105 @@ fn occluder_manipulations_change_only_the_scattering() {
         Ok(())
     });
 }
+
+/// The color stages inside a frame: the TF tint is the CPU lookup at the GPU's (V̄,
+/// linearized depth), and the heterogeneity term is the CPU's ray average at low
+/// resolution, brought back by the CPU's depth-aware upsampling.
+#[test]
+fn transfer_function_and_heterogeneity_in_the_frame() {
+    use vastworld::passes::shafts::gpu_hetero::GpuHeteroVolumes;
+    use vastworld::passes::shafts::gpu_tf::GpuTf;
+    use vastworld::passes::shafts::hetero::{BlendVolumes, Bounds, NoiseVolume, Strokes, heterogeneity_image};
+    use vastworld::passes::shafts::render::{HeteroStage, ShaftExtras};
+    use vastworld::passes::shafts::tf::{TransferFunction, linearize_depth};
+    use vastworld::passes::shafts::upsample::{depth_at_low_res, upsample};
+    let scene = roof_scene();
+    let (w, h, size) = (64u32, 48u32, 128u32);
+    let f = frame(&scene, w, h);
+    let tf = TransferFunction::from_json(
+        r#"{"width":16,"height":8,"layers":[{"blend":"alpha","layer":{"type":"gradient","from":[0,0],"to":[1,1],
+            "color0":[1,0.4,0.1,1],"color1":[0.2,0.5,1,1]}}]}"#,
+    )
+    .unwrap()
+    .bake()
+    .unwrap();
+    let (lo, hi) = scene.bounds();
+    let bounds = Bounds {
+        min: lo - Vec3::splat(1.0),
+        max: hi + Vec3::splat(1.0),
+    };
+    let noise = NoiseVolume::perlin(16, 3.0, 5).unwrap();
+    let mut blend = BlendVolumes::new(16, 0.8, 0.0, 1.0).unwrap();
+    let strokes = Strokes::from_json(
+        r#"{"strokes":[{"volume":"intensity","pixel":[30,20],"depth":12,"size":[6,6,8],"opacity":1,"hardness":0.3,"value":3}]}"#,
+    )
+    .unwrap();
+    blend.paint(&bounds, &f.camera, &strokes);
+    gpu_test("transfer_function_and_heterogeneity_in_the_frame", |ctx| {
+        let r = ShaftRenderer::new(ctx)?;
+        let gs = r.upload(ctx, &scene, &[])?;
+        let gtf = GpuTf::upload(ctx, &tf)?;
+        let vols = GpuHeteroVolumes::upload(ctx, &noise, &blend)?;
+        for down in [1u32, 2, 4] {
+            let extras = ShaftExtras {
+                tf: Some(&gtf),
+                hetero: Some(HeteroStage {
+                    volumes: &vols,
+                    bounds,
+                    steps: 32,
+                    downsample: down,
+                    sigma: 0.02,
+                }),
+            };
+            let opts = ShaftOptions {
+                shadow_size: size,
+                visibility: Visibility::MinMax,
+                intermediates: true,
+                ..Default::default()
+            };
+            let out = r.render_with(ctx, &gs, &f, &opts, &extras)?;
+            let (depth, vis) = (out.depth.unwrap(), out.visibility.unwrap());
+            let lin = Map::from_fn(w, h, |i, j| linearize_depth(depth.get(i, j), f.near, f.far)).unwrap();
+            // TF tint.
+            let tint = out.tint.unwrap();
+            let mut worst = 0.0f32;
+            for (k, t) in tint.iter().enumerate() {
+                let want = tf.lookup(vis.data[k], lin.data[k]);
+                worst = worst.max((*t - Vec4::from(want)).abs().max_element());
+            }
+            assert!(worst <= 1e-4, "TF tint differs by {worst}");
+            // Heterogeneity at 1/down resolution, upsampled.
+            let (lw, lh) = (w.div_ceil(down), h.div_ceil(down));
+            let low_cam = Camera::look_at(
+                f.camera.eye,
+                f.camera.eye + f.camera.forward,
+                f.camera.up,
+                f.camera.fovy.to_degrees(),
+                lw,
+                lh,
+            )
+            .unwrap();
+            let low_depth = depth_at_low_res(&depth, lw, lh).unwrap();
+            let mut lf = f;
+            lf.camera = low_cam;
+            let low_len = Map::from_fn(lw, lh, |i, j| lf.ray_length(i, j, low_depth.get(i, j))).unwrap();
+            let low_h = heterogeneity_image(&noise, &blend, &bounds, &low_cam, &low_len, 32).unwrap();
+            let want = if down == 1 {
+                low_h
+            } else {
+                let low_lin = Map::from_fn(lw, lh, |i, j| linearize_depth(low_depth.get(i, j), f.near, f.far)).unwrap();
+                upsample(&low_h, &low_lin, &lin, 0.02).unwrap()
+            };
+            let got = out.hetero.unwrap();
+            let a = close(&got.data, &want.data, 2e-3);
+            assert!(a >= 0.99, "downsample {down}: heterogeneity agreement {a}");
+            let spread =
+                got.data.iter().cloned().fold(f32::MIN, f32::max) - got.data.iter().cloned().fold(f32::MAX, f32::min);
+            assert!(
+                spread > 0.05,
+                "downsample {down}: the painted intensity shows ({spread})"
+            );
+        }
+        Ok(())
+    });
+}

@@ -7,17 +7,24 @@ use glam::Vec4;
 use super::epipolar::epipole;
 use super::frame::ShaftFrame;
 use super::gpu_epipolar::{EpipolarFilter, EpipolarPass};
+use super::gpu_hetero::{GpuHeteroVolumes, HeteroParams, HeteroPass};
 use super::gpu_map::GpuMap;
 use super::gpu_morph::MorphPass;
 use super::gpu_noise::{Compose, GpuNoiseTables, HolesPass};
 use super::gpu_occluders::Recorded;
 use super::gpu_raster::{GBuffer, GpuShaftScene, RasterPasses, ShadowTarget};
 use super::gpu_scatter::{KeepAlive, MinMaxTarget, ScatterPasses};
+use super::gpu_tf::{GpuRgbaMap, GpuTf, TfLookupPass};
+use super::gpu_upsample::UpsamplePass;
+use super::gpu_util::Recorded as ColorRecorded;
+use super::hetero::Bounds;
 use super::map::Map;
 use super::noise::HoleParams;
 use super::scene::ShaftScene;
 use super::shadow_map::ShadowMap;
+use crate::camera::Camera;
 use crate::gpu::command::{Scope, barrier};
+use crate::gpu::{Binding, ComputePipeline, DescriptorSet, DescriptorSetLayout, Specialization, shaders};
 use crate::gpu::{Buffer, GpuContext, GpuError, GpuResult, GpuTimer, MemoryLocation, Timing, vk};
 
 /// How V̄ is computed.
@@ -83,12 +90,40 @@ pub struct ShaftOutput {
     pub albedo: Option<Vec<Vec4>>,
     pub normal: Option<Vec<Vec4>>,
     pub visibility: Option<Map>,
+    /// The heterogeneity term and the TF tint per pixel.
+    pub hetero: Option<Map>,
+    pub tint: Option<Vec<Vec4>>,
     pub timings: Vec<Timing>,
+}
+
+/// The color stages of a frame: a baked transfer function (tint of the scattering by
+/// (V̄, linearized depth)) and the heterogeneity term.
+#[derive(Default)]
+pub struct ShaftExtras<'a> {
+    pub tf: Option<&'a GpuTf>,
+    pub hetero: Option<HeteroStage<'a>>,
+}
+
+/// Heterogeneity (seed §5.4.3): the average of the blended noise along each ray,
+/// computed at 1/`downsample` resolution per axis (1, 2 or 4: 1, 4 or 16 times fewer
+/// pixels) and brought back by depth-aware upsampling.
+pub struct HeteroStage<'a> {
+    pub volumes: &'a GpuHeteroVolumes,
+    pub bounds: Bounds,
+    pub steps: u32,
+    pub downsample: u32,
+    /// Depth similarity scale of the upsampling (linearized depth units).
+    pub sigma: f32,
 }
 
 pub struct ShaftRenderer {
     pub raster: RasterPasses,
     pub scatter: ScatterPasses,
+    pub tf: TfLookupPass,
+    pub hetero: HeteroPass,
+    pub upsample: UpsamplePass,
+    ray_layout: DescriptorSetLayout,
+    ray_params: ComputePipeline,
     pub morph: MorphPass,
     pub epipolar: EpipolarPass,
     pub holes: HolesPass,
@@ -108,13 +143,59 @@ pub fn vec4_buffer(ctx: &GpuContext, name: &str, n: usize, value: Vec4) -> GpuRe
 
 impl ShaftRenderer {
     pub fn new(ctx: &GpuContext) -> GpuResult<Self> {
+        let ray_layout = DescriptorSetLayout::storage_buffers(ctx, 4, vk::ShaderStageFlags::COMPUTE)?;
         Ok(Self {
             raster: RasterPasses::new(ctx)?,
             scatter: ScatterPasses::new(ctx)?,
             morph: MorphPass::new(ctx)?,
             epipolar: EpipolarPass::new(ctx)?,
             holes: HolesPass::new(ctx)?,
+            tf: TfLookupPass::new(ctx)?,
+            hetero: HeteroPass::new(ctx)?,
+            upsample: UpsamplePass::new(ctx)?,
+            ray_params: ComputePipeline::new(
+                ctx,
+                shaders::SHAFTS_RAY_PARAMS_COMP,
+                &[&ray_layout],
+                8,
+                &Specialization::default(),
+            )?,
+            ray_layout,
         })
+    }
+
+    /// Records ray lengths and linearized depths of a `width`×`height` image of the frame's
+    /// camera from the full-res G-buffer depth.
+    #[allow(clippy::too_many_arguments)]
+    fn record_ray_params(
+        &self,
+        ctx: &GpuContext,
+        cmd: vk::CommandBuffer,
+        frame: &Buffer,
+        depth: &GpuMap,
+        ray_len: &GpuMap,
+        lin_depth: &GpuMap,
+        keep: &mut KeepAlive,
+    ) -> GpuResult<()> {
+        let set = DescriptorSet::new(
+            ctx,
+            &self.ray_layout,
+            &[
+                Binding::Buffer(frame),
+                Binding::Buffer(&depth.buffer),
+                Binding::Buffer(&ray_len.buffer),
+                Binding::Buffer(&lin_depth.buffer),
+            ],
+        )?;
+        self.ray_params.bind(cmd, &[set.raw]);
+        self.ray_params.layout.push(cmd, &[ray_len.width, ray_len.height]);
+        unsafe {
+            ctx.device()
+                .cmd_dispatch(cmd, ray_len.width.div_ceil(8), ray_len.height.div_ceil(8), 1)
+        };
+        barrier(ctx.device(), cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ);
+        keep.push(set);
+        Ok(())
     }
 
     /// Uploads `scene`; `hole_materials` (if not empty) restricts hole creation to the
@@ -155,6 +236,18 @@ impl ShaftRenderer {
         frame: &ShaftFrame,
         opts: &ShaftOptions,
     ) -> GpuResult<ShaftOutput> {
+        self.render_with(ctx, scene, frame, opts, &ShaftExtras::default())
+    }
+
+    /// [`Self::render`] with the color stages.
+    pub fn render_with(
+        &self,
+        ctx: &GpuContext,
+        scene: &ShaftGpuScene,
+        frame: &ShaftFrame,
+        opts: &ShaftOptions,
+        extras: &ShaftExtras<'_>,
+    ) -> GpuResult<ShaftOutput> {
         frame.validate().map_err(|e| GpuError::Invalid(e.to_string()))?;
         let steps = match opts.visibility {
             Visibility::Naive(0) => return Err(GpuError::Invalid("naive ray marching needs ≥ 1 step".into())),
@@ -180,8 +273,37 @@ impl ShaftRenderer {
             Visibility::MinMax => Some(MinMaxTarget::new(ctx, size)?),
             Visibility::Naive(_) => None,
         };
-        let tint = vec4_buffer(ctx, "scatter tint", n, Vec4::ONE)?;
+        let tint = GpuRgbaMap::upload(ctx, "scatter tint", w, h, &vec![[1.0f32; 4]; n])?;
         let hetero = GpuMap::upload(ctx, "heterogeneity", &Map::new(w, h, 1.0).map_err(gpu_err)?)?;
+        let ray_len = GpuMap::new(ctx, "ray length", w, h)?;
+        let lin_depth = GpuMap::new(ctx, "linear depth", w, h)?;
+        // Heterogeneity at low resolution: its camera, maps and the upsampling inputs.
+        let low = match &extras.hetero {
+            Some(hs) => {
+                if !matches!(hs.downsample, 1 | 2 | 4) {
+                    return Err(GpuError::Invalid(format!(
+                        "heterogeneity downsampling {}: 1, 2 or 4",
+                        hs.downsample
+                    )));
+                }
+                let (lw, lh) = (w.div_ceil(hs.downsample), h.div_ceil(hs.downsample));
+                let camera = Camera::look_at(cam.eye, cam.eye + cam.forward, cam.up, cam.fovy.to_degrees(), lw, lh)
+                    .map_err(|e| GpuError::Invalid(e.to_string()))?;
+                let params = HeteroParams {
+                    camera,
+                    bounds: hs.bounds,
+                    steps: hs.steps,
+                };
+                params.validate()?;
+                Some((
+                    params,
+                    GpuMap::new(ctx, "low-res ray length", lw, lh)?,
+                    GpuMap::new(ctx, "low-res linear depth", lw, lh)?,
+                    GpuMap::new(ctx, "low-res heterogeneity", lw, lh)?,
+                ))
+            }
+            None => None,
+        };
         let mut out = Buffer::new(
             ctx,
             "shaft color",
@@ -212,6 +334,7 @@ impl ShaftRenderer {
         let mut timer = GpuTimer::new(ctx, 24)?;
         let mut keep = KeepAlive::new();
         let mut recorded: Vec<Recorded> = Vec::new();
+        let mut recorded2: Vec<ColorRecorded> = Vec::new();
         let mut scatter_index: Option<usize> = None;
         let light_vp = frame.light.view_proj;
         let view_proj = cam
@@ -312,6 +435,27 @@ impl ShaftRenderer {
                 cur = Some(5);
             }
             barrier(dev, cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ);
+            self.record_ray_params(ctx, cmd, &frame_buf, &g.depth, &ray_len, &lin_depth, &mut keep)?;
+            if let (Some(hs), Some((params, low_len, low_lin, low_h))) = (&extras.hetero, &low) {
+                if hs.downsample == 1 {
+                    recorded2.push(
+                        self.hetero
+                            .record(ctx, cmd, hs.volumes, &ray_len, &hetero, params, &mut timer)?,
+                    );
+                } else {
+                    self.record_ray_params(ctx, cmd, &frame_buf, &g.depth, low_len, low_lin, &mut keep)?;
+                    recorded2.push(
+                        self.hetero
+                            .record(ctx, cmd, hs.volumes, low_len, low_h, params, &mut timer)?,
+                    );
+                    barrier(dev, cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ);
+                    recorded2.push(
+                        self.upsample
+                            .record(ctx, cmd, low_h, low_lin, &lin_depth, &hetero, hs.sigma, &mut timer)?,
+                    );
+                }
+                barrier(dev, cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ);
+            }
             scatter_index = cur;
             let scatter_map = input(cur);
             let s = &self.scatter;
@@ -322,6 +466,10 @@ impl ShaftRenderer {
                 }
                 None => s.record_naive(ctx, cmd, &frame_buf, scatter_map, &g.depth, &vis, &mut timer, &mut keep)?,
             }
+            if let Some(tf) = extras.tf {
+                recorded2.push(self.tf.record(ctx, cmd, &vis, &lin_depth, tf, &tint, &mut timer)?);
+                barrier(dev, cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ);
+            }
             s.record_composite(
                 ctx,
                 cmd,
@@ -329,7 +477,7 @@ impl ShaftRenderer {
                 &shadow.depth,
                 &g,
                 &vis,
-                &tint,
+                &tint.buffer,
                 &hetero,
                 &out,
                 &mut timer,
@@ -337,6 +485,7 @@ impl ShaftRenderer {
             )
         })?;
         drop(recorded);
+        drop(recorded2);
         let timings = timer.results()?;
         let color: Vec<[f32; 4]> = ctx.readback(&mut out, 0, n)?;
         let color = color.into_iter().map(Vec4::from).collect();
@@ -348,6 +497,8 @@ impl ShaftRenderer {
             albedo: None,
             normal: None,
             visibility: None,
+            hetero: None,
+            tint: None,
             timings,
         };
         if opts.intermediates {
@@ -366,6 +517,9 @@ impl ShaftRenderer {
             result.albedo = Some(v4(&mut g.albedo)?);
             result.normal = Some(v4(&mut g.normal)?);
             result.visibility = Some(vis.download(ctx)?);
+            let (mut hetero, mut tint) = (hetero, tint);
+            result.hetero = Some(hetero.download(ctx)?);
+            result.tint = Some(tint.download(ctx)?.into_iter().map(Vec4::from).collect());
         }
         Ok(result)
     }
