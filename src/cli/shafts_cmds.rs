@@ -9,9 +9,14 @@ use vastworld::camera::{Camera, parse_vec3};
 use vastworld::gpu::{ContextOptions, DeviceSelector, GpuContext, InstanceOptions};
 use vastworld::image_io;
 use vastworld::passes::shafts::frame::ShaftFrame;
+use vastworld::passes::shafts::gpu_hetero::GpuHeteroVolumes;
+use vastworld::passes::shafts::gpu_tf::GpuTf;
+use vastworld::passes::shafts::hetero::{BlendVolumes, Bounds, NoiseVolume, Strokes};
 use vastworld::passes::shafts::noise::HoleParams;
 use vastworld::passes::shafts::render::{Epipolar, Occluders, ShaftOptions, ShaftRenderer, Visibility};
+use vastworld::passes::shafts::render::{HeteroStage, ShaftExtras};
 use vastworld::passes::shafts::scene::ShaftScene;
+use vastworld::passes::shafts::tf::{KeyframedTf, TfTexture, TransferFunction};
 
 use super::voxel_cmds::{parse_camera_path, parse_size};
 
@@ -76,6 +81,28 @@ pub struct ShaftArgs {
     /// Restrict hole creation to the triangles of these material indices.
     #[arg(long, value_delimiter = ',')]
     pub holes_materials: Vec<u32>,
+    /// Transfer function (JSON: layers over (visibility, linearized depth)) tinting the
+    /// scattering; a key-framed TF file ({"keys": [...]}) is evaluated at --time.
+    #[arg(long)]
+    pub tf: Option<PathBuf>,
+    /// Time for key-framed transfer functions.
+    #[arg(long, default_value_t = 0.0)]
+    pub time: f32,
+    /// Heterogeneity painting strokes (JSON) on the noise volume's blending volumes.
+    #[arg(long)]
+    pub hetero: Option<PathBuf>,
+    /// Ray-marching steps of the heterogeneity term.
+    #[arg(long, default_value_t = 64)]
+    pub hetero_steps: u32,
+    /// Heterogeneity at 1/N resolution per axis (1, 2 or 4), depth-aware upsampled.
+    #[arg(long, default_value_t = 2)]
+    pub hetero_res: u32,
+    /// Side of the 3D Perlin noise volume (the seed's is 256).
+    #[arg(long, default_value_t = 256)]
+    pub hetero_size: u32,
+    /// Default blending volumes: heterogeneity α, noise frequency f (mip level), intensity I.
+    #[arg(long, value_parser = parse_vec3, default_value = "0.5,1,1")]
+    pub hetero_blend: Vec3,
     /// Render OUT_0000.png, … from a CSV camera path (eye, target[, fovy] per line).
     #[arg(long)]
     pub camera_path: Option<PathBuf>,
@@ -86,6 +113,10 @@ pub struct ShaftArgs {
     /// Print per-stage GPU times.
     #[arg(long)]
     pub timings: bool,
+    /// Submit each stage on its own and print host wall times per stage (on CPU devices
+    /// like lavapipe, timestamps behind rasterization read near zero).
+    #[arg(long)]
+    pub stage_wall: bool,
     /// Linear HDR copy of the image.
     #[arg(long)]
     pub exr: Option<PathBuf>,
@@ -169,6 +200,7 @@ impl ShaftArgs {
                 holes_angle: self.holes_angle,
             },
             intermediates: false,
+            stage_wall: self.stage_wall,
         })
     }
 }
@@ -204,12 +236,35 @@ pub fn shafts_cmd(a: &ShaftArgs) -> Result<()> {
             .collect::<Result<_>>()?,
     };
     let frames: Vec<ShaftFrame> = cams.into_iter().map(|c| a.frame(&scene, c)).collect::<Result<_>>()?;
+    let tf = a.tf.as_ref().map(|p| load_tf(p, a.time)).transpose()?;
+    let hetero = match &a.hetero {
+        Some(p) => Some(HeteroInput::load(a, p, &scene, &frames[0].camera)?),
+        None => None,
+    };
     let ctx = context(&a.device, a.validation)?;
     let r = ShaftRenderer::new(&ctx)?;
     let gs = r.upload(&ctx, &scene, &a.holes_materials)?;
+    let gtf = tf.as_ref().map(|t| GpuTf::upload(&ctx, t)).transpose()?;
+    let gvol = hetero
+        .as_ref()
+        .map(|h| GpuHeteroVolumes::upload(&ctx, &h.noise, &h.blend))
+        .transpose()?;
     println!("GPU: {}; {} triangles", ctx.info().name, scene.indices.len() / 3);
     for (i, f) in frames.iter().enumerate() {
-        let out = r.render(&ctx, &gs, f, &opts)?;
+        let extras = ShaftExtras {
+            tf: gtf.as_ref(),
+            hetero: match (&hetero, &gvol) {
+                (Some(h), Some(v)) => Some(HeteroStage {
+                    volumes: v,
+                    bounds: h.bounds,
+                    steps: a.hetero_steps,
+                    downsample: a.hetero_res,
+                    sigma: 0.01,
+                }),
+                _ => None,
+            },
+        };
+        let out = r.render_with(&ctx, &gs, f, &opts, &extras)?;
         let px: Vec<[f32; 4]> = out.color.iter().map(|c| c.to_array()).collect();
         let path = if a.camera_path.is_some() {
             numbered(&a.output, i)
@@ -232,6 +287,9 @@ pub fn shafts_cmd(a: &ShaftArgs) -> Result<()> {
                 println!("  {:<36} {:>10.3} ms", t.name, t.ms);
             }
         }
+        for t in &out.wall {
+            println!("  {:<36} {:>10.3} ms (host wall, own submission)", t.name, t.ms);
+        }
     }
     Ok(())
 }
@@ -252,4 +310,57 @@ pub fn parse_holes(s: &str) -> Result<(f32, u32, f32, f32), String> {
         .parse::<u32>()
         .map_err(|_| format!("`{s}`: octaves `{}` is not a whole number", v[1]))?;
     Ok((f(v[0], "frequency")?, o, f(v[2], "persistence")?, f(v[3], "threshold")?))
+}
+
+/// A TF file, or a key-framed one evaluated at `time`, baked.
+pub fn load_tf(path: &std::path::Path, time: f32) -> Result<TfTexture> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let keyed = serde_json::from_str::<serde_json::Value>(&text)
+        .map(|v| v.get("keys").is_some())
+        .unwrap_or(false);
+    let tf = if keyed {
+        KeyframedTf::from_json(&text)
+            .and_then(|k| k.eval(time))
+            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?
+    } else {
+        TransferFunction::from_json(&text)
+            .and_then(|t| t.bake())
+            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?
+    };
+    Ok(tf)
+}
+
+/// The heterogeneity volumes: Perlin noise with mips and the painted blending volumes.
+pub struct HeteroInput {
+    pub noise: NoiseVolume,
+    pub blend: BlendVolumes,
+    pub bounds: Bounds,
+}
+
+impl HeteroInput {
+    pub fn load(a: &ShaftArgs, path: &std::path::Path, scene: &ShaftScene, cam: &Camera) -> Result<Self> {
+        if !(1..=512).contains(&a.hetero_size) {
+            bail!("--hetero-size {}: 1..=512", a.hetero_size);
+        }
+        let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let strokes = Strokes::from_json(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        let (lo, hi) = scene.bounds();
+        let pad = (hi - lo) * 0.01;
+        let bounds = Bounds {
+            min: lo - pad,
+            max: hi + pad,
+        };
+        let t0 = std::time::Instant::now();
+        let noise = NoiseVolume::perlin(a.hetero_size, 8.0, 17)?;
+        let b = a.hetero_blend;
+        let mut blend = BlendVolumes::new(a.hetero_size.min(128), b.x, b.y, b.z)?;
+        blend.paint(&bounds, cam, &strokes);
+        eprintln!(
+            "heterogeneity: {}³ noise volume, {} strokes painted in {:.2} s",
+            a.hetero_size,
+            strokes.strokes.len(),
+            t0.elapsed().as_secs_f64()
+        );
+        Ok(Self { noise, blend, bounds })
+    }
 }

@@ -199,3 +199,111 @@ impl GpuContext {
         result
     }
 }
+
+/// Command recording that can be cut into separately submitted pieces, each waited for
+/// and timed on the host. On a CPU device (lavapipe) host wall time is the honest stage
+/// time: its timestamp queries after rasterization are resolved with the deferred raster
+/// work, so compute spans recorded behind a render pass read as near zero.
+pub struct Stages<'a> {
+    ctx: &'a GpuContext,
+    cmd: vk::CommandBuffer,
+    split: bool,
+    started: std::time::Instant,
+    /// (stage name, host ms from the previous cut to this one) when split.
+    pub wall: Vec<(String, f64)>,
+    retired: Vec<vk::CommandBuffer>,
+}
+
+impl Stages<'_> {
+    /// The command buffer to record into now.
+    pub fn cmd(&self) -> vk::CommandBuffer {
+        self.cmd
+    }
+
+    /// Ends the stage `name`: when splitting, submits what was recorded, waits, and starts
+    /// a new command buffer; otherwise nothing happens.
+    pub fn cut(&mut self, name: &str) -> GpuResult<vk::CommandBuffer> {
+        if !self.split {
+            return Ok(self.cmd);
+        }
+        let dev = self.ctx.device();
+        submit_and_wait(self.ctx, self.cmd)?;
+        self.wall
+            .push((name.to_string(), self.started.elapsed().as_secs_f64() * 1e3));
+        self.retired.push(self.cmd);
+        self.cmd = begin_one(self.ctx)?;
+        self.started = std::time::Instant::now();
+        let _ = dev;
+        Ok(self.cmd)
+    }
+}
+
+fn begin_one(ctx: &GpuContext) -> GpuResult<vk::CommandBuffer> {
+    let dev = ctx.device();
+    let alloc = vk::CommandBufferAllocateInfo::default()
+        .command_pool(ctx.pool)
+        .level(vk::CommandBufferLevel::PRIMARY)
+        .command_buffer_count(1);
+    let cmd = unsafe { dev.allocate_command_buffers(&alloc) }.vk("vkAllocateCommandBuffers")?[0];
+    let begin = vk::CommandBufferBeginInfo::default().flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT);
+    if let Err(e) = unsafe { dev.begin_command_buffer(cmd, &begin) }.vk("vkBeginCommandBuffer") {
+        unsafe { dev.free_command_buffers(ctx.pool, &[cmd]) };
+        return Err(e);
+    }
+    Ok(cmd)
+}
+
+/// Ends `cmd` (after an all → host barrier), submits it and waits for it.
+fn submit_and_wait(ctx: &GpuContext, cmd: vk::CommandBuffer) -> GpuResult<()> {
+    let dev = ctx.device();
+    barrier(dev, cmd, Scope::ALL, Scope::HOST_READ);
+    unsafe { dev.end_command_buffer(cmd) }.vk("vkEndCommandBuffer")?;
+    let fence = unsafe { dev.create_fence(&vk::FenceCreateInfo::default(), None) }.vk("vkCreateFence")?;
+    let cmds = [vk::CommandBufferSubmitInfo::default().command_buffer(cmd)];
+    let submit = [vk::SubmitInfo2::default().command_buffer_infos(&cmds)];
+    let r = unsafe { dev.queue_submit2(ctx.queue, &submit, fence) }
+        .vk("vkQueueSubmit2")
+        .and_then(
+            |_| match unsafe { dev.wait_for_fences(&[fence], true, FENCE_TIMEOUT_S * 1_000_000_000) } {
+                Ok(()) => Ok(()),
+                Err(vk::Result::TIMEOUT) => Err(GpuError::Timeout(FENCE_TIMEOUT_S)),
+                Err(result) => Err(GpuError::Vk {
+                    call: "vkWaitForFences",
+                    result,
+                }),
+            },
+        );
+    if r.is_err() {
+        let _ = unsafe { dev.device_wait_idle() };
+    }
+    unsafe { dev.destroy_fence(fence, None) };
+    r
+}
+
+impl GpuContext {
+    /// Like [`GpuContext::one_shot`], but `record` may cut the work into stages
+    /// ([`Stages::cut`]) that are submitted and timed one by one when `split` is set.
+    /// Returns `record`'s value and the per-stage host times (empty unless split).
+    pub fn staged<R>(
+        &self,
+        split: bool,
+        record: impl FnOnce(&mut Stages<'_>) -> GpuResult<R>,
+    ) -> GpuResult<(R, Vec<(String, f64)>)> {
+        let mut st = Stages {
+            ctx: self,
+            cmd: begin_one(self)?,
+            split,
+            started: std::time::Instant::now(),
+            wall: Vec::new(),
+            retired: Vec::new(),
+        };
+        let result = record(&mut st).and_then(|r| submit_and_wait(self, st.cmd).map(|_| r));
+        let dev = self.device();
+        if result.is_err() {
+            let _ = unsafe { dev.device_wait_idle() };
+        }
+        st.retired.push(st.cmd);
+        unsafe { dev.free_command_buffers(self.pool, &st.retired) };
+        result.map(|r| (r, st.wall))
+    }
+}

@@ -120,8 +120,8 @@ impl ScatterPasses {
         let t = timer.begin(cmd, "visibility: naive ray marching")?;
         self.naive.bind(cmd, &[set.raw]);
         unsafe { ctx.device().cmd_dispatch(cmd, groups(out.width), groups(out.height), 1) };
-        barrier(ctx.device(), cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ);
         timer.end(cmd, t);
+        barrier(ctx.device(), cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ);
         keep.push(set);
         Ok(())
     }

@@ -65,6 +65,8 @@ pub struct ShaftOptions {
     pub occluders: Occluders,
     /// Read every intermediate back (tests); otherwise only the final color.
     pub intermediates: bool,
+    /// Submit each stage on its own and time it on the host ([`ShaftOutput::wall`]).
+    pub stage_wall: bool,
 }
 
 impl Default for ShaftOptions {
@@ -74,6 +76,7 @@ impl Default for ShaftOptions {
             visibility: Visibility::MinMax,
             occluders: Occluders::default(),
             intermediates: false,
+            stage_wall: false,
         }
     }
 }
@@ -94,6 +97,8 @@ pub struct ShaftOutput {
     pub hetero: Option<Map>,
     pub tint: Option<Vec<Vec4>>,
     pub timings: Vec<Timing>,
+    /// Host time of each separately submitted stage (with `stage_wall`).
+    pub wall: Vec<Timing>,
 }
 
 /// The color stages of a frame: a baked transfer function (tint of the scattering by
@@ -340,17 +345,21 @@ impl ShaftRenderer {
         let view_proj = cam
             .view_proj(frame.near, frame.far)
             .map_err(|e| GpuError::Invalid(e.to_string()))?;
-        ctx.one_shot(|cmd| {
+        let (_, wall) = ctx.staged(opts.stage_wall, |st| {
             let dev = ctx.device();
+            let mut cmd = st.cmd();
             self.raster
                 .record_shadow(ctx, cmd, &scene.all, light_vp, &shadow, &mut timer)?;
+            cmd = st.cut("shadow map")?;
             self.raster
                 .record_gbuffer(ctx, cmd, &scene.all, view_proj, &g, &mut timer)?;
+            cmd = st.cut("G-buffer")?;
             // Hole creation restricted to chosen objects starts from their own shadow maps.
             let restricted = match (&scene.split, &split_shadows) {
                 (Some((objects, rest)), Some((so, sr))) => {
                     self.raster.record_shadow(ctx, cmd, objects, light_vp, so, &mut timer)?;
                     self.raster.record_shadow(ctx, cmd, rest, light_vp, sr, &mut timer)?;
+                    cmd = st.cut("object shadow maps")?;
                     Some((so, sr))
                 }
                 _ => None,
@@ -366,6 +375,7 @@ impl ShaftRenderer {
                         .record_closing(ctx, cmd, input(cur), &maps[0], &maps[1], r, &mut timer)?,
                 );
                 cur = Some(1);
+                cmd = st.cut("hole filling (2D closing)")?;
             }
             if let Some(e) = occ.epipolar {
                 let out = if cur == Some(1) { 3 } else { 1 };
@@ -392,6 +402,7 @@ impl ShaftRenderer {
                     )?,
                 });
                 cur = Some(out);
+                cmd = st.cut("epipolar enhancement")?;
             }
             if let (Some(p), Some(t)) = (&occ.holes, &tables) {
                 barrier(dev, cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ);
@@ -433,9 +444,11 @@ impl ShaftRenderer {
                     }
                 }
                 cur = Some(5);
+                cmd = st.cut("hole creation")?;
             }
             barrier(dev, cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ);
             self.record_ray_params(ctx, cmd, &frame_buf, &g.depth, &ray_len, &lin_depth, &mut keep)?;
+            cmd = st.cut("ray parameters")?;
             if let (Some(hs), Some((params, low_len, low_lin, low_h))) = (&extras.hetero, &low) {
                 if hs.downsample == 1 {
                     recorded2.push(
@@ -455,6 +468,7 @@ impl ShaftRenderer {
                     );
                 }
                 barrier(dev, cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ);
+                cmd = st.cut("heterogeneity")?;
             }
             scatter_index = cur;
             let scatter_map = input(cur);
@@ -466,9 +480,14 @@ impl ShaftRenderer {
                 }
                 None => s.record_naive(ctx, cmd, &frame_buf, scatter_map, &g.depth, &vis, &mut timer, &mut keep)?,
             }
+            cmd = st.cut(match opts.visibility {
+                Visibility::MinMax => "visibility (min-max mipmaps)",
+                Visibility::Naive(_) => "visibility (naive)",
+            })?;
             if let Some(tf) = extras.tf {
                 recorded2.push(self.tf.record(ctx, cmd, &vis, &lin_depth, tf, &tint, &mut timer)?);
                 barrier(dev, cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ);
+                cmd = st.cut("TF lookup")?;
             }
             s.record_composite(
                 ctx,
@@ -482,9 +501,12 @@ impl ShaftRenderer {
                 &out,
                 &mut timer,
                 &mut keep,
-            )
+            )?;
+            st.cut("composite")?;
+            Ok(())
         })?;
         drop(recorded);
+        let wall: Vec<Timing> = wall.into_iter().map(|(name, ms)| Timing { name, ms }).collect();
         drop(recorded2);
         let timings = timer.results()?;
         let color: Vec<[f32; 4]> = ctx.readback(&mut out, 0, n)?;
@@ -500,6 +522,7 @@ impl ShaftRenderer {
             hetero: None,
             tint: None,
             timings,
+            wall,
         };
         if opts.intermediates {
             let mut shadow = shadow;
