@@ -240,6 +240,8 @@ fn occluder_manipulations_change_only_the_scattering() {
                     visibility: Visibility::MinMax,
                     occluders: occ,
                     intermediates: true,
+                    // Cut into separate submissions: the result must not depend on it.
+                    stage_wall: true,
                 },
             )
         };
