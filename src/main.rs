@@ -81,6 +81,9 @@ enum BenchCommand {
     Raycast(cli::bench_cmds::BenchRaycastArgs),
     /// Canonical view (both passes) vs the plain view of a city, side by side, and prep time.
     City(cli::city_cmds::BenchCityArgs),
+    /// Light-shaft stages: min-max vs naive visibility, 1D epipolar vs 2D closure,
+    /// heterogeneity steps and resolution, per-stage times.
+    Shafts(cli::shafts_cmds::BenchShaftsArgs),
 }
 
 fn main() -> ExitCode {
@@ -97,6 +100,7 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::Build(a)) => cli::bench_cmds::bench_build(&a),
         Command::Bench(BenchCommand::Raycast(a)) => cli::bench_cmds::bench_raycast(&a),
         Command::Bench(BenchCommand::City(a)) => cli::city_cmds::bench_city(&a),
+        Command::Bench(BenchCommand::Shafts(a)) => cli::shafts_cmds::bench_shafts(&a),
         Command::City(c) => cli::city_cmds::city_cmd(&c),
         Command::Shafts(a) => cli::shafts_cmds::shafts_cmd(&a),
     };

@@ -364,3 +364,224 @@ impl HeteroInput {
         Ok(Self { noise, blend, bounds })
     }
 }
+
+#[derive(Args)]
+pub struct BenchShaftsArgs {
+    /// Scenes (default: ../shared/data/mesh/Sponza_LowPoly.gltf and the tree).
+    pub scenes: Vec<PathBuf>,
+    #[arg(long, default_value = "480x270", value_parser = parse_size)]
+    pub size: (u32, u32),
+    #[arg(long, default_value_t = 1024)]
+    pub shadow_size: u32,
+    /// Naive ray-marching steps of the comparison (seed: 1024).
+    #[arg(long, default_value_t = 1024)]
+    pub naive: u32,
+    /// Closure kernel in texels: 2D radius (k − 1)/2 vs the 1D epipolar kernel k.
+    #[arg(long, default_value_t = 41)]
+    pub kernel: u32,
+    /// Heterogeneity steps compared with the default 64.
+    #[arg(long, default_value_t = 2048)]
+    pub hetero_steps: u32,
+    #[arg(long, default_value_t = 128)]
+    pub hetero_size: u32,
+    /// Runs per configuration (the median is reported).
+    #[arg(long, default_value_t = 3)]
+    pub repeats: usize,
+    #[arg(long, default_value = "auto")]
+    pub device: DeviceSelector,
+    #[arg(long, default_value = "out/bench_shafts.json")]
+    pub json: PathBuf,
+}
+
+/// A camera and light for a benchmark scene: the Sponza atrium from its west end (sun
+/// through the roof opening), anything else from outside at a third of its height.
+fn bench_view(path: &std::path::Path, scene: &ShaftScene, size: (u32, u32)) -> Result<(Camera, Vec3, f32)> {
+    let (lo, hi) = scene.bounds();
+    let (c, e) = ((lo + hi) * 0.5, hi - lo);
+    let name = path.to_string_lossy().to_ascii_lowercase();
+    let (eye, target) = if name.contains("sponza") {
+        (
+            Vec3::new(lo.x + 0.18 * e.x, lo.y + 0.24 * e.y, c.z + 0.02 * e.z),
+            Vec3::new(hi.x - 0.3 * e.x, lo.y + 0.45 * e.y, c.z - 0.03 * e.z),
+        )
+    } else {
+        let r = e.max_element();
+        (
+            Vec3::new(c.x + 1.05 * r, lo.y + 0.2 * e.y, c.z + 1.05 * r),
+            Vec3::new(c.x, lo.y + 0.5 * e.y, c.z),
+        )
+    };
+    let cam = Camera::look_at(eye, target, Vec3::Y, 60.0, size.0, size.1)?;
+    Ok((cam, Vec3::new(0.3, 1.0, 0.12), 0.75 / e.length()))
+}
+
+fn stage_ms(out: &vastworld::passes::shafts::render::ShaftOutput, name: &str) -> f64 {
+    out.wall.iter().filter(|t| t.name == name).map(|t| t.ms).sum()
+}
+
+pub fn bench_shafts(a: &BenchShaftsArgs) -> Result<()> {
+    use vastworld::passes::shafts::render::ShaftOutput;
+    if a.repeats == 0 || a.repeats > 100 {
+        bail!("--repeats {}: 1..=100", a.repeats);
+    }
+    if a.kernel < 3 || a.kernel % 2 == 0 || a.kernel > a.shadow_size {
+        bail!("--kernel {}: odd, ≥ 3 and ≤ the shadow-map size", a.kernel);
+    }
+    let scenes = if a.scenes.is_empty() {
+        let d = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/mesh");
+        vec![d.join("Sponza_LowPoly.gltf"), d.join("tree/scene.gltf")]
+    } else {
+        a.scenes.clone()
+    };
+    let ctx = context(&a.device, false)?;
+    let r = ShaftRenderer::new(&ctx)?;
+    println!(
+        "GPU: {} — stage times are host wall times of separate submissions (median of {}), {}x{}, shadow map {}²",
+        ctx.info().name,
+        a.repeats,
+        a.size.0,
+        a.size.1,
+        a.shadow_size
+    );
+    let mut rows = Vec::new();
+    for path in &scenes {
+        let scene = load_scene(path)?;
+        let gs = r.upload(&ctx, &scene, &[])?;
+        let (cam, light, sigma) = bench_view(path, &scene, a.size)?;
+        let (lo, hi) = scene.bounds();
+        let mut f = ShaftFrame::new(cam, light, lo, hi)?;
+        f.medium.sigma_t = sigma;
+        let pad = (hi - lo) * 0.01;
+        let bounds = Bounds {
+            min: lo - pad,
+            max: hi + pad,
+        };
+        let noise = NoiseVolume::perlin(a.hetero_size, 8.0, 17)?;
+        let blend = BlendVolumes::new(a.hetero_size.min(128), 0.5, 1.0, 1.0)?;
+        let vols = GpuHeteroVolumes::upload(&ctx, &noise, &blend)?;
+        let median_run = |opts: &ShaftOptions, extras: &ShaftExtras<'_>| -> Result<Vec<ShaftOutput>> {
+            (0..a.repeats)
+                .map(|_| Ok(r.render_with(&ctx, &gs, &f, opts, extras)?))
+                .collect()
+        };
+        let med = |outs: &[ShaftOutput], name: &str| {
+            let mut v: Vec<f64> = outs.iter().map(|o| stage_ms(o, name)).collect();
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        };
+        let base = ShaftOptions {
+            shadow_size: a.shadow_size,
+            stage_wall: true,
+            ..Default::default()
+        };
+        let none = ShaftExtras::default();
+        let pb = indicatif::ProgressBar::new(8);
+        pb.set_message(path.display().to_string());
+        let full = median_run(&base, &none)?;
+        pb.inc(1);
+        let naive = median_run(
+            &ShaftOptions {
+                visibility: Visibility::Naive(a.naive),
+                ..base.clone()
+            },
+            &none,
+        )?;
+        pb.inc(1);
+        let radius = ((a.kernel - 1) / 2) as f32;
+        let fill = median_run(
+            &ShaftOptions {
+                occluders: Occluders {
+                    fill: Some(radius),
+                    ..Default::default()
+                },
+                ..base.clone()
+            },
+            &none,
+        )?;
+        pb.inc(1);
+        let epi = median_run(
+            &ShaftOptions {
+                occluders: Occluders {
+                    epipolar: Some(Epipolar::Close(a.kernel)),
+                    ..Default::default()
+                },
+                ..base.clone()
+            },
+            &none,
+        )?;
+        pb.inc(1);
+        let mut hetero = Vec::new();
+        for (steps, down) in [(64, 1), (a.hetero_steps, 1), (64, 2), (64, 4)] {
+            let extras = ShaftExtras {
+                tf: None,
+                hetero: Some(HeteroStage {
+                    volumes: &vols,
+                    bounds,
+                    steps,
+                    downsample: down,
+                    sigma: 0.01,
+                }),
+            };
+            hetero.push(((steps, down), med(&median_run(&base, &extras)?, "heterogeneity")));
+            pb.inc(1);
+        }
+        pb.finish_and_clear();
+        let vis_mm = med(&full, "visibility (min-max mipmaps)");
+        let vis_naive = med(&naive, "visibility (naive)");
+        let c2 = med(&fill, "hole filling (2D closing)");
+        let c1 = med(&epi, "epipolar enhancement");
+        println!("\n{}", path.display());
+        println!("  per stage (min-max visibility frame):");
+        let stages: Vec<(String, f64)> = full[0]
+            .wall
+            .iter()
+            .map(|t| (t.name.clone(), med(&full, &t.name)))
+            .collect();
+        for (n, ms) in &stages {
+            println!("    {n:<36} {ms:>10.2} ms");
+        }
+        println!(
+            "  visibility: naive {} steps {vis_naive:.2} ms vs min-max {vis_mm:.2} ms: {:.1}x (target ≥ 10x)",
+            a.naive,
+            vis_naive / vis_mm
+        );
+        println!(
+            "  closing at kernel {}: 2D (r = {radius}) {c2:.2} ms vs 1D epipolar {c1:.2} ms: {:.1}x (target ≥ 10x)",
+            a.kernel,
+            c2 / c1
+        );
+        let h64 = hetero[0].1;
+        println!(
+            "  heterogeneity: 64 steps {h64:.2} ms vs {} steps {:.2} ms: {:.1}x; at 1/4 pixels {:.2} ms, 1/16 {:.2} ms (incl. upsampling)",
+            a.hetero_steps,
+            hetero[1].1,
+            hetero[1].1 / h64,
+            hetero[2].1,
+            hetero[3].1
+        );
+        rows.push(serde_json::json!({
+            "scene": path.display().to_string(),
+            "stages_ms": stages,
+            "visibility_naive_ms": vis_naive, "visibility_minmax_ms": vis_mm, "visibility_ratio": vis_naive / vis_mm,
+            "closing_2d_ms": c2, "closing_epipolar_ms": c1, "closing_ratio": c2 / c1,
+            "hetero_64_ms": h64, "hetero_many_ms": hetero[1].1, "hetero_ratio": hetero[1].1 / h64,
+            "hetero_quarter_ms": hetero[2].1, "hetero_sixteenth_ms": hetero[3].1,
+        }));
+    }
+    let report = serde_json::json!({
+        "device": ctx.info().name, "size": [a.size.0, a.size.1], "shadow_size": a.shadow_size,
+        "naive_steps": a.naive, "kernel": a.kernel, "hetero_steps": a.hetero_steps, "repeats": a.repeats,
+        "rows": rows,
+    });
+    if let Some(dir) = a.json.parent() {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let json = a.json.clone();
+    image_io::write_atomic(
+        &a.json,
+        |w| serde_json::to_writer_pretty(w, &report).map_err(std::io::Error::other),
+        |source| image_io::ImageIoError::Io { path: json, source },
+    )?;
+    println!("\nwrote {}", a.json.display());
+    Ok(())
+}
