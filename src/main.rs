@@ -280,5 +280,6 @@ fn demo(gpu: &GpuArgs, out: &Path) -> Result<()> {
         camera_path: None,
     })?;
     cli::city_cmds::demo_city(&gpu.device, out)?;
+    cli::shafts_cmds::demo_shafts(&gpu.device, out)?;
     Ok(())
 }

@@ -250,6 +250,9 @@ pub fn shafts_cmd(a: &ShaftArgs) -> Result<()> {
         .map(|h| GpuHeteroVolumes::upload(&ctx, &h.noise, &h.blend))
         .transpose()?;
     println!("GPU: {}; {} triangles", ctx.info().name, scene.indices.len() / 3);
+    if a.timings && !a.stage_wall && ctx.info().device_type == vastworld::gpu::vk::PhysicalDeviceType::CPU {
+        eprintln!("note: on a CPU device timestamps behind rasterization read near zero; add --stage-wall");
+    }
     for (i, f) in frames.iter().enumerate() {
         let extras = ShaftExtras {
             tf: gtf.as_ref(),
@@ -584,4 +587,60 @@ pub fn bench_shafts(a: &BenchShaftsArgs) -> Result<()> {
     )?;
     println!("\nwrote {}", a.json.display());
     Ok(())
+}
+
+/// `make demo`: light shafts of the embedded courtyard, sun through the trees and arches:
+/// physically based (out/courtyard_shafts.png) and stylized — holes filled, silhouettes
+/// dilated along epipolar lines, noise holes, a sunset transfer function
+/// (out/courtyard_shafts_stylized.png).
+pub fn demo_shafts(device: &DeviceSelector, out: &std::path::Path) -> Result<()> {
+    let tf = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/shafts/sunset_tf.json");
+    let base = ShaftArgs {
+        scene: PathBuf::from("@courtyard"),
+        light_dir: Vec3::new(0.5, 0.8, -0.4),
+        eye: Some(Vec3::new(8.0, 3.0, 9.0)),
+        target: Some(Vec3::new(0.0, 2.0, 0.0)),
+        up: Vec3::Y,
+        fovy: 60.0,
+        size: (480, 320),
+        shadow_size: 1024,
+        naive: None,
+        sigma_t: 0.12,
+        albedo: 0.8,
+        g: 0.6,
+        light_radiance: 5.0,
+        sun: 2.5,
+        bias: 2e-3,
+        fill: None,
+        epipolar_dilate: None,
+        epipolar_close: None,
+        holes: None,
+        holes_grid: 8.0,
+        holes_seed: 1,
+        holes_angle: None,
+        holes_materials: vec![],
+        tf: None,
+        time: 0.0,
+        hetero: None,
+        hetero_steps: 64,
+        hetero_res: 2,
+        hetero_size: 128,
+        hetero_blend: Vec3::new(0.5, 1.0, 1.0),
+        camera_path: None,
+        device: device.clone(),
+        validation: true,
+        timings: false,
+        stage_wall: true,
+        exr: None,
+        output: out.join("courtyard_shafts.png"),
+    };
+    shafts_cmd(&base)?;
+    shafts_cmd(&ShaftArgs {
+        fill: Some(2.0),
+        epipolar_dilate: Some(10),
+        holes: Some((2.0, 4, 0.5, 0.35)),
+        tf: Some(tf),
+        output: out.join("courtyard_shafts_stylized.png"),
+        ..base.clone()
+    })
 }
