@@ -348,3 +348,122 @@ fn city_prep_and_render_and_bad_city_input() {
     assert!(!o.status.success());
     assert!(text(&o).contains("--canonical-angle"), "{}", text(&o));
 }
+
+/// `vastworld shafts` end to end on the courtyard: stylization flags, a TF, heterogeneity
+/// strokes and a light map optimized from a painted mask; and bad inputs.
+#[test]
+fn shafts_stylized_and_lightmap_and_bad_input() {
+    let dir = tempfile::tempdir().unwrap();
+    let repo = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let tf = repo.join("examples/shafts/sunset_tf.json");
+    let strokes = repo.join("examples/shafts/strokes.json");
+    let png = dir.path().join("s.png");
+    let base = [
+        "shafts",
+        "@courtyard",
+        "--eye",
+        "8,3,9",
+        "--target",
+        "0,2,0",
+        "--size",
+        "64x40",
+        "--shadow-size",
+        "128",
+        "--validation",
+    ];
+    let mut args: Vec<&str> = base.to_vec();
+    args.extend([
+        "--fill",
+        "2",
+        "--epipolar-close",
+        "5",
+        "--holes",
+        "2,3,0.5,0.4",
+        "--tf",
+        tf.to_str().unwrap(),
+        "--hetero",
+        strokes.to_str().unwrap(),
+        "--hetero-size",
+        "16",
+        "--stage-wall",
+        "-o",
+        png.to_str().unwrap(),
+    ]);
+    let o = run(&args);
+    assert!(o.status.success(), "{}", text(&o));
+    let t = text(&o);
+    for stage in [
+        "hole filling",
+        "epipolar enhancement",
+        "hole creation",
+        "heterogeneity",
+        "TF lookup",
+    ] {
+        assert!(t.contains(stage), "stage `{stage}` timed: {t}");
+    }
+    assert_eq!(image::open(&png).unwrap().width(), 64);
+
+    // A light map from a painted mask: the left half of the view asks for bright shafts.
+    let mask = dir.path().join("mask.png");
+    let mut img = image::RgbaImage::new(32, 20);
+    for (i, _, p) in img.enumerate_pixels_mut() {
+        *p = if i < 16 {
+            image::Rgba([255, 255, 255, 255])
+        } else {
+            image::Rgba([0, 0, 0, 0])
+        };
+    }
+    img.save(&mask).unwrap();
+    let spec = dir.path().join("lm.json");
+    std::fs::write(
+        &spec,
+        r#"{"lightmap_size": 8, "steps": 16, "iterations": 50,
+            "views": [{"eye": [8, 3, 9], "target": [0, 2, 0], "mask": "mask.png", "scale": 0.3}]}"#,
+    )
+    .unwrap();
+    let mut args: Vec<&str> = base.to_vec();
+    args.extend([
+        "--lightmap-strokes",
+        spec.to_str().unwrap(),
+        "-o",
+        png.to_str().unwrap(),
+    ]);
+    let o = run(&args);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(
+        text(&o).contains("light map 8x8 from 320 constraint pixels in 1 views: CG"),
+        "{}",
+        text(&o)
+    );
+
+    // Bad input.
+    std::fs::write(
+        &spec,
+        r#"{"views": [{"eye": [8, 3, 9], "target": [0, 2, 0], "mask": "nope.png"}]}"#,
+    )
+    .unwrap();
+    let o = run(&args);
+    assert!(!o.status.success() && text(&o).contains("nope.png"), "{}", text(&o));
+    let bad_tf = dir.path().join("tf.json");
+    std::fs::write(
+        &bad_tf,
+        r#"{"width": 8, "height": 4, "layers": [{"blend": "alpha", "layer": {"type": "plasma"}}]}"#,
+    )
+    .unwrap();
+    let mut args: Vec<&str> = base.to_vec();
+    args.extend(["--tf", bad_tf.to_str().unwrap(), "-o", png.to_str().unwrap()]);
+    let o = run(&args);
+    assert!(!o.status.success() && text(&o).contains("tf.json"), "{}", text(&o));
+    for (flag, value, want) in [
+        ("--light-dir", "0,0,0", "light direction"),
+        ("--fill", "500", "radius"),
+        ("--sigma-t", "NaN", "sigma_t"),
+        ("--holes", "2,3,0.5", "f,o,p,h"),
+    ] {
+        let mut args: Vec<&str> = base.to_vec();
+        args.extend([flag, value, "-o", png.to_str().unwrap()]);
+        let o = run(&args);
+        assert!(!o.status.success(), "{flag} {value} must fail");
+        assert!(text(&o).contains(want), "{flag} {value}: {}", text(&o));
+    }
+}

@@ -189,7 +189,7 @@ fn shaft_stages_match_their_cpu_references() {
                 albedo: ga,
                 normal: gn,
             };
-            let cc = composite(&f, &gpu_shadow, &g, &gv, None, None);
+            let cc = composite(&f, &gpu_shadow, &g, &gv, None, None, None);
             let bad = out
                 .color
                 .iter()
@@ -357,6 +357,7 @@ fn transfer_function_and_heterogeneity_in_the_frame() {
         let vols = GpuHeteroVolumes::upload(ctx, &noise, &blend)?;
         for down in [1u32, 2, 4] {
             let extras = ShaftExtras {
+                lightmap: None,
                 tf: Some(&gtf),
                 hetero: Some(HeteroStage {
                     volumes: &vols,
@@ -415,6 +416,68 @@ fn transfer_function_and_heterogeneity_in_the_frame() {
                 "downsample {down}: the painted intensity shows ({spread})"
             );
         }
+        Ok(())
+    });
+}
+
+/// Scattering with a light map: the GPU in-scattering S of every pixel equals the CPU
+/// light-transport operator T applied to the same light map (the operator the CG solve
+/// inverts), and the composite uses Lᵢ·S.
+#[test]
+fn lightmap_scattering_matches_the_transport_operator() {
+    use vastworld::passes::shafts::gpu_map::GpuMap;
+    use vastworld::passes::shafts::lightmap::{LightTransport, rays_from_pixels};
+    use vastworld::passes::shafts::render::ShaftExtras;
+    let scene = roof_scene();
+    let (w, h, size, n, steps) = (48u32, 32u32, 128u32, 8u32, 24u32);
+    let f = frame(&scene, w, h);
+    let x = Map::from_fn(n, n, |i, j| 0.25 + ((i * 7 + j * 3) % 5) as f32 * 0.4).unwrap();
+    gpu_test("lightmap_scattering_matches_the_transport_operator", |ctx| {
+        let r = ShaftRenderer::new(ctx)?;
+        let gs = r.upload(ctx, &scene, &[])?;
+        let gx = GpuMap::upload(ctx, "light map", &x)?;
+        let extras = ShaftExtras {
+            lightmap: Some((&gx, steps)),
+            ..Default::default()
+        };
+        let opts = ShaftOptions {
+            shadow_size: size,
+            intermediates: true,
+            ..Default::default()
+        };
+        let out = r.render_with(ctx, &gs, &f, &opts, &extras)?;
+        let depth = out.depth.unwrap();
+        let ray_len = Map::from_fn(w, h, |i, j| f.ray_length(i, j, depth.get(i, j))).unwrap();
+        let pixels: Vec<(u32, u32)> = (0..h).flat_map(|j| (0..w).map(move |i| (i, j))).collect();
+        let sm = ShadowMap {
+            light: f.light,
+            depth: out.scatter_shadow.unwrap(),
+        };
+        let lt = LightTransport::new(
+            &sm,
+            f.medium,
+            n,
+            n,
+            steps,
+            f.bias,
+            rays_from_pixels(&f.camera, &ray_len, &pixels).unwrap(),
+        )
+        .unwrap();
+        let want = lt.apply(&x.data);
+        let got = out.lm_scatter.unwrap();
+        let scale = want.iter().cloned().fold(0.0f32, f32::max);
+        assert!(scale > 0.0, "the light map lights the medium");
+        let bad = got
+            .data
+            .iter()
+            .zip(&want)
+            .filter(|(g, c)| (**g - **c).abs() > 1e-3 * scale)
+            .count();
+        assert!(
+            bad * 100 <= want.len(),
+            "{bad} of {} pixels differ from T x",
+            want.len()
+        );
         Ok(())
     });
 }

@@ -2,7 +2,8 @@
 // Final image: the surface, lit by the sun through the ORIGINAL shadow map and attenuated
 // by the medium, plus single scattering (Eq. 5.2) = ρ·p(g, cos θ)·Lᵢ·(1 − e^(−σt s))·V̄
 // with V̄ from the (possibly manipulated) scattering shadow map, tinted per pixel by the
-// transfer-function color and scaled by the heterogeneity term. CPU twin:
+// transfer-function color and scaled by the heterogeneity term (or, with a light map, its
+// in-scattering S times Lᵢ). CPU twin:
 // composite::composite.
 #extension GL_GOOGLE_include_directive : require
 #include "shafts_frame.glsl"
@@ -17,6 +18,9 @@ layout(std430, binding = 5) readonly buffer VisBuf { float vis[]; };
 layout(std430, binding = 6) readonly buffer TintBuf { vec4 tint[]; };   // rgb per pixel
 layout(std430, binding = 7) readonly buffer HeteroBuf { float hetero[]; };
 layout(std430, binding = 8) writeonly buffer OutBuf { vec4 color[]; };
+// With a light map (shading.z = 1): the in-scattering S per pixel, used instead of
+// (1 − e^(−σt s))·ρ·f·V̄ (scatter_lightmap.comp).
+layout(std430, binding = 9) readonly buffer LightMapScatterBuf { float lm_scatter[]; };
 
 const float PI = 3.14159265358979;
 
@@ -49,6 +53,7 @@ void main() {
     float dd = 1.0 + g * g - 2.0 * g * cos_t;
     float phase = (1.0 - g * g) / (4.0 * PI * dd * sqrt(dd));
     float transmit = exp(-sigma * s);
-    float scatter = rho * phase * le * (1.0 - transmit) * vis[o] * hetero[o];
+    float scatter = frame.shading.z != 0.0 ? le * lm_scatter[o] * hetero[o]
+                                           : rho * phase * le * (1.0 - transmit) * vis[o] * hetero[o];
     color[o] = vec4(surface * transmit + scatter * tint[o].rgb, 1.0);
 }

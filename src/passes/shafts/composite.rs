@@ -10,7 +10,9 @@ use super::scatter::hg_phase;
 use super::scene_raster::CpuGBuffer;
 use super::shadow_map::lit_at;
 
-/// Linear RGBA per pixel. `tint` (rgb per pixel) and `hetero` default to white and 1.
+/// Linear RGBA per pixel. `tint` (rgb per pixel) and `hetero` default to white and 1;
+/// `lm_scatter` (the light-map in-scattering S per pixel) replaces the homogeneous
+/// in-scattering by Lᵢ·S.
 pub fn composite(
     f: &ShaftFrame,
     surface_shadow: &Map,
@@ -18,6 +20,7 @@ pub fn composite(
     vis: &Map,
     tint: Option<&[Vec4]>,
     hetero: Option<&Map>,
+    lm_scatter: Option<&Map>,
 ) -> Vec<Vec4> {
     let cam = &f.camera;
     let l = f.light.dir;
@@ -38,7 +41,10 @@ pub fn composite(
             let m = &f.medium;
             let transmit = (-m.sigma_t * s).exp();
             let h = hetero.map_or(1.0, |h| h.data[o]);
-            let scatter = m.albedo * hg_phase(m.g, dir.dot(l)) * f.light_radiance * (1.0 - transmit) * vis.data[o] * h;
+            let scatter = match lm_scatter {
+                Some(lm) => f.light_radiance * lm.data[o] * h,
+                None => m.albedo * hg_phase(m.g, dir.dot(l)) * f.light_radiance * (1.0 - transmit) * vis.data[o] * h,
+            };
             let tint = tint.map_or(Vec3::ONE, |t| t[o].truncate());
             out.push((surface * transmit + scatter * tint).extend(1.0));
         }

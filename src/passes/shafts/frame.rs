@@ -83,7 +83,9 @@ impl ShaftFrame {
         d / self.camera.ray_dir(i, j).dot(self.camera.forward)
     }
 
-    pub fn gpu(&self, shadow_size: u32, steps: u32) -> GpuShaftFrame {
+    /// The shader's view of the frame; `lightmap`: the composite takes the light-map
+    /// in-scattering instead of the homogeneous one.
+    pub fn gpu(&self, shadow_size: u32, steps: u32, lightmap: bool) -> GpuShaftFrame {
         let c = &self.camera;
         GpuShaftFrame {
             light_vp: self.light.view_proj.to_cols_array(),
@@ -99,7 +101,7 @@ impl ShaftFrame {
                 self.medium.g,
                 self.light_radiance,
             ],
-            shading: [self.sun, self.ambient, 0.0, 0.0],
+            shading: [self.sun, self.ambient, lightmap as u32 as f32, 0.0],
             sky: self.sky.extend(0.0).into(),
         }
     }

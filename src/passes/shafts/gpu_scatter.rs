@@ -56,7 +56,7 @@ struct BuildPush {
 pub struct ScatterPasses {
     l4: DescriptorSetLayout,
     l5: DescriptorSetLayout,
-    l9: DescriptorSetLayout,
+    l10: DescriptorSetLayout,
     l2: DescriptorSetLayout,
     l1: DescriptorSetLayout,
     naive: ComputePipeline,
@@ -64,6 +64,7 @@ pub struct ScatterPasses {
     build: ComputePipeline,
     minmax: ComputePipeline,
     composite: ComputePipeline,
+    lightmap: ComputePipeline,
 }
 
 /// Descriptor sets that must outlive the submission they were recorded into.
@@ -77,7 +78,7 @@ impl ScatterPasses {
     pub fn new(ctx: &GpuContext) -> GpuResult<Self> {
         let st = vk::ShaderStageFlags::COMPUTE;
         let l = |n| DescriptorSetLayout::storage_buffers(ctx, n, st);
-        let (l1, l2, l4, l5, l9) = (l(1)?, l(2)?, l(4)?, l(5)?, l(9)?);
+        let (l1, l2, l4, l5, l10) = (l(1)?, l(2)?, l(4)?, l(5)?, l(10)?);
         let none = Specialization::default();
         let build_push = std::mem::size_of::<BuildPush>() as u32;
         Ok(Self {
@@ -85,12 +86,13 @@ impl ScatterPasses {
             seed: ComputePipeline::new(ctx, shaders::SHAFTS_MINMAX_SEED_COMP, &[&l2], 4, &none)?,
             build: ComputePipeline::new(ctx, shaders::SHAFTS_MINMAX_BUILD_COMP, &[&l1], build_push, &none)?,
             minmax: ComputePipeline::new(ctx, shaders::SHAFTS_VISIBILITY_MINMAX_COMP, &[&l5], 0, &none)?,
-            composite: ComputePipeline::new(ctx, shaders::SHAFTS_COMPOSITE_COMP, &[&l9], 0, &none)?,
+            composite: ComputePipeline::new(ctx, shaders::SHAFTS_COMPOSITE_COMP, &[&l10], 0, &none)?,
+            lightmap: ComputePipeline::new(ctx, shaders::SHAFTS_SCATTER_LIGHTMAP_COMP, &[&l5], 12, &none)?,
             l1,
             l2,
             l4,
             l5,
-            l9,
+            l10,
         })
     }
 
@@ -218,13 +220,14 @@ impl ScatterPasses {
         vis: &GpuMap,
         tint: &Buffer,
         hetero: &GpuMap,
+        lm_scatter: &GpuMap,
         out: &Buffer,
         timer: &mut GpuTimer,
         keep: &mut KeepAlive,
     ) -> GpuResult<()> {
         let set = DescriptorSet::new(
             ctx,
-            &self.l9,
+            &self.l10,
             &[
                 Binding::Buffer(frame),
                 Binding::Buffer(&surface_shadow.buffer),
@@ -235,6 +238,7 @@ impl ScatterPasses {
                 Binding::Buffer(tint),
                 Binding::Buffer(&hetero.buffer),
                 Binding::Buffer(out),
+                Binding::Buffer(&lm_scatter.buffer),
             ],
         )?;
         let t = timer.begin(cmd, "composite")?;
@@ -242,6 +246,48 @@ impl ScatterPasses {
         unsafe { ctx.device().cmd_dispatch(cmd, groups(g.width), groups(g.height), 1) };
         barrier(ctx.device(), cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ);
         timer.end(cmd, t);
+        keep.push(set);
+        Ok(())
+    }
+}
+
+impl ScatterPasses {
+    /// In-scattering with light map `x` (`x.width`×`x.height` over the light's view) into
+    /// `out`, `steps` midpoint steps per ray, shadowed by `shadow`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn record_lightmap_scatter(
+        &self,
+        ctx: &GpuContext,
+        cmd: vk::CommandBuffer,
+        frame: &Buffer,
+        shadow: &GpuMap,
+        depth: &GpuMap,
+        x: &GpuMap,
+        steps: u32,
+        out: &GpuMap,
+        timer: &mut GpuTimer,
+        keep: &mut KeepAlive,
+    ) -> GpuResult<()> {
+        if steps == 0 || steps > 1 << 16 {
+            return Err(GpuError::Invalid(format!("light-map steps {steps}: 1..=65536")));
+        }
+        let set = DescriptorSet::new(
+            ctx,
+            &self.l5,
+            &[
+                Binding::Buffer(frame),
+                Binding::Buffer(&shadow.buffer),
+                Binding::Buffer(&depth.buffer),
+                Binding::Buffer(&x.buffer),
+                Binding::Buffer(&out.buffer),
+            ],
+        )?;
+        let t = timer.begin(cmd, "scattering with the light map")?;
+        self.lightmap.bind(cmd, &[set.raw]);
+        self.lightmap.layout.push(cmd, &[x.width, x.height, steps]);
+        unsafe { ctx.device().cmd_dispatch(cmd, groups(out.width), groups(out.height), 1) };
+        timer.end(cmd, t);
+        barrier(ctx.device(), cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ);
         keep.push(set);
         Ok(())
     }

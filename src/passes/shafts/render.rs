@@ -96,6 +96,8 @@ pub struct ShaftOutput {
     /// The heterogeneity term and the TF tint per pixel.
     pub hetero: Option<Map>,
     pub tint: Option<Vec<Vec4>>,
+    /// The light-map in-scattering S per pixel (with a light map).
+    pub lm_scatter: Option<Map>,
     pub timings: Vec<Timing>,
     /// Host time of each separately submitted stage (with `stage_wall`).
     pub wall: Vec<Timing>,
@@ -107,6 +109,9 @@ pub struct ShaftOutput {
 pub struct ShaftExtras<'a> {
     pub tf: Option<&'a GpuTf>,
     pub hetero: Option<HeteroStage<'a>>,
+    /// A light map (e.g. optimized from painted strokes) scaling the light per texel of the
+    /// light's view, and the ray-marching steps of its in-scattering.
+    pub lightmap: Option<(&'a GpuMap, u32)>,
 }
 
 /// Heterogeneity (seed §5.4.3): the average of the blended noise along each ray,
@@ -269,7 +274,7 @@ impl ShaftRenderer {
         let frame_buf = ctx.buffer_from(
             "shaft frame",
             vk::BufferUsageFlags::STORAGE_BUFFER,
-            std::slice::from_ref(&frame.gpu(size, steps)),
+            std::slice::from_ref(&frame.gpu(size, steps, extras.lightmap.is_some())),
         )?;
         let shadow = ShadowTarget::new(ctx, size)?;
         let g = GBuffer::new(ctx, w, h)?;
@@ -281,6 +286,10 @@ impl ShaftRenderer {
         let tint = GpuRgbaMap::upload(ctx, "scatter tint", w, h, &vec![[1.0f32; 4]; n])?;
         let hetero = GpuMap::upload(ctx, "heterogeneity", &Map::new(w, h, 1.0).map_err(gpu_err)?)?;
         let ray_len = GpuMap::new(ctx, "ray length", w, h)?;
+        let lm_scatter = match extras.lightmap {
+            Some(_) => GpuMap::new(ctx, "light-map in-scattering", w, h)?,
+            None => GpuMap::upload(ctx, "light-map in-scattering", &Map::new(1, 1, 0.0).map_err(gpu_err)?)?,
+        };
         let lin_depth = GpuMap::new(ctx, "linear depth", w, h)?;
         // Heterogeneity at low resolution: its camera, maps and the upsampling inputs.
         let low = match &extras.hetero {
@@ -484,6 +493,21 @@ impl ShaftRenderer {
                 Visibility::MinMax => "visibility (min-max mipmaps)",
                 Visibility::Naive(_) => "visibility (naive)",
             })?;
+            if let Some((x, lm_steps)) = extras.lightmap {
+                s.record_lightmap_scatter(
+                    ctx,
+                    cmd,
+                    &frame_buf,
+                    scatter_map,
+                    &g.depth,
+                    x,
+                    lm_steps,
+                    &lm_scatter,
+                    &mut timer,
+                    &mut keep,
+                )?;
+                cmd = st.cut("scattering with the light map")?;
+            }
             if let Some(tf) = extras.tf {
                 recorded2.push(self.tf.record(ctx, cmd, &vis, &lin_depth, tf, &tint, &mut timer)?);
                 barrier(dev, cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ);
@@ -498,6 +522,7 @@ impl ShaftRenderer {
                 &vis,
                 &tint.buffer,
                 &hetero,
+                &lm_scatter,
                 &out,
                 &mut timer,
                 &mut keep,
@@ -521,6 +546,7 @@ impl ShaftRenderer {
             visibility: None,
             hetero: None,
             tint: None,
+            lm_scatter: None,
             timings,
             wall,
         };
@@ -542,6 +568,10 @@ impl ShaftRenderer {
             result.visibility = Some(vis.download(ctx)?);
             let (mut hetero, mut tint) = (hetero, tint);
             result.hetero = Some(hetero.download(ctx)?);
+            if extras.lightmap.is_some() {
+                let mut lm_scatter = lm_scatter;
+                result.lm_scatter = Some(lm_scatter.download(ctx)?);
+            }
             result.tint = Some(tint.download(ctx)?.into_iter().map(Vec4::from).collect());
         }
         Ok(result)
