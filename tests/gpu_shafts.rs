@@ -6,6 +6,7 @@ use glam::{Vec2, Vec3, Vec4};
 use vastworld::camera::Camera;
 use vastworld::gpu::testing::gpu_test;
 use vastworld::passes::shafts::composite::composite;
+use vastworld::passes::shafts::epipolar_minmax::{EpipolarMips, visibility_epipolar};
 use vastworld::passes::shafts::frame::ShaftFrame;
 use vastworld::passes::shafts::map::Map;
 use vastworld::passes::shafts::render::{ShaftOptions, ShaftRenderer, Visibility};
@@ -130,7 +131,7 @@ fn shaft_stages_match_their_cpu_references() {
         let r = ShaftRenderer::new(ctx)?;
         let gs = r.upload(ctx, &scene, &[])?;
         let bits = ctx.limits().sub_pixel_precision_bits.clamp(1, 16);
-        for vis in [Visibility::Naive(64), Visibility::MinMax] {
+        for vis in [Visibility::Naive(64), Visibility::MinMax, Visibility::Epipolar(512)] {
             let opts = ShaftOptions {
                 shadow_size: size,
                 visibility: vis,
@@ -172,15 +173,33 @@ fn shaft_stages_match_their_cpu_references() {
                 Visibility::MinMax => {
                     visibility_minmax(&sm, &MinMaxMips::build(&gpu_shadow), &f.camera, &ray_len, f.bias).unwrap()
                 }
+                Visibility::Epipolar(slices) => {
+                    let e = sm.to_texel(f.camera.eye);
+                    let mips = EpipolarMips::build(&gpu_shadow, Vec2::new(e.x, e.y), slices).unwrap();
+                    visibility_epipolar(&sm, &mips, &f.camera, &ray_len, f.bias).unwrap()
+                }
             };
             // Naive: one of 64 samples may fall on the other side of a texel edge or the
             // depth test under the GPU's fused arithmetic; min–max: float slab clipping.
             let tol = match vis {
                 Visibility::Naive(n) => 1.01 / n as f32,
-                Visibility::MinMax => 1e-3,
+                Visibility::MinMax | Visibility::Epipolar(_) => 1e-3,
             };
             let a = close(&gv.data, &cv.data, tol);
             assert!(a >= 0.99, "{vis:?}: visibility agreement {a}");
+            if let Visibility::Epipolar(_) = vis {
+                // Against the exact 2D lit fraction: only the snap to the nearest row differs.
+                let exact =
+                    visibility_minmax(&sm, &MinMaxMips::build(&gpu_shadow), &f.camera, &ray_len, f.bias).unwrap();
+                let mean: f32 =
+                    cv.data.iter().zip(&exact.data).map(|(a, b)| (a - b).abs()).sum::<f32>() / cv.data.len() as f32;
+                let near = close(&cv.data, &exact.data, 0.05);
+                eprintln!("epipolar vs exact: mean |ΔV| {mean:.2e}, {near:.4} within 0.05");
+                assert!(
+                    mean < 0.01 && near >= 0.97,
+                    "epipolar vs exact: mean {mean}, within 0.05: {near}"
+                );
+            }
             let partly = gv.data.iter().filter(|&&v| v > 0.05 && v < 0.95).count();
             assert!(partly > 50, "{vis:?}: the view sees light shafts ({partly} px)");
             // Composite from the GPU's inputs.

@@ -40,9 +40,16 @@ pub struct ShaftArgs {
     /// Shadow-map resolution (square).
     #[arg(long, default_value_t = 1024)]
     pub shadow_size: u32,
-    /// Naive ray marching with N steps instead of min–max mipmaps.
-    #[arg(long)]
+    /// V̄ by naive ray marching with N steps (the reference) instead of the default
+    /// epipolar 1D min–max trees.
+    #[arg(long, conflicts_with = "minmax_2d")]
     pub naive: Option<u32>,
+    /// V̄ by the exact 2D min–max mipmaps instead of the epipolar 1D trees.
+    #[arg(long)]
+    pub minmax_2d: bool,
+    /// Rows of the epipolar rectification (default: twice the shadow-map side).
+    #[arg(long)]
+    pub epipolar_slices: Option<u32>,
     /// Extinction σt (1/scene unit), scattering albedo ρ, Henyey–Greenstein g.
     #[arg(long, default_value_t = 0.05)]
     pub sigma_t: f32,
@@ -189,9 +196,10 @@ impl ShaftArgs {
         }
         Ok(ShaftOptions {
             shadow_size: self.shadow_size,
-            visibility: match self.naive {
-                Some(n) => Visibility::Naive(n),
-                None => Visibility::MinMax,
+            visibility: match (self.naive, self.minmax_2d) {
+                (Some(n), _) => Visibility::Naive(n),
+                (_, true) => Visibility::MinMax,
+                _ => Visibility::Epipolar(self.epipolar_slices.unwrap_or(2 * self.shadow_size).clamp(8, 65536)),
             },
             occluders: Occluders {
                 fill: self.fill,
@@ -388,6 +396,9 @@ pub struct BenchShaftsArgs {
     /// Naive ray-marching steps of the comparison (seed: 1024).
     #[arg(long, default_value_t = 1024)]
     pub naive: u32,
+    /// Rows of the epipolar 1D min–max visibility (default: twice the shadow-map side).
+    #[arg(long)]
+    pub slices: Option<u32>,
     /// Closure kernel in texels: 2D radius (k − 1)/2 vs the 1D epipolar kernel k.
     #[arg(long, default_value_t = 41)]
     pub kernel: u32,
@@ -487,7 +498,7 @@ pub fn bench_shafts(a: &BenchShaftsArgs) -> Result<()> {
             ..Default::default()
         };
         let none = ShaftExtras::default();
-        let pb = indicatif::ProgressBar::new(8);
+        let pb = indicatif::ProgressBar::new(9);
         pb.set_message(path.display().to_string());
         let full = median_run(&base, &none)?;
         pb.inc(1);
@@ -498,6 +509,46 @@ pub fn bench_shafts(a: &BenchShaftsArgs) -> Result<()> {
             },
             &none,
         )?;
+        pb.inc(1);
+        let slices = a.slices.unwrap_or(2 * a.shadow_size);
+        let epivis = median_run(
+            &ShaftOptions {
+                visibility: Visibility::Epipolar(slices),
+                intermediates: true,
+                ..base.clone()
+            },
+            &none,
+        )?;
+        let exact = r.render(
+            &ctx,
+            &gs,
+            &f,
+            &ShaftOptions {
+                intermediates: true,
+                ..base.clone()
+            },
+        )?;
+        let naive_v = r.render(
+            &ctx,
+            &gs,
+            &f,
+            &ShaftOptions {
+                intermediates: true,
+                visibility: Visibility::Naive(a.naive),
+                ..base.clone()
+            },
+        )?;
+        let diff = |x: &ShaftOutput, y: &ShaftOutput| {
+            let (p, q) = (
+                x.visibility.as_ref().expect("asked"),
+                y.visibility.as_ref().expect("asked"),
+            );
+            let d: Vec<f32> = p.data.iter().zip(&q.data).map(|(u, v)| (u - v).abs()).collect();
+            let mean = d.iter().sum::<f32>() / d.len() as f32;
+            (mean, d.iter().filter(|&&e| e > 0.05).count() as f64 / d.len() as f64)
+        };
+        let (epi_mean, epi_far) = diff(&epivis[0], &naive_v);
+        let (mm_mean, mm_far) = diff(&exact, &naive_v);
         pb.inc(1);
         let radius = ((a.kernel - 1) / 2) as f32;
         let fill = median_run(
@@ -541,6 +592,7 @@ pub fn bench_shafts(a: &BenchShaftsArgs) -> Result<()> {
         pb.finish_and_clear();
         let vis_mm = med(&full, "visibility (min-max mipmaps)");
         let vis_naive = med(&naive, "visibility (naive)");
+        let vis_epi = med(&epivis, "visibility (epipolar 1D min-max)");
         let c2 = med(&fill, "hole filling (2D closing)");
         let c1 = med(&epi, "epipolar enhancement");
         println!("\n{}", path.display());
@@ -557,6 +609,16 @@ pub fn bench_shafts(a: &BenchShaftsArgs) -> Result<()> {
             "  visibility: naive {} steps {vis_naive:.2} ms vs min-max {vis_mm:.2} ms: {:.1}x (target ≥ 10x)",
             a.naive,
             vis_naive / vis_mm
+        );
+        println!(
+            "  visibility: naive {} steps {vis_naive:.2} ms vs epipolar 1D min-max ({slices} rows, incl. rectification) {vis_epi:.2} ms: {:.1}x (target ≥ 10x)",
+            a.naive,
+            vis_naive / vis_epi
+        );
+        println!(
+            "  |V̄ − V̄ naive|: 2D min-max mean {mm_mean:.2e} ({:.2} % of pixels > 0.05), epipolar mean {epi_mean:.2e} ({:.2} % > 0.05)",
+            100.0 * mm_far,
+            100.0 * epi_far
         );
         println!(
             "  closing at kernel {}: 2D (r = {radius}) {c2:.2} ms vs 1D epipolar {c1:.2} ms: {:.1}x (target ≥ 10x)",
@@ -576,6 +638,9 @@ pub fn bench_shafts(a: &BenchShaftsArgs) -> Result<()> {
             "scene": path.display().to_string(),
             "stages_ms": stages,
             "visibility_naive_ms": vis_naive, "visibility_minmax_ms": vis_mm, "visibility_ratio": vis_naive / vis_mm,
+            "visibility_epipolar_ms": vis_epi, "epipolar_slices": slices, "visibility_epipolar_ratio": vis_naive / vis_epi,
+            "minmax_vs_naive_mean_abs": mm_mean, "epipolar_vs_naive_mean_abs": epi_mean,
+            "minmax_vs_naive_frac_over_0_05": mm_far, "epipolar_vs_naive_frac_over_0_05": epi_far,
             "closing_2d_ms": c2, "closing_epipolar_ms": c1, "closing_ratio": c2 / c1,
             "hetero_64_ms": h64, "hetero_many_ms": hetero[1].1, "hetero_ratio": hetero[1].1 / h64,
             "hetero_quarter_ms": hetero[2].1, "hetero_sixteenth_ms": hetero[3].1,
@@ -615,6 +680,8 @@ pub fn demo_shafts(device: &DeviceSelector, out: &std::path::Path) -> Result<()>
         size: (480, 320),
         shadow_size: 1024,
         naive: None,
+        minmax_2d: false,
+        epipolar_slices: None,
         sigma_t: 0.12,
         albedo: 0.8,
         g: 0.6,

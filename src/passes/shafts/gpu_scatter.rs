@@ -292,3 +292,216 @@ impl ScatterPasses {
         Ok(())
     }
 }
+
+/// The rectified shadow map with its rows' 1D min–max trees on the GPU.
+pub struct EpipolarTarget {
+    pub slices: u32,
+    pub samples: u32,
+    mips: Buffer,
+    levels: Buffer,
+    r_start: Buffer,
+    dirs: Buffer,
+    /// (offset, row length) per level.
+    level_list: Vec<[u32; 2]>,
+}
+
+impl EpipolarTarget {
+    pub fn new(ctx: &GpuContext, shadow_size: u32, slices: u32) -> GpuResult<Self> {
+        super::epipolar_minmax::check_slices(slices).map_err(|e| GpuError::Invalid(e.to_string()))?;
+        let samples = (shadow_size as f32 * std::f32::consts::SQRT_2).ceil() as u32 + 2;
+        let (mut len, mut off, mut level_list) = (samples, 0u32, vec![]);
+        loop {
+            level_list.push([off, len]);
+            off += len * slices;
+            if len == 1 {
+                break;
+            }
+            len = len.div_ceil(2);
+        }
+        let sb = vk::BufferUsageFlags::STORAGE_BUFFER;
+        let lv: Vec<[u32; 4]> = level_list.iter().map(|l| [l[0], l[1], 0, 0]).collect();
+        Ok(Self {
+            slices,
+            samples,
+            mips: Buffer::new(
+                ctx,
+                "epipolar min-max rows",
+                off as u64 * 8,
+                sb,
+                MemoryLocation::GpuOnly,
+            )?,
+            levels: ctx.buffer_from("epipolar levels", sb, &lv)?,
+            r_start: Buffer::new(
+                ctx,
+                "epipolar row starts",
+                slices as u64 * 4,
+                sb,
+                MemoryLocation::GpuOnly,
+            )?,
+            dirs: ctx.buffer_from(
+                "epipolar row directions",
+                sb,
+                &super::epipolar_minmax::slice_dirs(slices),
+            )?,
+            level_list,
+        })
+    }
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct RectifyPush {
+    epipole: [f32; 2],
+    n: u32,
+    slices: u32,
+    samples: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct EpiBuildPush {
+    src_offset: u32,
+    src_len: u32,
+    dst_offset: u32,
+    dst_len: u32,
+    slices: u32,
+}
+
+/// The epipolar passes (separate from [`ScatterPasses`] to keep its layouts small).
+pub struct EpipolarVisibility {
+    l1: DescriptorSetLayout,
+    l4: DescriptorSetLayout,
+    l7: DescriptorSetLayout,
+    rectify: ComputePipeline,
+    build: ComputePipeline,
+    visibility: ComputePipeline,
+}
+
+impl EpipolarVisibility {
+    pub fn new(ctx: &GpuContext) -> GpuResult<Self> {
+        let st = vk::ShaderStageFlags::COMPUTE;
+        let l = |n| DescriptorSetLayout::storage_buffers(ctx, n, st);
+        let (l1, l4, l7) = (l(1)?, l(4)?, l(7)?);
+        let none = Specialization::default();
+        let size = |n: usize| n as u32;
+        Ok(Self {
+            rectify: ComputePipeline::new(
+                ctx,
+                shaders::SHAFTS_EPI_RECTIFY_COMP,
+                &[&l4],
+                size(std::mem::size_of::<RectifyPush>()),
+                &none,
+            )?,
+            build: ComputePipeline::new(
+                ctx,
+                shaders::SHAFTS_EPI_BUILD_COMP,
+                &[&l1],
+                size(std::mem::size_of::<EpiBuildPush>()),
+                &none,
+            )?,
+            visibility: ComputePipeline::new(ctx, shaders::SHAFTS_VISIBILITY_EPIPOLAR_COMP, &[&l7], 4, &none)?,
+            l1,
+            l4,
+            l7,
+        })
+    }
+
+    /// Rectifies `shadow` around `epipole` (texel coordinates) and builds the row trees.
+    #[allow(clippy::too_many_arguments)]
+    pub fn record_build(
+        &self,
+        ctx: &GpuContext,
+        cmd: vk::CommandBuffer,
+        shadow: &GpuMap,
+        epipole: glam::Vec2,
+        target: &EpipolarTarget,
+        timer: &mut GpuTimer,
+        keep: &mut KeepAlive,
+    ) -> GpuResult<()> {
+        if shadow.width != shadow.height || !epipole.is_finite() {
+            return Err(GpuError::Invalid(
+                "epipolar rectification needs a square map and a finite epipole".into(),
+            ));
+        }
+        let dev = ctx.device();
+        let rect = DescriptorSet::new(
+            ctx,
+            &self.l4,
+            &[
+                Binding::Buffer(&shadow.buffer),
+                Binding::Buffer(&target.dirs),
+                Binding::Buffer(&target.mips),
+                Binding::Buffer(&target.r_start),
+            ],
+        )?;
+        let mips = DescriptorSet::new(ctx, &self.l1, &[Binding::Buffer(&target.mips)])?;
+        let t = timer.begin(cmd, "epipolar rectification + 1D min-max")?;
+        self.rectify.bind(cmd, &[rect.raw]);
+        self.rectify.layout.push(
+            cmd,
+            &RectifyPush {
+                epipole: epipole.into(),
+                n: shadow.width,
+                slices: target.slices,
+                samples: target.samples,
+            },
+        );
+        unsafe { dev.cmd_dispatch(cmd, target.samples.div_ceil(64), target.slices, 1) };
+        self.build.bind(cmd, &[mips.raw]);
+        for w in target.level_list.windows(2) {
+            barrier(dev, cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ_WRITE);
+            self.build.layout.push(
+                cmd,
+                &EpiBuildPush {
+                    src_offset: w[0][0],
+                    src_len: w[0][1],
+                    dst_offset: w[1][0],
+                    dst_len: w[1][1],
+                    slices: target.slices,
+                },
+            );
+            unsafe { dev.cmd_dispatch(cmd, w[1][1].div_ceil(64), target.slices, 1) };
+        }
+        barrier(dev, cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ);
+        timer.end(cmd, t);
+        keep.push(rect);
+        keep.push(mips);
+        Ok(())
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    pub fn record_visibility(
+        &self,
+        ctx: &GpuContext,
+        cmd: vk::CommandBuffer,
+        frame: &Buffer,
+        target: &EpipolarTarget,
+        shadow: &GpuMap,
+        depth: &GpuMap,
+        out: &GpuMap,
+        timer: &mut GpuTimer,
+        keep: &mut KeepAlive,
+    ) -> GpuResult<()> {
+        let set = DescriptorSet::new(
+            ctx,
+            &self.l7,
+            &[
+                Binding::Buffer(frame),
+                Binding::Buffer(&target.mips),
+                Binding::Buffer(&target.levels),
+                Binding::Buffer(&target.r_start),
+                Binding::Buffer(&shadow.buffer),
+                Binding::Buffer(&depth.buffer),
+                Binding::Buffer(&out.buffer),
+            ],
+        )?;
+        let t = timer.begin(cmd, "visibility: epipolar 1D min-max")?;
+        self.visibility.bind(cmd, &[set.raw]);
+        self.visibility.layout.push(cmd, &target.slices);
+        unsafe { ctx.device().cmd_dispatch(cmd, groups(out.width), groups(out.height), 1) };
+        timer.end(cmd, t);
+        barrier(ctx.device(), cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ);
+        keep.push(set);
+        Ok(())
+    }
+}

@@ -7,6 +7,7 @@
 
 pub mod composite;
 pub mod epipolar;
+pub mod epipolar_minmax;
 pub mod error;
 pub mod frame;
 pub mod gpu_epipolar;

@@ -13,7 +13,7 @@ use super::gpu_morph::MorphPass;
 use super::gpu_noise::{Compose, GpuNoiseTables, HolesPass};
 use super::gpu_occluders::Recorded;
 use super::gpu_raster::{GBuffer, GpuShaftScene, RasterPasses, ShadowTarget};
-use super::gpu_scatter::{KeepAlive, MinMaxTarget, ScatterPasses};
+use super::gpu_scatter::{EpipolarTarget, EpipolarVisibility, KeepAlive, MinMaxTarget, ScatterPasses};
 use super::gpu_tf::{GpuRgbaMap, GpuTf, TfLookupPass};
 use super::gpu_upsample::UpsamplePass;
 use super::gpu_util::Recorded as ColorRecorded;
@@ -34,6 +34,9 @@ pub enum Visibility {
     Naive(u32),
     /// Min–max mipmaps: the exact lit fraction of each segment.
     MinMax,
+    /// Epipolar rectification into `slices` rows with 1D min–max trees (rays snap to
+    /// the nearest row).
+    Epipolar(u32),
 }
 
 /// Silhouette enhancement along epipolar lines (seed §5.4.1).
@@ -132,6 +135,7 @@ pub struct ShaftRenderer {
     pub tf: TfLookupPass,
     pub hetero: HeteroPass,
     pub upsample: UpsamplePass,
+    pub epipolar_vis: EpipolarVisibility,
     ray_layout: DescriptorSetLayout,
     ray_params: ComputePipeline,
     pub morph: MorphPass,
@@ -163,6 +167,7 @@ impl ShaftRenderer {
             tf: TfLookupPass::new(ctx)?,
             hetero: HeteroPass::new(ctx)?,
             upsample: UpsamplePass::new(ctx)?,
+            epipolar_vis: EpipolarVisibility::new(ctx)?,
             ray_params: ComputePipeline::new(
                 ctx,
                 shaders::SHAFTS_RAY_PARAMS_COMP,
@@ -265,7 +270,7 @@ impl ShaftRenderer {
                 return Err(GpuError::Invalid(format!("{n} naive steps: at most 65536")));
             }
             Visibility::Naive(n) => n,
-            Visibility::MinMax => 0,
+            Visibility::MinMax | Visibility::Epipolar(_) => 0,
         };
         let cam = &frame.camera;
         let (w, h) = (cam.width, cam.height);
@@ -281,7 +286,11 @@ impl ShaftRenderer {
         let mut vis = GpuMap::new(ctx, "average visibility", w, h)?;
         let mips = match opts.visibility {
             Visibility::MinMax => Some(MinMaxTarget::new(ctx, size)?),
-            Visibility::Naive(_) => None,
+            Visibility::Naive(_) | Visibility::Epipolar(_) => None,
+        };
+        let epi = match opts.visibility {
+            Visibility::Epipolar(slices) => Some(EpipolarTarget::new(ctx, size, slices)?),
+            _ => None,
         };
         let tint = GpuRgbaMap::upload(ctx, "scatter tint", w, h, &vec![[1.0f32; 4]; n])?;
         let hetero = GpuMap::upload(ctx, "heterogeneity", &Map::new(w, h, 1.0).map_err(gpu_err)?)?;
@@ -487,11 +496,30 @@ impl ShaftRenderer {
                     s.record_minmax_build(ctx, cmd, scatter_map, m, &mut timer, &mut keep)?;
                     s.record_minmax(ctx, cmd, &frame_buf, m, &g.depth, &vis, &mut timer, &mut keep)?;
                 }
-                None => s.record_naive(ctx, cmd, &frame_buf, scatter_map, &g.depth, &vis, &mut timer, &mut keep)?,
+                None => match &epi {
+                    Some(e) => {
+                        let ep = glam::Vec2::new(epipole.x, epipole.y);
+                        self.epipolar_vis
+                            .record_build(ctx, cmd, scatter_map, ep, e, &mut timer, &mut keep)?;
+                        self.epipolar_vis.record_visibility(
+                            ctx,
+                            cmd,
+                            &frame_buf,
+                            e,
+                            scatter_map,
+                            &g.depth,
+                            &vis,
+                            &mut timer,
+                            &mut keep,
+                        )?;
+                    }
+                    None => s.record_naive(ctx, cmd, &frame_buf, scatter_map, &g.depth, &vis, &mut timer, &mut keep)?,
+                },
             }
             cmd = st.cut(match opts.visibility {
                 Visibility::MinMax => "visibility (min-max mipmaps)",
                 Visibility::Naive(_) => "visibility (naive)",
+                Visibility::Epipolar(_) => "visibility (epipolar 1D min-max)",
             })?;
             if let Some((x, lm_steps)) = extras.lightmap {
                 s.record_lightmap_scatter(
