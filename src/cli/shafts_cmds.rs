@@ -117,6 +117,10 @@ pub struct ShaftArgs {
     /// Render OUT_0000.png, … from a CSV camera path (eye, target[, fovy] per line).
     #[arg(long)]
     pub camera_path: Option<PathBuf>,
+    /// Animate the sun: one direction x,y,z per line (as many lines as camera frames, or
+    /// any number with a single camera).
+    #[arg(long)]
+    pub light_path: Option<PathBuf>,
     #[arg(long, default_value = "auto")]
     pub device: DeviceSelector,
     #[arg(long)]
@@ -247,7 +251,27 @@ pub fn shafts_cmd(a: &ShaftArgs) -> Result<()> {
             .map(|(e, t, fovy)| Ok(Camera::look_at(e, t, a.up, fovy, w, h)?))
             .collect::<Result<_>>()?,
     };
-    let frames: Vec<ShaftFrame> = cams.into_iter().map(|c| a.frame(&scene, c)).collect::<Result<_>>()?;
+    let lights = match &a.light_path {
+        Some(p) => parse_light_path(p)?,
+        None => vec![a.light_dir],
+    };
+    let n = match (cams.len(), lights.len()) {
+        (c, l) if c == l || l == 1 => c,
+        (1, l) => l,
+        (c, l) => bail!("{c} camera frames and {l} light directions: give as many of each, or one of either"),
+    };
+    let frames: Vec<ShaftFrame> = (0..n)
+        .map(|i| {
+            let mut f = a.frame(&scene, cams[i.min(cams.len() - 1)])?;
+            if a.light_path.is_some() {
+                let (lo, hi) = scene.bounds();
+                let l = lights[i.min(lights.len() - 1)];
+                f.light = vastworld::passes::shafts::shadow_map::LightView::fit(l, lo, hi)?;
+            }
+            Ok(f)
+        })
+        .collect::<Result<_>>()?;
+    let sequence = frames.len() > 1 || a.camera_path.is_some();
     let tf = a.tf.as_ref().map(|p| load_tf(p, a.time)).transpose()?;
     let hetero = match &a.hetero {
         Some(p) => Some(HeteroInput::load(a, p, &scene, &frames[0].camera)?),
@@ -286,7 +310,7 @@ pub fn shafts_cmd(a: &ShaftArgs) -> Result<()> {
         };
         let out = r.render_with(&ctx, &gs, f, &opts, &extras)?;
         let px: Vec<[f32; 4]> = out.color.iter().map(|c| c.to_array()).collect();
-        let path = if a.camera_path.is_some() {
+        let path = if sequence {
             numbered(&a.output, i)
         } else {
             a.output.clone()
@@ -592,7 +616,9 @@ pub fn bench_shafts(a: &BenchShaftsArgs) -> Result<()> {
         pb.finish_and_clear();
         let vis_mm = med(&full, "visibility (min-max mipmaps)");
         let vis_naive = med(&naive, "visibility (naive)");
-        let vis_epi = med(&epivis, "visibility (epipolar 1D min-max)");
+        let vis_epi_trav = med(&epivis, "visibility (epipolar 1D min-max)");
+        let vis_epi_rect = med(&epivis, "epipolar rectification");
+        let vis_epi = vis_epi_trav + vis_epi_rect;
         let c2 = med(&fill, "hole filling (2D closing)");
         let c1 = med(&epi, "epipolar enhancement");
         println!("\n{}", path.display());
@@ -611,9 +637,10 @@ pub fn bench_shafts(a: &BenchShaftsArgs) -> Result<()> {
             vis_naive / vis_mm
         );
         println!(
-            "  visibility: naive {} steps {vis_naive:.2} ms vs epipolar 1D min-max ({slices} rows, incl. rectification) {vis_epi:.2} ms: {:.1}x (target ≥ 10x)",
+            "  visibility: naive {} steps {vis_naive:.2} ms vs epipolar 1D min-max ({slices} rows) {vis_epi:.2} ms = rectification {vis_epi_rect:.2} + rays {vis_epi_trav:.2}: {:.1}x (rays alone {:.1}x; target ≥ 10x)",
             a.naive,
-            vis_naive / vis_epi
+            vis_naive / vis_epi,
+            vis_naive / vis_epi_trav
         );
         println!(
             "  |V̄ − V̄ naive|: 2D min-max mean {mm_mean:.2e} ({:.2} % of pixels > 0.05), epipolar mean {epi_mean:.2e} ({:.2} % > 0.05)",
@@ -638,7 +665,8 @@ pub fn bench_shafts(a: &BenchShaftsArgs) -> Result<()> {
             "scene": path.display().to_string(),
             "stages_ms": stages,
             "visibility_naive_ms": vis_naive, "visibility_minmax_ms": vis_mm, "visibility_ratio": vis_naive / vis_mm,
-            "visibility_epipolar_ms": vis_epi, "epipolar_slices": slices, "visibility_epipolar_ratio": vis_naive / vis_epi,
+            "visibility_epipolar_ms": vis_epi, "epipolar_rectification_ms": vis_epi_rect,
+            "epipolar_rays_ms": vis_epi_trav, "epipolar_slices": slices, "visibility_epipolar_ratio": vis_naive / vis_epi,
             "minmax_vs_naive_mean_abs": mm_mean, "epipolar_vs_naive_mean_abs": epi_mean,
             "minmax_vs_naive_frac_over_0_05": mm_far, "epipolar_vs_naive_frac_over_0_05": epi_far,
             "closing_2d_ms": c2, "closing_epipolar_ms": c1, "closing_ratio": c2 / c1,
@@ -705,6 +733,7 @@ pub fn demo_shafts(device: &DeviceSelector, out: &std::path::Path) -> Result<()>
         hetero_blend: Vec3::new(0.5, 1.0, 1.0),
         lightmap_strokes: None,
         camera_path: None,
+        light_path: None,
         device: device.clone(),
         validation: true,
         timings: false,
@@ -876,4 +905,32 @@ fn optimize_lightmap(
         vastworld::passes::shafts::gpu_map::GpuMap::upload(ctx, "light map", &map)?,
         spec.steps,
     ))
+}
+
+/// A light path: one direction toward the sun per line (x,y,z); `#` comments.
+pub fn parse_light_path(path: &std::path::Path) -> Result<Vec<Vec3>> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut out = Vec::new();
+    for (n, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let v = parse_vec3(line).map_err(|e| anyhow::anyhow!("{}:{}: {e}", path.display(), n + 1))?;
+        if !v.is_finite() || v.length() < 1e-6 {
+            bail!(
+                "{}:{}: the light direction must be finite and non-zero",
+                path.display(),
+                n + 1
+            );
+        }
+        if out.len() >= 100_000 {
+            bail!("{}: more than 100000 frames", path.display());
+        }
+        out.push(v);
+    }
+    if out.is_empty() {
+        bail!("{}: no light directions", path.display());
+    }
+    Ok(out)
 }

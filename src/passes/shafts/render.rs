@@ -501,6 +501,7 @@ impl ShaftRenderer {
                         let ep = glam::Vec2::new(epipole.x, epipole.y);
                         self.epipolar_vis
                             .record_build(ctx, cmd, scatter_map, ep, e, &mut timer, &mut keep)?;
+                        cmd = st.cut("epipolar rectification")?;
                         self.epipolar_vis.record_visibility(
                             ctx,
                             cmd,
