@@ -402,6 +402,14 @@ fn shafts_stylized_and_lightmap_and_bad_input() {
         assert!(t.contains(stage), "stage `{stage}` timed: {t}");
     }
     assert_eq!(image::open(&png).unwrap().width(), 64);
+    let mut args: Vec<&str> = base.to_vec();
+    args.extend(["--probe", "10,20", "--probe", "63,39", "-o", png.to_str().unwrap()]);
+    let o = run(&args);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("pixel (10, 20): average visibility"), "{}", text(&o));
+    let mut args: Vec<&str> = base.to_vec();
+    args.extend(["--probe", "64,0", "-o", png.to_str().unwrap()]);
+    assert!(text(&run(&args)).contains("outside the 64x40 image"));
 
     // A light map from a painted mask: the left half of the view asks for bright shafts.
     let mask = dir.path().join("mask.png");

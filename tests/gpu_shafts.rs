@@ -500,3 +500,86 @@ fn lightmap_scattering_matches_the_transport_operator() {
         Ok(())
     });
 }
+
+/// A sphere over the ground (seed: a sphere's volumetric shadow grows under epipolar
+/// dilation while its surface image is unchanged).
+fn sphere_scene() -> ShaftScene {
+    let mut s = ShaftScene {
+        materials: vec![ShaftMaterial {
+            cutoff: -1.0,
+            alpha: 1.0,
+            texture: -1,
+            pad: 0,
+        }],
+        ..Default::default()
+    };
+    slab(&mut s, -12.0, -12.0, 12.0, 12.0, 0.0, Vec3::new(0.6, 0.6, 0.6));
+    let (c, r, n) = (Vec3::new(0.0, 5.0, 0.0), 2.0f32, 16);
+    let p = |i: u32, j: u32| {
+        let (th, ph) = (
+            std::f32::consts::PI * i as f32 / n as f32,
+            std::f32::consts::TAU * j as f32 / n as f32,
+        );
+        c + r * Vec3::new(th.sin() * ph.cos(), th.cos(), th.sin() * ph.sin())
+    };
+    for i in 0..n {
+        for j in 0..n {
+            quad(
+                &mut s,
+                [p(i, j), p(i + 1, j), p(i + 1, j + 1), p(i, j + 1)],
+                Vec3::new(0.8, 0.3, 0.3),
+                0,
+            );
+        }
+    }
+    s
+}
+
+#[test]
+fn epipolar_dilation_grows_a_spheres_volumetric_shadow_only() {
+    use vastworld::passes::shafts::render::{Epipolar, Occluders};
+    let scene = sphere_scene();
+    let f = frame(&scene, 64, 48);
+    gpu_test("epipolar_dilation_grows_a_spheres_volumetric_shadow_only", |ctx| {
+        let r = ShaftRenderer::new(ctx)?;
+        let gs = r.upload(ctx, &scene, &[])?;
+        let run = |k: Option<u32>, f: &ShaftFrame| {
+            r.render(
+                ctx,
+                &gs,
+                f,
+                &ShaftOptions {
+                    shadow_size: 128,
+                    visibility: Visibility::Naive(256),
+                    occluders: Occluders {
+                        epipolar: k.map(Epipolar::Dilate),
+                        ..Default::default()
+                    },
+                    intermediates: true,
+                    stage_wall: false,
+                },
+            )
+        };
+        let mut clear = f;
+        clear.medium.sigma_t = 0.0;
+        assert_eq!(
+            run(None, &clear)?.color,
+            run(Some(10), &clear)?.color,
+            "surfaces keep the original map"
+        );
+        let shadowed = |o: &vastworld::passes::shafts::render::ShaftOutput| {
+            o.visibility.as_ref().unwrap().data.iter().map(|v| 1.0 - v).sum::<f32>()
+        };
+        let (s0, s1, s2) = (
+            shadowed(&run(None, &f)?),
+            shadowed(&run(Some(6), &f)?),
+            shadowed(&run(Some(14), &f)?),
+        );
+        assert!(s0 > 0.0, "the sphere casts a volumetric shadow");
+        assert!(
+            s1 > s0 * 1.02 && s2 > s1 * 1.02,
+            "the shadow grows with the kernel: {s0} {s1} {s2}"
+        );
+        Ok(())
+    });
+}

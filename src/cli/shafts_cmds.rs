@@ -92,6 +92,10 @@ pub struct ShaftArgs {
     /// scattering; a key-framed TF file ({"keys": [...]}) is evaluated at --time.
     #[arg(long)]
     pub tf: Option<PathBuf>,
+    /// Print the view-ray parameters (average visibility, linearized depth) of pixels
+    /// i,j — where a TF constraint placed "at that pixel" goes. Repeatable.
+    #[arg(long, value_parser = parse_pixel)]
+    pub probe: Vec<(u32, u32)>,
     /// Time for key-framed transfer functions.
     #[arg(long, default_value_t = 0.0)]
     pub time: f32,
@@ -234,7 +238,8 @@ fn numbered(p: &std::path::Path, i: usize) -> PathBuf {
 }
 
 pub fn shafts_cmd(a: &ShaftArgs) -> Result<()> {
-    let opts = a.options()?;
+    let mut opts = a.options()?;
+    opts.intermediates |= !a.probe.is_empty();
     let scene = load_scene(&a.scene)?;
     let (w, h) = a.size;
     let cams: Vec<Camera> = match &a.camera_path {
@@ -323,6 +328,19 @@ pub fn shafts_cmd(a: &ShaftArgs) -> Result<()> {
                 e.clone()
             };
             image_io::write_exr_rgba(&e, w, h, &px)?;
+        }
+        if let (Some(vis), Some(depth)) = (&out.visibility, &out.depth) {
+            for &(pi, pj) in &a.probe {
+                if pi >= w || pj >= h {
+                    bail!("--probe {pi},{pj}: outside the {w}x{h} image");
+                }
+                let lin = vastworld::passes::shafts::tf::linearize_depth(depth.get(pi, pj), f.near, f.far);
+                println!(
+                    "pixel ({pi}, {pj}): average visibility {:.4}, linearized depth {lin:.4} (TF position [{:.4}, {lin:.4}])",
+                    vis.get(pi, pj),
+                    vis.get(pi, pj)
+                );
+            }
         }
         let total: f64 = out.timings.iter().map(|t| t.ms).sum();
         println!("wrote {} (GPU {total:.3} ms)", path.display());
@@ -725,6 +743,7 @@ pub fn demo_shafts(device: &DeviceSelector, out: &std::path::Path) -> Result<()>
         holes_angle: None,
         holes_materials: vec![],
         tf: None,
+        probe: vec![],
         time: 0.0,
         hetero: None,
         hetero_steps: 64,
@@ -933,4 +952,15 @@ pub fn parse_light_path(path: &std::path::Path) -> Result<Vec<Vec3>> {
         bail!("{}: no light directions", path.display());
     }
     Ok(out)
+}
+
+/// "i,j" pixel coordinates.
+pub fn parse_pixel(s: &str) -> Result<(u32, u32), String> {
+    let (i, j) = s.split_once(',').ok_or_else(|| format!("`{s}`: expected i,j"))?;
+    let p = |v: &str| {
+        v.trim()
+            .parse::<u32>()
+            .map_err(|_| format!("`{s}`: `{v}` is not a pixel index"))
+    };
+    Ok((p(i)?, p(j)?))
 }

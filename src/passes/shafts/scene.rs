@@ -310,3 +310,63 @@ impl ShaftScene {
         s
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn voxels_become_their_exposed_faces() {
+        // Two voxels side by side along x: 12 faces minus the 2 they share.
+        let v = VoxelScene {
+            size: [2, 1, 1],
+            voxels: vec![
+                ([0, 0, 0], Vec3::new(1.0, 0.0, 0.0)),
+                ([1, 0, 0], Vec3::new(0.0, 1.0, 0.0)),
+            ],
+        };
+        let s = ShaftScene::from_voxels(&v).unwrap();
+        assert_eq!(s.indices.len(), 10 * 6);
+        let (lo, hi) = s.bounds();
+        assert_eq!((lo, hi), (Vec3::ZERO, Vec3::new(2.0, 1.0, 1.0)));
+        // No face lies on the shared plane x = 1 between them.
+        for t in s.indices.chunks_exact(3) {
+            let on_shared = t.iter().all(|&i| s.vertices[i as usize].position[0] == 1.0);
+            assert!(!on_shared, "an inner face was kept");
+        }
+    }
+
+    #[test]
+    fn alpha_cutout_uses_the_nearest_texel() {
+        let mut s = ShaftScene {
+            materials: vec![ShaftMaterial {
+                cutoff: 0.5,
+                alpha: 1.0,
+                texture: 0,
+                pad: 0,
+            }],
+            textures: vec![ShaftTexture {
+                offset: 0,
+                width: 2,
+                height: 1,
+                wrap: 1,
+            }],
+            texels: vec![0xff00_00ff, 0x0000_ff00],
+            ..Default::default()
+        };
+        for (k, uv) in [[0.0f32, 0.0], [1.0, 0.0], [1.0, 1.0]].into_iter().enumerate() {
+            s.indices.push(k as u32);
+            s.vertices.push(ShaftVertex {
+                position: [k as f32, 0.0, 0.0],
+                normal: [0.0, 1.0, 0.0],
+                uv,
+                color: [1.0; 3],
+                material: 0,
+            });
+        }
+        // u = 0.2 → texel 0 (opaque red); u = 0.8 → texel 1 (alpha 0: cut out).
+        let red = s.surface(0, Vec3::new(0.8, 0.2, 0.0)).unwrap();
+        assert!((red - Vec3::X).length() < 1e-6);
+        assert!(s.surface(0, Vec3::new(0.2, 0.4, 0.4)).is_none());
+    }
+}
