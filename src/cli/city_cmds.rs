@@ -9,11 +9,12 @@ use glam::Vec3;
 use vastworld::camera::{Camera, parse_vec3};
 use vastworld::city::City;
 use vastworld::city::prep::{PrepOptions, prepare};
-use vastworld::gpu::{ContextOptions, DeviceSelector, GpuContext, InstanceOptions};
+use vastworld::gpu::{DeviceSelector, GpuContext};
 use vastworld::image_io;
 use vastworld::passes::city::shear::DEFAULT_CANONICAL_ANGLE;
 use vastworld::passes::city::{CONTEXT_ID, CityImage, CityPass, CityView, GpuCity, NONE_ID};
 
+use super::numbered;
 use super::voxel_cmds::{parse_camera_path, parse_size};
 
 #[derive(Subcommand)]
@@ -169,15 +170,7 @@ pub fn load_city(path: &Path, lod: &Option<String>) -> Result<City> {
 }
 
 fn context(v: &ViewArgs) -> Result<GpuContext> {
-    GpuContext::new(&ContextOptions {
-        instance: InstanceOptions {
-            validation: v.validation,
-            sync_validation: v.validation,
-        },
-        device: v.device.clone(),
-        force_staging: false,
-    })
-    .context("creating the GPU context")
+    super::gpu_context(&v.device, v.validation)
 }
 
 fn check_view_args(v: &ViewArgs) -> Result<()> {
@@ -218,18 +211,6 @@ fn side_by_side(w: u32, h: u32, left: &[u8], right: &[u8]) -> Vec<u8> {
         out.extend_from_slice(&right[j * row..(j + 1) * row]);
     }
     out
-}
-
-fn numbered(p: &Path, i: usize) -> PathBuf {
-    let stem = p
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let ext = p
-        .extension()
-        .map(|e| e.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    p.with_file_name(format!("{stem}_{i:04}.{ext}"))
 }
 
 fn print_timings(prefix: &str, img: &CityImage) {

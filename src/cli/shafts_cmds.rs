@@ -6,7 +6,7 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use glam::Vec3;
 use vastworld::camera::{Camera, parse_vec3};
-use vastworld::gpu::{ContextOptions, DeviceSelector, GpuContext, InstanceOptions};
+use vastworld::gpu::{DeviceSelector, GpuContext};
 use vastworld::image_io;
 use vastworld::passes::shafts::frame::ShaftFrame;
 use vastworld::passes::shafts::gpu_hetero::GpuHeteroVolumes;
@@ -18,6 +18,7 @@ use vastworld::passes::shafts::render::{HeteroStage, ShaftExtras};
 use vastworld::passes::shafts::scene::ShaftScene;
 use vastworld::passes::shafts::tf::{KeyframedTf, TfTexture, TransferFunction};
 
+use super::numbered;
 use super::voxel_cmds::{parse_camera_path, parse_size};
 
 #[derive(Args, Clone)]
@@ -152,15 +153,7 @@ pub fn load_scene(path: &std::path::Path) -> Result<ShaftScene> {
 }
 
 pub fn context(device: &DeviceSelector, validation: bool) -> Result<GpuContext> {
-    GpuContext::new(&ContextOptions {
-        instance: InstanceOptions {
-            validation,
-            sync_validation: validation,
-        },
-        device: device.clone(),
-        force_staging: false,
-    })
-    .context("creating the GPU context")
+    super::gpu_context(device, validation)
 }
 
 impl ShaftArgs {
@@ -223,18 +216,6 @@ impl ShaftArgs {
             stage_wall: self.stage_wall,
         })
     }
-}
-
-fn numbered(p: &std::path::Path, i: usize) -> PathBuf {
-    let stem = p
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let ext = p
-        .extension()
-        .map(|e| e.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    p.with_file_name(format!("{stem}_{i:04}.{ext}"))
 }
 
 pub fn shafts_cmd(a: &ShaftArgs) -> Result<()> {

@@ -503,17 +503,7 @@ pub fn render_cmd(a: &RenderArgs) -> Result<()> {
         )],
         Some(path) => {
             let keys = parse_camera_path(path, a.fovy)?;
-            let numbered = |p: &Path, i: usize| {
-                let stem = p
-                    .file_stem()
-                    .map(|s| s.to_string_lossy().into_owned())
-                    .unwrap_or_default();
-                let ext = p
-                    .extension()
-                    .map(|e| e.to_string_lossy().into_owned())
-                    .unwrap_or_default();
-                p.with_file_name(format!("{stem}_{i:04}.{ext}"))
-            };
+            let numbered = super::numbered;
             keys.iter()
                 .enumerate()
                 .map(|(i, &(eye, target, fovy))| {
