@@ -515,15 +515,23 @@ pub fn bench_shafts(a: &BenchShaftsArgs) -> Result<()> {
             v.sort_by(f64::total_cmp);
             v[v.len() / 2]
         };
+        let slices = a.slices.unwrap_or(2 * a.shadow_size);
         let base = ShaftOptions {
             shadow_size: a.shadow_size,
+            visibility: Visibility::Epipolar(slices),
             stage_wall: true,
             ..Default::default()
         };
         let none = ShaftExtras::default();
         let pb = indicatif::ProgressBar::new(9);
         pb.set_message(path.display().to_string());
-        let full = median_run(&base, &none)?;
+        let full = median_run(
+            &ShaftOptions {
+                visibility: Visibility::MinMax,
+                ..base.clone()
+            },
+            &none,
+        )?;
         pb.inc(1);
         let naive = median_run(
             &ShaftOptions {
@@ -533,7 +541,6 @@ pub fn bench_shafts(a: &BenchShaftsArgs) -> Result<()> {
             &none,
         )?;
         pb.inc(1);
-        let slices = a.slices.unwrap_or(2 * a.shadow_size);
         let epivis = median_run(
             &ShaftOptions {
                 visibility: Visibility::Epipolar(slices),
@@ -548,6 +555,7 @@ pub fn bench_shafts(a: &BenchShaftsArgs) -> Result<()> {
             &f,
             &ShaftOptions {
                 intermediates: true,
+                visibility: Visibility::MinMax,
                 ..base.clone()
             },
         )?;
@@ -621,11 +629,11 @@ pub fn bench_shafts(a: &BenchShaftsArgs) -> Result<()> {
         let c2 = med(&fill, "hole filling (2D closing)");
         let c1 = med(&epi, "epipolar enhancement");
         println!("\n{}", path.display());
-        println!("  per stage (min-max visibility frame):");
-        let stages: Vec<(String, f64)> = full[0]
+        println!("  per stage (default frame: epipolar visibility):");
+        let stages: Vec<(String, f64)> = epivis[0]
             .wall
             .iter()
-            .map(|t| (t.name.clone(), med(&full, &t.name)))
+            .map(|t| (t.name.clone(), med(&epivis, &t.name)))
             .collect();
         for (n, ms) in &stages {
             println!("    {n:<36} {ms:>10.2} ms");

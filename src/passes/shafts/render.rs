@@ -1,6 +1,8 @@
-//! One light-shaft frame on the GPU, in one submission: shadow map → G-buffer →
-//! average visibility (naive or min–max) → composite. The occluder manipulations and the
-//! color stages slot in between (their passes live beside this one).
+//! One light-shaft frame on the GPU, in one submission (or one per stage, timed on the
+//! host): shadow map → G-buffer → occluder manipulation of the scattering shadow map →
+//! ray parameters, heterogeneity → average visibility (epipolar 1D min–max, 2D min–max or
+//! naive) → light-map in-scattering, TF tint → composite. The stages' passes live beside
+//! this file.
 
 use glam::Vec4;
 
@@ -76,7 +78,7 @@ impl Default for ShaftOptions {
     fn default() -> Self {
         Self {
             shadow_size: 1024,
-            visibility: Visibility::MinMax,
+            visibility: Visibility::Epipolar(2048),
             occluders: Occluders::default(),
             intermediates: false,
             stage_wall: false,
