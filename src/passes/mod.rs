@@ -3,5 +3,6 @@
 
 pub mod city;
 pub mod dag_raycast;
+pub mod megaviews;
 pub mod selftest;
 pub mod shafts;

@@ -1,0 +1,50 @@
+//! MegaViews (seed ch. 3, DESIGN Appendix B): many-view rendering by a concurrent traversal
+//! of a scene hierarchy and a view hierarchy. This module is the CPU reference only: the
+//! hierarchies, dual paraboloid maps, the pair-queue traversal, the ManyLoDs and brute-force
+//! baselines, queries and fusion. Everything is in grid units (DESIGN §2: voxel (x,y,z)
+//! covers [x,x+1]×[y,y+1]×[z,z+1]).
+
+pub mod fusion;
+pub mod octree;
+pub mod paraboloid;
+pub mod scene_tree;
+pub mod traverse;
+pub mod view_tree;
+
+#[cfg(test)]
+mod tests;
+
+pub use fusion::{Fusion, FusedMap, fuse, query};
+pub use paraboloid::{DualParaboloidMap, EMPTY};
+pub use scene_tree::{SceneNode, SceneTree, Voxel};
+pub use traverse::{
+    IterationCounts, TraversalOptions, TraversalResult, brute_force, manylods, megaviews,
+};
+pub use view_tree::{View, ViewNode, ViewTree};
+
+/// Bad input to the MegaViews reference: every entry point checks before allocating.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum MegaViewsError {
+    #[error("no views: MegaViews needs at least one view")]
+    NoViews,
+    #[error("view {index}: {what} is not finite")]
+    NonFinite { index: usize, what: &'static str },
+    #[error("view {index}: direction has zero length")]
+    ZeroDirection { index: usize },
+    #[error("view {index}: half field of view {phi} outside (0, π]")]
+    BadFov { index: usize, phi: f32 },
+    #[error("view leaf size {0} must be finite and > 0")]
+    BadLeafSize(f32),
+    #[error("view positions span {extent} grid units: more than 2^21 leaves of size {leaf}")]
+    ViewsTooSpread { extent: f32, leaf: f32 },
+    #[error("scene levels {0} outside 1..=10 (the CPU reference expands the tree)")]
+    BadLevels(u32),
+    #[error("voxel {index} at {pos:?} outside the 2^{levels} grid")]
+    VoxelOutside { index: usize, pos: [u32; 3], levels: u32 },
+    #[error("empty scene: no voxels")]
+    EmptyScene,
+    #[error("pair queue of {pairs} pairs exceeds the capacity of {max} pairs")]
+    QueueOverflow { pairs: usize, max: usize },
+    #[error("map resolution {0} outside 1..=4096")]
+    BadResolution(u32),
+}

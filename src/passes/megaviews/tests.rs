@@ -1,0 +1,253 @@
+//! Cross-module tests: MegaViews against brute force and ManyLoDs on small random scenes.
+
+use std::collections::HashSet;
+
+use glam::Vec3;
+
+use super::paraboloid::{direction_to_pixel, pixel_angle_bound, pixel_to_direction};
+use super::view_tree::tests::{Rng, random_views};
+use super::*;
+
+/// A 2^4 scene: a floor, a wall and random voxels.
+fn random_scene(rng: &mut Rng) -> SceneTree {
+    let mut v = Vec::new();
+    for x in 0..16 {
+        for z in 0..16 {
+            v.push(Voxel { pos: [x, 0, z], color: Vec3::ONE, normal: Vec3::Y });
+            if x > 4 {
+                v.push(Voxel { pos: [x, z, 15], color: Vec3::X, normal: -Vec3::Z });
+            }
+        }
+    }
+    for _ in 0..120 {
+        let p = rng.v3(0.0, 15.999);
+        v.push(Voxel { pos: [p.x as u32, p.y as u32, p.z as u32], color: Vec3::Y, normal: Vec3::X });
+    }
+    SceneTree::from_voxels(4, &v).unwrap()
+}
+
+fn angle(a: Vec3, b: Vec3) -> f32 {
+    a.normalize().dot(b.normalize()).clamp(-1.0, 1.0).acos()
+}
+
+/// The rendered pair covering (leaf node, caller view), if any (at most one may exist).
+fn covering(
+    scene: &SceneTree,
+    tree: &ViewTree,
+    rendered: &HashSet<(u32, u32)>,
+    leaf: u32,
+    view: usize,
+) -> Vec<(u32, u32)> {
+    let path = tree.path(tree.rank[view]);
+    let mut out = Vec::new();
+    let mut s = leaf;
+    while s != u32::MAX {
+        for &v in &path {
+            if rendered.contains(&(s, v)) {
+                out.push((s, v));
+            }
+        }
+        s = scene.nodes[s as usize].parent;
+    }
+    out
+}
+
+#[test]
+fn leaf_only_traversal_of_omni_singleton_views_equals_brute_force() {
+    // Pixel threshold 0: only leaf × leaf pairs render; views at distinct cell centers make
+    // every leaf view node a single view at its center, so no correction and no sharing.
+    let mut rng = Rng(11);
+    let scene = random_scene(&mut rng);
+    let mut cells = HashSet::new();
+    let views: Vec<View> = (0..40)
+        .filter_map(|_| {
+            let p = rng.v3(0.0, 15.999).floor();
+            cells.insert(p.to_array().map(|c| c as i32)).then(|| View::omni(p + 0.5))
+        })
+        .collect();
+    let tree = ViewTree::new(&views, 1.0).unwrap();
+    let opts = TraversalOptions { pixel: 0.0, ..Default::default() };
+    let r = megaviews(&scene, &tree, &opts).unwrap();
+    let fused = fuse(&tree, &r, Fusion::SeedHoleFill);
+    let bf = brute_force(&scene, &views, opts.res).unwrap();
+    let (ml, _) = manylods(&scene, &views, &opts).unwrap();
+    for i in 0..views.len() {
+        assert_eq!(fused[i].map.source, bf[i].source, "view {i}");
+        assert_eq!(ml[i].source, bf[i].source, "view {i}");
+        for p in 0..bf[i].depth.len() {
+            assert!((fused[i].map.depth[p] - bf[i].depth[p]).abs() < 1e-3 || bf[i].depth[p] == EMPTY);
+        }
+    }
+    assert_eq!(r.rendered.len(), views.len() * scene.leaves.len());
+}
+
+struct Case {
+    scene: SceneTree,
+    views: Vec<View>,
+    tree: ViewTree,
+    result: TraversalResult,
+    bf: Vec<DualParaboloidMap>,
+}
+
+fn case(seed: u64, n: usize) -> Case {
+    let mut rng = Rng(seed);
+    let scene = random_scene(&mut rng);
+    let views = random_views(&mut rng, n, 0.5, 15.5);
+    let tree = ViewTree::new(&views, 1.0).unwrap();
+    let result = megaviews(&scene, &tree, &TraversalOptions::default()).unwrap();
+    let bf = brute_force(&scene, &views, 16).unwrap();
+    Case { scene, views, tree, result, bf }
+}
+
+/// Culling is conservative, exactly: every (leaf, view) that brute force draws (leaf center
+/// inside the view's frustum) is covered by exactly one rendered pair (s ∋ leaf, v ∋ view).
+/// At the pixel level: the covering pair's pixel Q is filled in the fused map and lies within
+/// asin((r_s + r_v)/t) + 2·(2√2/R) of the brute-force pixel P (the parallax of a shared
+/// rendering plus both pixels' extents); t = |c_s − c_v|.
+#[test]
+fn culling_is_conservative() {
+    for seed in [1, 2, 3] {
+        let c = case(seed, 96);
+        let rendered: HashSet<(u32, u32)> = c.result.rendered.iter().copied().collect();
+        assert_eq!(rendered.len(), c.result.rendered.len(), "a pair rendered twice");
+        let fused = fuse(&c.tree, &c.result, Fusion::SeedHoleFill);
+        let (mut bf_pixels, mut same_pixel) = (0, 0);
+        for (i, v) in c.views.iter().enumerate() {
+            for &l in &c.scene.leaf_nodes {
+                let vs = c.scene.nodes[l as usize].center - v.pos;
+                if !traverse::in_frustum(v, vs) {
+                    continue;
+                }
+                let cov = covering(&c.scene, &c.tree, &rendered, l, i);
+                assert_eq!(cov.len(), 1, "seed {seed} view {i} leaf {l}: {cov:?}");
+                let (s, vn) = cov[0];
+                let (sn, nn) = (&c.scene.nodes[s as usize], &c.tree.nodes[vn as usize]);
+                let q = direction_to_pixel(sn.center - nn.center, 16);
+                assert_ne!(fused[i].map.depth[q as usize], EMPTY);
+                let t = (sn.center - nn.center).length();
+                let allowed =
+                    ((sn.radius + nn.radius) / t).min(1.0).asin() + 2.0 * pixel_angle_bound(16) + 1e-4;
+                let p = direction_to_pixel(vs, 16);
+                assert!(angle(pixel_to_direction(p, 16), pixel_to_direction(q, 16)) <= allowed);
+            }
+            for p in 0..c.bf[i].depth.len() {
+                if c.bf[i].depth[p] != EMPTY {
+                    bf_pixels += 1;
+                    same_pixel += (fused[i].map.depth[p] != EMPTY) as u32;
+                }
+            }
+        }
+        println!("seed {seed}: {same_pixel}/{bf_pixels} brute-force pixels filled at the same pixel");
+    }
+}
+
+/// Depth error bound. For a fused value D at pixel Q of the view at p, written by scene node s
+/// into view node v (t = |c_s − c_v|): D = |c_v + t·d_Q − p| and |c_v + t·d_Q − c_s| ≤ t·a
+/// (a = 2√2/R, the pixel's angular bound; the chord is below the angle), while every leaf
+/// center x of s has |x − c_s| ≤ r_s. Hence |D − |x − p|| ≤ r_s + t·a for every leaf of s:
+/// the shared rendering is off by at most the scene-node radius at the level rendered plus
+/// the pixel discretization. Against the brute-force map (min fusion): if brute force has
+/// depth b at pixel P from leaf x covered by (s, v) landing at Q, then v's stored value at Q
+/// is t' ≤ t and |c_v − p| ≤ r_v, so fused(Q) ≤ t' + r_v ≤ t + r_v ≤ b + r_s + 2·r_v + t·a.
+#[test]
+fn depth_error_within_the_sharing_bound() {
+    let a = pixel_angle_bound(16);
+    for seed in [4, 5] {
+        let c = case(seed, 96);
+        let rendered: HashSet<(u32, u32)> = c.result.rendered.iter().copied().collect();
+        for rule in [Fusion::SeedHoleFill, Fusion::MinDepth] {
+            let fused = fuse(&c.tree, &c.result, rule);
+            let mut worst = 0.0f32;
+            for (i, v) in c.views.iter().enumerate() {
+                let f = &fused[i];
+                for q in 0..f.map.depth.len() {
+                    if f.map.depth[q] == EMPTY {
+                        continue;
+                    }
+                    let sn = &c.scene.nodes[f.map.source[q] as usize];
+                    let t = (sn.center - c.tree.nodes[f.origin[q] as usize].center).length();
+                    for leaf in &c.scene.leaf_nodes[sn.leaf_begin as usize..sn.leaf_end as usize] {
+                        let x = c.scene.nodes[*leaf as usize].center;
+                        let err = (f.map.depth[q] - (x - v.pos).length()).abs();
+                        worst = worst.max(err / (sn.radius + t * a));
+                        assert!(err <= sn.radius + t * a + 1e-3, "seed {seed} view {i}");
+                    }
+                }
+                if rule == Fusion::MinDepth {
+                    for p in 0..c.bf[i].depth.len() {
+                        let b = c.bf[i].depth[p];
+                        if b == EMPTY {
+                            continue;
+                        }
+                        let l = c.bf[i].source[p];
+                        let (s, vn) = covering(&c.scene, &c.tree, &rendered, l, i)[0];
+                        let (sn, nn) = (&c.scene.nodes[s as usize], &c.tree.nodes[vn as usize]);
+                        let t = (sn.center - nn.center).length();
+                        let q = direction_to_pixel(sn.center - nn.center, 16) as usize;
+                        assert!(f.map.depth[q] <= b + sn.radius + 2.0 * nn.radius + t * a + 1e-3);
+                    }
+                }
+            }
+            println!("seed {seed} {rule:?}: worst error / bound = {worst:.3}");
+        }
+    }
+}
+
+#[test]
+fn query_matches_seed_fusion() {
+    let c = case(6, 48);
+    let fused = fuse(&c.tree, &c.result, Fusion::SeedHoleFill);
+    for i in 0..c.views.len() {
+        for p in 0..fused[i].map.depth.len() as u32 {
+            let got = query(&c.tree, &c.result, i, pixel_to_direction(p, 16));
+            let d = fused[i].map.depth[p as usize];
+            if d == EMPTY {
+                // A corner pixel center may belong to the other hemisphere; skip those.
+                continue;
+            }
+            if direction_to_pixel(pixel_to_direction(p, 16), 16) == p {
+                assert_eq!(got, Some((d, fused[i].map.source[p as usize])));
+            }
+        }
+    }
+    assert_eq!(query(&c.tree, &c.result, 10_000, Vec3::X), None);
+}
+
+#[test]
+fn pair_counts_per_iteration_and_sharing() {
+    let c = case(8, 256);
+    let it = &c.result.iterations;
+    assert_eq!(it[0].pairs, 1);
+    for w in it.windows(2) {
+        assert!(w[1].pairs <= 8 * w[0].subdivided);
+    }
+    for k in it {
+        assert_eq!(k.pairs, k.culled + k.rendered + k.subdivided);
+    }
+    assert_eq!(it.iter().map(|k| k.rendered).sum::<u64>() as usize, c.result.rendered.len());
+    // Shared rendering happens: some pairs render into nodes holding several views.
+    let shared = c.result.rendered.iter().filter(|(_, v)| c.tree.nodes[*v as usize].count > 1).count();
+    assert!(shared > 0);
+    let (_, ml) = manylods(&c.scene, &c.views, &TraversalOptions::default()).unwrap();
+    let total = |v: &[IterationCounts]| v.iter().map(|k| k.pairs).sum::<u64>();
+    println!("MegaViews pairs per iteration: {:?}", it.iter().map(|k| k.pairs).collect::<Vec<_>>());
+    println!("MegaViews {} pairs, ManyLoDs {} pairs, shared renders {shared}", total(it), total(&ml));
+    let brute = (c.views.len() * c.scene.leaves.len()) as u64;
+    println!("brute force {brute} leaf × view pairs");
+}
+
+#[test]
+fn bad_input_is_a_clear_error() {
+    let mut rng = Rng(9);
+    let scene = random_scene(&mut rng);
+    let opts = TraversalOptions::default();
+    assert_eq!(brute_force(&scene, &[], 16).err(), Some(MegaViewsError::NoViews));
+    assert_eq!(manylods(&scene, &[], &opts).err(), Some(MegaViewsError::NoViews));
+    let nan = [View::omni(Vec3::new(0.0, f32::NAN, 0.0))];
+    assert!(matches!(brute_force(&scene, &nan, 16), Err(MegaViewsError::NonFinite { .. })));
+    let tree = ViewTree::new(&[View::omni(Vec3::ONE)], 1.0).unwrap();
+    let bad_res = TraversalOptions { res: 0, ..opts };
+    assert_eq!(megaviews(&scene, &tree, &bad_res).err(), Some(MegaViewsError::BadResolution(0)));
+    let tiny = TraversalOptions { max_pairs: 4, ..opts };
+    assert!(matches!(megaviews(&scene, &tree, &tiny), Err(MegaViewsError::QueueOverflow { .. })));
+}

@@ -1,0 +1,220 @@
+//! The pair-queue traversal (seed §3.3.2, Fig. 3.2; DESIGN Appendix B) on the CPU, and the two
+//! baselines: ManyLoDs (the same traversal with one single-view tree per view, i.e. only the
+//! scene hierarchy is shared) and brute force (every leaf into every view, no hierarchy).
+
+use std::collections::BTreeMap;
+use std::f32::consts::{FRAC_PI_2, PI};
+
+use glam::Vec3;
+
+use super::MegaViewsError;
+use super::paraboloid::{DualParaboloidMap, projected_pixels};
+use super::scene_tree::{SceneNode, SceneTree};
+use super::view_tree::{View, ViewNode, ViewTree};
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TraversalOptions {
+    /// Map resolution R (R×R per hemisphere); the CLI's `--view-res`.
+    pub res: u32,
+    /// View equivalence threshold in pixels (seed: 1). 0 renders only leaf × leaf pairs.
+    pub pixel: f32,
+    /// Culling on/off (off = every pair is kept; for tests and the seed's culling gain).
+    pub cull: bool,
+    /// Largest queue length of one iteration; beyond it the traversal fails instead of
+    /// dropping pairs (the multi-pass split of seed §3.6 is not done here).
+    pub max_pairs: usize,
+}
+
+impl Default for TraversalOptions {
+    fn default() -> Self {
+        TraversalOptions { res: 16, pixel: 1.0, cull: true, max_pairs: 1 << 26 }
+    }
+}
+
+/// What one iteration (one GPU dispatch) did with its queue.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct IterationCounts {
+    /// Pairs in the queue (= culled + rendered + subdivided).
+    pub pairs: u64,
+    pub culled: u64,
+    pub rendered: u64,
+    pub subdivided: u64,
+    /// Rendered leaf × leaf pairs that project to more than a pixel (seed: "multi-pixel
+    /// filling", here still splatted as one pixel).
+    pub multi_pixel: u64,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct TraversalResult {
+    /// Maps of the view nodes that received renderings (allocated on demand).
+    pub maps: BTreeMap<u32, DualParaboloidMap>,
+    pub iterations: Vec<IterationCounts>,
+    /// Every rendered (scene node, view node) pair, in traversal order.
+    pub rendered: Vec<(u32, u32)>,
+    pub res: u32,
+}
+
+/// Seed Fig. 3.4: cull when the scene sphere lies outside the cone of half angle
+/// ψ = min(π, θ + φ) around the node's axis, enlarged by the view node radius (views off
+/// center shift their frusta by at most that much, so this is conservative for the node).
+/// When α − ψ > π/2, sin(α − ψ)·|vs| is below the true distance |vs|: still conservative.
+pub fn cull(s: &SceneNode, v: &ViewNode) -> bool {
+    let vs = s.center - v.center;
+    let len = vs.length();
+    if len == 0.0 {
+        return false;
+    }
+    let alpha = v.normal.dot(vs / len).clamp(-1.0, 1.0).acos();
+    let psi = (v.theta + v.phi).min(PI);
+    let fs = (alpha - psi).sin() * len;
+    // A small relative margin keeps float rounding from culling a touching sphere.
+    alpha > psi && fs > s.radius + v.radius + 1e-4 * len.max(1.0)
+}
+
+/// Seed Fig. 3.6 for the dual paraboloid: the scene node's projected size, from anywhere in
+/// the view node (distance shortened by the view radius; angle to the axis widened by the
+/// angular radius of the view sphere), is below `pixel`; and the view cell is no larger
+/// than the scene cell (the seed's validity condition, which the subdivision keeps).
+/// Leaf × leaf pairs are always rendered (they cannot subdivide).
+/// Returns (render, projected size in pixels).
+pub fn equivalent(s: &SceneNode, v: &ViewNode, res: u32, pixel: f32) -> (bool, f32) {
+    let vs = s.center - v.center;
+    let len = vs.length();
+    let d = (len - v.radius).max(0.0);
+    let size = if d <= s.radius {
+        f32::INFINITY
+    } else {
+        let beta = (s.radius / d).asin();
+        let alpha = (vs.x.abs() / len).clamp(0.0, 1.0).acos();
+        let wobble = (v.radius / len).min(1.0).asin();
+        projected_pixels((alpha + wobble).min(FRAC_PI_2), beta, res)
+    };
+    let leaves = s.is_leaf() && v.is_leaf();
+    (leaves || (size < pixel && v.side <= s.side), size)
+}
+
+/// Seed Fig. 3.8 with cell sizes instead of levels: subdivide the scene node while its
+/// children stay at least as large as the view node, else the view node; so the view cell
+/// never exceeds the scene cell (for equal roots this alternates, view first, like DESIGN's
+/// `s.level < v.level`).
+fn subdivide_scene(s: &SceneNode, v: &ViewNode) -> bool {
+    if s.is_leaf() {
+        false
+    } else if v.is_leaf() {
+        true
+    } else {
+        s.side * 0.5 >= v.side
+    }
+}
+
+/// MegaViews: the concurrent traversal from (scene root, view root), one iteration per level
+/// of the double hierarchy, ping-ponging two queues.
+pub fn megaviews(
+    scene: &SceneTree,
+    views: &ViewTree,
+    opts: &TraversalOptions,
+) -> Result<TraversalResult, MegaViewsError> {
+    DualParaboloidMap::new(opts.res)?;
+    let mut out = TraversalResult {
+        maps: BTreeMap::new(),
+        iterations: Vec::new(),
+        rendered: Vec::new(),
+        res: opts.res,
+    };
+    let mut queue: Vec<(u32, u32)> = vec![(0, 0)];
+    let mut next = Vec::new();
+    while !queue.is_empty() {
+        if queue.len() > opts.max_pairs {
+            return Err(MegaViewsError::QueueOverflow { pairs: queue.len(), max: opts.max_pairs });
+        }
+        let mut c = IterationCounts { pairs: queue.len() as u64, ..Default::default() };
+        for &(si, vi) in &queue {
+            let (s, v) = (&scene.nodes[si as usize], &views.nodes[vi as usize]);
+            if opts.cull && cull(s, v) {
+                c.culled += 1;
+                continue;
+            }
+            let (render, size) = equivalent(s, v, opts.res, opts.pixel);
+            if render {
+                let vs = s.center - v.center;
+                let map = out
+                    .maps
+                    .entry(vi)
+                    .or_insert_with(|| DualParaboloidMap::new(opts.res).expect("checked"));
+                map.splat(vs, vs.length(), si);
+                out.rendered.push((si, vi));
+                c.rendered += 1;
+                c.multi_pixel += (size >= 1.0) as u64;
+            } else {
+                c.subdivided += 1;
+                if subdivide_scene(s, v) {
+                    next.extend(s.children().map(|ch| (ch, vi)));
+                } else {
+                    next.extend(v.children().map(|ch| (si, ch)));
+                }
+            }
+        }
+        out.iterations.push(c);
+        std::mem::swap(&mut queue, &mut next);
+        next.clear();
+    }
+    Ok(out)
+}
+
+/// ManyLoDs [HREB11]: for each view separately, the traversal of the scene hierarchy
+/// against that single view (a one-node view tree: radius 0, centered on the view).
+/// Returns one map per view (caller order) and the pair counts summed per iteration.
+pub fn manylods(
+    scene: &SceneTree,
+    views: &[View],
+    opts: &TraversalOptions,
+) -> Result<(Vec<DualParaboloidMap>, Vec<IterationCounts>), MegaViewsError> {
+    ViewTree::new(views, 1.0)?; // the same input checks as MegaViews
+    let mut maps = Vec::with_capacity(views.len());
+    let mut total: Vec<IterationCounts> = Vec::new();
+    for v in views {
+        let tree = ViewTree::new(std::slice::from_ref(v), 1.0)?;
+        let mut r = megaviews(scene, &tree, opts)?;
+        for (i, c) in r.iterations.iter().enumerate() {
+            if total.len() <= i {
+                total.push(IterationCounts::default());
+            }
+            let t = &mut total[i];
+            t.pairs += c.pairs;
+            t.culled += c.culled;
+            t.rendered += c.rendered;
+            t.subdivided += c.subdivided;
+            t.multi_pixel += c.multi_pixel;
+        }
+        maps.push(r.maps.remove(&0).unwrap_or(DualParaboloidMap::new(opts.res)?));
+    }
+    Ok((maps, total))
+}
+
+/// Whether a point at offset `vs` from a view is inside its frustum (cone of half angle φ).
+pub fn in_frustum(v: &View, vs: Vec3) -> bool {
+    v.phi >= PI || vs == Vec3::ZERO || v.dir.normalize().dot(vs.normalize()).clamp(-1.0, 1.0).acos() <= v.phi
+}
+
+/// Brute force, the ground truth: every leaf voxel whose center is in a view's frustum is
+/// splatted (center direction, distance) into that view's map. Caller order; the map's
+/// source is the leaf's scene node.
+pub fn brute_force(
+    scene: &SceneTree,
+    views: &[View],
+    res: u32,
+) -> Result<Vec<DualParaboloidMap>, MegaViewsError> {
+    ViewTree::new(views, 1.0)?;
+    let mut maps = Vec::with_capacity(views.len());
+    for v in views {
+        let mut m = DualParaboloidMap::new(res)?;
+        for &ln in &scene.leaf_nodes {
+            let vs = scene.nodes[ln as usize].center - v.pos;
+            if in_frustum(v, vs) {
+                m.splat(vs, vs.length(), ln);
+            }
+        }
+        maps.push(m);
+    }
+    Ok(maps)
+}
