@@ -46,13 +46,7 @@ fn corrected(center: Vec3, pixel: u32, depth: f32, pos: Vec3, res: u32) -> f32 {
 }
 
 /// (depth, scene node, view node) of pixel `pixel` for sorted view `sorted`.
-fn lookup(
-    tree: &ViewTree,
-    result: &TraversalResult,
-    sorted: u32,
-    pixel: u32,
-    rule: Fusion,
-) -> Option<(f32, u32, u32)> {
+fn lookup(tree: &ViewTree, result: &TraversalResult, sorted: u32, pixel: u32, rule: Fusion) -> Option<(f32, u32, u32)> {
     let pos = tree.views[sorted as usize].pos;
     let mut best: Option<(f32, u32, u32)> = None;
     for n in tree.path(sorted) {

@@ -14,12 +14,10 @@ pub mod view_tree;
 #[cfg(test)]
 mod tests;
 
-pub use fusion::{Fusion, FusedMap, fuse, query};
+pub use fusion::{FusedMap, Fusion, fuse, query};
 pub use paraboloid::{DualParaboloidMap, EMPTY};
 pub use scene_tree::{SceneNode, SceneTree, Voxel};
-pub use traverse::{
-    IterationCounts, TraversalOptions, TraversalResult, brute_force, manylods, megaviews,
-};
+pub use traverse::{IterationCounts, TraversalOptions, TraversalResult, brute_force, manylods, megaviews};
 pub use view_tree::{View, ViewNode, ViewTree};
 
 /// Bad input to the MegaViews reference: every entry point checks before allocating.

@@ -65,7 +65,11 @@ impl DualParaboloidMap {
             return Err(MegaViewsError::BadResolution(res));
         }
         let n = 2 * (res * res) as usize;
-        Ok(DualParaboloidMap { res, depth: vec![EMPTY; n], source: vec![u32::MAX; n] })
+        Ok(DualParaboloidMap {
+            res,
+            depth: vec![EMPTY; n],
+            source: vec![u32::MAX; n],
+        })
     }
 
     /// Min-depth write (the GPU's atomicMin). Ties keep the smaller source for determinism.

@@ -75,7 +75,11 @@ impl SceneTree {
             .into_iter()
             .map(|(pos, index)| {
                 let (c, n) = dag.attributes_at(index).unwrap_or((0, 0));
-                Voxel { pos, color: unpack_color(c), normal: unpack_normal(n) }
+                Voxel {
+                    pos,
+                    color: unpack_color(c),
+                    normal: unpack_normal(n),
+                }
             })
             .collect();
         SceneTree::from_voxels(dag.levels, &voxels)
@@ -92,7 +96,11 @@ impl SceneTree {
         let mut keyed = Vec::with_capacity(voxels.len());
         for (index, v) in voxels.iter().enumerate() {
             if v.pos.iter().any(|&c| c >> levels != 0) {
-                return Err(MegaViewsError::VoxelOutside { index, pos: v.pos, levels });
+                return Err(MegaViewsError::VoxelOutside {
+                    index,
+                    pos: v.pos,
+                    levels,
+                });
             }
             keyed.push((morton::encode(v.pos[0], v.pos[1], v.pos[2]), index));
         }
@@ -136,7 +144,12 @@ impl SceneTree {
                 leaf_nodes[n.leaf_begin as usize] = i as u32;
             }
         }
-        Ok(SceneTree { levels, nodes, leaves, leaf_nodes })
+        Ok(SceneTree {
+            levels,
+            nodes,
+            leaves,
+            leaf_nodes,
+        })
     }
 
     /// Whether `ancestor` is `node` or above it.
@@ -156,13 +169,16 @@ mod tests {
     use super::*;
 
     fn vox(x: u32, y: u32, z: u32, c: f32) -> Voxel {
-        Voxel { pos: [x, y, z], color: Vec3::splat(c), normal: Vec3::Y }
+        Voxel {
+            pos: [x, y, z],
+            color: Vec3::splat(c),
+            normal: Vec3::Y,
+        }
     }
 
     #[test]
     fn spheres_bound_leaves_and_colors_average() {
-        let t = SceneTree::from_voxels(3, &[vox(0, 0, 0, 0.0), vox(7, 7, 7, 1.0), vox(7, 6, 7, 1.0)])
-            .unwrap();
+        let t = SceneTree::from_voxels(3, &[vox(0, 0, 0, 0.0), vox(7, 7, 7, 1.0), vox(7, 6, 7, 1.0)]).unwrap();
         assert_eq!(t.nodes[0].color, Vec3::splat(2.0 / 3.0));
         assert_eq!(t.nodes[0].center, Vec3::splat(4.0));
         for (i, n) in t.nodes.iter().enumerate() {
@@ -185,7 +201,10 @@ mod tests {
     #[test]
     fn bad_scene_input_is_an_error() {
         assert_eq!(SceneTree::from_voxels(3, &[]), Err(MegaViewsError::EmptyScene));
-        assert_eq!(SceneTree::from_voxels(0, &[vox(0, 0, 0, 0.0)]), Err(MegaViewsError::BadLevels(0)));
+        assert_eq!(
+            SceneTree::from_voxels(0, &[vox(0, 0, 0, 0.0)]),
+            Err(MegaViewsError::BadLevels(0))
+        );
         assert!(matches!(
             SceneTree::from_voxels(2, &[vox(4, 0, 0, 0.0)]),
             Err(MegaViewsError::VoxelOutside { index: 0, .. })

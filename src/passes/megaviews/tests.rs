@@ -13,15 +13,27 @@ fn random_scene(rng: &mut Rng) -> SceneTree {
     let mut v = Vec::new();
     for x in 0..16 {
         for z in 0..16 {
-            v.push(Voxel { pos: [x, 0, z], color: Vec3::ONE, normal: Vec3::Y });
+            v.push(Voxel {
+                pos: [x, 0, z],
+                color: Vec3::ONE,
+                normal: Vec3::Y,
+            });
             if x > 4 {
-                v.push(Voxel { pos: [x, z, 15], color: Vec3::X, normal: -Vec3::Z });
+                v.push(Voxel {
+                    pos: [x, z, 15],
+                    color: Vec3::X,
+                    normal: -Vec3::Z,
+                });
             }
         }
     }
     for _ in 0..120 {
         let p = rng.v3(0.0, 15.999);
-        v.push(Voxel { pos: [p.x as u32, p.y as u32, p.z as u32], color: Vec3::Y, normal: Vec3::X });
+        v.push(Voxel {
+            pos: [p.x as u32, p.y as u32, p.z as u32],
+            color: Vec3::Y,
+            normal: Vec3::X,
+        });
     }
     SceneTree::from_voxels(4, &v).unwrap()
 }
@@ -62,11 +74,16 @@ fn leaf_only_traversal_of_omni_singleton_views_equals_brute_force() {
     let views: Vec<View> = (0..40)
         .filter_map(|_| {
             let p = rng.v3(0.0, 15.999).floor();
-            cells.insert(p.to_array().map(|c| c as i32)).then(|| View::omni(p + 0.5))
+            cells
+                .insert(p.to_array().map(|c| c as i32))
+                .then(|| View::omni(p + 0.5))
         })
         .collect();
     let tree = ViewTree::new(&views, 1.0).unwrap();
-    let opts = TraversalOptions { pixel: 0.0, ..Default::default() };
+    let opts = TraversalOptions {
+        pixel: 0.0,
+        ..Default::default()
+    };
     let r = megaviews(&scene, &tree, &opts).unwrap();
     let fused = fuse(&tree, &r, Fusion::SeedHoleFill);
     let bf = brute_force(&scene, &views, opts.res).unwrap();
@@ -96,7 +113,13 @@ fn case(seed: u64, n: usize) -> Case {
     let tree = ViewTree::new(&views, 1.0).unwrap();
     let result = megaviews(&scene, &tree, &TraversalOptions::default()).unwrap();
     let bf = brute_force(&scene, &views, 16).unwrap();
-    Case { scene, views, tree, result, bf }
+    Case {
+        scene,
+        views,
+        tree,
+        result,
+        bf,
+    }
 }
 
 /// Culling is conservative, exactly: every (leaf, view) that brute force draws (leaf center
@@ -125,8 +148,7 @@ fn culling_is_conservative() {
                 let q = direction_to_pixel(sn.center - nn.center, 16);
                 assert_ne!(fused[i].map.depth[q as usize], EMPTY);
                 let t = (sn.center - nn.center).length();
-                let allowed =
-                    ((sn.radius + nn.radius) / t).min(1.0).asin() + 2.0 * pixel_angle_bound(16) + 1e-4;
+                let allowed = ((sn.radius + nn.radius) / t).min(1.0).asin() + 2.0 * pixel_angle_bound(16) + 1e-4;
                 let p = direction_to_pixel(vs, 16);
                 assert!(angle(pixel_to_direction(p, 16), pixel_to_direction(q, 16)) <= allowed);
             }
@@ -197,19 +219,21 @@ fn depth_error_within_the_sharing_bound() {
 fn query_matches_seed_fusion() {
     let c = case(6, 48);
     let fused = fuse(&c.tree, &c.result, Fusion::SeedHoleFill);
-    for i in 0..c.views.len() {
-        for p in 0..fused[i].map.depth.len() as u32 {
-            let got = query(&c.tree, &c.result, i, pixel_to_direction(p, 16));
-            let d = fused[i].map.depth[p as usize];
-            if d == EMPTY {
-                // A corner pixel center may belong to the other hemisphere; skip those.
+    let mut checked = 0;
+    for (i, f) in fused.iter().enumerate() {
+        for p in 0..f.map.depth.len() as u32 {
+            let dir = pixel_to_direction(p, 16);
+            // Corner pixels whose center lies outside the paraboloid disk map elsewhere.
+            if direction_to_pixel(dir, 16) != p {
                 continue;
             }
-            if direction_to_pixel(pixel_to_direction(p, 16), 16) == p {
-                assert_eq!(got, Some((d, fused[i].map.source[p as usize])));
-            }
+            let d = f.map.depth[p as usize];
+            let want = (d != EMPTY).then_some((d, f.map.source[p as usize]));
+            assert_eq!(query(&c.tree, &c.result, i, dir), want);
+            checked += (d != EMPTY) as u32;
         }
     }
+    assert!(checked > 0);
     assert_eq!(query(&c.tree, &c.result, 10_000, Vec3::X), None);
 }
 
@@ -224,14 +248,29 @@ fn pair_counts_per_iteration_and_sharing() {
     for k in it {
         assert_eq!(k.pairs, k.culled + k.rendered + k.subdivided);
     }
-    assert_eq!(it.iter().map(|k| k.rendered).sum::<u64>() as usize, c.result.rendered.len());
+    assert_eq!(
+        it.iter().map(|k| k.rendered).sum::<u64>() as usize,
+        c.result.rendered.len()
+    );
     // Shared rendering happens: some pairs render into nodes holding several views.
-    let shared = c.result.rendered.iter().filter(|(_, v)| c.tree.nodes[*v as usize].count > 1).count();
+    let shared = c
+        .result
+        .rendered
+        .iter()
+        .filter(|(_, v)| c.tree.nodes[*v as usize].count > 1)
+        .count();
     assert!(shared > 0);
     let (_, ml) = manylods(&c.scene, &c.views, &TraversalOptions::default()).unwrap();
     let total = |v: &[IterationCounts]| v.iter().map(|k| k.pairs).sum::<u64>();
-    println!("MegaViews pairs per iteration: {:?}", it.iter().map(|k| k.pairs).collect::<Vec<_>>());
-    println!("MegaViews {} pairs, ManyLoDs {} pairs, shared renders {shared}", total(it), total(&ml));
+    println!(
+        "MegaViews pairs per iteration: {:?}",
+        it.iter().map(|k| k.pairs).collect::<Vec<_>>()
+    );
+    println!(
+        "MegaViews {} pairs, ManyLoDs {} pairs, shared renders {shared}",
+        total(it),
+        total(&ml)
+    );
     let brute = (c.views.len() * c.scene.leaves.len()) as u64;
     println!("brute force {brute} leaf × view pairs");
 }
@@ -244,10 +283,19 @@ fn bad_input_is_a_clear_error() {
     assert_eq!(brute_force(&scene, &[], 16).err(), Some(MegaViewsError::NoViews));
     assert_eq!(manylods(&scene, &[], &opts).err(), Some(MegaViewsError::NoViews));
     let nan = [View::omni(Vec3::new(0.0, f32::NAN, 0.0))];
-    assert!(matches!(brute_force(&scene, &nan, 16), Err(MegaViewsError::NonFinite { .. })));
+    assert!(matches!(
+        brute_force(&scene, &nan, 16),
+        Err(MegaViewsError::NonFinite { .. })
+    ));
     let tree = ViewTree::new(&[View::omni(Vec3::ONE)], 1.0).unwrap();
     let bad_res = TraversalOptions { res: 0, ..opts };
-    assert_eq!(megaviews(&scene, &tree, &bad_res).err(), Some(MegaViewsError::BadResolution(0)));
+    assert_eq!(
+        megaviews(&scene, &tree, &bad_res).err(),
+        Some(MegaViewsError::BadResolution(0))
+    );
     let tiny = TraversalOptions { max_pairs: 4, ..opts };
-    assert!(matches!(megaviews(&scene, &tree, &tiny), Err(MegaViewsError::QueueOverflow { .. })));
+    assert!(matches!(
+        megaviews(&scene, &tree, &tiny),
+        Err(MegaViewsError::QueueOverflow { .. })
+    ));
 }

@@ -27,7 +27,12 @@ pub struct TraversalOptions {
 
 impl Default for TraversalOptions {
     fn default() -> Self {
-        TraversalOptions { res: 16, pixel: 1.0, cull: true, max_pairs: 1 << 26 }
+        TraversalOptions {
+            res: 16,
+            pixel: 1.0,
+            cull: true,
+            max_pairs: 1 << 26,
+        }
     }
 }
 
@@ -125,9 +130,15 @@ pub fn megaviews(
     let mut next = Vec::new();
     while !queue.is_empty() {
         if queue.len() > opts.max_pairs {
-            return Err(MegaViewsError::QueueOverflow { pairs: queue.len(), max: opts.max_pairs });
+            return Err(MegaViewsError::QueueOverflow {
+                pairs: queue.len(),
+                max: opts.max_pairs,
+            });
         }
-        let mut c = IterationCounts { pairs: queue.len() as u64, ..Default::default() };
+        let mut c = IterationCounts {
+            pairs: queue.len() as u64,
+            ..Default::default()
+        };
         for &(si, vi) in &queue {
             let (s, v) = (&scene.nodes[si as usize], &views.nodes[vi as usize]);
             if opts.cull && cull(s, v) {
@@ -199,11 +210,7 @@ pub fn in_frustum(v: &View, vs: Vec3) -> bool {
 /// Brute force, the ground truth: every leaf voxel whose center is in a view's frustum is
 /// splatted (center direction, distance) into that view's map. Caller order; the map's
 /// source is the leaf's scene node.
-pub fn brute_force(
-    scene: &SceneTree,
-    views: &[View],
-    res: u32,
-) -> Result<Vec<DualParaboloidMap>, MegaViewsError> {
+pub fn brute_force(scene: &SceneTree, views: &[View], res: u32) -> Result<Vec<DualParaboloidMap>, MegaViewsError> {
     ViewTree::new(views, 1.0)?;
     let mut maps = Vec::with_capacity(views.len());
     for v in views {

@@ -21,7 +21,11 @@ pub struct View {
 
 impl View {
     pub fn omni(pos: Vec3) -> View {
-        View { pos, dir: Vec3::X, phi: std::f32::consts::PI }
+        View {
+            pos,
+            dir: Vec3::X,
+            phi: std::f32::consts::PI,
+        }
     }
 }
 
@@ -84,10 +88,16 @@ impl ViewTree {
         let mut clean = Vec::with_capacity(views.len());
         for (index, v) in views.iter().enumerate() {
             if !v.pos.is_finite() {
-                return Err(MegaViewsError::NonFinite { index, what: "position" });
+                return Err(MegaViewsError::NonFinite {
+                    index,
+                    what: "position",
+                });
             }
             if !v.dir.is_finite() {
-                return Err(MegaViewsError::NonFinite { index, what: "direction" });
+                return Err(MegaViewsError::NonFinite {
+                    index,
+                    what: "direction",
+                });
             }
             if !(v.phi > 0.0 && v.phi <= std::f32::consts::PI) {
                 return Err(MegaViewsError::BadFov { index, phi: v.phi });
@@ -102,7 +112,10 @@ impl ViewTree {
         while leaf_size * (1u64 << depth) as f32 <= extent {
             depth += 1;
             if depth > 21 {
-                return Err(MegaViewsError::ViewsTooSpread { extent, leaf: leaf_size });
+                return Err(MegaViewsError::ViewsTooSpread {
+                    extent,
+                    leaf: leaf_size,
+                });
             }
         }
         let cells_max = (1u32 << depth) - 1;
@@ -111,7 +124,10 @@ impl ViewTree {
             .enumerate()
             .map(|(i, v)| {
                 let c = |x: f32| ((x / leaf_size).floor().max(0.0) as u32).min(cells_max);
-                (morton::encode(c(v.pos.x - lo.x), c(v.pos.y - lo.y), c(v.pos.z - lo.z)), i as u32)
+                (
+                    morton::encode(c(v.pos.x - lo.x), c(v.pos.y - lo.y), c(v.pos.z - lo.z)),
+                    i as u32,
+                )
             })
             .collect();
         keyed.sort_unstable();
@@ -133,7 +149,10 @@ impl ViewTree {
                 // Cone axis: the mean direction; θ from the views themselves (tight, O(n·depth)).
                 let (normal, theta) = match vs.iter().map(|v| v.dir).sum::<Vec3>().try_normalize() {
                     Some(n) => {
-                        let t = vs.iter().map(|v| n.dot(v.dir).clamp(-1.0, 1.0).acos()).fold(0.0, f32::max);
+                        let t = vs
+                            .iter()
+                            .map(|v| n.dot(v.dir).clamp(-1.0, 1.0).acos())
+                            .fold(0.0, f32::max);
                         (n, t)
                     }
                     None => (Vec3::X, std::f32::consts::PI),
@@ -164,7 +183,14 @@ impl ViewTree {
         for (sorted_index, &caller) in order.iter().enumerate() {
             rank[caller as usize] = sorted_index as u32;
         }
-        Ok(ViewTree { nodes, views: sorted, order, rank, leaf_of, depth })
+        Ok(ViewTree {
+            nodes,
+            views: sorted,
+            order,
+            rank,
+            leaf_of,
+            depth,
+        })
     }
 
     /// Node indices from the root down to the leaf of sorted view `view`.
@@ -246,16 +272,37 @@ pub(crate) mod tests {
         let nan = View::omni(Vec3::new(f32::NAN, 0.0, 0.0));
         assert_eq!(
             ViewTree::new(&[View::omni(Vec3::ZERO), nan], 1.0),
-            Err(MegaViewsError::NonFinite { index: 1, what: "position" })
+            Err(MegaViewsError::NonFinite {
+                index: 1,
+                what: "position"
+            })
         );
-        let zero = View { dir: Vec3::ZERO, ..View::omni(Vec3::ZERO) };
-        assert_eq!(ViewTree::new(&[zero], 1.0), Err(MegaViewsError::ZeroDirection { index: 0 }));
+        let zero = View {
+            dir: Vec3::ZERO,
+            ..View::omni(Vec3::ZERO)
+        };
+        assert_eq!(
+            ViewTree::new(&[zero], 1.0),
+            Err(MegaViewsError::ZeroDirection { index: 0 })
+        );
         assert!(matches!(
-            ViewTree::new(&[View { phi: 4.0, ..View::omni(Vec3::ZERO) }], 1.0),
+            ViewTree::new(
+                &[View {
+                    phi: 4.0,
+                    ..View::omni(Vec3::ZERO)
+                }],
+                1.0
+            ),
             Err(MegaViewsError::BadFov { .. })
         ));
-        assert_eq!(ViewTree::new(&[View::omni(Vec3::ZERO)], 0.0), Err(MegaViewsError::BadLeafSize(0.0)));
+        assert_eq!(
+            ViewTree::new(&[View::omni(Vec3::ZERO)], 0.0),
+            Err(MegaViewsError::BadLeafSize(0.0))
+        );
         let far = [View::omni(Vec3::ZERO), View::omni(Vec3::splat(1e30))];
-        assert!(matches!(ViewTree::new(&far, 1.0), Err(MegaViewsError::ViewsTooSpread { .. })));
+        assert!(matches!(
+            ViewTree::new(&far, 1.0),
+            Err(MegaViewsError::ViewsTooSpread { .. })
+        ));
     }
 }
