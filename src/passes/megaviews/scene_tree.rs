@@ -199,6 +199,39 @@ mod tests {
     }
 
     #[test]
+    fn from_dag_expands_every_leaf_with_its_attributes() {
+        use crate::scene::VoxelScene;
+        use crate::voxel::{GridTransform, VoxSource};
+        let voxels: Vec<([u32; 3], Vec3)> = (0..200u32)
+            .map(|i| ([i * 7 % 15, i * 13 % 14, i * 3 % 15], Vec3::splat((i % 5) as f32 / 5.0)))
+            .collect::<std::collections::BTreeMap<_, _>>()
+            .into_iter()
+            .collect();
+        let src = VoxSource::new(
+            &VoxelScene {
+                size: [15, 14, 15],
+                voxels: voxels.clone(),
+            },
+            None,
+        )
+        .unwrap();
+        let dag = crate::dag::build::build(&src, GridTransform::identity(4), &Default::default()).unwrap();
+        let t = SceneTree::from_dag(&dag).unwrap();
+        assert_eq!(t.leaves.len() as u64, dag.voxel_count());
+        let leaf_count = t.nodes.iter().filter(|n| n.is_leaf()).count();
+        assert_eq!(leaf_count, t.leaves.len());
+        assert!(t.nodes.iter().all(|n| n.is_leaf() == (n.level == 4)));
+        // SVO node count per level matches the DAG's.
+        for (level, &count) in dag.svo_counts.iter().enumerate() {
+            assert_eq!(
+                t.nodes.iter().filter(|n| n.level as usize == level).count() as u64,
+                count
+            );
+        }
+        assert!(t.leaves.iter().all(|v| v.color.is_finite() && v.normal.is_finite()));
+    }
+
+    #[test]
     fn bad_scene_input_is_an_error() {
         assert_eq!(SceneTree::from_voxels(3, &[]), Err(MegaViewsError::EmptyScene));
         assert_eq!(

@@ -159,7 +159,11 @@ fn culling_is_conservative() {
                 }
             }
         }
-        println!("seed {seed}: {same_pixel}/{bf_pixels} brute-force pixels filled at the same pixel");
+        let culled: u64 = c.result.iterations.iter().map(|k| k.culled).sum();
+        assert!(culled > 0, "the test must exercise culling");
+        println!(
+            "seed {seed}: {culled} pairs culled; {same_pixel}/{bf_pixels} brute-force pixels filled at the same pixel"
+        );
     }
 }
 

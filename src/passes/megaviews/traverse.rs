@@ -225,3 +225,109 @@ pub fn brute_force(scene: &SceneTree, views: &[View], res: u32) -> Result<Vec<Du
     }
     Ok(maps)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::passes::megaviews::view_tree::tests::{Rng, random_views};
+    use crate::passes::megaviews::{Voxel, scene_tree::SceneTree};
+
+    /// The (u, v) of a direction on its paraboloid and its hemisphere.
+    fn uv(d: Vec3) -> (bool, f32, f32) {
+        let d = d.normalize();
+        let s = 1.0 + d.x.abs();
+        (d.x >= 0.0, d.y / s, d.z / s)
+    }
+
+    /// Every pair the traversal renders without being forced (leaf × leaf) projects, from any
+    /// sampled position in the view node's sphere, to at most `pixel` pixels per axis.
+    #[test]
+    fn equivalent_pairs_project_below_a_pixel_from_anywhere_in_the_view_node() {
+        let mut rng = Rng(21);
+        let voxels: Vec<Voxel> = (0..400)
+            .map(|_| {
+                let p = rng.v3(0.0, 63.999);
+                Voxel {
+                    pos: [p.x as u32, p.y as u32, p.z as u32],
+                    color: Vec3::ONE,
+                    normal: Vec3::Y,
+                }
+            })
+            .collect();
+        let scene = SceneTree::from_voxels(6, &voxels).unwrap();
+        let views = random_views(&mut rng, 64, 20.0, 44.0);
+        let tree = ViewTree::new(&views, 1.0).unwrap();
+        let res = 16;
+        let r = megaviews(&scene, &tree, &TraversalOptions::default()).unwrap();
+        let mut checked = 0;
+        for &(si, vi) in r.rendered.iter().step_by(7) {
+            let (s, v) = (&scene.nodes[si as usize], &tree.nodes[vi as usize]);
+            if s.is_leaf() && v.is_leaf() {
+                continue;
+            }
+            assert!(v.side <= s.side);
+            for _ in 0..8 {
+                let eye = v.center + rng.v3(-1.0, 1.0).clamp_length_max(1.0) * v.radius;
+                let pts: Vec<_> = (0..64)
+                    .map(|_| uv(s.center + rng.v3(-1.0, 1.0).normalize_or(Vec3::X) * s.radius - eye))
+                    .collect();
+                if pts.iter().any(|p| p.0 != pts[0].0) {
+                    continue; // straddles the two hemispheres
+                }
+                let span = |f: fn(&(bool, f32, f32)) -> f32| {
+                    let (lo, hi) = pts
+                        .iter()
+                        .map(f)
+                        .fold((f32::MAX, f32::MIN), |a, x| (a.0.min(x), a.1.max(x)));
+                    (hi - lo) * res as f32 * 0.5
+                };
+                assert!(
+                    span(|p| p.1) <= 1.0 + 1e-4 && span(|p| p.2) <= 1.0 + 1e-4,
+                    "pair ({si}, {vi})"
+                );
+                checked += 1;
+            }
+        }
+        assert!(checked > 100, "{checked}");
+    }
+
+    #[test]
+    fn culling_removes_pairs_outside_narrow_frusta() {
+        let scene = SceneTree::from_voxels(
+            4,
+            &[
+                Voxel {
+                    pos: [15, 8, 8],
+                    color: Vec3::ONE,
+                    normal: Vec3::X,
+                },
+                Voxel {
+                    pos: [0, 8, 8],
+                    color: Vec3::ONE,
+                    normal: Vec3::X,
+                },
+            ],
+        )
+        .unwrap();
+        // A narrow view looking at +x from the middle sees only the first voxel.
+        let view = View {
+            pos: Vec3::new(8.0, 8.5, 8.5),
+            dir: Vec3::X,
+            phi: 0.3,
+        };
+        let tree = ViewTree::new(&[view], 1.0).unwrap();
+        let r = megaviews(&scene, &tree, &TraversalOptions::default()).unwrap();
+        assert!(r.iterations.iter().map(|c| c.culled).sum::<u64>() > 0);
+        assert!(r.rendered.iter().all(|&(s, _)| scene.nodes[s as usize].center.x > 8.0));
+        let off = megaviews(
+            &scene,
+            &tree,
+            &TraversalOptions {
+                cull: false,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        assert!(off.rendered.len() > r.rendered.len());
+    }
+}
