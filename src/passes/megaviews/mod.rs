@@ -3,6 +3,17 @@
 //! hierarchies, dual paraboloid maps, the pair-queue traversal, the ManyLoDs and brute-force
 //! baselines, queries and fusion. Everything is in grid units (DESIGN §2: voxel (x,y,z)
 //! covers [x,x+1]×[y,y+1]×[z,z+1]).
+//!
+//! Bounds the tests check (R = map resolution, a = 2√2/R the angle from a pixel's center to
+//! any direction in it, a pair (s, v) rendered with t = |c_s − c_v|):
+//! - culling is conservative: every (leaf, view) that brute force draws is covered by exactly
+//!   one rendered pair (s ∋ leaf, v ∋ view);
+//! - point splatting of a shared node moves a brute-force pixel by at most
+//!   asin((r_s + r_v)/t) + 2a (so coverage is exact per pair, not per pixel: ~0.1% of
+//!   brute-force pixels land in a neighboring pixel on the test scenes);
+//! - a fused depth is within r_s + t·a of the distance from the view to every leaf of the
+//!   scene node that wrote it; with [`Fusion::MinDepth`] the fused depth at the covering
+//!   pixel is ≤ brute force + r_s + 2·r_v + t·a.
 
 pub mod fusion;
 pub mod octree;
