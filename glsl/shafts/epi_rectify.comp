@@ -8,13 +8,15 @@ layout(std430, binding = 0) readonly buffer ShadowBuf { float shadow[]; };
 layout(std430, binding = 1) readonly buffer DirBuf { vec2 dirs[]; };
 layout(std430, binding = 2) writeonly buffer MipBuf { vec2 mips[]; };
 layout(std430, binding = 3) writeonly buffer StartBuf { float r_start[]; };
-layout(push_constant) uniform Push { vec2 epipole; uint n, slices, samples; } pc;
+// Only rows first_row .. first_row + gl_NumWorkGroups.y (mod slices) are rectified: the
+// rows the image's rays can snap to.
+layout(push_constant) uniform Push { vec2 epipole; uint n, slices, samples, first_row; } pc;
 
 const float FAR = 3.0e38;
 
 void main() {
-    uint m = gl_GlobalInvocationID.x, k = gl_GlobalInvocationID.y;
-    if (m >= pc.samples || k >= pc.slices) return;
+    uint m = gl_GlobalInvocationID.x, k = (pc.first_row + gl_GlobalInvocationID.y) % pc.slices;
+    if (m >= pc.samples) return;
     vec2 e = pc.epipole, u = dirs[k];
     float n = float(pc.n);
     float r0 = 0.0, r1 = 3.4e38;

@@ -168,6 +168,45 @@ impl EpipolarMips {
     }
 }
 
+/// The rows (first, count; mod `slices`) that the rays of `cam` can snap to: the
+/// projections of the view frustum's rays into the light's texel plane form the cone
+/// spanned by the four corner rays, so its angular interval (plus a row of margin each
+/// side) is all that needs rectifying — or every row when the cone holds the light
+/// direction (the projected cone then surrounds the epipole).
+pub fn rows_in_view(sm: &ShadowMap, cam: &Camera, slices: u32) -> (u32, u32) {
+    let a = sm.to_texel(cam.eye);
+    let corner = |x: f32, y: f32| {
+        let b = sm.to_texel(cam.eye + cam.ray_dir_at(x, y));
+        Vec2::new(b.x - a.x, b.y - a.y)
+    };
+    let (w, h) = (cam.width as f32, cam.height as f32);
+    let cs = [corner(0.0, 0.0), corner(w, 0.0), corner(w, h), corner(0.0, h)];
+    if cs.iter().any(|c| c.length() < 1e-6) {
+        return (0, slices);
+    }
+    let a0 = cs[0].y.atan2(cs[0].x);
+    let (mut lo, mut hi) = (0.0f32, 0.0f32);
+    for c in &cs[1..] {
+        let mut d = c.y.atan2(c.x) - a0;
+        while d > std::f32::consts::PI {
+            d -= std::f32::consts::TAU;
+        }
+        while d <= -std::f32::consts::PI {
+            d += std::f32::consts::TAU;
+        }
+        lo = lo.min(d);
+        hi = hi.max(d);
+    }
+    if hi - lo >= std::f32::consts::PI - 1e-3 {
+        return (0, slices);
+    }
+    let per = slices as f32 / std::f32::consts::TAU;
+    let k0 = ((a0 + lo) * per).floor() as i64 - 1;
+    let k1 = ((a0 + hi) * per).ceil() as i64 + 1;
+    let count = ((k1 - k0 + 1) as u32).min(slices);
+    (k0.rem_euclid(slices as i64) as u32, count)
+}
+
 /// V̄ per pixel by the epipolar 1D min–max trees (`mips` built around this camera's
 /// epipole in `sm`).
 pub fn visibility_epipolar(
@@ -202,6 +241,52 @@ pub fn ray_visibility(sm: &ShadowMap, mips: &EpipolarMips, a: Vec3, b: Vec3, bia
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Every pixel's ray snaps to a row inside `rows_in_view`.
+    #[test]
+    fn rows_in_view_hold_every_pixels_row() {
+        use crate::passes::shafts::shadow_map::LightView;
+        let depth = Map::new(64, 64, 1.0).unwrap();
+        for (eye, target, light) in [
+            (
+                Vec3::new(-9.0, 3.0, 1.0),
+                Vec3::new(5.0, 4.0, 0.0),
+                Vec3::new(0.3, 1.0, 0.1),
+            ),
+            (
+                Vec3::new(0.0, 2.0, 0.0),
+                Vec3::new(0.1, 9.0, 0.2),
+                Vec3::new(0.3, 1.0, 0.1),
+            ),
+            (
+                Vec3::new(4.0, 8.0, -3.0),
+                Vec3::new(0.0, 0.0, 0.0),
+                Vec3::new(-0.5, 0.4, 0.7),
+            ),
+        ] {
+            let cam = Camera::look_at(eye, target, Vec3::Y, 60.0, 40, 30).unwrap();
+            let light = LightView::fit(light, Vec3::splat(-10.0), Vec3::splat(10.0)).unwrap();
+            let sm = ShadowMap {
+                light,
+                depth: depth.clone(),
+            };
+            let slices = 512;
+            let (k0, n) = rows_in_view(&sm, &cam, slices);
+            let a = sm.to_texel(cam.eye);
+            for j in 0..30 {
+                for i in 0..40 {
+                    let b = sm.to_texel(cam.eye + cam.ray_dir(i, j));
+                    let d = Vec2::new(b.x - a.x, b.y - a.y);
+                    let k = ((d.y.atan2(d.x) / std::f32::consts::TAU * slices as f32).round() as i64)
+                        .rem_euclid(slices as i64) as u32;
+                    assert!(
+                        (k + slices - k0) % slices < n,
+                        "pixel ({i}, {j}) row {k} outside {k0}+{n}"
+                    );
+                }
+            }
+        }
+    }
 
     #[test]
     fn rows_cover_the_map_and_hold_its_texels() {

@@ -355,6 +355,7 @@ struct RectifyPush {
     n: u32,
     slices: u32,
     samples: u32,
+    first_row: u32,
 }
 
 #[repr(C)]
@@ -365,6 +366,7 @@ struct EpiBuildPush {
     dst_offset: u32,
     dst_len: u32,
     slices: u32,
+    first_row: u32,
 }
 
 /// The epipolar passes (separate from [`ScatterPasses`] to keep its layouts small).
@@ -406,7 +408,9 @@ impl EpipolarVisibility {
         })
     }
 
-    /// Rectifies `shadow` around `epipole` (texel coordinates) and builds the row trees.
+    /// Rectifies `shadow` around `epipole` (texel coordinates) and builds the row trees,
+    /// for rows `rows.0 .. rows.0 + rows.1` (mod slices) — the rows the image's rays snap
+    /// to ([`super::epipolar_minmax::rows_in_view`]); the others are left unset.
     #[allow(clippy::too_many_arguments)]
     pub fn record_build(
         &self,
@@ -414,10 +418,12 @@ impl EpipolarVisibility {
         cmd: vk::CommandBuffer,
         shadow: &GpuMap,
         epipole: glam::Vec2,
+        rows: (u32, u32),
         target: &EpipolarTarget,
         timer: &mut GpuTimer,
         keep: &mut KeepAlive,
     ) -> GpuResult<()> {
+        let (first_row, nrows) = (rows.0 % target.slices, rows.1.clamp(1, target.slices));
         if shadow.width != shadow.height || !epipole.is_finite() {
             return Err(GpuError::Invalid(
                 "epipolar rectification needs a square map and a finite epipole".into(),
@@ -444,9 +450,10 @@ impl EpipolarVisibility {
                 n: shadow.width,
                 slices: target.slices,
                 samples: target.samples,
+                first_row,
             },
         );
-        unsafe { dev.cmd_dispatch(cmd, target.samples.div_ceil(64), target.slices, 1) };
+        unsafe { dev.cmd_dispatch(cmd, target.samples.div_ceil(64), nrows, 1) };
         self.build.bind(cmd, &[mips.raw]);
         for w in target.level_list.windows(2) {
             barrier(dev, cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ_WRITE);
@@ -458,9 +465,10 @@ impl EpipolarVisibility {
                     dst_offset: w[1][0],
                     dst_len: w[1][1],
                     slices: target.slices,
+                    first_row,
                 },
             );
-            unsafe { dev.cmd_dispatch(cmd, w[1][1].div_ceil(64), target.slices, 1) };
+            unsafe { dev.cmd_dispatch(cmd, w[1][1].div_ceil(64), nrows, 1) };
         }
         barrier(dev, cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ);
         timer.end(cmd, t);

@@ -7,6 +7,7 @@
 use glam::Vec4;
 
 use super::epipolar::epipole;
+use super::epipolar_minmax::rows_in_view;
 use super::frame::ShaftFrame;
 use super::gpu_epipolar::{EpipolarFilter, EpipolarPass};
 use super::gpu_hetero::{GpuHeteroVolumes, HeteroParams, HeteroPass};
@@ -501,8 +502,20 @@ impl ShaftRenderer {
                 None => match &epi {
                     Some(e) => {
                         let ep = glam::Vec2::new(epipole.x, epipole.y);
+                        let rows = rows_in_view(
+                            &ShadowMap {
+                                light: frame.light,
+                                depth: Map {
+                                    width: size,
+                                    height: size,
+                                    data: vec![],
+                                },
+                            },
+                            cam,
+                            e.slices,
+                        );
                         self.epipolar_vis
-                            .record_build(ctx, cmd, scatter_map, ep, e, &mut timer, &mut keep)?;
+                            .record_build(ctx, cmd, scatter_map, ep, rows, e, &mut timer, &mut keep)?;
                         cmd = st.cut("epipolar rectification")?;
                         self.epipolar_vis.record_visibility(
                             ctx,
