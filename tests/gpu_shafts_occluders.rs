@@ -417,20 +417,3 @@ fn closing_comparison_times_both_closures() {
         Ok(())
     });
 }
-
-/// The 512² comparison of the report (slow on lavapipe): `cargo test --test
-/// gpu_shafts_occluders -- --ignored --nocapture`.
-#[test]
-#[ignore]
-fn closing_comparison_512() {
-    gpu_test("closing_comparison_512", |ctx| {
-        for k in [11, 21, 41] {
-            let c = compare_closing(ctx, 512, k)?;
-            eprintln!(
-                "512²: closing 2D r={} {:.1} ms, epipolar closure k={} {:.1} ms",
-                c.radius, c.closing_2d_ms, c.kernel, c.epipolar_ms
-            );
-        }
-        Ok(())
-    });
-}

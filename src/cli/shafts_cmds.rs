@@ -109,7 +109,8 @@ pub struct ShaftArgs {
     /// Heterogeneity at 1/N resolution per axis (1, 2 or 4), depth-aware upsampled.
     #[arg(long, default_value_t = 2)]
     pub hetero_res: u32,
-    /// Side of the 3D Perlin noise volume (the seed's is 256).
+    /// Side of the 3D Perlin noise volume (the seed's is 256); the painted blending volumes
+    /// use min(side, 128) voxels per axis (they are smooth splats, sampled trilinearly).
     #[arg(long, default_value_t = 256)]
     pub hetero_size: u32,
     /// Default blending volumes: heterogeneity α, noise frequency f (mip level), intensity I.

@@ -226,14 +226,12 @@ impl Stages<'_> {
         if !self.split {
             return Ok(self.cmd);
         }
-        let dev = self.ctx.device();
         submit_and_wait(self.ctx, self.cmd)?;
         self.wall
             .push((name.to_string(), self.started.elapsed().as_secs_f64() * 1e3));
         self.retired.push(self.cmd);
         self.cmd = begin_one(self.ctx)?;
         self.started = std::time::Instant::now();
-        let _ = dev;
         Ok(self.cmd)
     }
 }

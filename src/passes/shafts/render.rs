@@ -153,11 +153,6 @@ pub struct ShaftGpuScene {
     pub split: Option<(GpuShaftScene, GpuShaftScene)>,
 }
 
-/// A storage buffer of `n` vec4 filled with `value`.
-pub fn vec4_buffer(ctx: &GpuContext, name: &str, n: usize, value: Vec4) -> GpuResult<Buffer> {
-    ctx.buffer_from(name, vk::BufferUsageFlags::STORAGE_BUFFER, &vec![value.to_array(); n])
-}
-
 impl ShaftRenderer {
     pub fn new(ctx: &GpuContext) -> GpuResult<Self> {
         let ray_layout = DescriptorSetLayout::storage_buffers(ctx, 4, vk::ShaderStageFlags::COMPUTE)?;
@@ -295,12 +290,14 @@ impl ShaftRenderer {
             Visibility::Epipolar(slices) => Some(EpipolarTarget::new(ctx, size, slices)?),
             _ => None,
         };
-        let tint = GpuRgbaMap::upload(ctx, "scatter tint", w, h, &vec![[1.0f32; 4]; n])?;
-        let hetero = GpuMap::upload(ctx, "heterogeneity", &Map::new(w, h, 1.0).map_err(gpu_err)?)?;
+        // Neutral tint and heterogeneity (filled with 1.0 on the GPU) unless a stage writes them.
+        let tint = GpuRgbaMap::new(ctx, "scatter tint", w, h)?;
+        let hetero = GpuMap::new(ctx, "heterogeneity", w, h)?;
         let ray_len = GpuMap::new(ctx, "ray length", w, h)?;
         let lm_scatter = match extras.lightmap {
             Some(_) => GpuMap::new(ctx, "light-map in-scattering", w, h)?,
-            None => GpuMap::upload(ctx, "light-map in-scattering", &Map::new(1, 1, 0.0).map_err(gpu_err)?)?,
+            // Bound but never read without a light map.
+            None => GpuMap::new(ctx, "light-map in-scattering", 1, 1)?,
         };
         let lin_depth = GpuMap::new(ctx, "linear depth", w, h)?;
         // Heterogeneity at low resolution: its camera, maps and the upsampling inputs.
@@ -338,7 +335,9 @@ impl ShaftRenderer {
             MemoryLocation::GpuOnly,
         )?;
         let occ = &opts.occluders;
-        let maps: Vec<GpuMap> = (0..6)
+        // Scratch and result maps of the occluder manipulations, only when one applies.
+        let manipulated = occ.fill.is_some() || occ.epipolar.is_some() || occ.holes.is_some();
+        let maps: Vec<GpuMap> = (0..if manipulated { 6 } else { 0 })
             .map(|k| GpuMap::new(ctx, &format!("scatter shadow map {k}"), size, size))
             .collect::<GpuResult<_>>()?;
         let split_shadows = match &scene.split {
@@ -369,6 +368,9 @@ impl ShaftRenderer {
         let (_, wall) = ctx.staged(opts.stage_wall, |st| {
             let dev = ctx.device();
             let mut cmd = st.cmd();
+            ctx.cmd_fill(cmd, &tint.buffer, 1.0f32.to_bits());
+            ctx.cmd_fill(cmd, &hetero.buffer, 1.0f32.to_bits());
+            barrier(dev, cmd, Scope::CLEAR_WRITE, Scope::COMPUTE_READ_WRITE);
             self.raster
                 .record_shadow(ctx, cmd, &scene.all, light_vp, &shadow, &mut timer)?;
             cmd = st.cut("shadow map")?;
@@ -620,8 +622,4 @@ impl ShaftRenderer {
         }
         Ok(result)
     }
-}
-
-fn gpu_err(e: super::ShaftsError) -> GpuError {
-    GpuError::Invalid(e.to_string())
 }
