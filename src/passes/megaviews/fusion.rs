@@ -19,7 +19,8 @@
 
 use glam::Vec3;
 
-use super::paraboloid::{DualParaboloidMap, EMPTY, direction_to_pixel, pixel_to_direction};
+use super::exact::dot3;
+use super::paraboloid::{DualParaboloidMap, direction_to_pixel, pixel_to_direction};
 use super::traverse::TraversalResult;
 use super::view_tree::ViewTree;
 
@@ -38,30 +39,45 @@ pub struct FusedMap {
     pub map: DualParaboloidMap,
     /// View node whose map supplied each pixel (`u32::MAX` when empty).
     pub origin: Vec<u32>,
+    /// Mip level of that node's map the value was pushed down from (0 = splatted there).
+    pub level: Vec<u8>,
 }
 
-/// Depth stored by node `center` at `pixel`, corrected to a view at `pos`.
-fn corrected(center: Vec3, pixel: u32, depth: f32, pos: Vec3, res: u32) -> f32 {
-    (center + depth * pixel_to_direction(pixel, res) - pos).length()
+/// Depth stored by node `center` at `pixel`, corrected to a view at `pos` (op for op the
+/// shader's): |c + t·d − p|.
+pub fn corrected(center: Vec3, pixel: u32, depth: f32, pos: Vec3, res: u32) -> f32 {
+    let d = pixel_to_direction(pixel, res);
+    let y = Vec3::new(
+        center.x + depth * d.x - pos.x,
+        center.y + depth * d.y - pos.y,
+        center.z + depth * d.z - pos.z,
+    );
+    dot3(y, y).sqrt()
 }
 
-/// (depth, scene node, view node) of pixel `pixel` for sorted view `sorted`.
-fn lookup(tree: &ViewTree, result: &TraversalResult, sorted: u32, pixel: u32, rule: Fusion) -> Option<(f32, u32, u32)> {
+/// (depth, scene node, view node, mip level) of pixel `pixel` for sorted view `sorted`; each
+/// node map is read after the push of its coarser levels.
+fn lookup(
+    tree: &ViewTree,
+    result: &TraversalResult,
+    sorted: u32,
+    pixel: u32,
+    rule: Fusion,
+) -> Option<(f32, u32, u32, u32)> {
     let pos = tree.views[sorted as usize].pos;
-    let mut best: Option<(f32, u32, u32)> = None;
+    let mut best: Option<(f32, u32, u32, u32)> = None;
     for n in tree.path(sorted) {
         let Some(m) = result.maps.get(&n) else { continue };
-        let t = m.depth[pixel as usize];
-        if t == EMPTY {
+        let Some((t, source, level)) = m.pushed(pixel) else {
             continue;
-        }
+        };
         let d = corrected(tree.nodes[n as usize].center, pixel, t, pos, result.res);
         let take = match (rule, best) {
             (_, None) | (Fusion::SeedHoleFill, _) => true,
-            (Fusion::MinDepth, Some((b, _, _))) => d < b,
+            (Fusion::MinDepth, Some((b, ..))) => d < b,
         };
         if take {
-            best = Some((d, m.source[pixel as usize], n));
+            best = Some((d, source, n, level));
         }
     }
     best
@@ -72,7 +88,7 @@ fn lookup(tree: &ViewTree, result: &TraversalResult, sorted: u32, pixel: u32, ru
 pub fn query(tree: &ViewTree, result: &TraversalResult, view: usize, dir: Vec3) -> Option<(f32, u32)> {
     let sorted = *tree.rank.get(view)?;
     let pixel = direction_to_pixel(dir, result.res);
-    lookup(tree, result, sorted, pixel, Fusion::SeedHoleFill).map(|(d, s, _)| (d, s))
+    lookup(tree, result, sorted, pixel, Fusion::SeedHoleFill).map(|(d, s, ..)| (d, s))
 }
 
 /// Fusion into one complete map per view, in the caller's view order.
@@ -83,14 +99,20 @@ pub fn fuse(tree: &ViewTree, result: &TraversalResult, rule: Fusion) -> Vec<Fuse
             let sorted = tree.rank[caller];
             let mut map = DualParaboloidMap::new(res).expect("res checked by the traversal");
             let mut origin = vec![u32::MAX; map.depth.len()];
+            let mut levels = vec![0u8; map.depth.len()];
             for p in 0..map.depth.len() as u32 {
-                if let Some((d, s, n)) = lookup(tree, result, sorted, p, rule) {
+                if let Some((d, s, n, l)) = lookup(tree, result, sorted, p, rule) {
                     map.depth[p as usize] = d;
                     map.source[p as usize] = s;
                     origin[p as usize] = n;
+                    levels[p as usize] = l as u8;
                 }
             }
-            FusedMap { map, origin }
+            FusedMap {
+                map,
+                origin,
+                level: levels,
+            }
         })
         .collect()
 }

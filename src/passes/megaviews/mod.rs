@@ -15,6 +15,7 @@
 //!   scene node that wrote it; with [`Fusion::MinDepth`] the fused depth at the covering
 //!   pixel is ≤ brute force + r_s + 2·r_v + t·a.
 
+pub mod exact;
 pub mod fusion;
 pub mod octree;
 pub mod paraboloid;

@@ -10,19 +10,50 @@
 use glam::Vec3;
 
 use super::MegaViewsError;
+use super::exact::dot3;
 
 /// Depth of an empty pixel.
 pub const EMPTY: f32 = f32::INFINITY;
 
-/// Pixel index of a direction: hemisphere·R² + j·R + i.
+/// Pixel index of a direction: hemisphere·R² + j·R + i. The arithmetic is the shader's
+/// (`vw_mv_pixel`), op for op: d = v·(1/|v|), s = 1 + |d.x|, i = ⌊(d.y/s + 1)·0.5·R⌋.
 pub fn direction_to_pixel(d: Vec3, res: u32) -> u32 {
-    let d = d.try_normalize().unwrap_or(Vec3::X);
+    let len = dot3(d, d).sqrt();
+    let d = if len > 0.0 && len.is_finite() {
+        let inv = 1.0 / len;
+        Vec3::new(d.x * inv, d.y * inv, d.z * inv)
+    } else {
+        Vec3::X
+    };
     let (h, s) = if d.x >= 0.0 { (0, 1.0 + d.x) } else { (1, 1.0 - d.x) };
     let q = |c: f32| (((c / s + 1.0) * 0.5 * res as f32).floor().max(0.0) as u32).min(res - 1);
     h * res * res + q(d.z) * res + q(d.y)
 }
 
-/// The unit direction through a pixel's center. Corner pixels whose centers lie outside the
+/// Number of mip levels of an R×R hemisphere (R a power of two): R, R/2, …, 1.
+pub fn mip_levels(res: u32) -> u32 {
+    res.trailing_zeros() + 1
+}
+
+/// Offset of mip level `m` in a map's texel array (both hemispheres per level, level 0 first).
+pub fn level_offset(res: u32, m: u32) -> usize {
+    (0..m).map(|k| 2 * ((res >> k) as usize).pow(2)).sum()
+}
+
+/// Texels of one map with all its mip levels (the GPU's per-map slot size).
+pub fn map_texels(res: u32) -> usize {
+    level_offset(res, mip_levels(res))
+}
+
+/// The level-`m` pixel above level-0 pixel `p` (same hemisphere).
+pub fn parent_pixel(p: u32, res: u32, m: u32) -> u32 {
+    let h = p / (res * res);
+    let (j, i) = (p % (res * res) / res, p % res);
+    let r = res >> m;
+    h * r * r + (j >> m) * r + (i >> m)
+}
+
+/// The unit direction through a pixel's center (op for op the shader's `vw_mv_direction`). Corner pixels whose centers lie outside the
 /// unit disk get the (valid) direction of their center on the inverse paraboloid.
 pub fn pixel_to_direction(pixel: u32, res: u32) -> Vec3 {
     let h = pixel / (res * res);
@@ -32,7 +63,8 @@ pub fn pixel_to_direction(pixel: u32, res: u32) -> Vec3 {
     let r2 = u * u + v * v;
     let x = (1.0 - r2) / (1.0 + r2);
     let d = Vec3::new(if h == 0 { x } else { -x }, 2.0 * u / (1.0 + r2), 2.0 * v / (1.0 + r2));
-    d.normalize()
+    let inv = 1.0 / dot3(d, d).sqrt();
+    Vec3::new(d.x * inv, d.y * inv, d.z * inv)
 }
 
 /// An upper bound of the angle between any direction in a pixel and the pixel's center
@@ -50,44 +82,106 @@ pub fn projected_pixels(alpha: f32, beta: f32, res: u32) -> f32 {
     2.0 * beta / (1.0 + edge.cos()) * res as f32 * 0.5
 }
 
-/// One dual paraboloid depth map (both hemispheres), with the scene node that wrote each
-/// pixel (kept by the CPU reference for the error bounds; `u32::MAX` when empty).
+/// One dual paraboloid depth map (both hemispheres) with its coarser mip levels for the
+/// splats of near leaves (seed Fig. 3.9), and the scene node that wrote each texel (kept by
+/// the CPU reference for the error bounds; `u32::MAX` when empty).
 #[derive(Clone, Debug, PartialEq)]
 pub struct DualParaboloidMap {
     pub res: u32,
+    /// Level 0: 2·R² texels.
     pub depth: Vec<f32>,
     pub source: Vec<u32>,
+    /// Levels 1.. concatenated (2·(R/2)², 2·(R/4)², …, 2·1²).
+    pub mips: Vec<f32>,
+    pub mip_source: Vec<u32>,
 }
 
 impl DualParaboloidMap {
+    /// R must be a power of two in 1..=4096 (the mip chain halves it down to 1).
     pub fn new(res: u32) -> Result<DualParaboloidMap, MegaViewsError> {
-        if res == 0 || res > 4096 {
+        if res == 0 || res > 4096 || !res.is_power_of_two() {
             return Err(MegaViewsError::BadResolution(res));
         }
         let n = 2 * (res * res) as usize;
+        let m = map_texels(res) - n;
         Ok(DualParaboloidMap {
             res,
             depth: vec![EMPTY; n],
             source: vec![u32::MAX; n],
+            mips: vec![EMPTY; m],
+            mip_source: vec![u32::MAX; m],
         })
     }
 
-    /// Min-depth write (the GPU's atomicMin). Ties keep the smaller source for determinism.
+    /// Min-depth write at level 0 (the GPU's atomicMin). Ties keep the smaller source.
     pub fn write(&mut self, pixel: u32, depth: f32, source: u32) {
-        let p = pixel as usize;
-        if depth < self.depth[p] || (depth == self.depth[p] && source < self.source[p]) {
-            self.depth[p] = depth;
-            self.source[p] = source;
-        }
+        min_write(&mut self.depth, &mut self.source, pixel as usize, depth, source);
     }
 
-    /// Splats a point seen in direction `d` at distance `depth`.
+    /// Splats a point seen in direction `d` at distance `depth` into level 0.
     pub fn splat(&mut self, d: Vec3, depth: f32, source: u32) {
         self.write(direction_to_pixel(d, self.res), depth, source);
     }
 
+    /// Splats into mip level `m` (0 = the map itself).
+    pub fn splat_level(&mut self, d: Vec3, depth: f32, source: u32, m: u32) {
+        let p = direction_to_pixel(d, self.res >> m);
+        if m == 0 {
+            self.write(p, depth, source);
+        } else {
+            let at = level_offset(self.res, m) - self.depth.len() + p as usize;
+            min_write(&mut self.mips, &mut self.mip_source, at, depth, source);
+        }
+    }
+
+    /// Texel `t` of the whole chain (level 0 first), as the GPU stores it.
+    pub fn texel(&self, t: usize) -> f32 {
+        if t < self.depth.len() {
+            self.depth[t]
+        } else {
+            self.mips[t - self.depth.len()]
+        }
+    }
+
+    /// Push-only pull–push (seed Fig. 3.9): level-0 pixel `p` after the coarser splats above
+    /// it are pushed down, i.e. the nearest value of the chain p, parent(p), …, 1×1.
+    /// Returns (depth, source, level it came from), `None` when all are empty.
+    pub fn pushed(&self, p: u32) -> Option<(f32, u32, u32)> {
+        let mut best = (self.depth[p as usize], self.source[p as usize], 0);
+        for m in 1..mip_levels(self.res) {
+            let at = level_offset(self.res, m) - self.depth.len() + parent_pixel(p, self.res, m) as usize;
+            let (d, s) = (self.mips[at], self.mip_source[at]);
+            if d < best.0 || (d == best.0 && s < best.1) {
+                best = (d, s, m);
+            }
+        }
+        (best.0 != EMPTY).then_some(best)
+    }
+
+    /// The map after the push: level 0 complete, no coarser levels left.
+    pub fn push_down(&self) -> DualParaboloidMap {
+        let mut out = DualParaboloidMap::new(self.res).expect("res was checked");
+        out.mips.clear();
+        out.mip_source.clear();
+        for p in 0..self.depth.len() as u32 {
+            if let Some((d, s, _)) = self.pushed(p) {
+                out.depth[p as usize] = d;
+                out.source[p as usize] = s;
+            }
+        }
+        out
+    }
+
+    /// Level-0 texels that are filled (before push).
     pub fn filled(&self) -> usize {
         self.depth.iter().filter(|d| **d != EMPTY).count()
+    }
+}
+
+fn min_write(depth: &mut [f32], source: &mut [u32], p: usize, d: f32, s: u32) {
+    if d < depth[p] || (d == depth[p] && s < source[p]) {
+        depth[p] = d;
+        source[p] = s;
     }
 }
 

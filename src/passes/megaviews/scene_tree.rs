@@ -118,7 +118,7 @@ impl SceneTree {
                 let cell = Vec3::new(g.cell[0] as f32, g.cell[1] as f32, g.cell[2] as f32);
                 SceneNode {
                     center: (cell + 0.5) * side,
-                    radius: side * 3f32.sqrt() * 0.5,
+                    radius: side * super::exact::HALF_SQRT3,
                     side,
                     level: g.level,
                     color: Vec3::ZERO,

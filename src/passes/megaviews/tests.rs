@@ -89,10 +89,11 @@ fn leaf_only_traversal_of_omni_singleton_views_equals_brute_force() {
     let bf = brute_force(&scene, &views, opts.res).unwrap();
     let (ml, _) = manylods(&scene, &views, &opts).unwrap();
     for i in 0..views.len() {
-        assert_eq!(fused[i].map.source, bf[i].source, "view {i}");
-        assert_eq!(ml[i].source, bf[i].source, "view {i}");
-        for p in 0..bf[i].depth.len() {
-            assert!((fused[i].map.depth[p] - bf[i].depth[p]).abs() < 1e-3 || bf[i].depth[p] == EMPTY);
+        let bf = bf[i].push_down();
+        assert_eq!(fused[i].map.source, bf.source, "view {i}");
+        assert_eq!(ml[i].push_down().source, bf.source, "view {i}");
+        for p in 0..bf.depth.len() {
+            assert!((fused[i].map.depth[p] - bf.depth[p]).abs() < 1e-3 || bf.depth[p] == EMPTY);
         }
     }
     assert_eq!(r.rendered.len(), views.len() * scene.leaves.len());
@@ -192,6 +193,10 @@ fn depth_error_within_the_sharing_bound() {
                     }
                     let sn = &c.scene.nodes[f.map.source[q] as usize];
                     let t = (sn.center - c.tree.nodes[f.origin[q] as usize].center).length();
+                    // A value pushed down from mip level l: the leaf's direction and this
+                    // pixel's are both inside one level-l pixel.
+                    let l = f.level[q] as u32;
+                    let a = if l == 0 { a } else { 2.0 * pixel_angle_bound(16 >> l) };
                     for leaf in &c.scene.leaf_nodes[sn.leaf_begin as usize..sn.leaf_end as usize] {
                         let x = c.scene.nodes[*leaf as usize].center;
                         let err = (f.map.depth[q] - (x - v.pos).length()).abs();

@@ -3,14 +3,15 @@
 //! scene hierarchy is shared) and brute force (every leaf into every view, no hierarchy).
 
 use std::collections::BTreeMap;
-use std::f32::consts::{FRAC_PI_2, PI};
+use std::f32::consts::PI;
 
 use glam::Vec3;
 
 use super::MegaViewsError;
-use super::paraboloid::{DualParaboloidMap, projected_pixels};
+use super::exact;
+use super::paraboloid::DualParaboloidMap;
 use super::scene_tree::{SceneNode, SceneTree};
-use super::view_tree::{View, ViewNode, ViewTree};
+use super::view_tree::{View, ViewNode, ViewTree, check_views};
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TraversalOptions {
@@ -44,8 +45,8 @@ pub struct IterationCounts {
     pub culled: u64,
     pub rendered: u64,
     pub subdivided: u64,
-    /// Rendered leaf × leaf pairs that project to more than a pixel (seed: "multi-pixel
-    /// filling", here still splatted as one pixel).
+    /// Rendered leaf × leaf pairs that project to more than a pixel, splatted into a coarser
+    /// mip level (seed: "multi-pixel filling").
     pub multi_pixel: u64,
 }
 
@@ -59,43 +60,30 @@ pub struct TraversalResult {
     pub res: u32,
 }
 
-/// Seed Fig. 3.4: cull when the scene sphere lies outside the cone of half angle
-/// ψ = min(π, θ + φ) around the node's axis, enlarged by the view node radius (views off
-/// center shift their frusta by at most that much, so this is conservative for the node).
-/// When α − ψ > π/2, sin(α − ψ)·|vs| is below the true distance |vs|: still conservative.
+/// Seed Fig. 3.4 for a pair (see [`exact::cull`]).
 pub fn cull(s: &SceneNode, v: &ViewNode) -> bool {
-    let vs = s.center - v.center;
-    let len = vs.length();
-    if len == 0.0 {
-        return false;
-    }
-    let alpha = v.normal.dot(vs / len).clamp(-1.0, 1.0).acos();
-    let psi = (v.theta + v.phi).min(PI);
-    let fs = (alpha - psi).sin() * len;
-    // A small relative margin keeps float rounding from culling a touching sphere.
-    alpha > psi && fs > s.radius + v.radius + 1e-4 * len.max(1.0)
+    exact::cull(s.center, s.radius, v.center, v.radius, v.normal, v.cos_theta, v.cos_phi)
 }
 
-/// Seed Fig. 3.6 for the dual paraboloid: the scene node's projected size, from anywhere in
-/// the view node (distance shortened by the view radius; angle to the axis widened by the
-/// angular radius of the view sphere), is below `pixel`; and the view cell is no larger
+/// Seed Fig. 3.6 for the dual paraboloid: the scene node's projected size from anywhere in
+/// the view node ([`exact::projected_size`]) is below `pixel`, and the view cell is no larger
 /// than the scene cell (the seed's validity condition, which the subdivision keeps).
 /// Leaf × leaf pairs are always rendered (they cannot subdivide).
 /// Returns (render, projected size in pixels).
 pub fn equivalent(s: &SceneNode, v: &ViewNode, res: u32, pixel: f32) -> (bool, f32) {
-    let vs = s.center - v.center;
-    let len = vs.length();
-    let d = (len - v.radius).max(0.0);
-    let size = if d <= s.radius {
-        f32::INFINITY
-    } else {
-        let beta = (s.radius / d).asin();
-        let alpha = (vs.x.abs() / len).clamp(0.0, 1.0).acos();
-        let wobble = (v.radius / len).min(1.0).asin();
-        projected_pixels((alpha + wobble).min(FRAC_PI_2), beta, res)
-    };
+    let size = exact::projected_size(s.center, s.radius, v.center, v.radius, res);
     let leaves = s.is_leaf() && v.is_leaf();
     (leaves || (size < pixel && v.side <= s.side), size)
+}
+
+/// Where a rendered pair lands: leaf × leaf pairs larger than a pixel go to the mip level that
+/// holds them (multi-pixel filling, seed Fig. 3.9); shared renderings are below a pixel.
+pub fn render_level(s: &SceneNode, v: &ViewNode, res: u32) -> u32 {
+    if s.is_leaf() && v.is_leaf() {
+        exact::leaf_splat_level(s.center, s.side, v.center, v.radius, res)
+    } else {
+        0
+    }
 }
 
 /// Seed Fig. 3.8 with cell sizes instead of levels: subdivide the scene node while its
@@ -147,15 +135,16 @@ pub fn megaviews(
             }
             let (render, size) = equivalent(s, v, opts.res, opts.pixel);
             if render {
-                let vs = s.center - v.center;
+                let vs = exact::sub3(s.center, v.center);
+                let level = render_level(s, v, opts.res);
                 let map = out
                     .maps
                     .entry(vi)
                     .or_insert_with(|| DualParaboloidMap::new(opts.res).expect("checked"));
-                map.splat(vs, vs.length(), si);
+                map.splat_level(vs, exact::dot3(vs, vs).sqrt(), si, level);
                 out.rendered.push((si, vi));
                 c.rendered += 1;
-                c.multi_pixel += (size >= 1.0) as u64;
+                c.multi_pixel += (level > 0) as u64;
             } else {
                 c.subdivided += 1;
                 if subdivide_scene(s, v) {
@@ -204,21 +193,24 @@ pub fn manylods(
 
 /// Whether a point at offset `vs` from a view is inside its frustum (cone of half angle φ).
 pub fn in_frustum(v: &View, vs: Vec3) -> bool {
-    v.phi >= PI || vs == Vec3::ZERO || v.dir.normalize().dot(vs.normalize()).clamp(-1.0, 1.0).acos() <= v.phi
+    exact::in_frustum(v.dir.normalize_or(Vec3::X), v.cos_phi(), v.phi >= PI, vs)
 }
 
 /// Brute force, the ground truth: every leaf voxel whose center is in a view's frustum is
-/// splatted (center direction, distance) into that view's map. Caller order; the map's
-/// source is the leaf's scene node.
+/// splatted (center direction, distance) into that view's map, at the mip level its size
+/// needs (the leaf × leaf rule of MegaViews with a view of radius 0). Caller order; the
+/// map's source is the leaf's scene node. Views are normalized as the hierarchy does.
 pub fn brute_force(scene: &SceneTree, views: &[View], res: u32) -> Result<Vec<DualParaboloidMap>, MegaViewsError> {
-    ViewTree::new(views, 1.0)?;
+    let views = check_views(views)?;
     let mut maps = Vec::with_capacity(views.len());
-    for v in views {
+    for v in &views {
         let mut m = DualParaboloidMap::new(res)?;
         for &ln in &scene.leaf_nodes {
-            let vs = scene.nodes[ln as usize].center - v.pos;
-            if in_frustum(v, vs) {
-                m.splat(vs, vs.length(), ln);
+            let s = &scene.nodes[ln as usize];
+            let vs = exact::sub3(s.center, v.pos);
+            if exact::in_frustum(v.dir, v.cos_phi(), v.phi >= PI, vs) {
+                let level = exact::leaf_splat_level(s.center, s.side, v.pos, 0.0, res);
+                m.splat_level(vs, exact::dot3(vs, vs).sqrt(), ln, level);
             }
         }
         maps.push(m);

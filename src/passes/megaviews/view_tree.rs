@@ -20,6 +20,9 @@ pub struct View {
 }
 
 impl View {
+    pub fn cos_phi(&self) -> f32 {
+        self.phi.cos()
+    }
     pub fn omni(pos: Vec3) -> View {
         View {
             pos,
@@ -44,6 +47,8 @@ pub struct ViewNode {
     pub normal: Vec3,
     pub theta: f32,
     pub phi: f32,
+    pub cos_theta: f32,
+    pub cos_phi: f32,
     /// Views `offset..offset + count` of [`ViewTree::views`].
     pub offset: u32,
     pub count: u32,
@@ -59,6 +64,16 @@ impl ViewNode {
     pub fn children(&self) -> impl Iterator<Item = u32> + '_ {
         (0..self.child_mask.count_ones()).map(move |r| self.first_child + r)
     }
+}
+
+/// TEMP shim until the GPU view tree lands.
+pub fn check_views(views: &[View]) -> Result<Vec<View>, MegaViewsError> {
+    let t = ViewTree::new(views, 1.0)?;
+    let mut out = views.to_vec();
+    for (si, &ci) in t.order.iter().enumerate() {
+        out[ci as usize] = t.views[si];
+    }
+    Ok(out)
 }
 
 /// The view hierarchy; node 0 is the root.
@@ -171,6 +186,8 @@ impl ViewTree {
                     normal,
                     theta,
                     phi,
+                    cos_theta: theta.cos(),
+                    cos_phi: vs.iter().map(|v| v.cos_phi()).fold(1.0, f32::min),
                     offset: g.begin,
                     count: g.end - g.begin,
                     first_child: g.first_child,
