@@ -17,6 +17,7 @@
 
 pub mod exact;
 pub mod fusion;
+pub mod gpu;
 pub mod octree;
 pub mod paraboloid;
 pub mod scene_tree;

@@ -133,7 +133,7 @@ pub fn megaviews(
                 c.culled += 1;
                 continue;
             }
-            let (render, size) = equivalent(s, v, opts.res, opts.pixel);
+            let (render, _) = equivalent(s, v, opts.res, opts.pixel);
             if render {
                 let vs = exact::sub3(s.center, v.center);
                 let level = render_level(s, v, opts.res);
@@ -169,11 +169,11 @@ pub fn manylods(
     views: &[View],
     opts: &TraversalOptions,
 ) -> Result<(Vec<DualParaboloidMap>, Vec<IterationCounts>), MegaViewsError> {
-    ViewTree::new(views, 1.0)?; // the same input checks as MegaViews
+    let views = check_views(views)?; // the same input checks as MegaViews
     let mut maps = Vec::with_capacity(views.len());
     let mut total: Vec<IterationCounts> = Vec::new();
-    for v in views {
-        let tree = ViewTree::new(std::slice::from_ref(v), 1.0)?;
+    for v in &views {
+        let tree = ViewTree::single(v)?;
         let mut r = megaviews(scene, &tree, opts)?;
         for (i, c) in r.iterations.iter().enumerate() {
             if total.len() <= i {

@@ -210,6 +210,34 @@ impl ViewTree {
         })
     }
 
+    /// TEMP shim: a one-node tree at the view (ManyLoDs).
+    pub fn single(view: &View) -> Result<ViewTree, MegaViewsError> {
+        let v = check_views(std::slice::from_ref(view))?[0];
+        Ok(ViewTree {
+            nodes: vec![ViewNode {
+                center: v.pos,
+                radius: 0.0,
+                side: 1.0,
+                level: 0,
+                normal: v.dir,
+                theta: 0.0,
+                phi: v.phi,
+                cos_theta: 1.0,
+                cos_phi: v.cos_phi(),
+                offset: 0,
+                count: 1,
+                first_child: 0,
+                child_mask: 0,
+                parent: u32::MAX,
+            }],
+            views: vec![v],
+            order: vec![0],
+            rank: vec![0],
+            leaf_of: vec![0],
+            depth: 0,
+        })
+    }
+
     /// Node indices from the root down to the leaf of sorted view `view`.
     pub fn path(&self, view: u32) -> Vec<u32> {
         let mut p = vec![self.leaf_of[view as usize]];

@@ -1,0 +1,190 @@
+// MegaViews on the GPU: node layouts, the pair-queue buffers and the pair decisions. The
+// decisions are the CPU's (src/passes/megaviews/exact.rs, paraboloid.rs) op for op, with
+// every float `precise` (no FMA contraction) and no transcendental, so GPU and CPU agree bit
+// for bit on lavapipe. Everything is reached by buffer device address.
+#extension GL_EXT_buffer_reference : require
+#extension GL_EXT_shader_explicit_arithmetic_types_int64 : require
+
+const uint VW_NONE = 0xFFFFFFFFu;
+const uint VW_CLAIMED = 0xFFFFFFFEu;
+const uint VW_EMPTY_BITS = 0x7F800000u; // +inf: an empty texel
+const uint VW_MAX_ITERS = 64u;
+
+// Scene node (16 B): x = cell x | cell y << 16, y = cell z | level << 16 | child mask << 24,
+// z = first child, w = average color (RGBA8).
+layout(buffer_reference, std430, buffer_reference_align = 16) readonly buffer VwSceneNodes { uvec4 n[]; };
+
+struct VwViewNode {
+    vec4 center_radius;
+    vec4 normal_cos_theta;
+    float cos_phi;
+    float side;
+    uint offset;
+    uint count;
+    uint first_child;
+    uint mask_level; // child mask | level << 8
+    uint parent;
+    uint pad;
+};
+layout(buffer_reference, std430, buffer_reference_align = 16) buffer VwViewNodes { VwViewNode v[]; };
+
+struct VwView {
+    vec4 pos_cos_phi;
+    vec4 dir_phi;
+};
+layout(buffer_reference, std430, buffer_reference_align = 16) readonly buffer VwViews { VwView v[]; };
+
+layout(buffer_reference, std430, buffer_reference_align = 8) buffer VwPairs { uvec2 p[]; };
+// Render list entry: view node, texel in its map, depth bits, scene node.
+layout(buffer_reference, std430, buffer_reference_align = 16) buffer VwRenders { uvec4 r[]; };
+layout(buffer_reference, std430, buffer_reference_align = 4) buffer VwWords { uint w[]; };
+
+// The frame's counters (one buffer; the indirect arguments live in it too).
+layout(buffer_reference, std430, buffer_reference_align = 16) buffer VwCounters {
+    uint queue_count[2];
+    uint render_count;
+    uint overflow;
+    uint overflow_iter;
+    uint map_count;
+    uint map_overflow;
+    uint pad0;
+    uvec4 args_traverse; // offset 32
+    uvec4 args_render;   // offset 48
+    uvec4 args_maps;     // offset 64
+    uint stats[];        // offset 80: VW_MAX_ITERS × (pairs, culled, rendered, subdivided, multi)
+};
+
+const float VW_HALF_SQRT3 = 0.8660254;
+
+// Grid-space sphere of a scene node.
+void vw_scene_node(uvec4 n, uint levels, out vec3 center, out float radius, out float side, out uint level,
+                   out uint mask) {
+    level = (n.y >> 16) & 0xFFu;
+    mask = n.y >> 24;
+    precise float s = float(1u << (levels - level));
+    precise vec3 cell = vec3(float(n.x & 0xFFFFu), float(n.x >> 16), float(n.y & 0xFFFFu));
+    precise vec3 c = vec3((cell.x + 0.5) * s, (cell.y + 0.5) * s, (cell.z + 0.5) * s);
+    center = c;
+    side = s;
+    precise float r = s * VW_HALF_SQRT3;
+    radius = r;
+}
+
+float vw_dot3(vec3 a, vec3 b) {
+    precise float d = a.x * b.x + a.y * b.y + a.z * b.z;
+    return d;
+}
+
+vec3 vw_sub3(vec3 a, vec3 b) {
+    precise vec3 d = vec3(a.x - b.x, a.y - b.y, a.z - b.z);
+    return d;
+}
+
+float vw_sin_of(float c) {
+    precise float s = sqrt(max(1.0 - c * c, 0.0));
+    return s;
+}
+
+// exact::cull
+bool vw_mv_cull(vec3 sc, float sr, vec3 vc, float vr, vec3 n, float cos_theta, float cos_phi) {
+    precise vec3 vs = vw_sub3(sc, vc);
+    precise float len2 = vw_dot3(vs, vs);
+    precise float len = sqrt(len2);
+    if (len == 0.0) return false;
+    if (cos_phi <= -cos_theta) return false;
+    precise float st = vw_sin_of(cos_theta);
+    precise float sp = vw_sin_of(cos_phi);
+    precise float s_psi = st * cos_phi + cos_theta * sp;
+    precise float c_psi = cos_theta * cos_phi - st * sp;
+    precise float nd = vw_dot3(n, vs);
+    precise float fs = sqrt(max(len2 - nd * nd, 0.0)) * c_psi - nd * s_psi;
+    precise float margin = sr + vr + 1e-4 * max(len, 1.0);
+    return nd < len * c_psi && fs > margin;
+}
+
+// exact::projected_size
+float vw_mv_size(vec3 sc, float sr, vec3 vc, float vr, uint res) {
+    precise vec3 vs = vw_sub3(sc, vc);
+    precise float len2 = vw_dot3(vs, vs);
+    precise float len = sqrt(len2);
+    precise float d = max(len - vr, 0.0);
+    if (d <= sr) return uintBitsToFloat(VW_EMPTY_BITS);
+    precise float q = sqrt(d * d - sr * sr);
+    if (q <= 0.0) return uintBitsToFloat(VW_EMPTY_BITS);
+    precise float tan_b = sr / q;
+    precise float ca = abs(vs.x) / len;
+    precise float sa = sqrt(vs.y * vs.y + vs.z * vs.z) / len;
+    precise float sw = min(vr / len, 1.0);
+    precise float cw = vw_sin_of(sw);
+    precise float c1 = ca * cw - sa * sw;
+    precise float s1 = sa * cw + ca * sw;
+    precise float ce = 0.0;
+    if (c1 > 0.0) {
+        precise float cb = q / d;
+        precise float sb = sr / d;
+        ce = max(c1 * cb - s1 * sb, 0.0);
+    }
+    precise float size = tan_b * float(res) / (1.0 + ce);
+    return size;
+}
+
+// exact::splat_level
+uint vw_mv_splat_level(float size, uint res) {
+    uint top = findLSB(res);
+    uint m = 0u;
+    while (m < top && size > float(1u << m)) m++;
+    return m;
+}
+
+// paraboloid::direction_to_pixel
+uint vw_mv_pixel(vec3 v, uint res) {
+    precise float len = sqrt(vw_dot3(v, v));
+    precise vec3 d = vec3(1.0, 0.0, 0.0);
+    if (len > 0.0 && !isinf(len)) {
+        precise float inv = 1.0 / len;
+        d = vec3(v.x * inv, v.y * inv, v.z * inv);
+    }
+    uint h = d.x >= 0.0 ? 0u : 1u;
+    precise float s = d.x >= 0.0 ? 1.0 + d.x : 1.0 - d.x;
+    precise float fi = floor((d.y / s + 1.0) * 0.5 * float(res));
+    precise float fj = floor((d.z / s + 1.0) * 0.5 * float(res));
+    uint i = min(uint(max(fi, 0.0)), res - 1u);
+    uint j = min(uint(max(fj, 0.0)), res - 1u);
+    return h * res * res + j * res + i;
+}
+
+// paraboloid::pixel_to_direction
+vec3 vw_mv_direction(uint pixel, uint res) {
+    uint h = pixel / (res * res);
+    uint j = pixel % (res * res) / res;
+    uint i = pixel % res;
+    precise float u = (float(i) + 0.5) / float(res) * 2.0 - 1.0;
+    precise float v = (float(j) + 0.5) / float(res) * 2.0 - 1.0;
+    precise float r2 = u * u + v * v;
+    precise float x = (1.0 - r2) / (1.0 + r2);
+    precise vec3 d = vec3(h == 0u ? x : -x, 2.0 * u / (1.0 + r2), 2.0 * v / (1.0 + r2));
+    precise float inv = 1.0 / sqrt(vw_dot3(d, d));
+    precise vec3 o = vec3(d.x * inv, d.y * inv, d.z * inv);
+    return o;
+}
+
+// paraboloid::level_offset
+uint vw_mv_level_offset(uint res, uint m) {
+    uint o = 0u;
+    for (uint k = 0u; k < m; k++) o += 2u * (res >> k) * (res >> k);
+    return o;
+}
+
+// paraboloid::parent_pixel
+uint vw_mv_parent_pixel(uint p, uint res, uint m) {
+    uint h = p / (res * res);
+    uint j = p % (res * res) / res;
+    uint i = p % res;
+    uint r = res >> m;
+    return h * r * r + (j >> m) * r + (i >> m);
+}
+
+// A flat thread index over a 2D grid of 1D workgroups (x ≤ 65535 groups per row).
+uint vw_flat_index(uint group_size) {
+    return (gl_WorkGroupID.y * gl_NumWorkGroups.x + gl_WorkGroupID.x) * group_size + gl_LocalInvocationID.x;
+}

@@ -1,0 +1,42 @@
+#version 460
+// Turns the frame's counters into the indirect arguments of the next dispatch, so the GPU
+// sizes its own work (no CPU round trip inside a frame). Mode 0: the traversal of queue
+// `parity` (resets the other queue and the render list; after an overflow it stops the pass:
+// no more work, the overflowed iteration's input queue stays intact for the host to split).
+// Mode 1: the splat of the render list. Mode 2: the push over the allocated maps.
+#extension GL_GOOGLE_include_directive : require
+#include "megaviews.glsl"
+layout(local_size_x = 1) in;
+
+layout(push_constant) uniform Push {
+    VwCounters counters;
+    uint mode;
+    uint parity;
+    uint texels0; // level-0 texels per map (mode 2)
+    uint pad;
+} P;
+
+uvec4 grid(uint n) {
+    uint groups = (n + 63u) / 64u;
+    uint x = min(groups, 65535u);
+    uint y = x == 0u ? 1u : (groups + x - 1u) / x;
+    return uvec4(x, y, 1u, n);
+}
+
+void main() {
+    VwCounters c = P.counters;
+    if (P.mode == 0u) {
+        if (c.overflow != 0u) {
+            c.args_traverse = uvec4(0u, 1u, 1u, 0u);
+            c.render_count = 0u;
+            return;
+        }
+        c.queue_count[1u - P.parity] = 0u;
+        c.render_count = 0u;
+        c.args_traverse = grid(c.queue_count[P.parity]);
+    } else if (P.mode == 1u) {
+        c.args_render = grid(c.render_count);
+    } else {
+        c.args_maps = grid(min(c.map_count, 0xFFFFFFFFu / max(P.texels0, 1u)) * P.texels0);
+    }
+}

@@ -1,0 +1,31 @@
+#version 460
+// Push-only pull–push (seed Fig. 3.9): every level-0 texel of every allocated map takes the
+// nearest value of its chain of coarser texels (where near leaves were splatted).
+#extension GL_GOOGLE_include_directive : require
+#include "megaviews.glsl"
+layout(local_size_x = 64) in;
+
+layout(push_constant) uniform Push {
+    VwCounters counters;
+    VwWords maps;
+    uint res;
+    uint texels;   // per map slot
+    uint slots;    // 0: the counters' map_count; else this many (brute force)
+    uint pad;
+} P;
+
+void main() {
+    uint k = vw_flat_index(64u);
+    uint level0 = 2u * P.res * P.res;
+    uint slots = P.slots != 0u ? P.slots : min(P.counters.map_count, 0xFFFFFFFFu / max(level0, 1u));
+    if (k >= slots * level0) return;
+    uint slot = k / level0;
+    uint p = k % level0;
+    uint base = slot * P.texels;
+    uint best = P.maps.w[base + p];
+    uint levels = findLSB(P.res) + 1u;
+    for (uint m = 1u; m < levels; m++) {
+        best = min(best, P.maps.w[base + vw_mv_level_offset(P.res, m) + vw_mv_parent_pixel(p, P.res, m)]);
+    }
+    P.maps.w[base + p] = best;
+}

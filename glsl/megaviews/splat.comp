@@ -1,0 +1,24 @@
+#version 460
+// Writes the iteration's render list into the view nodes' maps: 32-bit depth by atomicMin on
+// the float bits (they order like the values for non-negative floats).
+#extension GL_GOOGLE_include_directive : require
+#include "megaviews.glsl"
+layout(local_size_x = 64) in;
+
+layout(push_constant) uniform Push {
+    VwRenders renders;
+    VwCounters counters;
+    VwWords map_index;
+    VwWords maps;
+    uint texels; // per map slot
+    uint map_capacity;
+} P;
+
+void main() {
+    uint k = vw_flat_index(64u);
+    if (k >= P.counters.render_count) return;
+    uvec4 r = P.renders.r[k];
+    uint slot = P.map_index.w[r.x];
+    if (slot >= P.map_capacity) return; // map overflow: reported by the counters
+    atomicMin(P.maps.w[slot * P.texels + r.y], r.z);
+}

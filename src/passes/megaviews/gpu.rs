@@ -1,0 +1,856 @@
+//! MegaViews on the GPU (`glsl/megaviews/`): the pair-queue traversal with indirect
+//! dispatches driven by the queue counters, on-demand map allocation, mipmap splatting, the
+//! push pass and fusion; and the two baselines, ManyLoDs and brute force, on the same maps.
+//! Every buffer is reached by device address, so nothing is bound by the 128 MiB binding
+//! limit. Each decision is the CPU reference's op for op ([`super::exact`]), so on small
+//! problems the GPU maps and pair counts equal [`super::megaviews`]'s exactly.
+//!
+//! Memory bound (seed §3.6): the two ping-pong queues and the render list have a fixed
+//! capacity. A push that does not fit sets an overflow flag; the pass stops after that
+//! iteration, whose input queue is still intact, and the host splits that queue into chunks
+//! that are traversed in further passes. Pairs are independent and depth writes are min
+//! operations, so the maps are identical to a single pass — never a silent drop. Only this
+//! overflow path reads anything back inside a frame.
+
+use std::time::Instant;
+
+use crate::gpu::command::{Scope, barrier};
+use crate::gpu::{
+    Buffer, ComputePipeline, GpuContext, GpuError, GpuResult, MemoryLocation, Specialization, shaders, vk,
+};
+
+use super::paraboloid::map_texels;
+use super::scene_tree::SceneTree;
+use super::traverse::IterationCounts;
+use super::view_tree::{View, ViewTree};
+
+/// Iterations the counters have room for (`VW_MAX_ITERS` in glsl/include/megaviews.glsl).
+pub const MAX_ITERS: u32 = 64;
+const COUNTERS_BYTES: u64 = 80 + MAX_ITERS as u64 * 5 * 4;
+/// Bytes of queue memory per pair of capacity: two ping-pong queues (8 B each) and the
+/// render list (16 B).
+pub const BYTES_PER_PAIR: u64 = 32;
+const GROUP: u32 = 64;
+
+/// A scene node as the shaders read it (`VwSceneNodes`).
+pub fn pack_scene(tree: &SceneTree) -> Result<Vec<[u32; 4]>, GpuError> {
+    if tree.levels > 11 {
+        return Err(GpuError::Invalid(format!(
+            "scene of {} levels: the GPU scene nodes hold cells of at most 11 levels",
+            tree.levels
+        )));
+    }
+    Ok(tree
+        .nodes
+        .iter()
+        .map(|n| {
+            let cell = (n.center / n.side).floor().as_uvec3();
+            [
+                cell.x | cell.y << 16,
+                cell.z | n.level << 16 | (n.child_mask as u32) << 24,
+                n.first_child,
+                crate::dag::attr::pack_color(n.color),
+            ]
+        })
+        .collect())
+}
+
+/// The scene hierarchy on the GPU.
+pub struct GpuSceneTree {
+    pub nodes: Buffer,
+    pub node_count: u32,
+    pub levels: u32,
+    /// Leaves are the last nodes of the breadth-first array (all at level `levels`).
+    pub first_leaf: u32,
+    pub leaf_count: u32,
+    pub bytes: u64,
+}
+
+impl GpuSceneTree {
+    pub fn upload(ctx: &GpuContext, tree: &SceneTree) -> GpuResult<Self> {
+        let packed = pack_scene(tree)?;
+        if packed.len() >= u32::MAX as usize {
+            return Err(GpuError::Invalid(format!(
+                "{} scene nodes exceed 32-bit indices",
+                packed.len()
+            )));
+        }
+        let first_leaf = tree.nodes.iter().position(|n| n.is_leaf()).unwrap_or(tree.nodes.len()) as u32;
+        if tree.nodes[first_leaf as usize..].iter().any(|n| !n.is_leaf()) {
+            return Err(GpuError::Invalid(
+                "scene leaves are not the last nodes of the hierarchy".into(),
+            ));
+        }
+        let bytes = 16 * packed.len() as u64;
+        let heap = ctx.info().device_local_bytes;
+        if heap != 0 && bytes > heap {
+            return Err(GpuError::Invalid(format!(
+                "the scene hierarchy needs {bytes} bytes, the device has {heap}"
+            )));
+        }
+        let nodes = ctx.buffer_from("megaviews scene nodes", vk::BufferUsageFlags::STORAGE_BUFFER, &packed)?;
+        Ok(Self {
+            nodes,
+            node_count: packed.len() as u32,
+            levels: tree.levels,
+            first_leaf,
+            leaf_count: packed.len() as u32 - first_leaf,
+            bytes,
+        })
+    }
+}
+
+/// One view node as the shaders read it (`VwViewNode`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct PackedViewNode {
+    pub center_radius: [f32; 4],
+    pub normal_cos_theta: [f32; 4],
+    pub cos_phi: f32,
+    pub side: f32,
+    pub offset: u32,
+    pub count: u32,
+    pub first_child: u32,
+    pub mask_level: u32,
+    pub parent: u32,
+    pub pad: u32,
+}
+const _: () = assert!(std::mem::size_of::<PackedViewNode>() == 64);
+
+/// One view as the shaders read it (`VwView`): the direction normalized, cos φ precomputed.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct PackedView {
+    pub pos_cos_phi: [f32; 4],
+    pub dir_phi: [f32; 4],
+}
+const _: () = assert!(std::mem::size_of::<PackedView>() == 32);
+
+impl PackedView {
+    pub fn new(v: &View) -> Self {
+        PackedView {
+            pos_cos_phi: [v.pos.x, v.pos.y, v.pos.z, v.cos_phi()],
+            dir_phi: [v.dir.x, v.dir.y, v.dir.z, v.phi],
+        }
+    }
+}
+
+pub fn pack_view_nodes(tree: &ViewTree) -> Vec<PackedViewNode> {
+    tree.nodes
+        .iter()
+        .map(|n| PackedViewNode {
+            center_radius: [n.center.x, n.center.y, n.center.z, n.radius],
+            normal_cos_theta: [n.normal.x, n.normal.y, n.normal.z, n.cos_theta],
+            cos_phi: n.cos_phi,
+            side: n.side,
+            offset: n.offset,
+            count: n.count,
+            first_child: n.first_child,
+            mask_level: n.child_mask as u32 | n.level << 8,
+            parent: n.parent,
+            pad: 0,
+        })
+        .collect()
+}
+
+/// The view hierarchy on the GPU, as the traversal and the fusion read it.
+pub struct GpuViews {
+    pub nodes: Buffer,
+    /// Views in tree order.
+    pub sorted: Buffer,
+    /// Caller index of each sorted view.
+    pub order: Buffer,
+    /// Leaf node of each sorted view.
+    pub leaf_of: Buffer,
+    /// Node slots (the map index table's length).
+    pub node_capacity: u32,
+    pub views: u32,
+    pub depth: u32,
+    pub bytes: u64,
+}
+
+impl GpuViews {
+    /// Uploads a hierarchy built on the CPU.
+    pub fn upload(ctx: &GpuContext, tree: &ViewTree) -> GpuResult<Self> {
+        let s = vk::BufferUsageFlags::STORAGE_BUFFER;
+        let nodes = pack_view_nodes(tree);
+        let sorted: Vec<PackedView> = tree.views.iter().map(PackedView::new).collect();
+        let bytes = 64 * nodes.len() as u64 + 40 * sorted.len() as u64;
+        Ok(Self {
+            nodes: ctx.buffer_from("megaviews view nodes", s, &nodes)?,
+            sorted: ctx.buffer_from("megaviews sorted views", s, &sorted)?,
+            order: ctx.buffer_from("megaviews view order", s, &tree.order)?,
+            leaf_of: ctx.buffer_from("megaviews leaf of view", s, &tree.leaf_of)?,
+            node_capacity: nodes.len() as u32,
+            views: sorted.len() as u32,
+            depth: tree.depth,
+            bytes,
+        })
+    }
+
+    /// The flat "hierarchy" of ManyLoDs: one leaf node per view, at the view (no sharing).
+    pub fn flat(ctx: &GpuContext, views: &[View]) -> GpuResult<Self> {
+        let trees: Vec<ViewTree> = views
+            .iter()
+            .map(ViewTree::single)
+            .collect::<Result<_, _>>()
+            .map_err(|e| GpuError::Invalid(e.to_string()))?;
+        let s = vk::BufferUsageFlags::STORAGE_BUFFER;
+        let nodes: Vec<PackedViewNode> = trees.iter().map(|t| pack_view_nodes(t)[0]).collect();
+        let sorted: Vec<PackedView> = trees.iter().map(|t| PackedView::new(&t.views[0])).collect();
+        let order: Vec<u32> = (0..views.len() as u32).collect();
+        let bytes = 64 * nodes.len() as u64 + 40 * sorted.len() as u64;
+        Ok(Self {
+            nodes: ctx.buffer_from("manylods view nodes", s, &nodes)?,
+            sorted: ctx.buffer_from("manylods views", s, &sorted)?,
+            order: ctx.buffer_from("manylods order", s, &order)?,
+            leaf_of: ctx.buffer_from("manylods leaf of view", s, &order)?,
+            node_capacity: nodes.len() as u32,
+            views: views.len() as u32,
+            depth: 0,
+            bytes,
+        })
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Method {
+    MegaViews,
+    ManyLods,
+    BruteForce,
+}
+
+impl Method {
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::MegaViews => "megaviews",
+            Method::ManyLods => "manylods",
+            Method::BruteForce => "brute",
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GpuOptions {
+    pub res: u32,
+    pub pixel: f32,
+    pub cull: bool,
+    /// Pair queue memory (two queues and the render list).
+    pub max_queue_bytes: u64,
+    /// Map memory (slots × all mip levels).
+    pub max_map_bytes: u64,
+    /// Fusion rule of MegaViews (0: the seed's deepest value, 1: nearest corrected value).
+    pub min_depth_fusion: bool,
+}
+
+impl Default for GpuOptions {
+    fn default() -> Self {
+        GpuOptions {
+            res: 16,
+            pixel: 1.0,
+            cull: true,
+            max_queue_bytes: 256 << 20,
+            max_map_bytes: 8 << 30,
+            min_depth_fusion: false,
+        }
+    }
+}
+
+/// Memory per component (seed Fig. 3.14), bytes.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct MemoryReport {
+    pub pair_queue: u64,
+    /// Maps actually allocated (slots used × texels × 4).
+    pub maps: u64,
+    pub scene: u64,
+    pub views: u64,
+    /// The fused per-view maps.
+    pub fused: u64,
+}
+
+/// What a frame produced; `fused` stays on the GPU (caller view order, 2·R² f32 per view).
+pub struct GpuFrame {
+    pub fused: Buffer,
+    /// The node maps (slot × all mip levels, after the push) and the map index per view node.
+    pub maps: Buffer,
+    pub map_index: Buffer,
+    pub maps_used: u32,
+    pub iterations: Vec<IterationCounts>,
+    /// Traversal passes (1 unless the queue overflowed).
+    pub passes: u32,
+    /// (stage, host ms) in order.
+    pub stages: Vec<(String, f64)>,
+    pub memory: MemoryReport,
+    pub res: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct ArgsPush {
+    counters: u64,
+    mode: u32,
+    parity: u32,
+    texels0: u32,
+    pad: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct TraversePush {
+    scene: u64,
+    views: u64,
+    queue_in: u64,
+    queue_out: u64,
+    renders: u64,
+    counters: u64,
+    map_index: u64,
+    maps: u64,
+    levels: u32,
+    res: u32,
+    pixel: f32,
+    cull: u32,
+    iter: u32,
+    parity: u32,
+    capacity: u32,
+    map_capacity: u32,
+}
+const _: () = assert!(std::mem::size_of::<TraversePush>() == 96);
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct SplatPush {
+    renders: u64,
+    counters: u64,
+    map_index: u64,
+    maps: u64,
+    texels: u32,
+    map_capacity: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct PushPush {
+    counters: u64,
+    maps: u64,
+    res: u32,
+    texels: u32,
+    slots: u32,
+    pad: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct FusePush {
+    nodes: u64,
+    sorted: u64,
+    order: u64,
+    leaf_of: u64,
+    map_index: u64,
+    maps: u64,
+    fused: u64,
+    res: u32,
+    texels: u32,
+    views: u32,
+    mode: u32,
+    map_capacity: u32,
+    pad: u32,
+}
+const _: () = assert!(std::mem::size_of::<FusePush>() == 80);
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct BrutePush {
+    scene: u64,
+    views: u64,
+    maps: u64,
+    levels: u32,
+    res: u32,
+    first_leaf: u32,
+    leaf_count: u32,
+    view_begin: u32,
+    view_count: u32,
+    texels: u32,
+    pad: u32,
+}
+
+/// Compute → compute/indirect dependency between the traversal's dispatches.
+const RW: Scope = Scope::new(
+    vk::PipelineStageFlags2::from_raw(
+        vk::PipelineStageFlags2::COMPUTE_SHADER.as_raw() | vk::PipelineStageFlags2::DRAW_INDIRECT.as_raw(),
+    ),
+    vk::AccessFlags2::from_raw(
+        vk::AccessFlags2::SHADER_STORAGE_READ.as_raw()
+            | vk::AccessFlags2::SHADER_STORAGE_WRITE.as_raw()
+            | vk::AccessFlags2::INDIRECT_COMMAND_READ.as_raw(),
+    ),
+);
+fn addr(b: &Buffer) -> u64 {
+    b.address.expect("storage buffers have a device address")
+}
+
+fn storage(ctx: &GpuContext, name: &str, bytes: u64) -> GpuResult<Buffer> {
+    Buffer::new(
+        ctx,
+        name,
+        bytes.max(16),
+        vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::INDIRECT_BUFFER,
+        MemoryLocation::GpuOnly,
+    )
+}
+
+/// The pipelines of the MegaViews passes.
+pub struct MegaViewsGpu {
+    args: ComputePipeline,
+    traverse: ComputePipeline,
+    splat: ComputePipeline,
+    push: ComputePipeline,
+    fuse: ComputePipeline,
+    brute: ComputePipeline,
+}
+
+struct Queues {
+    queues: [Buffer; 2],
+    renders: Buffer,
+    counters: Buffer,
+}
+
+impl MegaViewsGpu {
+    pub fn new(ctx: &GpuContext) -> GpuResult<Self> {
+        let k =
+            |spirv: &[u32], size: usize| ComputePipeline::new(ctx, spirv, &[], size as u32, &Specialization::default());
+        Ok(Self {
+            args: k(shaders::MEGAVIEWS_ARGS_COMP, std::mem::size_of::<ArgsPush>())?,
+            traverse: k(shaders::MEGAVIEWS_TRAVERSE_COMP, std::mem::size_of::<TraversePush>())?,
+            splat: k(shaders::MEGAVIEWS_SPLAT_COMP, std::mem::size_of::<SplatPush>())?,
+            push: k(shaders::MEGAVIEWS_PUSH_COMP, std::mem::size_of::<PushPush>())?,
+            fuse: k(shaders::MEGAVIEWS_FUSE_COMP, std::mem::size_of::<FusePush>())?,
+            brute: k(shaders::MEGAVIEWS_BRUTE_COMP, std::mem::size_of::<BrutePush>())?,
+        })
+    }
+
+    fn dispatch<P: bytemuck::Pod>(
+        &self,
+        ctx: &GpuContext,
+        cmd: vk::CommandBuffer,
+        p: &ComputePipeline,
+        push: &P,
+        n: u64,
+    ) {
+        let groups = n.div_ceil(GROUP as u64);
+        if groups == 0 {
+            return;
+        }
+        let x = groups.min(65535) as u32;
+        let y = groups.div_ceil(x as u64) as u32;
+        p.bind(cmd, &[]);
+        p.layout.push(cmd, push);
+        unsafe { ctx.device().cmd_dispatch(cmd, x, y, 1) };
+    }
+
+    fn args(&self, ctx: &GpuContext, cmd: vk::CommandBuffer, q: &Queues, mode: u32, parity: u32, texels0: u32) {
+        self.args.bind(cmd, &[]);
+        self.args.layout.push(
+            cmd,
+            &ArgsPush {
+                counters: addr(&q.counters),
+                mode,
+                parity,
+                texels0,
+                pad: 0,
+            },
+        );
+        unsafe { ctx.device().cmd_dispatch(cmd, 1, 1, 1) };
+        barrier(ctx.device(), cmd, RW, RW);
+    }
+
+    /// Resets the per-pass counters (not the map count) and seeds queue 0 with `seed` pairs
+    /// already uploaded there.
+    fn reset(&self, ctx: &GpuContext, cmd: vk::CommandBuffer, q: &Queues, seed: u32) {
+        let dev = ctx.device();
+        barrier(dev, cmd, Scope::ALL, Scope::TRANSFER_WRITE);
+        let head = [seed, 0u32, 0, 0, u32::MAX];
+        unsafe {
+            dev.cmd_update_buffer(cmd, q.counters.raw, 0, bytemuck::cast_slice(&head));
+            dev.cmd_fill_buffer(cmd, q.counters.raw, 80, COUNTERS_BYTES - 80, 0);
+        }
+        barrier(dev, cmd, Scope::TRANSFER_WRITE, RW);
+    }
+
+    /// The pair-queue traversal of `views` against `scene` into node maps; then the push and
+    /// the fusion into one map per view. `method` is MegaViews (a hierarchy) or ManyLoDs
+    /// (`views` flat; see [`GpuViews::flat`]).
+    pub fn traverse_and_fuse(
+        &self,
+        ctx: &GpuContext,
+        scene: &GpuSceneTree,
+        views: &GpuViews,
+        opts: &GpuOptions,
+        method: Method,
+    ) -> GpuResult<GpuFrame> {
+        check_options(opts)?;
+        let res = opts.res;
+        let texels = map_texels(res) as u64;
+        let capacity = (opts.max_queue_bytes / BYTES_PER_PAIR).min(u32::MAX as u64 / 2) as u32;
+        if capacity < 64 {
+            return Err(GpuError::Invalid(format!(
+                "a pair queue of {} bytes holds {capacity} pairs; at least 64 are needed ({} bytes)",
+                opts.max_queue_bytes,
+                64 * BYTES_PER_PAIR
+            )));
+        }
+        let map_capacity = views
+            .node_capacity
+            .min((opts.max_map_bytes / (4 * texels)) as u32)
+            .max(1);
+        let mut q = Queues {
+            queues: [
+                storage(ctx, "megaviews queue 0", 8 * capacity as u64)?,
+                storage(ctx, "megaviews queue 1", 8 * capacity as u64)?,
+            ],
+            renders: storage(ctx, "megaviews render list", 16 * capacity as u64)?,
+            counters: storage(ctx, "megaviews counters", COUNTERS_BYTES)?,
+        };
+        let map_index = storage(ctx, "megaviews map index", 4 * views.node_capacity as u64)?;
+        let maps = storage(ctx, "megaviews maps", 4 * texels * map_capacity as u64)?;
+        let level0 = 2 * (res * res) as u64;
+        let fused = storage(ctx, "megaviews fused maps", 4 * level0 * views.views as u64)?;
+        let iterations_max = scene.levels + views.depth + 2;
+        if iterations_max > MAX_ITERS {
+            return Err(GpuError::Invalid(format!(
+                "{iterations_max} traversal iterations exceed {MAX_ITERS}"
+            )));
+        }
+
+        // Seeds: (root, root) for MegaViews, (root, view i) for ManyLoDs, in chunks that fit.
+        let mut work: Vec<(Vec<[u32; 2]>, u32)> = match method {
+            Method::MegaViews => vec![(vec![[0, 0]], 0)],
+            Method::ManyLods => {
+                let seeds: Vec<[u32; 2]> = (0..views.views).map(|i| [0, i]).collect();
+                seeds
+                    .chunks((capacity / 8) as usize)
+                    .rev()
+                    .map(|c| (c.to_vec(), 0))
+                    .collect()
+            }
+            Method::BruteForce => return Err(GpuError::Invalid("brute force has its own entry point".into())),
+        };
+        let mut stages = Vec::new();
+        let started = Instant::now();
+        let mut counts: Vec<IterationCounts> = Vec::new();
+        let mut passes = 0u32;
+        let mut first = true;
+        while let Some((seed, iter0)) = work.pop() {
+            passes += 1;
+            ctx.upload(&mut q.queues[0], 0, &seed)?;
+            ctx.one_shot(|cmd| {
+                if first {
+                    unsafe {
+                        ctx.device()
+                            .cmd_fill_buffer(cmd, map_index.raw, 0, vk::WHOLE_SIZE, u32::MAX)
+                    };
+                    unsafe { ctx.device().cmd_fill_buffer(cmd, q.counters.raw, 0, vk::WHOLE_SIZE, 0) };
+                }
+                self.reset(ctx, cmd, &q, seed.len() as u32);
+                for it in iter0..iterations_max {
+                    let parity = (it - iter0) & 1;
+                    self.args(ctx, cmd, &q, 0, parity, 0);
+                    self.traverse.bind(cmd, &[]);
+                    self.traverse.layout.push(
+                        cmd,
+                        &TraversePush {
+                            scene: addr(&scene.nodes),
+                            views: addr(&views.nodes),
+                            queue_in: addr(&q.queues[parity as usize]),
+                            queue_out: addr(&q.queues[1 - parity as usize]),
+                            renders: addr(&q.renders),
+                            counters: addr(&q.counters),
+                            map_index: addr(&map_index),
+                            maps: addr(&maps),
+                            levels: scene.levels,
+                            res,
+                            pixel: opts.pixel,
+                            cull: opts.cull as u32,
+                            iter: it,
+                            parity,
+                            capacity,
+                            map_capacity,
+                        },
+                    );
+                    unsafe { ctx.device().cmd_dispatch_indirect(cmd, q.counters.raw, 32) };
+                    barrier(ctx.device(), cmd, RW, RW);
+                    self.args(ctx, cmd, &q, 1, parity, 0);
+                    self.splat.bind(cmd, &[]);
+                    self.splat.layout.push(
+                        cmd,
+                        &SplatPush {
+                            renders: addr(&q.renders),
+                            counters: addr(&q.counters),
+                            map_index: addr(&map_index),
+                            maps: addr(&maps),
+                            texels: texels as u32,
+                            map_capacity,
+                        },
+                    );
+                    unsafe { ctx.device().cmd_dispatch_indirect(cmd, q.counters.raw, 48) };
+                    barrier(ctx.device(), cmd, RW, RW);
+                }
+                Ok(())
+            })?;
+            first = false;
+            let c: Vec<u32> = ctx.readback(&mut q.counters, 0, (COUNTERS_BYTES / 4) as usize)?;
+            let (overflow, overflow_iter, map_overflow) = (c[3], c[4], c[6]);
+            if map_overflow != 0 {
+                return Err(GpuError::Invalid(format!(
+                    "the view nodes that receive renderings need more than {map_capacity} maps ({} bytes each); raise the map memory (--max-map-mb)",
+                    4 * texels
+                )));
+            }
+            let keep_until = if overflow != 0 { overflow_iter } else { iterations_max };
+            for it in iter0..keep_until {
+                let s = &c[20 + 5 * it as usize..25 + 5 * it as usize];
+                if counts.len() <= it as usize {
+                    counts.resize(it as usize + 1, IterationCounts::default());
+                }
+                let t = &mut counts[it as usize];
+                t.pairs += s[0] as u64;
+                t.culled += s[1] as u64;
+                t.rendered += s[2] as u64;
+                t.subdivided += s[3] as u64;
+                t.multi_pixel += s[4] as u64;
+            }
+            if overflow != 0 {
+                // The overflowed iteration's input queue is intact: split it.
+                let parity = ((overflow_iter - iter0) & 1) as usize;
+                let n = c[parity] as usize;
+                let pairs: Vec<[u32; 2]> = ctx.readback(&mut q.queues[parity], 0, n)?;
+                for chunk in pairs.chunks((capacity / 8) as usize).rev() {
+                    work.push((chunk.to_vec(), overflow_iter));
+                }
+            }
+        }
+        while counts.last().is_some_and(|c| c.pairs == 0) {
+            counts.pop();
+        }
+        stages.push(("traversal".to_string(), started.elapsed().as_secs_f64() * 1e3));
+        let maps_used = ctx.readback::<u32>(&mut q.counters, 20, 1)?[0].min(map_capacity);
+
+        let t = Instant::now();
+        ctx.one_shot(|cmd| {
+            self.args(ctx, cmd, &q, 2, 0, level0 as u32);
+            self.push.bind(cmd, &[]);
+            self.push.layout.push(
+                cmd,
+                &PushPush {
+                    counters: addr(&q.counters),
+                    maps: addr(&maps),
+                    res,
+                    texels: texels as u32,
+                    slots: 0,
+                    pad: 0,
+                },
+            );
+            unsafe { ctx.device().cmd_dispatch_indirect(cmd, q.counters.raw, 64) };
+            Ok(())
+        })?;
+        stages.push(("push".to_string(), t.elapsed().as_secs_f64() * 1e3));
+        let t = Instant::now();
+        ctx.one_shot(|cmd| {
+            let mode = match method {
+                Method::ManyLods => 2,
+                _ if opts.min_depth_fusion => 1,
+                _ => 0,
+            };
+            let push = FusePush {
+                nodes: addr(&views.nodes),
+                sorted: addr(&views.sorted),
+                order: addr(&views.order),
+                leaf_of: addr(&views.leaf_of),
+                map_index: addr(&map_index),
+                maps: addr(&maps),
+                fused: addr(&fused),
+                res,
+                texels: texels as u32,
+                views: views.views,
+                mode,
+                map_capacity,
+                pad: 0,
+            };
+            self.dispatch(ctx, cmd, &self.fuse, &push, views.views as u64 * level0);
+            Ok(())
+        })?;
+        stages.push(("fusion".to_string(), t.elapsed().as_secs_f64() * 1e3));
+        Ok(GpuFrame {
+            memory: MemoryReport {
+                pair_queue: capacity as u64 * BYTES_PER_PAIR,
+                maps: maps_used as u64 * texels * 4,
+                scene: scene.bytes,
+                views: views.bytes,
+                fused: 4 * level0 * views.views as u64,
+            },
+            fused,
+            maps,
+            map_index,
+            maps_used,
+            iterations: counts,
+            passes,
+            stages,
+            res,
+        })
+    }
+
+    /// Brute force: every scene leaf into every view's own map, then the push.
+    pub fn brute_force(
+        &self,
+        ctx: &GpuContext,
+        scene: &GpuSceneTree,
+        views: &GpuViews,
+        opts: &GpuOptions,
+    ) -> GpuResult<GpuFrame> {
+        check_options(opts)?;
+        let res = opts.res;
+        let texels = map_texels(res) as u64;
+        let n = views.views;
+        let need = 4 * texels * n as u64;
+        if need > opts.max_map_bytes {
+            return Err(GpuError::Invalid(format!(
+                "brute force needs {need} bytes of maps for {n} views, more than the {} allowed (--max-map-mb)",
+                opts.max_map_bytes
+            )));
+        }
+        let maps = storage(ctx, "brute force maps", need)?;
+        let identity: Vec<u32> = (0..n).collect();
+        let map_index = ctx.buffer_from("brute force map index", vk::BufferUsageFlags::STORAGE_BUFFER, &identity)?;
+        let level0 = 2 * (res * res) as u64;
+        let fused = storage(ctx, "brute force fused maps", 4 * level0 * n as u64)?;
+        let t = Instant::now();
+        ctx.one_shot(|cmd| {
+            unsafe {
+                ctx.device()
+                    .cmd_fill_buffer(cmd, maps.raw, 0, vk::WHOLE_SIZE, 0x7F80_0000)
+            };
+            barrier(ctx.device(), cmd, Scope::TRANSFER_WRITE, RW);
+            Ok(())
+        })?;
+        // Batches keep each submission short: (leaves ≤ 4M) × (views ≤ 65535) per dispatch,
+        // ~2^27 pairs per submission.
+        let leaf_batch = (GROUP as u64 * 65535).min(scene.leaf_count.max(1) as u64) as u32;
+        let view_batch = ((1u64 << 27) / leaf_batch as u64).clamp(1, 65535) as u32;
+        let mut v0 = 0;
+        while v0 < n {
+            let vc = view_batch.min(n - v0);
+            ctx.one_shot(|cmd| {
+                let mut l0 = 0;
+                while l0 < scene.leaf_count {
+                    let lc = leaf_batch.min(scene.leaf_count - l0);
+                    self.brute.bind(cmd, &[]);
+                    self.brute.layout.push(
+                        cmd,
+                        &BrutePush {
+                            scene: addr(&scene.nodes),
+                            views: addr(&views.sorted),
+                            maps: addr(&maps),
+                            levels: scene.levels,
+                            res,
+                            first_leaf: scene.first_leaf + l0,
+                            leaf_count: lc,
+                            view_begin: v0,
+                            view_count: vc,
+                            texels: texels as u32,
+                            pad: 0,
+                        },
+                    );
+                    unsafe { ctx.device().cmd_dispatch(cmd, lc.div_ceil(GROUP), vc, 1) };
+                    l0 += lc;
+                }
+                Ok(())
+            })?;
+            v0 += vc;
+        }
+        let mut stages = vec![("brute force".to_string(), t.elapsed().as_secs_f64() * 1e3)];
+        let t = Instant::now();
+        ctx.one_shot(|cmd| {
+            let push = PushPush {
+                counters: 0,
+                maps: addr(&maps),
+                res,
+                texels: texels as u32,
+                slots: n,
+                pad: 0,
+            };
+            self.dispatch(ctx, cmd, &self.push, &push, n as u64 * level0);
+            barrier(ctx.device(), cmd, RW, RW);
+            let push = FusePush {
+                nodes: addr(&views.nodes),
+                sorted: addr(&views.sorted),
+                order: addr(&views.order),
+                leaf_of: addr(&views.leaf_of),
+                map_index: addr(&map_index),
+                maps: addr(&maps),
+                fused: addr(&fused),
+                res,
+                texels: texels as u32,
+                views: n,
+                mode: 2,
+                map_capacity: n,
+                pad: 0,
+            };
+            self.dispatch(ctx, cmd, &self.fuse, &push, n as u64 * level0);
+            Ok(())
+        })?;
+        stages.push(("push + copy".to_string(), t.elapsed().as_secs_f64() * 1e3));
+        Ok(GpuFrame {
+            memory: MemoryReport {
+                pair_queue: 0,
+                maps: need,
+                scene: scene.bytes,
+                views: views.bytes,
+                fused: 4 * level0 * n as u64,
+            },
+            fused,
+            maps,
+            map_index,
+            maps_used: n,
+            iterations: Vec::new(),
+            passes: 1,
+            stages,
+            res,
+        })
+    }
+}
+
+fn check_options(opts: &GpuOptions) -> GpuResult<()> {
+    if opts.res == 0 || opts.res > 256 || !opts.res.is_power_of_two() {
+        return Err(GpuError::Invalid(format!(
+            "view resolution {} must be a power of two in 1..=256",
+            opts.res
+        )));
+    }
+    if !(opts.pixel.is_finite() && opts.pixel >= 0.0) {
+        return Err(GpuError::Invalid(format!(
+            "pixel threshold {} must be finite and ≥ 0",
+            opts.pixel
+        )));
+    }
+    Ok(())
+}
+
+impl GpuFrame {
+    /// The fused maps (caller order, 2·R² per view; +∞ = empty).
+    pub fn read_fused(&mut self, ctx: &GpuContext) -> GpuResult<Vec<f32>> {
+        let n = (self.fused.size / 4) as usize;
+        ctx.readback(&mut self.fused, 0, n)
+    }
+
+    /// Node maps with every mip level (after the push), keyed by view node.
+    pub fn read_node_maps(&mut self, ctx: &GpuContext, nodes: u32) -> GpuResult<Vec<(u32, Vec<f32>)>> {
+        let index: Vec<u32> = ctx.readback(&mut self.map_index, 0, nodes as usize)?;
+        let texels = map_texels(self.res);
+        let all: Vec<f32> = ctx.readback(&mut self.maps, 0, self.maps_used as usize * texels)?;
+        Ok(index
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| (**s) < self.maps_used)
+            .map(|(n, &s)| (n as u32, all[s as usize * texels..(s as usize + 1) * texels].to_vec()))
+            .collect())
+    }
+}

@@ -1,0 +1,267 @@
+//! MegaViews on lavapipe (validation on) against the CPU reference: the same pair counts per
+//! iteration, the same node maps (every mip level, after the push), the same fused maps —
+//! bit for bit; ManyLoDs and brute force likewise; the overflow path gives the same maps.
+
+use glam::Vec3;
+use vastworld::gpu::testing::gpu_test;
+use vastworld::passes::megaviews::gpu::{GpuOptions, GpuSceneTree, GpuViews, MegaViewsGpu, Method};
+use vastworld::passes::megaviews::paraboloid::map_texels;
+use vastworld::passes::megaviews::{
+    Fusion, SceneTree, TraversalOptions, View, ViewTree, Voxel, brute_force, fuse, manylods, megaviews,
+};
+
+struct Rng(u64);
+impl Rng {
+    fn f(&mut self) -> f32 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        (self.0 >> 40) as f32 / (1u64 << 24) as f32
+    }
+    fn v3(&mut self, lo: f32, hi: f32) -> Vec3 {
+        Vec3::new(self.f(), self.f(), self.f()) * (hi - lo) + lo
+    }
+}
+
+/// A 2^levels room: floor, two walls, random boxes.
+fn scene(rng: &mut Rng, levels: u32) -> SceneTree {
+    let n = 1u32 << levels;
+    let mut v = Vec::new();
+    for a in 0..n {
+        for b in 0..n {
+            v.push(Voxel {
+                pos: [a, 0, b],
+                color: Vec3::ONE,
+                normal: Vec3::Y,
+            });
+            v.push(Voxel {
+                pos: [a, b, n - 1],
+                color: Vec3::X,
+                normal: -Vec3::Z,
+            });
+            if b > n / 3 {
+                v.push(Voxel {
+                    pos: [0, a, b],
+                    color: Vec3::Y,
+                    normal: Vec3::X,
+                });
+            }
+        }
+    }
+    for _ in 0..n * 4 {
+        let p = rng.v3(1.0, n as f32 - 1.001);
+        v.push(Voxel {
+            pos: [p.x as u32, p.y as u32, p.z as u32],
+            color: Vec3::Z,
+            normal: Vec3::Y,
+        });
+    }
+    SceneTree::from_voxels(levels, &v).unwrap()
+}
+
+fn views(rng: &mut Rng, count: usize, levels: u32) -> Vec<View> {
+    let n = (1u32 << levels) as f32;
+    (0..count)
+        .map(|i| View {
+            pos: rng.v3(1.2, n - 1.2),
+            dir: rng.v3(-1.0, 1.0) + Vec3::Y * 0.01,
+            phi: [std::f32::consts::PI, std::f32::consts::FRAC_PI_2, 0.6][i % 3],
+        })
+        .collect()
+}
+
+fn tree(views: &[View], _levels: u32) -> ViewTree {
+    ViewTree::new(views, 1.0).unwrap()
+}
+
+fn bits(v: &[f32]) -> Vec<u32> {
+    v.iter().map(|x| x.to_bits()).collect()
+}
+
+#[test]
+fn gpu_traversal_equals_cpu_traversal() {
+    gpu_test("gpu_traversal_equals_cpu_traversal", |ctx| {
+        let pass = MegaViewsGpu::new(ctx)?;
+        for (seed, levels, count) in [(1u64, 5u32, 300usize), (2, 6, 1000)] {
+            let mut rng = Rng(seed);
+            let s = scene(&mut rng, levels);
+            let vs = views(&mut rng, count, levels);
+            let t = tree(&vs, levels);
+            let cpu = megaviews(&s, &t, &TraversalOptions::default())?;
+            let gs = GpuSceneTree::upload(ctx, &s)?;
+            let gv = GpuViews::upload(ctx, &t)?;
+            let mut gpu = pass.traverse_and_fuse(ctx, &gs, &gv, &GpuOptions::default(), Method::MegaViews)?;
+            assert_eq!(gpu.iterations, cpu.iterations, "seed {seed}: pair counts per iteration");
+            assert_eq!(gpu.passes, 1);
+            let maps = gpu.read_node_maps(ctx, t.nodes.len() as u32)?;
+            assert_eq!(maps.len(), cpu.maps.len(), "seed {seed}: allocated maps");
+            for (node, texels) in &maps {
+                let m = &cpu.maps[node];
+                let pushed = m.push_down();
+                let l0 = pushed.depth.len();
+                assert_eq!(
+                    bits(&texels[..l0]),
+                    bits(&pushed.depth),
+                    "seed {seed} node {node}: level 0"
+                );
+                assert_eq!(bits(&texels[l0..]), bits(&m.mips), "seed {seed} node {node}: mips");
+            }
+            let fused = gpu.read_fused(ctx)?;
+            let want = fuse(&t, &cpu, Fusion::SeedHoleFill);
+            let l0 = 2 * 16 * 16;
+            for (i, f) in want.iter().enumerate() {
+                assert_eq!(
+                    bits(&fused[i * l0..(i + 1) * l0]),
+                    bits(&f.map.depth),
+                    "seed {seed} view {i}: fused"
+                );
+            }
+            let filled = fused.iter().filter(|d| d.is_finite()).count();
+            assert!(filled > fused.len() / 4, "{filled} of {}", fused.len());
+            println!(
+                "seed {seed}: {} iterations, {} maps, {} pairs",
+                gpu.iterations.len(),
+                maps.len(),
+                gpu.iterations.iter().map(|c| c.pairs).sum::<u64>()
+            );
+        }
+        Ok(())
+    });
+}
+
+#[test]
+fn gpu_baselines_equal_cpu_baselines() {
+    gpu_test("gpu_baselines_equal_cpu_baselines", |ctx| {
+        let pass = MegaViewsGpu::new(ctx)?;
+        let mut rng = Rng(3);
+        let levels = 5;
+        let s = scene(&mut rng, levels);
+        let vs = views(&mut rng, 200, levels);
+        let gs = GpuSceneTree::upload(ctx, &s)?;
+        let flat = GpuViews::flat(ctx, &vs)?;
+        let opts = GpuOptions::default();
+        let l0 = 2 * 16 * 16;
+
+        let (cpu_ml, cpu_counts) = manylods(&s, &vs, &TraversalOptions::default())?;
+        let mut ml = pass.traverse_and_fuse(ctx, &gs, &flat, &opts, Method::ManyLods)?;
+        assert_eq!(ml.iterations, cpu_counts, "ManyLoDs pair counts");
+        let got = ml.read_fused(ctx)?;
+        for (i, m) in cpu_ml.iter().enumerate() {
+            assert_eq!(
+                bits(&got[i * l0..(i + 1) * l0]),
+                bits(&m.push_down().depth),
+                "ManyLoDs view {i}"
+            );
+        }
+
+        let cpu_bf = brute_force(&s, &vs, 16)?;
+        let mut bf = pass.brute_force(ctx, &gs, &flat, &opts)?;
+        let got = bf.read_fused(ctx)?;
+        for (i, m) in cpu_bf.iter().enumerate() {
+            assert_eq!(
+                bits(&got[i * l0..(i + 1) * l0]),
+                bits(&m.push_down().depth),
+                "brute force view {i}"
+            );
+        }
+        Ok(())
+    });
+}
+
+/// A queue too small for the frame: the traversal runs in several passes and the maps are
+/// the same as in one pass.
+#[test]
+fn queue_overflow_runs_several_passes_with_the_same_maps() {
+    gpu_test("queue_overflow_runs_several_passes_with_the_same_maps", |ctx| {
+        let pass = MegaViewsGpu::new(ctx)?;
+        let mut rng = Rng(4);
+        let levels = 5;
+        let s = scene(&mut rng, levels);
+        let vs = views(&mut rng, 400, levels);
+        let t = tree(&vs, levels);
+        let gs = GpuSceneTree::upload(ctx, &s)?;
+        let gv = GpuViews::upload(ctx, &t)?;
+        let big = GpuOptions::default();
+        let mut one = pass.traverse_and_fuse(ctx, &gs, &gv, &big, Method::MegaViews)?;
+        let peak = one.iterations.iter().map(|c| c.pairs).max().unwrap();
+        let small = GpuOptions {
+            max_queue_bytes: peak / 5 * 32,
+            ..big
+        };
+        let mut many = pass.traverse_and_fuse(ctx, &gs, &gv, &small, Method::MegaViews)?;
+        assert!(many.passes > 2, "{} passes", many.passes);
+        assert_eq!(many.iterations, one.iterations);
+        assert_eq!(bits(&many.read_fused(ctx)?), bits(&one.read_fused(ctx)?));
+        let a = one.read_node_maps(ctx, t.nodes.len() as u32)?;
+        let b = many.read_node_maps(ctx, t.nodes.len() as u32)?;
+        assert_eq!(a.len(), b.len());
+        let sort = |mut v: Vec<(u32, Vec<f32>)>| {
+            v.sort_by_key(|x| x.0);
+            v.into_iter().map(|(n, m)| (n, bits(&m))).collect::<Vec<_>>()
+        };
+        assert_eq!(sort(a), sort(b));
+        println!(
+            "peak queue {peak} pairs; {} passes with a queue of {} pairs",
+            many.passes,
+            peak / 5
+        );
+        // ManyLoDs with more views than the queue holds: seeded in chunks.
+        let flat = GpuViews::flat(ctx, &vs)?;
+        let mut ml1 = pass.traverse_and_fuse(ctx, &gs, &flat, &big, Method::ManyLods)?;
+        let mut ml2 = pass.traverse_and_fuse(ctx, &gs, &flat, &small, Method::ManyLods)?;
+        assert!(ml2.passes > 1);
+        assert_eq!(bits(&ml1.read_fused(ctx)?), bits(&ml2.read_fused(ctx)?));
+        assert_eq!(map_texels(16), 682);
+        Ok(())
+    });
+}
+
+#[test]
+fn gpu_bad_options_are_errors() {
+    gpu_test("gpu_bad_options_are_errors", |ctx| {
+        let pass = MegaViewsGpu::new(ctx)?;
+        let mut rng = Rng(5);
+        let s = scene(&mut rng, 4);
+        let vs = views(&mut rng, 10, 4);
+        let gs = GpuSceneTree::upload(ctx, &s)?;
+        let gv = GpuViews::upload(ctx, &tree(&vs, 4))?;
+        for (opts, what) in [
+            (
+                GpuOptions {
+                    res: 12,
+                    ..Default::default()
+                },
+                "power of two",
+            ),
+            (
+                GpuOptions {
+                    pixel: f32::NAN,
+                    ..Default::default()
+                },
+                "pixel threshold",
+            ),
+            (
+                GpuOptions {
+                    max_queue_bytes: 100,
+                    ..Default::default()
+                },
+                "at least 64",
+            ),
+            (
+                GpuOptions {
+                    max_map_bytes: 4000,
+                    ..Default::default()
+                },
+                "--max-map-mb",
+            ),
+        ] {
+            let e = pass
+                .traverse_and_fuse(ctx, &gs, &gv, &opts, Method::MegaViews)
+                .err()
+                .expect(what)
+                .to_string();
+            assert!(e.contains(what), "{e}");
+        }
+        Ok(())
+    });
+}
