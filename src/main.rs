@@ -55,6 +55,8 @@ enum Command {
     Compare(cli::voxel_cmds::CompareArgs),
     /// Stylized light shafts (single scattering with occluder manipulation) of a scene.
     Shafts(Box<cli::shafts_cmds::ShaftArgs>),
+    /// Many omnidirectional depth maps at once (MegaViews, ManyLoDs or brute force) → EXR.
+    Views(Box<cli::views_cmds::ViewsArgs>),
     /// Canonical-angle city views: `city prep` and `city render`.
     #[command(subcommand)]
     City(cli::city_cmds::CityCommand),
@@ -102,6 +104,7 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::City(a)) => cli::city_cmds::bench_city(&a),
         Command::Bench(BenchCommand::Shafts(a)) => cli::shafts_cmds::bench_shafts(&a),
         Command::City(c) => cli::city_cmds::city_cmd(&c),
+        Command::Views(a) => cli::views_cmds::views_cmd(&a),
         Command::Shafts(a) => cli::shafts_cmds::shafts_cmd(&a),
     };
     match r {

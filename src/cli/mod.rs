@@ -2,6 +2,7 @@
 pub mod bench_cmds;
 pub mod city_cmds;
 pub mod shafts_cmds;
+pub mod views_cmds;
 pub mod voxel_cmds;
 
 use std::path::{Path, PathBuf};
