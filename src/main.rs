@@ -86,6 +86,9 @@ enum BenchCommand {
     /// Light-shaft stages: min-max vs naive visibility, 1D epipolar vs 2D closure,
     /// heterogeneity steps and resolution, per-stage times.
     Shafts(cli::shafts_cmds::BenchShaftsArgs),
+    /// MegaViews vs ManyLoDs vs brute force over view counts: table, JSON, PNG plot and the
+    /// per-stage breakdown.
+    Views(Box<cli::views_cmds::BenchViewsArgs>),
 }
 
 fn main() -> ExitCode {
@@ -103,6 +106,7 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::Raycast(a)) => cli::bench_cmds::bench_raycast(&a),
         Command::Bench(BenchCommand::City(a)) => cli::city_cmds::bench_city(&a),
         Command::Bench(BenchCommand::Shafts(a)) => cli::shafts_cmds::bench_shafts(&a),
+        Command::Bench(BenchCommand::Views(a)) => cli::views_cmds::bench_views(&a),
         Command::City(c) => cli::city_cmds::city_cmd(&c),
         Command::Views(a) => cli::views_cmds::views_cmd(&a),
         Command::Shafts(a) => cli::shafts_cmds::shafts_cmd(&a),

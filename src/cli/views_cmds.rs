@@ -270,3 +270,233 @@ pub fn write_atlas(path: &Path, fused: &[f32], res: u32, views: u32) -> Result<(
     vastworld::image_io::write_exr_depth(path, w, h, &img)?;
     Ok(())
 }
+
+#[derive(Args)]
+pub struct BenchViewsArgs {
+    #[command(flatten)]
+    pub common: SceneArgs,
+    /// View counts (k = 1024, m = 1024²).
+    #[arg(long, value_delimiter = ',', default_value = "1k,4k,16k,64k,256k,1m")]
+    pub counts: Vec<String>,
+    /// Longest predicted run of a baseline that is measured; beyond it the time is
+    /// extrapolated linearly from the largest measured count (and marked so).
+    #[arg(long, default_value_t = 600.0)]
+    pub max_baseline_s: f64,
+    /// JSON output (the plot goes next to it as .png).
+    #[arg(long, default_value = "out/bench_views.json")]
+    pub json: PathBuf,
+}
+
+pub fn parse_count(s: &str) -> Result<u32> {
+    let t = s.trim().to_ascii_lowercase();
+    let (num, mul) = match t.chars().last() {
+        Some('k') => (&t[..t.len() - 1], 1024u64),
+        Some('m') => (&t[..t.len() - 1], 1 << 20),
+        _ => (&t[..], 1),
+    };
+    let n: u64 = num.parse().with_context(|| format!("view count `{s}`"))?;
+    let v = n * mul;
+    if v == 0 || v > 1 << 24 {
+        bail!("view count `{s}` outside 1..=16M");
+    }
+    Ok(v as u32)
+}
+
+struct Point {
+    views: u32,
+    ms: f64,
+    extrapolated: bool,
+}
+
+pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
+    let c = &a.common;
+    let counts: Vec<u32> = a.counts.iter().map(|s| parse_count(s)).collect::<Result<_>>()?;
+    let dag = load_dag(&c.scene, c.levels)?;
+    let scene = scene_tree(&dag)?;
+    let ctx = super::gpu_context(&c.device, c.validation)?;
+    println!(
+        "device {} ({}), LP_NUM_THREADS={}; scene {} at L = {}: {} nodes, {} leaves",
+        ctx.info().name,
+        ctx.info().type_name(),
+        std::env::var("LP_NUM_THREADS").unwrap_or_else(|_| "unset".into()),
+        c.scene.display(),
+        scene.levels,
+        scene.nodes.len(),
+        scene.leaves.len()
+    );
+    let pass = MegaViewsGpu::new(&ctx)?;
+    let gs = GpuSceneTree::upload(&ctx, &scene)?;
+    let opts = gpu_options(c);
+    let methods = [Method::MegaViews, Method::ManyLods, Method::BruteForce];
+    let mut series: Vec<Vec<Point>> = vec![Vec::new(), Vec::new(), Vec::new()];
+    let mut rows = Vec::new();
+    println!(
+        "{:>8} {:>12} {:>12} {:>12} {:>9} {:>9}  MegaViews stages (ms): hierarchy / traversal / push / fusion, passes, pairs",
+        "views", "MegaViews", "ManyLoDs", "brute", "ML/MV", "BF/MV"
+    );
+    for &n in &counts {
+        let views = make_views(&scene, c.distribution, n, c.seed)?;
+        let mut ms = [0.0f64; 3];
+        let mut extrapolated = [false; 3];
+        let mut detail = serde_json::Value::Null;
+        for (k, &m) in methods.iter().enumerate() {
+            // Predict from the largest measured count; extrapolate when over budget.
+            let last = series[k].iter().rev().find(|p| !p.extrapolated);
+            let predicted = last.map(|p| p.ms * n as f64 / p.views as f64);
+            if k > 0 && predicted.is_some_and(|p| p > a.max_baseline_s * 1e3) {
+                ms[k] = predicted.unwrap_or(0.0);
+                extrapolated[k] = true;
+            } else {
+                let frame = run_method(&ctx, &pass, &gs, &views, &opts, m)?;
+                ms[k] = frame.stages.iter().map(|s| s.1).sum();
+                if m == Method::MegaViews {
+                    detail = serde_json::json!({
+                        "stages_ms": frame.stages.iter().map(|(s, t)| (s.clone(), *t)).collect::<std::collections::BTreeMap<_, _>>(),
+                        "passes": frame.passes,
+                        "maps": frame.maps_used,
+                        "pairs": frame.iterations.iter().map(|c| c.pairs).sum::<u64>(),
+                        "pairs_per_iteration": frame.iterations.iter().map(|c| c.pairs).collect::<Vec<_>>(),
+                        "memory_bytes": {
+                            "pair_queue": frame.memory.pair_queue, "maps": frame.memory.maps,
+                            "scene": frame.memory.scene, "views": frame.memory.views, "fused": frame.memory.fused,
+                        },
+                    });
+                }
+            }
+            series[k].push(Point {
+                views: n,
+                ms: ms[k],
+                extrapolated: extrapolated[k],
+            });
+        }
+        let cell = |k: usize| format!("{:.1}{}", ms[k], if extrapolated[k] { "*" } else { "" });
+        let st = &detail["stages_ms"];
+        println!(
+            "{:>8} {:>12} {:>12} {:>12} {:>8.2}× {:>8.2}×  {:.1} / {:.1} / {:.1} / {:.1}, {}, {}",
+            n,
+            cell(0),
+            cell(1),
+            cell(2),
+            ms[1] / ms[0],
+            ms[2] / ms[0],
+            st["view hierarchy"].as_f64().unwrap_or(0.0),
+            st["traversal"].as_f64().unwrap_or(0.0),
+            st["push"].as_f64().unwrap_or(0.0),
+            st["fusion"].as_f64().unwrap_or(0.0),
+            detail["passes"],
+            detail["pairs"]
+        );
+        rows.push(serde_json::json!({
+            "views": n,
+            "megaviews_ms": ms[0], "manylods_ms": ms[1], "brute_ms": ms[2],
+            "manylods_extrapolated": extrapolated[1], "brute_extrapolated": extrapolated[2],
+            "megaviews": detail,
+        }));
+    }
+    println!("(* = extrapolated linearly from the largest measured count)");
+    if let (Some(i4), Some(i64k)) = (counts.iter().position(|&n| n == 4096), counts.iter().position(|&n| n == 65536)) {
+        println!(
+            "MegaViews time(64K)/time(4K) = {:.2}",
+            series[0][i64k].ms / series[0][i4].ms
+        );
+    }
+    if let Some(dir) = a.json.parent() {
+        std::fs::create_dir_all(dir)?;
+    }
+    let json = serde_json::json!({
+        "device": ctx.info().name,
+        "scene": c.scene.display().to_string(),
+        "levels": scene.levels,
+        "leaves": scene.leaves.len(),
+        "view_res": c.view_res,
+        "distribution": format!("{:?}", c.distribution),
+        "rows": rows,
+    });
+    let tmp = a.json.with_extension("json.tmp");
+    std::fs::write(&tmp, serde_json::to_string_pretty(&json)?)?;
+    std::fs::rename(&tmp, &a.json)?;
+    let png = a.json.with_extension("png");
+    plot(&png, &series)?;
+    println!("wrote {} and {}", a.json.display(), png.display());
+    Ok(())
+}
+
+/// Time vs views on log–log axes (seed Fig. 3.10): MegaViews blue, ManyLoDs orange, brute
+/// force red; extrapolated segments dashed; grid lines at every decade.
+fn plot(path: &Path, series: &[Vec<Point>]) -> Result<()> {
+    let (w, h, m) = (800u32, 560u32, 50f64);
+    let mut img = vec![255u8; (w * h * 4) as usize];
+    let all: Vec<&Point> = series.iter().flatten().filter(|p| p.ms > 0.0).collect();
+    if all.is_empty() {
+        return Ok(());
+    }
+    let lx = |v: f64| v.log10();
+    let (x0, x1) = all.iter().fold((f64::MAX, f64::MIN), |a, p| (a.0.min(lx(p.views as f64)), a.1.max(lx(p.views as f64))));
+    let (y0, y1) = all.iter().fold((f64::MAX, f64::MIN), |a, p| (a.0.min(lx(p.ms)), a.1.max(lx(p.ms))));
+    let (x0, x1, y0, y1) = (x0.floor(), x1.ceil().max(x0.floor() + 1.0), y0.floor(), y1.ceil().max(y0.floor() + 1.0));
+    let px = |x: f64| m + (x - x0) / (x1 - x0) * (w as f64 - 2.0 * m);
+    let py = |y: f64| h as f64 - m - (y - y0) / (y1 - y0) * (h as f64 - 2.0 * m);
+    fn put(img: &mut [u8], w: u32, h: u32, x: i64, y: i64, c: [u8; 3]) {
+        if x >= 0 && y >= 0 && (x as u32) < w && (y as u32) < h {
+            let i = ((y as u32 * w + x as u32) * 4) as usize;
+            img[i..i + 3].copy_from_slice(&c);
+        }
+    }
+    let line = |img: &mut [u8], a: (f64, f64), b: (f64, f64), c: [u8; 3], dashed: bool, thick: i64| {
+        let steps = ((b.0 - a.0).abs().max((b.1 - a.1).abs()) as i64).max(1);
+        for s in 0..=steps {
+            if dashed && (s / 6) % 2 == 1 {
+                continue;
+            }
+            let t = s as f64 / steps as f64;
+            let (x, y) = (a.0 + (b.0 - a.0) * t, a.1 + (b.1 - a.1) * t);
+            for dx in -thick..=thick {
+                for dy in -thick..=thick {
+                    put(img, w, h, x as i64 + dx, y as i64 + dy, c);
+                }
+            }
+        }
+    };
+    let grid = [200u8, 200, 200];
+    for d in x0 as i64..=x1 as i64 {
+        line(&mut img, (px(d as f64), py(y0)), (px(d as f64), py(y1)), grid, false, 0);
+    }
+    for d in y0 as i64..=y1 as i64 {
+        line(&mut img, (px(x0), py(d as f64)), (px(x1), py(d as f64)), grid, false, 0);
+    }
+    line(&mut img, (px(x0), py(y0)), (px(x1), py(y0)), [0, 0, 0], false, 0);
+    line(&mut img, (px(x0), py(y0)), (px(x0), py(y1)), [0, 0, 0], false, 0);
+    let colors = [[31u8, 119, 180], [255, 127, 14], [214, 39, 40]];
+    for (k, s) in series.iter().enumerate() {
+        for pair in s.windows(2) {
+            let (p, q) = (&pair[0], &pair[1]);
+            if p.ms <= 0.0 || q.ms <= 0.0 {
+                continue;
+            }
+            line(
+                &mut img,
+                (px(lx(p.views as f64)), py(lx(p.ms))),
+                (px(lx(q.views as f64)), py(lx(q.ms))),
+                colors[k],
+                q.extrapolated,
+                1,
+            );
+        }
+        for p in s.iter().filter(|p| p.ms > 0.0) {
+            let (x, y) = (px(lx(p.views as f64)) as i64, py(lx(p.ms)) as i64);
+            for dx in -3..=3 {
+                for dy in -3..=3 {
+                    put(&mut img, w, h, x + dx, y + dy, colors[k]);
+                }
+            }
+        }
+        // Legend swatches, top left, in series order.
+        for dx in 0..24 {
+            for dy in 0..8 {
+                put(&mut img, w, h, m as i64 + 10 + dx, m as i64 + 10 + 14 * k as i64 + dy, colors[k]);
+            }
+        }
+    }
+    vastworld::image_io::write_png_rgba8(path, w, h, &img)?;
+    Ok(())
+}
