@@ -6,6 +6,8 @@
 // the overflow flag instead of dropping pairs silently.
 #extension GL_GOOGLE_include_directive : require
 #include "megaviews.glsl"
+#extension GL_KHR_shader_subgroup_arithmetic : require
+#extension GL_KHR_shader_subgroup_ballot : require
 layout(local_size_x = 64) in;
 
 layout(push_constant) uniform Push {
@@ -27,16 +29,23 @@ layout(push_constant) uniform Push {
     uint map_capacity; // slots
 } P;
 
-shared uint s_stats[5];
-
+// Queue and render-list slots are reserved once per subgroup (subgroup scans), not once per
+// thread: the order of pairs in a queue is free, only the set matters.
 void main() {
-    if (gl_LocalInvocationID.x < 5u) s_stats[gl_LocalInvocationID.x] = 0u;
-    barrier();
     VwCounters c = P.counters;
     uint k = vw_flat_index(64u);
     uint count = c.queue_count[P.parity];
-    if (k < count) {
-        uvec2 pair = P.queue_in.p[k];
+    bool live = k < count;
+    // Decision of this thread's pair: 0 none, 1 culled, 2 rendered, 3 subdivided.
+    uint what = 0u;
+    uvec2 pair = uvec2(0u);
+    uvec4 render = uvec4(0u);
+    bool multi = false;
+    uint child_n = 0u;
+    uint first = 0u;
+    bool scene_first = false;
+    if (live) {
+        pair = P.queue_in.p[k];
         vec3 sc;
         float sr, sside;
         uint slevel, smask;
@@ -46,23 +55,23 @@ void main() {
         vec3 vc = v.center_radius.xyz;
         float vr = v.center_radius.w;
         uint vmask = v.mask_level & 0xFFu;
-        atomicAdd(s_stats[0], 1u);
         if (P.cull != 0u && vw_mv_cull(sc, sr, vc, vr, v.normal_cos_theta.xyz, v.normal_cos_theta.w, v.cos_phi)) {
-            atomicAdd(s_stats[1], 1u);
+            what = 1u;
         } else {
             float size = vw_mv_size(sc, sr, vc, vr, P.res);
             bool leaves = smask == 0u && vmask == 0u;
             if (leaves || (size < P.pixel && v.side <= sside)) {
-                atomicAdd(s_stats[2], 1u);
+                what = 2u;
                 uint level = 0u;
                 if (leaves) {
                     precise float half_side = sside * 0.5;
                     level = vw_mv_splat_level(vw_mv_size(sc, half_side, vc, vr, P.res), P.res);
                 }
-                if (level > 0u) atomicAdd(s_stats[4], 1u);
+                multi = level > 0u;
                 precise vec3 vs = vw_sub3(sc, vc);
                 precise float depth = sqrt(vw_dot3(vs, vs));
                 uint texel = vw_mv_level_offset(P.res, level) + vw_mv_pixel(vs, P.res >> level);
+                render = uvec4(pair.y, texel, floatBitsToUint(depth), pair.x);
                 // Claim the view node's map on its first rendering; the splat pass reads the
                 // slot after a barrier, so other claimants need not wait here.
                 if (P.map_index.w[pair.y] == VW_NONE &&
@@ -76,28 +85,50 @@ void main() {
                         atomicExchange(P.map_index.w[pair.y], slot);
                     }
                 }
-                uint at = atomicAdd(c.render_count, 1u);
-                P.renders.r[at] = uvec4(pair.y, texel, floatBitsToUint(depth), pair.x);
             } else {
-                atomicAdd(s_stats[3], 1u);
-                bool scene_first = smask != 0u && (vmask == 0u || sside * 0.5 >= v.side);
+                what = 3u;
+                scene_first = smask != 0u && (vmask == 0u || sside * 0.5 >= v.side);
                 uint mask = scene_first ? smask : vmask;
-                uint first = scene_first ? sn.z : v.first_child;
-                uint n = bitCount(mask);
-                uint base = atomicAdd(c.queue_count[1u - P.parity], n);
-                if (base + n > P.capacity || base + n < base) {
-                    atomicExchange(c.overflow, 1u);
-                    atomicMin(c.overflow_iter, P.iter);
-                } else {
-                    for (uint r = 0u; r < n; r++) {
-                        P.queue_out.p[base + r] = scene_first ? uvec2(first + r, pair.y) : uvec2(pair.x, first + r);
-                    }
-                }
+                first = scene_first ? sn.z : v.first_child;
+                child_n = bitCount(mask);
             }
         }
     }
-    barrier();
-    if (gl_LocalInvocationID.x < 5u && s_stats[gl_LocalInvocationID.x] != 0u) {
-        atomicAdd(c.stats[min(P.iter, VW_MAX_ITERS - 1u) * 5u + gl_LocalInvocationID.x], s_stats[gl_LocalInvocationID.x]);
+    // Subgroup-aggregated reservations and counts (uniform control flow from here on).
+    uint r_n = what == 2u ? 1u : 0u;
+    uint r_off = subgroupExclusiveAdd(r_n);
+    uint r_total = subgroupAdd(r_n);
+    uint q_off = subgroupExclusiveAdd(child_n);
+    uint q_total = subgroupAdd(child_n);
+    uint r_base = 0u, q_base = 0u;
+    if (subgroupElect()) {
+        if (r_total != 0u) r_base = atomicAdd(c.render_count, r_total);
+        if (q_total != 0u) q_base = atomicAdd(c.queue_count[1u - P.parity], q_total);
+    }
+    r_base = subgroupBroadcastFirst(r_base);
+    q_base = subgroupBroadcastFirst(q_base);
+    if (what == 2u) P.renders.r[r_base + r_off] = render;
+    if (what == 3u) {
+        uint base = q_base + q_off;
+        if (base + child_n > P.capacity || base + child_n < base) {
+            atomicExchange(c.overflow, 1u);
+            atomicMin(c.overflow_iter, P.iter);
+        } else {
+            for (uint r = 0u; r < child_n; r++) {
+                P.queue_out.p[base + r] = scene_first ? uvec2(first + r, pair.y) : uvec2(pair.x, first + r);
+            }
+        }
+    }
+    uint n_pairs = subgroupAdd(live ? 1u : 0u);
+    uint n_culled = subgroupAdd(what == 1u ? 1u : 0u);
+    uint n_sub = subgroupAdd(what == 3u ? 1u : 0u);
+    uint n_multi = subgroupAdd(multi ? 1u : 0u);
+    if (subgroupElect() && n_pairs != 0u) {
+        uint at = min(P.iter, VW_MAX_ITERS - 1u) * 5u;
+        atomicAdd(c.stats[at + 0u], n_pairs);
+        if (n_culled != 0u) atomicAdd(c.stats[at + 1u], n_culled);
+        if (r_total != 0u) atomicAdd(c.stats[at + 2u], r_total);
+        if (n_sub != 0u) atomicAdd(c.stats[at + 3u], n_sub);
+        if (n_multi != 0u) atomicAdd(c.stats[at + 4u], n_multi);
     }
 }

@@ -394,7 +394,10 @@ pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
         }));
     }
     println!("(* = extrapolated linearly from the largest measured count)");
-    if let (Some(i4), Some(i64k)) = (counts.iter().position(|&n| n == 4096), counts.iter().position(|&n| n == 65536)) {
+    if let (Some(i4), Some(i64k)) = (
+        counts.iter().position(|&n| n == 4096),
+        counts.iter().position(|&n| n == 65536),
+    ) {
         println!(
             "MegaViews time(64K)/time(4K) = {:.2}",
             series[0][i64k].ms / series[0][i4].ms
@@ -431,9 +434,18 @@ fn plot(path: &Path, series: &[Vec<Point>]) -> Result<()> {
         return Ok(());
     }
     let lx = |v: f64| v.log10();
-    let (x0, x1) = all.iter().fold((f64::MAX, f64::MIN), |a, p| (a.0.min(lx(p.views as f64)), a.1.max(lx(p.views as f64))));
-    let (y0, y1) = all.iter().fold((f64::MAX, f64::MIN), |a, p| (a.0.min(lx(p.ms)), a.1.max(lx(p.ms))));
-    let (x0, x1, y0, y1) = (x0.floor(), x1.ceil().max(x0.floor() + 1.0), y0.floor(), y1.ceil().max(y0.floor() + 1.0));
+    let (x0, x1) = all.iter().fold((f64::MAX, f64::MIN), |a, p| {
+        (a.0.min(lx(p.views as f64)), a.1.max(lx(p.views as f64)))
+    });
+    let (y0, y1) = all
+        .iter()
+        .fold((f64::MAX, f64::MIN), |a, p| (a.0.min(lx(p.ms)), a.1.max(lx(p.ms))));
+    let (x0, x1, y0, y1) = (
+        x0.floor(),
+        x1.ceil().max(x0.floor() + 1.0),
+        y0.floor(),
+        y1.ceil().max(y0.floor() + 1.0),
+    );
     let px = |x: f64| m + (x - x0) / (x1 - x0) * (w as f64 - 2.0 * m);
     let py = |y: f64| h as f64 - m - (y - y0) / (y1 - y0) * (h as f64 - 2.0 * m);
     fn put(img: &mut [u8], w: u32, h: u32, x: i64, y: i64, c: [u8; 3]) {
@@ -493,7 +505,14 @@ fn plot(path: &Path, series: &[Vec<Point>]) -> Result<()> {
         // Legend swatches, top left, in series order.
         for dx in 0..24 {
             for dy in 0..8 {
-                put(&mut img, w, h, m as i64 + 10 + dx, m as i64 + 10 + 14 * k as i64 + dy, colors[k]);
+                put(
+                    &mut img,
+                    w,
+                    h,
+                    m as i64 + 10 + dx,
+                    m as i64 + 10 + 14 * k as i64 + dy,
+                    colors[k],
+                );
             }
         }
     }
