@@ -42,10 +42,10 @@ pub enum MegaViewsError {
     ZeroDirection { index: usize },
     #[error("view {index}: half field of view {phi} outside (0, π]")]
     BadFov { index: usize, phi: f32 },
-    #[error("view leaf size {0} must be finite and > 0")]
-    BadLeafSize(f32),
-    #[error("view positions span {extent} grid units: more than 2^21 leaves of size {leaf}")]
-    ViewsTooSpread { extent: f32, leaf: f32 },
+    #[error("view tree levels {0} outside 1..=11 (the view octree spans the scene grid [0, 2^levels)³)")]
+    BadViewLevels(u32),
+    #[error("view {index} at {pos:?} outside the scene grid [0, 2^{levels})³ (grid units)")]
+    ViewOutside { index: usize, pos: [f32; 3], levels: u32 },
     #[error("scene levels {0} outside 1..=10 (the CPU reference expands the tree)")]
     BadLevels(u32),
     #[error("voxel {index} at {pos:?} outside the 2^{levels} grid")]

@@ -79,7 +79,7 @@ fn leaf_only_traversal_of_omni_singleton_views_equals_brute_force() {
                 .then(|| View::omni(p + 0.5))
         })
         .collect();
-    let tree = ViewTree::new(&views, 1.0).unwrap();
+    let tree = ViewTree::new(&views, 4).unwrap();
     let opts = TraversalOptions {
         pixel: 0.0,
         ..Default::default()
@@ -110,7 +110,7 @@ fn case(seed: u64, n: usize) -> Case {
     let mut rng = Rng(seed);
     let scene = random_scene(&mut rng);
     let views = random_views(&mut rng, n, 0.5, 15.5);
-    let tree = ViewTree::new(&views, 1.0).unwrap();
+    let tree = ViewTree::new(&views, 4).unwrap();
     let result = megaviews(&scene, &tree, &TraversalOptions::default()).unwrap();
     let bf = brute_force(&scene, &views, 16).unwrap();
     Case {
@@ -291,7 +291,7 @@ fn bad_input_is_a_clear_error() {
         brute_force(&scene, &nan, 16),
         Err(MegaViewsError::NonFinite { .. })
     ));
-    let tree = ViewTree::new(&[View::omni(Vec3::ONE)], 1.0).unwrap();
+    let tree = ViewTree::new(&[View::omni(Vec3::ONE)], 4).unwrap();
     let bad_res = TraversalOptions { res: 0, ..opts };
     assert_eq!(
         megaviews(&scene, &tree, &bad_res).err(),

@@ -10,7 +10,7 @@ use glam::Vec3;
 use super::MegaViewsError;
 use super::paraboloid::{DualParaboloidMap, projected_pixels};
 use super::scene_tree::{SceneNode, SceneTree};
-use super::view_tree::{View, ViewNode, ViewTree};
+use super::view_tree::{View, ViewNode, ViewTree, check_views};
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TraversalOptions {
@@ -70,7 +70,7 @@ pub fn cull(s: &SceneNode, v: &ViewNode) -> bool {
         return false;
     }
     let alpha = v.normal.dot(vs / len).clamp(-1.0, 1.0).acos();
-    let psi = (v.theta + v.phi).min(PI);
+    let psi = (v.cos_theta.acos() + v.cos_phi.acos()).min(PI); // TEMPORARY (gpu-view-tree): θ, φ from the cosines
     let fs = (alpha - psi).sin() * len;
     // A small relative margin keeps float rounding from culling a touching sphere.
     alpha > psi && fs > s.radius + v.radius + 1e-4 * len.max(1.0)
@@ -180,11 +180,11 @@ pub fn manylods(
     views: &[View],
     opts: &TraversalOptions,
 ) -> Result<(Vec<DualParaboloidMap>, Vec<IterationCounts>), MegaViewsError> {
-    ViewTree::new(views, 1.0)?; // the same input checks as MegaViews
+    check_views(views)?; // the same view checks as MegaViews
     let mut maps = Vec::with_capacity(views.len());
     let mut total: Vec<IterationCounts> = Vec::new();
     for v in views {
-        let tree = ViewTree::new(std::slice::from_ref(v), 1.0)?;
+        let tree = ViewTree::single(v)?;
         let mut r = megaviews(scene, &tree, opts)?;
         for (i, c) in r.iterations.iter().enumerate() {
             if total.len() <= i {
@@ -211,7 +211,7 @@ pub fn in_frustum(v: &View, vs: Vec3) -> bool {
 /// splatted (center direction, distance) into that view's map. Caller order; the map's
 /// source is the leaf's scene node.
 pub fn brute_force(scene: &SceneTree, views: &[View], res: u32) -> Result<Vec<DualParaboloidMap>, MegaViewsError> {
-    ViewTree::new(views, 1.0)?;
+    check_views(views)?;
     let mut maps = Vec::with_capacity(views.len());
     for v in views {
         let mut m = DualParaboloidMap::new(res)?;
@@ -256,7 +256,7 @@ mod tests {
             .collect();
         let scene = SceneTree::from_voxels(6, &voxels).unwrap();
         let views = random_views(&mut rng, 64, 20.0, 44.0);
-        let tree = ViewTree::new(&views, 1.0).unwrap();
+        let tree = ViewTree::new(&views, 6).unwrap();
         let res = 16;
         let r = megaviews(&scene, &tree, &TraversalOptions::default()).unwrap();
         let mut checked = 0;
@@ -315,7 +315,7 @@ mod tests {
             dir: Vec3::X,
             phi: 0.3,
         };
-        let tree = ViewTree::new(&[view], 1.0).unwrap();
+        let tree = ViewTree::new(&[view], 4).unwrap();
         let r = megaviews(&scene, &tree, &TraversalOptions::default()).unwrap();
         assert!(r.iterations.iter().map(|c| c.culled).sum::<u64>() > 0);
         assert!(r.rendered.iter().all(|&(s, _)| scene.nodes[s as usize].center.x > 8.0));
