@@ -16,6 +16,7 @@
 //!   pixel is ≤ brute force + r_s + 2·r_v + t·a.
 
 pub mod fusion;
+pub mod gpu_view_tree;
 pub mod octree;
 pub mod paraboloid;
 pub mod scene_tree;

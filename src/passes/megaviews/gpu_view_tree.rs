@@ -1,0 +1,491 @@
+//! The view hierarchy built on the GPU every frame, bit-identical to [`ViewTree::new`]
+//! (view_tree.rs states the node definition). Recorded into a command buffer with no host
+//! round trip: every size comes from (n, levels) or from GPU buffers.
+//!
+//! 1. keys (glsl/megaviews/view_keys.comp): Morton code of `floor(pos)` << 31 | caller index,
+//!    padded to a power of two `npad` ≥ 512 with sentinels ~0;
+//! 2. bitonic sort (view_sort_local: 512-key blocks in shared memory, view_sort_global: the
+//!    compare distances ≥ 512), then view_gather: `order` and the sorted views;
+//! 3. per level l = 0..=levels, a three-phase scan of flag[i] = (code prefix of level l changes
+//!    at i): block scans (view_scan_blocks), the scan of the block totals and
+//!    `level_base[l + 1]` (view_scan_sums), then view_emit: node `level_base[l] + rank` with
+//!    offset, level, side, parent, its parent's child mask bit (atomicOr) and first child;
+//!    `leaf_of` at the leaf level;
+//! 4. bounds: view_bounds pass 0 (per view, over its ancestors: bounding boxes of positions and
+//!    directions, min cos φ, as shared then global atomics on order-preserving keys),
+//!    view_nodes pass 0 (per node: count, center, normal), view_bounds pass 1 (max squared
+//!    distance, min n·d), view_nodes pass 1 (radius, cos θ, cos φ). Node passes are indirect
+//!    dispatches over `level_base[levels + 1]` nodes.
+//!
+//! Bit-exactness: the GPU uses +, −, × in the CPU's order on `precise` variables (no
+//! contraction), min/max through integer keys (IEEE total order, as the CPU) and sqrt and 1/x
+//! in integer arithmetic, correctly rounded like the CPU's (so no device's float sqrt or
+//! division precision matters). The checked views have no subnormal intermediates
+//! ([`super::view_tree::SNAP`]), so denormal flushing does not matter either.
+//!
+//! Every array is reached by buffer device address (the node array exceeds one 128 MiB storage
+//! binding at a million views), so nothing but push constants is bound.
+
+use glam::Vec3;
+
+use super::MegaViewsError;
+use super::view_tree::{MAX_LEVELS, View, ViewNode, ViewTree};
+use crate::gpu::command::{Scope, barrier};
+use crate::gpu::{
+    Buffer, ComputePipeline, GpuContext, GpuError, GpuResult, MemoryLocation, Specialization, shaders, vk,
+};
+
+/// An input view as the GPU reads it (std430 `VwView`, 32 B): xyz position, w = cos φ; xyz
+/// normalized direction, w = φ.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct GpuView {
+    pub pos_cos_phi: [f32; 4],
+    pub dir_phi: [f32; 4],
+}
+const _: () = assert!(std::mem::size_of::<GpuView>() == 32);
+
+impl From<&View> for GpuView {
+    /// `v` must be a checked view ([`ViewTree::check`], [`super::view_tree::check_views`]):
+    /// its direction is taken as it is (normalized by the check), cos φ is [`View::cos_phi`].
+    fn from(v: &View) -> Self {
+        GpuView {
+            pos_cos_phi: [v.pos.x, v.pos.y, v.pos.z, v.cos_phi()],
+            dir_phi: [v.dir.x, v.dir.y, v.dir.z, v.phi],
+        }
+    }
+}
+
+impl From<&GpuView> for View {
+    fn from(v: &GpuView) -> Self {
+        View {
+            pos: Vec3::from_slice(&v.pos_cos_phi[..3]),
+            dir: Vec3::from_slice(&v.dir_phi[..3]),
+            phi: v.dir_phi[3],
+        }
+    }
+}
+
+/// A view node as the GPU stores it (std430 `VwViewNode`, 64 B).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct GpuViewNode {
+    pub center_radius: [f32; 4],
+    pub normal_cos_theta: [f32; 4],
+    pub cos_phi: f32,
+    pub side: f32,
+    pub offset: u32,
+    pub count: u32,
+    pub first_child: u32,
+    /// `child_mask | level << 8`.
+    pub mask_level: u32,
+    /// `u32::MAX` for the root.
+    pub parent: u32,
+    pub pad: u32,
+}
+const _: () = assert!(std::mem::size_of::<GpuViewNode>() == 64);
+
+impl From<&ViewNode> for GpuViewNode {
+    fn from(n: &ViewNode) -> Self {
+        GpuViewNode {
+            center_radius: [n.center.x, n.center.y, n.center.z, n.radius],
+            normal_cos_theta: [n.normal.x, n.normal.y, n.normal.z, n.cos_theta],
+            cos_phi: n.cos_phi,
+            side: n.side,
+            offset: n.offset,
+            count: n.count,
+            first_child: n.first_child,
+            mask_level: n.child_mask as u32 | n.level << 8,
+            parent: n.parent,
+            pad: 0,
+        }
+    }
+}
+
+impl From<&GpuViewNode> for ViewNode {
+    fn from(n: &GpuViewNode) -> Self {
+        ViewNode {
+            center: Vec3::from_slice(&n.center_radius[..3]),
+            radius: n.center_radius[3],
+            side: n.side,
+            level: n.mask_level >> 8,
+            normal: Vec3::from_slice(&n.normal_cos_theta[..3]),
+            cos_theta: n.normal_cos_theta[3],
+            cos_phi: n.cos_phi,
+            offset: n.offset,
+            count: n.count,
+            first_child: n.first_child,
+            child_mask: n.mask_level as u8,
+            parent: n.parent,
+        }
+    }
+}
+
+/// Bad input or a GPU failure on the upload path.
+#[derive(Debug, thiserror::Error)]
+pub enum ViewUploadError {
+    #[error(transparent)]
+    Views(#[from] MegaViewsError),
+    #[error(transparent)]
+    Gpu(#[from] GpuError),
+}
+
+/// The checks of [`ViewTree::new`] ([`ViewTree::check`]), then the views in the GPU layout
+/// (caller order): what [`GpuViewTreeBuilder::record`] reads. Upload them into a reused
+/// buffer each frame, or use [`upload_views`].
+pub fn gpu_views(views: &[View], levels: u32) -> Result<Vec<GpuView>, MegaViewsError> {
+    Ok(ViewTree::check(views, levels)?.iter().map(GpuView::from).collect())
+}
+
+/// [`gpu_views`] uploaded into a new device-local storage buffer (with a device address).
+pub fn upload_views(ctx: &GpuContext, views: &[View], levels: u32) -> Result<Buffer, ViewUploadError> {
+    let data = gpu_views(views, levels)?;
+    Ok(ctx.buffer_from("megaviews views", vk::BufferUsageFlags::STORAGE_BUFFER, &data)?)
+}
+
+/// Largest view count a GPU tree is allocated for.
+pub const MAX_CAPACITY: u32 = 1 << 24;
+
+/// Keys per shared-memory sort block (view_sort_local.comp).
+const SORT_BLOCK: u32 = 512;
+/// Views per scan block (view_scan_blocks.comp).
+const SCAN_BLOCK: u32 = 1024;
+/// Threads per workgroup of every build kernel.
+const GROUP: u32 = 256;
+/// Most workgroups along x of one dispatch (lavapipe's limit); more go along y.
+const MAX_GROUPS_X: u32 = 65535;
+
+/// Upper bound of the node count of `capacity` views at `levels`: Σ_l min(8^l, capacity).
+pub fn max_nodes(capacity: u32, levels: u32) -> u64 {
+    (0..=levels).map(|l| (1u64 << (3 * l)).min(capacity as u64)).sum()
+}
+
+/// The buffers of one GPU view tree, sized for `capacity` views at `levels` and reused every
+/// frame. The first four and `level_base` are the result; the rest are build temporaries.
+pub struct GpuViewTree {
+    /// `VwViewNode[max_nodes]`: node 0 the root, breadth first, as [`ViewTree::nodes`].
+    pub nodes: Buffer,
+    /// `VwView[n]`, sorted order.
+    pub sorted: Buffer,
+    /// `u32[n]`: caller index of sorted view i.
+    pub order: Buffer,
+    /// `u32[n]`: leaf node of sorted view i.
+    pub leaf_of: Buffer,
+    /// `u32[levels + 2]`: first node of each level; the last entry is the node count.
+    pub level_base: Buffer,
+    pub max_nodes: u32,
+    pub levels: u32,
+    pub capacity: u32,
+    keys: Buffer,
+    scratch: Buffer,
+    scan: [Buffer; 2],
+    sums: Buffer,
+    args: Buffer,
+    npad: u32,
+}
+
+/// What [`GpuViewTreeBuilder::record`] hands back: the recorded work binds nothing but push
+/// constants and the tree's own buffers, so this holds nothing today; keep it until the
+/// submission completes so that later temporaries can be added without changing callers.
+#[must_use = "keep until the submission has completed"]
+#[derive(Default)]
+pub struct Recorded {
+    _private: (),
+}
+
+/// The push constants of every build kernel (`VwBuildPush` of megaviews_views.glsl).
+#[repr(C)]
+#[derive(Clone, Copy, Default, bytemuck::Pod, bytemuck::Zeroable)]
+struct Push {
+    views: u64,
+    keys: u64,
+    sorted: u64,
+    order: u64,
+    leaf_of: u64,
+    nodes: u64,
+    level_base: u64,
+    scratch: u64,
+    scan_cur: u64,
+    scan_prev: u64,
+    sums: u64,
+    args: u64,
+    n: u32,
+    npad: u32,
+    levels: u32,
+    level: u32,
+    j: u32,
+    k: u32,
+}
+const _: () = assert!(std::mem::size_of::<Push>() == 120);
+
+/// The pipelines of the build.
+pub struct GpuViewTreeBuilder {
+    keys: ComputePipeline,
+    sort_local: ComputePipeline,
+    sort_global: ComputePipeline,
+    gather: ComputePipeline,
+    scan_blocks: ComputePipeline,
+    scan_sums: ComputePipeline,
+    emit: ComputePipeline,
+    bounds: [ComputePipeline; 2],
+    nodes: [ComputePipeline; 2],
+}
+
+fn address(b: &Buffer) -> GpuResult<u64> {
+    b.address
+        .ok_or_else(|| GpuError::Invalid(format!("buffer `{}` has no device address", b.name())))
+}
+
+/// A device-local storage buffer of `bytes` reached by device address.
+fn device_buffer(ctx: &GpuContext, name: &str, bytes: u64, extra: vk::BufferUsageFlags) -> GpuResult<Buffer> {
+    Buffer::new(
+        ctx,
+        name,
+        bytes.max(4),
+        vk::BufferUsageFlags::STORAGE_BUFFER | extra,
+        MemoryLocation::GpuOnly,
+    )
+}
+
+/// One dispatch of `groups` workgroups, split as (≤ 65535, y).
+fn split(groups: u32) -> (u32, u32) {
+    let x = groups.clamp(1, MAX_GROUPS_X);
+    (x, groups.div_ceil(x))
+}
+
+impl GpuViewTreeBuilder {
+    pub fn new(ctx: &GpuContext) -> GpuResult<Self> {
+        let push = std::mem::size_of::<Push>() as u32;
+        let make = |spirv: &[u32], pass: Option<u32>| {
+            let spec = pass.map_or_else(Specialization::default, |p| Specialization(vec![(0, p)]));
+            ComputePipeline::new(ctx, spirv, &[], push, &spec)
+        };
+        Ok(Self {
+            keys: make(shaders::MEGAVIEWS_VIEW_KEYS_COMP, None)?,
+            sort_local: make(shaders::MEGAVIEWS_VIEW_SORT_LOCAL_COMP, None)?,
+            sort_global: make(shaders::MEGAVIEWS_VIEW_SORT_GLOBAL_COMP, None)?,
+            gather: make(shaders::MEGAVIEWS_VIEW_GATHER_COMP, None)?,
+            scan_blocks: make(shaders::MEGAVIEWS_VIEW_SCAN_BLOCKS_COMP, None)?,
+            scan_sums: make(shaders::MEGAVIEWS_VIEW_SCAN_SUMS_COMP, None)?,
+            emit: make(shaders::MEGAVIEWS_VIEW_EMIT_COMP, None)?,
+            bounds: [
+                make(shaders::MEGAVIEWS_VIEW_BOUNDS_COMP, Some(0))?,
+                make(shaders::MEGAVIEWS_VIEW_BOUNDS_COMP, Some(1))?,
+            ],
+            nodes: [
+                make(shaders::MEGAVIEWS_VIEW_NODES_COMP, Some(0))?,
+                make(shaders::MEGAVIEWS_VIEW_NODES_COMP, Some(1))?,
+            ],
+        })
+    }
+
+    /// The buffers of a tree of up to `capacity` views at `levels` (1..=11).
+    pub fn alloc(&self, ctx: &GpuContext, capacity: u32, levels: u32) -> GpuResult<GpuViewTree> {
+        if !(1..=MAX_LEVELS).contains(&levels) {
+            return Err(GpuError::Invalid(MegaViewsError::BadViewLevels(levels).to_string()));
+        }
+        if !(1..=MAX_CAPACITY).contains(&capacity) {
+            return Err(GpuError::Invalid(format!(
+                "view tree capacity {capacity} outside 1..={MAX_CAPACITY}"
+            )));
+        }
+        let max_nodes = max_nodes(capacity, levels);
+        let max_nodes = u32::try_from(max_nodes)
+            .map_err(|_| GpuError::Invalid(format!("{max_nodes} view nodes exceed u32 indices")))?;
+        let cap = capacity as u64;
+        let npad = capacity.next_power_of_two().max(SORT_BLOCK);
+        let none = vk::BufferUsageFlags::empty();
+        let nodes = max_nodes as u64;
+        Ok(GpuViewTree {
+            nodes: device_buffer(ctx, "view tree nodes", nodes * 64, none)?,
+            sorted: device_buffer(ctx, "view tree sorted views", cap * 32, none)?,
+            order: device_buffer(ctx, "view tree order", cap * 4, none)?,
+            leaf_of: device_buffer(ctx, "view tree leaf_of", cap * 4, none)?,
+            level_base: device_buffer(ctx, "view tree level_base", (levels as u64 + 2) * 4, none)?,
+            max_nodes,
+            levels,
+            capacity,
+            keys: device_buffer(ctx, "view tree keys", npad as u64 * 8, none)?,
+            scratch: device_buffer(ctx, "view tree bound scratch", nodes * 48, none)?,
+            scan: [
+                device_buffer(ctx, "view tree scan 0", cap * 4, none)?,
+                device_buffer(ctx, "view tree scan 1", cap * 4, none)?,
+            ],
+            sums: device_buffer(ctx, "view tree block sums", cap.div_ceil(SCAN_BLOCK as u64) * 4, none)?,
+            args: device_buffer(
+                ctx,
+                "view tree node dispatch",
+                12,
+                vk::BufferUsageFlags::INDIRECT_BUFFER,
+            )?,
+            npad,
+        })
+    }
+
+    /// Records the whole build into `cmd`; `views` holds `n` [`GpuView`] in caller order
+    /// (checked views: [`gpu_views`] / [`upload_views`]), reached by device address. Starts
+    /// with a barrier after all earlier commands and ends with one before all later commands,
+    /// so the tree can be used (and rebuilt next frame) in the same command buffer.
+    pub fn record(
+        &self,
+        ctx: &GpuContext,
+        cmd: vk::CommandBuffer,
+        tree: &GpuViewTree,
+        views: &Buffer,
+        n: u32,
+    ) -> GpuResult<Recorded> {
+        if n == 0 || n > tree.capacity {
+            return Err(GpuError::Invalid(format!(
+                "{n} views for a view tree of capacity {}",
+                tree.capacity
+            )));
+        }
+        if views.size < n as u64 * 32 {
+            return Err(GpuError::Invalid(format!(
+                "views buffer `{}` of {} bytes holds fewer than {n} views",
+                views.name(),
+                views.size
+            )));
+        }
+        let base = Push {
+            views: address(views)?,
+            keys: address(&tree.keys)?,
+            sorted: address(&tree.sorted)?,
+            order: address(&tree.order)?,
+            leaf_of: address(&tree.leaf_of)?,
+            nodes: address(&tree.nodes)?,
+            level_base: address(&tree.level_base)?,
+            scratch: address(&tree.scratch)?,
+            scan_cur: address(&tree.scan[0])?,
+            scan_prev: address(&tree.scan[1])?,
+            sums: address(&tree.sums)?,
+            args: address(&tree.args)?,
+            n,
+            npad: tree.npad,
+            levels: tree.levels,
+            ..Default::default()
+        };
+        let dev = ctx.device();
+        let dispatch = |p: &ComputePipeline, push: &Push, groups: u32| {
+            p.bind(cmd, &[]);
+            p.layout.push(cmd, push);
+            let (x, y) = split(groups);
+            unsafe { dev.cmd_dispatch(cmd, x, y, 1) };
+        };
+        let step = || barrier(dev, cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ_WRITE);
+        let view_groups = n.div_ceil(GROUP);
+
+        barrier(dev, cmd, Scope::ALL, Scope::COMPUTE_READ_WRITE);
+        dispatch(&self.keys, &base, tree.npad / GROUP);
+        step();
+        let blocks = tree.npad / SORT_BLOCK;
+        dispatch(&self.sort_local, &base, blocks);
+        step();
+        let mut k = 2 * SORT_BLOCK;
+        while k <= tree.npad {
+            let mut j = k / 2;
+            while j >= SORT_BLOCK {
+                dispatch(&self.sort_global, &Push { j, k, ..base }, tree.npad / 2 / GROUP);
+                step();
+                j /= 2;
+            }
+            dispatch(&self.sort_local, &Push { k, ..base }, blocks);
+            step();
+            k *= 2;
+        }
+        dispatch(&self.gather, &base, view_groups);
+        step();
+        for level in 0..=tree.levels {
+            let push = Push {
+                level,
+                scan_cur: address(&tree.scan[level as usize % 2])?,
+                scan_prev: address(&tree.scan[(level as usize + 1) % 2])?,
+                ..base
+            };
+            dispatch(&self.scan_blocks, &push, n.div_ceil(SCAN_BLOCK));
+            step();
+            dispatch(&self.scan_sums, &push, 1);
+            step();
+            dispatch(&self.emit, &push, view_groups);
+            step();
+        }
+        let indirect = Scope::new(
+            vk::PipelineStageFlags2::DRAW_INDIRECT | vk::PipelineStageFlags2::COMPUTE_SHADER,
+            vk::AccessFlags2::INDIRECT_COMMAND_READ
+                | vk::AccessFlags2::SHADER_STORAGE_READ
+                | vk::AccessFlags2::SHADER_STORAGE_WRITE,
+        );
+        barrier(dev, cmd, Scope::COMPUTE_WRITE, indirect);
+        let node_pass = |p: &ComputePipeline| {
+            p.bind(cmd, &[]);
+            p.layout.push(cmd, &base);
+            unsafe { dev.cmd_dispatch_indirect(cmd, tree.args.raw, 0) };
+        };
+        for pass in 0..2 {
+            dispatch(&self.bounds[pass], &base, view_groups);
+            step();
+            node_pass(&self.nodes[pass]);
+            step();
+        }
+        barrier(dev, cmd, Scope::COMPUTE_WRITE, Scope::ALL);
+        Ok(Recorded::default())
+    }
+
+    /// Records and submits the build of `views` (checked here) and waits: for tests and tools.
+    /// Returns the uploaded views buffer.
+    pub fn build(&self, ctx: &GpuContext, tree: &GpuViewTree, views: &[View]) -> Result<Buffer, ViewUploadError> {
+        let buf = upload_views(ctx, views, tree.levels)?;
+        let n = u32::try_from(views.len()).map_err(|_| GpuError::Invalid("too many views".into()))?;
+        let recorded = ctx.one_shot(|cmd| self.record(ctx, cmd, tree, &buf, n))?;
+        drop(recorded); // the submission has completed
+        Ok(buf)
+    }
+}
+
+/// `level_base` of a built tree: the first node of each level, then the node count.
+pub fn read_level_base(ctx: &GpuContext, tree: &mut GpuViewTree) -> GpuResult<Vec<u32>> {
+    let levels = tree.levels as usize;
+    ctx.readback(&mut tree.level_base, 0, levels + 2)
+}
+
+/// Reads a tree built from `n` views back into the CPU form: nodes, sorted views, order,
+/// rank, leaf_of (after all submitted work).
+pub fn read_back(ctx: &GpuContext, tree: &mut GpuViewTree, n: u32) -> GpuResult<ViewTree> {
+    if n == 0 || n > tree.capacity {
+        return Err(GpuError::Invalid(format!(
+            "{n} views for a view tree of capacity {}",
+            tree.capacity
+        )));
+    }
+    let base = read_level_base(ctx, tree)?;
+    let count = *base.last().expect("levels + 2 entries");
+    if count == 0 || count > tree.max_nodes {
+        return Err(GpuError::Invalid(format!(
+            "GPU view tree has {count} nodes (at most {})",
+            tree.max_nodes
+        )));
+    }
+    let nodes: Vec<GpuViewNode> = ctx.readback(&mut tree.nodes, 0, count as usize)?;
+    let sorted: Vec<GpuView> = ctx.readback(&mut tree.sorted, 0, n as usize)?;
+    let order: Vec<u32> = ctx.readback(&mut tree.order, 0, n as usize)?;
+    let leaf_of: Vec<u32> = ctx.readback(&mut tree.leaf_of, 0, n as usize)?;
+    let mut rank = vec![u32::MAX; n as usize];
+    for (sorted_index, &caller) in order.iter().enumerate() {
+        match rank.get_mut(caller as usize) {
+            Some(r) if *r == u32::MAX => *r = sorted_index as u32,
+            _ => {
+                return Err(GpuError::Invalid(format!(
+                    "GPU view order is not a permutation (caller index {caller} at {sorted_index})"
+                )));
+            }
+        }
+    }
+    Ok(ViewTree {
+        nodes: nodes.iter().map(ViewNode::from).collect(),
+        views: sorted.iter().map(View::from).collect(),
+        order,
+        rank,
+        leaf_of,
+        depth: tree.levels,
+    })
+}
