@@ -323,7 +323,8 @@ impl GpuViewTreeBuilder {
     }
 
     /// Records the whole build into `cmd`; `views` holds `n` [`GpuView`] in caller order
-    /// (checked views: [`gpu_views`] / [`upload_views`]), reached by device address. Starts
+    /// (checked at `tree.levels`: [`gpu_views`] / [`upload_views`]; unchecked positions outside
+    /// the grid would corrupt the tree), reached by device address. Starts
     /// with a barrier after all earlier commands and ends with one before all later commands,
     /// so the tree can be used (and rebuilt next frame) in the same command buffer.
     pub fn record(
