@@ -5,6 +5,7 @@
 use glam::Vec3;
 use vastworld::gpu::testing::gpu_test;
 use vastworld::passes::megaviews::gpu::{GpuOptions, GpuSceneTree, GpuViews, MegaViewsGpu, Method};
+use vastworld::passes::megaviews::gpu_view_tree::GpuViewTreeBuilder;
 use vastworld::passes::megaviews::paraboloid::map_texels;
 use vastworld::passes::megaviews::{
     Fusion, SceneTree, TraversalOptions, View, ViewTree, Voxel, brute_force, fuse, manylods, megaviews,
@@ -70,8 +71,8 @@ fn views(rng: &mut Rng, count: usize, levels: u32) -> Vec<View> {
         .collect()
 }
 
-fn tree(views: &[View], _levels: u32) -> ViewTree {
-    ViewTree::new(views, 1.0).unwrap()
+fn tree(views: &[View], levels: u32) -> ViewTree {
+    ViewTree::new(views, levels).unwrap()
 }
 
 fn bits(v: &[f32]) -> Vec<u32> {
@@ -82,6 +83,7 @@ fn bits(v: &[f32]) -> Vec<u32> {
 fn gpu_traversal_equals_cpu_traversal() {
     gpu_test("gpu_traversal_equals_cpu_traversal", |ctx| {
         let pass = MegaViewsGpu::new(ctx)?;
+        let builder = GpuViewTreeBuilder::new(ctx)?;
         for (seed, levels, count) in [(1u64, 5u32, 300usize), (2, 6, 1000)] {
             let mut rng = Rng(seed);
             let s = scene(&mut rng, levels);
@@ -89,7 +91,8 @@ fn gpu_traversal_equals_cpu_traversal() {
             let t = tree(&vs, levels);
             let cpu = megaviews(&s, &t, &TraversalOptions::default())?;
             let gs = GpuSceneTree::upload(ctx, &s)?;
-            let gv = GpuViews::upload(ctx, &t)?;
+            // The whole frame on the GPU: the view hierarchy is built there too.
+            let gv = GpuViews::build(ctx, &builder, &vs, levels).map_err(|e| anyhow::anyhow!("{e}"))?;
             let mut gpu = pass.traverse_and_fuse(ctx, &gs, &gv, &GpuOptions::default(), Method::MegaViews)?;
             assert_eq!(gpu.iterations, cpu.iterations, "seed {seed}: pair counts per iteration");
             assert_eq!(gpu.passes, 1);

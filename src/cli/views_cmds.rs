@@ -11,7 +11,8 @@ use glam::Vec3;
 use vastworld::dag::Dag;
 use vastworld::gpu::{DeviceSelector, GpuContext};
 use vastworld::passes::megaviews::gpu::{GpuFrame, GpuOptions, GpuSceneTree, GpuViews, MegaViewsGpu, Method};
-use vastworld::passes::megaviews::{SceneTree, View, ViewTree};
+use vastworld::passes::megaviews::gpu_view_tree::GpuViewTreeBuilder;
+use vastworld::passes::megaviews::{SceneTree, View};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum Distribution {
@@ -160,11 +161,12 @@ pub fn random_views(scene: &SceneTree, count: u32, seed: u64) -> Vec<View> {
     out
 }
 
-/// Builds the view hierarchy and runs `method`; returns the frame and the host ms of the
-/// hierarchy build.
+/// Builds the view hierarchy (on the GPU for MegaViews; the flat one of ManyLoDs and brute
+/// force is uploaded) and runs `method`; the frame's first stage is the hierarchy's host ms.
 pub fn run_method(
     ctx: &GpuContext,
     pass: &MegaViewsGpu,
+    builder: &GpuViewTreeBuilder,
     scene: &GpuSceneTree,
     views: &[View],
     opts: &GpuOptions,
@@ -173,8 +175,7 @@ pub fn run_method(
     let t = Instant::now();
     let gv = match method {
         Method::MegaViews => {
-            let tree = ViewTree::new(views, 1.0).map_err(|e| anyhow::anyhow!("views: {e}"))?;
-            GpuViews::upload(ctx, &tree)?
+            GpuViews::build(ctx, builder, views, scene.levels).map_err(|e| anyhow::anyhow!("views: {e}"))?
         }
         _ => GpuViews::flat(ctx, views)?,
     };
@@ -207,9 +208,10 @@ pub fn views_cmd(a: &ViewsArgs) -> Result<()> {
     let views = make_views(&scene, c.distribution, a.views, c.seed)?;
     let ctx = super::gpu_context(&c.device, c.validation)?;
     let pass = MegaViewsGpu::new(&ctx)?;
+    let builder = GpuViewTreeBuilder::new(&ctx)?;
     let gs = GpuSceneTree::upload(&ctx, &scene)?;
     let opts = gpu_options(c);
-    let mut frame = run_method(&ctx, &pass, &gs, &views, &opts, a.method.method())?;
+    let mut frame = run_method(&ctx, &pass, &builder, &gs, &views, &opts, a.method.method())?;
     let total: f64 = frame.stages.iter().map(|s| s.1).sum();
     println!(
         "{} views, {} scene nodes ({} leaves), {}: {total:.1} ms, {} pass(es), {} maps",
@@ -325,6 +327,7 @@ pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
         scene.leaves.len()
     );
     let pass = MegaViewsGpu::new(&ctx)?;
+    let builder = GpuViewTreeBuilder::new(&ctx)?;
     let gs = GpuSceneTree::upload(&ctx, &scene)?;
     let opts = gpu_options(c);
     let methods = [Method::MegaViews, Method::ManyLods, Method::BruteForce];
@@ -347,7 +350,7 @@ pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
                 ms[k] = predicted.unwrap_or(0.0);
                 extrapolated[k] = true;
             } else {
-                let frame = run_method(&ctx, &pass, &gs, &views, &opts, m)?;
+                let frame = run_method(&ctx, &pass, &builder, &gs, &views, &opts, m)?;
                 ms[k] = frame.stages.iter().map(|s| s.1).sum();
                 if m == Method::MegaViews {
                     detail = serde_json::json!({

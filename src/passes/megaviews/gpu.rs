@@ -19,6 +19,7 @@ use crate::gpu::{
     Buffer, ComputePipeline, GpuContext, GpuError, GpuResult, MemoryLocation, Specialization, shaders, vk,
 };
 
+use super::gpu_view_tree::{GpuViewTree, GpuViewTreeBuilder, ViewUploadError};
 use super::paraboloid::map_texels;
 use super::scene_tree::SceneTree;
 use super::traverse::IterationCounts;
@@ -153,38 +154,86 @@ pub fn pack_view_nodes(tree: &ViewTree) -> Vec<PackedViewNode> {
         .collect()
 }
 
-/// The view hierarchy on the GPU, as the traversal and the fusion read it.
+/// The view hierarchy on the GPU, as the traversal and the fusion read it (addresses of
+/// buffers it owns).
 pub struct GpuViews {
-    pub nodes: Buffer,
+    pub nodes: u64,
     /// Views in tree order.
-    pub sorted: Buffer,
+    pub sorted: u64,
     /// Caller index of each sorted view.
-    pub order: Buffer,
+    pub order: u64,
     /// Leaf node of each sorted view.
-    pub leaf_of: Buffer,
-    /// Node slots (the map index table's length).
+    pub leaf_of: u64,
+    /// Node slots (the map index table's length; an upper bound for a GPU-built tree).
     pub node_capacity: u32,
     pub views: u32,
     pub depth: u32,
     pub bytes: u64,
+    _owned: Owned,
+}
+
+enum Owned {
+    Buffers(#[allow(dead_code)] Vec<Buffer>),
+    Tree(#[allow(dead_code)] Box<GpuViewTree>, #[allow(dead_code)] Buffer),
 }
 
 impl GpuViews {
+    /// Builds the hierarchy on the GPU (seed §3.3.1, every frame): the views are checked and
+    /// uploaded, then sorted and grouped into the octree by [`GpuViewTreeBuilder`].
+    pub fn build(
+        ctx: &GpuContext,
+        builder: &GpuViewTreeBuilder,
+        views: &[View],
+        levels: u32,
+    ) -> Result<Self, ViewUploadError> {
+        let tree = builder.alloc(ctx, views.len() as u32, levels)?;
+        let input = builder.build(ctx, &tree, views)?;
+        let bytes = tree.nodes.size + tree.sorted.size + tree.order.size + tree.leaf_of.size;
+        Ok(Self {
+            nodes: addr(&tree.nodes),
+            sorted: addr(&tree.sorted),
+            order: addr(&tree.order),
+            leaf_of: addr(&tree.leaf_of),
+            node_capacity: tree.max_nodes,
+            views: views.len() as u32,
+            depth: levels,
+            bytes,
+            _owned: Owned::Tree(Box::new(tree), input),
+        })
+    }
+
     /// Uploads a hierarchy built on the CPU.
     pub fn upload(ctx: &GpuContext, tree: &ViewTree) -> GpuResult<Self> {
-        let s = vk::BufferUsageFlags::STORAGE_BUFFER;
         let nodes = pack_view_nodes(tree);
         let sorted: Vec<PackedView> = tree.views.iter().map(PackedView::new).collect();
-        let bytes = 64 * nodes.len() as u64 + 40 * sorted.len() as u64;
+        Self::from_parts(ctx, &nodes, &sorted, &tree.order, &tree.leaf_of, tree.depth)
+    }
+
+    fn from_parts(
+        ctx: &GpuContext,
+        nodes: &[PackedViewNode],
+        sorted: &[PackedView],
+        order: &[u32],
+        leaf_of: &[u32],
+        depth: u32,
+    ) -> GpuResult<Self> {
+        let s = vk::BufferUsageFlags::STORAGE_BUFFER;
+        let b = [
+            ctx.buffer_from("megaviews view nodes", s, nodes)?,
+            ctx.buffer_from("megaviews sorted views", s, sorted)?,
+            ctx.buffer_from("megaviews view order", s, order)?,
+            ctx.buffer_from("megaviews leaf of view", s, leaf_of)?,
+        ];
         Ok(Self {
-            nodes: ctx.buffer_from("megaviews view nodes", s, &nodes)?,
-            sorted: ctx.buffer_from("megaviews sorted views", s, &sorted)?,
-            order: ctx.buffer_from("megaviews view order", s, &tree.order)?,
-            leaf_of: ctx.buffer_from("megaviews leaf of view", s, &tree.leaf_of)?,
+            nodes: addr(&b[0]),
+            sorted: addr(&b[1]),
+            order: addr(&b[2]),
+            leaf_of: addr(&b[3]),
             node_capacity: nodes.len() as u32,
             views: sorted.len() as u32,
-            depth: tree.depth,
-            bytes,
+            depth,
+            bytes: b.iter().map(|b| b.size).sum(),
+            _owned: Owned::Buffers(b.into()),
         })
     }
 
@@ -195,21 +244,10 @@ impl GpuViews {
             .map(ViewTree::single)
             .collect::<Result<_, _>>()
             .map_err(|e| GpuError::Invalid(e.to_string()))?;
-        let s = vk::BufferUsageFlags::STORAGE_BUFFER;
         let nodes: Vec<PackedViewNode> = trees.iter().map(|t| pack_view_nodes(t)[0]).collect();
         let sorted: Vec<PackedView> = trees.iter().map(|t| PackedView::new(&t.views[0])).collect();
         let order: Vec<u32> = (0..views.len() as u32).collect();
-        let bytes = 64 * nodes.len() as u64 + 40 * sorted.len() as u64;
-        Ok(Self {
-            nodes: ctx.buffer_from("manylods view nodes", s, &nodes)?,
-            sorted: ctx.buffer_from("manylods views", s, &sorted)?,
-            order: ctx.buffer_from("manylods order", s, &order)?,
-            leaf_of: ctx.buffer_from("manylods leaf of view", s, &order)?,
-            node_capacity: nodes.len() as u32,
-            views: views.len() as u32,
-            depth: 0,
-            bytes,
-        })
+        Self::from_parts(ctx, &nodes, &sorted, &order, &order, 0)
     }
 }
 
@@ -559,7 +597,7 @@ impl MegaViewsGpu {
                         cmd,
                         &TraversePush {
                             scene: addr(&scene.nodes),
-                            views: addr(&views.nodes),
+                            views: views.nodes,
                             queue_in: addr(&q.queues[parity as usize]),
                             queue_out: addr(&q.queues[1 - parity as usize]),
                             renders: addr(&q.renders),
@@ -661,10 +699,10 @@ impl MegaViewsGpu {
                 _ => 0,
             };
             let push = FusePush {
-                nodes: addr(&views.nodes),
-                sorted: addr(&views.sorted),
-                order: addr(&views.order),
-                leaf_of: addr(&views.leaf_of),
+                nodes: views.nodes,
+                sorted: views.sorted,
+                order: views.order,
+                leaf_of: views.leaf_of,
                 map_index: addr(&map_index),
                 maps: addr(&maps),
                 fused: addr(&fused),
@@ -747,7 +785,7 @@ impl MegaViewsGpu {
                         cmd,
                         &BrutePush {
                             scene: addr(&scene.nodes),
-                            views: addr(&views.sorted),
+                            views: views.sorted,
                             maps: addr(&maps),
                             levels: scene.levels,
                             res,
@@ -780,10 +818,10 @@ impl MegaViewsGpu {
             self.dispatch(ctx, cmd, &self.push, &push, n as u64 * level0);
             barrier(ctx.device(), cmd, RW, RW);
             let push = FusePush {
-                nodes: addr(&views.nodes),
-                sorted: addr(&views.sorted),
-                order: addr(&views.order),
-                leaf_of: addr(&views.leaf_of),
+                nodes: views.nodes,
+                sorted: views.sorted,
+                order: views.order,
+                leaf_of: views.leaf_of,
                 map_index: addr(&map_index),
                 maps: addr(&maps),
                 fused: addr(&fused),

@@ -169,10 +169,10 @@ pub fn manylods(
     views: &[View],
     opts: &TraversalOptions,
 ) -> Result<(Vec<DualParaboloidMap>, Vec<IterationCounts>), MegaViewsError> {
-    let views = check_views(views)?; // the same input checks as MegaViews
+    check_views(views)?; // the same view checks as MegaViews
     let mut maps = Vec::with_capacity(views.len());
     let mut total: Vec<IterationCounts> = Vec::new();
-    for v in &views {
+    for v in views {
         let tree = ViewTree::single(v)?;
         let mut r = megaviews(scene, &tree, opts)?;
         for (i, c) in r.iterations.iter().enumerate() {
@@ -248,7 +248,7 @@ mod tests {
             .collect();
         let scene = SceneTree::from_voxels(6, &voxels).unwrap();
         let views = random_views(&mut rng, 64, 20.0, 44.0);
-        let tree = ViewTree::new(&views, 1.0).unwrap();
+        let tree = ViewTree::new(&views, 6).unwrap();
         let res = 16;
         let r = megaviews(&scene, &tree, &TraversalOptions::default()).unwrap();
         let mut checked = 0;
@@ -307,7 +307,7 @@ mod tests {
             dir: Vec3::X,
             phi: 0.3,
         };
-        let tree = ViewTree::new(&[view], 1.0).unwrap();
+        let tree = ViewTree::new(&[view], 4).unwrap();
         let r = megaviews(&scene, &tree, &TraversalOptions::default()).unwrap();
         assert!(r.iterations.iter().map(|c| c.culled).sum::<u64>() > 0);
         assert!(r.rendered.iter().all(|&(s, _)| scene.nodes[s as usize].center.x > 8.0));
