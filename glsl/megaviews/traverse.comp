@@ -55,12 +55,14 @@ void main() {
         vec3 vc = v.center_radius.xyz;
         float vr = v.center_radius.w;
         uint vmask = v.mask_level & 0xFFu;
+        // traverse::is_point: a view node of radius 0 renders like a leaf.
+        bool vpoint = vmask == 0u || vr == 0.0;
         if (P.cull != 0u && vw_mv_cull(sc, sr, vc, vr, v.normal_cos_theta.xyz, v.normal_cos_theta.w, v.cos_phi)) {
             what = 1u;
         } else {
             float size = vw_mv_size(sc, sr, vc, vr, P.res);
-            bool leaves = smask == 0u && vmask == 0u;
-            if (leaves || (size < P.pixel && v.side <= sside)) {
+            bool leaves = smask == 0u && vpoint;
+            if (leaves || (size < P.pixel && (vpoint || v.side <= sside))) {
                 what = 2u;
                 uint level = 0u;
                 if (leaves) {
@@ -87,7 +89,7 @@ void main() {
                 }
             } else {
                 what = 3u;
-                scene_first = smask != 0u && (vmask == 0u || sside * 0.5 >= v.side);
+                scene_first = smask != 0u && (vpoint || sside * 0.5 >= v.side);
                 uint mask = scene_first ? smask : vmask;
                 first = scene_first ? sn.z : v.first_child;
                 child_n = bitCount(mask);

@@ -214,11 +214,12 @@ pub fn views_cmd(a: &ViewsArgs) -> Result<()> {
     let mut frame = run_method(&ctx, &pass, &builder, &gs, &views, &opts, a.method.method())?;
     let total: f64 = frame.stages.iter().map(|s| s.1).sum();
     println!(
-        "{} views, {} scene nodes ({} leaves), {}: {total:.1} ms, {} pass(es), {} maps",
+        "{} views, {} scene nodes ({} leaves), {}: {total:.1} ms, {} pairs, {} pass(es), {} maps",
         views.len(),
         scene.nodes.len(),
         scene.leaves.len(),
         a.method.method().name(),
+        frame.iterations.iter().map(|k| k.pairs).sum::<u64>(),
         frame.passes,
         frame.maps_used
     );

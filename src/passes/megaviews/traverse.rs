@@ -68,18 +68,27 @@ pub fn cull(s: &SceneNode, v: &ViewNode) -> bool {
 /// Seed Fig. 3.6 for the dual paraboloid: the scene node's projected size from anywhere in
 /// the view node ([`exact::projected_size`]) is below `pixel`, and the view cell is no larger
 /// than the scene cell (the seed's validity condition, which the subdivision keeps).
-/// Leaf × leaf pairs are always rendered (they cannot subdivide).
+/// Leaf × leaf pairs are always rendered (they cannot subdivide); a view node of radius 0
+/// counts as a leaf ([`is_point`]).
 /// Returns (render, projected size in pixels).
 pub fn equivalent(s: &SceneNode, v: &ViewNode, res: u32, pixel: f32) -> (bool, f32) {
     let size = exact::projected_size(s.center, s.radius, v.center, v.radius, res);
-    let leaves = s.is_leaf() && v.is_leaf();
-    (leaves || (size < pixel && v.side <= s.side), size)
+    let point = is_point(v);
+    let leaves = s.is_leaf() && point;
+    (leaves || (size < pixel && (point || v.side <= s.side)), size)
+}
+
+/// A view node whose views all sit at one position (radius 0: a single view, or duplicates)
+/// renders exactly like a leaf: subdividing it would only walk a chain of nodes with the same
+/// views, and no parallax can arise, so the cell-size rule is moot.
+pub fn is_point(v: &ViewNode) -> bool {
+    v.is_leaf() || v.radius == 0.0
 }
 
 /// Where a rendered pair lands: leaf × leaf pairs larger than a pixel go to the mip level that
 /// holds them (multi-pixel filling, seed Fig. 3.9); shared renderings are below a pixel.
 pub fn render_level(s: &SceneNode, v: &ViewNode, res: u32) -> u32 {
-    if s.is_leaf() && v.is_leaf() {
+    if s.is_leaf() && is_point(v) {
         exact::leaf_splat_level(s.center, s.side, v.center, v.radius, res)
     } else {
         0
@@ -93,7 +102,7 @@ pub fn render_level(s: &SceneNode, v: &ViewNode, res: u32) -> u32 {
 fn subdivide_scene(s: &SceneNode, v: &ViewNode) -> bool {
     if s.is_leaf() {
         false
-    } else if v.is_leaf() {
+    } else if is_point(v) {
         true
     } else {
         s.side * 0.5 >= v.side
@@ -254,10 +263,10 @@ mod tests {
         let mut checked = 0;
         for &(si, vi) in r.rendered.iter().step_by(7) {
             let (s, v) = (&scene.nodes[si as usize], &tree.nodes[vi as usize]);
-            if s.is_leaf() && v.is_leaf() {
-                continue;
+            if s.is_leaf() && is_point(v) {
+                continue; // forced: a leaf pair
             }
-            assert!(v.side <= s.side);
+            assert!(v.side <= s.side || v.radius == 0.0);
             for _ in 0..8 {
                 let eye = v.center + rng.v3(-1.0, 1.0).clamp_length_max(1.0) * v.radius;
                 let pts: Vec<_> = (0..64)
