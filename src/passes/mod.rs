@@ -4,5 +4,6 @@
 pub mod city;
 pub mod dag_raycast;
 pub mod megaviews;
+pub mod radiosity;
 pub mod selftest;
 pub mod shafts;

@@ -1,0 +1,228 @@
+// Shared by the radiosity and particle passes (src/passes/radiosity): the structs of
+// src/passes/radiosity/{vpl,gather}.rs, a DAG ray tracer (twin of Dag::trace without level
+// of detail, for the plain-attribute encoded DAG of GiScene), and twins of the CPU helpers
+// (trace::sample, vpl::cosine_dir, paraboloid::direction_to_pixel, gather::culled,
+// gather::visible). Everything is in grid units.
+#ifndef VW_RADIOSITY_COMMON_GLSL
+#define VW_RADIOSITY_COMMON_GLSL
+
+#extension GL_GOOGLE_include_directive : require
+#include "dag_attributes.glsl"
+#include "shading.glsl"
+#include "hash.glsl"
+
+const float RT_PI = 3.14159265358979323846;
+
+// GiScene: geometry (header + words of src/dag/encode.rs) and plain attribute arrays.
+struct RtDag {
+    uint64_t header;
+    uint64_t words;
+    uint levels;
+    uint flags;
+    VwAttr color;
+    VwAttr normal;
+};
+
+// vpl::Vpl (64 bytes): a view (pos, phi, normal) and its radiance.
+struct RtVpl {
+    vec3 pos;
+    float phi;
+    vec3 normal;
+    uint ray;
+    vec3 radiance;
+    uint bounce;
+    uvec3 voxel;
+    uint pad;
+};
+
+// gather::GPixel (64 bytes).
+struct RtPixel {
+    vec3 pos;
+    float t;
+    vec3 normal;
+    float direct;
+    vec3 albedo;
+    uint hit;
+    uvec3 voxel;
+    uint pad;
+};
+
+// gather::Bounds (64 bytes).
+struct RtBounds {
+    vec3 center;
+    float radius;
+    vec3 axis;
+    float psi;
+    uint first;
+    uint count;
+    uint views;
+    uint hemi;
+    float plane;
+    float spread;
+    uint pad0;
+    uint pad1;
+};
+
+layout(buffer_reference, std430, buffer_reference_align = 16) buffer RtVpls { RtVpl v[]; };
+layout(buffer_reference, std430, buffer_reference_align = 16) buffer RtPixels { RtPixel p[]; };
+layout(buffer_reference, std430, buffer_reference_align = 16) buffer RtBoundsBuf { RtBounds b[]; };
+layout(buffer_reference, std430, buffer_reference_align = 16) buffer RtVec4s { vec4 v[]; };
+layout(buffer_reference, std430, buffer_reference_align = 4) buffer RtUints { uint u[]; };
+layout(buffer_reference, std430, buffer_reference_align = 4) readonly buffer RtFloat { float f; };
+
+struct RtHit {
+    bool found;
+    uvec3 coords;
+    uint64_t index;
+    float t;
+};
+
+void rt_slab(vec3 o, vec3 inv, vec3 lo, vec3 hi, out float tin, out float tout) {
+    vec3 t0 = (lo - o) * inv;
+    vec3 t1 = (hi - o) * inv;
+    vec3 mn = min(t0, t1);
+    vec3 mx = max(t0, t1);
+    tin = max(max(mn.x, mn.y), mn.z);
+    tout = min(min(mx.x, mx.y), mx.z);
+}
+
+float rt_safe(float d) { return abs(d) < 1e-20 ? (d < 0.0 ? -1e-20 : 1e-20) : d; }
+
+// Dag::trace(o, dir, _, 0): the nearest leaf voxel, children in k ^ octant order.
+RtHit rt_trace(RtDag g, vec3 o, vec3 dir) {
+    RtHit h;
+    h.found = false;
+    h.coords = uvec3(0u);
+    h.index = 0ul;
+    h.t = 0.0;
+    vec3 inv = vec3(1.0) / vec3(rt_safe(dir.x), rt_safe(dir.y), rt_safe(dir.z));
+    uint octant = uint(dir.x < 0.0) | (uint(dir.y < 0.0) << 1u) | (uint(dir.z < 0.0) << 2u);
+    VwWords header = VwWords(g.header);
+    VwWords words = VwWords(g.words);
+    bool implicit_first = (g.flags & 1u) != 0u;
+    uint L = g.levels;
+
+    uint s_node[18];
+    uint s_mask[18];
+    uvec3 s_coords[18];
+    uint64_t s_index[18];
+    uint s_next[18];
+    VwLevel lv[17];
+    for (uint d = 0u; d < L; d++) lv[d] = vw_level(header, d);
+
+    float side = float(1u << L);
+    float t0, t1;
+    rt_slab(o, inv, vec3(0.0), vec3(side), t0, t1);
+    if (t0 > t1 || t1 < 0.0) return h;
+    int d = 0;
+    s_node[0] = 0u;
+    s_mask[0] = vw_byte(words, lv[0].base, 0u);
+    s_coords[0] = uvec3(0u);
+    s_index[0] = 0ul;
+    s_next[0] = 0u;
+    while (d >= 0) {
+        uint du = uint(d);
+        if (s_next[du] == 8u) {
+            d--;
+            continue;
+        }
+        uint k = s_next[du] ^ octant;
+        s_next[du]++;
+        uint mask = s_mask[du];
+        if (((mask >> k) & 1u) == 0u) continue;
+        uint child;
+        uint64_t off = 0ul;
+        vw_child_of(words, lv[du], implicit_first, s_node[du], mask, k, child, off);
+        uvec3 c = s_coords[du] * 2u + uvec3(k & 1u, (k >> 1u) & 1u, (k >> 2u) & 1u);
+        float half_size = float(1u << (L - du - 1u));
+        vec3 lo = vec3(c) * half_size;
+        rt_slab(o, inv, lo, lo + vec3(half_size), t0, t1);
+        if (t0 > t1 || t1 < 0.0) continue;
+        uint64_t index = s_index[du] + off;
+        if (du + 1u == L) {
+            h.found = true;
+            h.coords = c;
+            h.index = index;
+            h.t = max(t0, 0.0);
+            return h;
+        }
+        d++;
+        s_node[du + 1u] = child;
+        s_mask[du + 1u] = vw_byte(words, lv[du + 1u].base, child);
+        s_coords[du + 1u] = c;
+        s_index[du + 1u] = index;
+        s_next[du + 1u] = 0u;
+    }
+    return h;
+}
+
+// vpl::surface: linear albedo and unit normal of attribute `index`.
+void rt_surface(RtDag g, uint64_t index, out vec3 albedo, out vec3 n) {
+    albedo = vw_unpack_color(vw_attr_get(g.color, index));
+    n = vw_unpack_normal(vw_attr_get(g.normal, index));
+}
+
+// Twin of trace::sample.
+float rt_sample(uint key, uint s, uint dim) {
+    uint h = vw_hash32((key * 0x9e3779b9u) ^ vw_hash32(s * 2u + dim));
+    return float(h >> 8u) / 16777216.0;
+}
+
+// Twin of vpl::cosine_dir.
+vec3 rt_cosine_dir(vec3 n, float u1, float u2) {
+    float r = sqrt(u1);
+    float phi = 6.2831853071795864 * u2;
+    vec3 a = abs(n.x) > 0.5 ? vec3(0.0, 1.0, 0.0) : vec3(1.0, 0.0, 0.0);
+    vec3 t = normalize(cross(a, n));
+    vec3 b = cross(n, t);
+    return t * (r * cos(phi)) + b * (r * sin(phi)) + n * sqrt(max(1.0 - u1, 0.0));
+}
+
+// Twin of paraboloid::direction_to_pixel: hemisphere·R² + j·R + i, front = +x.
+uint rt_dp_pixel(vec3 d, uint res) {
+    float rcp = 1.0 / length(d);
+    d = (!isinf(rcp) && !isnan(rcp) && rcp > 0.0) ? d * rcp : vec3(1.0, 0.0, 0.0);
+    uint h = d.x >= 0.0 ? 0u : 1u;
+    float s = d.x >= 0.0 ? 1.0 + d.x : 1.0 - d.x;
+    float fr = float(res);
+    uint qy = min(uint(max(floor((d.y / s + 1.0) * 0.5 * fr), 0.0)), res - 1u);
+    uint qz = min(uint(max(floor((d.z / s + 1.0) * 0.5 * fr), 0.0)), res - 1u);
+    return h * res * res + qz * res + qy;
+}
+
+// Twin of gather::culled.
+bool rt_culled(RtBounds b, vec3 x, vec3 n, float cutoff) {
+    vec3 vs = x - b.center;
+    float len = length(vs);
+    if (dot(n, b.center - x) + b.radius <= 0.0) return true;
+    if (len - b.radius > cutoff) return true;
+    if (b.psi < RT_PI && len > 0.0) {
+        float alpha = acos(clamp(dot(b.axis, vs / len), -1.0, 1.0));
+        if (alpha > b.psi && sin(alpha - b.psi) * len > b.radius + 1e-4 * max(len, 1.0)) return true;
+        if (b.hemi != 0u && dot(b.axis, x) - b.plane + b.spread * (len + b.radius) + 1e-4 * max(len, 1.0) <= 0.0)
+            return true;
+    }
+    return false;
+}
+
+// Twin of gather::visible: the receiver voxel center q seen from view k at p. `pab` is
+// paraboloid::pixel_angle_bound(res), computed on the host.
+bool rt_visible(uint64_t maps, uint k, uint res, vec3 p, vec3 q, float cos_x, float depth_bias, float slope_bias,
+                float pab) {
+    vec3 w = q - p;
+    float dq = length(w);
+    uint pixel = rt_dp_pixel(w, res);
+    uint64_t at = uint64_t(k) * uint64_t(2u * res * res) + uint64_t(pixel);
+    float depth = RtFloat(maps + 4ul * at).f;
+    float tan_x = sqrt(max(1.0 - cos_x * cos_x, 0.0)) / max(cos_x, 1e-4);
+    return dq <= depth + depth_bias + slope_bias * dq * pab * min(tan_x, 4.0);
+}
+
+// Camera::ray_dir_at(i + 0.5, j + 0.5) (DESIGN §2).
+vec3 rt_camera_dir(uvec2 px, uint width, uint height, float tan_half, float aspect, vec3 f, vec3 r, vec3 u) {
+    float sx = (2.0 * (float(px.x) + 0.5) / float(width) - 1.0) * tan_half * aspect;
+    float sy = (1.0 - 2.0 * (float(px.y) + 0.5) / float(height)) * tan_half;
+    return normalize(f + sx * r + sy * u);
+}
+
+#endif

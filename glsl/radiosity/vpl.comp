@@ -1,0 +1,78 @@
+#version 460
+// VPL generation (twin of vpl::trace_slot): one thread per light-ray slot traces the light
+// ray into the DAG and up to `bounces - 1` cosine-weighted bounces, writing its VPLs to the
+// fixed slots slot·bounces + b and their number to counts[slot]. vpl_scan.comp compacts
+// them in slot order.
+#extension GL_GOOGLE_include_directive : require
+#include "common.glsl"
+
+layout(local_size_x = 64) in;
+
+layout(std430, set = 0, binding = 0) readonly buffer Params {
+    RtDag dag;
+    uint64_t slots_addr;   // RtVpl[n_slots · bounces]
+    uint64_t counts_addr;  // uint[n_slots]
+    uint64_t offsets_addr;
+    uint64_t blocks_addr;
+    uint64_t out_addr;
+    uint64_t header_addr;
+    uint64_t pad0;
+    vec4 corner;
+    vec4 du;
+    vec4 dv;
+    vec4 dir;
+    vec4 flux;             // xyz radiance before albedo, w push-off
+    uint side;
+    uint tiles_x;
+    uint n_slots;
+    uint bounces;
+    uint seed_mix;
+    uint capacity;
+    uint n_blocks;
+    uint pad1;
+} P;
+
+layout(push_constant) uniform Push { uvec4 pc; };
+
+void main() {
+    uint slot = gl_GlobalInvocationID.x;
+    if (slot >= P.n_slots) return;
+    RtUints counts = RtUints(P.counts_addr);
+    RtVpls slots = RtVpls(P.slots_addr);
+    uint tile = slot >> 6u, w = slot & 63u;
+    uint i = (tile % P.tiles_x) * 8u + (w & 7u);
+    uint j = (tile / P.tiles_x) * 8u + (w >> 3u);
+    uint n_out = 0u;
+    if (i < P.side && j < P.side) {
+        uint key = slot ^ P.seed_mix;
+        float ju = rt_sample(key, 0u, 0u);
+        float jv = rt_sample(key, 0u, 1u);
+        vec3 o = P.corner.xyz + P.du.xyz * (float(i) + ju) + P.dv.xyz * (float(j) + jv);
+        vec3 d = P.dir.xyz;
+        vec3 radiance = P.flux.xyz;
+        for (uint b = 0u; b < P.bounces; b++) {
+            RtHit h = rt_trace(P.dag, o, d);
+            if (!h.found) break;
+            vec3 albedo, n;
+            rt_surface(P.dag, h.index, albedo, n);
+            if (dot(n, -d) <= 0.0) break;
+            radiance *= albedo;
+            if (max(max(radiance.x, radiance.y), radiance.z) <= 0.0) break;
+            vec3 x = o + d * h.t;
+            RtVpl v;
+            v.pos = x + n * P.flux.w;
+            v.phi = 1.57079632679489661923;
+            v.normal = n;
+            v.ray = slot;
+            v.radiance = radiance;
+            v.bounce = b;
+            v.voxel = h.coords;
+            v.pad = 0u;
+            slots.v[slot * P.bounces + b] = v;
+            n_out++;
+            o = o + d * (h.t - 1e-3);
+            d = rt_cosine_dir(n, rt_sample(key, b + 1u, 0u), rt_sample(key, b + 1u, 1u));
+        }
+    }
+    counts.u[slot] = n_out;
+}

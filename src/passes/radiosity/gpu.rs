@@ -1,0 +1,172 @@
+//! GPU side shared by the radiosity and particle passes: the scene as the shaders trace it
+//! ([`GiScene`]), the pipelines ([`RadiosityPass`]) and buffer helpers.
+//!
+//! The shaders trace the DAG themselves (glsl/radiosity/common.glsl, a copy of the ray
+//! caster's traversal for the encoded layout without level of detail), because the DAG ray
+//! caster's buffers are private to its pass; every buffer is reached by device address.
+
+use crate::dag::Dag;
+use crate::dag::encode::{EncodeOptions, encode};
+use crate::gpu::command::{Scope, barrier};
+use crate::gpu::{Buffer, GpuContext, GpuError, GpuResult, MemoryLocation, shaders, vk};
+use crate::passes::shafts::gpu_util::Kernel;
+
+use super::RadiosityError;
+
+/// One plain attribute array (`VwAttr` of glsl/include/dag_attributes.glsl, mode 0).
+#[repr(C)]
+#[derive(Clone, Copy, Default, Debug, bytemuck::Pod, bytemuck::Zeroable)]
+pub(crate) struct AttrDesc {
+    pub addr: u64,
+    pub mode: u32,
+    pub c: u32,
+    pub mat_off: u32,
+    pub pal_off: u32,
+    pub dir_off: u32,
+    pub bits_off: u32,
+    pub dir_count: u32,
+    pub pad0: u32,
+    pub len: u64,
+}
+const _: () = assert!(std::mem::size_of::<AttrDesc>() == 48);
+
+/// `RtDag` of glsl/radiosity/common.glsl.
+#[repr(C)]
+#[derive(Clone, Copy, Default, Debug, bytemuck::Pod, bytemuck::Zeroable)]
+pub(crate) struct DagRef {
+    pub header: u64,
+    pub words: u64,
+    pub levels: u32,
+    pub flags: u32,
+    pub color: AttrDesc,
+    pub normal: AttrDesc,
+}
+const _: () = assert!(std::mem::size_of::<DagRef>() == 120);
+
+/// A DAG uploaded for the radiosity shaders: an encoded geometry and plain color and normal
+/// arrays.
+pub struct GiScene {
+    _header: Buffer,
+    _words: Buffer,
+    _colors: Buffer,
+    _normals: Buffer,
+    pub(crate) dag: DagRef,
+    pub levels: u32,
+    pub bytes: u64,
+}
+
+/// The deepest scene the shaders' traversal stacks hold.
+pub const MAX_LEVELS: u32 = 17;
+
+impl GiScene {
+    /// Encodes `dag` with `options` (e.g. [`EncodeOptions::all`]) and uploads it.
+    pub fn upload(ctx: &GpuContext, dag: &Dag, options: EncodeOptions) -> GpuResult<Self> {
+        if dag.levels == 0 || dag.levels > MAX_LEVELS {
+            return Err(RadiosityError::TooDeep(dag.levels).into());
+        }
+        if dag.voxel_count() == 0 {
+            return Err(RadiosityError::EmptyScene.into());
+        }
+        let e = encode(dag, options).map_err(|e| GpuError::Invalid(e.to_string()))?;
+        if e.words.len() as u64 >= u32::MAX as u64 || dag.svo_node_count() > u32::MAX as u64 {
+            return Err(RadiosityError::TooMany {
+                what: "DAG words or attributes",
+                count: (e.words.len() as u64).max(dag.svo_node_count()),
+                max: u32::MAX as u64,
+            }
+            .into());
+        }
+        let up = |name: &str, w: &[u32]| {
+            ctx.buffer_from(
+                name,
+                vk::BufferUsageFlags::STORAGE_BUFFER,
+                if w.is_empty() { &[0] } else { w },
+            )
+        };
+        let header = up("gi dag header", &e.header)?;
+        let words = up("gi dag words", &e.words)?;
+        let colors = up("gi dag colors", &dag.attributes.colors)?;
+        let normals = up("gi dag normals", &dag.attributes.normals)?;
+        let attr = |b: &Buffer, len: usize| AttrDesc {
+            addr: b.address.unwrap_or(0),
+            len: len as u64,
+            ..Default::default()
+        };
+        let dag_ref = DagRef {
+            header: header.address.unwrap_or(0),
+            words: words.address.unwrap_or(0),
+            levels: dag.levels,
+            flags: options.bits(),
+            color: attr(&colors, dag.attributes.colors.len()),
+            normal: attr(&normals, dag.attributes.normals.len()),
+        };
+        let bytes = header.size + words.size + colors.size + normals.size;
+        Ok(Self {
+            _header: header,
+            _words: words,
+            _colors: colors,
+            _normals: normals,
+            dag: dag_ref,
+            levels: dag.levels,
+            bytes,
+        })
+    }
+}
+
+/// The compute pipelines of the radiosity and particle passes.
+pub struct RadiosityPass {
+    pub(crate) vpl: Kernel,
+    pub(crate) vpl_scan: Kernel,
+    pub(crate) gbuffer: Kernel,
+    pub(crate) groups: Kernel,
+    pub(crate) gather: Kernel,
+    pub(crate) bilateral: Kernel,
+    pub(crate) particles: Kernel,
+}
+
+/// Push constants of every kernel (a mode word and spares).
+pub(crate) type Push = [u32; 4];
+
+impl RadiosityPass {
+    pub fn new(ctx: &GpuContext) -> GpuResult<Self> {
+        let k = |spirv: &[u32]| Kernel::new(ctx, spirv, 1, std::mem::size_of::<Push>());
+        Ok(Self {
+            vpl: k(shaders::RADIOSITY_VPL_COMP)?,
+            vpl_scan: k(shaders::RADIOSITY_VPL_SCAN_COMP)?,
+            gbuffer: k(shaders::RADIOSITY_GBUFFER_COMP)?,
+            groups: k(shaders::RADIOSITY_GROUPS_COMP)?,
+            gather: k(shaders::RADIOSITY_GATHER_COMP)?,
+            bilateral: k(shaders::RADIOSITY_BILATERAL_COMP)?,
+            particles: k(shaders::RADIOSITY_PARTICLES_COMP)?,
+        })
+    }
+}
+
+/// A device-local storage buffer of at least `bytes` (≥ 16) bytes, reached by address.
+pub(crate) fn device_buffer(ctx: &GpuContext, name: &str, bytes: u64) -> GpuResult<Buffer> {
+    Buffer::new(
+        ctx,
+        name,
+        bytes.max(16),
+        vk::BufferUsageFlags::STORAGE_BUFFER,
+        MemoryLocation::GpuOnly,
+    )
+}
+
+/// A params buffer (binding 0) holding one `T`.
+pub(crate) fn params<T: bytemuck::Pod>(ctx: &GpuContext, name: &str, p: &T) -> GpuResult<Buffer> {
+    ctx.buffer_from(name, vk::BufferUsageFlags::STORAGE_BUFFER, std::slice::from_ref(p))
+}
+
+pub(crate) fn addr(b: &Buffer) -> u64 {
+    b.address.unwrap_or(0)
+}
+
+/// Compute writes (and reads) before → compute reads and writes after.
+pub(crate) fn compute_barrier(ctx: &GpuContext, cmd: vk::CommandBuffer) {
+    barrier(ctx.device(), cmd, Scope::COMPUTE_READ_WRITE, Scope::COMPUTE_READ_WRITE);
+}
+
+pub(crate) fn v4(v: glam::Vec3, w: f32) -> [f32; 4] {
+    [v.x, v.y, v.z, w]
+}

@@ -1,0 +1,332 @@
+//! The G-buffer, the gathering, the bilateral filter and the composite on the GPU
+//! (glsl/radiosity/{gbuffer,groups,gather,bilateral}.comp), twins of [`super::gather`].
+
+use super::gather::{GBuffer, GPixel, GROUP, GatherParams, GiImage};
+use super::gpu::{DagRef, GiScene, addr, compute_barrier, device_buffer, params, v4};
+use super::vpl::DirectionalLight;
+use super::{GpuVpls, RadiosityError, RadiosityOptions, RadiosityPass, maps};
+use crate::camera::Camera;
+use crate::gpu::{Buffer, GpuContext, GpuError, GpuResult, GpuTimer, Timing, vk};
+use crate::passes::megaviews::paraboloid::pixel_angle_bound;
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct GBufferParams {
+    dag: DagRef,
+    out: u64,
+    eye: [f32; 4],
+    forward: [f32; 4],
+    right: [f32; 4],
+    up: [f32; 4],
+    light: [f32; 4],
+    width: u32,
+    height: u32,
+    tan_half: f32,
+    aspect: f32,
+}
+const _: () = assert!(std::mem::offset_of!(GBufferParams, eye) == 128);
+const _: () = assert!(std::mem::size_of::<GBufferParams>() == 224);
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct GroupsParams {
+    views: u64,
+    groups: u64,
+    supers: u64,
+    n_views: u32,
+    n_groups: u32,
+    n_supers: u32,
+    pad: [u32; 3],
+}
+const _: () = assert!(std::mem::size_of::<GroupsParams>() == 48);
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct GatherGpuParams {
+    pixels: u64,
+    vpls: u64,
+    groups: u64,
+    supers: u64,
+    maps: u64,
+    out: u64,
+    width: u32,
+    height: u32,
+    n_vpl: u32,
+    n_groups: u32,
+    n_supers: u32,
+    samples: u32,
+    res: u32,
+    culling: u32,
+    cutoff: f32,
+    clamp2: f32,
+    depth_bias: f32,
+    slope_bias: f32,
+    pab: f32,
+    seed_mix: u32,
+    pad: [u32; 2],
+}
+const _: () = assert!(std::mem::size_of::<GatherGpuParams>() == 112);
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct BilateralParams {
+    pixels: u64,
+    input: u64,
+    filtered: u64,
+    color: u64,
+    light: [f32; 4],
+    background: [f32; 4],
+    width: u32,
+    height: u32,
+    radius: u32,
+    enabled: u32,
+    sigma_s: f32,
+    sigma_d: f32,
+    normal_power: f32,
+    pad: f32,
+}
+const _: () = assert!(std::mem::size_of::<BilateralParams>() == 96);
+
+/// A G-buffer on the GPU ([`GPixel`] per pixel, row-major).
+pub struct GpuGBuffer {
+    pub buffer: Buffer,
+    pub camera: Camera,
+    pub timings: Vec<Timing>,
+}
+
+impl GpuGBuffer {
+    pub fn read(&mut self, ctx: &GpuContext) -> GpuResult<GBuffer> {
+        let n = (self.camera.width * self.camera.height) as usize;
+        Ok(GBuffer {
+            camera: self.camera,
+            pixels: ctx.readback::<GPixel>(&mut self.buffer, 0, n)?,
+        })
+    }
+}
+
+/// A view array on the GPU and its two-level grouping (see [`super::gather::build_hierarchy`]).
+pub(crate) struct GpuGroups {
+    pub groups: Buffer,
+    pub supers: Buffer,
+    pub n_groups: u32,
+    pub n_supers: u32,
+    _params: Buffer,
+    _set: crate::gpu::DescriptorSet,
+}
+
+impl RadiosityPass {
+    /// The G-buffer of `camera` (grid space) with shadow rays towards `light`.
+    pub fn gbuffer(
+        &self,
+        ctx: &GpuContext,
+        scene: &GiScene,
+        camera: &Camera,
+        light: &DirectionalLight,
+    ) -> GpuResult<GpuGBuffer> {
+        let l = light.checked()?;
+        let (w, h) = (camera.width, camera.height);
+        let buffer = device_buffer(ctx, "gi gbuffer", w as u64 * h as u64 * 64)?;
+        let p = GBufferParams {
+            dag: scene.dag,
+            out: addr(&buffer),
+            eye: v4(camera.eye, 0.0),
+            forward: v4(camera.forward, 0.0),
+            right: v4(camera.right, 0.0),
+            up: v4(camera.up, 0.0),
+            light: v4(l.to_light, 0.0),
+            width: w,
+            height: h,
+            tan_half: (camera.fovy * 0.5).tan(),
+            aspect: camera.aspect(),
+        };
+        let pbuf = params(ctx, "gbuffer params", &p)?;
+        let set = self.gbuffer.set(ctx, &[&pbuf])?;
+        let mut timer = GpuTimer::new(ctx, 1)?;
+        ctx.one_shot(|cmd| {
+            let t = timer.begin(cmd, "gbuffer")?;
+            self.gbuffer.dispatch(ctx, cmd, &set, &[0u32; 4], (w, h), (8, 8));
+            timer.end(cmd, t);
+            Ok(())
+        })?;
+        Ok(GpuGBuffer {
+            buffer,
+            camera: *camera,
+            timings: timer.results()?,
+        })
+    }
+
+    /// Records the grouping of `n` views at `views` (two dispatches and barriers after).
+    pub(crate) fn record_groups(
+        &self,
+        ctx: &GpuContext,
+        cmd: vk::CommandBuffer,
+        views: &Buffer,
+        n: u32,
+    ) -> GpuResult<GpuGroups> {
+        let n_groups = n.div_ceil(GROUP);
+        let n_supers = n_groups.div_ceil(GROUP);
+        let groups = device_buffer(ctx, "view groups", n_groups as u64 * 64)?;
+        let supers = device_buffer(ctx, "view super-groups", n_supers as u64 * 64)?;
+        let p = GroupsParams {
+            views: addr(views),
+            groups: addr(&groups),
+            supers: addr(&supers),
+            n_views: n,
+            n_groups,
+            n_supers,
+            pad: [0; 3],
+        };
+        let pbuf = params(ctx, "groups params", &p)?;
+        let set = self.groups.set(ctx, &[&pbuf])?;
+        if n > 0 {
+            self.groups
+                .dispatch(ctx, cmd, &set, &[0u32, 0, 0, 0], (n_groups, 1), (64, 1));
+            compute_barrier(ctx, cmd);
+            self.groups
+                .dispatch(ctx, cmd, &set, &[1u32, 0, 0, 0], (n_supers, 1), (64, 1));
+            compute_barrier(ctx, cmd);
+        }
+        Ok(GpuGroups {
+            groups,
+            supers,
+            n_groups,
+            n_supers,
+            _params: pbuf,
+            _set: set,
+        })
+    }
+
+    /// Gathers `vpls` with their fused `maps` (`f32[count · 2 · R · R]`, R = `opts.map_res`,
+    /// see [`maps`]) at the pixels of `gb`, filters and composites. `opts.light` must be the
+    /// light the G-buffer was made with.
+    pub fn gather(
+        &self,
+        ctx: &GpuContext,
+        gb: &GpuGBuffer,
+        vpls: &GpuVpls,
+        maps_buf: &Buffer,
+        opts: &RadiosityOptions,
+    ) -> GpuResult<GiImage> {
+        let g = GatherParams::from_options(opts)?;
+        let n = vpls.count;
+        let need = maps::map_len(n as u64, g.res) * 4;
+        if maps_buf.size < need {
+            return Err(RadiosityError::MapSize {
+                got: maps_buf.size / 4,
+                expected: need / 4,
+                views: n as u64,
+                res: g.res,
+            }
+            .into());
+        }
+        if n > 0 && maps_buf.address.is_none() {
+            return Err(GpuError::Invalid(
+                "the fused map buffer has no device address (not a storage buffer)".into(),
+            ));
+        }
+        let light = opts.light.checked()?;
+        let (w, h) = (gb.camera.width, gb.camera.height);
+        let pixels = w as u64 * h as u64;
+        let mut indirect = device_buffer(ctx, "gi indirect", pixels * 16)?;
+        let mut filtered = device_buffer(ctx, "gi filtered", pixels * 16)?;
+        let mut color = device_buffer(ctx, "gi color", pixels * 16)?;
+        let mut timer = GpuTimer::new(ctx, 3)?;
+        let bl = opts.bilateral.unwrap_or_default();
+        let bp = BilateralParams {
+            pixels: addr(&gb.buffer),
+            input: addr(&indirect),
+            filtered: addr(&filtered),
+            color: addr(&color),
+            light: v4(light.color, opts.ambient),
+            background: v4(opts.background, 0.0),
+            width: w,
+            height: h,
+            radius: bl.radius,
+            enabled: opts.bilateral.is_some() as u32,
+            sigma_s: bl.sigma_spatial,
+            sigma_d: bl.sigma_depth,
+            normal_power: bl.normal_power,
+            pad: 0.0,
+        };
+        let bbuf = params(ctx, "bilateral params", &bp)?;
+        let bset = self.bilateral.set(ctx, &[&bbuf])?;
+        let (_groups, _gp, _gs) = ctx.one_shot(|cmd| {
+            let t = timer.begin(cmd, "vpl groups")?;
+            let groups = self.record_groups(ctx, cmd, &vpls.buffer, n)?;
+            timer.end(cmd, t);
+            let gp = GatherGpuParams {
+                pixels: addr(&gb.buffer),
+                vpls: addr(&vpls.buffer),
+                groups: addr(&groups.groups),
+                supers: addr(&groups.supers),
+                maps: addr(maps_buf),
+                out: addr(&indirect),
+                width: w,
+                height: h,
+                n_vpl: n,
+                n_groups: groups.n_groups,
+                n_supers: groups.n_supers,
+                samples: g.samples,
+                res: g.res,
+                culling: g.culling as u32,
+                cutoff: g.cutoff,
+                clamp2: g.clamp2,
+                depth_bias: g.depth_bias,
+                slope_bias: g.slope_bias,
+                pab: pixel_angle_bound(g.res),
+                seed_mix: g.seed_mix,
+                pad: [0; 2],
+            };
+            let gbuf = params(ctx, "gather params", &gp)?;
+            let gset = self.gather.set(ctx, &[&gbuf])?;
+            let t = timer.begin(cmd, "gather")?;
+            self.gather.dispatch(ctx, cmd, &gset, &[0u32; 4], (w, h), (8, 8));
+            timer.end(cmd, t);
+            compute_barrier(ctx, cmd);
+            let t = timer.begin(cmd, "bilateral + composite")?;
+            self.bilateral.dispatch(ctx, cmd, &bset, &[0u32; 4], (w, h), (8, 8));
+            timer.end(cmd, t);
+            Ok((groups, gbuf, gset))
+        })?;
+        let n_px = pixels as usize;
+        Ok(GiImage {
+            width: w,
+            height: h,
+            indirect: ctx.readback(&mut indirect, 0, n_px)?,
+            filtered: ctx.readback(&mut filtered, 0, n_px)?,
+            color: ctx.readback(&mut color, 0, n_px)?,
+            vpl_count: n,
+            timings: timer.results()?,
+        })
+    }
+}
+
+/// One instant-radiosity frame with the VPLs, G-buffer, gathering and filter on the GPU and
+/// the maps from the CPU MegaViews reference (`opts.maps`), until the GPU traversal exists:
+/// the VPL views are read back, their maps made on the CPU and uploaded. Scenes ≤ 10 levels.
+pub fn render_gi_gpu(
+    ctx: &GpuContext,
+    pass: &RadiosityPass,
+    scene: &GiScene,
+    dag: &crate::dag::Dag,
+    camera: &Camera,
+    opts: &RadiosityOptions,
+) -> GpuResult<GiImage> {
+    opts.check()?;
+    let mut vpls = pass.generate_vpls(ctx, scene, dag, &opts.vpl_options())?;
+    let views = vpls.views(ctx)?;
+    let cpu_maps = if views.is_empty() {
+        Vec::new()
+    } else {
+        let tree = crate::passes::megaviews::SceneTree::from_dag(dag).map_err(RadiosityError::from)?;
+        maps::cpu_maps(&tree, &views, opts.map_res, opts.maps)?
+    };
+    let maps_buf = maps::upload_maps(ctx, &cpu_maps)?;
+    let gb = pass.gbuffer(ctx, scene, camera, &opts.light)?;
+    let mut img = pass.gather(ctx, &gb, &vpls, &maps_buf, opts)?;
+    let mut timings = std::mem::take(&mut vpls.timings);
+    timings.extend(gb.timings.iter().cloned());
+    timings.append(&mut img.timings);
+    img.timings = timings;
+    Ok(img)
+}

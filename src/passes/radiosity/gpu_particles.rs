@@ -1,0 +1,195 @@
+//! Glowing particles on the GPU (glsl/radiosity/particles.comp), twin of
+//! [`super::particles::shade_cpu`]. The particles are placed on the CPU
+//! ([`super::particles::place_particles`], a few hashes each) and uploaded per frame.
+
+use super::gpu::{addr, device_buffer, params, v4};
+use super::gpu_gather::GpuGBuffer;
+use super::particles::{ParticleImage, ParticleOptions, ParticleParams};
+use super::vpl::Vpl;
+use super::{RadiosityError, RadiosityPass, maps};
+use crate::gpu::{Buffer, GpuContext, GpuError, GpuResult, GpuTimer};
+use crate::passes::megaviews::paraboloid::pixel_angle_bound;
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct ParticleGpuParams {
+    pixels: u64,
+    parts: u64,
+    groups: u64,
+    supers: u64,
+    maps: u64,
+    glow: u64,
+    spots: u64,
+    color: u64,
+    eye: [f32; 4],
+    forward: [f32; 4],
+    right: [f32; 4],
+    up: [f32; 4],
+    light: [f32; 4],
+    background: [f32; 4],
+    width: u32,
+    height: u32,
+    n_parts: u32,
+    n_supers: u32,
+    res: u32,
+    shadows: u32,
+    pad0: [u32; 2],
+    tan_half: f32,
+    aspect: f32,
+    radius: f32,
+    clamp2: f32,
+    depth_bias: f32,
+    slope_bias: f32,
+    pab: f32,
+    spot_radius: f32,
+    spot_intensity: f32,
+    pad1: [f32; 3],
+}
+const _: () = assert!(std::mem::offset_of!(ParticleGpuParams, eye) == 64);
+const _: () = assert!(std::mem::offset_of!(ParticleGpuParams, width) == 160);
+const _: () = assert!(std::mem::offset_of!(ParticleGpuParams, tan_half) == 192);
+const _: () = assert!(std::mem::size_of::<ParticleGpuParams>() == 240);
+
+/// Particles on the GPU: `count` [`Vpl`]s (views with φ = π, glow color in `radiance`).
+pub struct GpuParticles {
+    pub buffer: Buffer,
+    pub count: u32,
+}
+
+impl GpuParticles {
+    pub fn upload(ctx: &GpuContext, particles: &[Vpl]) -> GpuResult<Self> {
+        let mut buffer = device_buffer(ctx, "particles", std::mem::size_of_val(particles) as u64)?;
+        ctx.upload(&mut buffer, 0, particles)?;
+        Ok(Self {
+            buffer,
+            count: particles.len() as u32,
+        })
+    }
+}
+
+impl RadiosityPass {
+    /// Shades `parts` at the pixels of `gb` with their fused `maps` (ignored, and may be
+    /// empty, when `opts.shadows` is off).
+    pub fn render_particles(
+        &self,
+        ctx: &GpuContext,
+        gb: &GpuGBuffer,
+        parts: &GpuParticles,
+        maps_buf: &Buffer,
+        opts: &ParticleOptions,
+    ) -> GpuResult<ParticleImage> {
+        let pp = ParticleParams::from_options(opts)?;
+        let n = parts.count;
+        if pp.shadows {
+            let need = maps::map_len(n as u64, pp.res) * 4;
+            if maps_buf.size < need {
+                return Err(RadiosityError::MapSize {
+                    got: maps_buf.size / 4,
+                    expected: need / 4,
+                    views: n as u64,
+                    res: pp.res,
+                }
+                .into());
+            }
+            if n > 0 && maps_buf.address.is_none() {
+                return Err(GpuError::Invalid("the fused map buffer has no device address".into()));
+            }
+        }
+        let light = match &opts.light {
+            Some(l) => l.checked()?.color,
+            None => glam::Vec3::ZERO,
+        };
+        let cam = gb.camera;
+        let (w, h) = (cam.width, cam.height);
+        let pixels = w as u64 * h as u64;
+        let mut glow = device_buffer(ctx, "particle glow", pixels * 16)?;
+        let mut spots = device_buffer(ctx, "particle spots", pixels * 16)?;
+        let mut color = device_buffer(ctx, "particle color", pixels * 16)?;
+        let mut timer = GpuTimer::new(ctx, 2)?;
+        let _keep = ctx.one_shot(|cmd| {
+            let t = timer.begin(cmd, "particle groups")?;
+            let groups = self.record_groups(ctx, cmd, &parts.buffer, n)?;
+            timer.end(cmd, t);
+            let p = ParticleGpuParams {
+                pixels: addr(&gb.buffer),
+                parts: addr(&parts.buffer),
+                groups: addr(&groups.groups),
+                supers: addr(&groups.supers),
+                maps: addr(maps_buf),
+                glow: addr(&glow),
+                spots: addr(&spots),
+                color: addr(&color),
+                eye: v4(cam.eye, 0.0),
+                forward: v4(cam.forward, 0.0),
+                right: v4(cam.right, 0.0),
+                up: v4(cam.up, 0.0),
+                light: v4(light, opts.ambient),
+                background: v4(opts.background, 0.0),
+                width: w,
+                height: h,
+                n_parts: n,
+                n_supers: if n == 0 { 0 } else { groups.n_supers },
+                res: pp.res,
+                shadows: pp.shadows as u32,
+                pad0: [0; 2],
+                tan_half: (cam.fovy * 0.5).tan(),
+                aspect: cam.aspect(),
+                radius: pp.radius,
+                clamp2: pp.clamp2,
+                depth_bias: pp.depth_bias,
+                slope_bias: pp.slope_bias,
+                pab: pixel_angle_bound(pp.res),
+                spot_radius: pp.spot_radius,
+                spot_intensity: pp.spot_intensity,
+                pad1: [0.0; 3],
+            };
+            let pbuf = params(ctx, "particle params", &p)?;
+            let set = self.particles.set(ctx, &[&pbuf])?;
+            let t = timer.begin(cmd, "particles")?;
+            self.particles.dispatch(ctx, cmd, &set, &[0u32; 4], (w, h), (8, 8));
+            timer.end(cmd, t);
+            Ok((groups, pbuf, set))
+        })?;
+        let n_px = pixels as usize;
+        Ok(ParticleImage {
+            width: w,
+            height: h,
+            glow: ctx.readback(&mut glow, 0, n_px)?,
+            spots: ctx.readback(&mut spots, 0, n_px)?,
+            color: ctx.readback(&mut color, 0, n_px)?,
+            particles: n,
+            timings: timer.results()?,
+        })
+    }
+}
+
+/// One particle frame with the G-buffer and shading on the GPU and the placement and maps
+/// (`opts.maps`) on the CPU, until the GPU MegaViews traversal exists. Scenes ≤ 10 levels.
+pub fn render_particles_gpu(
+    ctx: &GpuContext,
+    pass: &RadiosityPass,
+    scene: &super::GiScene,
+    dag: &crate::dag::Dag,
+    camera: &crate::camera::Camera,
+    opts: &ParticleOptions,
+) -> GpuResult<ParticleImage> {
+    let set = super::particles::place_particles(dag, opts)?;
+    let cpu_maps = if opts.shadows {
+        let tree = crate::passes::megaviews::SceneTree::from_dag(dag).map_err(RadiosityError::from)?;
+        maps::cpu_maps(&tree, &super::vpl::views(&set.particles), opts.map_res, opts.maps)?
+    } else {
+        Vec::new()
+    };
+    let maps_buf = maps::upload_maps(ctx, &cpu_maps)?;
+    let parts = GpuParticles::upload(ctx, &set.particles)?;
+    let light = opts.light.unwrap_or(super::DirectionalLight {
+        color: glam::Vec3::ZERO,
+        ..Default::default()
+    });
+    let gb = pass.gbuffer(ctx, scene, camera, &light)?;
+    let mut img = pass.render_particles(ctx, &gb, &parts, &maps_buf, opts)?;
+    let mut t = gb.timings.clone();
+    t.append(&mut img.timings);
+    img.timings = t;
+    Ok(img)
+}

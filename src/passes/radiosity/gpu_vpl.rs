@@ -1,0 +1,148 @@
+//! VPL generation on the GPU (glsl/radiosity/vpl.comp + vpl_scan.comp), the twin of
+//! [`super::vpl::generate_vpls_cpu`]: one thread per light-ray slot writes its VPLs to fixed
+//! slots, a two-level prefix sum over the per-slot counts gives each VPL its index in
+//! (slot, bounce) order, and a scatter copies them into the output buffer up to its
+//! capacity. The header (`count, total, capacity, overflow`) stays on the GPU as well.
+
+use super::RadiosityPass;
+use super::gpu::{DagRef, GiScene, Push, addr, compute_barrier, device_buffer, params, v4};
+use super::vpl::{LightFrame, Vpl, VplOptions, light_frame};
+use crate::dag::Dag;
+use crate::gpu::command::{Scope, barrier};
+use crate::gpu::{Buffer, GpuContext, GpuResult, GpuTimer, Timing};
+use crate::passes::megaviews::View;
+
+/// `Params` of glsl/radiosity/vpl.comp and vpl_scan.comp (std430).
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct VplParams {
+    dag: DagRef,
+    slots: u64,
+    counts: u64,
+    offsets: u64,
+    blocks: u64,
+    out: u64,
+    header: u64,
+    pad0: u64,
+    corner: [f32; 4],
+    du: [f32; 4],
+    dv: [f32; 4],
+    dir: [f32; 4],
+    flux: [f32; 4],
+    side: u32,
+    tiles_x: u32,
+    n_slots: u32,
+    bounces: u32,
+    seed_mix: u32,
+    capacity: u32,
+    n_blocks: u32,
+    pad1: u32,
+}
+const _: () = assert!(std::mem::offset_of!(VplParams, corner) == 176);
+const _: () = assert!(std::mem::offset_of!(VplParams, side) == 256);
+const _: () = assert!(std::mem::size_of::<VplParams>() == 288);
+
+/// Slots per block of the prefix sum (`BLOCK` in vpl_scan.comp).
+const SCAN_BLOCK: u32 = 256;
+
+/// VPLs on the GPU: `buffer` holds `count` [`Vpl`]s (64 bytes each, the MegaViews views:
+/// position at byte 0, φ at 12, direction at 16) in (light-ray slot, bounce) order.
+pub struct GpuVpls {
+    pub buffer: Buffer,
+    /// `[count, total, capacity, overflow]` as u32 (the GPU counter).
+    pub header: Buffer,
+    pub count: u32,
+    pub total: u32,
+    pub capacity: u32,
+    /// VPLs dropped because the buffer was full.
+    pub overflow: u32,
+    pub frame: LightFrame,
+    pub timings: Vec<Timing>,
+}
+
+impl GpuVpls {
+    /// The VPLs, read back.
+    pub fn read(&mut self, ctx: &GpuContext) -> GpuResult<Vec<Vpl>> {
+        ctx.readback(&mut self.buffer, 0, self.count as usize)
+    }
+
+    /// Their MegaViews views, read back.
+    pub fn views(&mut self, ctx: &GpuContext) -> GpuResult<Vec<View>> {
+        Ok(super::vpl::views(&self.read(ctx)?))
+    }
+}
+
+impl RadiosityPass {
+    /// Generates VPLs for `dag` (uploaded as `scene`) on the GPU. The light grid is
+    /// computed on the host from `dag` ([`light_frame`]); everything else runs on the GPU.
+    pub fn generate_vpls(&self, ctx: &GpuContext, scene: &GiScene, dag: &Dag, opts: &VplOptions) -> GpuResult<GpuVpls> {
+        let f = light_frame(dag, opts)?;
+        let capacity = opts.capacity();
+        let b = opts.bounces;
+        let n_blocks = f.slots.div_ceil(SCAN_BLOCK);
+        let slots = device_buffer(ctx, "vpl slots", f.slots as u64 * b as u64 * 64)?;
+        let counts = device_buffer(ctx, "vpl counts", f.slots as u64 * 4)?;
+        let offsets = device_buffer(ctx, "vpl offsets", f.slots as u64 * 4)?;
+        let blocks = device_buffer(ctx, "vpl block sums", n_blocks as u64 * 4)?;
+        let out = device_buffer(ctx, "vpls", capacity as u64 * 64)?;
+        let mut header = device_buffer(ctx, "vpl header", 16)?;
+        let p = VplParams {
+            dag: scene.dag,
+            slots: addr(&slots),
+            counts: addr(&counts),
+            offsets: addr(&offsets),
+            blocks: addr(&blocks),
+            out: addr(&out),
+            header: addr(&header),
+            pad0: 0,
+            corner: v4(f.corner, 0.0),
+            du: v4(f.du, 0.0),
+            dv: v4(f.dv, 0.0),
+            dir: v4(f.dir, 0.0),
+            flux: v4(f.flux, opts.push_off),
+            side: f.side,
+            tiles_x: f.tiles_x,
+            n_slots: f.slots,
+            bounces: b,
+            seed_mix: f.seed_mix,
+            capacity,
+            n_blocks,
+            pad1: 0,
+        };
+        let pbuf = params(ctx, "vpl params", &p)?;
+        let set_trace = self.vpl.set(ctx, &[&pbuf])?;
+        let set_scan = self.vpl_scan.set(ctx, &[&pbuf])?;
+        let mut timer = GpuTimer::new(ctx, 2)?;
+        ctx.one_shot(|cmd| {
+            ctx.cmd_fill(cmd, &header, 0);
+            barrier(ctx.device(), cmd, Scope::CLEAR_WRITE, Scope::COMPUTE_READ_WRITE);
+            let t = timer.begin(cmd, "vpl trace")?;
+            self.vpl
+                .dispatch(ctx, cmd, &set_trace, &[0u32; 4] as &Push, (f.slots, 1), (64, 1));
+            timer.end(cmd, t);
+            compute_barrier(ctx, cmd);
+            let t = timer.begin(cmd, "vpl compact")?;
+            self.vpl_scan
+                .dispatch(ctx, cmd, &set_scan, &[0u32, 0, 0, 0], (n_blocks, 1), (64, 1));
+            compute_barrier(ctx, cmd);
+            self.vpl_scan
+                .dispatch(ctx, cmd, &set_scan, &[1u32, 0, 0, 0], (1, 1), (64, 1));
+            compute_barrier(ctx, cmd);
+            self.vpl_scan
+                .dispatch(ctx, cmd, &set_scan, &[2u32, 0, 0, 0], (f.slots, 1), (64, 1));
+            timer.end(cmd, t);
+            Ok(())
+        })?;
+        let h: Vec<u32> = ctx.readback(&mut header, 0, 4)?;
+        Ok(GpuVpls {
+            buffer: out,
+            header,
+            count: h[0],
+            total: h[1],
+            capacity: h[2],
+            overflow: h[3],
+            frame: f,
+            timings: timer.results()?,
+        })
+    }
+}

@@ -1,0 +1,88 @@
+//! The fused shadow maps the gathering reads: `f32[n_views · 2 · R · R]`, view-major in the
+//! views' order, each view's dual paraboloid map at
+//! [`direction_to_pixel`](crate::passes::megaviews::paraboloid::direction_to_pixel)
+//! (hemisphere · R² + j · R + i), the value = distance from the view's position to the
+//! nearest voxel center in that direction, `+inf` where empty. Until the GPU MegaViews
+//! traversal exists they are made here on the CPU and uploaded.
+
+use super::{RadiosityError, bad};
+use crate::gpu::{Buffer, GpuContext, GpuResult, MemoryLocation, vk};
+use crate::passes::megaviews::{Fusion, SceneTree, TraversalOptions, View, ViewTree, brute_force, fuse, megaviews};
+
+/// How the CPU makes the maps.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MapMethod {
+    /// The MegaViews reference traversal + fusion with the seed's hole filling.
+    MegaViews,
+    /// Every leaf voxel center into every view (the ground truth; O(voxels · views)).
+    BruteForce,
+}
+
+/// Largest map resolution the passes accept.
+pub const MAX_RES: u32 = 256;
+
+pub fn check_res(res: u32) -> Result<u32, RadiosityError> {
+    if (1..=MAX_RES).contains(&res) {
+        Ok(res)
+    } else {
+        bad("map resolution", res, "1..=256")
+    }
+}
+
+/// Floats in the maps of `views` views at resolution `res`.
+pub fn map_len(views: u64, res: u32) -> u64 {
+    views * 2 * res as u64 * res as u64
+}
+
+/// Checks that `len` floats are the maps of `views` views at `res`.
+pub fn check_maps(len: u64, views: u64, res: u32) -> Result<(), RadiosityError> {
+    check_res(res)?;
+    let expected = map_len(views, res);
+    if len != expected {
+        return Err(RadiosityError::MapSize {
+            got: len,
+            expected,
+            views,
+            res,
+        });
+    }
+    Ok(())
+}
+
+/// The fused maps of `views` over `scene` on the CPU. View leaves of 1 grid unit.
+pub fn cpu_maps(scene: &SceneTree, views: &[View], res: u32, method: MapMethod) -> Result<Vec<f32>, RadiosityError> {
+    check_res(res)?;
+    if views.is_empty() {
+        return Ok(Vec::new());
+    }
+    let per_view: Vec<Vec<f32>> = match method {
+        MapMethod::MegaViews => {
+            let tree = ViewTree::new(views, 1.0)?;
+            let opts = TraversalOptions {
+                res,
+                ..Default::default()
+            };
+            let r = megaviews(scene, &tree, &opts)?;
+            fuse(&tree, &r, Fusion::SeedHoleFill)
+                .into_iter()
+                .map(|f| f.map.depth)
+                .collect()
+        }
+        MapMethod::BruteForce => brute_force(scene, views, res)?.into_iter().map(|m| m.depth).collect(),
+    };
+    Ok(per_view.concat())
+}
+
+/// Uploads maps into a device-local storage buffer (reached by device address; at least 4
+/// bytes when there are no views).
+pub fn upload_maps(ctx: &GpuContext, maps: &[f32]) -> GpuResult<Buffer> {
+    let mut b = Buffer::new(
+        ctx,
+        "fused shadow maps",
+        (std::mem::size_of_val(maps) as u64).max(4),
+        vk::BufferUsageFlags::STORAGE_BUFFER,
+        MemoryLocation::GpuOnly,
+    )?;
+    ctx.upload(&mut b, 0, maps)?;
+    Ok(b)
+}
