@@ -1,0 +1,366 @@
+//! Instant radiosity and glowing particles on lavapipe (validation on), each GPU stage
+//! against its CPU reference on the same inputs (the GPU's upstream results are read back
+//! and fed to the CPU twin, so every stage is checked on its own).
+//!
+//! Metrics:
+//! - VPLs: matched by (light-ray slot, bounce); the same keys and the same hit voxel on
+//!   ≥ 99.9 % of them, positions within 1e-4 grid units and radiance within 1e-5 (relative)
+//!   where the voxel is the same. A VPL may differ when a ray grazes a voxel edge: the GPU
+//!   compiler may contract the origin/direction arithmetic (fused multiply-add), so the two
+//!   rays can fall on either side (as in the ray caster's test); a bounce then changes the
+//!   rest of that path.
+//! - G-buffer: the same hit voxel on ≥ 99.9 % of the pixels (same reason).
+//! - Gathering, filter, composite, particles: per pixel and channel |gpu − cpu| ≤ 1e-3 ·
+//!   max(|cpu|, 0.01) on ≥ 99.5 % of the pixels. Exceptions come from float decisions taken
+//!   on the other side of a threshold (a culling test, the shadow-map depth comparison, a
+//!   sample's VPL index), each of which moves a whole VPL's contribution.
+
+use glam::Vec3;
+use vastworld::camera::Camera;
+use vastworld::dag::Dag;
+use vastworld::dag::encode::EncodeOptions;
+use vastworld::gpu::testing::{gpu_test, gpu_test_with, test_options};
+use vastworld::passes::megaviews::SceneTree;
+use vastworld::passes::radiosity::gather::{GPixel, GatherParams, bilateral_cpu, composite_pixel, gather_cpu};
+use vastworld::passes::radiosity::maps::{MapMethod, cpu_maps, upload_maps};
+use vastworld::passes::radiosity::particles::{place_particles, shade_cpu};
+use vastworld::passes::radiosity::scenes::{WHITE, red_wall_room};
+use vastworld::passes::radiosity::vpl::{generate_vpls_cpu, views};
+use vastworld::passes::radiosity::{
+    BilateralOptions, DirectionalLight, GiScene, GpuParticles, ParticleOptions, RadiosityOptions, RadiosityPass, Vpl,
+    VplOptions, gbuffer_cpu, render_gi_cpu, render_gi_gpu,
+};
+
+fn light() -> DirectionalLight {
+    DirectionalLight {
+        to_light: Vec3::new(0.6, 1.0, 0.3),
+        color: Vec3::ONE,
+    }
+}
+
+/// The color-bleeding room with a pillar (2^5).
+fn room() -> Dag {
+    red_wall_room(5, &[([18, 2, 12], [21, 12, 15], WHITE)]).unwrap()
+}
+
+fn camera(w: u32, h: u32) -> Camera {
+    Camera::look_at(
+        Vec3::new(30.0, 20.0, 16.0),
+        Vec3::new(6.0, 2.0, 16.0),
+        Vec3::Y,
+        60.0,
+        w,
+        h,
+    )
+    .unwrap()
+}
+
+/// Share of VPL keys the other set has, of identical voxels among them, worst position
+/// and relative radiance difference on identical voxels.
+fn compare_vpls(gpu: &[Vpl], cpu: &[Vpl]) -> (f64, f64, f32, f32) {
+    let key = |v: &Vpl| (v.ray, v.bounce);
+    let map: std::collections::HashMap<_, _> = cpu.iter().map(|v| (key(v), v)).collect();
+    let (mut found, mut same, mut dpos, mut drad) = (0usize, 0usize, 0f32, 0f32);
+    for g in gpu {
+        let Some(c) = map.get(&key(g)) else { continue };
+        found += 1;
+        if g.voxel == c.voxel {
+            same += 1;
+            dpos = dpos.max((Vec3::from(g.pos) - Vec3::from(c.pos)).abs().max_element());
+            for k in 0..3 {
+                drad = drad.max((g.radiance[k] - c.radiance[k]).abs() / c.radiance[k].abs().max(1e-12));
+            }
+        }
+    }
+    let n = gpu.len().max(cpu.len()).max(1) as f64;
+    (found as f64 / n, same as f64 / found.max(1) as f64, dpos, drad)
+}
+
+#[test]
+fn gpu_vpls_match_cpu() {
+    let dag = room();
+    gpu_test("gpu_vpls_match_cpu", |ctx| {
+        let pass = RadiosityPass::new(ctx)?;
+        let scene = GiScene::upload(ctx, &dag, EncodeOptions::all())?;
+        for bounces in [1, 4] {
+            let o = VplOptions {
+                light: light(),
+                vpl_count: 4096,
+                bounces,
+                ..Default::default()
+            };
+            let cpu = generate_vpls_cpu(&dag, &o)?;
+            let mut gpu = pass.generate_vpls(ctx, &scene, &dag, &o)?;
+            let g = gpu.read(ctx)?;
+            let (found, same, dpos, drad) = compare_vpls(&g, &cpu.vpls);
+            println!(
+                "bounces {bounces}: {} GPU / {} CPU VPLs, {:.3} % keys found, {:.3} % same voxel, Δpos {dpos:e}, Δradiance {drad:e}, {:?}",
+                g.len(),
+                cpu.vpls.len(),
+                found * 100.0,
+                same * 100.0,
+                gpu.timings
+            );
+            assert!(cpu.vpls.len() > 500);
+            assert!(found >= 0.999 && same >= 0.999, "{found} {same}");
+            assert!(dpos <= 1e-4 && drad <= 1e-5, "{dpos} {drad}");
+            assert_eq!((gpu.total, gpu.overflow, gpu.capacity), (g.len() as u32, 0, 4096));
+            // Deterministic order: the GPU's is the CPU's.
+            let in_order = g
+                .iter()
+                .zip(&cpu.vpls)
+                .filter(|(a, b)| (a.ray, a.bounce) == (b.ray, b.bounce))
+                .count();
+            assert!(in_order as f64 >= 0.999 * cpu.vpls.len() as f64);
+            // A buffer too small: the first VPLs, and the overflow counted.
+            let small = VplOptions {
+                capacity: Some(300),
+                ..o
+            };
+            let mut cut = pass.generate_vpls(ctx, &scene, &dag, &small)?;
+            assert_eq!((cut.count, cut.total, cut.overflow), (300, gpu.total, gpu.total - 300));
+            assert_eq!(cut.read(ctx)?[..], g[..300]);
+        }
+        Ok(())
+    });
+}
+
+fn close(a: f32, b: f32) -> bool {
+    (a - b).abs() <= 1e-3 * b.abs().max(0.01)
+}
+
+fn agreement(gpu: &[[f32; 4]], cpu: &[[f32; 4]], channels: usize) -> f64 {
+    gpu.iter()
+        .zip(cpu)
+        .filter(|(g, c)| (0..channels).all(|k| close(g[k], c[k])))
+        .count() as f64
+        / cpu.len().max(1) as f64
+}
+
+#[test]
+fn gpu_gbuffer_gather_and_filter_match_cpu() {
+    let dag = room();
+    let cam = camera(48, 40);
+    let tree = SceneTree::from_dag(&dag).unwrap();
+    gpu_test("gpu_gbuffer_gather_and_filter_match_cpu", |ctx| {
+        let pass = RadiosityPass::new(ctx)?;
+        let scene = GiScene::upload(ctx, &dag, EncodeOptions::plain())?;
+        // G-buffer.
+        let mut ggb = pass.gbuffer(ctx, &scene, &cam, &light())?;
+        let gb = ggb.read(ctx)?;
+        let cgb = gbuffer_cpu(&dag, &cam, &light());
+        let same = |a: &GPixel, b: &GPixel| a.hit == b.hit && (a.hit == 0 || a.voxel == b.voxel);
+        let n_same = gb.pixels.iter().zip(&cgb.pixels).filter(|(a, b)| same(a, b)).count();
+        let worst = gb
+            .pixels
+            .iter()
+            .zip(&cgb.pixels)
+            .filter(|(a, b)| same(a, b) && a.hit != 0)
+            .map(|(a, b)| (Vec3::from(a.pos) - Vec3::from(b.pos)).abs().max_element())
+            .fold(0.0, f32::max);
+        println!("gbuffer: {n_same} / {} same voxel, Δpos {worst:e}", gb.pixels.len());
+        assert!(n_same as f64 >= 0.999 * gb.pixels.len() as f64 && worst < 1e-4);
+        let shadowed = gb
+            .pixels
+            .iter()
+            .filter(|p| p.hit != 0 && p.direct == 0.0 && p.normal[1] > 0.9)
+            .count();
+        assert!(shadowed > 0, "the pillar casts a shadow on the floor: {shadowed}");
+
+        let base = RadiosityOptions {
+            light: light(),
+            vpl_count: 2048,
+            bounces: 2,
+            ..Default::default()
+        };
+        let mut vpls = pass.generate_vpls(ctx, &scene, &dag, &base.vpl_options())?;
+        let v = vpls.read(ctx)?;
+        let maps = cpu_maps(&tree, &views(&v), 16, MapMethod::MegaViews)?;
+        let maps_buf = upload_maps(ctx, &maps)?;
+        let variants = [
+            ("default", base.clone()),
+            (
+                "no culling, no filter",
+                RadiosityOptions {
+                    culling: false,
+                    bilateral: None,
+                    ..base.clone()
+                },
+            ),
+            (
+                "cutoff 6, 16 samples, ambient",
+                RadiosityOptions {
+                    distance_cutoff: Some(6.0),
+                    vpl_samples: 16,
+                    ambient: 0.1,
+                    background: Vec3::new(0.2, 0.3, 0.4),
+                    bilateral: Some(BilateralOptions {
+                        radius: 2,
+                        ..Default::default()
+                    }),
+                    ..base.clone()
+                },
+            ),
+        ];
+        for (name, o) in variants {
+            let img = pass.gather(ctx, &ggb, &vpls, &maps_buf, &o)?;
+            let g = GatherParams::from_options(&o)?;
+            let ind = gather_cpu(&gb, &v, &maps, &g)?;
+            let a_ind = agreement(&img.indirect, &ind, 4);
+            // The filter and composite checked on the GPU's own indirect image.
+            let filt = match &o.bilateral {
+                Some(b) => bilateral_cpu(&gb, &img.indirect, b),
+                None => img.indirect.clone(),
+            };
+            let a_filt = agreement(&img.filtered, &filt, 3);
+            let col: Vec<[f32; 4]> = gb
+                .pixels
+                .iter()
+                .zip(&img.filtered)
+                .map(|(p, f)| composite_pixel(p, Vec3::new(f[0], f[1], f[2]), light().color, o.ambient, o.background))
+                .collect();
+            let a_col = agreement(&img.color, &col, 4);
+            println!(
+                "{name}: indirect {:.3} %, filtered {:.3} %, color {:.3} % within 1e-3 relative; {:?}",
+                a_ind * 100.0,
+                a_filt * 100.0,
+                a_col * 100.0,
+                img.timings
+            );
+            assert!(a_ind >= 0.995 && a_filt >= 0.995 && a_col >= 0.995, "{name}");
+            assert!(
+                ind.iter().filter(|c| c[1] > 0.0).count() > ind.len() / 10,
+                "{name}: indirect light"
+            );
+        }
+        Ok(())
+    });
+}
+
+#[test]
+fn gpu_particles_match_cpu() {
+    let dag = room();
+    let cam = camera(40, 40);
+    let tree = SceneTree::from_dag(&dag).unwrap();
+    gpu_test("gpu_particles_match_cpu", |ctx| {
+        let pass = RadiosityPass::new(ctx)?;
+        let scene = GiScene::upload(ctx, &dag, EncodeOptions::all())?;
+        let o = ParticleOptions {
+            count: 96,
+            time: 1.3,
+            light: Some(DirectionalLight {
+                color: Vec3::splat(0.2),
+                ..light()
+            }),
+            spot_radius: 0.6,
+            ..Default::default()
+        };
+        let set = place_particles(&dag, &o)?;
+        let maps = cpu_maps(&tree, &views(&set.particles), 16, MapMethod::MegaViews)?;
+        let maps_buf = upload_maps(ctx, &maps)?;
+        let parts = GpuParticles::upload(ctx, &set.particles)?;
+        let mut ggb = pass.gbuffer(ctx, &scene, &cam, o.light.as_ref().unwrap())?;
+        let gb = ggb.read(ctx)?;
+        for shadows in [true, false] {
+            let o = ParticleOptions { shadows, ..o.clone() };
+            let img = pass.render_particles(ctx, &ggb, &parts, &maps_buf, &o)?;
+            let cpu = shade_cpu(&gb, &set.particles, &maps, &o)?;
+            let (a_glow, a_spots, a_col) = (
+                agreement(&img.glow, &cpu.glow, 3),
+                agreement(&img.spots, &cpu.spots, 3),
+                agreement(&img.color, &cpu.color, 4),
+            );
+            println!(
+                "shadows {shadows}: glow {:.3} %, spots {:.3} %, color {:.3} %; {:?}",
+                a_glow * 100.0,
+                a_spots * 100.0,
+                a_col * 100.0,
+                img.timings
+            );
+            assert!(a_glow >= 0.995 && a_spots >= 0.995 && a_col >= 0.995);
+            assert!(cpu.spots.iter().filter(|s| s[0] > 0.0).count() > 5, "spots are visible");
+            assert!(cpu.glow.iter().filter(|s| s[0] > 0.0).count() > 200, "glow is visible");
+        }
+        Ok(())
+    });
+}
+
+/// The whole GPU frame (VPLs, G-buffer, gathering, filter on the GPU; CPU MegaViews maps)
+/// against the CPU end-to-end reference, and the staging upload path.
+#[test]
+fn gpu_frame_matches_cpu_frame_with_staging() {
+    let dag = room();
+    let cam = camera(40, 32);
+    let mut opts = test_options();
+    opts.force_staging = true;
+    gpu_test_with("gpu_frame_matches_cpu_frame_with_staging", &opts, |ctx| {
+        let pass = RadiosityPass::new(ctx)?;
+        let scene = GiScene::upload(ctx, &dag, EncodeOptions::all())?;
+        let o = RadiosityOptions {
+            light: light(),
+            vpl_count: 1024,
+            ..Default::default()
+        };
+        let gpu = render_gi_gpu(ctx, &pass, &scene, &dag, &cam, &o)?;
+        let cpu = render_gi_cpu(&dag, &cam, &o)?;
+        let a = agreement(&gpu.color, &cpu.color, 3);
+        println!(
+            "frame: color {:.3} % within 1e-3 relative; {:?}",
+            a * 100.0,
+            gpu.timings
+        );
+        assert!(a >= 0.99, "{a}");
+        assert_eq!(gpu.vpl_count, cpu.vpl_count);
+        assert!(ctx.staging_transfers.load(std::sync::atomic::Ordering::Relaxed) > 0);
+        Ok(())
+    });
+}
+
+#[test]
+fn gpu_bad_parameters_are_errors() {
+    let dag = room();
+    let cam = camera(8, 8);
+    gpu_test("gpu_bad_parameters_are_errors", |ctx| {
+        let pass = RadiosityPass::new(ctx)?;
+        let scene = GiScene::upload(ctx, &dag, EncodeOptions::plain())?;
+        let o = RadiosityOptions {
+            light: light(),
+            vpl_count: 256,
+            ..Default::default()
+        };
+        let vpls = pass.generate_vpls(ctx, &scene, &dag, &o.vpl_options())?;
+        let gb = pass.gbuffer(ctx, &scene, &cam, &light())?;
+        let maps = upload_maps(ctx, &[0.0; 8])?;
+        fn err<T>(r: vastworld::gpu::GpuResult<T>) -> String {
+            match r {
+                Ok(_) => panic!("expected an error"),
+                Err(e) => e.to_string(),
+            }
+        }
+        assert!(err(pass.gather(ctx, &gb, &vpls, &maps, &o)).contains("fused maps hold 8 values"));
+        let z = RadiosityOptions {
+            vpl_samples: 0,
+            ..o.clone()
+        };
+        assert!(err(pass.gather(ctx, &gb, &vpls, &maps, &z)).contains("vpl_samples = 0"));
+        let nan = VplOptions {
+            light: DirectionalLight {
+                to_light: Vec3::splat(f32::NAN),
+                color: Vec3::ONE,
+            },
+            ..o.vpl_options()
+        };
+        assert!(err(pass.generate_vpls(ctx, &scene, &dag, &nan)).contains("light direction"));
+        let c = RadiosityOptions {
+            distance_cutoff: Some(-2.0),
+            ..o.clone()
+        };
+        assert!(err(pass.gather(ctx, &gb, &vpls, &maps, &c)).contains("distance_cutoff"));
+        let bad_light = DirectionalLight {
+            to_light: Vec3::ZERO,
+            color: Vec3::ONE,
+        };
+        assert!(err(pass.gbuffer(ctx, &scene, &cam, &bad_light)).contains("light direction"));
+        Ok(())
+    });
+}
