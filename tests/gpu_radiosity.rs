@@ -285,6 +285,60 @@ fn gpu_particles_match_cpu() {
     });
 }
 
+/// One particle next to a wall (x = 14..16): on the GPU too, the floor behind the wall gets
+/// none of its glow, unless shadows are off.
+#[test]
+fn gpu_shadowed_particle_lights_only_the_visible_side() {
+    let dag = red_wall_room(5, &[([14, 2, 0], [16, 14, 32], WHITE)]).unwrap();
+    let tree = SceneTree::from_dag(&dag).unwrap();
+    let part = Vpl {
+        pos: [8.0, 6.0, 16.0],
+        phi: std::f32::consts::PI,
+        normal: [1.0, 0.0, 0.0],
+        radiance: [4.0, 3.0, 2.0],
+        voxel: [8, 6, 16],
+        ..Default::default()
+    };
+    let cam = Camera::look_at(
+        Vec3::new(16.0, 28.0, 16.0),
+        Vec3::new(15.0, 2.0, 16.1),
+        Vec3::Y,
+        80.0,
+        40,
+        40,
+    )
+    .unwrap();
+    gpu_test("gpu_shadowed_particle_lights_only_the_visible_side", |ctx| {
+        let pass = RadiosityPass::new(ctx)?;
+        let scene = GiScene::upload(ctx, &dag, EncodeOptions::all())?;
+        let maps = cpu_maps(&tree, &views(&[part]), 16, MapMethod::MegaViews)?;
+        let maps_buf = upload_maps(ctx, &maps)?;
+        let parts = GpuParticles::upload(ctx, &[part])?;
+        let mut ggb = pass.gbuffer(ctx, &scene, &cam, &light())?;
+        let gb = ggb.read(ctx)?;
+        let o = ParticleOptions {
+            radius: 14.0,
+            ..Default::default()
+        };
+        let lit = pass.render_particles(ctx, &ggb, &parts, &maps_buf, &o)?;
+        let open = pass.render_particles(ctx, &ggb, &parts, &maps_buf, &ParticleOptions { shadows: false, ..o })?;
+        let (mut near, mut far, mut far_open) = (0.0, 0.0, 0.0);
+        for (i, p) in gb.pixels.iter().enumerate() {
+            if p.hit != 0 && p.normal[1] > 0.99 && (12.0..20.0).contains(&p.pos[2]) {
+                if (9.0..13.0).contains(&p.pos[0]) {
+                    near += lit.glow[i][0];
+                } else if (17.0..20.0).contains(&p.pos[0]) {
+                    far += lit.glow[i][0];
+                    far_open += open.glow[i][0];
+                }
+            }
+        }
+        println!("glow on the floor: {near} on the particle's side, {far} behind the wall ({far_open} unshadowed)");
+        assert!(near > 0.0 && far_open > 0.0 && far < 0.02 * far_open);
+        Ok(())
+    });
+}
+
 /// The whole GPU frame (VPLs, G-buffer, gathering, filter on the GPU; CPU MegaViews maps)
 /// against the CPU end-to-end reference, and the staging upload path.
 #[test]
@@ -312,6 +366,33 @@ fn gpu_frame_matches_cpu_frame_with_staging() {
         assert!(a >= 0.99, "{a}");
         assert_eq!(gpu.vpl_count, cpu.vpl_count);
         assert!(ctx.staging_transfers.load(std::sync::atomic::Ordering::Relaxed) > 0);
+        // The red wall (x < 2) bleeds onto the white floor: the indirect light on the floor
+        // is redder near it than far from it.
+        let gb = gbuffer_cpu(&dag, &cam, &light());
+        let ratio = |keep: &dyn Fn(f32) -> bool| {
+            let (mut r, mut g) = (0.0, 0.0);
+            for (p, f) in gb.pixels.iter().zip(&gpu.filtered) {
+                if p.hit != 0 && p.normal[1] > 0.99 && keep(p.pos[0]) {
+                    r += f[0];
+                    g += f[1];
+                }
+            }
+            r / g
+        };
+        let (near, far) = (ratio(&|x| x < 6.0), ratio(&|x| x > 20.0));
+        println!("red/green of the floor's indirect light: {near} near the wall, {far} far");
+        assert!(near > 1.3 * far, "{near} vs {far}");
+        // A light that gives no VPLs (black) is not an error: no indirect light.
+        let dark = RadiosityOptions {
+            light: DirectionalLight {
+                color: Vec3::ZERO,
+                ..light()
+            },
+            ..o
+        };
+        let img = render_gi_gpu(ctx, &pass, &scene, &dag, &cam, &dark)?;
+        assert_eq!(img.vpl_count, 0);
+        assert!(img.color.iter().all(|c| c[0] == 0.0 && c[1] == 0.0 && c[2] == 0.0));
         Ok(())
     });
 }
