@@ -128,7 +128,7 @@ impl RadiosityPass {
                 width: w,
                 height: h,
                 n_parts: n,
-                n_supers: if n == 0 { 0 } else { groups.n_supers },
+                n_supers: groups.n_supers,
                 res: pp.res,
                 shadows: pp.shadows as u32,
                 pad0: [0; 2],
