@@ -79,7 +79,7 @@ fn leaf_only_traversal_of_omni_singleton_views_equals_brute_force() {
                 .then(|| View::omni(p + 0.5))
         })
         .collect();
-    let tree = ViewTree::new(&views, 1.0).unwrap();
+    let tree = ViewTree::new(&views, 4).unwrap();
     let opts = TraversalOptions {
         pixel: 0.0,
         ..Default::default()
@@ -89,10 +89,11 @@ fn leaf_only_traversal_of_omni_singleton_views_equals_brute_force() {
     let bf = brute_force(&scene, &views, opts.res).unwrap();
     let (ml, _) = manylods(&scene, &views, &opts).unwrap();
     for i in 0..views.len() {
-        assert_eq!(fused[i].map.source, bf[i].source, "view {i}");
-        assert_eq!(ml[i].source, bf[i].source, "view {i}");
-        for p in 0..bf[i].depth.len() {
-            assert!((fused[i].map.depth[p] - bf[i].depth[p]).abs() < 1e-3 || bf[i].depth[p] == EMPTY);
+        let bf = bf[i].push_down();
+        assert_eq!(fused[i].map.source, bf.source, "view {i}");
+        assert_eq!(ml[i].push_down().source, bf.source, "view {i}");
+        for p in 0..bf.depth.len() {
+            assert!((fused[i].map.depth[p] - bf.depth[p]).abs() < 1e-3 || bf.depth[p] == EMPTY);
         }
     }
     assert_eq!(r.rendered.len(), views.len() * scene.leaves.len());
@@ -110,7 +111,7 @@ fn case(seed: u64, n: usize) -> Case {
     let mut rng = Rng(seed);
     let scene = random_scene(&mut rng);
     let views = random_views(&mut rng, n, 0.5, 15.5);
-    let tree = ViewTree::new(&views, 1.0).unwrap();
+    let tree = ViewTree::new(&views, 4).unwrap();
     let result = megaviews(&scene, &tree, &TraversalOptions::default()).unwrap();
     let bf = brute_force(&scene, &views, 16).unwrap();
     Case {
@@ -192,6 +193,10 @@ fn depth_error_within_the_sharing_bound() {
                     }
                     let sn = &c.scene.nodes[f.map.source[q] as usize];
                     let t = (sn.center - c.tree.nodes[f.origin[q] as usize].center).length();
+                    // A value pushed down from mip level l: the leaf's direction and this
+                    // pixel's are both inside one level-l pixel.
+                    let l = f.level[q] as u32;
+                    let a = if l == 0 { a } else { 2.0 * pixel_angle_bound(16 >> l) };
                     for leaf in &c.scene.leaf_nodes[sn.leaf_begin as usize..sn.leaf_end as usize] {
                         let x = c.scene.nodes[*leaf as usize].center;
                         let err = (f.map.depth[q] - (x - v.pos).length()).abs();
@@ -291,7 +296,7 @@ fn bad_input_is_a_clear_error() {
         brute_force(&scene, &nan, 16),
         Err(MegaViewsError::NonFinite { .. })
     ));
-    let tree = ViewTree::new(&[View::omni(Vec3::ONE)], 1.0).unwrap();
+    let tree = ViewTree::new(&[View::omni(Vec3::ONE)], 4).unwrap();
     let bad_res = TraversalOptions { res: 0, ..opts };
     assert_eq!(
         megaviews(&scene, &tree, &bad_res).err(),

@@ -1,0 +1,134 @@
+#version 460
+// One iteration of the pair-queue traversal (seed §3.3.2, Fig. 3.2; DESIGN Appendix B), one
+// thread per (scene node, view node) pair: cull (Fig. 3.4), else render when the view is
+// equivalent (Fig. 3.6) — into the render list, claiming the view node's map on first use —
+// else subdivide (Fig. 3.8) onto the next queue. A push that would not fit the queue sets
+// the overflow flag instead of dropping pairs silently.
+#extension GL_GOOGLE_include_directive : require
+#include "megaviews.glsl"
+#extension GL_KHR_shader_subgroup_arithmetic : require
+#extension GL_KHR_shader_subgroup_ballot : require
+layout(local_size_x = 64) in;
+
+layout(push_constant) uniform Push {
+    VwSceneNodes scene;
+    VwViewNodes views;
+    VwPairs queue_in;
+    VwPairs queue_out;
+    VwRenders renders;
+    VwCounters counters;
+    VwWords map_index; // per view node: map slot, VW_NONE or VW_CLAIMED
+    VwWords maps;      // slots × texels, float bits
+    uint levels;
+    uint res;
+    float pixel;
+    uint cull;
+    uint iter;
+    uint parity;
+    uint capacity;     // pairs per queue
+    uint map_capacity; // slots
+} P;
+
+// Queue and render-list slots are reserved once per subgroup (subgroup scans), not once per
+// thread: the order of pairs in a queue is free, only the set matters.
+void main() {
+    VwCounters c = P.counters;
+    uint k = vw_flat_index(64u);
+    uint count = c.queue_count[P.parity];
+    bool live = k < count;
+    // Decision of this thread's pair: 0 none, 1 culled, 2 rendered, 3 subdivided.
+    uint what = 0u;
+    uvec2 pair = uvec2(0u);
+    uvec4 render = uvec4(0u);
+    bool multi = false;
+    uint child_n = 0u;
+    uint first = 0u;
+    bool scene_first = false;
+    if (live) {
+        pair = P.queue_in.p[k];
+        vec3 sc;
+        float sr, sside;
+        uint slevel, smask;
+        uvec4 sn = P.scene.n[pair.x];
+        vw_scene_node(sn, P.levels, sc, sr, sside, slevel, smask);
+        VwViewNode v = P.views.v[pair.y];
+        vec3 vc = v.center_radius.xyz;
+        float vr = v.center_radius.w;
+        uint vmask = v.mask_level & 0xFFu;
+        if (P.cull != 0u && vw_mv_cull(sc, sr, vc, vr, v.normal_cos_theta.xyz, v.normal_cos_theta.w, v.cos_phi)) {
+            what = 1u;
+        } else {
+            float size = vw_mv_size(sc, sr, vc, vr, P.res);
+            bool leaves = smask == 0u && vmask == 0u;
+            if (leaves || (size < P.pixel && v.side <= sside)) {
+                what = 2u;
+                uint level = 0u;
+                if (leaves) {
+                    precise float half_side = sside * 0.5;
+                    level = vw_mv_splat_level(vw_mv_size(sc, half_side, vc, vr, P.res), P.res);
+                }
+                multi = level > 0u;
+                precise vec3 vs = vw_sub3(sc, vc);
+                precise float depth = sqrt(vw_dot3(vs, vs));
+                uint texel = vw_mv_level_offset(P.res, level) + vw_mv_pixel(vs, P.res >> level);
+                render = uvec4(pair.y, texel, floatBitsToUint(depth), pair.x);
+                // Claim the view node's map on its first rendering; the splat pass reads the
+                // slot after a barrier, so other claimants need not wait here.
+                if (P.map_index.w[pair.y] == VW_NONE &&
+                    atomicCompSwap(P.map_index.w[pair.y], VW_NONE, VW_CLAIMED) == VW_NONE) {
+                    uint slot = atomicAdd(c.map_count, 1u);
+                    if (slot >= P.map_capacity) {
+                        c.map_overflow = 1u;
+                    } else {
+                        uint texels = vw_mv_level_offset(P.res, findLSB(P.res) + 1u);
+                        for (uint t = 0u; t < texels; t++) P.maps.w[slot * texels + t] = VW_EMPTY_BITS;
+                        atomicExchange(P.map_index.w[pair.y], slot);
+                    }
+                }
+            } else {
+                what = 3u;
+                scene_first = smask != 0u && (vmask == 0u || sside * 0.5 >= v.side);
+                uint mask = scene_first ? smask : vmask;
+                first = scene_first ? sn.z : v.first_child;
+                child_n = bitCount(mask);
+            }
+        }
+    }
+    // Subgroup-aggregated reservations and counts (uniform control flow from here on).
+    uint r_n = what == 2u ? 1u : 0u;
+    uint r_off = subgroupExclusiveAdd(r_n);
+    uint r_total = subgroupAdd(r_n);
+    uint q_off = subgroupExclusiveAdd(child_n);
+    uint q_total = subgroupAdd(child_n);
+    uint r_base = 0u, q_base = 0u;
+    if (subgroupElect()) {
+        if (r_total != 0u) r_base = atomicAdd(c.render_count, r_total);
+        if (q_total != 0u) q_base = atomicAdd(c.queue_count[1u - P.parity], q_total);
+    }
+    r_base = subgroupBroadcastFirst(r_base);
+    q_base = subgroupBroadcastFirst(q_base);
+    if (what == 2u) P.renders.r[r_base + r_off] = render;
+    if (what == 3u) {
+        uint base = q_base + q_off;
+        if (base + child_n > P.capacity || base + child_n < base) {
+            atomicExchange(c.overflow, 1u);
+            atomicMin(c.overflow_iter, P.iter);
+        } else {
+            for (uint r = 0u; r < child_n; r++) {
+                P.queue_out.p[base + r] = scene_first ? uvec2(first + r, pair.y) : uvec2(pair.x, first + r);
+            }
+        }
+    }
+    uint n_pairs = subgroupAdd(live ? 1u : 0u);
+    uint n_culled = subgroupAdd(what == 1u ? 1u : 0u);
+    uint n_sub = subgroupAdd(what == 3u ? 1u : 0u);
+    uint n_multi = subgroupAdd(multi ? 1u : 0u);
+    if (subgroupElect() && n_pairs != 0u) {
+        uint at = min(P.iter, VW_MAX_ITERS - 1u) * 5u;
+        atomicAdd(c.stats[at + 0u], n_pairs);
+        if (n_culled != 0u) atomicAdd(c.stats[at + 1u], n_culled);
+        if (r_total != 0u) atomicAdd(c.stats[at + 2u], r_total);
+        if (n_sub != 0u) atomicAdd(c.stats[at + 3u], n_sub);
+        if (n_multi != 0u) atomicAdd(c.stats[at + 4u], n_multi);
+    }
+}

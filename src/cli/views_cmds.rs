@@ -1,0 +1,524 @@
+//! `vastworld views`: many low-resolution omnidirectional depth maps of a scene at once, by
+//! MegaViews or one of its baselines, written as an EXR atlas.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, ValueEnum};
+use glam::Vec3;
+
+use vastworld::dag::Dag;
+use vastworld::gpu::{DeviceSelector, GpuContext};
+use vastworld::passes::megaviews::gpu::{GpuFrame, GpuOptions, GpuSceneTree, GpuViews, MegaViewsGpu, Method};
+use vastworld::passes::megaviews::gpu_view_tree::GpuViewTreeBuilder;
+use vastworld::passes::megaviews::{SceneTree, View};
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum Distribution {
+    /// Omnidirectional views at uniform random empty cells of the scene's bounding box.
+    Random,
+    /// Hemispherical VPLs on the surfaces lit by the sun (1 bounce).
+    Vpl1,
+    /// VPLs of up to 4 bounces.
+    Vpl4,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum MethodArg {
+    Megaviews,
+    Manylods,
+    Brute,
+}
+
+impl MethodArg {
+    pub fn method(self) -> Method {
+        match self {
+            MethodArg::Megaviews => Method::MegaViews,
+            MethodArg::Manylods => Method::ManyLods,
+            MethodArg::Brute => Method::BruteForce,
+        }
+    }
+}
+
+/// Scene and view options shared by `views` and `bench views`.
+#[derive(Args, Clone)]
+pub struct SceneArgs {
+    /// A .vwdag, or a mesh/.vox voxelized at --levels.
+    pub scene: PathBuf,
+    /// Levels when voxelizing a mesh (≤ 10: the scene hierarchy is expanded in memory).
+    #[arg(long, default_value_t = 10)]
+    pub levels: u32,
+    /// Map resolution per hemisphere (power of two).
+    #[arg(long, default_value_t = 16)]
+    pub view_res: u32,
+    /// View placement.
+    #[arg(long, value_enum, default_value = "random")]
+    pub distribution: Distribution,
+    /// Seed of the view placement.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Pair queue memory in MiB (two ping-pong queues and the render list); a frame that
+    /// would overflow it runs in several passes.
+    #[arg(long, default_value_t = 512)]
+    pub max_queue_mb: u64,
+    /// Memory for the view nodes' maps in MiB.
+    #[arg(long, default_value_t = 8192)]
+    pub max_map_mb: u64,
+    #[arg(long, default_value = "auto")]
+    pub device: DeviceSelector,
+    /// Khronos validation layer on.
+    #[arg(long)]
+    pub validation: bool,
+}
+
+#[derive(Args)]
+pub struct ViewsArgs {
+    #[command(flatten)]
+    pub common: SceneArgs,
+    /// Number of views.
+    #[arg(long, default_value_t = 4096)]
+    pub views: u32,
+    #[arg(long, value_enum, default_value = "megaviews")]
+    pub method: MethodArg,
+    /// EXR atlas of the fused maps (front | back hemisphere per tile, depth in grid units).
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Views in the atlas (the first ones).
+    #[arg(long, default_value_t = 1024)]
+    pub atlas_views: u32,
+    /// Print the stages, pair counts per iteration and memory per component.
+    #[arg(long)]
+    pub timings: bool,
+}
+
+/// Loads a .vwdag, or voxelizes any other scene file at `levels`.
+pub fn load_dag(path: &Path, levels: u32) -> Result<Dag> {
+    if path.extension().is_some_and(|e| e == "vwdag") {
+        return vastworld::dag::format::load(path).with_context(|| format!("loading {}", path.display()));
+    }
+    let p = super::voxel_cmds::prepare(path, Some(levels))?;
+    super::voxel_cmds::with_source(&p, |src, grid| {
+        vastworld::dag::build::build(src, grid, &Default::default()).map_err(anyhow::Error::from)
+    })
+}
+
+/// The scene hierarchy of a DAG (levels ≤ 10).
+pub fn scene_tree(dag: &Dag) -> Result<SceneTree> {
+    SceneTree::from_dag(dag).map_err(|e| anyhow::anyhow!("scene hierarchy: {e}"))
+}
+
+/// Deterministic xorshift for view placement.
+pub struct Rng(pub u64);
+impl Rng {
+    pub fn f(&mut self) -> f32 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        (self.0 >> 40) as f32 / (1u64 << 24) as f32
+    }
+}
+
+/// `count` views of the given distribution inside the scene grid.
+pub fn make_views(scene: &SceneTree, dist: Distribution, count: u32, seed: u64) -> Result<Vec<View>> {
+    if count == 0 {
+        bail!("--views must be ≥ 1");
+    }
+    match dist {
+        Distribution::Random => Ok(random_views(scene, count, seed)),
+        Distribution::Vpl1 | Distribution::Vpl4 => {
+            bail!("--distribution {dist:?} is not available yet: VPL generation is not wired into `views`; use random")
+        }
+    }
+}
+
+/// Omnidirectional views at cell centers of the leaves' bounding box that hold no voxel.
+pub fn random_views(scene: &SceneTree, count: u32, seed: u64) -> Vec<View> {
+    let occupied: std::collections::HashSet<[u32; 3]> = scene.leaves.iter().map(|v| v.pos).collect();
+    let lo = scene.leaves.iter().fold([u32::MAX; 3], |a, v| {
+        [a[0].min(v.pos[0]), a[1].min(v.pos[1]), a[2].min(v.pos[2])]
+    });
+    let hi = scene.leaves.iter().fold([0; 3], |a, v| {
+        [a[0].max(v.pos[0]), a[1].max(v.pos[1]), a[2].max(v.pos[2])]
+    });
+    let mut rng = Rng(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1);
+    let mut out = Vec::with_capacity(count as usize);
+    let mut tries = 0u64;
+    while out.len() < count as usize {
+        let c: [u32; 3] =
+            std::array::from_fn(|k| lo[k] + ((rng.f() * (hi[k] - lo[k] + 1) as f32) as u32).min(hi[k] - lo[k]));
+        tries += 1;
+        // Empty cells first; a scene with almost none falls back to any cell.
+        if occupied.contains(&c) && tries < 64 * count as u64 {
+            continue;
+        }
+        out.push(View::omni(Vec3::new(
+            c[0] as f32 + 0.5,
+            c[1] as f32 + 0.5,
+            c[2] as f32 + 0.5,
+        )));
+    }
+    out
+}
+
+/// Builds the view hierarchy (on the GPU for MegaViews; the flat one of ManyLoDs and brute
+/// force is uploaded) and runs `method`; the frame's first stage is the hierarchy's host ms.
+pub fn run_method(
+    ctx: &GpuContext,
+    pass: &MegaViewsGpu,
+    builder: &GpuViewTreeBuilder,
+    scene: &GpuSceneTree,
+    views: &[View],
+    opts: &GpuOptions,
+    method: Method,
+) -> Result<GpuFrame> {
+    let t = Instant::now();
+    let gv = match method {
+        Method::MegaViews => {
+            GpuViews::build(ctx, builder, views, scene.levels).map_err(|e| anyhow::anyhow!("views: {e}"))?
+        }
+        _ => GpuViews::flat(ctx, views)?,
+    };
+    let build_ms = t.elapsed().as_secs_f64() * 1e3;
+    let mut frame = match method {
+        Method::BruteForce => pass.brute_force(ctx, scene, &gv, opts)?,
+        m => pass.traverse_and_fuse(ctx, scene, &gv, opts, m)?,
+    };
+    frame.stages.insert(0, ("view hierarchy".into(), build_ms));
+    Ok(frame)
+}
+
+pub fn gpu_options(c: &SceneArgs) -> GpuOptions {
+    GpuOptions {
+        res: c.view_res,
+        max_queue_bytes: c.max_queue_mb << 20,
+        max_map_bytes: c.max_map_mb << 20,
+        ..Default::default()
+    }
+}
+
+fn mib(b: u64) -> String {
+    format!("{:.1} MiB", b as f64 / (1u64 << 20) as f64)
+}
+
+pub fn views_cmd(a: &ViewsArgs) -> Result<()> {
+    let c = &a.common;
+    let dag = load_dag(&c.scene, c.levels)?;
+    let scene = scene_tree(&dag)?;
+    let views = make_views(&scene, c.distribution, a.views, c.seed)?;
+    let ctx = super::gpu_context(&c.device, c.validation)?;
+    let pass = MegaViewsGpu::new(&ctx)?;
+    let builder = GpuViewTreeBuilder::new(&ctx)?;
+    let gs = GpuSceneTree::upload(&ctx, &scene)?;
+    let opts = gpu_options(c);
+    let mut frame = run_method(&ctx, &pass, &builder, &gs, &views, &opts, a.method.method())?;
+    let total: f64 = frame.stages.iter().map(|s| s.1).sum();
+    println!(
+        "{} views, {} scene nodes ({} leaves), {}: {total:.1} ms, {} pass(es), {} maps",
+        views.len(),
+        scene.nodes.len(),
+        scene.leaves.len(),
+        a.method.method().name(),
+        frame.passes,
+        frame.maps_used
+    );
+    if a.timings {
+        for (name, ms) in &frame.stages {
+            println!("  {name:<16} {ms:>10.2} ms");
+        }
+        for (i, k) in frame.iterations.iter().enumerate() {
+            println!(
+                "  iteration {i:>2}: {:>10} pairs  {:>9} culled  {:>9} rendered  {:>10} subdivided  {:>8} multi-pixel",
+                k.pairs, k.culled, k.rendered, k.subdivided, k.multi_pixel
+            );
+        }
+        let m = frame.memory;
+        println!(
+            "  memory: pair queue {}, maps {}, scene hierarchy {}, view hierarchy {}, fused maps {}",
+            mib(m.pair_queue),
+            mib(m.maps),
+            mib(m.scene),
+            mib(m.views),
+            mib(m.fused)
+        );
+    }
+    let fused = frame.read_fused(&ctx)?;
+    write_atlas(&a.output, &fused, opts.res, a.atlas_views.min(views.len() as u32))?;
+    println!("wrote {}", a.output.display());
+    Ok(())
+}
+
+/// Tiles of 2R×R (front | back hemisphere), 32 per row; empty texels are +∞.
+pub fn write_atlas(path: &Path, fused: &[f32], res: u32, views: u32) -> Result<()> {
+    if views == 0 {
+        bail!("--atlas-views must be ≥ 1");
+    }
+    let cols = views.min(32);
+    let rows = views.div_ceil(cols);
+    let (w, h) = (cols * 2 * res, rows * res);
+    let mut img = vec![f32::INFINITY; (w * h) as usize];
+    let l0 = (2 * res * res) as usize;
+    for v in 0..views as usize {
+        let (tx, ty) = ((v as u32 % cols) * 2 * res, (v as u32 / cols) * res);
+        for hemi in 0..2 {
+            for j in 0..res {
+                for i in 0..res {
+                    let d = fused[v * l0 + (hemi * res * res + j * res + i) as usize];
+                    img[((ty + j) * w + tx + hemi * res + i) as usize] = d;
+                }
+            }
+        }
+    }
+    vastworld::image_io::write_exr_depth(path, w, h, &img)?;
+    Ok(())
+}
+
+#[derive(Args)]
+pub struct BenchViewsArgs {
+    #[command(flatten)]
+    pub common: SceneArgs,
+    /// View counts (k = 1024, m = 1024²).
+    #[arg(long, value_delimiter = ',', default_value = "1k,4k,16k,64k,256k,1m")]
+    pub counts: Vec<String>,
+    /// Longest predicted run of a baseline that is measured; beyond it the time is
+    /// extrapolated linearly from the largest measured count (and marked so).
+    #[arg(long, default_value_t = 600.0)]
+    pub max_baseline_s: f64,
+    /// JSON output (the plot goes next to it as .png).
+    #[arg(long, default_value = "out/bench_views.json")]
+    pub json: PathBuf,
+}
+
+pub fn parse_count(s: &str) -> Result<u32> {
+    let t = s.trim().to_ascii_lowercase();
+    let (num, mul) = match t.chars().last() {
+        Some('k') => (&t[..t.len() - 1], 1024u64),
+        Some('m') => (&t[..t.len() - 1], 1 << 20),
+        _ => (&t[..], 1),
+    };
+    let n: u64 = num.parse().with_context(|| format!("view count `{s}`"))?;
+    let v = n * mul;
+    if v == 0 || v > 1 << 24 {
+        bail!("view count `{s}` outside 1..=16M");
+    }
+    Ok(v as u32)
+}
+
+struct Point {
+    views: u32,
+    ms: f64,
+    extrapolated: bool,
+}
+
+pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
+    let c = &a.common;
+    let counts: Vec<u32> = a.counts.iter().map(|s| parse_count(s)).collect::<Result<_>>()?;
+    let dag = load_dag(&c.scene, c.levels)?;
+    let scene = scene_tree(&dag)?;
+    let ctx = super::gpu_context(&c.device, c.validation)?;
+    println!(
+        "device {} ({}), LP_NUM_THREADS={}; scene {} at L = {}: {} nodes, {} leaves",
+        ctx.info().name,
+        ctx.info().type_name(),
+        std::env::var("LP_NUM_THREADS").unwrap_or_else(|_| "unset".into()),
+        c.scene.display(),
+        scene.levels,
+        scene.nodes.len(),
+        scene.leaves.len()
+    );
+    let pass = MegaViewsGpu::new(&ctx)?;
+    let builder = GpuViewTreeBuilder::new(&ctx)?;
+    let gs = GpuSceneTree::upload(&ctx, &scene)?;
+    let opts = gpu_options(c);
+    let methods = [Method::MegaViews, Method::ManyLods, Method::BruteForce];
+    let mut series: Vec<Vec<Point>> = vec![Vec::new(), Vec::new(), Vec::new()];
+    let mut rows = Vec::new();
+    println!(
+        "{:>8} {:>12} {:>12} {:>12} {:>9} {:>9}  MegaViews stages (ms): hierarchy / traversal / push / fusion, passes, pairs",
+        "views", "MegaViews", "ManyLoDs", "brute", "ML/MV", "BF/MV"
+    );
+    for &n in &counts {
+        let views = make_views(&scene, c.distribution, n, c.seed)?;
+        let mut ms = [0.0f64; 3];
+        let mut extrapolated = [false; 3];
+        let mut detail = serde_json::Value::Null;
+        for (k, &m) in methods.iter().enumerate() {
+            // Predict from the largest measured count; extrapolate when over budget.
+            let last = series[k].iter().rev().find(|p| !p.extrapolated);
+            let predicted = last.map(|p| p.ms * n as f64 / p.views as f64);
+            if k > 0 && predicted.is_some_and(|p| p > a.max_baseline_s * 1e3) {
+                ms[k] = predicted.unwrap_or(0.0);
+                extrapolated[k] = true;
+            } else {
+                let frame = run_method(&ctx, &pass, &builder, &gs, &views, &opts, m)?;
+                ms[k] = frame.stages.iter().map(|s| s.1).sum();
+                if m == Method::MegaViews {
+                    detail = serde_json::json!({
+                        "stages_ms": frame.stages.iter().map(|(s, t)| (s.clone(), *t)).collect::<std::collections::BTreeMap<_, _>>(),
+                        "passes": frame.passes,
+                        "maps": frame.maps_used,
+                        "pairs": frame.iterations.iter().map(|c| c.pairs).sum::<u64>(),
+                        "pairs_per_iteration": frame.iterations.iter().map(|c| c.pairs).collect::<Vec<_>>(),
+                        "memory_bytes": {
+                            "pair_queue": frame.memory.pair_queue, "maps": frame.memory.maps,
+                            "scene": frame.memory.scene, "views": frame.memory.views, "fused": frame.memory.fused,
+                        },
+                    });
+                }
+            }
+            series[k].push(Point {
+                views: n,
+                ms: ms[k],
+                extrapolated: extrapolated[k],
+            });
+        }
+        let cell = |k: usize| format!("{:.1}{}", ms[k], if extrapolated[k] { "*" } else { "" });
+        let st = &detail["stages_ms"];
+        println!(
+            "{:>8} {:>12} {:>12} {:>12} {:>8.2}× {:>8.2}×  {:.1} / {:.1} / {:.1} / {:.1}, {}, {}",
+            n,
+            cell(0),
+            cell(1),
+            cell(2),
+            ms[1] / ms[0],
+            ms[2] / ms[0],
+            st["view hierarchy"].as_f64().unwrap_or(0.0),
+            st["traversal"].as_f64().unwrap_or(0.0),
+            st["push"].as_f64().unwrap_or(0.0),
+            st["fusion"].as_f64().unwrap_or(0.0),
+            detail["passes"],
+            detail["pairs"]
+        );
+        rows.push(serde_json::json!({
+            "views": n,
+            "megaviews_ms": ms[0], "manylods_ms": ms[1], "brute_ms": ms[2],
+            "manylods_extrapolated": extrapolated[1], "brute_extrapolated": extrapolated[2],
+            "megaviews": detail,
+        }));
+    }
+    println!("(* = extrapolated linearly from the largest measured count)");
+    if let (Some(i4), Some(i64k)) = (
+        counts.iter().position(|&n| n == 4096),
+        counts.iter().position(|&n| n == 65536),
+    ) {
+        println!(
+            "MegaViews time(64K)/time(4K) = {:.2}",
+            series[0][i64k].ms / series[0][i4].ms
+        );
+    }
+    if let Some(dir) = a.json.parent() {
+        std::fs::create_dir_all(dir)?;
+    }
+    let json = serde_json::json!({
+        "device": ctx.info().name,
+        "scene": c.scene.display().to_string(),
+        "levels": scene.levels,
+        "leaves": scene.leaves.len(),
+        "view_res": c.view_res,
+        "distribution": format!("{:?}", c.distribution),
+        "rows": rows,
+    });
+    let tmp = a.json.with_extension("json.tmp");
+    std::fs::write(&tmp, serde_json::to_string_pretty(&json)?)?;
+    std::fs::rename(&tmp, &a.json)?;
+    let png = a.json.with_extension("png");
+    plot(&png, &series)?;
+    println!("wrote {} and {}", a.json.display(), png.display());
+    Ok(())
+}
+
+/// Time vs views on log–log axes (seed Fig. 3.10): MegaViews blue, ManyLoDs orange, brute
+/// force red; extrapolated segments dashed; grid lines at every decade.
+fn plot(path: &Path, series: &[Vec<Point>]) -> Result<()> {
+    let (w, h, m) = (800u32, 560u32, 50f64);
+    let mut img = vec![255u8; (w * h * 4) as usize];
+    let all: Vec<&Point> = series.iter().flatten().filter(|p| p.ms > 0.0).collect();
+    if all.is_empty() {
+        return Ok(());
+    }
+    let lx = |v: f64| v.log10();
+    let (x0, x1) = all.iter().fold((f64::MAX, f64::MIN), |a, p| {
+        (a.0.min(lx(p.views as f64)), a.1.max(lx(p.views as f64)))
+    });
+    let (y0, y1) = all
+        .iter()
+        .fold((f64::MAX, f64::MIN), |a, p| (a.0.min(lx(p.ms)), a.1.max(lx(p.ms))));
+    let (x0, x1, y0, y1) = (
+        x0.floor(),
+        x1.ceil().max(x0.floor() + 1.0),
+        y0.floor(),
+        y1.ceil().max(y0.floor() + 1.0),
+    );
+    let px = |x: f64| m + (x - x0) / (x1 - x0) * (w as f64 - 2.0 * m);
+    let py = |y: f64| h as f64 - m - (y - y0) / (y1 - y0) * (h as f64 - 2.0 * m);
+    fn put(img: &mut [u8], w: u32, h: u32, x: i64, y: i64, c: [u8; 3]) {
+        if x >= 0 && y >= 0 && (x as u32) < w && (y as u32) < h {
+            let i = ((y as u32 * w + x as u32) * 4) as usize;
+            img[i..i + 3].copy_from_slice(&c);
+        }
+    }
+    let line = |img: &mut [u8], a: (f64, f64), b: (f64, f64), c: [u8; 3], dashed: bool, thick: i64| {
+        let steps = ((b.0 - a.0).abs().max((b.1 - a.1).abs()) as i64).max(1);
+        for s in 0..=steps {
+            if dashed && (s / 6) % 2 == 1 {
+                continue;
+            }
+            let t = s as f64 / steps as f64;
+            let (x, y) = (a.0 + (b.0 - a.0) * t, a.1 + (b.1 - a.1) * t);
+            for dx in -thick..=thick {
+                for dy in -thick..=thick {
+                    put(img, w, h, x as i64 + dx, y as i64 + dy, c);
+                }
+            }
+        }
+    };
+    let grid = [200u8, 200, 200];
+    for d in x0 as i64..=x1 as i64 {
+        line(&mut img, (px(d as f64), py(y0)), (px(d as f64), py(y1)), grid, false, 0);
+    }
+    for d in y0 as i64..=y1 as i64 {
+        line(&mut img, (px(x0), py(d as f64)), (px(x1), py(d as f64)), grid, false, 0);
+    }
+    line(&mut img, (px(x0), py(y0)), (px(x1), py(y0)), [0, 0, 0], false, 0);
+    line(&mut img, (px(x0), py(y0)), (px(x0), py(y1)), [0, 0, 0], false, 0);
+    let colors = [[31u8, 119, 180], [255, 127, 14], [214, 39, 40]];
+    for (k, s) in series.iter().enumerate() {
+        for pair in s.windows(2) {
+            let (p, q) = (&pair[0], &pair[1]);
+            if p.ms <= 0.0 || q.ms <= 0.0 {
+                continue;
+            }
+            line(
+                &mut img,
+                (px(lx(p.views as f64)), py(lx(p.ms))),
+                (px(lx(q.views as f64)), py(lx(q.ms))),
+                colors[k],
+                q.extrapolated,
+                1,
+            );
+        }
+        for p in s.iter().filter(|p| p.ms > 0.0) {
+            let (x, y) = (px(lx(p.views as f64)) as i64, py(lx(p.ms)) as i64);
+            for dx in -3..=3 {
+                for dy in -3..=3 {
+                    put(&mut img, w, h, x + dx, y + dy, colors[k]);
+                }
+            }
+        }
+        // Legend swatches, top left, in series order.
+        for dx in 0..24 {
+            for dy in 0..8 {
+                put(
+                    &mut img,
+                    w,
+                    h,
+                    m as i64 + 10 + dx,
+                    m as i64 + 10 + 14 * k as i64 + dy,
+                    colors[k],
+                );
+            }
+        }
+    }
+    vastworld::image_io::write_png_rgba8(path, w, h, &img)?;
+    Ok(())
+}
