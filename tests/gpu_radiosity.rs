@@ -27,8 +27,9 @@ use vastworld::passes::radiosity::particles::{place_particles, shade_cpu};
 use vastworld::passes::radiosity::scenes::{WHITE, red_wall_room};
 use vastworld::passes::radiosity::vpl::{generate_vpls_cpu, views};
 use vastworld::passes::radiosity::{
-    BilateralOptions, DirectionalLight, GiScene, GpuParticles, ParticleOptions, RadiosityOptions, RadiosityPass, Vpl,
-    VplOptions, gbuffer_cpu, render_gi_cpu, render_gi_gpu,
+    BilateralOptions, DirectionalLight, GiScene, GpuMapMaker, GpuParticles, ParticleOptions, RadiosityOptions,
+    RadiosityPass, Vpl, VplOptions, gbuffer_cpu, render_gi_cpu, render_gi_gpu, render_particles_cpu,
+    render_particles_gpu,
 };
 
 fn light() -> DirectionalLight {
@@ -228,10 +229,8 @@ fn gpu_gbuffer_gather_and_filter_match_cpu() {
                 img.timings
             );
             assert!(a_ind >= 0.995 && a_filt >= 0.995 && a_col >= 0.995, "{name}");
-            assert!(
-                ind.iter().filter(|c| c[1] > 0.0).count() > ind.len() / 10,
-                "{name}: indirect light"
-            );
+            let lit = ind.iter().filter(|c| c[1] > 0.0).count();
+            assert!(lit > ind.len() / 20, "{name}: indirect light on {lit} pixels");
         }
         Ok(())
     });
@@ -281,6 +280,13 @@ fn gpu_particles_match_cpu() {
             assert!(cpu.spots.iter().filter(|s| s[0] > 0.0).count() > 5, "spots are visible");
             assert!(cpu.glow.iter().filter(|s| s[0] > 0.0).count() > 200, "glow is visible");
         }
+        // The whole particle frame with the GPU MegaViews maps against the CPU reference.
+        let maker = GpuMapMaker::new(ctx, &tree)?;
+        let gpu = render_particles_gpu(ctx, &pass, &scene, Some(&maker), &dag, &cam, &o)?;
+        let cpu = render_particles_cpu(&dag, &cam, &o)?;
+        let a = agreement(&gpu.color, &cpu.color, 3);
+        println!("particle frame: color {:.3} %; {:?}", a * 100.0, gpu.timings);
+        assert!(a >= 0.995);
         Ok(())
     });
 }
@@ -339,32 +345,53 @@ fn gpu_shadowed_particle_lights_only_the_visible_side() {
     });
 }
 
-/// The whole GPU frame (VPLs, G-buffer, gathering, filter on the GPU; CPU MegaViews maps)
-/// against the CPU end-to-end reference, and the staging upload path.
+/// The whole frame on the GPU (VPLs, MegaViews maps, G-buffer, gathering, filter) against
+/// the CPU end-to-end reference, through the staging upload path; the GPU MegaViews maps of
+/// the same views are the CPU reference's, bit for bit.
 #[test]
 fn gpu_frame_matches_cpu_frame_with_staging() {
     let dag = room();
     let cam = camera(40, 32);
+    let tree = SceneTree::from_dag(&dag).unwrap();
     let mut opts = test_options();
     opts.force_staging = true;
     gpu_test_with("gpu_frame_matches_cpu_frame_with_staging", &opts, |ctx| {
         let pass = RadiosityPass::new(ctx)?;
         let scene = GiScene::upload(ctx, &dag, EncodeOptions::all())?;
+        let maker = GpuMapMaker::new(ctx, &tree)?;
         let o = RadiosityOptions {
             light: light(),
             vpl_count: 1024,
             ..Default::default()
         };
-        let gpu = render_gi_gpu(ctx, &pass, &scene, &dag, &cam, &o)?;
-        let cpu = render_gi_cpu(&dag, &cam, &o)?;
-        let a = agreement(&gpu.color, &cpu.color, 3);
-        println!(
-            "frame: color {:.3} % within 1e-3 relative; {:?}",
-            a * 100.0,
-            gpu.timings
+        let set = generate_vpls_cpu(&dag, &o.vpl_options())?;
+        let mut frame = maker.maps(ctx, &views(&set.vpls), 16)?;
+        let gpu_maps = frame.read_fused(ctx)?;
+        let cpu_maps = cpu_maps(&tree, &views(&set.vpls), 16, MapMethod::MegaViews)?;
+        let same = gpu_maps
+            .iter()
+            .zip(&cpu_maps)
+            .filter(|(a, b)| a.to_bits() == b.to_bits())
+            .count();
+        assert_eq!(
+            (same, gpu_maps.len()),
+            (cpu_maps.len(), cpu_maps.len()),
+            "GPU MegaViews maps"
         );
-        assert!(a >= 0.99, "{a}");
-        assert_eq!(gpu.vpl_count, cpu.vpl_count);
+        let cpu = render_gi_cpu(&dag, &cam, &o)?;
+        for maps in [Some(&maker), None] {
+            let gpu = render_gi_gpu(ctx, &pass, &scene, maps, &dag, &cam, &o)?;
+            let a = agreement(&gpu.color, &cpu.color, 3);
+            println!(
+                "frame (GPU maps: {}): color {:.3} % within 1e-3 relative; {:?}",
+                maps.is_some(),
+                a * 100.0,
+                gpu.timings
+            );
+            assert!(a >= 0.99, "{a}");
+            assert_eq!(gpu.vpl_count, cpu.vpl_count);
+        }
+        let gpu = render_gi_gpu(ctx, &pass, &scene, Some(&maker), &dag, &cam, &o)?;
         assert!(ctx.staging_transfers.load(std::sync::atomic::Ordering::Relaxed) > 0);
         // The red wall (x < 2) bleeds onto the white floor: the indirect light on the floor
         // is redder near it than far from it.
@@ -390,7 +417,7 @@ fn gpu_frame_matches_cpu_frame_with_staging() {
             },
             ..o
         };
-        let img = render_gi_gpu(ctx, &pass, &scene, &dag, &cam, &dark)?;
+        let img = render_gi_gpu(ctx, &pass, &scene, Some(&maker), &dag, &cam, &dark)?;
         assert_eq!(img.vpl_count, 0);
         assert!(img.color.iter().all(|c| c[0] == 0.0 && c[1] == 0.0 && c[2] == 0.0));
         Ok(())

@@ -20,7 +20,7 @@ layout(std430, set = 0, binding = 0) readonly buffer Params {
     vec4 corner;
     vec4 du;
     vec4 dv;
-    vec4 dir;
+    vec4 dir;              // w: largest position (below 2^levels)
     vec4 flux;             // xyz radiance before albedo, w push-off
     uint side;
     uint tiles_x;
@@ -60,7 +60,7 @@ void main() {
             if (max(max(radiance.x, radiance.y), radiance.z) <= 0.0) break;
             vec3 x = o + d * h.t;
             RtVpl v;
-            v.pos = x + n * P.flux.w;
+            v.pos = clamp(x + n * P.flux.w, vec3(0.0), vec3(P.dir.w));
             v.phi = 1.57079632679489661923;
             v.normal = n;
             v.ray = slot;

@@ -301,13 +301,14 @@ impl RadiosityPass {
     }
 }
 
-/// One instant-radiosity frame with the VPLs, G-buffer, gathering and filter on the GPU and
-/// the maps from the CPU MegaViews reference (`opts.maps`), until the GPU traversal exists:
-/// the VPL views are read back, their maps made on the CPU and uploaded. Scenes ≤ 10 levels.
+/// One instant-radiosity frame on the GPU: VPLs, G-buffer, gathering and filter; the maps by
+/// the GPU MegaViews (`gpu_maps`) or, when None, by the CPU reference (`opts.maps`) and
+/// uploaded. Only the VPL views go through the host (the view tree build takes them there).
 pub fn render_gi_gpu(
     ctx: &GpuContext,
     pass: &RadiosityPass,
     scene: &GiScene,
+    gpu_maps: Option<&maps::GpuMapMaker>,
     dag: &crate::dag::Dag,
     camera: &Camera,
     opts: &RadiosityOptions,
@@ -315,16 +316,32 @@ pub fn render_gi_gpu(
     opts.check()?;
     let mut vpls = pass.generate_vpls(ctx, scene, dag, &opts.vpl_options())?;
     let views = vpls.views(ctx)?;
-    let cpu_maps = if views.is_empty() {
-        Vec::new()
-    } else {
-        let tree = crate::passes::megaviews::SceneTree::from_dag(dag).map_err(RadiosityError::from)?;
-        maps::cpu_maps(&tree, &views, opts.map_res, opts.maps)?
-    };
-    let maps_buf = maps::upload_maps(ctx, &cpu_maps)?;
-    let gb = pass.gbuffer(ctx, scene, camera, &opts.light)?;
-    let mut img = pass.gather(ctx, &gb, &vpls, &maps_buf, opts)?;
     let mut timings = std::mem::take(&mut vpls.timings);
+    let frame;
+    let uploaded;
+    let maps_buf = match gpu_maps {
+        Some(m) if !views.is_empty() => {
+            let t = std::time::Instant::now();
+            frame = m.maps(ctx, &views, opts.map_res)?;
+            timings.push(Timing {
+                name: "megaviews (host wall)".into(),
+                ms: t.elapsed().as_secs_f64() * 1e3,
+            });
+            &frame.fused
+        }
+        _ => {
+            let cpu_maps = if views.is_empty() {
+                Vec::new()
+            } else {
+                let tree = crate::passes::megaviews::SceneTree::from_dag(dag).map_err(RadiosityError::from)?;
+                maps::cpu_maps(&tree, &views, opts.map_res, opts.maps)?
+            };
+            uploaded = maps::upload_maps(ctx, &cpu_maps)?;
+            &uploaded
+        }
+    };
+    let gb = pass.gbuffer(ctx, scene, camera, &opts.light)?;
+    let mut img = pass.gather(ctx, &gb, &vpls, maps_buf, opts)?;
     timings.extend(gb.timings.iter().cloned());
     timings.append(&mut img.timings);
     img.timings = timings;

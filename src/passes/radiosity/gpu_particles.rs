@@ -163,31 +163,44 @@ impl RadiosityPass {
     }
 }
 
-/// One particle frame with the G-buffer and shading on the GPU and the placement and maps
-/// (`opts.maps`) on the CPU, until the GPU MegaViews traversal exists. Scenes ≤ 10 levels.
+/// One particle frame: placement on the CPU, maps by the GPU MegaViews (`gpu_maps`) or, when
+/// None, by the CPU reference (`opts.maps`), G-buffer and shading on the GPU.
 pub fn render_particles_gpu(
     ctx: &GpuContext,
     pass: &RadiosityPass,
     scene: &super::GiScene,
+    gpu_maps: Option<&maps::GpuMapMaker>,
     dag: &crate::dag::Dag,
     camera: &crate::camera::Camera,
     opts: &ParticleOptions,
 ) -> GpuResult<ParticleImage> {
     let set = super::particles::place_particles(dag, opts)?;
-    let cpu_maps = if opts.shadows {
-        let tree = crate::passes::megaviews::SceneTree::from_dag(dag).map_err(RadiosityError::from)?;
-        maps::cpu_maps(&tree, &super::vpl::views(&set.particles), opts.map_res, opts.maps)?
-    } else {
-        Vec::new()
+    let views = super::vpl::views(&set.particles);
+    let frame;
+    let uploaded;
+    let maps_buf = match gpu_maps {
+        Some(m) if opts.shadows && !views.is_empty() => {
+            frame = m.maps(ctx, &views, opts.map_res)?;
+            &frame.fused
+        }
+        _ => {
+            let cpu_maps = if opts.shadows && !views.is_empty() {
+                let tree = crate::passes::megaviews::SceneTree::from_dag(dag).map_err(RadiosityError::from)?;
+                maps::cpu_maps(&tree, &views, opts.map_res, opts.maps)?
+            } else {
+                Vec::new()
+            };
+            uploaded = maps::upload_maps(ctx, &cpu_maps)?;
+            &uploaded
+        }
     };
-    let maps_buf = maps::upload_maps(ctx, &cpu_maps)?;
     let parts = GpuParticles::upload(ctx, &set.particles)?;
     let light = opts.light.unwrap_or(super::DirectionalLight {
         color: glam::Vec3::ZERO,
         ..Default::default()
     });
     let gb = pass.gbuffer(ctx, scene, camera, &light)?;
-    let mut img = pass.render_particles(ctx, &gb, &parts, &maps_buf, opts)?;
+    let mut img = pass.render_particles(ctx, &gb, &parts, maps_buf, opts)?;
     let mut t = gb.timings.clone();
     t.append(&mut img.timings);
     img.timings = t;

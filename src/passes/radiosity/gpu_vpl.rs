@@ -98,7 +98,7 @@ impl RadiosityPass {
             corner: v4(f.corner, 0.0),
             du: v4(f.du, 0.0),
             dv: v4(f.dv, 0.0),
-            dir: v4(f.dir, 0.0),
+            dir: v4(f.dir, f.grid_max),
             flux: v4(f.flux, opts.push_off),
             side: f.side,
             tiles_x: f.tiles_x,

@@ -2,11 +2,15 @@
 //! views' order, each view's dual paraboloid map at
 //! [`direction_to_pixel`](crate::passes::megaviews::paraboloid::direction_to_pixel)
 //! (hemisphere · R² + j · R + i), the value = distance from the view's position to the
-//! nearest voxel center in that direction, `+inf` where empty. Until the GPU MegaViews
-//! traversal exists they are made here on the CPU and uploaded.
+//! nearest voxel center in that direction, `+inf` where empty. [`GpuMapMaker`] makes them on
+//! the GPU (the GPU view tree build, traversal and fusion of
+//! [`crate::passes::megaviews::gpu`], bit-identical to the CPU reference); [`cpu_maps`] on
+//! the CPU, for the CPU references and for [`upload_maps`].
 
 use super::{RadiosityError, bad};
-use crate::gpu::{Buffer, GpuContext, GpuResult, MemoryLocation, vk};
+use crate::gpu::{Buffer, GpuContext, GpuError, GpuResult, MemoryLocation, vk};
+use crate::passes::megaviews::gpu::{GpuFrame, GpuOptions, GpuSceneTree, GpuViews, MegaViewsGpu, Method};
+use crate::passes::megaviews::gpu_view_tree::GpuViewTreeBuilder;
 use crate::passes::megaviews::{Fusion, SceneTree, TraversalOptions, View, ViewTree, brute_force, fuse, megaviews};
 
 /// How the CPU makes the maps.
@@ -49,7 +53,8 @@ pub fn check_maps(len: u64, views: u64, res: u32) -> Result<(), RadiosityError> 
     Ok(())
 }
 
-/// The fused maps of `views` over `scene` on the CPU. View leaves of 1 grid unit.
+/// The fused maps of `views` over `scene` on the CPU (the view octree spans the scene grid,
+/// so every view must lie in [0, 2^levels)³; VPLs and particles do).
 pub fn cpu_maps(scene: &SceneTree, views: &[View], res: u32, method: MapMethod) -> Result<Vec<f32>, RadiosityError> {
     check_res(res)?;
     if views.is_empty() {
@@ -57,7 +62,7 @@ pub fn cpu_maps(scene: &SceneTree, views: &[View], res: u32, method: MapMethod) 
     }
     let per_view: Vec<Vec<f32>> = match method {
         MapMethod::MegaViews => {
-            let tree = ViewTree::new(views, 1.0)?;
+            let tree = ViewTree::new(views, scene.levels)?;
             let opts = TraversalOptions {
                 res,
                 ..Default::default()
@@ -85,4 +90,39 @@ pub fn upload_maps(ctx: &GpuContext, maps: &[f32]) -> GpuResult<Buffer> {
     )?;
     ctx.upload(&mut b, 0, maps)?;
     Ok(b)
+}
+
+/// The fused maps on the GPU: MegaViews over the scene hierarchy of one DAG.
+pub struct GpuMapMaker {
+    pass: MegaViewsGpu,
+    builder: GpuViewTreeBuilder,
+    scene: GpuSceneTree,
+    pub levels: u32,
+}
+
+impl GpuMapMaker {
+    /// Uploads the scene hierarchy (the expanded SVO, ≤ 10 levels) and creates the pipelines.
+    pub fn new(ctx: &GpuContext, scene: &SceneTree) -> GpuResult<Self> {
+        Ok(Self {
+            pass: MegaViewsGpu::new(ctx)?,
+            builder: GpuViewTreeBuilder::new(ctx)?,
+            scene: GpuSceneTree::upload(ctx, scene)?,
+            levels: scene.levels,
+        })
+    }
+
+    /// Builds the view tree of `views` on the GPU, traverses and fuses at resolution `res`
+    /// (a power of two): `frame.fused` holds the maps in the views' order. `views` must not
+    /// be empty (use [`upload_maps`] of nothing then).
+    pub fn maps(&self, ctx: &GpuContext, views: &[View], res: u32) -> GpuResult<GpuFrame> {
+        check_res(res)?;
+        let gv =
+            GpuViews::build(ctx, &self.builder, views, self.levels).map_err(|e| GpuError::Invalid(e.to_string()))?;
+        let opts = GpuOptions {
+            res,
+            ..Default::default()
+        };
+        self.pass
+            .traverse_and_fuse(ctx, &self.scene, &gv, &opts, Method::MegaViews)
+    }
 }

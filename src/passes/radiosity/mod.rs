@@ -15,8 +15,8 @@
 //! order, each view's dual paraboloid map laid out as
 //! [`paraboloid::direction_to_pixel`](crate::passes::megaviews::paraboloid::direction_to_pixel)
 //! says; the value is the distance from the view's position to the nearest voxel center in
-//! that pixel's direction (`+inf` where empty). [`maps`] makes them on the CPU with the
-//! MegaViews reference (or brute force) and uploads them until the GPU traversal exists.
+//! that pixel's direction (`+inf` where empty). [`maps`] makes them with the GPU MegaViews
+//! ([`GpuMapMaker`]) or on the CPU with the MegaViews reference (or brute force).
 //!
 //! # Conventions chosen here (CPU and GPU do the same)
 //!
@@ -26,8 +26,8 @@
 //! - **VPL generation** ([`vpl`]): a stratified s × s grid of light rays over the square that
 //!   bounds the occupied voxels seen from the light, one jittered ray per cell, cells walked
 //!   in 8 × 8 tiles (so consecutive VPLs are neighbors). A hit voxel with albedo ρ and normal
-//!   n gives a VPL at hit point + [`VplOptions::push_off`] · n (default 0.5 grid units),
-//!   direction n, φ = π/2, radiance ρ · color · A / π (A = the ray's cross-section ⊥ the
+//!   n gives a VPL at hit point + [`VplOptions::push_off`] · n (default 0.5 grid units;
+//!   clamped into the scene grid [0, 2^L)³, which the MegaViews view tree spans), direction n, φ = π/2, radiance ρ · color · A / π (A = the ray's cross-section ⊥ the
 //!   light). The brief's extra max(0, n·l) is *not* applied: the rays are spaced uniformly
 //!   across the light's cross-section, so a surface at angle θ already receives cos θ times
 //!   fewer rays; the factor is used only as a test (a hit on a normal facing away ends the
@@ -91,7 +91,7 @@ pub use gpu::{GiScene, RadiosityPass};
 pub use gpu_gather::{GpuGBuffer, render_gi_gpu};
 pub use gpu_particles::{GpuParticles, render_particles_gpu};
 pub use gpu_vpl::GpuVpls;
-pub use maps::MapMethod;
+pub use maps::{GpuMapMaker, MapMethod};
 pub use particles::{ParticleImage, ParticleOptions, ParticleSet};
 pub use vpl::{DirectionalLight, Vpl, VplOptions, VplSet};
 

@@ -158,7 +158,8 @@ pub fn place_particles(dag: &Dag, opts: &ParticleOptions) -> Result<ParticleSet,
                 }
                 let period = opts.period * (0.75 + 0.5 * r(6));
                 let phase = tau * r(5) + tau * (opts.time / period).fract();
-                let p = at(phase);
+                // Between the checked loop points a position may graze the grid's border.
+                let p = at(phase).clamp(Vec3::ZERO, Vec3::splat(super::vpl::grid_max(dag.levels)));
                 let color = hsv(r(7), 0.6, 1.0) * opts.intensity;
                 let cell = base.floor().max(Vec3::ZERO).as_uvec3();
                 let code = crate::voxel::morton::encode(cell.x, cell.y, cell.z);

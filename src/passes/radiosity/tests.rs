@@ -70,6 +70,12 @@ fn vpls_lie_on_lit_surfaces_and_carry_the_light_flux() {
     let mut wall = 0;
     for v in &set.vpls {
         let (p, n) = (Vec3::from(v.pos), Vec3::from(v.normal));
+        // Inside the scene grid; a VPL pushed out of it is clamped to its border.
+        let max = vpl::grid_max(5);
+        assert!(p.min_element() >= 0.0 && p.max_element() <= max);
+        if p.min_element() == 0.0 || p.max_element() == max {
+            continue;
+        }
         // The hit point is on the hit voxel's surface, push_off below the VPL.
         let x = p - n * 0.5;
         let c = UVec3::from(v.voxel).as_vec3() + 0.5;

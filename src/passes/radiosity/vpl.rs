@@ -161,6 +161,14 @@ pub struct LightFrame {
     pub flux: Vec3,
     /// hash32(seed): xor-ed into the slot for the sample streams.
     pub seed_mix: u32,
+    /// The largest f32 below 2^levels: VPL positions are clamped to [0, grid_max]³, inside
+    /// the scene grid the MegaViews view tree spans.
+    pub grid_max: f32,
+}
+
+/// The largest f32 below 2^levels.
+pub fn grid_max(levels: u32) -> f32 {
+    f32::from_bits(((1u64 << levels) as f32).to_bits() - 1)
 }
 
 /// The occupied voxels' bounding box [lo, hi) in grid units, by a bottom-up pass over the
@@ -243,6 +251,7 @@ pub fn light_frame(dag: &Dag, opts: &VplOptions) -> Result<LightFrame, Radiosity
         area,
         flux: light.color * (area / std::f32::consts::PI),
         seed_mix: crate::hash::hash32(opts.seed),
+        grid_max: grid_max(dag.levels),
     })
 }
 
@@ -295,7 +304,7 @@ pub fn trace_slot(dag: &Dag, f: &LightFrame, bounces: u32, push_off: f32, slot: 
             break;
         }
         let x = o + d * h.t;
-        let p = x + n * push_off;
+        let p = (x + n * push_off).clamp(Vec3::ZERO, Vec3::splat(f.grid_max));
         out.push(Vpl {
             pos: p.to_array(),
             phi: std::f32::consts::FRAC_PI_2,
