@@ -57,6 +57,11 @@ enum Command {
     Shafts(Box<cli::shafts_cmds::ShaftArgs>),
     /// Many omnidirectional depth maps at once (MegaViews, ManyLoDs or brute force) → EXR.
     Views(Box<cli::views_cmds::ViewsArgs>),
+    /// Instant radiosity: VPLs from the sun, their shadow maps by MegaViews, gathering,
+    /// cross bilateral filter → PNG.
+    Gi(Box<cli::gi_cmds::GiArgs>),
+    /// Glowing particles shadowed by their omnidirectional MegaViews maps → PNG.
+    Particles(Box<cli::gi_cmds::ParticlesArgs>),
     /// Canonical-angle city views: `city prep` and `city render`.
     #[command(subcommand)]
     City(cli::city_cmds::CityCommand),
@@ -109,6 +114,8 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::Views(a)) => cli::views_cmds::bench_views(&a),
         Command::City(c) => cli::city_cmds::city_cmd(&c),
         Command::Views(a) => cli::views_cmds::views_cmd(&a),
+        Command::Gi(a) => cli::gi_cmds::gi_cmd(&a),
+        Command::Particles(a) => cli::gi_cmds::particles_cmd(&a),
         Command::Shafts(a) => cli::shafts_cmds::shafts_cmd(&a),
     };
     match r {
@@ -253,6 +260,7 @@ fn demo(gpu: &GpuArgs, out: &Path) -> Result<()> {
     // shadows, reflections and color bleeding.
     use cli::voxel_cmds::{BuildArgs, RenderArgs, Space, build_cmd, render_cmd};
     let dag = out.join("courtyard.vwdag");
+    let dag_path = dag.clone();
     build_cmd(&BuildArgs {
         input: PathBuf::from("@courtyard"),
         levels: Some(10),
@@ -286,6 +294,7 @@ fn demo(gpu: &GpuArgs, out: &Path) -> Result<()> {
         aov: Some(out.join("courtyard_hits.exr")),
         camera_path: None,
     })?;
+    cli::gi_cmds::demo_gi(&gpu.device, &dag_path, out)?;
     cli::city_cmds::demo_city(&gpu.device, out)?;
     cli::shafts_cmds::demo_shafts(&gpu.device, out)?;
     Ok(())

@@ -475,3 +475,126 @@ fn shafts_stylized_and_lightmap_and_bad_input() {
         assert!(text(&o).contains(want), "{flag} {value}: {}", text(&o));
     }
 }
+
+/// `vastworld views`, `bench views`, `gi` and `particles` end to end on a small scene
+/// (validation on), and bad input.
+#[test]
+fn views_bench_gi_particles_and_bad_input() {
+    let dir = tempfile::tempdir().unwrap();
+    let vox = data("vox/teapot.vox");
+    let dag = dir.path().join("teapot.vwdag");
+    let o = run(&["build", vox.to_str().unwrap(), "-o", dag.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    let d = dag.to_str().unwrap();
+    let exr = dir.path().join("maps.exr");
+    for (method, dist) in [
+        ("megaviews", "random"),
+        ("manylods", "random"),
+        ("brute", "random"),
+        ("megaviews", "vpl1"),
+    ] {
+        let o = run(&[
+            "views",
+            d,
+            "--views",
+            "300",
+            "--method",
+            method,
+            "--distribution",
+            dist,
+            "-o",
+            exr.to_str().unwrap(),
+            "--timings",
+            "--validation",
+        ]);
+        assert!(o.status.success(), "{method} {dist}: {}", text(&o));
+        assert!(text(&o).contains("memory: pair queue"), "{}", text(&o));
+        assert!(std::fs::metadata(&exr).unwrap().len() > 1000);
+    }
+    // A tiny queue: several passes, same maps (checked exactly in tests/gpu_megaviews.rs).
+    let o = run(&[
+        "views",
+        d,
+        "--views",
+        "300",
+        "--max-queue-mb",
+        "1",
+        "-o",
+        exr.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let passes: u32 = text(&o)
+        .split(" pass(es)")
+        .next()
+        .and_then(|s| s.rsplit(", ").next())
+        .and_then(|s| s.trim().parse().ok())
+        .unwrap();
+    assert!(passes > 1, "{}", text(&o));
+
+    let json = dir.path().join("bv.json");
+    let o = run(&[
+        "bench",
+        "views",
+        d,
+        "--counts",
+        "64,256",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let j: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    assert_eq!(j["rows"].as_array().unwrap().len(), 2);
+    assert!(j["rows"][1]["megaviews_ms"].as_f64().unwrap() > 0.0);
+    assert!(json.with_extension("png").exists());
+
+    let png = dir.path().join("gi.png");
+    let shot = [
+        "--space",
+        "grid",
+        "--eye",
+        "64,60,150",
+        "--target",
+        "64,30,64",
+        "--size",
+        "48x32",
+        "--validation",
+    ];
+    let mut args = vec!["gi", d, "--vpls", "1024", "-o", png.to_str().unwrap()];
+    args.extend(shot);
+    let o = run(&args);
+    assert!(o.status.success(), "{}", text(&o));
+    let mut args = vec![
+        "particles",
+        d,
+        "--count",
+        "32",
+        "--radius",
+        "20",
+        "-o",
+        png.to_str().unwrap(),
+    ];
+    args.extend(shot);
+    let o = run(&args);
+    assert!(o.status.success(), "{}", text(&o));
+
+    // Bad input: clear errors, the existing output untouched.
+    let before = std::fs::read(&exr).unwrap();
+    for (args, want) in [
+        (vec!["views", d, "--views", "0"], "--views must be"),
+        (vec!["views", d, "--view-res", "12"], "power of two"),
+        (vec!["views", d, "--max-queue-mb", "0"], "at least 64"),
+        (vec!["bench", "views", d, "--counts", "0"], "outside 1..=16M"),
+    ] {
+        let mut a = args.clone();
+        if a[0] == "views" {
+            a.extend(["-o", exr.to_str().unwrap()]);
+        }
+        let o = run(&a);
+        assert!(!o.status.success() && text(&o).contains(want), "{args:?}: {}", text(&o));
+    }
+    assert_eq!(std::fs::read(&exr).unwrap(), before);
+    let mut args = vec!["gi", d, "--vpl-samples", "0", "-o", png.to_str().unwrap()];
+    args.extend(shot);
+    let o = run(&args);
+    assert!(!o.status.success(), "{}", text(&o));
+}

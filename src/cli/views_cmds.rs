@@ -119,16 +119,25 @@ impl Rng {
     }
 }
 
-/// `count` views of the given distribution inside the scene grid.
-pub fn make_views(scene: &SceneTree, dist: Distribution, count: u32, seed: u64) -> Result<Vec<View>> {
+/// About `count` views of the given distribution inside the scene grid (VPLs: generated on
+/// the GPU from a sun at (0.35, 1, 0.25), then read back; the light rays form a square grid
+/// and some miss, so there may be fewer).
+pub fn make_views(
+    ctx: &GpuContext,
+    dag: &Dag,
+    scene: &SceneTree,
+    dist: Distribution,
+    count: u32,
+    seed: u64,
+) -> Result<Vec<View>> {
     if count == 0 {
         bail!("--views must be ≥ 1");
     }
+    let sun = Vec3::new(0.35, 1.0, 0.25);
     match dist {
         Distribution::Random => Ok(random_views(scene, count, seed)),
-        Distribution::Vpl1 | Distribution::Vpl4 => {
-            bail!("--distribution {dist:?} is not available yet: VPL generation is not wired into `views`; use random")
-        }
+        Distribution::Vpl1 => super::gi_cmds::vpl_views(ctx, dag, count, 1, sun, seed as u32),
+        Distribution::Vpl4 => super::gi_cmds::vpl_views(ctx, dag, count, 4, sun, seed as u32),
     }
 }
 
@@ -205,8 +214,8 @@ pub fn views_cmd(a: &ViewsArgs) -> Result<()> {
     let c = &a.common;
     let dag = load_dag(&c.scene, c.levels)?;
     let scene = scene_tree(&dag)?;
-    let views = make_views(&scene, c.distribution, a.views, c.seed)?;
     let ctx = super::gpu_context(&c.device, c.validation)?;
+    let views = make_views(&ctx, &dag, &scene, c.distribution, a.views, c.seed)?;
     let pass = MegaViewsGpu::new(&ctx)?;
     let builder = GpuViewTreeBuilder::new(&ctx)?;
     let gs = GpuSceneTree::upload(&ctx, &scene)?;
@@ -339,7 +348,8 @@ pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
         "views", "MegaViews", "ManyLoDs", "brute", "ML/MV", "BF/MV"
     );
     for &n in &counts {
-        let views = make_views(&scene, c.distribution, n, c.seed)?;
+        let views = make_views(&ctx, &dag, &scene, c.distribution, n, c.seed)?;
+        let n = views.len() as u32;
         let mut ms = [0.0f64; 3];
         let mut extrapolated = [false; 3];
         let mut detail = serde_json::Value::Null;
