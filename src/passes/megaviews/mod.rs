@@ -1,8 +1,10 @@
 //! MegaViews (seed ch. 3, DESIGN Appendix B): many-view rendering by a concurrent traversal
-//! of a scene hierarchy and a view hierarchy. This module is the CPU reference only: the
-//! hierarchies, dual paraboloid maps, the pair-queue traversal, the ManyLoDs and brute-force
-//! baselines, queries and fusion. Everything is in grid units (DESIGN §2: voxel (x,y,z)
-//! covers [x,x+1]×[y,y+1]×[z,z+1]).
+//! of a scene hierarchy and a view hierarchy. The CPU reference (hierarchies, dual
+//! paraboloid maps with mip levels, the pair-queue traversal, the ManyLoDs and brute-force
+//! baselines, queries and fusion) and its GPU twins: [`gpu_view_tree`] builds the view
+//! hierarchy every frame, [`gpu`] runs the traversal, the push, the fusion and the baselines.
+//! The pair decisions are in [`exact`] arithmetic, so GPU and CPU agree bit for bit.
+//! Everything is in grid units (DESIGN §2: voxel (x,y,z) covers [x,x+1]×[y,y+1]×[z,z+1]).
 //!
 //! Bounds the tests check (R = map resolution, a = 2√2/R the angle from a pixel's center to
 //! any direction in it, a pair (s, v) rendered with t = |c_s − c_v|):
@@ -11,6 +13,7 @@
 //! - point splatting of a shared node moves a brute-force pixel by at most
 //!   asin((r_s + r_v)/t) + 2a (so coverage is exact per pair, not per pixel: ~0.1% of
 //!   brute-force pixels land in a neighboring pixel on the test scenes);
+//! - a value pushed down from mip level l (a near leaf splatted coarser) uses a = 2·2√2/(R/2^l);
 //! - a fused depth is within r_s + t·a of the distance from the view to every leaf of the
 //!   scene node that wrote it; with [`Fusion::MinDepth`] the fused depth at the covering
 //!   pixel is ≤ brute force + r_s + 2·r_v + t·a.
