@@ -350,6 +350,7 @@ pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
     for &n in &counts {
         let views = make_views(&ctx, &dag, &scene, c.distribution, n, c.seed)?;
         let n = views.len() as u32;
+        let mut failed = None;
         let mut ms = [0.0f64; 3];
         let mut extrapolated = [false; 3];
         let mut detail = serde_json::Value::Null;
@@ -361,7 +362,13 @@ pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
                 ms[k] = predicted.unwrap_or(0.0);
                 extrapolated[k] = true;
             } else {
-                let frame = run_method(&ctx, &pass, &builder, &gs, &views, &opts, m)?;
+                let frame = match run_method(&ctx, &pass, &builder, &gs, &views, &opts, m) {
+                    Ok(f) => f,
+                    Err(e) => {
+                        failed = Some(format!("{} at {n} views: {e:#}", m.name()));
+                        break;
+                    }
+                };
                 ms[k] = frame.stages.iter().map(|s| s.1).sum();
                 if m == Method::MegaViews {
                     detail = serde_json::json!({
@@ -382,6 +389,14 @@ pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
                 ms: ms[k],
                 extrapolated: extrapolated[k],
             });
+        }
+        if let Some(why) = failed {
+            // Keep what was measured: the table so far, the JSON and the plot.
+            for s in series.iter_mut() {
+                s.retain(|p| p.views != n);
+            }
+            eprintln!("stopped: {why}");
+            break;
         }
         let cell = |k: usize| format!("{:.1}{}", ms[k], if extrapolated[k] { "*" } else { "" });
         let st = &detail["stages_ms"];

@@ -536,9 +536,14 @@ impl MegaViewsGpu {
                 64 * BYTES_PER_PAIR
             )));
         }
+        // One allocation holds every map: at most the device's maxMemoryAllocationSize.
+        let max_alloc = match ctx.info().max_memory_allocation_size {
+            0 => u64::MAX,
+            m => m,
+        };
         let map_capacity = views
             .node_capacity
-            .min((opts.max_map_bytes / (4 * texels)) as u32)
+            .min((opts.max_map_bytes.min(max_alloc) / (4 * texels)).min(u32::MAX as u64) as u32)
             .max(1);
         let mut q = Queues {
             queues: [
@@ -639,7 +644,7 @@ impl MegaViewsGpu {
             let (overflow, overflow_iter, map_overflow) = (c[3], c[4], c[6]);
             if map_overflow != 0 {
                 return Err(GpuError::Invalid(format!(
-                    "the view nodes that receive renderings need more than {map_capacity} maps ({} bytes each); raise the map memory (--max-map-mb)",
+                    "the view nodes that receive renderings need more than {map_capacity} maps ({} bytes each): raise the map memory (--max-map-mb) if the device's {max_alloc}-byte allocation limit allows, or use fewer views",
                     4 * texels
                 )));
             }
