@@ -448,7 +448,10 @@ fn synthetic_forest_uses_every_entropy_type() {
 /// sizes never grow when an option is added. `--nocapture` prints the numbers.
 #[test]
 fn vox_tables() {
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/vox");
+    let dir = std::env::var("VASTWORLD_DATA")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|_| std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"))
+        .join("vox");
     let mut files: Vec<_> = std::fs::read_dir(&dir).unwrap().flatten().map(|e| e.path()).collect();
     files.sort();
     let mut runs: Vec<(std::path::PathBuf, Option<u32>)> = files.into_iter().map(|f| (f, None)).collect();
@@ -462,7 +465,10 @@ fn vox_tables() {
 #[test]
 #[ignore = "benchmark-size (80M voxels); run with --release -- --ignored"]
 fn vox_tables_deep() {
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/vox");
+    let dir = std::env::var("VASTWORLD_DATA")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|_| std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"))
+        .join("vox");
     vox_table_rows([9, 10].map(|l| (dir.join("monu1.vox"), Some(l))).to_vec());
 }
 
