@@ -43,6 +43,8 @@ pub struct DeviceInfo {
     pub api_version: u32,
     pub limits: vk::PhysicalDeviceLimits,
     pub subgroup_size: u32,
+    /// Subgroup operations supported in compute shaders (0 when the stage has none).
+    pub subgroup_compute_ops: vk::SubgroupFeatureFlags,
     pub max_memory_allocation_size: u64,
     /// Index of a queue family with graphics + compute (+ transfer, implied), if any.
     pub queue_family: Option<u32>,
@@ -265,6 +267,11 @@ pub(crate) fn describe(
         api_version: props.api_version,
         limits: props.limits,
         subgroup_size: subgroup.subgroup_size,
+        subgroup_compute_ops: if subgroup.supported_stages.contains(vk::ShaderStageFlags::COMPUTE) {
+            subgroup.supported_operations
+        } else {
+            vk::SubgroupFeatureFlags::empty()
+        },
         max_memory_allocation_size: maint3.max_memory_allocation_size,
         queue_family,
         timestamp_valid_bits,
@@ -385,6 +392,9 @@ mod tests {
             api_version: API_VERSION,
             limits: vk::PhysicalDeviceLimits::default(),
             subgroup_size: 32,
+            subgroup_compute_ops: vk::SubgroupFeatureFlags::BASIC
+                | vk::SubgroupFeatureFlags::ARITHMETIC
+                | vk::SubgroupFeatureFlags::BALLOT,
             max_memory_allocation_size: 1 << 30,
             queue_family: Some(0),
             timestamp_valid_bits: 64,

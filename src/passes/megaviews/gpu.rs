@@ -454,6 +454,15 @@ struct Queues {
 
 impl MegaViewsGpu {
     pub fn new(ctx: &GpuContext) -> GpuResult<Self> {
+        // The traversal reserves queue slots with subgroup scans.
+        let need =
+            vk::SubgroupFeatureFlags::BASIC | vk::SubgroupFeatureFlags::ARITHMETIC | vk::SubgroupFeatureFlags::BALLOT;
+        if !ctx.info().subgroup_compute_ops.contains(need) {
+            return Err(GpuError::Invalid(format!(
+                "{} lacks subgroup arithmetic/ballot in compute shaders, which the MegaViews traversal needs",
+                ctx.info().name
+            )));
+        }
         let k =
             |spirv: &[u32], size: usize| ComputePipeline::new(ctx, spirv, &[], size as u32, &Specialization::default());
         Ok(Self {
