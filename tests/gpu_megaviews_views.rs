@@ -350,7 +350,7 @@ fn exact_sqrt_and_reciprocal_match_the_cpu() {
 
 /// A million views at 11 levels (the sizes of a frame; slow on lavapipe, run with --ignored).
 #[test]
-#[ignore]
+#[ignore = "benchmark-size (1,000,003 views, 5M nodes, ~13 s on lavapipe); run with --release -- --ignored"]
 fn gpu_view_tree_million_views() {
     gpu_test("gpu_view_tree_million_views", |ctx| {
         let builder = GpuViewTreeBuilder::new(ctx)?;

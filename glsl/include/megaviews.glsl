@@ -14,25 +14,8 @@ const uint VW_MAX_ITERS = 64u;
 // z = first child, w = average color (RGBA8).
 layout(buffer_reference, std430, buffer_reference_align = 16) readonly buffer VwSceneNodes { uvec4 n[]; };
 
-struct VwViewNode {
-    vec4 center_radius;
-    vec4 normal_cos_theta;
-    float cos_phi;
-    float side;
-    uint offset;
-    uint count;
-    uint first_child;
-    uint mask_level; // child mask | level << 8
-    uint parent;
-    uint pad;
-};
-layout(buffer_reference, std430, buffer_reference_align = 16) buffer VwViewNodes { VwViewNode v[]; };
-
-struct VwView {
-    vec4 pos_cos_phi;
-    vec4 dir_phi;
-};
-layout(buffer_reference, std430, buffer_reference_align = 16) readonly buffer VwViews { VwView v[]; };
+// VwView, VwViewNode and their buffer references: the layouts the view-tree build writes.
+#include "megaviews_views.glsl"
 
 layout(buffer_reference, std430, buffer_reference_align = 8) buffer VwPairs { uvec2 p[]; };
 // Render list entry: view node, texel in its map, depth bits, scene node.

@@ -19,7 +19,7 @@ use crate::gpu::{
     Buffer, ComputePipeline, GpuContext, GpuError, GpuResult, MemoryLocation, Specialization, shaders, vk,
 };
 
-use super::gpu_view_tree::{GpuViewTree, GpuViewTreeBuilder, ViewUploadError};
+use super::gpu_view_tree::{GpuView, GpuViewNode, GpuViewTree, GpuViewTreeBuilder, ViewUploadError};
 use super::paraboloid::map_texels;
 use super::scene_tree::SceneTree;
 use super::traverse::IterationCounts;
@@ -101,59 +101,6 @@ impl GpuSceneTree {
     }
 }
 
-/// One view node as the shaders read it (`VwViewNode`).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
-pub struct PackedViewNode {
-    pub center_radius: [f32; 4],
-    pub normal_cos_theta: [f32; 4],
-    pub cos_phi: f32,
-    pub side: f32,
-    pub offset: u32,
-    pub count: u32,
-    pub first_child: u32,
-    pub mask_level: u32,
-    pub parent: u32,
-    pub pad: u32,
-}
-const _: () = assert!(std::mem::size_of::<PackedViewNode>() == 64);
-
-/// One view as the shaders read it (`VwView`): the direction normalized, cos φ precomputed.
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
-pub struct PackedView {
-    pub pos_cos_phi: [f32; 4],
-    pub dir_phi: [f32; 4],
-}
-const _: () = assert!(std::mem::size_of::<PackedView>() == 32);
-
-impl PackedView {
-    pub fn new(v: &View) -> Self {
-        PackedView {
-            pos_cos_phi: [v.pos.x, v.pos.y, v.pos.z, v.cos_phi()],
-            dir_phi: [v.dir.x, v.dir.y, v.dir.z, v.phi],
-        }
-    }
-}
-
-pub fn pack_view_nodes(tree: &ViewTree) -> Vec<PackedViewNode> {
-    tree.nodes
-        .iter()
-        .map(|n| PackedViewNode {
-            center_radius: [n.center.x, n.center.y, n.center.z, n.radius],
-            normal_cos_theta: [n.normal.x, n.normal.y, n.normal.z, n.cos_theta],
-            cos_phi: n.cos_phi,
-            side: n.side,
-            offset: n.offset,
-            count: n.count,
-            first_child: n.first_child,
-            mask_level: n.child_mask as u32 | n.level << 8,
-            parent: n.parent,
-            pad: 0,
-        })
-        .collect()
-}
-
 /// The view hierarchy on the GPU, as the traversal and the fusion read it (addresses of
 /// buffers it owns).
 pub struct GpuViews {
@@ -204,15 +151,15 @@ impl GpuViews {
 
     /// Uploads a hierarchy built on the CPU.
     pub fn upload(ctx: &GpuContext, tree: &ViewTree) -> GpuResult<Self> {
-        let nodes = pack_view_nodes(tree);
-        let sorted: Vec<PackedView> = tree.views.iter().map(PackedView::new).collect();
+        let nodes: Vec<GpuViewNode> = tree.nodes.iter().map(GpuViewNode::from).collect();
+        let sorted: Vec<GpuView> = tree.views.iter().map(GpuView::from).collect();
         Self::from_parts(ctx, &nodes, &sorted, &tree.order, &tree.leaf_of, tree.depth)
     }
 
     fn from_parts(
         ctx: &GpuContext,
-        nodes: &[PackedViewNode],
-        sorted: &[PackedView],
+        nodes: &[GpuViewNode],
+        sorted: &[GpuView],
         order: &[u32],
         leaf_of: &[u32],
         depth: u32,
@@ -244,8 +191,8 @@ impl GpuViews {
             .map(ViewTree::single)
             .collect::<Result<_, _>>()
             .map_err(|e| GpuError::Invalid(e.to_string()))?;
-        let nodes: Vec<PackedViewNode> = trees.iter().map(|t| pack_view_nodes(t)[0]).collect();
-        let sorted: Vec<PackedView> = trees.iter().map(|t| PackedView::new(&t.views[0])).collect();
+        let nodes: Vec<GpuViewNode> = trees.iter().map(|t| GpuViewNode::from(&t.nodes[0])).collect();
+        let sorted: Vec<GpuView> = trees.iter().map(|t| GpuView::from(&t.views[0])).collect();
         let order: Vec<u32> = (0..views.len() as u32).collect();
         Self::from_parts(ctx, &nodes, &sorted, &order, &order, 0)
     }
