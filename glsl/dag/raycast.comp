@@ -4,22 +4,29 @@
 // src/dag/trace.rs (its CPU reference), attributes fetched by the summed offsets; then hard
 // shadows, single-bounce color bleeding and one mirror bounce, as Dag::shade does.
 #extension GL_GOOGLE_include_directive : require
-#include "dag_attributes.glsl"
-#include "shading.glsl"
-#include "hash.glsl"
-
 layout(local_size_x = 8, local_size_y = 8) in;
 // 0: an encoded DAG (src/dag/encode.rs) with separate attribute arrays; 1: the colored DAG
 // baseline (src/dag/cdag.rs) and 2: the plain SVO (src/dag/svo_layout.rs), attributes in
 // the nodes.
 layout(constant_id = 0) const uint LAYOUT = 0u;
+// The encoded layout's option bits (EncodeOptions::bits, equal to the header's flags): one
+// pipeline per encoding, each with the reads it does not need folded away.
+layout(constant_id = 1) const uint OPTIONS = 0u;
+#include "dag_attributes.glsl"
+#define VW_TRACE_LAYOUT LAYOUT
+#include "dag_trace.glsl"
+#include "shading.glsl"
+#include "hash.glsl"
 
-layout(std430, set = 0, binding = 0) readonly buffer Params {
+
+// A uniform block: CPU back ends (lavapipe) read it as uniform values, not per-lane loads.
+// Its std140 offsets equal the std430 ones of the Rust struct (every member is aligned).
+layout(std140, set = 0, binding = 0) uniform Params {
     uint64_t header_addr;
     uint64_t words_addr;
     uint64_t out_addr;     // 8 u32 per pixel: color, x, y, z, level, index lo, index hi, t bits
     uint levels;
-    uint flags;            // encode options (bit 0: implicit first offset)
+    uint flags;            // encode options (the pipeline is specialized on them: OPTIONS)
     VwAttr color;
     VwAttr normal;
     VwAttr reflect;
@@ -45,120 +52,11 @@ layout(std430, set = 0, binding = 0) readonly buffer Params {
 
 layout(buffer_reference, std430, buffer_reference_align = 4) writeonly buffer VwOut { uint o[]; };
 
-struct Hit {
-    bool found;
-    uint level;
-    uint node;             // word address of the hit node in its level (CDAG)
-    uvec3 coords;
-    uint64_t index;
-    float t;
-};
-
-void slab(vec3 o, vec3 inv, vec3 lo, vec3 hi, out float tin, out float tout) {
-    vec3 t0 = (lo - o) * inv;
-    vec3 t1 = (hi - o) * inv;
-    vec3 mn = min(t0, t1);
-    vec3 mx = max(t0, t1);
-    tin = max(max(mn.x, mn.y), mn.z);
-    tout = min(min(mx.x, mx.y), mx.z);
+VwHit trace(vec3 o, vec3 dir, float pixel_size, float lod_pixels) {
+    return vw_trace(P.header_addr, P.words_addr, P.levels, OPTIONS, o, dir, pixel_size, lod_pixels);
 }
 
-float safe(float d) { return abs(d) < 1e-20 ? (d < 0.0 ? -1e-20 : 1e-20) : d; }
-
-// Dag::trace: the nearest node that is a leaf or below the LOD threshold.
-Hit trace(vec3 o, vec3 dir, float pixel_size, float lod_pixels) {
-    Hit h;
-    h.found = false;
-    h.level = 0u;
-    h.node = 0u;
-    h.coords = uvec3(0u);
-    h.index = 0ul;
-    h.t = 0.0;
-    vec3 inv = vec3(1.0) / vec3(safe(dir.x), safe(dir.y), safe(dir.z));
-    uint octant = uint(dir.x < 0.0) | (uint(dir.y < 0.0) << 1u) | (uint(dir.z < 0.0) << 2u);
-    VwWords header = VwWords(P.header_addr);
-    VwWords words = VwWords(P.words_addr);
-    bool implicit_first = (P.flags & 1u) != 0u;
-    uint L = P.levels;
-
-    uint s_node[18];
-    uint s_mask[18];
-    uvec3 s_coords[18];
-    uint64_t s_index[18];
-    uint s_next[18];
-    // Level records read once per ray, not once per child step.
-    VwLevel lv[17];
-    if (LAYOUT == 0u) {
-        for (uint d = 0u; d < L; d++) lv[d] = vw_level(header, d);
-    }
-
-    float side = float(1u << L);
-    float t0, t1;
-    slab(o, inv, vec3(0.0), vec3(side), t0, t1);
-    if (t0 > t1 || t1 < 0.0) return h;
-    float th0 = max(t0, 0.0);
-    if (lod_pixels > 0.0 && side < lod_pixels * pixel_size * th0) {
-        h.found = true;
-        h.t = th0;
-        return h;
-    }
-    int d = 0;
-    s_node[0] = 0u;
-    s_mask[0] = LAYOUT != 0u ? words.w[header.w[0]] : vw_byte(words, lv[0].base, 0u);
-    s_coords[0] = uvec3(0u);
-    s_index[0] = 0ul;
-    s_next[0] = 0u;
-    while (d >= 0) {
-        uint du = uint(d);
-        if (s_next[du] == 8u) {
-            d--;
-            continue;
-        }
-        uint k = s_next[du] ^ octant;
-        s_next[du]++;
-        uint mask = s_mask[du];
-        if (((mask >> k) & 1u) == 0u) continue;
-        uint child;
-        uint64_t off = 0ul;
-        if (LAYOUT == 1u) {
-            child = words.w[header.w[du] + s_node[du] + 3u + bitCount(mask & ((1u << k) - 1u))];
-        } else if (LAYOUT == 2u) {
-            uint rec = du + 1u == L ? 4u : 6u;
-            child = words.w[header.w[du] + s_node[du] + 1u] + bitCount(mask & ((1u << k) - 1u)) * rec;
-        } else {
-            vw_child_of(words, lv[du], implicit_first, s_node[du], mask, k, child, off);
-        }
-        uvec3 c = s_coords[du] * 2u + uvec3(k & 1u, (k >> 1u) & 1u, (k >> 2u) & 1u);
-        float half_size = float(1u << (L - du - 1u));
-        vec3 lo = vec3(c) * half_size;
-        slab(o, inv, lo, lo + vec3(half_size), t0, t1);
-        if (t0 > t1 || t1 < 0.0) continue;
-        float th = max(t0, 0.0);
-        uint64_t index = s_index[du] + off;
-        if (du + 1u == L || (lod_pixels > 0.0 && half_size < lod_pixels * pixel_size * th)) {
-            h.found = true;
-            h.level = du + 1u;
-            h.node = child;
-            h.coords = c;
-            h.index = index;
-            if (LAYOUT == 2u) {
-                uint a = header.w[du + 1u] + child + (du + 1u == L ? 2u : 4u);
-                h.index = uint64_t(words.w[a]) | (uint64_t(words.w[a + 1u]) << 32u);
-            }
-            h.t = th;
-            return h;
-        }
-        d++;
-        s_node[du + 1u] = child;
-        s_mask[du + 1u] = LAYOUT != 0u ? words.w[header.w[du + 1u] + child] : vw_byte(words, lv[du + 1u].base, child);
-        s_coords[du + 1u] = c;
-        s_index[du + 1u] = index;
-        s_next[du + 1u] = 0u;
-    }
-    return h;
-}
-
-vec3 exit_point(vec3 o, vec3 dir, Hit h) {
+vec3 exit_point(vec3 o, vec3 dir, VwHit h) {
     float size = float(1u << (P.levels - h.level));
     return o + dir * (h.t - 1e-3 * size);
 }
@@ -187,7 +85,7 @@ vec3 hemisphere(vec3 n, uint pixel, uint s, uint count) {
     return t * (r * cos(phi)) + b * (r * sin(phi)) + n * sqrt(max(1.0 - u1, 0.0));
 }
 
-void surface(Hit h, out vec3 albedo, out vec3 n, out float refl) {
+void surface(VwHit h, out vec3 albedo, out vec3 n, out float refl) {
     if (LAYOUT != 0u) {
         VwWords header = VwWords(P.header_addr);
         VwWords words = VwWords(P.words_addr);
@@ -201,7 +99,7 @@ void surface(Hit h, out vec3 albedo, out vec3 n, out float refl) {
     }
     albedo = vw_unpack_color(vw_attr_get(P.color, h.index));
     n = vw_unpack_normal(vw_attr_get(P.normal, h.index));
-    refl = float(vw_attr_get(P.reflect, h.index)) / 255.0;
+    refl = P.reflections != 0u ? float(vw_attr_get(P.reflect, h.index)) / 255.0 : 0.0;
 }
 
 void main() {
@@ -213,7 +111,7 @@ void main() {
     vec3 dir = normalize(P.forward.xyz + sx * P.right.xyz + sy * P.up.xyz);
     vec3 o = P.eye.xyz;
 
-    Hit h = trace(o, dir, P.pixel_size, P.lod_pixels);
+    VwHit h = trace(o, dir, P.pixel_size, P.lod_pixels);
     VwOut out_buf = VwOut(P.out_addr);
     uint at = 8u * pixel;
     if (!h.found) {
@@ -231,7 +129,7 @@ void main() {
         vec3 gi = vec3(0.0);
         for (uint s = 0u; s < P.gi_samples; s++) {
             vec3 d = hemisphere(n, pixel, s, P.gi_samples);
-            Hit h2 = trace(p, d, 0.0, 0.0);
+            VwHit h2 = trace(p, d, 0.0, 0.0);
             if (h2.found) {
                 vec3 a2, n2;
                 float r2;
@@ -243,7 +141,7 @@ void main() {
     }
     if (P.reflections != 0u && refl > 0.0) {
         vec3 rd = dir - 2.0 * dot(dir, n) * n;
-        Hit h3 = trace(p, rd, 0.0, 0.0);
+        VwHit h3 = trace(p, rd, 0.0, 0.0);
         vec3 rc = P.background.xyz;
         if (h3.found) {
             vec3 a3, n3;

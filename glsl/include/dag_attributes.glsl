@@ -7,14 +7,14 @@
 
 struct VwAttr {
     uint64_t addr;   // one buffer: plain words, or materials | pool | directory | bits
-    uint mode;       // 0 plain, 1 palette, 2 absent (reads 0)
+    uint mode;       // bits 0..7: 0 plain, 1 palette, 2 absent (reads 0); 8..15: bucket shift b
     uint c;          // material index bits
     uint mat_off;    // word offsets of the parts
     uint pal_off;
     uint dir_off;
     uint bits_off;
     uint dir_count;
-    uint pad0;
+    uint lut_off;    // bucket table: entry j = the block holding index j · 2^b (upload_attr)
     uint64_t len;
 };
 
@@ -33,11 +33,14 @@ uint64_t vw_dir_start(VwWords w, uint dir_off, uint b) {
 }
 
 uint vw_attr_get(VwAttr a, uint64_t i) {
-    if (a.mode == 2u) return 0u;
+    uint kind = a.mode & 0xffu;
+    if (kind == 2u) return 0u;
     VwWords w = VwWords(a.addr);
-    if (a.mode == 0u) return w.w[uint(i)];
-    // Last block whose start ≤ i (the first start is 0).
-    uint lo = 0u, hi = a.dir_count;
+    if (kind == 0u) return w.w[uint(i)];
+    // Last block whose start ≤ i: between the blocks holding the bucket's first index and the
+    // next bucket's (a bucket is no longer than the mean block, so mostly one or two).
+    uint j = a.lut_off + uint(i >> (a.mode >> 8u));
+    uint lo = w.w[j], hi = w.w[j + 1u] + 1u;
     while (hi - lo > 1u) {
         uint mid = (lo + hi) >> 1u;
         if (vw_dir_start(w, a.dir_off, mid) <= i) lo = mid; else hi = mid;

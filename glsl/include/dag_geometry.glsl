@@ -13,76 +13,76 @@ const uint VW_HEADER_WORDS = 4u;
 const uint VW_LEVEL_WORDS = 8u;
 const uint VW_LEAF = 0xffffffffu;
 
-struct VwLevel {
-    uint base;        // data base (word index)
-    uint mask_bytes;
-    uint offset_bytes;
-    uint mode;        // 0 leaves, 1..4 fixed pointer bytes, 5 entropy
-    uint table_base;
-};
-
-VwLevel vw_level(VwWords header, uint d) {
-    uint r = VW_HEADER_WORDS + VW_LEVEL_WORDS * d;
-    VwLevel l;
-    l.base = header.w[r + 0u];
-    l.mask_bytes = header.w[r + 2u];
-    l.offset_bytes = header.w[r + 3u];
-    l.mode = header.w[r + 4u];
-    l.table_base = header.w[r + 5u];
-    return l;
+// The packed level table that uploads append to the header (upload_dag_header): level d's
+// data base (word index), and its field widths in one word: mask bytes | offset bytes << 4 |
+// pointer mode << 8 (0 leaves, 1..4 fixed pointer bytes, 5 entropy).
+uint vw_level_base(VwWords header, uint levels, uint d) {
+    return header.w[VW_HEADER_WORDS + VW_LEVEL_WORDS * levels + 2u * d];
+}
+uint vw_level_fmt(VwWords header, uint levels, uint d) {
+    return header.w[VW_HEADER_WORDS + VW_LEVEL_WORDS * levels + 2u * d + 1u];
 }
 
 uint vw_byte(VwWords words, uint base, uint a) {
     return (words.w[base + (a >> 2u)] >> (8u * (a & 3u))) & 0xffu;
 }
 
-// Little-endian integer of n ≤ 8 bytes at byte a: at most three word loads (a field only
-// touches the words its bytes lie in, so no read goes past the array).
-uint64_t vw_le(VwWords words, uint base, uint a, uint n) {
-    if (n == 0u) return 0ul;
+// Little-endian integer of 1 ≤ n ≤ 4 bytes at byte a: always two word loads, no branch (the
+// words buffer has one zero word after its end for this, see upload_dag_words).
+uint vw_le32(VwWords words, uint base, uint a, uint n) {
     uint w = base + (a >> 2u);
-    uint s = 8u * (a & 3u);
-    uint need = 8u * n;
-    uint64_t v = uint64_t(words.w[w]) >> s;
-    uint got = 32u - s;
-    if (got < need) {
-        v |= uint64_t(words.w[w + 1u]) << got;
-        got += 32u;
-    }
-    if (got < need) v |= uint64_t(words.w[w + 2u]) << got;
-    return need >= 64u ? v : (v & ((1ul << need) - 1ul));
+    uint64_t v = (uint64_t(words.w[w]) | (uint64_t(words.w[w + 1u]) << 32u)) >> (8u * (a & 3u));
+    return uint(v) & (n >= 4u ? 0xffffffffu : (1u << (8u * n)) - 1u);
 }
 
-// Child k (present in `mask`, the node's childmask) of the node at byte address `node` of a
-// level: the child's address (VW_LEAF for leaf voxels) and its offset.
-void vw_child_of(VwWords words, VwLevel l, bool implicit_first, uint node, uint mask, uint k, out uint child,
-                 out uint64_t offset) {
-    uint r = bitCount(mask & ((1u << k) - 1u));
-    if (l.mode == 0u) {
-        child = VW_LEAF;
-        offset = uint64_t(r + 1u);
-        return;
-    }
-    uint n = bitCount(mask);
-    uint i = implicit_first ? 1u : 0u;
-    offset = r < i ? 1ul : vw_le(words, l.base, node + l.mask_bytes + (r - i) * l.offset_bytes, l.offset_bytes);
-    uint p = node + l.mask_bytes + (n - i) * l.offset_bytes;
-    if (l.mode == 5u) {
-        for (uint j = 0u; j < r; j++) p += (vw_byte(words, l.base, p) & 3u) + 1u;
-        uint t = vw_byte(words, l.base, p) & 3u;
-        uint v = uint(vw_le(words, l.base, p, t + 1u) >> 2u);
-        child = t == 3u ? v : words.w[l.table_base + v];
-    } else {
-        child = uint(vw_le(words, l.base, p + r * l.mode, l.mode));
-    }
+// The header's option bits (EncodeOptions::bits). A shader that passes them as a
+// specialization constant gets each encoding's reads folded to what it needs.
+const uint VW_OPT_IMPLICIT_FIRST = 1u;
+const uint VW_OPT_BYTE_OFFSETS = 2u;
+const uint VW_OPT_BYTE_POINTERS = 4u;
+const uint VW_OPT_MASK8 = 8u;
+const uint VW_OPT_ENTROPY = 16u;
+// Without these, every node is a whole number of 32-bit words and every field one word.
+const uint VW_OPT_UNALIGNED = VW_OPT_BYTE_OFFSETS | VW_OPT_BYTE_POINTERS | VW_OPT_MASK8 | VW_OPT_ENTROPY;
+
+// The childmask of the node at byte address `node` of a level at word base.
+uint vw_mask(VwWords words, uint base, uint opts, uint node) {
+    if ((opts & VW_OPT_UNALIGNED) == 0u) return words.w[base + (node >> 2u)] & 0xffu;
+    return vw_byte(words, base, node);
 }
 
-// Child k of the node at byte address `node`: false when absent.
-bool vw_child(VwWords words, VwLevel l, bool implicit_first, uint node, uint k, out uint child, out uint64_t offset) {
-    uint mask = vw_byte(words, l.base, node);
-    if (((mask >> k) & 1u) == 0u) return false;
-    vw_child_of(words, l, implicit_first, node, mask, k, child, offset);
-    return true;
+uint vw_mask_bytes(uint opts) { return (opts & VW_OPT_MASK8) != 0u ? 1u : 4u; }
+
+// Stored offset width of a level: per level with byte offsets, else 4.
+uint vw_offset_bytes(uint opts, uint fmt) { return (opts & VW_OPT_BYTE_OFFSETS) != 0u ? (fmt >> 4u) & 0xfu : 4u; }
+
+// The address of the child of rank `rank` (among the set bits of `mask`) of the node at byte
+// address `node` of a non-leaf level d (base, fmt).
+uint vw_child_pointer(VwWords words, VwWords header, uint base, uint fmt, uint d, uint opts, uint node, uint mask,
+                      uint rank) {
+    uint i = opts & VW_OPT_IMPLICIT_FIRST;
+    uint p = node + vw_mask_bytes(opts) + (bitCount(mask) - i) * vw_offset_bytes(opts, fmt);
+    if ((opts & VW_OPT_UNALIGNED) == 0u) return words.w[base + (p >> 2u) + rank];
+    uint mode = (opts & (VW_OPT_BYTE_POINTERS | VW_OPT_ENTROPY)) == 0u ? 4u : fmt >> 8u;
+    if ((opts & VW_OPT_ENTROPY) != 0u && mode == 5u) {
+        for (uint j = 0u; j < rank; j++) p += (vw_byte(words, base, p) & 3u) + 1u;
+        uint t = vw_byte(words, base, p) & 3u;
+        uint v = vw_le32(words, base, p, t + 1u) >> 2u;
+        return t == 3u ? v : words.w[header.w[VW_HEADER_WORDS + VW_LEVEL_WORDS * d + 5u] + v];
+    }
+    return vw_le32(words, base, p + rank * mode, mode);
+}
+
+// The attribute offset of the child of rank `rank` of the node at byte address `node` of
+// level (base, fmt); the children of a leaf parent are its leaf voxels. An offset is read as
+// its low 4 bytes: 8-byte offset fields only occur when Λ ≥ 2^32, which uploads refuse.
+uint vw_child_offset(VwWords words, uint base, uint fmt, uint opts, bool leaf_parent, uint node, uint rank) {
+    if (leaf_parent) return rank + 1u;
+    uint i = opts & VW_OPT_IMPLICIT_FIRST;
+    if (rank < i) return 1u;
+    if ((opts & VW_OPT_UNALIGNED) == 0u) return words.w[base + (node >> 2u) + 1u + rank - i];
+    uint ob = vw_offset_bytes(opts, fmt);
+    return vw_le32(words, base, node + vw_mask_bytes(opts) + (rank - i) * ob, min(ob, 4u));
 }
 
 #endif

@@ -1,13 +1,14 @@
 // Shared by the radiosity and particle passes (src/passes/radiosity): the structs of
-// src/passes/radiosity/{vpl,gather}.rs, a DAG ray tracer (twin of Dag::trace without level
-// of detail, for the plain-attribute encoded DAG of GiScene), and twins of the CPU helpers
-// (trace::sample, vpl::cosine_dir, paraboloid::direction_to_pixel, gather::culled,
-// gather::visible). Everything is in grid units.
+// src/passes/radiosity/{vpl,gather}.rs, the DAG ray descent of glsl/include/dag_trace.glsl
+// without level of detail (for the plain-attribute encoded DAG of GiScene), and twins of the
+// CPU helpers (trace::sample, vpl::cosine_dir, paraboloid::direction_to_pixel,
+// gather::culled, gather::visible). Everything is in grid units.
 #ifndef VW_RADIOSITY_COMMON_GLSL
 #define VW_RADIOSITY_COMMON_GLSL
 
 #extension GL_GOOGLE_include_directive : require
 #include "dag_attributes.glsl"
+#include "dag_trace.glsl"
 #include "shading.glsl"
 #include "hash.glsl"
 
@@ -70,91 +71,8 @@ layout(buffer_reference, std430, buffer_reference_align = 16) buffer RtVec4s { v
 layout(buffer_reference, std430, buffer_reference_align = 4) buffer RtUints { uint u[]; };
 layout(buffer_reference, std430, buffer_reference_align = 4) readonly buffer RtFloat { float f; };
 
-struct RtHit {
-    bool found;
-    uvec3 coords;
-    uint64_t index;
-    float t;
-};
-
-void rt_slab(vec3 o, vec3 inv, vec3 lo, vec3 hi, out float tin, out float tout) {
-    vec3 t0 = (lo - o) * inv;
-    vec3 t1 = (hi - o) * inv;
-    vec3 mn = min(t0, t1);
-    vec3 mx = max(t0, t1);
-    tin = max(max(mn.x, mn.y), mn.z);
-    tout = min(min(mx.x, mx.y), mx.z);
-}
-
-float rt_safe(float d) { return abs(d) < 1e-20 ? (d < 0.0 ? -1e-20 : 1e-20) : d; }
-
-// Dag::trace(o, dir, _, 0): the nearest leaf voxel, children in k ^ octant order.
-RtHit rt_trace(RtDag g, vec3 o, vec3 dir) {
-    RtHit h;
-    h.found = false;
-    h.coords = uvec3(0u);
-    h.index = 0ul;
-    h.t = 0.0;
-    vec3 inv = vec3(1.0) / vec3(rt_safe(dir.x), rt_safe(dir.y), rt_safe(dir.z));
-    uint octant = uint(dir.x < 0.0) | (uint(dir.y < 0.0) << 1u) | (uint(dir.z < 0.0) << 2u);
-    VwWords header = VwWords(g.header);
-    VwWords words = VwWords(g.words);
-    bool implicit_first = (g.flags & 1u) != 0u;
-    uint L = g.levels;
-
-    uint s_node[18];
-    uint s_mask[18];
-    uvec3 s_coords[18];
-    uint64_t s_index[18];
-    uint s_next[18];
-    VwLevel lv[17];
-    for (uint d = 0u; d < L; d++) lv[d] = vw_level(header, d);
-
-    float side = float(1u << L);
-    float t0, t1;
-    rt_slab(o, inv, vec3(0.0), vec3(side), t0, t1);
-    if (t0 > t1 || t1 < 0.0) return h;
-    int d = 0;
-    s_node[0] = 0u;
-    s_mask[0] = vw_byte(words, lv[0].base, 0u);
-    s_coords[0] = uvec3(0u);
-    s_index[0] = 0ul;
-    s_next[0] = 0u;
-    while (d >= 0) {
-        uint du = uint(d);
-        if (s_next[du] == 8u) {
-            d--;
-            continue;
-        }
-        uint k = s_next[du] ^ octant;
-        s_next[du]++;
-        uint mask = s_mask[du];
-        if (((mask >> k) & 1u) == 0u) continue;
-        uint child;
-        uint64_t off = 0ul;
-        vw_child_of(words, lv[du], implicit_first, s_node[du], mask, k, child, off);
-        uvec3 c = s_coords[du] * 2u + uvec3(k & 1u, (k >> 1u) & 1u, (k >> 2u) & 1u);
-        float half_size = float(1u << (L - du - 1u));
-        vec3 lo = vec3(c) * half_size;
-        rt_slab(o, inv, lo, lo + vec3(half_size), t0, t1);
-        if (t0 > t1 || t1 < 0.0) continue;
-        uint64_t index = s_index[du] + off;
-        if (du + 1u == L) {
-            h.found = true;
-            h.coords = c;
-            h.index = index;
-            h.t = max(t0, 0.0);
-            return h;
-        }
-        d++;
-        s_node[du + 1u] = child;
-        s_mask[du + 1u] = vw_byte(words, lv[du + 1u].base, child);
-        s_coords[du + 1u] = c;
-        s_index[du + 1u] = index;
-        s_next[du + 1u] = 0u;
-    }
-    return h;
-}
+// Dag::trace(o, dir, _, 0): the nearest leaf voxel (the ray caster's descent).
+VwHit rt_trace(RtDag g, vec3 o, vec3 dir) { return vw_trace(g.header, g.words, g.levels, g.flags, o, dir, 0.0, 0.0); }
 
 // vpl::surface: linear albedo and unit normal of attribute `index`.
 void rt_surface(RtDag g, uint64_t index, out vec3 albedo, out vec3 n) {

@@ -27,7 +27,7 @@ void main() {
     if (px.x >= P.width || px.y >= P.height) return;
     uint pixel = px.y * P.width + px.x;
     vec3 dir = rt_camera_dir(px, P.width, P.height, P.tan_half, P.aspect, P.forward.xyz, P.right.xyz, P.up.xyz);
-    RtHit h = rt_trace(P.dag, P.eye.xyz, dir);
+    VwHit h = rt_trace(P.dag, P.eye.xyz, dir);
     RtPixel o;
     o.pos = vec3(0.0);
     o.t = -1.0;

@@ -51,7 +51,7 @@ void main() {
         vec3 d = P.dir.xyz;
         vec3 radiance = P.flux.xyz;
         for (uint b = 0u; b < P.bounces; b++) {
-            RtHit h = rt_trace(P.dag, o, d);
+            VwHit h = rt_trace(P.dag, o, d);
             if (!h.found) break;
             vec3 albedo, n;
             rt_surface(P.dag, h.index, albedo, n);

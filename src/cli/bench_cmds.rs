@@ -99,9 +99,13 @@ pub struct BenchRaycastArgs {
     pub device: vastworld::gpu::DeviceSelector,
     #[arg(long, default_value = "out/bench_raycast.json")]
     pub json: PathBuf,
+    /// Only the configurations whose name contains one of these (comma-separated,
+    /// case-insensitive); the CDAG baseline always runs.
+    #[arg(long, value_delimiter = ',')]
+    pub only: Vec<String>,
 }
 
-/// Median GPU time per frame over a fixed orbit of four cameras, side by side in one run:
+/// Median GPU time per frame over a fixed orbit of four cameras, interleaved in one run:
 /// the CDAG baseline, the seed's Fig. 2.7 steps, and every geometry encoding alone; ratios
 /// against the CDAG and Mrays/s.
 pub fn bench_raycast(a: &BenchRaycastArgs) -> Result<()> {
@@ -170,8 +174,16 @@ pub fn bench_raycast(a: &BenchRaycastArgs) -> Result<()> {
         "configuration", "MiB", "median ms", "× CDAG", "Mrays/s"
     );
     let rays = a.size.0 as f64 * a.size.1 as f64;
-    let mut cdag_ms = None;
-    for (name, cfg) in configs {
+    // Everything is uploaded first; then each round renders every camera with every
+    // configuration in turn, so the machine's drift (lavapipe on a shared CPU) hits all of
+    // them alike. The ratio is the median of per-frame ratios to the CDAG frame of the same
+    // round and camera.
+    let wanted = |name: &str| {
+        let n = name.to_lowercase();
+        a.only.is_empty() || n.starts_with("cdag") || a.only.iter().any(|o| n.contains(&o.to_lowercase()))
+    };
+    let mut gpu = Vec::new();
+    for (name, cfg) in configs.into_iter().filter(|(n, _)| wanted(n)) {
         let g = match cfg {
             Config::Cdag => GpuDag::upload_cdag(&ctx, &dag, 1 << 28)?,
             Config::Svo => match GpuDag::upload_svo(&ctx, &dag, 1 << 27) {
@@ -183,28 +195,39 @@ pub fn bench_raycast(a: &BenchRaycastArgs) -> Result<()> {
             },
             Config::Encoded(o, layout) => GpuDag::upload(&ctx, &dag, o, layout)?,
         };
-        let mut times = Vec::new();
         for cam in &cams {
             pass.render(&ctx, &g, cam, &opts)?; // warm-up
-            for _ in 0..a.frames {
-                let img = pass.render(&ctx, &g, cam, &opts)?;
-                times.push(img.timings.iter().map(|t| t.ms).sum::<f64>());
+        }
+        gpu.push((name, g));
+    }
+    let mut times = vec![Vec::new(); gpu.len()];
+    for _ in 0..a.frames {
+        for cam in &cams {
+            for (i, (_, g)) in gpu.iter().enumerate() {
+                let img = pass.render(&ctx, g, cam, &opts)?;
+                times[i].push(img.timings.iter().map(|t| t.ms).sum::<f64>());
             }
         }
-        times.sort_by(|x, y| x.total_cmp(y));
-        let median = times[times.len() / 2];
-        let base = *cdag_ms.get_or_insert(median);
-        let mrays = rays / (median / 1e3) / 1e6;
+    }
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(|x, y| x.total_cmp(y));
+        v[v.len() / 2]
+    };
+    for (i, (name, g)) in gpu.iter().enumerate() {
+        let mut ratios: Vec<f64> = times[i].iter().zip(&times[0]).map(|(t, c)| t / c).collect();
+        let ratio = median(&mut ratios);
+        let ms = median(&mut times[i].clone());
+        let mrays = rays / (ms / 1e3) / 1e6;
         println!(
             "{name:<34} {:>10.2} {:>12.3} {:>9.2} {:>10.3}",
             g.bytes as f64 / (1 << 20) as f64,
-            median,
-            median / base,
+            ms,
+            ratio,
             mrays
         );
         rows.push(serde_json::json!({
-            "configuration": name, "bytes": g.bytes, "median_ms": median,
-            "ratio_vs_cdag": median / base, "mrays_per_s": mrays,
+            "configuration": name, "bytes": g.bytes, "median_ms": ms,
+            "ratio_vs_cdag": ratio, "mrays_per_s": mrays,
         }));
     }
     if let Some(dir) = a.json.parent() {

@@ -31,12 +31,13 @@ struct AttrDesc {
     dir_off: u32,
     bits_off: u32,
     dir_count: u32,
-    pad0: u32,
+    lut_off: u32,
     len: u64,
 }
 const _: () = assert!(std::mem::size_of::<AttrDesc>() == 48);
 
-/// `Params` of glsl/dag/raycast.comp (std430).
+/// `Params` of glsl/dag/raycast.comp (a std140 uniform block; every member is aligned, so
+/// its offsets are the natural ones).
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 struct Params {
@@ -108,6 +109,37 @@ fn storage(ctx: &GpuContext, name: &str, words: &[u32]) -> GpuResult<Buffer> {
     ctx.buffer_from(name, vk::BufferUsageFlags::STORAGE_BUFFER, words)
 }
 
+/// Uploads the header of an encoded DAG followed by the shaders' packed level table: per level
+/// d, at `HEADER_WORDS + LEVEL_WORDS · L + 2d`, the data base and the field widths in one
+/// word (mask bytes | offset bytes << 4 | pointer mode << 8; glsl/include/dag_geometry.glsl).
+pub fn upload_dag_header(ctx: &GpuContext, name: &str, header: &[u32]) -> GpuResult<Buffer> {
+    use crate::dag::encode::{F_DATA_BASE, F_MASK_BYTES, F_OFFSET_BYTES, F_POINTER_MODE, HEADER_WORDS, LEVEL_WORDS};
+    let levels = header.len().saturating_sub(HEADER_WORDS) / LEVEL_WORDS;
+    let mut words = header.to_vec();
+    for d in 0..levels {
+        let r = &header[HEADER_WORDS + LEVEL_WORDS * d..][..LEVEL_WORDS];
+        words.push(r[F_DATA_BASE]);
+        words.push(r[F_MASK_BYTES] | r[F_OFFSET_BYTES] << 4 | r[F_POINTER_MODE] << 8);
+    }
+    storage(ctx, name, &words)
+}
+
+/// Uploads the words of an encoded DAG with one zero word after them: the shaders read every
+/// byte-aligned field as two whole words (glsl/include/dag_geometry.glsl `vw_le32`), and the
+/// last field may end in the last word.
+pub fn upload_dag_words(ctx: &GpuContext, name: &str, words: &[u32]) -> GpuResult<Buffer> {
+    let mut b = Buffer::new(
+        ctx,
+        name,
+        4 * (words.len() as u64 + 1),
+        vk::BufferUsageFlags::STORAGE_BUFFER,
+        MemoryLocation::GpuOnly,
+    )?;
+    ctx.upload(&mut b, 0, words)?;
+    ctx.upload(&mut b, 4 * words.len() as u64, &[0u32])?;
+    Ok(b)
+}
+
 /// Uploads one attribute array; a palette layout uses `pre` (as loaded from a file) when
 /// given, else compresses `values`.
 fn upload_attr(
@@ -144,22 +176,52 @@ fn upload_attr(
             let bits_off = words.len() as u32;
             words.extend_from_slice(&p.bits);
             words.push(0); // a straddling read of the last field may touch one word more
+            let lut_off = words.len() as u32;
+            let shift = bucket_table(p, &mut words);
+            if words.len() as u64 >= u32::MAX as u64 {
+                return Err(GpuError::Invalid(format!(
+                    "{name}: {} words exceed the shader's 32-bit word indices",
+                    words.len()
+                )));
+            }
             let b = storage(ctx, name, &words)?;
             let d = AttrDesc {
                 addr: b.address.unwrap_or(0),
-                mode: 1,
+                mode: 1 | shift << 8,
                 c: p.material_bits,
                 mat_off: 0,
                 pal_off,
                 dir_off,
                 bits_off,
                 dir_count: p.directory.len() as u32,
-                pad0: 0,
+                lut_off,
                 len: p.len,
             };
             Ok((b, d))
         }
     }
+}
+
+/// Appends to `words` the bucket table that narrows the shader's directory search: with
+/// buckets of 2^b indices, b = ⌊log2(mean block length)⌋, entry j is the block holding index
+/// min(j · 2^b, Λ − 1), for j = 0..=⌈Λ / 2^b⌉. Returns b. Index i's block lies between entries
+/// i >> b and (i >> b) + 1, so the search mostly ends at once; the table adds about one word
+/// per block to the directory's four.
+fn bucket_table(p: &PaletteArray, words: &mut Vec<u32>) -> u32 {
+    use crate::dag::palette::DirEntry;
+    let blocks = p.directory.len().max(1) as u64;
+    let mean = (p.len / blocks).max(1);
+    let shift = 63 - mean.leading_zeros();
+    let buckets = p.len.div_ceil(1 << shift);
+    let mut b = 0usize;
+    for j in 0..=buckets {
+        let x = (j << shift).min(p.len.saturating_sub(1));
+        while b + 1 < p.directory.len() && DirEntry::start_of(&p.directory[b + 1]) <= x {
+            b += 1;
+        }
+        words.push(b as u32);
+    }
+    shift
 }
 
 impl GpuDag {
@@ -208,8 +270,8 @@ impl GpuDag {
                 ctx.info().name
             )));
         }
-        let header = storage(ctx, "dag header", &e.header)?;
-        let words = storage(ctx, "dag words", if e.words.is_empty() { &[0] } else { &e.words })?;
+        let header = upload_dag_header(ctx, "dag header", &e.header)?;
+        let words = upload_dag_words(ctx, "dag words", &e.words)?;
         let color = upload_attr(ctx, "dag colors", &dag.attributes.colors, layout, pre.colors.as_ref())?;
         let normal = upload_attr(
             ctx,
@@ -313,24 +375,48 @@ pub struct GpuImage {
 
 pub struct DagRaycastPass {
     layout: DescriptorSetLayout,
-    /// One specialization per [`GeometryKind`] (LAYOUT = 0, 1, 2).
-    pipelines: Vec<ComputePipeline>,
+    /// One specialization per ([`GeometryKind`], encode option bits) — LAYOUT and OPTIONS of
+    /// the shader — made on first use: 32 encodings × JIT time would slow every start.
+    pipelines: std::sync::Mutex<std::collections::HashMap<(u32, u32), std::sync::Arc<ComputePipeline>>>,
 }
 
 impl DagRaycastPass {
     pub fn new(ctx: &GpuContext) -> GpuResult<Self> {
-        let layout = DescriptorSetLayout::storage_buffers(ctx, 1, vk::ShaderStageFlags::COMPUTE)?;
-        let make = |v: u32| {
-            ComputePipeline::new(
-                ctx,
-                shaders::DAG_RAYCAST_COMP,
-                &[&layout],
-                0,
-                &Specialization(vec![(0, v)]),
-            )
+        let layout = DescriptorSetLayout::new(
+            ctx,
+            &[(0, vk::DescriptorType::UNIFORM_BUFFER)],
+            vk::ShaderStageFlags::COMPUTE,
+        )?;
+        Ok(Self {
+            layout,
+            pipelines: Default::default(),
+        })
+    }
+
+    /// The pipeline for `dag`'s layout and encoding.
+    fn pipeline(&self, ctx: &GpuContext, dag: &GpuDag) -> GpuResult<std::sync::Arc<ComputePipeline>> {
+        let options = if dag.kind == GeometryKind::Encoded {
+            dag.options.bits()
+        } else {
+            0
         };
-        let pipelines = vec![make(0)?, make(1)?, make(2)?];
-        Ok(Self { layout, pipelines })
+        let key = (dag.kind as u32, options);
+        let mut cache = self
+            .pipelines
+            .lock()
+            .map_err(|_| GpuError::Invalid("pipeline cache poisoned".into()))?;
+        if let Some(p) = cache.get(&key) {
+            return Ok(p.clone());
+        }
+        let p = std::sync::Arc::new(ComputePipeline::new(
+            ctx,
+            shaders::DAG_RAYCAST_COMP,
+            &[&self.layout],
+            0,
+            &Specialization(vec![(0, key.0), (1, key.1)]),
+        )?);
+        cache.insert(key, p.clone());
+        Ok(p)
     }
 
     /// Renders `dag` from `camera` (grid space).
@@ -377,12 +463,12 @@ impl DagRaycastPass {
             gi_samples: opts.gi_samples,
             pad: [0; 3],
         };
-        let pbuf = ctx.buffer_from("raycast params", vk::BufferUsageFlags::STORAGE_BUFFER, &[params])?;
+        let pbuf = ctx.buffer_from("raycast params", vk::BufferUsageFlags::UNIFORM_BUFFER, &[params])?;
         let set = DescriptorSet::new(ctx, &self.layout, &[Binding::Buffer(&pbuf)])?;
         let mut timer = GpuTimer::new(ctx, 1)?;
+        let pipeline = self.pipeline(ctx, dag)?;
         ctx.one_shot(|cmd| {
             let t = timer.begin(cmd, "dag raycast")?;
-            let pipeline = &self.pipelines[dag.kind as usize];
             pipeline.bind(cmd, &[set.raw]);
             unsafe {
                 ctx.device()

@@ -25,7 +25,7 @@ pub(crate) struct AttrDesc {
     pub dir_off: u32,
     pub bits_off: u32,
     pub dir_count: u32,
-    pub pad0: u32,
+    pub lut_off: u32,
     pub len: u64,
 }
 const _: () = assert!(std::mem::size_of::<AttrDesc>() == 48);
@@ -83,8 +83,8 @@ impl GiScene {
                 if w.is_empty() { &[0] } else { w },
             )
         };
-        let header = up("gi dag header", &e.header)?;
-        let words = up("gi dag words", &e.words)?;
+        let header = crate::passes::dag_raycast::upload_dag_header(ctx, "gi dag header", &e.header)?;
+        let words = crate::passes::dag_raycast::upload_dag_words(ctx, "gi dag words", &e.words)?;
         let colors = up("gi dag colors", &dag.attributes.colors)?;
         let normals = up("gi dag normals", &dag.attributes.normals)?;
         let attr = |b: &Buffer, len: usize| AttrDesc {

@@ -1,0 +1,151 @@
+// The DAG ray descent (twin of Dag::trace in src/dag/trace.rs), shared by the ray casting and
+// radiosity passes: depth-first in k ^ octant child order, the level-of-detail stop, nearest
+// hit. VW_TRACE_LAYOUT selects the node layout at compile time: 0 an encoded DAG
+// (src/dag/encode.rs), 1 the colored DAG (src/dag/cdag.rs), 2 the plain SVO
+// (src/dag/svo_layout.rs).
+//
+// Speed: a child's pointer (and, encoded, its attribute offset) is read only once the ray is
+// known to enter it. Every index is 32-bit: uploads refuse Λ > 2^32 − 1, so no offset or
+// index exceeds that.
+#ifndef VW_DAG_TRACE_GLSL
+#define VW_DAG_TRACE_GLSL
+
+#include "dag_geometry.glsl"
+
+#ifndef VW_TRACE_LAYOUT
+#define VW_TRACE_LAYOUT 0u
+#endif
+
+struct VwHit {
+    bool found;
+    uint level;
+    uint node;             // address of the hit node in its level (CDAG/SVO: word; encoded: byte)
+    uvec3 coords;
+    uint64_t index;        // attribute index (SVO pre-order)
+    float t;
+};
+
+void vw_slab(vec3 o, vec3 inv, vec3 lo, vec3 hi, out float tin, out float tout) {
+    vec3 t0 = (lo - o) * inv;
+    vec3 t1 = (hi - o) * inv;
+    vec3 mn = min(t0, t1);
+    vec3 mx = max(t0, t1);
+    tin = max(max(mn.x, mn.y), mn.z);
+    tout = min(min(mx.x, mx.y), mx.z);
+}
+
+float vw_safe(float d) { return abs(d) < 1e-20 ? (d < 0.0 ? -1e-20 : 1e-20) : d; }
+
+// The children of `mask` in the ray's visiting order: bit i of the result is child i ^ octant.
+uint vw_octant_order(uint mask, uint octant) {
+    uint m = mask;
+    if ((octant & 1u) != 0u) m = ((m & 0x55u) << 1u) | ((m >> 1u) & 0x55u);
+    if ((octant & 2u) != 0u) m = ((m & 0x33u) << 2u) | ((m >> 2u) & 0x33u);
+    if ((octant & 4u) != 0u) m = ((m & 0x0fu) << 4u) | ((m >> 4u) & 0x0fu);
+    return m;
+}
+
+// `opts`: the encoding's option bits (a constant where the caller specializes on them).
+VwHit vw_trace(uint64_t header_addr, uint64_t words_addr, uint L, uint opts, vec3 o, vec3 dir, float pixel_size,
+               float lod_pixels) {
+    VwHit h;
+    h.found = false;
+    h.level = 0u;
+    h.node = 0u;
+    h.coords = uvec3(0u);
+    h.index = 0ul;
+    h.t = 0.0;
+    vec3 inv = vec3(1.0) / vec3(vw_safe(dir.x), vw_safe(dir.y), vw_safe(dir.z));
+    uint octant = uint(dir.x < 0.0) | (uint(dir.y < 0.0) << 1u) | (uint(dir.z < 0.0) << 2u);
+    VwWords header = VwWords(header_addr);
+    VwWords words = VwWords(words_addr);
+
+    // The node being expanded lives in registers (node, childmask, children still to visit,
+    // attribute index, coordinates, level format); the stack holds only its ancestors,
+    // written on descent and read on return: dynamically indexed private arrays are slow on
+    // SIMD back ends. Only the children that exist are visited.
+    uint s_node[17];
+    uint s_state[17];      // mask | children still to visit << 8 | level format << 16
+    uint s_index[17];
+
+    float side = float(1u << L);
+    float t0, t1;
+    vw_slab(o, inv, vec3(0.0), vec3(side), t0, t1);
+    if (t0 > t1 || t1 < 0.0) return h;
+    float th0 = max(t0, 0.0);
+    if (lod_pixels > 0.0 && side < lod_pixels * pixel_size * th0) {
+        h.found = true;
+        h.t = th0;
+        return h;
+    }
+    uint du = 0u;
+    uint node = 0u;
+    uint index = 0u;
+    uvec3 cur = uvec3(0u);
+    uint base = VW_TRACE_LAYOUT == 0u ? vw_level_base(header, L, 0u) : header.w[0];
+    uint fmt = VW_TRACE_LAYOUT == 0u ? vw_level_fmt(header, L, 0u) : 0u;
+    uint mask = VW_TRACE_LAYOUT != 0u ? words.w[base] : vw_mask(words, base, opts, 0u);
+    uint todo = vw_octant_order(mask, octant);
+    while (true) {
+        if (todo == 0u) {
+            if (du == 0u) break;
+            du--;
+            node = s_node[du];
+            uint st = s_state[du];
+            mask = st & 0xffu;
+            todo = (st >> 8u) & 0xffu;
+            fmt = st >> 16u;
+            index = s_index[du];
+            cur >>= 1u;
+            base = VW_TRACE_LAYOUT == 0u ? vw_level_base(header, L, du) : header.w[du];
+            continue;
+        }
+        uint k = uint(findLSB(todo)) ^ octant;
+        todo &= todo - 1u;
+        uvec3 c = cur * 2u + uvec3(k & 1u, (k >> 1u) & 1u, (k >> 2u) & 1u);
+        float half_size = float(1u << (L - du - 1u));
+        vec3 lo = vec3(c) * half_size;
+        vw_slab(o, inv, lo, lo + vec3(half_size), t0, t1);
+        if (t0 > t1 || t1 < 0.0) continue;
+        float th = max(t0, 0.0);
+        bool leaf_parent = du + 1u == L;
+        uint rank = bitCount(mask & ((1u << k) - 1u));
+        uint child = VW_LEAF;
+        uint child_index = 0u;
+        if (VW_TRACE_LAYOUT == 1u) {
+            child = words.w[base + node + 3u + rank];
+        } else if (VW_TRACE_LAYOUT == 2u) {
+            child = words.w[base + node + 1u] + rank * (leaf_parent ? 4u : 6u);
+        } else {
+            if (!leaf_parent) child = vw_child_pointer(words, header, base, fmt, du, opts, node, mask, rank);
+            child_index = index + vw_child_offset(words, base, fmt, opts, leaf_parent, node, rank);
+        }
+        if (leaf_parent || (lod_pixels > 0.0 && half_size < lod_pixels * pixel_size * th)) {
+            h.found = true;
+            h.level = du + 1u;
+            h.node = child;
+            h.coords = c;
+            h.t = th;
+            h.index = uint64_t(child_index);
+            if (VW_TRACE_LAYOUT == 2u) {
+                uint a = header.w[du + 1u] + child + (leaf_parent ? 2u : 4u);
+                h.index = uint64_t(words.w[a]) | (uint64_t(words.w[a + 1u]) << 32u);
+            }
+            return h;
+        }
+        s_node[du] = node;
+        s_state[du] = mask | (todo << 8u) | (fmt << 16u);
+        s_index[du] = index;
+        du++;
+        node = child;
+        index = child_index;
+        cur = c;
+        base = VW_TRACE_LAYOUT == 0u ? vw_level_base(header, L, du) : header.w[du];
+        if (VW_TRACE_LAYOUT == 0u) fmt = vw_level_fmt(header, L, du);
+        mask = VW_TRACE_LAYOUT != 0u ? words.w[base + node] : vw_mask(words, base, opts, node);
+        todo = vw_octant_order(mask, octant);
+    }
+    return h;
+}
+
+#endif
