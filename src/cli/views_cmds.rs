@@ -119,9 +119,10 @@ impl Rng {
     }
 }
 
-/// About `count` views of the given distribution inside the scene grid (VPLs: generated on
-/// the GPU from a sun at (0.35, 1, 0.25), then read back; the light rays form a square grid
-/// and some miss, so there may be fewer).
+/// `count` views of the given distribution inside the scene grid. VPLs are generated on the
+/// GPU from a sun at (0.35, 1, 0.25), then read back: the light rays form a square grid and
+/// some miss, so the grid is made denser until there are enough, and a seeded uniform
+/// subset of `count` is kept (fewer only when the light reaches too little of the scene).
 pub fn make_views(
     ctx: &GpuContext,
     dag: &Dag,
@@ -136,9 +137,39 @@ pub fn make_views(
     let sun = Vec3::new(0.35, 1.0, 0.25);
     match dist {
         Distribution::Random => Ok(random_views(scene, count, seed)),
-        Distribution::Vpl1 => super::gi_cmds::vpl_views(ctx, dag, count, 1, sun, seed as u32),
-        Distribution::Vpl4 => super::gi_cmds::vpl_views(ctx, dag, count, 4, sun, seed as u32),
+        Distribution::Vpl1 => vpl_count_views(ctx, dag, count, 1, sun, seed),
+        Distribution::Vpl4 => vpl_count_views(ctx, dag, count, 4, sun, seed),
     }
+}
+
+fn vpl_count_views(ctx: &GpuContext, dag: &Dag, count: u32, bounces: u32, sun: Vec3, seed: u64) -> Result<Vec<View>> {
+    let mut rays = count;
+    let mut views = super::gi_cmds::vpl_views(ctx, dag, rays, bounces, sun, seed as u32)?;
+    for _ in 0..3 {
+        if views.len() >= count as usize {
+            break;
+        }
+        // VPLs per light ray are about constant: scale the ray count by what was missing.
+        let want = (rays as f64 * count as f64 / views.len() as f64 * 1.05).ceil();
+        if want > u32::MAX as f64 / 2.0 {
+            break;
+        }
+        rays = want as u32;
+        views = super::gi_cmds::vpl_views(ctx, dag, rays, bounces, sun, seed as u32)?;
+    }
+    if views.len() > count as usize {
+        // A partial Fisher–Yates shuffle picks the subset; it keeps its generation order.
+        let mut rng = Rng(seed.wrapping_mul(0xD1B5_4A32_D192_ED03) | 1);
+        let mut idx: Vec<u32> = (0..views.len() as u32).collect();
+        for i in 0..count as usize {
+            let j = i + ((rng.f() as f64 * (idx.len() - i) as f64) as usize).min(idx.len() - i - 1);
+            idx.swap(i, j);
+        }
+        let mut keep = idx[..count as usize].to_vec();
+        keep.sort_unstable();
+        views = keep.into_iter().map(|i| views[i as usize]).collect();
+    }
+    Ok(views)
 }
 
 /// Omnidirectional views at cell centers of the leaves' bounding box that hold no voxel.
