@@ -11,6 +11,7 @@ pub mod gpu;
 pub mod hash;
 pub mod image_compare;
 pub mod image_io;
+pub mod image_text;
 pub mod mesh;
 pub mod passes;
 pub mod scene;

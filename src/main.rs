@@ -94,6 +94,8 @@ enum BenchCommand {
     /// MegaViews vs ManyLoDs vs brute force over view counts: table, JSON, PNG plot and the
     /// per-stage breakdown.
     Views(Box<cli::views_cmds::BenchViewsArgs>),
+    /// Redraws the PNG plot of a `bench views` JSON (next to it, or -o), without measuring.
+    ViewsPlot(cli::views_cmds::ViewsPlotArgs),
 }
 
 fn main() -> ExitCode {
@@ -112,6 +114,7 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::City(a)) => cli::city_cmds::bench_city(&a),
         Command::Bench(BenchCommand::Shafts(a)) => cli::shafts_cmds::bench_shafts(&a),
         Command::Bench(BenchCommand::Views(a)) => cli::views_cmds::bench_views(&a),
+        Command::Bench(BenchCommand::ViewsPlot(a)) => cli::views_cmds::views_plot(&a),
         Command::City(c) => cli::city_cmds::city_cmd(&c),
         Command::Views(a) => cli::views_cmds::views_cmd(&a),
         Command::Gi(a) => cli::gi_cmds::gi_cmd(&a),

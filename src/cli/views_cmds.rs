@@ -454,14 +454,9 @@ pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
         }));
     }
     println!("(* = extrapolated linearly from the largest measured count)");
-    if let (Some(i4), Some(i64k)) = (
-        counts.iter().position(|&n| n == 4096),
-        counts.iter().position(|&n| n == 65536),
-    ) {
-        println!(
-            "MegaViews time(64K)/time(4K) = {:.2}",
-            series[0][i64k].ms / series[0][i4].ms
-        );
+    let mv_at = |n: u32| series[0].iter().find(|p| p.views == n).map(|p| p.ms);
+    if let (Some(t4), Some(t64)) = (mv_at(4096), mv_at(65536)) {
+        println!("MegaViews time(64K)/time(4K) = {:.2}", t64 / t4);
     }
     if let Some(dir) = a.json.parent() {
         std::fs::create_dir_all(dir)?;
@@ -484,10 +479,50 @@ pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
     Ok(())
 }
 
+#[derive(Args)]
+pub struct ViewsPlotArgs {
+    /// A JSON written by `bench views`.
+    pub json: PathBuf,
+    /// The PNG (default: the JSON's path with .png).
+    #[arg(short, long)]
+    pub output: Option<PathBuf>,
+}
+
+/// `bench views-plot`: the plot of a saved `bench views` run.
+pub fn views_plot(a: &ViewsPlotArgs) -> Result<()> {
+    let text = std::fs::read_to_string(&a.json).with_context(|| format!("reading {}", a.json.display()))?;
+    let v: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("{} is not JSON", a.json.display()))?;
+    let rows = v["rows"]
+        .as_array()
+        .with_context(|| format!("{} has no `rows` array (not a bench views JSON?)", a.json.display()))?;
+    let mut series: Vec<Vec<Point>> = vec![Vec::new(), Vec::new(), Vec::new()];
+    for (i, r) in rows.iter().enumerate() {
+        let views = r["views"].as_u64().filter(|&n| (1..=1 << 24).contains(&n));
+        let views = views.with_context(|| format!("row {i}: `views` missing or outside 1..=16M"))? as u32;
+        for (k, key) in ["megaviews", "manylods", "brute"].iter().enumerate() {
+            let ms = r[format!("{key}_ms")].as_f64().filter(|t| t.is_finite() && *t >= 0.0);
+            let ms = ms.with_context(|| format!("row {i}: `{key}_ms` missing, negative or not finite"))?;
+            let extrapolated = r[format!("{key}_extrapolated")].as_bool().unwrap_or(false);
+            series[k].push(Point {
+                views,
+                ms,
+                extrapolated,
+            });
+        }
+    }
+    let png = a.output.clone().unwrap_or_else(|| a.json.with_extension("png"));
+    plot(&png, &series)?;
+    println!("wrote {}", png.display());
+    Ok(())
+}
+
 /// Time vs views on log–log axes (seed Fig. 3.10): MegaViews blue, ManyLoDs orange, brute
-/// force red; extrapolated segments dashed; grid lines at every decade.
+/// force red; extrapolated segments dashed; grid lines and labels at every decade, a legend.
 fn plot(path: &Path, series: &[Vec<Point>]) -> Result<()> {
-    let (w, h, m) = (800u32, 560u32, 50f64);
+    use vastworld::image_text;
+    // Margins: left for the time labels, bottom for the view counts.
+    let (w, h, m, ml, mb) = (800u32, 560u32, 40f64, 100f64, 60f64);
     let mut img = vec![255u8; (w * h * 4) as usize];
     let all: Vec<&Point> = series.iter().flatten().filter(|p| p.ms > 0.0).collect();
     if all.is_empty() {
@@ -506,8 +541,8 @@ fn plot(path: &Path, series: &[Vec<Point>]) -> Result<()> {
         y0.floor(),
         y1.ceil().max(y0.floor() + 1.0),
     );
-    let px = |x: f64| m + (x - x0) / (x1 - x0) * (w as f64 - 2.0 * m);
-    let py = |y: f64| h as f64 - m - (y - y0) / (y1 - y0) * (h as f64 - 2.0 * m);
+    let px = |x: f64| ml + (x - x0) / (x1 - x0) * (w as f64 - ml - m);
+    let py = |y: f64| h as f64 - mb - (y - y0) / (y1 - y0) * (h as f64 - mb - m);
     fn put(img: &mut [u8], w: u32, h: u32, x: i64, y: i64, c: [u8; 3]) {
         if x >= 0 && y >= 0 && (x as u32) < w && (y as u32) < h {
             let i = ((y as u32 * w + x as u32) * 4) as usize;
@@ -538,6 +573,37 @@ fn plot(path: &Path, series: &[Vec<Point>]) -> Result<()> {
     }
     line(&mut img, (px(x0), py(y0)), (px(x1), py(y0)), [0, 0, 0], false, 0);
     line(&mut img, (px(x0), py(y0)), (px(x0), py(y1)), [0, 0, 0], false, 0);
+    let ink = [40u8, 40, 40];
+    let (cw, ch) = (image_text::CELL.0 as f64 * 2.0, image_text::CELL.1 as f64 * 2.0);
+    for d in x0 as i64..=x1 as i64 {
+        let t = decade_label(d, &["", "k", "M", "G"]);
+        let tx = px(d as f64) - image_text::width(&t, 2) as f64 / 2.0;
+        image_text::draw(&mut img, w, h, tx as i64, (py(y0) + 8.0) as i64, 2, ink, &t);
+    }
+    for d in y0 as i64..=y1 as i64 {
+        let t = if d < 3 {
+            format!("{}ms", decade_label(d, &[""]))
+        } else {
+            format!("{}s", decade_label(d - 3, &[""]))
+        };
+        let tx = px(x0) - 8.0 - image_text::width(&t, 2) as f64;
+        image_text::draw(&mut img, w, h, tx as i64, (py(d as f64) - ch / 2.0) as i64, 2, ink, &t);
+    }
+    let title = "views";
+    let tx = (px(x0) + px(x1)) / 2.0 - image_text::width(title, 2) as f64 / 2.0;
+    image_text::draw(&mut img, w, h, tx as i64, (py(y0) + 14.0 + ch) as i64, 2, ink, title);
+    image_text::draw(&mut img, w, h, 8, (m / 2.0 - ch / 2.0) as i64, 2, ink, "time");
+    let names = ["MegaViews", "ManyLoDs", "brute force"];
+    image_text::draw(
+        &mut img,
+        w,
+        h,
+        (px(x0) + 10.0) as i64,
+        (py(y1) + 10.0 + 22.0 * 3.0) as i64,
+        2,
+        ink,
+        "dashed: extrapolated",
+    );
     let colors = [[31u8, 119, 180], [255, 127, 14], [214, 39, 40]];
     for (k, s) in series.iter().enumerate() {
         for pair in s.windows(2) {
@@ -562,20 +628,42 @@ fn plot(path: &Path, series: &[Vec<Point>]) -> Result<()> {
                 }
             }
         }
-        // Legend swatches, top left, in series order.
+        // Legend, top left, in series order: a swatch and the method's name.
+        let (lx0, ly0) = (px(x0) as i64 + 10, py(y1) as i64 + 10 + 22 * k as i64);
         for dx in 0..24 {
-            for dy in 0..8 {
-                put(
-                    &mut img,
-                    w,
-                    h,
-                    m as i64 + 10 + dx,
-                    m as i64 + 10 + 14 * k as i64 + dy,
-                    colors[k],
-                );
+            for dy in 0..ch as i64 {
+                put(&mut img, w, h, lx0 + dx, ly0 + dy, colors[k]);
             }
         }
+        image_text::draw(&mut img, w, h, lx0 + 24 + cw as i64, ly0, 2, ink, names[k]);
     }
     vastworld::image_io::write_png_rgba8(path, w, h, &img)?;
     Ok(())
+}
+
+/// 10^d with an SI suffix per three decades (1, 10, 100, 1k, …), or "1e{d}" past the suffixes.
+fn decade_label(d: i64, suffixes: &[&str]) -> String {
+    if d < 0 {
+        return format!("1e{d}");
+    }
+    match suffixes.get((d / 3) as usize) {
+        Some(s) => format!("{}{s}", 10u64.pow((d % 3) as u32)),
+        None => format!("1e{d}"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::decade_label;
+
+    #[test]
+    fn decade_labels() {
+        let views = ["", "k", "M", "G"];
+        let got: Vec<String> = [0, 1, 2, 3, 5, 6, 9, 12, -1]
+            .iter()
+            .map(|&d| decade_label(d, &views))
+            .collect();
+        assert_eq!(got, ["1", "10", "100", "1k", "100k", "1M", "1G", "1e12", "1e-1"]);
+        assert_eq!(decade_label(4, &[""]), "1e4");
+    }
 }

@@ -502,3 +502,52 @@ impl DagRaycastPass {
         })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::bucket_table;
+    use crate::dag::palette::{self, DirEntry};
+
+    /// The shader's search (glsl/include/dag_attributes.glsl `vw_attr_get`) over the bucket
+    /// table finds, for every index, the block the CPU's full binary search finds.
+    #[test]
+    fn bucket_table_narrows_to_the_right_block() {
+        let mut x = 0x2545_f491_u64;
+        let mut next = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        };
+        // Runs of varied lengths and palettes: many short blocks and a few long ones.
+        let mut values = Vec::new();
+        while values.len() < 60_000 {
+            let run = if next() % 8 == 0 { 2000 } else { 1 + next() % 40 } as usize;
+            let colors = 1 + next() % 6;
+            let base = (next() % 50) as u32 * 16;
+            for _ in 0..run {
+                values.push(base + (next() % colors) as u32);
+            }
+        }
+        for len in [1usize, 7, 1000, values.len()] {
+            let p = palette::compress(&values[..len]).unwrap();
+            let mut lut = Vec::new();
+            let shift = bucket_table(&p, &mut lut);
+            assert_eq!(lut.len() as u64, p.len.div_ceil(1 << shift) + 1, "len {len}");
+            for i in 0..p.len {
+                let j = (i >> shift) as usize;
+                let (mut lo, mut hi) = (lut[j] as usize, lut[j + 1] as usize + 1);
+                while hi - lo > 1 {
+                    let mid = (lo + hi) / 2;
+                    if DirEntry::start_of(&p.directory[mid]) <= i {
+                        lo = mid;
+                    } else {
+                        hi = mid;
+                    }
+                }
+                let want = p.directory.partition_point(|e| DirEntry::start_of(e) <= i) - 1;
+                assert_eq!(lo, want, "len {len}, index {i}");
+            }
+        }
+    }
+}
