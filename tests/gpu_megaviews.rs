@@ -219,6 +219,59 @@ fn queue_overflow_runs_several_passes_with_the_same_maps() {
     });
 }
 
+/// Maps spread over many small pages (the paging that lets a million views exceed one
+/// allocation) are the same maps, for MegaViews, ManyLoDs and brute force.
+#[test]
+fn map_pages_give_the_same_maps() {
+    gpu_test("map_pages_give_the_same_maps", |ctx| {
+        let pass = MegaViewsGpu::new(ctx)?;
+        let mut rng = Rng(6);
+        let levels = 5;
+        let s = scene(&mut rng, levels);
+        let vs = views(&mut rng, 300, levels);
+        let t = tree(&vs, levels);
+        let gs = GpuSceneTree::upload(ctx, &s)?;
+        let gv = GpuViews::upload(ctx, &t)?;
+        let flat = GpuViews::flat(ctx, &vs)?;
+        let one = GpuOptions::default();
+        // 7 maps per page.
+        let paged = GpuOptions {
+            max_map_page_bytes: 7 * 4 * map_texels(16) as u64,
+            ..one
+        };
+        let sort = |mut v: Vec<(u32, Vec<f32>)>| {
+            v.sort_by_key(|x| x.0);
+            v.into_iter().map(|(n, m)| (n, bits(&m))).collect::<Vec<_>>()
+        };
+        for method in [Method::MegaViews, Method::ManyLods] {
+            let g = if method == Method::MegaViews { &gv } else { &flat };
+            let mut a = pass.traverse_and_fuse(ctx, &gs, g, &one, method)?;
+            let mut b = pass.traverse_and_fuse(ctx, &gs, g, &paged, method)?;
+            assert!(
+                b.maps.per_page == 7 && b.maps_used > 3 * 7,
+                "{method:?}: {} maps",
+                b.maps_used
+            );
+            assert_eq!(a.iterations, b.iterations, "{method:?}");
+            assert_eq!(bits(&a.read_fused(ctx)?), bits(&b.read_fused(ctx)?), "{method:?}");
+            let nodes = if method == Method::MegaViews {
+                t.nodes.len()
+            } else {
+                vs.len()
+            } as u32;
+            assert_eq!(
+                sort(a.read_node_maps(ctx, nodes)?),
+                sort(b.read_node_maps(ctx, nodes)?),
+                "{method:?}"
+            );
+        }
+        let mut a = pass.brute_force(ctx, &gs, &flat, &one)?;
+        let mut b = pass.brute_force(ctx, &gs, &flat, &paged)?;
+        assert_eq!(bits(&a.read_fused(ctx)?), bits(&b.read_fused(ctx)?));
+        Ok(())
+    });
+}
+
 #[test]
 fn gpu_bad_options_are_errors() {
     gpu_test("gpu_bad_options_are_errors", |ctx| {

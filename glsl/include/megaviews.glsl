@@ -22,6 +22,12 @@ layout(buffer_reference, std430, buffer_reference_align = 8) buffer VwPairs { uv
 layout(buffer_reference, std430, buffer_reference_align = 16) buffer VwRenders { uvec4 r[]; };
 layout(buffer_reference, std430, buffer_reference_align = 4) buffer VwWords { uint w[]; };
 
+// The view nodes' maps in pages (src/passes/megaviews/map_pages.rs): slot s lives in page
+// s / per_page at word (s mod per_page) · texels; the table holds each page's address.
+layout(buffer_reference, std430, buffer_reference_align = 8) readonly buffer VwPages { uint64_t a[]; };
+VwWords vw_map(VwPages pages, uint per_page, uint slot) { return VwWords(pages.a[slot / per_page]); }
+uint vw_map_word(uint per_page, uint texels, uint slot, uint t) { return (slot % per_page) * texels + t; }
+
 // The frame's counters (one buffer; the indirect arguments live in it too).
 layout(buffer_reference, std430, buffer_reference_align = 16) buffer VwCounters {
     uint queue_count[2];

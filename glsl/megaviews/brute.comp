@@ -9,7 +9,7 @@ layout(local_size_x = 64) in;
 layout(push_constant) uniform Push {
     VwSceneNodes scene;
     VwViews views;      // caller order
-    VwWords maps;
+    VwPages maps;       // view j writes map slot j
     uint levels;
     uint res;
     uint first_leaf;    // leaves are the last nodes of the breadth-first array
@@ -17,7 +17,7 @@ layout(push_constant) uniform Push {
     uint view_begin;
     uint view_count;    // this batch
     uint texels;
-    uint pad;
+    uint per_page;
 } P;
 
 void main() {
@@ -39,5 +39,5 @@ void main() {
     precise float half_side = side * 0.5;
     uint m = vw_mv_splat_level(vw_mv_size(sc, half_side, pos, 0.0, P.res), P.res);
     uint texel = vw_mv_level_offset(P.res, m) + vw_mv_pixel(vs, P.res >> m);
-    atomicMin(P.maps.w[j * P.texels + texel], floatBitsToUint(len));
+    atomicMin(vw_map(P.maps, P.per_page, j).w[vw_map_word(P.per_page, P.texels, j, texel)], floatBitsToUint(len));
 }

@@ -14,14 +14,14 @@ layout(push_constant) uniform Push {
     VwWords order;      // sorted → caller index
     VwWords leaf_of;    // sorted → leaf node
     VwWords map_index;
-    VwWords maps;
+    VwPages maps;
     VwWords fused;      // caller order, level 0 only
     uint res;
     uint texels;
     uint views;
     uint mode;
     uint map_capacity;
-    uint pad;
+    uint per_page;
 } P;
 
 void main() {
@@ -32,7 +32,9 @@ void main() {
     uint p = k % level0;
     if (P.mode == 2u) {
         uint slot = P.map_index.w[i];
-        P.fused.w[i * level0 + p] = slot < P.map_capacity ? P.maps.w[slot * P.texels + p] : VW_EMPTY_BITS;
+        P.fused.w[i * level0 + p] = slot < P.map_capacity
+                                        ? vw_map(P.maps, P.per_page, slot).w[vw_map_word(P.per_page, P.texels, slot, p)]
+                                        : VW_EMPTY_BITS;
         return;
     }
     vec3 pos = P.sorted.v[i].pos_cos_phi.xyz;
@@ -42,7 +44,7 @@ void main() {
     while (node != VW_NONE) {
         uint slot = P.map_index.w[node];
         if (slot < P.map_capacity) {
-            float t = uintBitsToFloat(P.maps.w[slot * P.texels + p]);
+            float t = uintBitsToFloat(vw_map(P.maps, P.per_page, slot).w[vw_map_word(P.per_page, P.texels, slot, p)]);
             if (!isinf(t)) {
                 vec3 c = P.nodes.v[node].center_radius.xyz;
                 precise vec3 y = vec3(c.x + t * dir.x - pos.x, c.y + t * dir.y - pos.y, c.z + t * dir.z - pos.z);

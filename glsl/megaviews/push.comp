@@ -7,11 +7,11 @@ layout(local_size_x = 64) in;
 
 layout(push_constant) uniform Push {
     VwCounters counters;
-    VwWords maps;
+    VwPages maps;
     uint res;
     uint texels;   // per map slot
     uint slots;    // 0: the counters' map_count; else this many (brute force)
-    uint pad;
+    uint per_page;
 } P;
 
 void main() {
@@ -21,11 +21,12 @@ void main() {
     if (k >= slots * level0) return;
     uint slot = k / level0;
     uint p = k % level0;
-    uint base = slot * P.texels;
-    uint best = P.maps.w[base + p];
+    VwWords page = vw_map(P.maps, P.per_page, slot);
+    uint base = vw_map_word(P.per_page, P.texels, slot, 0u);
+    uint best = page.w[base + p];
     uint levels = findLSB(P.res) + 1u;
     for (uint m = 1u; m < levels; m++) {
-        best = min(best, P.maps.w[base + vw_mv_level_offset(P.res, m) + vw_mv_parent_pixel(p, P.res, m)]);
+        best = min(best, page.w[base + vw_mv_level_offset(P.res, m) + vw_mv_parent_pixel(p, P.res, m)]);
     }
-    P.maps.w[base + p] = best;
+    page.w[base + p] = best;
 }

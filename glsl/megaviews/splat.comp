@@ -9,9 +9,11 @@ layout(push_constant) uniform Push {
     VwRenders renders;
     VwCounters counters;
     VwWords map_index;
-    VwWords maps;
+    VwPages maps;
     uint texels; // per map slot
     uint map_capacity;
+    uint per_page;
+    uint pad;
 } P;
 
 void main() {
@@ -20,5 +22,6 @@ void main() {
     uvec4 r = P.renders.r[k];
     uint slot = P.map_index.w[r.x];
     if (slot >= P.map_capacity) return; // map overflow: reported by the counters
-    atomicMin(P.maps.w[slot * P.texels + r.y], r.z);
+    VwWords page = vw_map(P.maps, P.per_page, slot);
+    atomicMin(page.w[vw_map_word(P.per_page, P.texels, slot, r.y)], r.z);
 }

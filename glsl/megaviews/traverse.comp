@@ -18,7 +18,7 @@ layout(push_constant) uniform Push {
     VwRenders renders;
     VwCounters counters;
     VwWords map_index; // per view node: map slot, VW_NONE or VW_CLAIMED
-    VwWords maps;      // slots × texels, float bits
+    VwPages maps;      // map pages: slots × texels, float bits
     uint levels;
     uint res;
     float pixel;
@@ -27,6 +27,8 @@ layout(push_constant) uniform Push {
     uint parity;
     uint capacity;     // pairs per queue
     uint map_capacity; // slots
+    uint per_page;     // slots per map page
+    uint pad;
 } P;
 
 // Queue and render-list slots are reserved once per subgroup (subgroup scans), not once per
@@ -83,7 +85,9 @@ void main() {
                         c.map_overflow = 1u;
                     } else {
                         uint texels = vw_mv_level_offset(P.res, findLSB(P.res) + 1u);
-                        for (uint t = 0u; t < texels; t++) P.maps.w[slot * texels + t] = VW_EMPTY_BITS;
+                        VwWords page = vw_map(P.maps, P.per_page, slot);
+                        uint at = vw_map_word(P.per_page, texels, slot, 0u);
+                        for (uint t = 0u; t < texels; t++) page.w[at + t] = VW_EMPTY_BITS;
                         atomicExchange(P.map_index.w[pair.y], slot);
                     }
                 }

@@ -20,6 +20,7 @@ use crate::gpu::{
 };
 
 use super::gpu_view_tree::{GpuView, GpuViewNode, GpuViewTree, GpuViewTreeBuilder, ViewUploadError};
+use super::map_pages::MapPages;
 use super::paraboloid::map_texels;
 use super::scene_tree::SceneTree;
 use super::traverse::IterationCounts;
@@ -222,8 +223,12 @@ pub struct GpuOptions {
     pub cull: bool,
     /// Pair queue memory (two queues and the render list).
     pub max_queue_bytes: u64,
-    /// Map memory (slots × all mip levels).
+    /// Map memory (slots × all mip levels), in pages of at most the device's largest
+    /// allocation.
     pub max_map_bytes: u64,
+    /// A smaller map page than the device's largest allocation (0: that limit), e.g. to
+    /// check paging on small problems.
+    pub max_map_page_bytes: u64,
     /// Fusion rule of MegaViews (0: the seed's deepest value, 1: nearest corrected value).
     pub min_depth_fusion: bool,
 }
@@ -236,6 +241,7 @@ impl Default for GpuOptions {
             cull: true,
             max_queue_bytes: 256 << 20,
             max_map_bytes: 8 << 30,
+            max_map_page_bytes: 0,
             min_depth_fusion: false,
         }
     }
@@ -257,7 +263,7 @@ pub struct MemoryReport {
 pub struct GpuFrame {
     pub fused: Buffer,
     /// The node maps (slot × all mip levels, after the push) and the map index per view node.
-    pub maps: Buffer,
+    pub maps: MapPages,
     pub map_index: Buffer,
     pub maps_used: u32,
     pub iterations: Vec<IterationCounts>,
@@ -289,6 +295,7 @@ struct TraversePush {
     renders: u64,
     counters: u64,
     map_index: u64,
+    /// The map pages' table (`VwPages`).
     maps: u64,
     levels: u32,
     res: u32,
@@ -298,8 +305,10 @@ struct TraversePush {
     parity: u32,
     capacity: u32,
     map_capacity: u32,
+    per_page: u32,
+    pad: u32,
 }
-const _: () = assert!(std::mem::size_of::<TraversePush>() == 96);
+const _: () = assert!(std::mem::size_of::<TraversePush>() == 104);
 
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
@@ -310,6 +319,8 @@ struct SplatPush {
     maps: u64,
     texels: u32,
     map_capacity: u32,
+    per_page: u32,
+    pad: u32,
 }
 
 #[repr(C)]
@@ -320,7 +331,7 @@ struct PushPush {
     res: u32,
     texels: u32,
     slots: u32,
-    pad: u32,
+    per_page: u32,
 }
 
 #[repr(C)]
@@ -338,7 +349,7 @@ struct FusePush {
     views: u32,
     mode: u32,
     map_capacity: u32,
-    pad: u32,
+    per_page: u32,
 }
 const _: () = assert!(std::mem::size_of::<FusePush>() == 80);
 
@@ -355,7 +366,7 @@ struct BrutePush {
     view_begin: u32,
     view_count: u32,
     texels: u32,
-    pad: u32,
+    per_page: u32,
 }
 
 /// Compute → compute/indirect dependency between the traversal's dispatches.
@@ -369,6 +380,35 @@ const RW: Scope = Scope::new(
             | vk::AccessFlags2::INDIRECT_COMMAND_READ.as_raw(),
     ),
 );
+/// The device's largest allocation (no limit when it reports none).
+fn max_allocation(ctx: &GpuContext) -> u64 {
+    match ctx.info().max_memory_allocation_size {
+        0 => u64::MAX,
+        m => m,
+    }
+}
+
+/// The largest map page: the device's largest allocation, or less when the options say so.
+fn map_page_bytes(ctx: &GpuContext, opts: &GpuOptions) -> u64 {
+    match opts.max_map_page_bytes {
+        0 => max_allocation(ctx),
+        b => b.min(max_allocation(ctx)),
+    }
+}
+
+/// The fused maps (2·R² f32 per view) are one allocation.
+fn fused_buffer(ctx: &GpuContext, name: &str, level0: u64, views: u32) -> GpuResult<Buffer> {
+    let bytes = 4 * level0 * views as u64;
+    if bytes > max_allocation(ctx) {
+        return Err(GpuError::Invalid(format!(
+            "the fused maps of {views} views need {bytes} bytes, more than {}'s largest allocation ({}); use fewer views or a smaller --view-res",
+            ctx.info().name,
+            max_allocation(ctx)
+        )));
+    }
+    storage(ctx, name, bytes)
+}
+
 fn addr(b: &Buffer) -> u64 {
     b.address.expect("storage buffers have a device address")
 }
@@ -492,14 +532,10 @@ impl MegaViewsGpu {
                 64 * BYTES_PER_PAIR
             )));
         }
-        // One allocation holds every map: at most the device's maxMemoryAllocationSize.
-        let max_alloc = match ctx.info().max_memory_allocation_size {
-            0 => u64::MAX,
-            m => m,
-        };
+        // The maps are paged: --max-map-mb bounds them, each page the largest allocation.
         let map_capacity = views
             .node_capacity
-            .min((opts.max_map_bytes.min(max_alloc) / (4 * texels)).min(u32::MAX as u64) as u32)
+            .min((opts.max_map_bytes / (4 * texels)).min(u32::MAX as u64) as u32)
             .max(1);
         let mut q = Queues {
             queues: [
@@ -510,9 +546,16 @@ impl MegaViewsGpu {
             counters: storage(ctx, "megaviews counters", COUNTERS_BYTES)?,
         };
         let map_index = storage(ctx, "megaviews map index", 4 * views.node_capacity as u64)?;
-        let maps = storage(ctx, "megaviews maps", 4 * texels * map_capacity as u64)?;
+        let maps = MapPages::new(
+            ctx,
+            "megaviews maps",
+            map_capacity,
+            texels as u32,
+            map_page_bytes(ctx, opts),
+        )?;
+        let per_page = maps.per_page;
         let level0 = 2 * (res * res) as u64;
-        let fused = storage(ctx, "megaviews fused maps", 4 * level0 * views.views as u64)?;
+        let fused = fused_buffer(ctx, "megaviews fused maps", level0, views.views)?;
         let iterations_max = scene.levels + views.depth + 2;
         if iterations_max > MAX_ITERS {
             return Err(GpuError::Invalid(format!(
@@ -564,7 +607,7 @@ impl MegaViewsGpu {
                             renders: addr(&q.renders),
                             counters: addr(&q.counters),
                             map_index: addr(&map_index),
-                            maps: addr(&maps),
+                            maps: maps.table_address(),
                             levels: scene.levels,
                             res,
                             pixel: opts.pixel,
@@ -573,6 +616,8 @@ impl MegaViewsGpu {
                             parity,
                             capacity,
                             map_capacity,
+                            per_page,
+                            pad: 0,
                         },
                     );
                     unsafe { ctx.device().cmd_dispatch_indirect(cmd, q.counters.raw, 32) };
@@ -585,9 +630,11 @@ impl MegaViewsGpu {
                             renders: addr(&q.renders),
                             counters: addr(&q.counters),
                             map_index: addr(&map_index),
-                            maps: addr(&maps),
+                            maps: maps.table_address(),
                             texels: texels as u32,
                             map_capacity,
+                            per_page,
+                            pad: 0,
                         },
                     );
                     unsafe { ctx.device().cmd_dispatch_indirect(cmd, q.counters.raw, 48) };
@@ -600,8 +647,9 @@ impl MegaViewsGpu {
             let (overflow, overflow_iter, map_overflow) = (c[3], c[4], c[6]);
             if map_overflow != 0 {
                 return Err(GpuError::Invalid(format!(
-                    "the view nodes that receive renderings need more than {map_capacity} maps ({} bytes each): raise the map memory (--max-map-mb) if the device's {max_alloc}-byte allocation limit allows, or use fewer views",
-                    4 * texels
+                    "the view nodes that receive renderings need more than {map_capacity} maps ({} bytes each, {} MiB allowed): raise the map memory (--max-map-mb) or use fewer views",
+                    4 * texels,
+                    opts.max_map_bytes >> 20
                 )));
             }
             let keep_until = if overflow != 0 { overflow_iter } else { iterations_max };
@@ -641,11 +689,11 @@ impl MegaViewsGpu {
                 cmd,
                 &PushPush {
                     counters: addr(&q.counters),
-                    maps: addr(&maps),
+                    maps: maps.table_address(),
                     res,
                     texels: texels as u32,
                     slots: 0,
-                    pad: 0,
+                    per_page,
                 },
             );
             unsafe { ctx.device().cmd_dispatch_indirect(cmd, q.counters.raw, 64) };
@@ -665,14 +713,14 @@ impl MegaViewsGpu {
                 order: views.order,
                 leaf_of: views.leaf_of,
                 map_index: addr(&map_index),
-                maps: addr(&maps),
+                maps: maps.table_address(),
                 fused: addr(&fused),
                 res,
                 texels: texels as u32,
                 views: views.views,
                 mode,
                 map_capacity,
-                pad: 0,
+                per_page,
             };
             self.dispatch(ctx, cmd, &self.fuse, &push, views.views as u64 * level0);
             Ok(())
@@ -716,17 +764,15 @@ impl MegaViewsGpu {
                 opts.max_map_bytes
             )));
         }
-        let maps = storage(ctx, "brute force maps", need)?;
+        let maps = MapPages::new(ctx, "brute force maps", n, texels as u32, map_page_bytes(ctx, opts))?;
+        let per_page = maps.per_page;
         let identity: Vec<u32> = (0..n).collect();
         let map_index = ctx.buffer_from("brute force map index", vk::BufferUsageFlags::STORAGE_BUFFER, &identity)?;
         let level0 = 2 * (res * res) as u64;
-        let fused = storage(ctx, "brute force fused maps", 4 * level0 * n as u64)?;
+        let fused = fused_buffer(ctx, "brute force fused maps", level0, n)?;
         let t = Instant::now();
         ctx.one_shot(|cmd| {
-            unsafe {
-                ctx.device()
-                    .cmd_fill_buffer(cmd, maps.raw, 0, vk::WHOLE_SIZE, 0x7F80_0000)
-            };
+            maps.record_fill(ctx, cmd, 0x7F80_0000);
             barrier(ctx.device(), cmd, Scope::TRANSFER_WRITE, RW);
             Ok(())
         })?;
@@ -747,7 +793,7 @@ impl MegaViewsGpu {
                         &BrutePush {
                             scene: addr(&scene.nodes),
                             views: views.sorted,
-                            maps: addr(&maps),
+                            maps: maps.table_address(),
                             levels: scene.levels,
                             res,
                             first_leaf: scene.first_leaf + l0,
@@ -755,7 +801,7 @@ impl MegaViewsGpu {
                             view_begin: v0,
                             view_count: vc,
                             texels: texels as u32,
-                            pad: 0,
+                            per_page,
                         },
                     );
                     unsafe { ctx.device().cmd_dispatch(cmd, lc.div_ceil(GROUP), vc, 1) };
@@ -770,11 +816,11 @@ impl MegaViewsGpu {
         ctx.one_shot(|cmd| {
             let push = PushPush {
                 counters: 0,
-                maps: addr(&maps),
+                maps: maps.table_address(),
                 res,
                 texels: texels as u32,
                 slots: n,
-                pad: 0,
+                per_page,
             };
             self.dispatch(ctx, cmd, &self.push, &push, n as u64 * level0);
             barrier(ctx.device(), cmd, RW, RW);
@@ -784,14 +830,14 @@ impl MegaViewsGpu {
                 order: views.order,
                 leaf_of: views.leaf_of,
                 map_index: addr(&map_index),
-                maps: addr(&maps),
+                maps: maps.table_address(),
                 fused: addr(&fused),
                 res,
                 texels: texels as u32,
                 views: n,
                 mode: 2,
                 map_capacity: n,
-                pad: 0,
+                per_page,
             };
             self.dispatch(ctx, cmd, &self.fuse, &push, n as u64 * level0);
             Ok(())
@@ -844,7 +890,7 @@ impl GpuFrame {
     pub fn read_node_maps(&mut self, ctx: &GpuContext, nodes: u32) -> GpuResult<Vec<(u32, Vec<f32>)>> {
         let index: Vec<u32> = ctx.readback(&mut self.map_index, 0, nodes as usize)?;
         let texels = map_texels(self.res);
-        let all: Vec<f32> = ctx.readback(&mut self.maps, 0, self.maps_used as usize * texels)?;
+        let all: Vec<f32> = self.maps.read(ctx, self.maps_used)?;
         Ok(index
             .iter()
             .enumerate()

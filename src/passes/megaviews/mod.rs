@@ -22,6 +22,7 @@ pub mod exact;
 pub mod fusion;
 pub mod gpu;
 pub mod gpu_view_tree;
+pub mod map_pages;
 pub mod octree;
 pub mod paraboloid;
 pub mod scene_tree;

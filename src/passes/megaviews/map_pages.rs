@@ -1,0 +1,97 @@
+//! The view nodes' maps in pages: each page is one allocation of at most the device's
+//! maxMemoryAllocationSize (2 GiB on lavapipe), so the maps of a frame are bounded by the map
+//! memory the caller allows (`--max-map-mb`), not by the largest single allocation — a
+//! million views need more than one. The shaders find slot s in page s / per_page, at word
+//! (s mod per_page) · texels (glsl/include/megaviews.glsl `vw_map`).
+
+use crate::gpu::{Buffer, GpuContext, GpuError, GpuResult, MemoryLocation, vk};
+
+pub struct MapPages {
+    pages: Vec<Buffer>,
+    /// The device address of every page (u64 each), what the shaders read.
+    table: Buffer,
+    /// Map slots per page.
+    pub per_page: u32,
+    /// Slots in all pages.
+    pub slots: u32,
+    /// u32 words per slot (every mip level).
+    pub texels: u32,
+}
+
+impl MapPages {
+    /// Pages for `slots` maps of `texels` words, each page at most `max_page_bytes`.
+    pub fn new(ctx: &GpuContext, name: &str, slots: u32, texels: u32, max_page_bytes: u64) -> GpuResult<Self> {
+        let slot_bytes = 4 * texels.max(1) as u64;
+        let per_page = (max_page_bytes / slot_bytes).min(u32::MAX as u64) as u32;
+        if per_page == 0 {
+            return Err(GpuError::Invalid(format!(
+                "one map of {slot_bytes} bytes exceeds the {max_page_bytes}-byte allocation limit"
+            )));
+        }
+        let slots = slots.max(1);
+        let count = slots.div_ceil(per_page);
+        let mut pages = Vec::with_capacity(count as usize);
+        for p in 0..count {
+            let n = per_page.min(slots - p * per_page) as u64;
+            pages.push(Buffer::new(
+                ctx,
+                &format!("{name} page {p}"),
+                n * slot_bytes,
+                vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::TRANSFER_DST,
+                MemoryLocation::GpuOnly,
+            )?);
+        }
+        let addresses = pages
+            .iter()
+            .map(|b| {
+                b.address
+                    .ok_or_else(|| GpuError::Invalid(format!("{} has no device address", b.name())))
+            })
+            .collect::<GpuResult<Vec<u64>>>()?;
+        let table = ctx.buffer_from(
+            &format!("{name} page table"),
+            vk::BufferUsageFlags::STORAGE_BUFFER,
+            &addresses,
+        )?;
+        Ok(Self {
+            pages,
+            table,
+            per_page,
+            slots,
+            texels,
+        })
+    }
+
+    /// The page table's device address (the shaders' `VwPages`).
+    pub fn table_address(&self) -> u64 {
+        self.table.address.unwrap_or(0)
+    }
+
+    /// Bytes of all pages.
+    pub fn bytes(&self) -> u64 {
+        self.pages.iter().map(|p| p.size).sum()
+    }
+
+    /// Records filling every word of every page with `value`.
+    pub fn record_fill(&self, ctx: &GpuContext, cmd: vk::CommandBuffer, value: u32) {
+        for p in &self.pages {
+            unsafe { ctx.device().cmd_fill_buffer(cmd, p.raw, 0, vk::WHOLE_SIZE, value) };
+        }
+    }
+
+    /// The first `slots` maps, slot after slot (after all submitted work).
+    pub fn read(&mut self, ctx: &GpuContext, slots: u32) -> GpuResult<Vec<f32>> {
+        let slots = slots.min(self.slots);
+        let mut out = Vec::with_capacity(slots as usize * self.texels as usize);
+        let mut left = slots;
+        for p in self.pages.iter_mut() {
+            if left == 0 {
+                break;
+            }
+            let n = left.min(self.per_page);
+            out.extend(ctx.readback::<f32>(p, 0, n as usize * self.texels as usize)?);
+            left -= n;
+        }
+        Ok(out)
+    }
+}
