@@ -19,20 +19,22 @@ use crate::gpu::{
     MemoryLocation, Specialization, Timing, shaders, vk,
 };
 
-/// One attribute array as the shader sees it (`VwAttr` in glsl/include/dag_attributes.glsl).
+/// One attribute array as the shaders see it (`VwAttr` in glsl/include/dag_attributes.glsl;
+/// also the radiosity passes' plain arrays, mode 0).
 #[repr(C)]
-#[derive(Clone, Copy, Default, bytemuck::Pod, bytemuck::Zeroable)]
-struct AttrDesc {
-    addr: u64,
-    mode: u32,
-    c: u32,
-    mat_off: u32,
-    pal_off: u32,
-    dir_off: u32,
-    bits_off: u32,
-    dir_count: u32,
-    lut_off: u32,
-    len: u64,
+#[derive(Clone, Copy, Default, Debug, bytemuck::Pod, bytemuck::Zeroable)]
+pub(crate) struct AttrDesc {
+    pub addr: u64,
+    /// Bits 0..7: 0 plain, 1 palette, 2 absent; bits 8..15: the bucket table's shift.
+    pub mode: u32,
+    pub c: u32,
+    pub mat_off: u32,
+    pub pal_off: u32,
+    pub dir_off: u32,
+    pub bits_off: u32,
+    pub dir_count: u32,
+    pub lut_off: u32,
+    pub len: u64,
 }
 const _: () = assert!(std::mem::size_of::<AttrDesc>() == 48);
 

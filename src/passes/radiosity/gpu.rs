@@ -12,23 +12,7 @@ use crate::gpu::{Buffer, GpuContext, GpuError, GpuResult, MemoryLocation, shader
 use crate::passes::shafts::gpu_util::Kernel;
 
 use super::RadiosityError;
-
-/// One plain attribute array (`VwAttr` of glsl/include/dag_attributes.glsl, mode 0).
-#[repr(C)]
-#[derive(Clone, Copy, Default, Debug, bytemuck::Pod, bytemuck::Zeroable)]
-pub(crate) struct AttrDesc {
-    pub addr: u64,
-    pub mode: u32,
-    pub c: u32,
-    pub mat_off: u32,
-    pub pal_off: u32,
-    pub dir_off: u32,
-    pub bits_off: u32,
-    pub dir_count: u32,
-    pub lut_off: u32,
-    pub len: u64,
-}
-const _: () = assert!(std::mem::size_of::<AttrDesc>() == 48);
+use crate::passes::dag_raycast::AttrDesc;
 
 /// `RtDag` of glsl/radiosity/common.glsl.
 #[repr(C)]
