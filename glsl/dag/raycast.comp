@@ -68,21 +68,9 @@ float direct(vec3 p, vec3 n) {
     return d;
 }
 
-// Twin of trace::sample.
-float vw_rand(uint pixel, uint s, uint dim) {
-    uint h = vw_hash32((pixel * 0x9e3779b9u) ^ vw_hash32(s * 2u + dim));
-    return float(h >> 8u) / 16777216.0;
-}
-
+// Twin of trace::hemisphere.
 vec3 hemisphere(vec3 n, uint pixel, uint s, uint count) {
-    float u1 = (float(s) + vw_rand(pixel, s, 0u)) / float(count);
-    float u2 = vw_rand(pixel, s, 1u);
-    float r = sqrt(u1);
-    float phi = 6.2831853071795864 * u2;
-    vec3 a = abs(n.x) > 0.5 ? vec3(0.0, 1.0, 0.0) : vec3(1.0, 0.0, 0.0);
-    vec3 t = normalize(cross(a, n));
-    vec3 b = cross(n, t);
-    return t * (r * cos(phi)) + b * (r * sin(phi)) + n * sqrt(max(1.0 - u1, 0.0));
+    return vw_cosine_dir(n, (float(s) + vw_sample(pixel, s, 0u)) / float(count), vw_sample(pixel, s, 1u));
 }
 
 void surface(VwHit h, out vec3 albedo, out vec3 n, out float refl) {

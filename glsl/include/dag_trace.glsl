@@ -11,6 +11,7 @@
 #define VW_DAG_TRACE_GLSL
 
 #include "dag_geometry.glsl"
+#include "hash.glsl"
 
 #ifndef VW_TRACE_LAYOUT
 #define VW_TRACE_LAYOUT 0u
@@ -32,6 +33,22 @@ void vw_slab(vec3 o, vec3 inv, vec3 lo, vec3 hi, out float tin, out float tout) 
     vec3 mx = max(t0, t1);
     tin = max(max(mn.x, mn.y), mn.z);
     tout = min(min(mx.x, mx.y), mx.z);
+}
+
+// Twin of trace::sample: a deterministic value in [0, 1) for (key, sample, dimension).
+float vw_sample(uint key, uint s, uint dim) {
+    uint h = vw_hash32((key * 0x9e3779b9u) ^ vw_hash32(s * 2u + dim));
+    return float(h >> 8u) / 16777216.0;
+}
+
+// Twin of trace::cosine_dir: cosine-weighted direction around unit n from (u1, u2).
+vec3 vw_cosine_dir(vec3 n, float u1, float u2) {
+    float r = sqrt(u1);
+    float phi = 6.2831853071795864 * u2;
+    vec3 a = abs(n.x) > 0.5 ? vec3(0.0, 1.0, 0.0) : vec3(1.0, 0.0, 0.0);
+    vec3 t = normalize(cross(a, n));
+    vec3 b = cross(n, t);
+    return t * (r * cos(phi)) + b * (r * sin(phi)) + n * sqrt(max(1.0 - u1, 0.0));
 }
 
 float vw_safe(float d) { return abs(d) < 1e-20 ? (d < 0.0 ? -1e-20 : 1e-20) : d; }

@@ -1,8 +1,8 @@
 // Shared by the radiosity and particle passes (src/passes/radiosity): the structs of
 // src/passes/radiosity/{vpl,gather}.rs, the DAG ray descent of glsl/include/dag_trace.glsl
-// without level of detail (for the plain-attribute encoded DAG of GiScene), and twins of the
-// CPU helpers (trace::sample, vpl::cosine_dir, paraboloid::direction_to_pixel,
-// gather::culled, gather::visible). Everything is in grid units.
+// without level of detail (for the plain-attribute encoded DAG of GiScene) with its sampling
+// twins, and twins of the CPU helpers paraboloid::direction_to_pixel, gather::culled and
+// gather::visible. Everything is in grid units.
 #ifndef VW_RADIOSITY_COMMON_GLSL
 #define VW_RADIOSITY_COMMON_GLSL
 
@@ -78,22 +78,6 @@ VwHit rt_trace(RtDag g, vec3 o, vec3 dir) { return vw_trace(g.header, g.words, g
 void rt_surface(RtDag g, uint64_t index, out vec3 albedo, out vec3 n) {
     albedo = vw_unpack_color(vw_attr_get(g.color, index));
     n = vw_unpack_normal(vw_attr_get(g.normal, index));
-}
-
-// Twin of trace::sample.
-float rt_sample(uint key, uint s, uint dim) {
-    uint h = vw_hash32((key * 0x9e3779b9u) ^ vw_hash32(s * 2u + dim));
-    return float(h >> 8u) / 16777216.0;
-}
-
-// Twin of vpl::cosine_dir.
-vec3 rt_cosine_dir(vec3 n, float u1, float u2) {
-    float r = sqrt(u1);
-    float phi = 6.2831853071795864 * u2;
-    vec3 a = abs(n.x) > 0.5 ? vec3(0.0, 1.0, 0.0) : vec3(1.0, 0.0, 0.0);
-    vec3 t = normalize(cross(a, n));
-    vec3 b = cross(n, t);
-    return t * (r * cos(phi)) + b * (r * sin(phi)) + n * sqrt(max(1.0 - u1, 0.0));
 }
 
 // Twin of paraboloid::direction_to_pixel: hemisphere·R² + j·R + i, front = +x.

@@ -58,7 +58,7 @@ bool keep(RtBounds b) {
 }
 
 uint target(uint key, uint s, uint c) {
-    return min(uint(((float(s) + rt_sample(key, s, 0u)) / float(P.samples)) * float(c)), c - 1u);
+    return min(uint(((float(s) + vw_sample(key, s, 0u)) / float(P.samples)) * float(c)), c - 1u);
 }
 
 void main() {

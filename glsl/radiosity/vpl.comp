@@ -45,8 +45,8 @@ void main() {
     uint n_out = 0u;
     if (i < P.side && j < P.side) {
         uint key = slot ^ P.seed_mix;
-        float ju = rt_sample(key, 0u, 0u);
-        float jv = rt_sample(key, 0u, 1u);
+        float ju = vw_sample(key, 0u, 0u);
+        float jv = vw_sample(key, 0u, 1u);
         vec3 o = P.corner.xyz + P.du.xyz * (float(i) + ju) + P.dv.xyz * (float(j) + jv);
         vec3 d = P.dir.xyz;
         vec3 radiance = P.flux.xyz;
@@ -71,7 +71,7 @@ void main() {
             slots.v[slot * P.bounces + b] = v;
             n_out++;
             o = o + d * (h.t - 1e-3);
-            d = rt_cosine_dir(n, rt_sample(key, b + 1u, 0u), rt_sample(key, b + 1u, 1u));
+            d = vw_cosine_dir(n, vw_sample(key, b + 1u, 0u), vw_sample(key, b + 1u, 1u));
         }
     }
     counts.u[slot] = n_out;

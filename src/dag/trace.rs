@@ -169,8 +169,8 @@ pub struct TraceImage {
     pub hits: Vec<Option<RayHit>>,
 }
 
-/// Deterministic sample in [0, 1) for (pixel, sample, dimension); twin of `vw_rand` in
-/// glsl/dag/raycast.comp, so CPU and GPU draw the same sequence.
+/// Deterministic sample in [0, 1) for (pixel, sample, dimension); twin of `vw_sample` in
+/// glsl/include/dag_trace.glsl, so CPU and GPU draw the same sequence.
 pub fn sample(pixel: u32, s: u32, dim: u32) -> f32 {
     let h =
         crate::hash::hash32(pixel.wrapping_mul(0x9e37_79b9) ^ crate::hash::hash32(s.wrapping_mul(2).wrapping_add(dim)));
@@ -180,7 +180,12 @@ pub fn sample(pixel: u32, s: u32, dim: u32) -> f32 {
 /// Cosine-weighted direction around `n` for stratum `s` of `count`.
 pub fn hemisphere(n: Vec3, pixel: u32, s: u32, count: u32) -> Vec3 {
     let u1 = (s as f32 + sample(pixel, s, 0)) / count as f32;
-    let u2 = sample(pixel, s, 1);
+    cosine_dir(n, u1, sample(pixel, s, 1))
+}
+
+/// Cosine-weighted direction around unit `n` from (u1, u2) ∈ [0, 1)²; twin of
+/// `vw_cosine_dir` in glsl/include/dag_trace.glsl.
+pub fn cosine_dir(n: Vec3, u1: f32, u2: f32) -> Vec3 {
     let r = u1.sqrt();
     let phi = std::f32::consts::TAU * u2;
     let a = if n.x.abs() > 0.5 { Vec3::Y } else { Vec3::X };

@@ -8,7 +8,7 @@ use glam::{UVec3, Vec3};
 use super::{MAX_VIEWS, RadiosityError, bad, non_negative};
 use crate::dag::Dag;
 use crate::dag::attr::{unpack_color, unpack_normal};
-use crate::dag::trace::sample;
+use crate::dag::trace::{cosine_dir, sample};
 use crate::passes::megaviews::View;
 
 /// A directional light: unit direction towards it and the irradiance (linear RGB) it gives
@@ -259,17 +259,6 @@ pub fn light_frame(dag: &Dag, opts: &VplOptions) -> Result<LightFrame, Radiosity
 pub fn slot_cell(slot: u32, tiles_x: u32) -> (u32, u32) {
     let (tile, w) = (slot >> 6, slot & 63);
     ((tile % tiles_x) * 8 + (w & 7), (tile / tiles_x) * 8 + (w >> 3))
-}
-
-/// Cosine-weighted direction around unit `n` from (u1, u2) ∈ [0, 1)²; the same formula as
-/// [`crate::dag::trace::hemisphere`].
-pub fn cosine_dir(n: Vec3, u1: f32, u2: f32) -> Vec3 {
-    let r = u1.sqrt();
-    let phi = std::f32::consts::TAU * u2;
-    let a = if n.x.abs() > 0.5 { Vec3::Y } else { Vec3::X };
-    let t = a.cross(n).normalize();
-    let b = n.cross(t);
-    t * (r * phi.cos()) + b * (r * phi.sin()) + n * (1.0 - u1).max(0.0).sqrt()
 }
 
 /// Albedo (linear) and unit normal of attribute `index`.
