@@ -71,6 +71,27 @@ fn views(rng: &mut Rng, count: usize, levels: u32) -> Vec<View> {
         .collect()
 }
 
+/// VPL-like views: hemispheres half a voxel off the floor and the far wall, facing away from
+/// them (the surface under each is on its horizon plane: only the leaf-box test culls it).
+fn surface_views(rng: &mut Rng, count: usize, levels: u32) -> Vec<View> {
+    let n = (1u32 << levels) as f32;
+    (0..count)
+        .map(|i| {
+            let p = rng.v3(0.5, n - 0.5);
+            let (pos, dir) = if i % 2 == 0 {
+                (Vec3::new(p.x, 1.5, p.z), Vec3::Y)
+            } else {
+                (Vec3::new(p.x, p.y.max(1.5), n - 1.5), -Vec3::Z)
+            };
+            View {
+                pos,
+                dir,
+                phi: std::f32::consts::FRAC_PI_2,
+            }
+        })
+        .collect()
+}
+
 fn tree(views: &[View], levels: u32) -> ViewTree {
     ViewTree::new(views, levels).unwrap()
 }
@@ -84,10 +105,14 @@ fn gpu_traversal_equals_cpu_traversal() {
     gpu_test("gpu_traversal_equals_cpu_traversal", |ctx| {
         let pass = MegaViewsGpu::new(ctx)?;
         let builder = GpuViewTreeBuilder::new(ctx)?;
-        for (seed, levels, count) in [(1u64, 5u32, 300usize), (2, 6, 1000)] {
+        for (seed, levels, count) in [(1u64, 5u32, 300usize), (2, 6, 1000), (3, 5, 400)] {
             let mut rng = Rng(seed);
             let s = scene(&mut rng, levels);
-            let vs = views(&mut rng, count, levels);
+            let vs = if seed == 3 {
+                surface_views(&mut rng, count, levels)
+            } else {
+                views(&mut rng, count, levels)
+            };
             let t = tree(&vs, levels);
             let cpu = megaviews(&s, &t, &TraversalOptions::default())?;
             let gs = GpuSceneTree::upload(ctx, &s)?;

@@ -13,6 +13,8 @@ const uint VW_MAX_ITERS = 64u;
 // Scene node (16 B): x = cell x | cell y << 16, y = cell z | level << 16 | child mask << 24,
 // z = first child, w = average color (RGBA8).
 layout(buffer_reference, std430, buffer_reference_align = 16) readonly buffer VwSceneNodes { uvec4 n[]; };
+// Per scene node, the box of its leaves (vw_scene_box).
+layout(buffer_reference, std430, buffer_reference_align = 8) readonly buffer VwSceneBoxes { uvec2 b[]; };
 
 // VwView, VwViewNode and their buffer references: the layouts the view-tree build writes.
 #include "megaviews_views.glsl"
@@ -74,21 +76,62 @@ float vw_sin_of(float c) {
     return s;
 }
 
-// exact::cull
-bool vw_mv_cull(vec3 sc, float sr, vec3 vc, float vr, vec3 n, float cos_theta, float cos_phi) {
-    precise vec3 vs = vw_sub3(sc, vc);
-    precise float len2 = vw_dot3(vs, vs);
-    precise float len = sqrt(len2);
-    if (len == 0.0) return false;
+// exact::cone: (sin ψ, cos ψ) of ψ = θ + φ; false when ψ ≥ π (every direction).
+bool vw_mv_cone(float cos_theta, float cos_phi, out float s_psi, out float c_psi) {
+    s_psi = 0.0;
+    c_psi = -1.0;
     if (cos_phi <= -cos_theta) return false;
     precise float st = vw_sin_of(cos_theta);
     precise float sp = vw_sin_of(cos_phi);
-    precise float s_psi = st * cos_phi + cos_theta * sp;
-    precise float c_psi = cos_theta * cos_phi - st * sp;
+    precise float s = st * cos_phi + cos_theta * sp;
+    precise float c = cos_theta * cos_phi - st * sp;
+    s_psi = s;
+    c_psi = c;
+    return true;
+}
+
+// exact::outside_cone
+bool vw_mv_outside_cone(vec3 vs, vec3 n, float s_psi, float c_psi, float margin) {
+    precise float len2 = vw_dot3(vs, vs);
+    precise float len = sqrt(len2);
+    if (len == 0.0) return false;
     precise float nd = vw_dot3(n, vs);
     precise float fs = sqrt(max(len2 - nd * nd, 0.0)) * c_psi - nd * s_psi;
-    precise float margin = sr + vr + 1e-4 * max(len, 1.0);
-    return nd < len * c_psi && fs > margin;
+    precise float m = margin + 1e-4 * max(len, 1.0);
+    return nd < len * c_psi && fs > m;
+}
+
+// exact::cull
+bool vw_mv_cull(vec3 sc, float sr, vec3 vc, float vr, vec3 n, float cos_theta, float cos_phi) {
+    float s_psi, c_psi;
+    if (!vw_mv_cone(cos_theta, cos_phi, s_psi, c_psi)) return false;
+    precise float margin = sr + vr;
+    return vw_mv_outside_cone(vw_sub3(sc, vc), n, s_psi, c_psi, margin);
+}
+
+// exact::cull_box: every corner of the leaves' box [lo, hi] outside the cone by more than vr
+// (only for ψ ≥ π/2, where the outside is convex).
+bool vw_mv_cull_box(vec3 lo, vec3 hi, vec3 vc, float vr, vec3 n, float cos_theta, float cos_phi) {
+    float s_psi, c_psi;
+    if (!vw_mv_cone(cos_theta, cos_phi, s_psi, c_psi) || c_psi > 0.0) return false;
+    uint k0 = (n.x >= 0.0 ? 1u : 0u) | (n.y >= 0.0 ? 2u : 0u) | (n.z >= 0.0 ? 4u : 0u);
+    for (uint j = 0u; j < 8u; j++) {
+        uint k = j ^ k0;
+        vec3 corner = vec3((k & 1u) == 0u ? lo.x : hi.x, (k & 2u) == 0u ? lo.y : hi.y, (k & 4u) == 0u ? lo.z : hi.z);
+        if (!vw_mv_outside_cone(vw_sub3(corner, vc), n, s_psi, c_psi, vr)) return false;
+    }
+    return true;
+}
+
+// The leaves' box of a scene node (pack_boxes): per axis 10-bit offsets of lo from the cell's
+// low corner (x) and of hi from its high corner (y).
+void vw_scene_box(uvec4 n, uvec2 b, float side, out vec3 lo, out vec3 hi) {
+    uvec3 cell = uvec3(n.x & 0xFFFFu, n.x >> 16, n.y & 0xFFFFu);
+    uvec3 s = uvec3(uint(side));
+    uvec3 l = cell * s + uvec3(b.x & 0x3FFu, (b.x >> 10) & 0x3FFu, b.x >> 20);
+    uvec3 h = (cell + 1u) * s - uvec3(b.y & 0x3FFu, (b.y >> 10) & 0x3FFu, b.y >> 20);
+    lo = vec3(l);
+    hi = vec3(h);
 }
 
 // exact::projected_size

@@ -12,6 +12,7 @@ layout(local_size_x = 64) in;
 
 layout(push_constant) uniform Push {
     VwSceneNodes scene;
+    VwSceneBoxes boxes;
     VwViewNodes views;
     VwPairs queue_in;
     VwPairs queue_out;
@@ -59,7 +60,18 @@ void main() {
         uint vmask = v.mask_level & 0xFFu;
         // traverse::is_point: a view node of radius 0 renders like a leaf.
         bool vpoint = vmask == 0u || vr == 0.0;
-        if (P.cull != 0u && vw_mv_cull(sc, sr, vc, vr, v.normal_cos_theta.xyz, v.normal_cos_theta.w, v.cos_phi)) {
+        bool culled = false;
+        if (P.cull != 0u) {
+            vec3 n = v.normal_cos_theta.xyz;
+            float ct = v.normal_cos_theta.w;
+            culled = vw_mv_cull(sc, sr, vc, vr, n, ct, v.cos_phi);
+            if (!culled) {
+                vec3 lo, hi;
+                vw_scene_box(sn, P.boxes.b[pair.x], sside, lo, hi);
+                culled = vw_mv_cull_box(lo, hi, vc, vr, n, ct, v.cos_phi);
+            }
+        }
+        if (culled) {
             what = 1u;
         } else {
             float size = vw_mv_size(sc, sr, vc, vr, P.res);

@@ -23,29 +23,67 @@ fn sin_of(c: f32) -> f32 {
     (1.0 - c * c).max(0.0).sqrt()
 }
 
-/// Seed Fig. 3.4 for a scene sphere (`sc`, `sr`) and a view node (`vc`, `vr`, cone axis `n`,
-/// cos θ, cos φ): cull when the sphere lies outside the cone of half angle ψ = min(π, θ + φ)
-/// widened by the view radius: α > ψ and |vs|·sin(α − ψ) > r_s + r_v (+ a small relative
-/// margin against rounding). With nd = n·vs: α > ψ ⇔ nd < |vs| cos ψ, and
-/// |vs| sin(α − ψ) = √(|vs|² − nd²)·cos ψ − nd·sin ψ. When α − ψ > π/2 that value is below
-/// the true distance |vs|, still conservative.
-pub fn cull(sc: Vec3, sr: f32, vc: Vec3, vr: f32, n: Vec3, cos_theta: f32, cos_phi: f32) -> bool {
-    let vs = sub3(sc, vc);
+/// The view node's cone of half angle ψ = θ + φ as (sin ψ, cos ψ); `None` when ψ ≥ π (the
+/// cone covers every direction: θ + φ ≥ π ⇔ cos φ ≤ −cos θ).
+fn cone(cos_theta: f32, cos_phi: f32) -> Option<(f32, f32)> {
+    if cos_phi <= -cos_theta {
+        return None;
+    }
+    let (st, sp) = (sin_of(cos_theta), sin_of(cos_phi));
+    Some((st * cos_phi + cos_theta * sp, cos_theta * cos_phi - st * sp))
+}
+
+/// Whether the point at offset `vs` from the view node's center lies outside its cone
+/// (axis `n`, (sin ψ, cos ψ)) with a clearance above `margin`: α > ψ and
+/// |vs|·sin(α − ψ) > margin + a small relative margin against rounding. With nd = n·vs:
+/// α > ψ ⇔ nd < |vs| cos ψ, and |vs| sin(α − ψ) = √(|vs|² − nd²)·cos ψ − nd·sin ψ. When
+/// α − ψ > π/2 that value is below the true distance |vs|, still conservative.
+fn outside_cone(vs: Vec3, n: Vec3, s_psi: f32, c_psi: f32, margin: f32) -> bool {
     let len2 = dot3(vs, vs);
     let len = len2.sqrt();
     if len == 0.0 {
         return false;
     }
-    // θ + φ ≥ π ⇔ φ ≥ π − θ ⇔ cos φ ≤ −cos θ: the cone covers every direction.
-    if cos_phi <= -cos_theta {
-        return false;
-    }
-    let (st, sp) = (sin_of(cos_theta), sin_of(cos_phi));
-    let s_psi = st * cos_phi + cos_theta * sp;
-    let c_psi = cos_theta * cos_phi - st * sp;
     let nd = dot3(n, vs);
     let fs = (len2 - nd * nd).max(0.0).sqrt() * c_psi - nd * s_psi;
-    nd < len * c_psi && fs > sr + vr + 1e-4 * len.max(1.0)
+    nd < len * c_psi && fs > margin + 1e-4 * len.max(1.0)
+}
+
+/// Seed Fig. 3.4 for a scene sphere (`sc`, `sr`) and a view node (`vc`, `vr`, cone axis `n`,
+/// cos θ, cos φ): cull when the sphere lies outside the cone of half angle ψ = min(π, θ + φ)
+/// widened by the view radius: α > ψ and |vs|·sin(α − ψ) > r_s + r_v.
+pub fn cull(sc: Vec3, sr: f32, vc: Vec3, vr: f32, n: Vec3, cos_theta: f32, cos_phi: f32) -> bool {
+    match cone(cos_theta, cos_phi) {
+        None => false,
+        Some((s_psi, c_psi)) => outside_cone(sub3(sc, vc), n, s_psi, c_psi, sr + vr),
+    }
+}
+
+/// Seed Fig. 3.4 with the tighter bound the seed allows ("directly use the tighter bound"):
+/// the box [lo, hi] of the node's leaves. For ψ ≥ π/2 the directions outside the cone form
+/// a convex cone, and so do the points farther than r_v inside it; a box lies in a convex
+/// set when its 8 corners do. So the box is culled when every corner is outside the cone by
+/// more than r_v — from any view position in the view sphere it is then outside every view's
+/// frustum. For ψ < π/2 the outside is not convex and the box test does not apply (false).
+/// This is what removes the surface a VPL lies on (its hemisphere's horizon plane), which
+/// the bounding sphere never can.
+pub fn cull_box(lo: Vec3, hi: Vec3, vc: Vec3, vr: f32, n: Vec3, cos_theta: f32, cos_phi: f32) -> bool {
+    let Some((s_psi, c_psi)) = cone(cos_theta, cos_phi) else {
+        return false;
+    };
+    if c_psi > 0.0 {
+        return false;
+    }
+    // The corner farthest along n first: when the box is not culled, it usually fails first.
+    let k0 = (n.x >= 0.0) as u32 | ((n.y >= 0.0) as u32) << 1 | ((n.z >= 0.0) as u32) << 2;
+    (0..8u32).map(|k| k ^ k0).all(|k| {
+        let corner = Vec3::new(
+            if k & 1 == 0 { lo.x } else { hi.x },
+            if k & 2 == 0 { lo.y } else { hi.y },
+            if k & 4 == 0 { lo.z } else { hi.z },
+        );
+        outside_cone(sub3(corner, vc), n, s_psi, c_psi, vr)
+    })
 }
 
 /// Seed Fig. 3.6 on the dual paraboloid: an upper bound, in pixels of an R×R hemisphere, of

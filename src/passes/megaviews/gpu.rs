@@ -57,9 +57,35 @@ pub fn pack_scene(tree: &SceneTree) -> Result<Vec<[u32; 4]>, GpuError> {
         .collect())
 }
 
+/// Per scene node the box of its leaves (`VwSceneBoxes`, read by `vw_scene_box`): x packs
+/// lo − cell low corner, y packs cell high corner − hi, 10 bits per axis (x | y << 10 |
+/// z << 20). Both are below the cell side, so 10 bits hold them exactly for cells of at
+/// most 1024 (the CPU hierarchy's 10 levels).
+pub fn pack_boxes(tree: &SceneTree) -> Result<Vec<[u32; 2]>, GpuError> {
+    if tree.levels > 10 {
+        return Err(GpuError::Invalid(format!(
+            "scene of {} levels: the GPU leaf boxes hold cells of at most 10 levels",
+            tree.levels
+        )));
+    }
+    Ok(tree
+        .nodes
+        .iter()
+        .map(|n| {
+            let side = n.side as u32;
+            let cell = (n.center / n.side).floor().as_uvec3().to_array();
+            let lo: [u32; 3] = std::array::from_fn(|k| n.lo[k] - cell[k] * side);
+            let hi: [u32; 3] = std::array::from_fn(|k| (cell[k] + 1) * side - n.hi[k]);
+            [lo[0] | lo[1] << 10 | lo[2] << 20, hi[0] | hi[1] << 10 | hi[2] << 20]
+        })
+        .collect())
+}
+
 /// The scene hierarchy on the GPU.
 pub struct GpuSceneTree {
     pub nodes: Buffer,
+    /// Leaf boxes ([`pack_boxes`]), parallel to `nodes`.
+    pub boxes: Buffer,
     pub node_count: u32,
     pub levels: u32,
     /// Leaves are the last nodes of the breadth-first array (all at level `levels`).
@@ -83,7 +109,8 @@ impl GpuSceneTree {
                 "scene leaves are not the last nodes of the hierarchy".into(),
             ));
         }
-        let bytes = 16 * packed.len() as u64;
+        let boxes = pack_boxes(tree)?;
+        let bytes = 24 * packed.len() as u64;
         let heap = ctx.info().device_local_bytes;
         if heap != 0 && bytes > heap {
             return Err(GpuError::Invalid(format!(
@@ -91,8 +118,10 @@ impl GpuSceneTree {
             )));
         }
         let nodes = ctx.buffer_from("megaviews scene nodes", vk::BufferUsageFlags::STORAGE_BUFFER, &packed)?;
+        let boxes = ctx.buffer_from("megaviews scene boxes", vk::BufferUsageFlags::STORAGE_BUFFER, &boxes)?;
         Ok(Self {
             nodes,
+            boxes,
             node_count: packed.len() as u32,
             levels: tree.levels,
             first_leaf,
@@ -289,6 +318,7 @@ struct ArgsPush {
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 struct TraversePush {
     scene: u64,
+    boxes: u64,
     views: u64,
     queue_in: u64,
     queue_out: u64,
@@ -308,7 +338,7 @@ struct TraversePush {
     per_page: u32,
     pad: u32,
 }
-const _: () = assert!(std::mem::size_of::<TraversePush>() == 104);
+const _: () = assert!(std::mem::size_of::<TraversePush>() == 112);
 
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
@@ -601,6 +631,7 @@ impl MegaViewsGpu {
                         cmd,
                         &TraversePush {
                             scene: addr(&scene.nodes),
+                            boxes: addr(&scene.boxes),
                             views: views.nodes,
                             queue_in: addr(&q.queues[parity as usize]),
                             queue_out: addr(&q.queues[1 - parity as usize]),

@@ -41,11 +41,22 @@ pub struct SceneNode {
     /// Range of this node's leaves in [`SceneTree::leaves`] (leaves are Morton sorted).
     pub leaf_begin: u32,
     pub leaf_end: u32,
+    /// Box of the leaves below (the tighter bound culling uses), grid units: the leaves'
+    /// cubes fill [lo, hi], inside the cell.
+    pub lo: [u32; 3],
+    pub hi: [u32; 3],
 }
 
 impl SceneNode {
     pub fn is_leaf(&self) -> bool {
         self.child_mask == 0
+    }
+    /// Corners of the leaves' box as grid-space points.
+    pub fn box_lo(&self) -> Vec3 {
+        Vec3::new(self.lo[0] as f32, self.lo[1] as f32, self.lo[2] as f32)
+    }
+    pub fn box_hi(&self) -> Vec3 {
+        Vec3::new(self.hi[0] as f32, self.hi[1] as f32, self.hi[2] as f32)
     }
     /// Child node indices.
     pub fn children(&self) -> impl Iterator<Item = u32> + '_ {
@@ -128,6 +139,8 @@ impl SceneTree {
                     parent: g.parent,
                     leaf_begin: g.begin,
                     leaf_end: g.end,
+                    lo: [0; 3],
+                    hi: [0; 3],
                 }
             })
             .collect();
@@ -138,6 +151,12 @@ impl SceneTree {
             let count = range.len() as f32;
             n.color = range.iter().map(|v| v.color).sum::<Vec3>() / count;
             n.normal = range.iter().map(|v| v.normal).sum::<Vec3>().normalize_or_zero();
+            n.lo = range
+                .iter()
+                .fold([u32::MAX; 3], |a, v| std::array::from_fn(|k| a[k].min(v.pos[k])));
+            n.hi = range
+                .iter()
+                .fold([0; 3], |a, v| std::array::from_fn(|k| a[k].max(v.pos[k] + 1)));
         }
         for (i, n) in nodes.iter().enumerate() {
             if n.level == levels {

@@ -111,6 +111,10 @@ fn case(seed: u64, n: usize) -> Case {
     let mut rng = Rng(seed);
     let scene = random_scene(&mut rng);
     let views = random_views(&mut rng, n, 0.5, 15.5);
+    case_of(scene, views)
+}
+
+fn case_of(scene: SceneTree, views: Vec<View>) -> Case {
     let tree = ViewTree::new(&views, 4).unwrap();
     let result = megaviews(&scene, &tree, &TraversalOptions::default()).unwrap();
     let bf = brute_force(&scene, &views, 16).unwrap();
@@ -123,49 +127,123 @@ fn case(seed: u64, n: usize) -> Case {
     }
 }
 
-/// Culling is conservative, exactly: every (leaf, view) that brute force draws (leaf center
-/// inside the view's frustum) is covered by exactly one rendered pair (s ∋ leaf, v ∋ view).
-/// At the pixel level: the covering pair's pixel Q is filled in the fused map and lies within
-/// asin((r_s + r_v)/t) + 2·(2√2/R) of the brute-force pixel P (the parallax of a shared
-/// rendering plus both pixels' extents); t = |c_s − c_v|.
+/// Every (leaf, view) that brute force draws (leaf center inside the view's frustum) is
+/// covered by exactly one rendered pair (s ∋ leaf, v ∋ view), whose pixel Q is filled in the
+/// fused map and lies within asin((r_s + r_v)/t) + 2·(2√2/R) of the brute-force pixel P
+/// (the parallax of a shared rendering plus both pixels' extents); t = |c_s − c_v|.
+/// Returns (brute-force pixels, those filled at the same pixel).
+fn assert_covered(c: &Case, label: &str) -> (u32, u32) {
+    let rendered: HashSet<(u32, u32)> = c.result.rendered.iter().copied().collect();
+    assert_eq!(rendered.len(), c.result.rendered.len(), "a pair rendered twice");
+    let fused = fuse(&c.tree, &c.result, Fusion::SeedHoleFill);
+    let (mut bf_pixels, mut same_pixel) = (0, 0);
+    for (i, v) in c.views.iter().enumerate() {
+        for &l in &c.scene.leaf_nodes {
+            let vs = c.scene.nodes[l as usize].center - v.pos;
+            if !traverse::in_frustum(v, vs) {
+                continue;
+            }
+            let cov = covering(&c.scene, &c.tree, &rendered, l, i);
+            assert_eq!(cov.len(), 1, "{label} view {i} leaf {l}: {cov:?}");
+            let (s, vn) = cov[0];
+            let (sn, nn) = (&c.scene.nodes[s as usize], &c.tree.nodes[vn as usize]);
+            let q = direction_to_pixel(sn.center - nn.center, 16);
+            assert_ne!(fused[i].map.depth[q as usize], EMPTY);
+            let t = (sn.center - nn.center).length();
+            let allowed = ((sn.radius + nn.radius) / t).min(1.0).asin() + 2.0 * pixel_angle_bound(16) + 1e-4;
+            let p = direction_to_pixel(vs, 16);
+            assert!(angle(pixel_to_direction(p, 16), pixel_to_direction(q, 16)) <= allowed);
+        }
+        for p in 0..c.bf[i].depth.len() {
+            if c.bf[i].depth[p] != EMPTY {
+                bf_pixels += 1;
+                same_pixel += (fused[i].map.depth[p] != EMPTY) as u32;
+            }
+        }
+    }
+    (bf_pixels, same_pixel)
+}
+
+/// Culling is conservative, exactly ([`assert_covered`]), for random views.
 #[test]
 fn culling_is_conservative() {
     for seed in [1, 2, 3] {
         let c = case(seed, 96);
-        let rendered: HashSet<(u32, u32)> = c.result.rendered.iter().copied().collect();
-        assert_eq!(rendered.len(), c.result.rendered.len(), "a pair rendered twice");
-        let fused = fuse(&c.tree, &c.result, Fusion::SeedHoleFill);
-        let (mut bf_pixels, mut same_pixel) = (0, 0);
-        for (i, v) in c.views.iter().enumerate() {
-            for &l in &c.scene.leaf_nodes {
-                let vs = c.scene.nodes[l as usize].center - v.pos;
-                if !traverse::in_frustum(v, vs) {
-                    continue;
-                }
-                let cov = covering(&c.scene, &c.tree, &rendered, l, i);
-                assert_eq!(cov.len(), 1, "seed {seed} view {i} leaf {l}: {cov:?}");
-                let (s, vn) = cov[0];
-                let (sn, nn) = (&c.scene.nodes[s as usize], &c.tree.nodes[vn as usize]);
-                let q = direction_to_pixel(sn.center - nn.center, 16);
-                assert_ne!(fused[i].map.depth[q as usize], EMPTY);
-                let t = (sn.center - nn.center).length();
-                let allowed = ((sn.radius + nn.radius) / t).min(1.0).asin() + 2.0 * pixel_angle_bound(16) + 1e-4;
-                let p = direction_to_pixel(vs, 16);
-                assert!(angle(pixel_to_direction(p, 16), pixel_to_direction(q, 16)) <= allowed);
-            }
-            for p in 0..c.bf[i].depth.len() {
-                if c.bf[i].depth[p] != EMPTY {
-                    bf_pixels += 1;
-                    same_pixel += (fused[i].map.depth[p] != EMPTY) as u32;
-                }
-            }
-        }
+        let (bf_pixels, same_pixel) = assert_covered(&c, &format!("seed {seed}"));
         let culled: u64 = c.result.iterations.iter().map(|k| k.culled).sum();
         assert!(culled > 0, "the test must exercise culling");
         println!(
             "seed {seed}: {culled} pairs culled; {same_pixel}/{bf_pixels} brute-force pixels filled at the same pixel"
         );
     }
+}
+
+/// VPL-like views: hemispheres (φ = π/2) half a voxel off the floor and the wall, facing
+/// away from them, in clusters (so view nodes hold several) and alone. The surface under a
+/// view is on its horizon plane: only the leaf-box test can cull it, and culling must stay
+/// exactly conservative.
+#[test]
+fn box_culling_removes_the_surface_under_hemispheres_and_is_conservative() {
+    let mut rng = Rng(5);
+    let scene = random_scene(&mut rng);
+    let mut views = Vec::new();
+    for k in 0..48 {
+        let (x, z) = (rng.f() * 15.0 + 0.5, rng.f() * 15.0 + 0.5);
+        let dir = if k % 6 == 5 {
+            Vec3::new(0.1, 1.0, 0.05).normalize()
+        } else {
+            Vec3::Y
+        };
+        views.push(View {
+            pos: Vec3::new(x, 1.5, z),
+            dir,
+            phi: std::f32::consts::FRAC_PI_2,
+        });
+        let (x, y) = (rng.f() * 10.0 + 5.5, rng.f() * 14.0 + 1.0);
+        views.push(View {
+            pos: Vec3::new(x, y, 14.5),
+            dir: -Vec3::Z,
+            phi: std::f32::consts::FRAC_PI_2,
+        });
+    }
+    let c = case_of(scene, views);
+    let (bf_pixels, same_pixel) = assert_covered(&c, "hemispheres");
+    // Pairs culled by the box but not by the sphere, re-decided from the rendered set's view:
+    // count over every (leaf, view node) the tree holds.
+    let by_box = c
+        .scene
+        .nodes
+        .iter()
+        .flat_map(|s| c.tree.nodes.iter().map(move |v| (s, v)))
+        .filter(|(s, v)| {
+            traverse::cull(s, v)
+                && !exact::cull(s.center, s.radius, v.center, v.radius, v.normal, v.cos_theta, v.cos_phi)
+        })
+        .count();
+    assert!(by_box > 0, "the box test never culled");
+    // A 4-voxel floor node (cell y ∈ [0, 4], leaves y ∈ [0, 1]) under a single upward view
+    // is culled; its sphere reaches above the view's horizon plane.
+    let floor = (c.scene.nodes.iter())
+        .find(|n| n.side == 4.0 && n.lo[1] == 0 && n.hi[1] == 1)
+        .expect("a floor-only node");
+    let up = ViewTree::single(&View {
+        pos: Vec3::new(floor.center.x, 1.5, floor.center.z),
+        dir: Vec3::Y,
+        phi: std::f32::consts::FRAC_PI_2,
+    })
+    .unwrap();
+    let v = &up.nodes[0];
+    assert!(traverse::cull(floor, v));
+    assert!(!exact::cull(
+        floor.center,
+        floor.radius,
+        v.center,
+        v.radius,
+        v.normal,
+        v.cos_theta,
+        v.cos_phi
+    ));
+    println!("{by_box} (scene node, view node) pairs culled by the box only; {same_pixel}/{bf_pixels} same pixel");
 }
 
 /// Depth error bound. For a fused value D at pixel Q of the view at p, written by scene node s

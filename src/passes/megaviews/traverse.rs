@@ -60,9 +60,19 @@ pub struct TraversalResult {
     pub res: u32,
 }
 
-/// Seed Fig. 3.4 for a pair (see [`exact::cull`]).
+/// Seed Fig. 3.4 for a pair: the scene node's bounding sphere ([`exact::cull`]), else the
+/// tighter box of its leaves ([`exact::cull_box`]).
 pub fn cull(s: &SceneNode, v: &ViewNode) -> bool {
     exact::cull(s.center, s.radius, v.center, v.radius, v.normal, v.cos_theta, v.cos_phi)
+        || exact::cull_box(
+            s.box_lo(),
+            s.box_hi(),
+            v.center,
+            v.radius,
+            v.normal,
+            v.cos_theta,
+            v.cos_phi,
+        )
 }
 
 /// Seed Fig. 3.6 for the dual paraboloid: the scene node's projected size from anywhere in
