@@ -120,6 +120,12 @@ fn gpu_traversal_equals_cpu_traversal() {
             let gv = GpuViews::build(ctx, &builder, &vs, levels).map_err(|e| anyhow::anyhow!("{e}"))?;
             let mut gpu = pass.traverse_and_fuse(ctx, &gs, &gv, &GpuOptions::default(), Method::MegaViews)?;
             assert_eq!(gpu.iterations, cpu.iterations, "seed {seed}: pair counts per iteration");
+            // Near leaves splat into coarser levels, so the push (which skips maps without
+            // such splats) is exercised.
+            assert!(
+                cpu.iterations.iter().map(|c| c.multi_pixel).sum::<u64>() > 0,
+                "seed {seed}"
+            );
             assert_eq!(gpu.passes, 1);
             let maps = gpu.read_node_maps(ctx, t.nodes.len() as u32)?;
             assert_eq!(maps.len(), cpu.maps.len(), "seed {seed}: allocated maps");

@@ -1,6 +1,6 @@
 #version 460
-// Fusion (seed §3.3.2, image queries): one thread per (view, level-0 pixel). Mode 0 (the
-// seed): the deepest non-empty value on the view's path from its leaf node to the root;
+// Fusion (seed §3.3.2, image queries): one workgroup per view, its threads over the level-0
+// pixels. Mode 0 (the seed): the deepest non-empty value on the view's path from its leaf node to the root;
 // mode 1: the nearest corrected value on the path; both corrected from the node center to
 // the view's own position, |c + t·d − p|. Mode 2: view i's own map (slot map_index[i]) as it
 // is (ManyLoDs, brute force: every map is rendered from the view's position).
@@ -24,29 +24,53 @@ layout(push_constant) uniform Push {
     uint per_page;
 } P;
 
+// The view's path, gathered once per view (one workgroup per view): the map slots of the
+// nodes that have one and their centers, leaf first. The view tree has at most 12 levels.
+const uint VW_PATH_MAX = 16u;
+shared uint s_slot[VW_PATH_MAX];
+shared vec3 s_center[VW_PATH_MAX];
+shared uint s_len;
+
 void main() {
-    uint k = vw_flat_index(64u);
+    uint i = vw_flat_index(64u) / 64u; // the same for the whole workgroup
+    uint lid = gl_LocalInvocationID.x;
     uint level0 = 2u * P.res * P.res;
-    if (k >= P.views * level0) return;
-    uint i = k / level0;
-    uint p = k % level0;
+    if (i >= P.views) return;
     if (P.mode == 2u) {
         uint slot = P.map_index.w[i];
-        P.fused.w[i * level0 + p] = slot < P.map_capacity
-                                        ? vw_map(P.maps, P.per_page, slot).w[vw_map_word(P.per_page, P.texels, slot, p)]
-                                        : VW_EMPTY_BITS;
+        for (uint p = lid; p < level0; p += 64u) {
+            P.fused.w[i * level0 + p] = slot < P.map_capacity
+                                            ? vw_map(P.maps, P.per_page, slot).w[vw_map_word(P.per_page, P.texels, slot, p)]
+                                            : VW_EMPTY_BITS;
+        }
         return;
     }
+    if (lid == 0u) {
+        uint n = 0u;
+        uint node = P.leaf_of.w[i];
+        while (node != VW_NONE && n < VW_PATH_MAX) {
+            uint slot = P.map_index.w[node];
+            if (slot < P.map_capacity) {
+                s_slot[n] = slot;
+                s_center[n] = P.nodes.v[node].center_radius.xyz;
+                n++;
+            }
+            node = P.nodes.v[node].parent;
+        }
+        s_len = n;
+    }
+    barrier();
     vec3 pos = P.sorted.v[i].pos_cos_phi.xyz;
-    vec3 dir = vw_mv_direction(p, P.res);
-    uint node = P.leaf_of.w[i];
-    uint best = VW_EMPTY_BITS;
-    while (node != VW_NONE) {
-        uint slot = P.map_index.w[node];
-        if (slot < P.map_capacity) {
+    uint out_base = P.order.w[i] * level0;
+    uint len = s_len;
+    for (uint p = lid; p < level0; p += 64u) {
+        vec3 dir = vw_mv_direction(p, P.res);
+        uint best = VW_EMPTY_BITS;
+        for (uint k = 0u; k < len; k++) {
+            uint slot = s_slot[k];
             float t = uintBitsToFloat(vw_map(P.maps, P.per_page, slot).w[vw_map_word(P.per_page, P.texels, slot, p)]);
             if (!isinf(t)) {
-                vec3 c = P.nodes.v[node].center_radius.xyz;
+                vec3 c = s_center[k];
                 precise vec3 y = vec3(c.x + t * dir.x - pos.x, c.y + t * dir.y - pos.y, c.z + t * dir.z - pos.z);
                 precise float d = sqrt(vw_dot3(y, y));
                 if (P.mode == 0u) {
@@ -56,7 +80,6 @@ void main() {
                 best = min(best, floatBitsToUint(d));
             }
         }
-        node = P.nodes.v[node].parent;
+        P.fused.w[out_base + p] = best;
     }
-    P.fused.w[P.order.w[i] * level0 + p] = best;
 }

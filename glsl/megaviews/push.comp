@@ -1,6 +1,7 @@
 #version 460
 // Push-only pull–push (seed Fig. 3.9): every level-0 texel of every allocated map takes the
-// nearest value of its chain of coarser texels (where near leaves were splatted).
+// nearest value of its chain of coarser texels (where near leaves were splatted); maps that
+// got no such splat are skipped.
 #extension GL_GOOGLE_include_directive : require
 #include "megaviews.glsl"
 layout(local_size_x = 64) in;
@@ -8,6 +9,7 @@ layout(local_size_x = 64) in;
 layout(push_constant) uniform Push {
     VwCounters counters;
     VwPages maps;
+    VwWords mip_flags; // per slot: whether anything above level 0 was written; 0: all were
     uint res;
     uint texels;   // per map slot
     uint slots;    // 0: the counters' map_count; else this many (brute force)
@@ -21,6 +23,7 @@ void main() {
     if (k >= slots * level0) return;
     uint slot = k / level0;
     uint p = k % level0;
+    if (uint64_t(P.mip_flags) != 0ul && P.mip_flags.w[slot] == 0u) return;
     VwWords page = vw_map(P.maps, P.per_page, slot);
     uint base = vw_map_word(P.per_page, P.texels, slot, 0u);
     uint best = page.w[base + p];

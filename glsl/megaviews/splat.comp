@@ -10,10 +10,11 @@ layout(push_constant) uniform Push {
     VwCounters counters;
     VwWords map_index;
     VwPages maps;
-    uint texels; // per map slot
+    VwWords mip_flags; // per slot: 1 once a texel above level 0 is written
+    uint texels;       // per map slot
     uint map_capacity;
     uint per_page;
-    uint pad;
+    uint level0;
 } P;
 
 void main() {
@@ -24,4 +25,5 @@ void main() {
     if (slot >= P.map_capacity) return; // map overflow: reported by the counters
     VwWords page = vw_map(P.maps, P.per_page, slot);
     atomicMin(page.w[vw_map_word(P.per_page, P.texels, slot, r.y)], r.z);
+    if (r.y >= P.level0) P.mip_flags.w[slot] = 1u;
 }

@@ -347,10 +347,12 @@ struct SplatPush {
     counters: u64,
     map_index: u64,
     maps: u64,
+    /// Per map slot: 1 once a texel above level 0 is written (`mip_flags`).
+    mip_flags: u64,
     texels: u32,
     map_capacity: u32,
     per_page: u32,
-    pad: u32,
+    level0: u32,
 }
 
 #[repr(C)]
@@ -358,6 +360,8 @@ struct SplatPush {
 struct PushPush {
     counters: u64,
     maps: u64,
+    /// Per map slot, whether it has anything above level 0 to push; 0: every slot has.
+    mip_flags: u64,
     res: u32,
     texels: u32,
     slots: u32,
@@ -576,6 +580,8 @@ impl MegaViewsGpu {
             counters: storage(ctx, "megaviews counters", COUNTERS_BYTES)?,
         };
         let map_index = storage(ctx, "megaviews map index", 4 * views.node_capacity as u64)?;
+        // Most maps get no multi-pixel splat: the push skips them.
+        let mip_flags = storage(ctx, "megaviews mip flags", 4 * map_capacity as u64)?;
         let maps = MapPages::new(
             ctx,
             "megaviews maps",
@@ -620,6 +626,7 @@ impl MegaViewsGpu {
                         ctx.device()
                             .cmd_fill_buffer(cmd, map_index.raw, 0, vk::WHOLE_SIZE, u32::MAX)
                     };
+                    unsafe { ctx.device().cmd_fill_buffer(cmd, mip_flags.raw, 0, vk::WHOLE_SIZE, 0) };
                     unsafe { ctx.device().cmd_fill_buffer(cmd, q.counters.raw, 0, vk::WHOLE_SIZE, 0) };
                 }
                 self.reset(ctx, cmd, &q, seed.len() as u32);
@@ -662,10 +669,11 @@ impl MegaViewsGpu {
                             counters: addr(&q.counters),
                             map_index: addr(&map_index),
                             maps: maps.table_address(),
+                            mip_flags: addr(&mip_flags),
                             texels: texels as u32,
                             map_capacity,
                             per_page,
-                            pad: 0,
+                            level0: level0 as u32,
                         },
                     );
                     unsafe { ctx.device().cmd_dispatch_indirect(cmd, q.counters.raw, 48) };
@@ -721,6 +729,7 @@ impl MegaViewsGpu {
                 &PushPush {
                     counters: addr(&q.counters),
                     maps: maps.table_address(),
+                    mip_flags: addr(&mip_flags),
                     res,
                     texels: texels as u32,
                     slots: 0,
@@ -753,7 +762,8 @@ impl MegaViewsGpu {
                 map_capacity,
                 per_page,
             };
-            self.dispatch(ctx, cmd, &self.fuse, &push, views.views as u64 * level0);
+            // One workgroup per view.
+            self.dispatch(ctx, cmd, &self.fuse, &push, views.views as u64 * GROUP as u64);
             Ok(())
         })?;
         stages.push(("fusion".to_string(), t.elapsed().as_secs_f64() * 1e3));
@@ -848,6 +858,7 @@ impl MegaViewsGpu {
             let push = PushPush {
                 counters: 0,
                 maps: maps.table_address(),
+                mip_flags: 0,
                 res,
                 texels: texels as u32,
                 slots: n,
@@ -870,7 +881,7 @@ impl MegaViewsGpu {
                 map_capacity: n,
                 per_page,
             };
-            self.dispatch(ctx, cmd, &self.fuse, &push, n as u64 * level0);
+            self.dispatch(ctx, cmd, &self.fuse, &push, n as u64 * GROUP as u64);
             Ok(())
         })?;
         stages.push(("push + copy".to_string(), t.elapsed().as_secs_f64() * 1e3));
