@@ -493,6 +493,8 @@ fn views_bench_gi_particles_and_bad_input() {
         ("brute", "random"),
         ("megaviews", "vpl1"),
     ] {
+        // VPLs from a low sun (--light-dir) for one of the runs.
+        let light = if dist == "vpl1" { "1,0.4,0.2" } else { "0.35,1,0.25" };
         let o = run(&[
             "views",
             d,
@@ -502,6 +504,8 @@ fn views_bench_gi_particles_and_bad_input() {
             method,
             "--distribution",
             dist,
+            "--light-dir",
+            light,
             "-o",
             exr.to_str().unwrap(),
             "--timings",
@@ -584,6 +588,11 @@ fn views_bench_gi_particles_and_bad_input() {
         (vec!["views", d, "--view-res", "12"], "power of two"),
         (vec!["views", d, "--max-queue-mb", "0"], "at least 64"),
         (vec!["bench", "views", d, "--counts", "0"], "outside 1..=16M"),
+        (
+            vec!["views", d, "--distribution", "vpl1", "--light-dir", "0,0,0"],
+            "--light-dir must be",
+        ),
+        (vec!["views", d, "--light-dir", "1,nan,0"], "three finite numbers"),
     ] {
         let mut a = args.clone();
         if a[0] == "views" {

@@ -23,7 +23,7 @@ use vastworld::passes::radiosity::{GiScene, RadiosityOptions, RadiosityPass};
 use super::views_cmds::{load_dag, scene_tree};
 use super::voxel_cmds::{Space, parse_size};
 
-fn parse_vec3(s: &str) -> Result<Vec3, String> {
+pub fn parse_vec3(s: &str) -> Result<Vec3, String> {
     let v: Vec<f32> = s
         .split(',')
         .map(|c| c.trim().parse::<f32>().map_err(|e| format!("`{s}`: {e}")))
@@ -37,7 +37,7 @@ fn parse_vec3(s: &str) -> Result<Vec3, String> {
 /// Camera and scene arguments shared by `gi` and `particles`.
 #[derive(Args, Clone)]
 pub struct ShotArgs {
-    /// A .vwdag, or a mesh/.vox voxelized at --levels (≤ 10: the scene hierarchy is expanded).
+    /// A .vwdag, or a mesh/.vox voxelized at --levels (≤ 11: the scene hierarchy is expanded).
     pub scene: PathBuf,
     #[arg(long, default_value_t = 9)]
     pub levels: u32,

@@ -46,7 +46,7 @@ impl MethodArg {
 pub struct SceneArgs {
     /// A .vwdag, or a mesh/.vox voxelized at --levels.
     pub scene: PathBuf,
-    /// Levels when voxelizing a mesh (≤ 10: the scene hierarchy is expanded in memory).
+    /// Levels when voxelizing a mesh (≤ 11: the scene hierarchy is expanded in memory).
     #[arg(long, default_value_t = 10)]
     pub levels: u32,
     /// Map resolution per hemisphere (power of two).
@@ -58,6 +58,11 @@ pub struct SceneArgs {
     /// Seed of the view placement.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Direction towards the sun that places the VPL distributions (world = grid axes). How
+    /// much of the scene it lights decides how close the VPLs are, hence how much MegaViews
+    /// can share.
+    #[arg(long, value_parser = super::gi_cmds::parse_vec3, default_value = "0.35,1,0.25")]
+    pub light_dir: Vec3,
     /// Pair queue memory in MiB (two ping-pong queues and the render list); a frame that
     /// would overflow it runs in several passes.
     #[arg(long, default_value_t = 512)]
@@ -103,7 +108,7 @@ pub fn load_dag(path: &Path, levels: u32) -> Result<Dag> {
     })
 }
 
-/// The scene hierarchy of a DAG (levels ≤ 10).
+/// The scene hierarchy of a DAG (levels ≤ 11).
 pub fn scene_tree(dag: &Dag) -> Result<SceneTree> {
     SceneTree::from_dag(dag).map_err(|e| anyhow::anyhow!("scene hierarchy: {e}"))
 }
@@ -120,7 +125,7 @@ impl Rng {
 }
 
 /// `count` views of the given distribution inside the scene grid. VPLs are generated on the
-/// GPU from a sun at (0.35, 1, 0.25), then read back: the light rays form a square grid and
+/// GPU from a sun in direction `sun` (--light-dir), then read back: the light rays form a square grid and
 /// some miss, so the grid is made denser until there are enough, and a seeded uniform
 /// subset of `count` is kept (fewer only when the light reaches too little of the scene).
 pub fn make_views(
@@ -130,11 +135,14 @@ pub fn make_views(
     dist: Distribution,
     count: u32,
     seed: u64,
+    sun: Vec3,
 ) -> Result<Vec<View>> {
     if count == 0 {
         bail!("--views must be ≥ 1");
     }
-    let sun = Vec3::new(0.35, 1.0, 0.25);
+    if !sun.is_finite() || sun.length_squared() == 0.0 {
+        bail!("--light-dir must be a finite, non-zero direction (got {sun})");
+    }
     match dist {
         Distribution::Random => Ok(random_views(scene, count, seed)),
         Distribution::Vpl1 => vpl_count_views(ctx, dag, count, 1, sun, seed),
@@ -246,7 +254,7 @@ pub fn views_cmd(a: &ViewsArgs) -> Result<()> {
     let dag = load_dag(&c.scene, c.levels)?;
     let scene = scene_tree(&dag)?;
     let ctx = super::gpu_context(&c.device, c.validation)?;
-    let views = make_views(&ctx, &dag, &scene, c.distribution, a.views, c.seed)?;
+    let views = make_views(&ctx, &dag, &scene, c.distribution, a.views, c.seed, c.light_dir)?;
     let pass = MegaViewsGpu::new(&ctx)?;
     let builder = GpuViewTreeBuilder::new(&ctx)?;
     let gs = GpuSceneTree::upload(&ctx, &scene)?;
@@ -358,14 +366,19 @@ pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
     let scene = scene_tree(&dag)?;
     let ctx = super::gpu_context(&c.device, c.validation)?;
     println!(
-        "device {} ({}), LP_NUM_THREADS={}; scene {} at L = {}: {} nodes, {} leaves",
+        "device {} ({}), LP_NUM_THREADS={}; scene {} at L = {}: {} nodes, {} leaves; views {:?}{}",
         ctx.info().name,
         ctx.info().type_name(),
         std::env::var("LP_NUM_THREADS").unwrap_or_else(|_| "unset".into()),
         c.scene.display(),
         scene.levels,
         scene.nodes.len(),
-        scene.leaves.len()
+        scene.leaves.len(),
+        c.distribution,
+        match c.distribution {
+            Distribution::Random => String::new(),
+            _ => format!(" from a sun towards {}", c.light_dir),
+        }
     );
     let pass = MegaViewsGpu::new(&ctx)?;
     let builder = GpuViewTreeBuilder::new(&ctx)?;
@@ -379,7 +392,7 @@ pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
         "views", "MegaViews", "ManyLoDs", "brute", "ML/MV", "BF/MV"
     );
     for &n in &counts {
-        let views = make_views(&ctx, &dag, &scene, c.distribution, n, c.seed)?;
+        let views = make_views(&ctx, &dag, &scene, c.distribution, n, c.seed, c.light_dir)?;
         let n = views.len() as u32;
         let mut failed = None;
         let mut ms = [0.0f64; 3];
@@ -468,6 +481,7 @@ pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
         "leaves": scene.leaves.len(),
         "view_res": c.view_res,
         "distribution": format!("{:?}", c.distribution),
+        "light_dir": c.light_dir.to_array(),
         "rows": rows,
     });
     let tmp = a.json.with_extension("json.tmp");

@@ -59,26 +59,26 @@ pub fn pack_scene(tree: &SceneTree) -> Result<Vec<[u32; 4]>, GpuError> {
 
 /// Per scene node the box of its leaves (`VwSceneBoxes`, read by `vw_scene_box`): x packs
 /// lo − cell low corner, y packs cell high corner − hi, 10 bits per axis (x | y << 10 |
-/// z << 20). Both are below the cell side, so 10 bits hold them exactly for cells of at
-/// most 1024 (the CPU hierarchy's 10 levels).
+/// z << 20). Both are below the cell side, so 10 bits hold them for cells of at most 1024;
+/// larger cells have their cell as box ([`super::scene_tree::MAX_BOX_SIDE`]), offsets 0.
 pub fn pack_boxes(tree: &SceneTree) -> Result<Vec<[u32; 2]>, GpuError> {
-    if tree.levels > 10 {
-        return Err(GpuError::Invalid(format!(
-            "scene of {} levels: the GPU leaf boxes hold cells of at most 10 levels",
-            tree.levels
-        )));
-    }
-    Ok(tree
-        .nodes
+    tree.nodes
         .iter()
-        .map(|n| {
+        .enumerate()
+        .map(|(i, n)| {
             let side = n.side as u32;
             let cell = (n.center / n.side).floor().as_uvec3().to_array();
-            let lo: [u32; 3] = std::array::from_fn(|k| n.lo[k] - cell[k] * side);
-            let hi: [u32; 3] = std::array::from_fn(|k| (cell[k] + 1) * side - n.hi[k]);
-            [lo[0] | lo[1] << 10 | lo[2] << 20, hi[0] | hi[1] << 10 | hi[2] << 20]
+            let lo: [u32; 3] = std::array::from_fn(|k| n.lo[k].wrapping_sub(cell[k] * side));
+            let hi: [u32; 3] = std::array::from_fn(|k| ((cell[k] + 1) * side).wrapping_sub(n.hi[k]));
+            if lo.iter().chain(&hi).any(|&o| o >= 1024) {
+                return Err(GpuError::Invalid(format!(
+                    "scene node {i}: leaf box {:?}..{:?} is not inside its cell by < 1024",
+                    n.lo, n.hi
+                )));
+            }
+            Ok([lo[0] | lo[1] << 10 | lo[2] << 20, hi[0] | hi[1] << 10 | hi[2] << 20])
         })
-        .collect())
+        .collect()
 }
 
 /// The scene hierarchy on the GPU.

@@ -53,7 +53,7 @@ pub enum MegaViewsError {
     BadViewLevels(u32),
     #[error("view {index} at {pos:?} outside the scene grid [0, 2^{levels})³ (grid units)")]
     ViewOutside { index: usize, pos: [f32; 3], levels: u32 },
-    #[error("scene levels {0} outside 1..=10 (the CPU reference expands the tree)")]
+    #[error("scene levels {0} outside 1..=11 (the scene hierarchy is expanded in memory)")]
     BadLevels(u32),
     #[error("voxel {index} at {pos:?} outside the 2^{levels} grid")]
     VoxelOutside { index: usize, pos: [u32; 3], levels: u32 },

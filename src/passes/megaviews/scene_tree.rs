@@ -1,8 +1,8 @@
 //! The scene hierarchy (seed §3.3.1): the SVO expanded from the DAG (or built from leaf
 //! voxels) as a flat breadth-first node array. Each node has a bounding sphere around its
 //! cube cell (the seed uses "bounding sphere volumes encompassing the cubical voxels"), the
-//! linear-RGB average color and the average normal of its leaves. A reference for small
-//! scenes: the tree is fully expanded, so levels are limited to 10.
+//! box of its leaves (the tighter bound culling may use), the linear-RGB average color and
+//! the average normal of its leaves. The tree is fully expanded, so levels are limited to 11.
 
 use glam::Vec3;
 
@@ -11,6 +11,14 @@ use super::octree::group_sorted;
 use crate::dag::Dag;
 use crate::dag::attr::{unpack_color, unpack_normal};
 use crate::voxel::morton;
+
+/// Most levels of a scene hierarchy (the seed's default, 2048³): the tree is expanded in
+/// memory, about 100 bytes per node.
+pub const MAX_SCENE_LEVELS: u32 = 11;
+
+/// Largest cell whose node gets the box of its leaves; a larger one (only the root of an
+/// 11-level scene) keeps its cell as box, so the GPU's 10-bit box offsets hold every box.
+pub const MAX_BOX_SIDE: u32 = 1024;
 
 /// A leaf voxel: integer grid position, linear RGB color, unit normal (or zero).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -78,7 +86,7 @@ pub struct SceneTree {
 impl SceneTree {
     /// Expands a DAG into its SVO (leaves with their attributes).
     pub fn from_dag(dag: &Dag) -> Result<SceneTree, MegaViewsError> {
-        if dag.levels == 0 || dag.levels > 10 {
+        if dag.levels == 0 || dag.levels > MAX_SCENE_LEVELS {
             return Err(MegaViewsError::BadLevels(dag.levels));
         }
         let voxels: Vec<Voxel> = dag
@@ -98,7 +106,7 @@ impl SceneTree {
 
     /// Builds the hierarchy over leaf voxels in a 2^levels grid.
     pub fn from_voxels(levels: u32, voxels: &[Voxel]) -> Result<SceneTree, MegaViewsError> {
-        if levels == 0 || levels > 10 {
+        if levels == 0 || levels > MAX_SCENE_LEVELS {
             return Err(MegaViewsError::BadLevels(levels));
         }
         if voxels.is_empty() {
@@ -151,12 +159,19 @@ impl SceneTree {
             let count = range.len() as f32;
             n.color = range.iter().map(|v| v.color).sum::<Vec3>() / count;
             n.normal = range.iter().map(|v| v.normal).sum::<Vec3>().normalize_or_zero();
-            n.lo = range
-                .iter()
-                .fold([u32::MAX; 3], |a, v| std::array::from_fn(|k| a[k].min(v.pos[k])));
-            n.hi = range
-                .iter()
-                .fold([0; 3], |a, v| std::array::from_fn(|k| a[k].max(v.pos[k] + 1)));
+            let side = n.side as u32;
+            if side > MAX_BOX_SIDE {
+                let cell = (n.center / n.side).floor().as_uvec3().to_array();
+                n.lo = cell.map(|c| c * side);
+                n.hi = cell.map(|c| (c + 1) * side);
+            } else {
+                n.lo = range
+                    .iter()
+                    .fold([u32::MAX; 3], |a, v| std::array::from_fn(|k| a[k].min(v.pos[k])));
+                n.hi = range
+                    .iter()
+                    .fold([0; 3], |a, v| std::array::from_fn(|k| a[k].max(v.pos[k] + 1)));
+            }
         }
         for (i, n) in nodes.iter().enumerate() {
             if n.level == levels {
@@ -248,6 +263,30 @@ mod tests {
             );
         }
         assert!(t.leaves.iter().all(|v| v.color.is_finite() && v.normal.is_finite()));
+    }
+
+    /// Leaf boxes are tight below cells of 1024; an 11-level root keeps its cell; the GPU
+    /// packing holds every box.
+    #[test]
+    fn leaf_boxes_and_eleven_levels() {
+        let t = SceneTree::from_voxels(11, &[vox(3, 5, 7, 0.0), vox(1500, 9, 2000, 1.0)]).unwrap();
+        assert_eq!((t.nodes[0].lo, t.nodes[0].hi), ([0; 3], [2048; 3]));
+        for n in &t.nodes[1..] {
+            let range = &t.leaves[n.leaf_begin as usize..n.leaf_end as usize];
+            for k in 0..3 {
+                assert_eq!(n.lo[k], range.iter().map(|v| v.pos[k]).min().unwrap());
+                assert_eq!(n.hi[k], range.iter().map(|v| v.pos[k] + 1).max().unwrap());
+            }
+        }
+        let boxes = crate::passes::megaviews::gpu::pack_boxes(&t).unwrap();
+        // The level-1 node of the first voxel: cell 0, box [3, 4) × [5, 6) × [7, 8).
+        let l1 = t.nodes.iter().position(|n| n.level == 1 && n.lo == [3, 5, 7]).unwrap();
+        assert_eq!(boxes[l1], [3 | 5 << 10 | 7 << 20, 1020 | 1018 << 10 | 1016 << 20]);
+        assert_eq!(boxes[0], [0, 0]);
+        assert_eq!(
+            SceneTree::from_voxels(12, &[vox(0, 0, 0, 0.0)]),
+            Err(MegaViewsError::BadLevels(12))
+        );
     }
 
     #[test]

@@ -101,7 +101,7 @@ pub struct GpuMapMaker {
 }
 
 impl GpuMapMaker {
-    /// Uploads the scene hierarchy (the expanded SVO, ≤ 10 levels) and creates the pipelines.
+    /// Uploads the scene hierarchy (the expanded SVO, ≤ 11 levels) and creates the pipelines.
     pub fn new(ctx: &GpuContext, scene: &SceneTree) -> GpuResult<Self> {
         Ok(Self {
             pass: MegaViewsGpu::new(ctx)?,

@@ -265,7 +265,7 @@ impl RadiosityOptions {
 
 /// The CPU end-to-end reference of one instant-radiosity frame: VPLs on the CPU, the CPU
 /// MegaViews maps (or brute force, `opts.maps`), gathering, the bilateral filter and the
-/// composite. Scenes up to 10 levels (the CPU MegaViews reference expands the SVO).
+/// composite. Scenes up to 11 levels (the MegaViews scene hierarchy is expanded in memory).
 pub fn render_gi_cpu(dag: &Dag, camera: &Camera, opts: &RadiosityOptions) -> Result<GiImage, RadiosityError> {
     opts.check()?;
     let set = vpl::generate_vpls_cpu(dag, &opts.vpl_options())?;
