@@ -262,13 +262,14 @@ pub fn views_cmd(a: &ViewsArgs) -> Result<()> {
     let mut frame = run_method(&ctx, &pass, &builder, &gs, &views, &opts, a.method.method())?;
     let total: f64 = frame.stages.iter().map(|s| s.1).sum();
     println!(
-        "{} views, {} scene nodes ({} leaves), {}: {total:.1} ms, {} pairs, {} pass(es), {} maps",
+        "{} views, {} scene nodes ({} leaves), {}: {total:.1} ms, {} pairs, {} pass(es) ({} pairs redone after overflows), {} maps",
         views.len(),
         scene.nodes.len(),
         scene.leaves.len(),
         a.method.method().name(),
         frame.iterations.iter().map(|k| k.pairs).sum::<u64>(),
         frame.passes,
+        frame.redone_pairs,
         frame.maps_used
     );
     if a.timings {
@@ -418,6 +419,7 @@ pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
                     detail = serde_json::json!({
                         "stages_ms": frame.stages.iter().map(|(s, t)| (s.clone(), *t)).collect::<std::collections::BTreeMap<_, _>>(),
                         "passes": frame.passes,
+                        "redone_pairs": frame.redone_pairs,
                         "maps": frame.maps_used,
                         "pairs": frame.iterations.iter().map(|c| c.pairs).sum::<u64>(),
                         "pairs_per_iteration": frame.iterations.iter().map(|c| c.pairs).collect::<Vec<_>>(),

@@ -298,6 +298,8 @@ pub struct GpuFrame {
     pub iterations: Vec<IterationCounts>,
     /// Traversal passes (1 unless the queue overflowed).
     pub passes: u32,
+    /// Pairs the overflowed iterations processed before their split: work done twice.
+    pub redone_pairs: u64,
     /// (stage, host ms) in order.
     pub stages: Vec<(String, f64)>,
     pub memory: MemoryReport,
@@ -616,6 +618,7 @@ impl MegaViewsGpu {
         let started = Instant::now();
         let mut counts: Vec<IterationCounts> = Vec::new();
         let mut passes = 0u32;
+        let mut redone_pairs = 0u64;
         let mut first = true;
         while let Some((seed, iter0)) = work.pop() {
             passes += 1;
@@ -692,6 +695,9 @@ impl MegaViewsGpu {
                 )));
             }
             let keep_until = if overflow != 0 { overflow_iter } else { iterations_max };
+            if overflow != 0 {
+                redone_pairs += c[20 + 5 * overflow_iter as usize] as u64;
+            }
             for it in iter0..keep_until {
                 let s = &c[20 + 5 * it as usize..25 + 5 * it as usize];
                 if counts.len() <= it as usize {
@@ -781,6 +787,7 @@ impl MegaViewsGpu {
             maps_used,
             iterations: counts,
             passes,
+            redone_pairs,
             stages,
             res,
         })
@@ -899,6 +906,7 @@ impl MegaViewsGpu {
             maps_used: n,
             iterations: Vec::new(),
             passes: 1,
+            redone_pairs: 0,
             stages,
             res,
         })
