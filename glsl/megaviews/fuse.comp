@@ -1,9 +1,10 @@
 #version 460
 // Fusion (seed §3.3.2, image queries): one workgroup per view, its threads over the level-0
-// pixels. Mode 0 (the seed): the deepest non-empty value on the view's path from its leaf node to the root;
-// mode 1: the nearest corrected value on the path; both corrected from the node center to
-// the view's own position, |c + t·d − p|. Mode 2: view i's own map (slot map_index[i]) as it
-// is (ManyLoDs, brute force: every map is rendered from the view's position).
+// pixels. Mode 0 (the seed): the deepest non-empty value on the view's path from its leaf
+// node to the root; mode 1: the nearest corrected value on the path; both corrected from the
+// node center to the view's own position, |c + t·d − p|. Mode 2: view i's own map (slot
+// map_index[i]) as it is (ManyLoDs, brute force: every map is rendered from the view's
+// position).
 #extension GL_GOOGLE_include_directive : require
 #include "megaviews.glsl"
 layout(local_size_x = 64) in;

@@ -9,7 +9,7 @@ layout(local_size_x = 64) in;
 layout(push_constant) uniform Push {
     VwCounters counters;
     VwPages maps;
-    VwWords mip_flags; // per slot: whether anything above level 0 was written; 0: all were
+    VwWords mip_flags; // per slot: 1 when anything above level 0 was written; null: push all
     uint res;
     uint texels;   // per map slot
     uint slots;    // 0: the counters' map_count; else this many (brute force)

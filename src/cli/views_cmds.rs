@@ -125,9 +125,10 @@ impl Rng {
 }
 
 /// `count` views of the given distribution inside the scene grid. VPLs are generated on the
-/// GPU from a sun in direction `sun` (--light-dir), then read back: the light rays form a square grid and
-/// some miss, so the grid is made denser until there are enough, and a seeded uniform
-/// subset of `count` is kept (fewer only when the light reaches too little of the scene).
+/// GPU from a sun towards `sun` (--light-dir), then read back: the light rays form a square
+/// grid and some miss, so the grid is made denser until there are enough, and a seeded
+/// uniform subset of `count` is kept (fewer only when the light reaches too little of the
+/// scene).
 pub fn make_views(
     ctx: &GpuContext,
     dag: &Dag,
