@@ -115,6 +115,28 @@ fn gpu_traversal_equals_cpu_traversal() {
             };
             let t = tree(&vs, levels);
             let cpu = megaviews(&s, &t, &TraversalOptions::default())?;
+            if seed == 3 {
+                // With the leaves' boxes, culling ends many more pairs early than with the cells
+                // as boxes: the box test is live in this traversal.
+                let mut cells = s.clone();
+                for n in &mut cells.nodes {
+                    let side = n.side as u32;
+                    let cell = (n.center / n.side).floor().as_uvec3().to_array();
+                    n.lo = cell.map(|c| c * side);
+                    n.hi = cell.map(|c| (c + 1) * side);
+                }
+                let loose = megaviews(&cells, &t, &TraversalOptions::default())?;
+                let pairs = |r: &vastworld::passes::megaviews::TraversalResult| -> u64 {
+                    r.iterations.iter().map(|c| c.pairs).sum()
+                };
+                // (528,873 vs 768,451 pairs when written.)
+                assert!(
+                    5 * pairs(&cpu) < 4 * pairs(&loose),
+                    "{} vs {}",
+                    pairs(&cpu),
+                    pairs(&loose)
+                );
+            }
             let gs = GpuSceneTree::upload(ctx, &s)?;
             // The whole frame on the GPU: the view hierarchy is built there too.
             let gv = GpuViews::build(ctx, &builder, &vs, levels).map_err(|e| anyhow::anyhow!("{e}"))?;
