@@ -120,10 +120,7 @@ fn gpu_traversal_equals_cpu_traversal() {
                 // as boxes: the box test is live in this traversal.
                 let mut cells = s.clone();
                 for n in &mut cells.nodes {
-                    let side = n.side as u32;
-                    let cell = (n.center / n.side).floor().as_uvec3().to_array();
-                    n.lo = cell.map(|c| c * side);
-                    n.hi = cell.map(|c| (c + 1) * side);
+                    (n.lo, n.hi) = n.cell_bounds();
                 }
                 let loose = megaviews(&cells, &t, &TraversalOptions::default())?;
                 let pairs = |r: &vastworld::passes::megaviews::TraversalResult| -> u64 {

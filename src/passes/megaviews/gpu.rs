@@ -46,10 +46,10 @@ pub fn pack_scene(tree: &SceneTree) -> Result<Vec<[u32; 4]>, GpuError> {
         .nodes
         .iter()
         .map(|n| {
-            let cell = (n.center / n.side).floor().as_uvec3();
+            let cell = n.cell();
             [
-                cell.x | cell.y << 16,
-                cell.z | n.level << 16 | (n.child_mask as u32) << 24,
+                cell[0] | cell[1] << 16,
+                cell[2] | n.level << 16 | (n.child_mask as u32) << 24,
                 n.first_child,
                 crate::dag::attr::pack_color(n.color),
             ]
@@ -66,10 +66,9 @@ pub fn pack_boxes(tree: &SceneTree) -> Result<Vec<[u32; 2]>, GpuError> {
         .iter()
         .enumerate()
         .map(|(i, n)| {
-            let side = n.side as u32;
-            let cell = (n.center / n.side).floor().as_uvec3().to_array();
-            let lo: [u32; 3] = std::array::from_fn(|k| n.lo[k].wrapping_sub(cell[k] * side));
-            let hi: [u32; 3] = std::array::from_fn(|k| ((cell[k] + 1) * side).wrapping_sub(n.hi[k]));
+            let (cell_lo, cell_hi) = n.cell_bounds();
+            let lo: [u32; 3] = std::array::from_fn(|k| n.lo[k].wrapping_sub(cell_lo[k]));
+            let hi: [u32; 3] = std::array::from_fn(|k| cell_hi[k].wrapping_sub(n.hi[k]));
             if lo.iter().chain(&hi).any(|&o| o >= 1024) {
                 return Err(GpuError::Invalid(format!(
                     "scene node {i}: leaf box {:?}..{:?} is not inside its cell by < 1024",

@@ -59,6 +59,16 @@ impl SceneNode {
     pub fn is_leaf(&self) -> bool {
         self.child_mask == 0
     }
+    /// The node's cell, in units of its side.
+    pub fn cell(&self) -> [u32; 3] {
+        (self.center / self.side).floor().as_uvec3().to_array()
+    }
+    /// The cell's corners in grid units: [lo, hi].
+    pub fn cell_bounds(&self) -> ([u32; 3], [u32; 3]) {
+        let s = self.side as u32;
+        let c = self.cell();
+        (c.map(|c| c * s), c.map(|c| (c + 1) * s))
+    }
     /// Corners of the leaves' box as grid-space points.
     pub fn box_lo(&self) -> Vec3 {
         Vec3::new(self.lo[0] as f32, self.lo[1] as f32, self.lo[2] as f32)
@@ -159,11 +169,8 @@ impl SceneTree {
             let count = range.len() as f32;
             n.color = range.iter().map(|v| v.color).sum::<Vec3>() / count;
             n.normal = range.iter().map(|v| v.normal).sum::<Vec3>().normalize_or_zero();
-            let side = n.side as u32;
-            if side > MAX_BOX_SIDE {
-                let cell = (n.center / n.side).floor().as_uvec3().to_array();
-                n.lo = cell.map(|c| c * side);
-                n.hi = cell.map(|c| (c + 1) * side);
+            if n.side as u32 > MAX_BOX_SIDE {
+                (n.lo, n.hi) = n.cell_bounds();
             } else {
                 n.lo = range
                     .iter()
