@@ -515,6 +515,20 @@ fn views_bench_gi_particles_and_bad_input() {
         assert!(text(&o).contains("memory: pair queue"), "{}", text(&o));
         assert!(std::fs::metadata(&exr).unwrap().len() > 1000);
     }
+    // VPLs from a spot light above the teapot.
+    let spot = ["--distribution", "vpl1", "--spot", "64,110,64", "--spot-angle", "50"];
+    let mut args = vec![
+        "views",
+        d,
+        "--views",
+        "300",
+        "-o",
+        exr.to_str().unwrap(),
+        "--validation",
+    ];
+    args.extend(spot);
+    let o = run(&args);
+    assert!(o.status.success(), "spot: {}", text(&o));
     // A tiny queue: several passes, same maps (checked exactly in tests/gpu_megaviews.rs).
     let o = run(&[
         "views",
@@ -568,6 +582,19 @@ fn views_bench_gi_particles_and_bad_input() {
     let o = run(&args);
     assert!(o.status.success(), "{}", text(&o));
     let mut args = vec![
+        "gi",
+        d,
+        "--vpls",
+        "1024",
+        "--spot",
+        "64,110,64",
+        "-o",
+        png.to_str().unwrap(),
+    ];
+    args.extend(shot);
+    let o = run(&args);
+    assert!(o.status.success(), "gi with a spot: {}", text(&o));
+    let mut args = vec![
         "particles",
         d,
         "--count",
@@ -593,6 +620,32 @@ fn views_bench_gi_particles_and_bad_input() {
             "--light-dir must be",
         ),
         (vec!["views", d, "--light-dir", "1,nan,0"], "three finite numbers"),
+        (
+            vec![
+                "views",
+                d,
+                "--distribution",
+                "vpl1",
+                "--spot",
+                "1,2,3",
+                "--spot-angle",
+                "0",
+            ],
+            "--spot-angle must be in (0, 180]",
+        ),
+        (
+            vec![
+                "views",
+                d,
+                "--distribution",
+                "vpl4",
+                "--spot",
+                "1,2,3",
+                "--spot-dir",
+                "0,0,0",
+            ],
+            "--spot-dir must not be zero",
+        ),
     ] {
         let mut a = args.clone();
         if a[0] == "views" {

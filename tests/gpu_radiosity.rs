@@ -27,16 +27,26 @@ use vastworld::passes::radiosity::particles::{place_particles, shade_cpu};
 use vastworld::passes::radiosity::scenes::{WHITE, red_wall_room};
 use vastworld::passes::radiosity::vpl::{generate_vpls_cpu, views};
 use vastworld::passes::radiosity::{
-    BilateralOptions, DirectionalLight, GiScene, GpuMapMaker, GpuParticles, ParticleOptions, RadiosityOptions,
-    RadiosityPass, Vpl, VplOptions, gbuffer_cpu, render_gi_cpu, render_gi_gpu, render_particles_cpu,
-    render_particles_gpu,
+    BilateralOptions, GiScene, GpuMapMaker, GpuParticles, Light, ParticleOptions, RadiosityOptions, RadiosityPass, Vpl,
+    VplOptions, gbuffer_cpu, render_gi_cpu, render_gi_gpu, render_particles_cpu, render_particles_gpu,
 };
 
-fn light() -> DirectionalLight {
-    DirectionalLight {
+fn light() -> Light {
+    Light {
         to_light: Vec3::new(0.6, 1.0, 0.3),
         color: Vec3::ONE,
+        spot: None,
     }
+}
+
+/// A spot over the room that lights the pillar and the floor around it at a slant.
+fn spot() -> Light {
+    Light::spot(
+        Vec3::new(27.0, 14.0, 9.0),
+        Vec3::new(-12.0, -12.0, 6.0),
+        50f32.to_radians(),
+        Vec3::splat(200.0),
+    )
 }
 
 /// The color-bleeding room with a pillar (2^5).
@@ -83,9 +93,14 @@ fn gpu_vpls_match_cpu() {
     gpu_test("gpu_vpls_match_cpu", |ctx| {
         let pass = RadiosityPass::new(ctx)?;
         let scene = GiScene::upload(ctx, &dag, EncodeOptions::all())?;
-        for bounces in [1, 4] {
+        for (name, light, bounces) in [
+            ("sun", light(), 1),
+            ("sun", light(), 4),
+            ("spot", spot(), 1),
+            ("spot", spot(), 4),
+        ] {
             let o = VplOptions {
-                light: light(),
+                light,
                 vpl_count: 4096,
                 bounces,
                 ..Default::default()
@@ -95,7 +110,7 @@ fn gpu_vpls_match_cpu() {
             let g = gpu.read(ctx)?;
             let (found, same, dpos, drad) = compare_vpls(&g, &cpu.vpls);
             println!(
-                "bounces {bounces}: {} GPU / {} CPU VPLs, {:.3} % keys found, {:.3} % same voxel, Δpos {dpos:e}, Δradiance {drad:e}, {:?}",
+                "{name}, bounces {bounces}: {} GPU / {} CPU VPLs, {:.3} % keys found, {:.3} % same voxel, Δpos {dpos:e}, Δradiance {drad:e}, {:?}",
                 g.len(),
                 cpu.vpls.len(),
                 found * 100.0,
@@ -167,6 +182,31 @@ fn gpu_gbuffer_gather_and_filter_match_cpu() {
             .filter(|p| p.hit != 0 && p.direct == 0.0 && p.normal[1] > 0.9)
             .count();
         assert!(shadowed > 0, "the pillar casts a shadow on the floor: {shadowed}");
+        // The same with a spot: the cone's edge, 1/d² and only hits nearer than the light.
+        let gs = pass.gbuffer(ctx, &scene, &cam, &spot())?.read(ctx)?;
+        let cs = gbuffer_cpu(&dag, &cam, &spot());
+        let pairs: Vec<_> = gs.pixels.iter().zip(&cs.pixels).filter(|(a, b)| same(a, b)).collect();
+        let agree = pairs.iter().filter(|(a, b)| close(a.direct, b.direct)).count();
+        let (lit, dark) = (
+            cs.pixels.iter().filter(|p| p.hit != 0 && p.direct > 0.0).count(),
+            cs.pixels.iter().filter(|p| p.hit != 0 && p.direct == 0.0).count(),
+        );
+        println!(
+            "spot gbuffer: {} same voxel, {agree} same direct light, {lit} lit, {dark} dark",
+            pairs.len()
+        );
+        assert!(pairs.len() as f64 >= 0.999 * gs.pixels.len() as f64);
+        assert!(agree as f64 >= 0.995 * pairs.len() as f64);
+        assert!(lit > 200 && dark > 200, "{lit} {dark}");
+        // The pillar's shadow: floor pixels inside the cone that the spot does not reach.
+        let l = spot().checked().unwrap();
+        let in_shadow = cs
+            .pixels
+            .iter()
+            .filter(|p| p.hit != 0 && p.normal[1] > 0.9 && p.direct == 0.0)
+            .filter(|p| l.towards(Vec3::from(p.pos)).scale > 0.0)
+            .count();
+        assert!(in_shadow > 10, "the pillar shadows the spot's floor disc: {in_shadow}");
 
         let base = RadiosityOptions {
             light: light(),
@@ -247,7 +287,7 @@ fn gpu_particles_match_cpu() {
         let o = ParticleOptions {
             count: 96,
             time: 1.3,
-            light: Some(DirectionalLight {
+            light: Some(Light {
                 color: Vec3::splat(0.2),
                 ..light()
             }),
@@ -411,7 +451,7 @@ fn gpu_frame_matches_cpu_frame_with_staging() {
         assert!(near > 1.3 * far, "{near} vs {far}");
         // A light that gives no VPLs (black) is not an error: no indirect light.
         let dark = RadiosityOptions {
-            light: DirectionalLight {
+            light: Light {
                 color: Vec3::ZERO,
                 ..light()
             },
@@ -452,9 +492,10 @@ fn gpu_bad_parameters_are_errors() {
         };
         assert!(err(pass.gather(ctx, &gb, &vpls, &maps, &z)).contains("vpl_samples = 0"));
         let nan = VplOptions {
-            light: DirectionalLight {
+            light: Light {
                 to_light: Vec3::splat(f32::NAN),
                 color: Vec3::ONE,
+                spot: None,
             },
             ..o.vpl_options()
         };
@@ -464,9 +505,10 @@ fn gpu_bad_parameters_are_errors() {
             ..o.clone()
         };
         assert!(err(pass.gather(ctx, &gb, &vpls, &maps, &c)).contains("distance_cutoff"));
-        let bad_light = DirectionalLight {
+        let bad_light = Light {
             to_light: Vec3::ZERO,
             color: Vec3::ONE,
+            spot: None,
         };
         assert!(err(pass.gbuffer(ctx, &scene, &cam, &bad_light)).contains("light direction"));
         Ok(())

@@ -1,6 +1,7 @@
 #version 460
 // The G-buffer of a camera (twin of gather::gbuffer_cpu): primary ray to the leaves, the hit
-// voxel's attributes, the point 1e-3 before the hit and a shadow ray towards the light.
+// voxel's attributes, the point 1e-3 before the hit and a shadow ray towards the light
+// (for a spot, only hits nearer than the light occlude).
 #extension GL_GOOGLE_include_directive : require
 #include "common.glsl"
 
@@ -13,7 +14,8 @@ layout(std430, set = 0, binding = 0) readonly buffer Params {
     vec4 forward;
     vec4 right;
     vec4 up;
-    vec4 light;            // xyz unit direction to the light
+    vec4 light;            // xyz unit direction to the light (a spot: −axis), w = 1 for a spot
+    vec4 spot;             // xyz spot position, w cos(half angle)
     uint width;
     uint height;
     float tan_half;
@@ -41,8 +43,21 @@ void main() {
         vec3 albedo, n;
         rt_surface(P.dag, h.index, albedo, n);
         vec3 x = P.eye.xyz + dir * (h.t - 1e-3);
-        float direct = max(dot(n, P.light.xyz), 0.0);
-        if (direct > 0.0 && rt_trace(P.dag, x, P.light.xyz).found) direct = 0.0;
+        // Light::towards: a sun, or a spot with a hard-edged cone and 1 / max(d², 1).
+        vec3 l = P.light.xyz;
+        float dist = uintBitsToFloat(0x7f800000u), scale = 1.0;
+        if (P.light.w != 0.0) {
+            vec3 to = P.spot.xyz - x;
+            float d2 = dot(to, to);
+            dist = sqrt(d2);
+            if (dist > 0.0) l = to / dist;
+            scale = dot(l, P.light.xyz) >= P.spot.w ? 1.0 / max(d2, 1.0) : 0.0;
+        }
+        float direct = max(dot(n, l), 0.0) * scale;
+        if (direct > 0.0) {
+            VwHit s = rt_trace(P.dag, x, l);
+            if (s.found && s.t < dist) direct = 0.0;
+        }
         o.pos = x;
         o.t = h.t;
         o.normal = n;

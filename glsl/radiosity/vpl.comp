@@ -17,8 +17,8 @@ layout(std430, set = 0, binding = 0) readonly buffer Params {
     uint64_t out_addr;
     uint64_t header_addr;
     uint64_t pad0;
-    vec4 corner;
-    vec4 du;
+    vec4 corner;           // w = 1: a spot at xyz (see vpl::LightFrame)
+    vec4 du;               // w: a spot's cos α
     vec4 dv;
     vec4 dir;              // w: largest position (below 2^levels)
     vec4 flux;             // xyz radiance before albedo, w push-off
@@ -47,8 +47,19 @@ void main() {
         uint key = slot ^ P.seed_mix;
         float ju = vw_sample(key, 0u, 0u);
         float jv = vw_sample(key, 0u, 1u);
+        // vpl::light_ray: parallel rays from a grid (a sun), or a spot's cone sampled
+        // uniformly in solid angle.
         vec3 o = P.corner.xyz + P.du.xyz * (float(i) + ju) + P.dv.xyz * (float(j) + jv);
         vec3 d = P.dir.xyz;
+        if (P.corner.w != 0.0) {
+            float u = (float(i) + ju) / float(P.side);
+            float v = (float(j) + jv) / float(P.side);
+            float c = 1.0 - u * (1.0 - P.du.w);
+            float s = sqrt(max(1.0 - c * c, 0.0));
+            float az = 6.28318530717958647692 * v;
+            o = P.corner.xyz;
+            d = P.dir.xyz * c + P.du.xyz * (s * cos(az)) + P.dv.xyz * (s * sin(az));
+        }
         vec3 radiance = P.flux.xyz;
         for (uint b = 0u; b < P.bounces; b++) {
             VwHit h = rt_trace(P.dag, o, d);

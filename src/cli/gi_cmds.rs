@@ -17,7 +17,7 @@ use vastworld::passes::radiosity::gpu_gather::render_gi_gpu;
 use vastworld::passes::radiosity::gpu_particles::render_particles_gpu;
 use vastworld::passes::radiosity::maps::GpuMapMaker;
 use vastworld::passes::radiosity::particles::ParticleOptions;
-use vastworld::passes::radiosity::vpl::{DirectionalLight, VplOptions};
+use vastworld::passes::radiosity::vpl::{Light, VplOptions};
 use vastworld::passes::radiosity::{GiScene, RadiosityOptions, RadiosityPass};
 
 use super::views_cmds::{load_dag, scene_tree};
@@ -31,6 +31,68 @@ pub fn parse_vec3(s: &str) -> Result<Vec3, String> {
     match v[..] {
         [x, y, z] if v.iter().all(|c| c.is_finite()) => Ok(Vec3::new(x, y, z)),
         _ => Err(format!("`{s}`: expected three finite numbers X,Y,Z")),
+    }
+}
+
+/// The light of `gi`, `particles`, and of the VPL distributions of `views` / `bench views`:
+/// a sun by default, a spot light with --spot.
+#[derive(Args, Clone, Debug)]
+pub struct LightArgs {
+    /// Direction towards the sun (world = grid axes). How much of the scene it lights
+    /// decides how close the VPLs are, hence how much MegaViews can share.
+    #[arg(long, value_parser = parse_vec3, default_value = "0.35,1,0.25")]
+    pub light_dir: Vec3,
+    /// A spot light at X,Y,Z (grid units; `gi`/`particles`: in --space) instead of the sun.
+    #[arg(long, value_parser = parse_vec3)]
+    pub spot: Option<Vec3>,
+    /// The spot's axis.
+    #[arg(long, value_parser = parse_vec3, default_value = "0,-1,0")]
+    pub spot_dir: Vec3,
+    /// The spot's cone half angle in degrees, (0, 180].
+    #[arg(long, default_value_t = 60.0)]
+    pub spot_angle: f32,
+}
+
+impl Default for LightArgs {
+    fn default() -> Self {
+        Self {
+            light_dir: Vec3::new(0.35, 1.0, 0.25),
+            spot: None,
+            spot_dir: Vec3::NEG_Y,
+            spot_angle: 60.0,
+        }
+    }
+}
+
+impl LightArgs {
+    /// The light, with `color` as the sun's irradiance; a spot's intensity is set so that a
+    /// surface facing it where its axis first hits the scene receives `color` (intensity =
+    /// color · d², d = that distance; the spot's own position if the axis hits nothing).
+    pub fn light(&self, dag: &Dag, pos_to_grid: impl Fn(Vec3) -> Vec3, color: Vec3) -> Result<Light> {
+        let check = |l: Light| l.checked().map_err(|e| anyhow::anyhow!("{e}"));
+        let Some(p) = self.spot else {
+            let to_light = self.light_dir.try_normalize().context("--light-dir must not be zero")?;
+            return check(Light {
+                to_light,
+                color,
+                spot: None,
+            });
+        };
+        let pos = pos_to_grid(p);
+        let axis = self.spot_dir.try_normalize().context("--spot-dir must not be zero")?;
+        if !(self.spot_angle > 0.0 && self.spot_angle <= 180.0) {
+            bail!("--spot-angle must be in (0, 180] degrees (got {})", self.spot_angle);
+        }
+        let d = dag.trace(pos, axis, 0.0, 0.0).map_or(1.0, |h| h.t.max(1.0));
+        check(Light::spot(pos, axis, self.spot_angle.to_radians(), color * d * d))
+    }
+
+    /// How the VPLs' light is described in bench headers.
+    pub fn describe(&self) -> String {
+        match self.spot {
+            None => format!("a sun towards {}", self.light_dir),
+            Some(p) => format!("a spot at {p} along {}, {}° half angle", self.spot_dir, self.spot_angle),
+        }
     }
 }
 
@@ -52,9 +114,8 @@ pub struct ShotArgs {
     pub fovy: f32,
     #[arg(long, value_parser = parse_size, default_value = "640x400")]
     pub size: (u32, u32),
-    /// Direction towards the sun (world = grid axes).
-    #[arg(long, value_parser = parse_vec3, default_value = "0.35,1,0.25")]
-    pub light_dir: Vec3,
+    #[command(flatten)]
+    pub light: LightArgs,
     /// Map resolution per hemisphere (power of two).
     #[arg(long, default_value_t = 16)]
     pub view_res: u32,
@@ -125,7 +186,7 @@ struct Shot {
     scene: GiScene,
     maker: GpuMapMaker,
     camera: Camera,
-    light: DirectionalLight,
+    light: Light,
 }
 
 fn prepare(s: &ShotArgs) -> Result<Shot> {
@@ -136,7 +197,7 @@ fn prepare(s: &ShotArgs) -> Result<Shot> {
         Space::Grid => v,
     };
     let camera = Camera::look_at(to_grid(s.eye), to_grid(s.target), Vec3::Y, s.fovy, s.size.0, s.size.1)?;
-    let to_light = s.light_dir.try_normalize().context("--light-dir must not be zero")?;
+    let light = s.light.light(&dag, to_grid, Light::default().color)?;
     let ctx = super::gpu_context(&s.device, s.validation)?;
     let pass = RadiosityPass::new(&ctx)?;
     let scene = GiScene::upload(&ctx, &dag, EncodeOptions::all())?;
@@ -148,10 +209,7 @@ fn prepare(s: &ShotArgs) -> Result<Shot> {
         scene,
         maker,
         camera,
-        light: DirectionalLight {
-            to_light,
-            ..Default::default()
-        },
+        light,
     })
 }
 
@@ -221,8 +279,8 @@ pub fn particles_cmd(a: &ParticlesArgs) -> Result<()> {
         spot_radius: a.spot_radius,
         shadows: !a.no_shadows,
         map_res: s.view_res,
-        light: Some(DirectionalLight {
-            color: Vec3::splat(0.25),
+        light: Some(Light {
+            color: shot.light.color * 0.25,
             ..shot.light
         }),
         background: Vec3::new(0.02, 0.02, 0.05),
@@ -248,22 +306,12 @@ pub fn particles_cmd(a: &ParticlesArgs) -> Result<()> {
     Ok(())
 }
 
-/// VPLs generated on the GPU from a sun at `to_light` (1 or 4 bounces), as views.
-pub fn vpl_views(
-    ctx: &GpuContext,
-    dag: &Dag,
-    count: u32,
-    bounces: u32,
-    to_light: Vec3,
-    seed: u32,
-) -> Result<Vec<View>> {
+/// VPLs generated on the GPU from `light` (1 or 4 bounces), as views.
+pub fn vpl_views(ctx: &GpuContext, dag: &Dag, count: u32, bounces: u32, light: Light, seed: u32) -> Result<Vec<View>> {
     let scene = GiScene::upload(ctx, dag, EncodeOptions::all())?;
     let pass = RadiosityPass::new(ctx)?;
     let opts = VplOptions {
-        light: DirectionalLight {
-            to_light: to_light.normalize(),
-            ..Default::default()
-        },
+        light,
         vpl_count: count,
         bounces,
         seed,
@@ -272,7 +320,7 @@ pub fn vpl_views(
     let mut vpls = pass.generate_vpls(ctx, &scene, dag, &opts)?;
     let views = vpls.views(ctx)?;
     if views.is_empty() {
-        bail!("the light made no VPLs (does --light-dir reach the scene?)");
+        bail!("the light made no VPLs (does --light-dir or --spot reach the scene?)");
     }
     Ok(views)
 }
@@ -288,7 +336,7 @@ pub fn demo_gi(device: &DeviceSelector, dag: &std::path::Path, out: &std::path::
         space: Space::World,
         fovy: 60.0,
         size: (480, 320),
-        light_dir: Vec3::new(0.35, 1.0, 0.25),
+        light: LightArgs::default(),
         view_res: 16,
         output: out.join(output),
         timings: true,

@@ -13,6 +13,7 @@ use vastworld::gpu::{DeviceSelector, GpuContext};
 use vastworld::passes::megaviews::gpu::{GpuFrame, GpuOptions, GpuSceneTree, GpuViews, MegaViewsGpu, Method};
 use vastworld::passes::megaviews::gpu_view_tree::GpuViewTreeBuilder;
 use vastworld::passes::megaviews::{SceneTree, View};
+use vastworld::passes::radiosity::vpl::Light;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum Distribution {
@@ -58,11 +59,9 @@ pub struct SceneArgs {
     /// Seed of the view placement.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Direction towards the sun that places the VPL distributions (world = grid axes). How
-    /// much of the scene it lights decides how close the VPLs are, hence how much MegaViews
-    /// can share.
-    #[arg(long, value_parser = super::gi_cmds::parse_vec3, default_value = "0.35,1,0.25")]
-    pub light_dir: Vec3,
+    /// The light that places the VPL distributions.
+    #[command(flatten)]
+    pub light: super::gi_cmds::LightArgs,
     /// Pair queue memory in MiB (two ping-pong queues and the render list); a frame that
     /// would overflow it runs in several passes.
     #[arg(long, default_value_t = 512)]
@@ -125,7 +124,7 @@ impl Rng {
 }
 
 /// `count` views of the given distribution inside the scene grid. VPLs are generated on the
-/// GPU from a sun towards `sun` (--light-dir), then read back: the light rays form a square
+/// GPU from `light` (a sun, --light-dir, or a spot, --spot), then read back: the light rays form a square
 /// grid and some miss, so the grid is made denser until there are enough, and a seeded
 /// uniform subset of `count` is kept (fewer only when the light reaches too little of the
 /// scene).
@@ -136,24 +135,37 @@ pub fn make_views(
     dist: Distribution,
     count: u32,
     seed: u64,
-    sun: Vec3,
+    light: &super::gi_cmds::LightArgs,
 ) -> Result<Vec<View>> {
     if count == 0 {
         bail!("--views must be ≥ 1");
     }
-    if !sun.is_finite() || sun.length_squared() == 0.0 {
-        bail!("--light-dir must be a finite, non-zero direction (got {sun})");
+    if !light.light_dir.is_finite() || light.light_dir.length_squared() == 0.0 {
+        bail!(
+            "--light-dir must be a finite, non-zero direction (got {})",
+            light.light_dir
+        );
     }
+    if dist == Distribution::Random {
+        return Ok(random_views(scene, count, seed));
+    }
+    let light = light.light(dag, |p| p, Vec3::ONE)?;
     match dist {
-        Distribution::Random => Ok(random_views(scene, count, seed)),
-        Distribution::Vpl1 => vpl_count_views(ctx, dag, count, 1, sun, seed),
-        Distribution::Vpl4 => vpl_count_views(ctx, dag, count, 4, sun, seed),
+        Distribution::Vpl4 => vpl_count_views(ctx, dag, count, 4, light, seed),
+        _ => vpl_count_views(ctx, dag, count, 1, light, seed),
     }
 }
 
-fn vpl_count_views(ctx: &GpuContext, dag: &Dag, count: u32, bounces: u32, sun: Vec3, seed: u64) -> Result<Vec<View>> {
+fn vpl_count_views(
+    ctx: &GpuContext,
+    dag: &Dag,
+    count: u32,
+    bounces: u32,
+    light: Light,
+    seed: u64,
+) -> Result<Vec<View>> {
     let mut rays = count;
-    let mut views = super::gi_cmds::vpl_views(ctx, dag, rays, bounces, sun, seed as u32)?;
+    let mut views = super::gi_cmds::vpl_views(ctx, dag, rays, bounces, light, seed as u32)?;
     for _ in 0..3 {
         if views.len() >= count as usize {
             break;
@@ -164,7 +176,7 @@ fn vpl_count_views(ctx: &GpuContext, dag: &Dag, count: u32, bounces: u32, sun: V
             break;
         }
         rays = want as u32;
-        views = super::gi_cmds::vpl_views(ctx, dag, rays, bounces, sun, seed as u32)?;
+        views = super::gi_cmds::vpl_views(ctx, dag, rays, bounces, light, seed as u32)?;
     }
     if views.len() > count as usize {
         // A partial Fisher–Yates shuffle picks the subset; it keeps its generation order.
@@ -255,7 +267,7 @@ pub fn views_cmd(a: &ViewsArgs) -> Result<()> {
     let dag = load_dag(&c.scene, c.levels)?;
     let scene = scene_tree(&dag)?;
     let ctx = super::gpu_context(&c.device, c.validation)?;
-    let views = make_views(&ctx, &dag, &scene, c.distribution, a.views, c.seed, c.light_dir)?;
+    let views = make_views(&ctx, &dag, &scene, c.distribution, a.views, c.seed, &c.light)?;
     let pass = MegaViewsGpu::new(&ctx)?;
     let builder = GpuViewTreeBuilder::new(&ctx)?;
     let gs = GpuSceneTree::upload(&ctx, &scene)?;
@@ -379,7 +391,7 @@ pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
         c.distribution,
         match c.distribution {
             Distribution::Random => String::new(),
-            _ => format!(" from a sun towards {}", c.light_dir),
+            _ => format!(" from {}", c.light.describe()),
         }
     );
     let pass = MegaViewsGpu::new(&ctx)?;
@@ -394,7 +406,7 @@ pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
         "views", "MegaViews", "ManyLoDs", "brute", "ML/MV", "BF/MV"
     );
     for &n in &counts {
-        let views = make_views(&ctx, &dag, &scene, c.distribution, n, c.seed, c.light_dir)?;
+        let views = make_views(&ctx, &dag, &scene, c.distribution, n, c.seed, &c.light)?;
         let n = views.len() as u32;
         let mut failed = None;
         let mut ms = [0.0f64; 3];
@@ -484,7 +496,12 @@ pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
         "leaves": scene.leaves.len(),
         "view_res": c.view_res,
         "distribution": format!("{:?}", c.distribution),
-        "light_dir": c.light_dir.to_array(),
+        "light_dir": c.light.light_dir.to_array(),
+        "spot": c.light.spot.map(|p| serde_json::json!({
+            "pos": p.to_array(),
+            "dir": c.light.spot_dir.to_array(),
+            "half_angle_deg": c.light.spot_angle,
+        })),
         "rows": rows,
     });
     let tmp = a.json.with_extension("json.tmp");

@@ -4,7 +4,7 @@
 
 use glam::Vec3;
 
-use super::vpl::{DirectionalLight, Vpl, surface};
+use super::vpl::{Light, Vpl, surface};
 use super::{RadiosityError, RadiosityOptions, bad, maps, positive};
 use crate::camera::Camera;
 use crate::dag::Dag;
@@ -59,10 +59,11 @@ impl GBuffer {
 }
 
 /// The G-buffer of `camera` on the CPU: [`Dag::trace`] to the leaves (no level of detail),
-/// the hit's attributes and a shadow ray towards the light from the point before the hit.
-pub fn gbuffer_cpu(dag: &Dag, camera: &Camera, light: &DirectionalLight) -> GBuffer {
+/// the hit's attributes and a shadow ray towards the light from the point before the hit
+/// (for a spot, only hits nearer than the light occlude).
+pub fn gbuffer_cpu(dag: &Dag, camera: &Camera, light: &Light) -> GBuffer {
     use rayon::prelude::*;
-    let l = light.to_light.normalize_or(Vec3::Y);
+    let light = light.checked().unwrap_or_default();
     let (w, h) = (camera.width, camera.height);
     let pixels = (0..w * h)
         .into_par_iter()
@@ -76,8 +77,9 @@ pub fn gbuffer_cpu(dag: &Dag, camera: &Camera, light: &DirectionalLight) -> GBuf
             };
             let (albedo, n) = surface(dag, hit.node.index);
             let x = camera.eye + dir * (hit.t - 1e-3);
-            let mut direct = n.dot(l).max(0.0);
-            if direct > 0.0 && dag.trace(x, l, 0.0, 0.0).is_some() {
+            let l = light.towards(x);
+            let mut direct = n.dot(l.dir).max(0.0) * l.scale;
+            if direct > 0.0 && dag.trace(x, l.dir, 0.0, 0.0).is_some_and(|s| s.t < l.dist) {
                 direct = 0.0;
             }
             GPixel {

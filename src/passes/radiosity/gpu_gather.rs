@@ -3,7 +3,7 @@
 
 use super::gather::{GBuffer, GPixel, GROUP, GatherParams, GiImage};
 use super::gpu::{DagRef, GiScene, addr, compute_barrier, device_buffer, params, v4};
-use super::vpl::DirectionalLight;
+use super::vpl::Light;
 use super::{GpuVpls, RadiosityError, RadiosityOptions, RadiosityPass, maps};
 use crate::camera::Camera;
 use crate::gpu::{Buffer, GpuContext, GpuError, GpuResult, GpuTimer, Timing, vk};
@@ -18,14 +18,17 @@ struct GBufferParams {
     forward: [f32; 4],
     right: [f32; 4],
     up: [f32; 4],
+    /// xyz towards the light (a sun) or the spot's −axis; w = 1 for a spot.
     light: [f32; 4],
+    /// xyz the spot's position, w cos of its half angle.
+    spot: [f32; 4],
     width: u32,
     height: u32,
     tan_half: f32,
     aspect: f32,
 }
 const _: () = assert!(std::mem::offset_of!(GBufferParams, eye) == 128);
-const _: () = assert!(std::mem::size_of::<GBufferParams>() == 224);
+const _: () = assert!(std::mem::size_of::<GBufferParams>() == 240);
 
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
@@ -116,13 +119,7 @@ pub(crate) struct GpuGroups {
 
 impl RadiosityPass {
     /// The G-buffer of `camera` (grid space) with shadow rays towards `light`.
-    pub fn gbuffer(
-        &self,
-        ctx: &GpuContext,
-        scene: &GiScene,
-        camera: &Camera,
-        light: &DirectionalLight,
-    ) -> GpuResult<GpuGBuffer> {
+    pub fn gbuffer(&self, ctx: &GpuContext, scene: &GiScene, camera: &Camera, light: &Light) -> GpuResult<GpuGBuffer> {
         let l = light.checked()?;
         let (w, h) = (camera.width, camera.height);
         let buffer = device_buffer(ctx, "gi gbuffer", w as u64 * h as u64 * 64)?;
@@ -133,7 +130,8 @@ impl RadiosityPass {
             forward: v4(camera.forward, 0.0),
             right: v4(camera.right, 0.0),
             up: v4(camera.up, 0.0),
-            light: v4(l.to_light, 0.0),
+            light: v4(l.to_light, l.spot.is_some() as u32 as f32),
+            spot: l.spot.map_or([0.0; 4], |s| v4(s.pos, s.half_angle.cos())),
             width: w,
             height: h,
             tan_half: (camera.fovy * 0.5).tan(),

@@ -195,7 +195,7 @@ pub fn render_particles_gpu(
         }
     };
     let parts = GpuParticles::upload(ctx, &set.particles)?;
-    let light = opts.light.unwrap_or(super::DirectionalLight {
+    let light = opts.light.unwrap_or(super::Light {
         color: glam::Vec3::ZERO,
         ..Default::default()
     });

@@ -24,7 +24,9 @@ struct VplParams {
     out: u64,
     header: u64,
     pad0: u64,
+    /// w = 1 for a spot (see [`LightFrame`]).
     corner: [f32; 4],
+    /// w: a spot's cos α.
     du: [f32; 4],
     dv: [f32; 4],
     dir: [f32; 4],
@@ -95,8 +97,8 @@ impl RadiosityPass {
             out: addr(&out),
             header: addr(&header),
             pad0: 0,
-            corner: v4(f.corner, 0.0),
-            du: v4(f.du, 0.0),
+            corner: v4(f.corner, f.spot_cos.is_some() as u32 as f32),
+            du: v4(f.du, f.spot_cos.unwrap_or(0.0)),
             dv: v4(f.dv, 0.0),
             dir: v4(f.dir, f.grid_max),
             flux: v4(f.flux, opts.push_off),

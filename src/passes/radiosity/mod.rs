@@ -20,9 +20,16 @@
 //!
 //! # Conventions chosen here (CPU and GPU do the same)
 //!
-//! - **Light.** A directional light: unit `to_light` and `color` = the irradiance it gives a
-//!   surface facing it (linear RGB). Direct light at a point = albedo · color · max(0, N·L),
-//!   zeroed by a full-resolution shadow ray, like [`crate::dag::trace`].
+//! - **Light** ([`Light`]). A directional light (a sun): unit `to_light` and `color` = the
+//!   irradiance it gives a surface facing it (linear RGB). Direct light at a point = albedo ·
+//!   color · max(0, N·L), zeroed by a full-resolution shadow ray, like [`crate::dag::trace`].
+//!   Or a spot light at a position, shining along −`to_light` inside a hard-edged cone of
+//!   half angle α, `color` = its radiant intensity: direct light = albedo · color ·
+//!   max(0, N·L) / max(d², 1), zeroed outside the cone and by a shadow-ray hit nearer than
+//!   the light. Spot VPLs are placed in the same way as below, but from an s × s grid of
+//!   directions uniform in the cone's solid angle Ω = 2π(1 − cos α) (each ray carries
+//!   color · Ω / s²); this puts the VPLs "in close proximity of a smaller part of the scene",
+//!   where the seed reports MegaViews' largest speedups.
 //! - **VPL generation** ([`vpl`]): a stratified s × s grid of light rays over the square that
 //!   bounds the occupied voxels seen from the light, one jittered ray per cell, cells walked
 //!   in 8 × 8 tiles (so consecutive VPLs are neighbors). A hit voxel with albedo ρ and normal
@@ -93,7 +100,7 @@ pub use gpu_particles::{GpuParticles, render_particles_gpu};
 pub use gpu_vpl::GpuVpls;
 pub use maps::{GpuMapMaker, MapMethod};
 pub use particles::{ParticleImage, ParticleOptions, ParticleSet};
-pub use vpl::{DirectionalLight, Vpl, VplOptions, VplSet};
+pub use vpl::{Light, Spot, Vpl, VplOptions, VplSet};
 
 /// Bad input to the radiosity and particle passes: named parameter, value, what is allowed.
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -163,7 +170,7 @@ pub const MAX_VIEWS: u32 = 1 << 24;
 /// Everything one instant-radiosity frame needs besides the scene and the camera.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RadiosityOptions {
-    pub light: DirectionalLight,
+    pub light: Light,
     /// 1 = every VPL on a light-ray hit; 2..=4 = each light ray also bounces and leaves one
     /// VPL per bounce (the seed's 4-bounce VPLs).
     pub bounces: u32,
@@ -202,7 +209,7 @@ pub struct RadiosityOptions {
 impl Default for RadiosityOptions {
     fn default() -> Self {
         Self {
-            light: DirectionalLight::default(),
+            light: Light::default(),
             bounces: 1,
             vpl_count: 4096,
             vpl_capacity: None,
@@ -295,7 +302,7 @@ pub fn render_particles_cpu(
         let scene = crate::passes::megaviews::SceneTree::from_dag(dag)?;
         maps::cpu_maps(&scene, &views, opts.map_res, opts.maps)?
     };
-    let light = opts.light.unwrap_or(DirectionalLight {
+    let light = opts.light.unwrap_or(Light {
         color: Vec3::ZERO,
         ..Default::default()
     });

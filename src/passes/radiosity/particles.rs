@@ -14,7 +14,7 @@
 use glam::Vec3;
 
 use super::gather::{Bounds, GBuffer, GPixel, Hierarchy, build_hierarchy, culled, visible};
-use super::vpl::{DirectionalLight, Vpl, occupied_bounds};
+use super::vpl::{Light, Vpl, occupied_bounds};
 use super::{MAX_VIEWS, RadiosityError, bad, maps, non_negative, positive};
 use crate::dag::Dag;
 use crate::dag::trace::sample;
@@ -45,7 +45,7 @@ pub struct ParticleOptions {
     pub maps: maps::MapMethod,
     pub ambient: f32,
     /// Optional sun, for particles in a lit scene.
-    pub light: Option<DirectionalLight>,
+    pub light: Option<Light>,
     pub background: Vec3,
 }
 

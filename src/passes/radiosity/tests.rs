@@ -10,10 +10,11 @@ use super::vpl::{generate_vpls_cpu, occupied_bounds, views};
 use super::*;
 use crate::passes::megaviews::SceneTree;
 
-fn light() -> DirectionalLight {
-    DirectionalLight {
+fn light() -> Light {
+    Light {
         to_light: Vec3::new(0.6, 1.0, 0.3),
         color: Vec3::ONE,
+        spot: None,
     }
 }
 
@@ -102,6 +103,89 @@ fn vpls_lie_on_lit_surfaces_and_carry_the_light_flux() {
 }
 
 #[test]
+fn spot_vpls_fill_the_cone_uniformly_in_solid_angle_and_carry_its_flux() {
+    let dag = room();
+    // 10 units above the floor's top (y = 2), a 45° cone: its disc on the floor (radius 10)
+    // lies inside the 32 × 32 floor, so every light ray hits the floor.
+    let pos = Vec3::new(16.0, 12.0, 16.0);
+    let alpha = 45f32.to_radians();
+    let intensity = 100.0;
+    let light = Light::spot(pos, Vec3::NEG_Y, alpha, Vec3::splat(intensity));
+    let o = VplOptions {
+        light,
+        vpl_count: 4096,
+        ..Default::default()
+    };
+    let set = generate_vpls_cpu(&dag, &o).unwrap();
+    assert_eq!((set.frame.side, set.vpls.len()), (64, 4096));
+    let mut inner = 0;
+    for v in &set.vpls {
+        let (p, n) = (Vec3::from(v.pos), Vec3::from(v.normal));
+        let x = p - n * 0.5;
+        assert!((n - Vec3::Y).length() < 1e-3 && (x.y - 2.0).abs() < 1e-3, "{x} {n}");
+        let to = x - pos;
+        let theta = to.normalize().dot(Vec3::NEG_Y).clamp(-1.0, 1.0).acos();
+        assert!(theta <= alpha + 1e-3, "{theta} outside the cone");
+        // Lit: the first hit from the spot towards x is x.
+        let h = dag.trace(pos, to.normalize(), 0.0, 0.0).unwrap();
+        assert!((h.t - to.length()).abs() < 1e-2);
+        inner += (theta <= alpha * 0.5) as usize;
+    }
+    // Uniform in solid angle: the inner half-angle cone gets its share of the rays.
+    let share = (1.0 - (alpha * 0.5).cos()) / (1.0 - alpha.cos());
+    let got = inner as f32 / 4096.0;
+    assert!((got - share).abs() < 0.01, "{got} vs {share}");
+    // Energy: Σ radiance · π / ρ = intensity × the cone's solid angle.
+    let albedo = |v: &Vpl| {
+        let node = dag.query(v.voxel[0], v.voxel[1], v.voxel[2], 5).unwrap();
+        vpl::surface(&dag, node.index).0.y
+    };
+    let flux: f32 = set
+        .vpls
+        .iter()
+        .map(|v| v.radiance[1] * std::f32::consts::PI / albedo(v))
+        .sum();
+    let want = intensity * std::f32::consts::TAU * (1.0 - alpha.cos());
+    assert!((flux - want).abs() < 1e-3 * want, "{flux} vs {want}");
+
+    // Direct light of the spot in the G-buffer: n·l / d² inside the cone, 0 outside.
+    let cam = Camera::look_at(
+        Vec3::new(16.0, 30.0, 16.1),
+        Vec3::new(16.0, 2.0, 16.0),
+        Vec3::Y,
+        90.0,
+        48,
+        48,
+    )
+    .unwrap();
+    let gb = gbuffer_cpu(&dag, &cam, &light);
+    let (mut lit, mut dark) = (0, 0);
+    for px in gb.pixels.iter().filter(|p| p.hit != 0 && p.normal[1] > 0.9) {
+        let x = Vec3::from(px.pos);
+        let (h, r) = (pos.y - x.y, Vec3::new(x.x - pos.x, 0.0, x.z - pos.z).length());
+        let d = (h * h + r * r).sqrt();
+        if r < h * alpha.tan() * 0.99 {
+            assert!(
+                (px.direct - h / (d * d * d)).abs() < 1e-3 * px.direct,
+                "{} at {x}",
+                px.direct
+            );
+            lit += 1;
+        } else if r > h * alpha.tan() * 1.01 {
+            assert_eq!(px.direct, 0.0, "outside the cone at {x}");
+            dark += 1;
+        }
+    }
+    assert!(lit > 100 && dark > 100, "{lit} {dark}");
+    // A bad spot is a clear error.
+    let err = |l: Light| l.checked().unwrap_err().to_string();
+    assert!(err(Light::spot(pos, Vec3::NEG_Y, 0.0, Vec3::ONE)).contains("spot half angle"));
+    assert!(err(Light::spot(pos, Vec3::NEG_Y, 4.0, Vec3::ONE)).contains("spot half angle"));
+    assert!(err(Light::spot(Vec3::splat(f32::NAN), Vec3::NEG_Y, 1.0, Vec3::ONE)).contains("spot position"));
+    assert!(err(Light::spot(pos, Vec3::ZERO, 1.0, Vec3::ONE)).contains("non-zero"));
+}
+
+#[test]
 fn bounced_vpls_lose_energy_by_the_albedo_and_capacity_is_reported() {
     let dag = room();
     let o = VplOptions {
@@ -165,19 +249,22 @@ fn bad_parameters_are_clear_errors() {
         })
         .contains("vpl_samples = 0")
     );
-    let nan = DirectionalLight {
+    let nan = Light {
         to_light: Vec3::new(f32::NAN, 1.0, 0.0),
         color: Vec3::ONE,
+        spot: None,
     };
     assert!(err(RadiosityOptions { light: nan, ..opts() }).contains("light direction"));
-    let zero = DirectionalLight {
+    let zero = Light {
         to_light: Vec3::ZERO,
         color: Vec3::ONE,
+        spot: None,
     };
     assert!(err(RadiosityOptions { light: zero, ..opts() }).contains("non-zero"));
-    let nan_color = DirectionalLight {
+    let nan_color = Light {
         to_light: Vec3::Y,
         color: Vec3::new(1.0, f32::NAN, 0.0),
+        spot: None,
     };
     assert!(
         err(RadiosityOptions {

@@ -1,5 +1,5 @@
 //! VPL generation, CPU reference (the GPU twin is glsl/radiosity/vpl.comp): light rays from
-//! a directional light into the DAG, one VPL per hit and per bounce. The rules are in the
+//! a directional light or a spot light into the DAG, one VPL per hit and per bounce. The rules are in the
 //! module doc of [`super`]; the numbers that define them are computed here once
 //! ([`LightFrame`]) and handed to the GPU as they are, so both trace the same rays.
 
@@ -11,26 +11,63 @@ use crate::dag::attr::{unpack_color, unpack_normal};
 use crate::dag::trace::{cosine_dir, sample};
 use crate::passes::megaviews::View;
 
-/// A directional light: unit direction towards it and the irradiance (linear RGB) it gives
-/// a surface facing it.
+/// A spot light's place and cone; its axis is `-Light::to_light`.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct DirectionalLight {
-    pub to_light: Vec3,
-    pub color: Vec3,
+pub struct Spot {
+    /// Position, grid units (it may lie outside the grid).
+    pub pos: Vec3,
+    /// Half angle of the cone in radians, in (0, π] (π: a point light).
+    pub half_angle: f32,
 }
 
-impl Default for DirectionalLight {
+/// The light of a frame.
+/// - Without `spot`: a directional light (a sun); `to_light` is the unit direction towards
+///   it and `color` the irradiance (linear RGB) it gives a surface facing it.
+/// - With `spot`: a spot light at `spot.pos` shining along `-to_light` inside its cone (a
+///   hard edge); `color` is its radiant intensity, i.e. the irradiance it gives a facing
+///   surface at distance d is color / d² (grid units).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Light {
+    pub to_light: Vec3,
+    pub color: Vec3,
+    pub spot: Option<Spot>,
+}
+
+impl Default for Light {
     fn default() -> Self {
         Self {
             to_light: Vec3::new(0.4, 0.8, 0.3).normalize(),
             color: Vec3::ONE,
+            spot: None,
         }
     }
 }
 
-impl DirectionalLight {
-    /// The light with a unit direction, or a clear error (NaN, zero direction, negative color).
-    pub fn checked(&self) -> Result<DirectionalLight, RadiosityError> {
+/// The light as seen from one surface point (see [`Light::towards`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LightSample {
+    /// Unit direction from the point towards the light.
+    pub dir: Vec3,
+    /// Distance to the light (+inf for a sun): a shadow ray hit nearer than it occludes.
+    pub dist: f32,
+    /// Irradiance factor of a facing surface: 1 for a sun, 1 / max(d², 1) for a spot, 0
+    /// outside the spot's cone.
+    pub scale: f32,
+}
+
+impl Light {
+    /// A spot at `pos` shining along `axis` (any length) with cone half angle `half_angle`.
+    pub fn spot(pos: Vec3, axis: Vec3, half_angle: f32, intensity: Vec3) -> Light {
+        Light {
+            to_light: -axis,
+            color: intensity,
+            spot: Some(Spot { pos, half_angle }),
+        }
+    }
+
+    /// The light with a unit direction, or a clear error (NaN, zero direction, negative
+    /// color, a spot's position not finite or its angle outside (0, π]).
+    pub fn checked(&self) -> Result<Light, RadiosityError> {
         if !self.to_light.is_finite() {
             return bad("light direction", self.to_light, "finite");
         }
@@ -40,17 +77,44 @@ impl DirectionalLight {
         if !(self.color.is_finite() && self.color.min_element() >= 0.0) {
             return bad("light color", self.color, "finite and ≥ 0 per channel");
         }
-        Ok(DirectionalLight {
-            to_light,
-            color: self.color,
-        })
+        if let Some(s) = &self.spot {
+            if !s.pos.is_finite() {
+                return bad("spot position", s.pos, "finite");
+            }
+            if !(s.half_angle > 0.0 && s.half_angle <= std::f32::consts::PI) {
+                return bad("spot half angle", s.half_angle, "in (0, π] radians");
+            }
+        }
+        Ok(Light { to_light, ..*self })
+    }
+
+    /// Direction, distance and irradiance factor of the light at `x` (`self` checked).
+    pub fn towards(&self, x: Vec3) -> LightSample {
+        let Some(s) = &self.spot else {
+            return LightSample {
+                dir: self.to_light,
+                dist: f32::INFINITY,
+                scale: 1.0,
+            };
+        };
+        let l = s.pos - x;
+        let d2 = l.length_squared();
+        let dist = d2.sqrt();
+        let dir = if dist > 0.0 { l / dist } else { self.to_light };
+        // Inside the cone when the angle between the axis (−to_light) and x − pos is ≤ α.
+        let inside = dir.dot(self.to_light) >= s.half_angle.cos();
+        LightSample {
+            dir,
+            dist,
+            scale: if inside { 1.0 / d2.max(1.0) } else { 0.0 },
+        }
     }
 }
 
 /// What [`generate_vpls_cpu`] and the GPU generation need.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct VplOptions {
-    pub light: DirectionalLight,
+    pub light: Light,
     /// VPL budget: s × s light rays with s = ⌊√(vpl_count / bounces)⌋.
     pub vpl_count: u32,
     /// VPLs per light ray at most (1..=4): the hit, then one per bounce.
@@ -140,24 +204,30 @@ pub fn views(vpls: &[Vpl]) -> Vec<View> {
 }
 
 /// The light-ray grid, computed once on the CPU and passed to the GPU unchanged.
+/// - A sun: parallel rays from an s × s grid of cells on a plane ⊥ the light.
+/// - A spot: rays from its position, one per cell of an s × s grid over (u, v) ∈ [0, 1)²
+///   mapped to the cone uniformly in solid angle: cos θ = 1 − u (1 − cos α), azimuth 2π v.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LightFrame {
-    /// Corner of the grid on the plane ⊥ the light, outside the scene.
+    /// Sun: corner of the grid on the plane ⊥ the light, outside the scene. Spot: its position.
     pub corner: Vec3,
-    /// One cell along each grid axis.
+    /// Sun: one cell along each grid axis. Spot: unit axes ⊥ the cone's axis.
     pub du: Vec3,
     pub dv: Vec3,
-    /// Ray direction (−to_light).
+    /// Sun: the ray direction (−to_light). Spot: the cone's axis (−to_light).
     pub dir: Vec3,
+    /// Some(cos α) for a spot.
+    pub spot_cos: Option<f32>,
     /// Grid side s (s × s rays).
     pub side: u32,
     /// 8 × 8 tiles per grid row.
     pub tiles_x: u32,
     /// Ray slots (tiles · 64 ≥ s²; slots outside the grid trace nothing).
     pub slots: u32,
-    /// Cross-section of one ray (grid units²).
+    /// Cross-section of one ray (grid units²; a spot: its solid angle, sr).
     pub area: f32,
-    /// Radiance of a first-hit VPL before the albedo: color · area / π.
+    /// Radiance of a first-hit VPL before the albedo: color · area / π (the flux per ray
+    /// over π: a sun's irradiance × cross-section, a spot's intensity × solid angle).
     pub flux: Vec3,
     /// hash32(seed): xor-ed into the slot for the sample streams.
     pub seed_mix: u32,
@@ -217,6 +287,26 @@ pub fn light_frame(dag: &Dag, opts: &VplOptions) -> Result<LightFrame, Radiosity
     let a = if l.y.abs() < 0.9 { Vec3::Y } else { Vec3::X };
     let t = a.cross(l).normalize();
     let b = l.cross(t);
+    let side = ((opts.vpl_count / opts.bounces) as f64).sqrt().floor().max(1.0) as u32;
+    let tiles_x = side.div_ceil(8);
+    if let Some(s) = light.spot {
+        let cos = s.half_angle.cos();
+        let area = std::f32::consts::TAU * (1.0 - cos) / (side as f32 * side as f32);
+        return Ok(LightFrame {
+            corner: s.pos,
+            du: t,
+            dv: b,
+            dir: -l,
+            spot_cos: Some(cos),
+            side,
+            tiles_x,
+            slots: tiles_x * tiles_x * 64,
+            area,
+            flux: light.color * (area / std::f32::consts::PI),
+            seed_mix: crate::hash::hash32(opts.seed),
+            grid_max: grid_max(dag.levels),
+        });
+    }
     // Bounding square of the box's corners in the (t, b) plane; the plane lies one unit
     // beyond the farthest corner towards the light.
     let (mut u0, mut u1, mut v0, mut v1, mut w1) = (f32::MAX, f32::MIN, f32::MAX, f32::MIN, f32::MIN);
@@ -235,16 +325,15 @@ pub fn light_frame(dag: &Dag, opts: &VplOptions) -> Result<LightFrame, Radiosity
     }
     let size = (u1 - u0).max(v1 - v0);
     let (uc, vc) = ((u0 + u1) * 0.5, (v0 + v1) * 0.5);
-    let side = ((opts.vpl_count / opts.bounces) as f64).sqrt().floor().max(1.0) as u32;
     let cell = size / side as f32;
     let corner = t * (uc - size * 0.5) + b * (vc - size * 0.5) + l * (w1 + 1.0);
-    let tiles_x = side.div_ceil(8);
     let area = cell * cell;
     Ok(LightFrame {
         corner,
         du: t * cell,
         dv: b * cell,
         dir: -l,
+        spot_cos: None,
         side,
         tiles_x,
         slots: tiles_x * tiles_x * 64,
@@ -259,6 +348,19 @@ pub fn light_frame(dag: &Dag, opts: &VplOptions) -> Result<LightFrame, Radiosity
 pub fn slot_cell(slot: u32, tiles_x: u32) -> (u32, u32) {
     let (tile, w) = (slot >> 6, slot & 63);
     ((tile % tiles_x) * 8 + (w & 7), (tile / tiles_x) * 8 + (w >> 3))
+}
+
+/// Origin and direction of the light ray of grid cell (i, j) with jitter (ju, jv) ∈ [0, 1)².
+pub fn light_ray(f: &LightFrame, i: u32, j: u32, ju: f32, jv: f32) -> (Vec3, Vec3) {
+    let Some(cos_max) = f.spot_cos else {
+        return (f.corner + f.du * (i as f32 + ju) + f.dv * (j as f32 + jv), f.dir);
+    };
+    let u = (i as f32 + ju) / f.side as f32;
+    let v = (j as f32 + jv) / f.side as f32;
+    let c = 1.0 - u * (1.0 - cos_max);
+    let s = (1.0 - c * c).max(0.0).sqrt();
+    let az = std::f32::consts::TAU * v;
+    (f.corner, f.dir * c + f.du * (s * az.cos()) + f.dv * (s * az.sin()))
 }
 
 /// Albedo (linear) and unit normal of attribute `index`.
@@ -277,8 +379,7 @@ pub fn trace_slot(dag: &Dag, f: &LightFrame, bounces: u32, push_off: f32, slot: 
     let key = slot ^ f.seed_mix;
     let ju = sample(key, 0, 0);
     let jv = sample(key, 0, 1);
-    let mut o = f.corner + f.du * (i as f32 + ju) + f.dv * (j as f32 + jv);
-    let mut d = f.dir;
+    let (mut o, mut d) = light_ray(f, i, j, ju, jv);
     let mut radiance = f.flux;
     for b in 0..bounces {
         let Some(h) = dag.trace(o, d, 0.0, 0.0) else {
