@@ -62,6 +62,24 @@ pub fn encode_srgb8(c: f32) -> u8 {
 
 /// Writes to `path` atomically: `write` fills a temporary file in the same directory,
 /// which is then renamed over `path`. On any error the temporary file is removed.
+/// A temporary file in `path`'s directory (so the final rename stays on one file system),
+/// to be persisted onto `path`. Its mode is 0666 less the umask, like any file the user
+/// creates, not tempfile's private 0600: outputs stay readable as the user expects.
+pub fn temp_beside(path: &Path) -> std::io::Result<tempfile::NamedTempFile> {
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let mut b = tempfile::Builder::new();
+    b.prefix(".vastworld-").suffix(".tmp");
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        b.permissions(std::fs::Permissions::from_mode(0o666));
+    }
+    b.tempfile_in(dir)
+}
+
 pub fn write_atomic<E>(
     path: &Path,
     write: impl FnOnce(&mut BufWriter<&mut tempfile::NamedTempFile>) -> Result<(), E>,
@@ -71,15 +89,7 @@ pub fn write_atomic<E>(
         path: path.to_path_buf(),
         source,
     };
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let mut tmp = tempfile::Builder::new()
-        .prefix(".vastworld-")
-        .suffix(".tmp")
-        .tempfile_in(&dir)
-        .map_err(io)?;
+    let mut tmp = temp_beside(path).map_err(io)?;
     {
         let mut w = BufWriter::new(&mut tmp);
         write(&mut w).map_err(wrap)?;
@@ -263,5 +273,20 @@ mod tests {
             .map(|e| e.file_name())
             .collect();
         assert_eq!(names.len(), 1, "temporary file left behind: {names:?}");
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn written_files_get_the_mode_of_any_new_file() {
+        use std::os::unix::fs::PermissionsExt;
+        let dir = tempfile::tempdir().unwrap();
+        let plain = dir.path().join("plain.txt");
+        std::fs::write(&plain, b"x").unwrap();
+        let png = dir.path().join("out.png");
+        write_png_rgba8(&png, 1, 1, &[0u8; 4]).unwrap();
+        let mode = |p: &Path| std::fs::metadata(p).unwrap().permissions().mode() & 0o777;
+        // 0666 less the umask, as for std::fs::write; not the temporary file's 0600 (with
+        // the usual umask 022: 0644 against 0600).
+        assert_eq!(mode(&png), mode(&plain));
     }
 }

@@ -79,7 +79,7 @@ pub fn bench_build(a: &BenchBuildArgs) -> Result<()> {
         std::fs::create_dir_all(dir)?;
     }
     let body = serde_json::to_string_pretty(&serde_json::json!({ "bench": "build", "rows": rows }))?;
-    let tmpf = tempfile::NamedTempFile::new_in(a.json.parent().unwrap_or(std::path::Path::new(".")))?;
+    let tmpf = vastworld::image_io::temp_beside(&a.json)?;
     std::fs::write(tmpf.path(), body)?;
     tmpf.persist(&a.json)?;
     println!("wrote {}", a.json.display());
@@ -238,7 +238,7 @@ pub fn bench_raycast(a: &BenchRaycastArgs) -> Result<()> {
         "lp_num_threads": std::env::var("LP_NUM_THREADS").ok(), "size": [a.size.0, a.size.1],
         "frames": a.frames, "rows": rows,
     }))?;
-    let tmpf = tempfile::NamedTempFile::new_in(a.json.parent().unwrap_or(std::path::Path::new(".")))?;
+    let tmpf = vastworld::image_io::temp_beside(&a.json)?;
     std::fs::write(tmpf.path(), body)?;
     tmpf.persist(&a.json)?;
     println!("wrote {}", a.json.display());

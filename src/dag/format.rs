@@ -397,15 +397,7 @@ pub fn save_with(path: &Path, parts: &FileParts<'_>, attrs: &mut AttrStream<'_>)
         path: path.to_path_buf(),
         source,
     };
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let tmp = tempfile::Builder::new()
-        .prefix(".vastworld-")
-        .suffix(".tmp")
-        .tempfile_in(dir)
-        .map_err(io)?;
+    let tmp = crate::image_io::temp_beside(path).map_err(io)?;
     let mut w = std::io::BufWriter::new(tmp);
     write_file(parts, attrs, &mut w).map_err(io)?;
     let tmp = w.into_inner().map_err(|e| io(e.into_error()))?;
