@@ -289,51 +289,40 @@ pub fn light_frame(dag: &Dag, opts: &VplOptions) -> Result<LightFrame, Radiosity
     let b = l.cross(t);
     let side = ((opts.vpl_count / opts.bounces) as f64).sqrt().floor().max(1.0) as u32;
     let tiles_x = side.div_ceil(8);
-    if let Some(s) = light.spot {
+    let (corner, du, dv, spot_cos, area) = if let Some(s) = light.spot {
+        // Rays from the spot; `area` is each ray's share of the cone's solid angle.
         let cos = s.half_angle.cos();
         let area = std::f32::consts::TAU * (1.0 - cos) / (side as f32 * side as f32);
-        return Ok(LightFrame {
-            corner: s.pos,
-            du: t,
-            dv: b,
-            dir: -l,
-            spot_cos: Some(cos),
-            side,
-            tiles_x,
-            slots: tiles_x * tiles_x * 64,
-            area,
-            flux: light.color * (area / std::f32::consts::PI),
-            seed_mix: crate::hash::hash32(opts.seed),
-            grid_max: grid_max(dag.levels),
-        });
-    }
-    // Bounding square of the box's corners in the (t, b) plane; the plane lies one unit
-    // beyond the farthest corner towards the light.
-    let (mut u0, mut u1, mut v0, mut v1, mut w1) = (f32::MAX, f32::MIN, f32::MAX, f32::MIN, f32::MIN);
-    for k in 0..8 {
-        let c = Vec3::new(
-            if k & 1 == 0 { lo.x } else { hi.x },
-            if k & 2 == 0 { lo.y } else { hi.y },
-            if k & 4 == 0 { lo.z } else { hi.z },
-        );
-        let (u, v, w) = (c.dot(t), c.dot(b), c.dot(l));
-        u0 = u0.min(u);
-        u1 = u1.max(u);
-        v0 = v0.min(v);
-        v1 = v1.max(v);
-        w1 = w1.max(w);
-    }
-    let size = (u1 - u0).max(v1 - v0);
-    let (uc, vc) = ((u0 + u1) * 0.5, (v0 + v1) * 0.5);
-    let cell = size / side as f32;
-    let corner = t * (uc - size * 0.5) + b * (vc - size * 0.5) + l * (w1 + 1.0);
-    let area = cell * cell;
+        (s.pos, t, b, Some(cos), area)
+    } else {
+        // Bounding square of the box's corners in the (t, b) plane; the plane lies one unit
+        // beyond the farthest corner towards the light.
+        let (mut u0, mut u1, mut v0, mut v1, mut w1) = (f32::MAX, f32::MIN, f32::MAX, f32::MIN, f32::MIN);
+        for k in 0..8 {
+            let c = Vec3::new(
+                if k & 1 == 0 { lo.x } else { hi.x },
+                if k & 2 == 0 { lo.y } else { hi.y },
+                if k & 4 == 0 { lo.z } else { hi.z },
+            );
+            let (u, v, w) = (c.dot(t), c.dot(b), c.dot(l));
+            u0 = u0.min(u);
+            u1 = u1.max(u);
+            v0 = v0.min(v);
+            v1 = v1.max(v);
+            w1 = w1.max(w);
+        }
+        let size = (u1 - u0).max(v1 - v0);
+        let (uc, vc) = ((u0 + u1) * 0.5, (v0 + v1) * 0.5);
+        let cell = size / side as f32;
+        let corner = t * (uc - size * 0.5) + b * (vc - size * 0.5) + l * (w1 + 1.0);
+        (corner, t * cell, b * cell, None, cell * cell)
+    };
     Ok(LightFrame {
         corner,
-        du: t * cell,
-        dv: b * cell,
+        du,
+        dv,
         dir: -l,
-        spot_cos: None,
+        spot_cos,
         side,
         tiles_x,
         slots: tiles_x * tiles_x * 64,
