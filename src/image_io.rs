@@ -60,8 +60,6 @@ pub fn encode_srgb8(c: f32) -> u8 {
     (linear_to_srgb(c) * 255.0 + 0.5) as u8
 }
 
-/// Writes to `path` atomically: `write` fills a temporary file in the same directory,
-/// which is then renamed over `path`. On any error the temporary file is removed.
 /// A temporary file in `path`'s directory (so the final rename stays on one file system),
 /// to be persisted onto `path`. Its mode is 0666 less the umask, like any file the user
 /// creates, not tempfile's private 0600: outputs stay readable as the user expects.
@@ -80,6 +78,8 @@ pub fn temp_beside(path: &Path) -> std::io::Result<tempfile::NamedTempFile> {
     b.tempfile_in(dir)
 }
 
+/// Writes to `path` atomically: `write` fills a temporary file in the same directory,
+/// which is then renamed over `path`. On any error the temporary file is removed.
 pub fn write_atomic<E>(
     path: &Path,
     write: impl FnOnce(&mut BufWriter<&mut tempfile::NamedTempFile>) -> Result<(), E>,

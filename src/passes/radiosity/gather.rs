@@ -60,10 +60,14 @@ impl GBuffer {
 
 /// The G-buffer of `camera` on the CPU: [`Dag::trace`] to the leaves (no level of detail),
 /// the hit's attributes and a shadow ray towards the light from the point before the hit
-/// (for a spot, only hits nearer than the light occlude).
+/// (for a spot, only hits nearer than the light occlude). `light` must pass
+/// [`Light::checked`] (the callers check it); only its direction is normalized here.
 pub fn gbuffer_cpu(dag: &Dag, camera: &Camera, light: &Light) -> GBuffer {
     use rayon::prelude::*;
-    let light = light.checked().unwrap_or_default();
+    let light = Light {
+        to_light: light.to_light.normalize_or(Vec3::Y),
+        ..*light
+    };
     let (w, h) = (camera.width, camera.height);
     let pixels = (0..w * h)
         .into_par_iter()

@@ -1,7 +1,7 @@
 //! VPL generation, CPU reference (the GPU twin is glsl/radiosity/vpl.comp): light rays from
-//! a directional light or a spot light into the DAG, one VPL per hit and per bounce. The rules are in the
-//! module doc of [`super`]; the numbers that define them are computed here once
-//! ([`LightFrame`]) and handed to the GPU as they are, so both trace the same rays.
+//! a directional light or a spot light into the DAG, one VPL per hit and per bounce. The
+//! rules are in the module doc of [`super`]; the numbers that define them are computed here
+//! once ([`LightFrame`]) and handed to the GPU as they are, so both trace the same rays.
 
 use glam::{UVec3, Vec3};
 
