@@ -42,7 +42,8 @@ layout(buffer_reference, std430, buffer_reference_align = 16) buffer VwCounters 
     uvec4 args_traverse; // offset 32
     uvec4 args_render;   // offset 48
     uvec4 args_maps;     // offset 64
-    uint stats[];        // offset 80: VW_MAX_ITERS × (pairs, culled, rendered, subdivided, multi)
+    uvec4 args_fuse;     // offset 80
+    uint stats[];        // offset 96: VW_MAX_ITERS × (pairs, culled, rendered, subdivided, multi)
 };
 
 const float VW_HALF_SQRT3 = 0.8660254;

@@ -3,18 +3,26 @@
 // sizes its own work (no CPU round trip inside a frame). Mode 0: the traversal of queue
 // `parity` (resets the other queue and the render list; after an overflow it stops the pass:
 // no more work, the overflowed iteration's input queue stays intact for the host to split).
-// Mode 1: the splat of the render list. Mode 2: the push over the allocated maps.
+// Mode 1: the splat of the render list. Mode 2: the push over the allocated maps; mode 3: the
+// fusion, one workgroup per view. Both are empty after an overflow (the host finishes the
+// frame in more passes and runs them then). Mode 4, after the seeding: no seed pair when the
+// GPU's view count is 0 (the view root then does not exist).
 #extension GL_GOOGLE_include_directive : require
 #include "megaviews.glsl"
 layout(local_size_x = 1) in;
 
 layout(push_constant) uniform Push {
     VwCounters counters;
+    VwWords count;  // the GPU's view count (null: `views` is the count)
     uint mode;
     uint parity;
-    uint texels0; // level-0 texels per map (mode 2)
-    uint pad;
+    uint texels0;   // level-0 texels per map (mode 2)
+    uint views;     // the view count, or its upper bound when `count` is set
 } P;
+
+uint view_count() {
+    return uint64_t(P.count) != 0ul ? min(P.count.w[0], P.views) : P.views;
+}
 
 uvec4 grid(uint n) {
     uint groups = (n + 63u) / 64u;
@@ -36,7 +44,12 @@ void main() {
         c.args_traverse = grid(c.queue_count[P.parity]);
     } else if (P.mode == 1u) {
         c.args_render = grid(c.render_count);
-    } else {
-        c.args_maps = grid(min(c.map_count, 0xFFFFFFFFu / max(P.texels0, 1u)) * P.texels0);
+    } else if (P.mode == 2u) {
+        c.args_maps = c.overflow != 0u ? uvec4(0u, 1u, 1u, 0u)
+                                       : grid(min(c.map_count, 0xFFFFFFFFu / max(P.texels0, 1u)) * P.texels0);
+    } else if (P.mode == 3u) {
+        c.args_fuse = c.overflow != 0u ? uvec4(0u, 1u, 1u, 0u) : grid(view_count() * 64u);
+    } else if (view_count() == 0u) {
+        c.queue_count[0] = 0u;
     }
 }

@@ -17,9 +17,10 @@ layout(push_constant) uniform Push {
     VwWords map_index;
     VwPages maps;
     VwWords fused;      // caller order, level 0 only
+    VwWords count;      // the GPU's view count (null: `views` is the count)
     uint res;
     uint texels;
-    uint views;
+    uint views;         // the view count, or its upper bound when `count` is set
     uint mode;
     uint map_capacity;
     uint per_page;
@@ -36,7 +37,8 @@ void main() {
     uint i = vw_flat_index(64u) / 64u; // the same for the whole workgroup
     uint lid = gl_LocalInvocationID.x;
     uint level0 = 2u * P.res * P.res;
-    if (i >= P.views) return;
+    uint views = uint64_t(P.count) != 0ul ? min(P.count.w[0], P.views) : P.views;
+    if (i >= views) return;
     if (P.mode == 2u) {
         uint slot = P.map_index.w[i];
         for (uint p = lid; p < level0; p += 64u) {

@@ -179,6 +179,7 @@ impl GpuContext {
             let cmds = [vk::CommandBufferSubmitInfo::default().command_buffer(cmd)];
             let submit = [vk::SubmitInfo2::default().command_buffer_infos(&cmds)];
             unsafe { dev.queue_submit2(self.queue, &submit, fence) }.vk("vkQueueSubmit2")?;
+            self.submissions.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
             match unsafe { dev.wait_for_fences(&[fence], true, FENCE_TIMEOUT_S * 1_000_000_000) } {
                 Ok(()) => Ok(r),
                 Err(vk::Result::TIMEOUT) => Err(GpuError::Timeout(FENCE_TIMEOUT_S)),
@@ -261,6 +262,9 @@ fn submit_and_wait(ctx: &GpuContext, cmd: vk::CommandBuffer) -> GpuResult<()> {
     let submit = [vk::SubmitInfo2::default().command_buffer_infos(&cmds)];
     let r = unsafe { dev.queue_submit2(ctx.queue, &submit, fence) }
         .vk("vkQueueSubmit2")
+        .inspect(|_| {
+            ctx.submissions.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        })
         .and_then(
             |_| match unsafe { dev.wait_for_fences(&[fence], true, FENCE_TIMEOUT_S * 1_000_000_000) } {
                 Ok(()) => Ok(()),

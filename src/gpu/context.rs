@@ -75,6 +75,8 @@ pub struct GpuContext {
     pub force_staging: bool,
     /// Uploads/readbacks that went through a staging buffer (diagnostics and tests).
     pub staging_transfers: std::sync::atomic::AtomicU64,
+    /// Queue submissions made so far (tests count a frame's).
+    pub submissions: std::sync::atomic::AtomicU64,
 }
 
 impl GpuContext {
@@ -160,6 +162,7 @@ impl GpuContext {
             pool,
             force_staging,
             staging_transfers: Default::default(),
+            submissions: Default::default(),
         })
     }
 

@@ -10,13 +10,14 @@
 //! iteration, whose input queue is still intact, and the host splits that queue into chunks
 //! that are traversed in further passes. Pairs are independent and depth writes are min
 //! operations, so the maps are identical to a single pass — never a silent drop. Only this
-//! overflow path reads anything back inside a frame.
+//! overflow path reads anything back inside a frame: otherwise the traversal, the push and
+//! the fusion are one submission (which callers can extend: [`MegaViewsGpu::record`]).
 
 use std::time::Instant;
 
 use crate::gpu::command::{Scope, barrier};
 use crate::gpu::{
-    Buffer, ComputePipeline, GpuContext, GpuError, GpuResult, MemoryLocation, Specialization, shaders, vk,
+    Buffer, ComputePipeline, GpuContext, GpuError, GpuResult, GpuTimer, MemoryLocation, Specialization, shaders, vk,
 };
 
 use super::gpu_view_tree::{GpuView, GpuViewNode, GpuViewTree, GpuViewTreeBuilder, ViewUploadError};
@@ -28,7 +29,10 @@ use super::view_tree::{View, ViewTree};
 
 /// Iterations the counters have room for (`VW_MAX_ITERS` in glsl/include/megaviews.glsl).
 pub const MAX_ITERS: u32 = 64;
-const COUNTERS_BYTES: u64 = 80 + MAX_ITERS as u64 * 5 * 4;
+/// Byte offset of the per-iteration statistics in the counters (`VwCounters`).
+const STATS_OFFSET: u64 = 96;
+const STATS_WORD: usize = STATS_OFFSET as usize / 4;
+const COUNTERS_BYTES: u64 = STATS_OFFSET + MAX_ITERS as u64 * 5 * 4;
 /// Bytes of queue memory per pair of capacity: two ping-pong queues (8 B each) and the
 /// render list (16 B).
 pub const BYTES_PER_PAIR: u64 = 32;
@@ -142,7 +146,11 @@ pub struct GpuViews {
     pub leaf_of: u64,
     /// Node slots (the map index table's length; an upper bound for a GPU-built tree).
     pub node_capacity: u32,
+    /// The view count, or its upper bound when `count` is set.
     pub views: u32,
+    /// Device address of a u32 the GPU writes with the view count during the frame (0: the
+    /// count is `views`); the fused maps have room for `views`.
+    pub count: u64,
     pub depth: u32,
     pub bytes: u64,
     _owned: Owned,
@@ -172,6 +180,7 @@ impl GpuViews {
             leaf_of: addr(&tree.leaf_of),
             node_capacity: tree.max_nodes,
             views: views.len() as u32,
+            count: 0,
             depth: levels,
             bytes,
             _owned: Owned::Tree(Box::new(tree), input),
@@ -207,6 +216,7 @@ impl GpuViews {
             leaf_of: addr(&b[3]),
             node_capacity: nodes.len() as u32,
             views: sorted.len() as u32,
+            count: 0,
             depth,
             bytes: b.iter().map(|b| b.size).sum(),
             _owned: Owned::Buffers(b.into()),
@@ -299,7 +309,11 @@ pub struct GpuFrame {
     pub passes: u32,
     /// Pairs the overflowed iterations processed before their split: work done twice.
     pub redone_pairs: u64,
-    /// (stage, host ms) in order.
+    /// The push and the fusion ran again after the recorded submission (the queue
+    /// overflowed): work recorded after [`MegaViewsGpu::record`] that reads the fused maps
+    /// read unfinished ones and must run again.
+    pub rewritten: bool,
+    /// (stage, ms) in order: GPU time, plus the host's wall time of any overflow passes.
     pub stages: Vec<(String, f64)>,
     pub memory: MemoryReport,
     pub res: u32,
@@ -309,14 +323,28 @@ pub struct GpuFrame {
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 struct ArgsPush {
     counters: u64,
+    /// The GPU's view count (0: `views` is the count).
+    count: u64,
     mode: u32,
     parity: u32,
     texels0: u32,
-    pad: u32,
+    views: u32,
+}
+
+/// What glsl/megaviews/args.comp computes.
+#[derive(Clone, Copy)]
+enum ArgsMode {
+    /// The traversal of queue `parity`.
+    Traverse(u32),
+    Splat,
+    Push,
+    Fuse,
+    /// After the seeding: no seed pair when the GPU's view count is 0.
+    NoRootWithoutViews,
 }
 
 #[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+#[derive(Clone, Copy, Default, bytemuck::Pod, bytemuck::Zeroable)]
 struct TraversePush {
     scene: u64,
     boxes: u64,
@@ -379,6 +407,8 @@ struct FusePush {
     map_index: u64,
     maps: u64,
     fused: u64,
+    /// The GPU's view count (0: `views` is the count).
+    count: u64,
     res: u32,
     texels: u32,
     views: u32,
@@ -386,7 +416,7 @@ struct FusePush {
     map_capacity: u32,
     per_page: u32,
 }
-const _: () = assert!(std::mem::size_of::<FusePush>() == 80);
+const _: () = assert!(std::mem::size_of::<FusePush>() == 88);
 
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
@@ -474,6 +504,38 @@ struct Queues {
     counters: Buffer,
 }
 
+/// A MegaViews or ManyLoDs frame between [`MegaViewsGpu::prepare`] and
+/// [`MegaViewsGpu::finish`]: its buffers, the push constants of its passes, the seeds the
+/// host still has to traverse (ManyLoDs chunks after the first) and its GPU timer.
+pub struct PendingFrame {
+    q: Queues,
+    map_index: Buffer,
+    mip_flags: Buffer,
+    maps: MapPages,
+    fused: Buffer,
+    /// Every field but the queues, the iteration and the parity.
+    traverse: TraversePush,
+    fuse: FusePush,
+    seed_count: u32,
+    /// The first pass's seeds when small enough to be written in the command buffer (else
+    /// uploaded by `prepare`).
+    first_seed: Vec<[u32; 2]>,
+    work: Vec<(Vec<[u32; 2]>, u32)>,
+    iterations_max: u32,
+    timer: GpuTimer,
+    recorded: bool,
+    memory: MemoryReport,
+    max_map_bytes: u64,
+}
+
+impl PendingFrame {
+    /// The fused maps the recorded fusion writes (caller view order, 2·R² f32 per view), for
+    /// work recorded after it in the same command buffer.
+    pub fn fused(&self) -> &Buffer {
+        &self.fused
+    }
+}
+
 impl MegaViewsGpu {
     pub fn new(ctx: &GpuContext) -> GpuResult<Self> {
         // The traversal reserves queue slots with subgroup scans.
@@ -516,38 +578,50 @@ impl MegaViewsGpu {
         unsafe { ctx.device().cmd_dispatch(cmd, x, y, 1) };
     }
 
-    fn args(&self, ctx: &GpuContext, cmd: vk::CommandBuffer, q: &Queues, mode: u32, parity: u32, texels0: u32) {
+    fn args(&self, ctx: &GpuContext, cmd: vk::CommandBuffer, q: &Queues, mode: ArgsMode, f: &PendingFrame) {
+        let (mode, parity) = match mode {
+            ArgsMode::Traverse(parity) => (0, parity),
+            ArgsMode::Splat => (1, 0),
+            ArgsMode::Push => (2, 0),
+            ArgsMode::Fuse => (3, 0),
+            ArgsMode::NoRootWithoutViews => (4, 0),
+        };
         self.args.bind(cmd, &[]);
         self.args.layout.push(
             cmd,
             &ArgsPush {
                 counters: addr(&q.counters),
+                count: f.fuse.count,
                 mode,
                 parity,
-                texels0,
-                pad: 0,
+                texels0: 2 * f.traverse.res * f.traverse.res,
+                views: f.fuse.views,
             },
         );
         unsafe { ctx.device().cmd_dispatch(cmd, 1, 1, 1) };
         barrier(ctx.device(), cmd, RW, RW);
     }
 
-    /// Resets the per-pass counters (not the map count) and seeds queue 0 with `seed` pairs
-    /// already uploaded there.
-    fn reset(&self, ctx: &GpuContext, cmd: vk::CommandBuffer, q: &Queues, seed: u32) {
+    /// Resets the per-pass counters (not the map count) and seeds queue 0 with `seed` pairs:
+    /// written here when `pairs` is given, else already uploaded there.
+    fn reset(&self, ctx: &GpuContext, cmd: vk::CommandBuffer, q: &Queues, seed: u32, pairs: Option<&[[u32; 2]]>) {
         let dev = ctx.device();
         barrier(dev, cmd, Scope::ALL, Scope::TRANSFER_WRITE);
         let head = [seed, 0u32, 0, 0, u32::MAX];
         unsafe {
+            if let Some(p) = pairs {
+                dev.cmd_update_buffer(cmd, q.queues[0].raw, 0, bytemuck::cast_slice(p));
+            }
             dev.cmd_update_buffer(cmd, q.counters.raw, 0, bytemuck::cast_slice(&head));
-            dev.cmd_fill_buffer(cmd, q.counters.raw, 80, COUNTERS_BYTES - 80, 0);
+            dev.cmd_fill_buffer(cmd, q.counters.raw, STATS_OFFSET, COUNTERS_BYTES - STATS_OFFSET, 0);
         }
         barrier(dev, cmd, Scope::TRANSFER_WRITE, RW);
     }
 
     /// The pair-queue traversal of `views` against `scene` into node maps; then the push and
     /// the fusion into one map per view. `method` is MegaViews (a hierarchy) or ManyLoDs
-    /// (`views` flat; see [`GpuViews::flat`]).
+    /// (`views` flat; see [`GpuViews::flat`]). One submission unless the queue overflows
+    /// ([`Self::prepare`], [`Self::record`], [`Self::finish`]).
     pub fn traverse_and_fuse(
         &self,
         ctx: &GpuContext,
@@ -556,6 +630,21 @@ impl MegaViewsGpu {
         opts: &GpuOptions,
         method: Method,
     ) -> GpuResult<GpuFrame> {
+        let mut f = self.prepare(ctx, scene, views, opts, method)?;
+        ctx.one_shot(|cmd| self.record(ctx, cmd, &mut f))?;
+        self.finish(ctx, f)
+    }
+
+    /// Allocates a frame's queues and maps and checks its options; nothing is recorded yet.
+    /// `scene` and `views` must outlive the frame's submissions.
+    pub fn prepare(
+        &self,
+        ctx: &GpuContext,
+        scene: &GpuSceneTree,
+        views: &GpuViews,
+        opts: &GpuOptions,
+        method: Method,
+    ) -> GpuResult<PendingFrame> {
         check_options(opts)?;
         let res = opts.res;
         let texels = map_texels(res) as u64;
@@ -590,7 +679,6 @@ impl MegaViewsGpu {
             texels as u32,
             map_page_bytes(ctx, opts),
         )?;
-        let per_page = maps.per_page;
         let level0 = 2 * (res * res) as u64;
         let fused = fused_buffer(ctx, "megaviews fused maps", level0, views.views)?;
         let iterations_max = scene.levels + views.depth + 2;
@@ -599,11 +687,15 @@ impl MegaViewsGpu {
                 "{iterations_max} traversal iterations exceed {MAX_ITERS}"
             )));
         }
-
         // Seeds: (root, root) for MegaViews, (root, view i) for ManyLoDs, in chunks that fit.
         let mut work: Vec<(Vec<[u32; 2]>, u32)> = match method {
             Method::MegaViews => vec![(vec![[0, 0]], 0)],
             Method::ManyLods => {
+                if views.count != 0 {
+                    return Err(GpuError::Invalid(
+                        "ManyLoDs needs a view count known to the host".into(),
+                    ));
+                }
                 let seeds: Vec<[u32; 2]> = (0..views.views).map(|i| [0, i]).collect();
                 seeds
                     .chunks((capacity / 8) as usize)
@@ -613,92 +705,216 @@ impl MegaViewsGpu {
             }
             Method::BruteForce => return Err(GpuError::Invalid("brute force has its own entry point".into())),
         };
-        let mut stages = Vec::new();
-        let started = Instant::now();
+        let first_seed = work.pop().map_or_else(Vec::new, |w| w.0);
+        // Larger seeds than a command's inline update go through an upload before the frame.
+        let inline = first_seed.len() * 8 <= 65536;
+        if !inline {
+            ctx.upload(&mut q.queues[0], 0, &first_seed)?;
+        }
+        let fuse_mode = match method {
+            Method::ManyLods => 2,
+            _ if opts.min_depth_fusion => 1,
+            _ => 0,
+        };
+        Ok(PendingFrame {
+            traverse: TraversePush {
+                scene: addr(&scene.nodes),
+                boxes: addr(&scene.boxes),
+                views: views.nodes,
+                queue_in: 0,
+                queue_out: 0,
+                renders: addr(&q.renders),
+                counters: addr(&q.counters),
+                map_index: addr(&map_index),
+                maps: maps.table_address(),
+                levels: scene.levels,
+                res,
+                pixel: opts.pixel,
+                cull: opts.cull as u32,
+                iter: 0,
+                parity: 0,
+                capacity,
+                map_capacity,
+                per_page: maps.per_page,
+                pad: 0,
+            },
+            fuse: FusePush {
+                nodes: views.nodes,
+                sorted: views.sorted,
+                order: views.order,
+                leaf_of: views.leaf_of,
+                map_index: addr(&map_index),
+                maps: maps.table_address(),
+                fused: addr(&fused),
+                count: views.count,
+                res,
+                texels: texels as u32,
+                views: views.views,
+                mode: fuse_mode,
+                map_capacity,
+                per_page: maps.per_page,
+            },
+            seed_count: first_seed.len() as u32,
+            first_seed: if inline { first_seed } else { Vec::new() },
+            work,
+            iterations_max,
+            timer: GpuTimer::new(ctx, 3)?,
+            recorded: false,
+            memory: MemoryReport {
+                pair_queue: capacity as u64 * BYTES_PER_PAIR,
+                maps: 0,
+                scene: scene.bytes,
+                views: views.bytes,
+                fused: 4 * level0 * views.views as u64,
+            },
+            q,
+            map_index,
+            mip_flags,
+            maps,
+            fused,
+            max_map_bytes: opts.max_map_bytes,
+        })
+    }
+
+    /// Records the frame's first traversal pass, the push and the fusion into `cmd`, each a
+    /// timed span, every dispatch sized by the GPU's counters. After an overflow the push and
+    /// the fusion dispatch nothing, and [`Self::finish`] completes the frame.
+    pub fn record(&self, ctx: &GpuContext, cmd: vk::CommandBuffer, f: &mut PendingFrame) -> GpuResult<()> {
+        if f.recorded {
+            return Err(GpuError::Invalid("a MegaViews frame is recorded once".into()));
+        }
+        f.recorded = true;
+        let dev = ctx.device();
+        barrier(dev, cmd, Scope::ALL, Scope::TRANSFER_WRITE);
+        unsafe {
+            dev.cmd_fill_buffer(cmd, f.map_index.raw, 0, vk::WHOLE_SIZE, u32::MAX);
+            dev.cmd_fill_buffer(cmd, f.mip_flags.raw, 0, vk::WHOLE_SIZE, 0);
+            dev.cmd_fill_buffer(cmd, f.q.counters.raw, 0, vk::WHOLE_SIZE, 0);
+        }
+        let t = f.timer.begin(cmd, "traversal")?;
+        let inline = (!f.first_seed.is_empty()).then_some(f.first_seed.as_slice());
+        self.reset(ctx, cmd, &f.q, f.seed_count, inline);
+        if f.fuse.count != 0 {
+            self.args(ctx, cmd, &f.q, ArgsMode::NoRootWithoutViews, f);
+        }
+        self.record_iterations(ctx, cmd, f, 0);
+        f.timer.end(cmd, t);
+        self.record_push_and_fusion(ctx, cmd, f)
+    }
+
+    /// The traversal iterations `iter0..` of one pass, over the seeded queue 0.
+    fn record_iterations(&self, ctx: &GpuContext, cmd: vk::CommandBuffer, f: &PendingFrame, iter0: u32) {
+        let dev = ctx.device();
+        for it in iter0..f.iterations_max {
+            let parity = (it - iter0) & 1;
+            self.args(ctx, cmd, &f.q, ArgsMode::Traverse(parity), f);
+            self.traverse.bind(cmd, &[]);
+            self.traverse.layout.push(
+                cmd,
+                &TraversePush {
+                    queue_in: addr(&f.q.queues[parity as usize]),
+                    queue_out: addr(&f.q.queues[1 - parity as usize]),
+                    iter: it,
+                    parity,
+                    ..f.traverse
+                },
+            );
+            unsafe { dev.cmd_dispatch_indirect(cmd, f.q.counters.raw, 32) };
+            barrier(dev, cmd, RW, RW);
+            self.args(ctx, cmd, &f.q, ArgsMode::Splat, f);
+            self.splat.bind(cmd, &[]);
+            self.splat.layout.push(
+                cmd,
+                &SplatPush {
+                    renders: addr(&f.q.renders),
+                    counters: addr(&f.q.counters),
+                    map_index: addr(&f.map_index),
+                    maps: f.maps.table_address(),
+                    mip_flags: addr(&f.mip_flags),
+                    texels: f.fuse.texels,
+                    map_capacity: f.fuse.map_capacity,
+                    per_page: f.fuse.per_page,
+                    level0: 2 * f.traverse.res * f.traverse.res,
+                },
+            );
+            unsafe { dev.cmd_dispatch_indirect(cmd, f.q.counters.raw, 48) };
+            barrier(dev, cmd, RW, RW);
+        }
+    }
+
+    /// The push over the allocated maps and the fusion, as timed spans; both empty when the
+    /// last pass overflowed.
+    fn record_push_and_fusion(&self, ctx: &GpuContext, cmd: vk::CommandBuffer, f: &mut PendingFrame) -> GpuResult<()> {
+        let dev = ctx.device();
+        let t = f.timer.begin(cmd, "push")?;
+        self.args(ctx, cmd, &f.q, ArgsMode::Push, f);
+        self.push.bind(cmd, &[]);
+        self.push.layout.push(
+            cmd,
+            &PushPush {
+                counters: addr(&f.q.counters),
+                maps: f.maps.table_address(),
+                mip_flags: addr(&f.mip_flags),
+                res: f.traverse.res,
+                texels: f.fuse.texels,
+                slots: 0,
+                per_page: f.fuse.per_page,
+            },
+        );
+        unsafe { dev.cmd_dispatch_indirect(cmd, f.q.counters.raw, 64) };
+        barrier(dev, cmd, RW, RW);
+        f.timer.end(cmd, t);
+        let t = f.timer.begin(cmd, "fusion")?;
+        self.args(ctx, cmd, &f.q, ArgsMode::Fuse, f);
+        self.fuse.bind(cmd, &[]);
+        self.fuse.layout.push(cmd, &f.fuse);
+        // One workgroup per view.
+        unsafe { dev.cmd_dispatch_indirect(cmd, f.q.counters.raw, 80) };
+        barrier(dev, cmd, RW, RW);
+        f.timer.end(cmd, t);
+        Ok(())
+    }
+
+    /// After the recorded submission: reads the counters (iteration statistics, overflow);
+    /// when the queue overflowed, traverses the rest in further passes (the overflowed
+    /// iteration's input queue split into chunks, seed §3.6) and runs the push and the
+    /// fusion again ([`GpuFrame::rewritten`]).
+    pub fn finish(&self, ctx: &GpuContext, mut f: PendingFrame) -> GpuResult<GpuFrame> {
+        if !f.recorded {
+            return Err(GpuError::Invalid(
+                "a MegaViews frame must be recorded before it is finished".into(),
+            ));
+        }
+        let spans = f.timer.results()?;
+        let span = |name: &str| spans.iter().find(|s| s.name == name).map_or(0.0, |s| s.ms);
+        let mut stages = vec![
+            ("traversal".to_string(), span("traversal")),
+            ("push".to_string(), span("push")),
+            ("fusion".to_string(), span("fusion")),
+        ];
+        let map_capacity = f.fuse.map_capacity;
+        let capacity = f.traverse.capacity;
         let mut counts: Vec<IterationCounts> = Vec::new();
-        let mut passes = 0u32;
+        let mut passes = 1u32;
         let mut redone_pairs = 0u64;
-        let mut first = true;
-        while let Some((seed, iter0)) = work.pop() {
-            passes += 1;
-            ctx.upload(&mut q.queues[0], 0, &seed)?;
-            ctx.one_shot(|cmd| {
-                if first {
-                    unsafe {
-                        ctx.device()
-                            .cmd_fill_buffer(cmd, map_index.raw, 0, vk::WHOLE_SIZE, u32::MAX)
-                    };
-                    unsafe { ctx.device().cmd_fill_buffer(cmd, mip_flags.raw, 0, vk::WHOLE_SIZE, 0) };
-                    unsafe { ctx.device().cmd_fill_buffer(cmd, q.counters.raw, 0, vk::WHOLE_SIZE, 0) };
-                }
-                self.reset(ctx, cmd, &q, seed.len() as u32);
-                for it in iter0..iterations_max {
-                    let parity = (it - iter0) & 1;
-                    self.args(ctx, cmd, &q, 0, parity, 0);
-                    self.traverse.bind(cmd, &[]);
-                    self.traverse.layout.push(
-                        cmd,
-                        &TraversePush {
-                            scene: addr(&scene.nodes),
-                            boxes: addr(&scene.boxes),
-                            views: views.nodes,
-                            queue_in: addr(&q.queues[parity as usize]),
-                            queue_out: addr(&q.queues[1 - parity as usize]),
-                            renders: addr(&q.renders),
-                            counters: addr(&q.counters),
-                            map_index: addr(&map_index),
-                            maps: maps.table_address(),
-                            levels: scene.levels,
-                            res,
-                            pixel: opts.pixel,
-                            cull: opts.cull as u32,
-                            iter: it,
-                            parity,
-                            capacity,
-                            map_capacity,
-                            per_page,
-                            pad: 0,
-                        },
-                    );
-                    unsafe { ctx.device().cmd_dispatch_indirect(cmd, q.counters.raw, 32) };
-                    barrier(ctx.device(), cmd, RW, RW);
-                    self.args(ctx, cmd, &q, 1, parity, 0);
-                    self.splat.bind(cmd, &[]);
-                    self.splat.layout.push(
-                        cmd,
-                        &SplatPush {
-                            renders: addr(&q.renders),
-                            counters: addr(&q.counters),
-                            map_index: addr(&map_index),
-                            maps: maps.table_address(),
-                            mip_flags: addr(&mip_flags),
-                            texels: texels as u32,
-                            map_capacity,
-                            per_page,
-                            level0: level0 as u32,
-                        },
-                    );
-                    unsafe { ctx.device().cmd_dispatch_indirect(cmd, q.counters.raw, 48) };
-                    barrier(ctx.device(), cmd, RW, RW);
-                }
-                Ok(())
-            })?;
-            first = false;
-            let c: Vec<u32> = ctx.readback(&mut q.counters, 0, (COUNTERS_BYTES / 4) as usize)?;
+        let mut iter0 = 0u32;
+        let host_started = Instant::now();
+        let mut c: Vec<u32> = ctx.readback(&mut f.q.counters, 0, (COUNTERS_BYTES / 4) as usize)?;
+        loop {
             let (overflow, overflow_iter, map_overflow) = (c[3], c[4], c[6]);
             if map_overflow != 0 {
                 return Err(GpuError::Invalid(format!(
                     "the view nodes that receive renderings need more than {map_capacity} maps ({} bytes each, {} MiB allowed): raise the map memory (--max-map-mb) or use fewer views",
-                    4 * texels,
-                    opts.max_map_bytes >> 20
+                    4 * f.fuse.texels,
+                    f.max_map_bytes >> 20
                 )));
             }
-            let keep_until = if overflow != 0 { overflow_iter } else { iterations_max };
+            let keep_until = if overflow != 0 { overflow_iter } else { f.iterations_max };
             if overflow != 0 {
-                redone_pairs += c[20 + 5 * overflow_iter as usize] as u64;
+                redone_pairs += c[STATS_WORD + 5 * overflow_iter as usize] as u64;
             }
             for it in iter0..keep_until {
-                let s = &c[20 + 5 * it as usize..25 + 5 * it as usize];
+                let s = &c[STATS_WORD + 5 * it as usize..STATS_WORD + 5 + 5 * it as usize];
                 if counts.len() <= it as usize {
                     counts.resize(it as usize + 1, IterationCounts::default());
                 }
@@ -713,82 +929,49 @@ impl MegaViewsGpu {
                 // The overflowed iteration's input queue is intact: split it.
                 let parity = ((overflow_iter - iter0) & 1) as usize;
                 let n = c[parity] as usize;
-                let pairs: Vec<[u32; 2]> = ctx.readback(&mut q.queues[parity], 0, n)?;
+                let pairs: Vec<[u32; 2]> = ctx.readback(&mut f.q.queues[parity], 0, n)?;
                 for chunk in pairs.chunks((capacity / 8) as usize).rev() {
-                    work.push((chunk.to_vec(), overflow_iter));
+                    f.work.push((chunk.to_vec(), overflow_iter));
                 }
             }
+            let Some((seed, i0)) = f.work.pop() else { break };
+            passes += 1;
+            iter0 = i0;
+            ctx.upload(&mut f.q.queues[0], 0, &seed)?;
+            ctx.one_shot(|cmd| {
+                self.reset(ctx, cmd, &f.q, seed.len() as u32, None);
+                self.record_iterations(ctx, cmd, &f, iter0);
+                Ok(())
+            })?;
+            c = ctx.readback(&mut f.q.counters, 0, (COUNTERS_BYTES / 4) as usize)?;
+        }
+        let rewritten = passes > 1;
+        if rewritten {
+            stages[0].1 += host_started.elapsed().as_secs_f64() * 1e3;
+            ctx.one_shot(|cmd| self.record_push_and_fusion(ctx, cmd, &mut f))?;
+            let spans = f.timer.results()?;
+            stages[1].1 = spans[0].ms;
+            stages[2].1 = spans[1].ms;
         }
         while counts.last().is_some_and(|c| c.pairs == 0) {
             counts.pop();
         }
-        stages.push(("traversal".to_string(), started.elapsed().as_secs_f64() * 1e3));
-        let maps_used = ctx.readback::<u32>(&mut q.counters, 20, 1)?[0].min(map_capacity);
-
-        let t = Instant::now();
-        ctx.one_shot(|cmd| {
-            self.args(ctx, cmd, &q, 2, 0, level0 as u32);
-            self.push.bind(cmd, &[]);
-            self.push.layout.push(
-                cmd,
-                &PushPush {
-                    counters: addr(&q.counters),
-                    maps: maps.table_address(),
-                    mip_flags: addr(&mip_flags),
-                    res,
-                    texels: texels as u32,
-                    slots: 0,
-                    per_page,
-                },
-            );
-            unsafe { ctx.device().cmd_dispatch_indirect(cmd, q.counters.raw, 64) };
-            Ok(())
-        })?;
-        stages.push(("push".to_string(), t.elapsed().as_secs_f64() * 1e3));
-        let t = Instant::now();
-        ctx.one_shot(|cmd| {
-            let mode = match method {
-                Method::ManyLods => 2,
-                _ if opts.min_depth_fusion => 1,
-                _ => 0,
-            };
-            let push = FusePush {
-                nodes: views.nodes,
-                sorted: views.sorted,
-                order: views.order,
-                leaf_of: views.leaf_of,
-                map_index: addr(&map_index),
-                maps: maps.table_address(),
-                fused: addr(&fused),
-                res,
-                texels: texels as u32,
-                views: views.views,
-                mode,
-                map_capacity,
-                per_page,
-            };
-            // One workgroup per view.
-            self.dispatch(ctx, cmd, &self.fuse, &push, views.views as u64 * GROUP as u64);
-            Ok(())
-        })?;
-        stages.push(("fusion".to_string(), t.elapsed().as_secs_f64() * 1e3));
+        let maps_used = c[5].min(map_capacity);
         Ok(GpuFrame {
             memory: MemoryReport {
-                pair_queue: capacity as u64 * BYTES_PER_PAIR,
-                maps: maps_used as u64 * texels * 4,
-                scene: scene.bytes,
-                views: views.bytes,
-                fused: 4 * level0 * views.views as u64,
+                maps: maps_used as u64 * f.fuse.texels as u64 * 4,
+                ..f.memory
             },
-            fused,
-            maps,
-            map_index,
+            fused: f.fused,
+            maps: f.maps,
+            map_index: f.map_index,
             maps_used,
             iterations: counts,
             passes,
             redone_pairs,
+            rewritten,
             stages,
-            res,
+            res: f.traverse.res,
         })
     }
 
@@ -880,6 +1063,7 @@ impl MegaViewsGpu {
                 map_index: addr(&map_index),
                 maps: maps.table_address(),
                 fused: addr(&fused),
+                count: 0,
                 res,
                 texels: texels as u32,
                 views: n,
@@ -906,6 +1090,7 @@ impl MegaViewsGpu {
             iterations: Vec::new(),
             passes: 1,
             redone_pairs: 0,
+            rewritten: false,
             stages,
             res,
         })
