@@ -8,8 +8,8 @@ use glam::Vec3;
 use vastworld::gpu::testing::gpu_test;
 use vastworld::gpu::{Buffer, ComputePipeline, GpuContext, MemoryLocation, Specialization, shaders, vk};
 use vastworld::passes::megaviews::gpu_view_tree::{
-    GpuView, GpuViewNode, GpuViewTree, GpuViewTreeBuilder, ViewUploadError, gpu_views, max_nodes, read_back,
-    read_level_base, upload_views,
+    CHECK_REPORT_BYTES, GpuMadeViews, GpuView, GpuViewNode, GpuViewTree, GpuViewTreeBuilder, ViewCount,
+    ViewUploadError, check_report, gpu_views, max_nodes, read_back, read_level_base, upload_views,
 };
 use vastworld::passes::megaviews::{MegaViewsError, View, ViewTree};
 
@@ -173,8 +173,8 @@ fn gpu_view_tree_rebuilds_in_one_command_buffer() {
         let b = views_in(&mut rng, 555, 10.0, 30.0);
         let (ba, bb) = (upload_views(ctx, &a, levels)?, upload_views(ctx, &b, levels)?);
         let recorded = ctx.one_shot(|cmd| {
-            let ra = builder.record(ctx, cmd, &tree, &ba, a.len() as u32)?;
-            let rb = builder.record(ctx, cmd, &tree, &bb, b.len() as u32)?;
+            let ra = builder.record(ctx, cmd, &tree, &ba, ViewCount::Host(a.len() as u32))?;
+            let rb = builder.record(ctx, cmd, &tree, &bb, ViewCount::Host(b.len() as u32))?;
             Ok((ra, rb))
         })?;
         drop(recorded);
@@ -238,8 +238,8 @@ fn bad_views_are_caught_before_upload() {
         let tree: GpuViewTree = builder.alloc(ctx, 10, 4)?;
         let buf = upload_views(ctx, &[ok; 10], 4)?;
         ctx.one_shot(|cmd| {
-            assert!(builder.record(ctx, cmd, &tree, &buf, 0).is_err());
-            assert!(builder.record(ctx, cmd, &tree, &buf, 11).is_err());
+            assert!(builder.record(ctx, cmd, &tree, &buf, ViewCount::Host(0)).is_err());
+            assert!(builder.record(ctx, cmd, &tree, &buf, ViewCount::Host(11)).is_err());
             Ok(())
         })?;
         Ok(())
@@ -374,6 +374,209 @@ fn gpu_view_tree_million_views() {
             cpu.nodes.len(),
             tree.max_nodes
         );
+        Ok(())
+    });
+}
+
+/// `views` as the records of GPU-made views (16 words each, like VPLs: position, φ,
+/// direction, then padding that must not be read).
+fn records(views: &[View]) -> Vec<[f32; 16]> {
+    views
+        .iter()
+        .map(|v| {
+            let mut r = [f32::from_bits(0xdead_beef); 16];
+            r[..3].copy_from_slice(&v.pos.to_array());
+            r[3] = v.phi;
+            r[4..7].copy_from_slice(&v.dir.to_array());
+            r
+        })
+        .collect()
+}
+
+/// Checks `views` on the GPU as views the GPU made (the count in a GPU buffer, `capacity`
+/// slots) and builds their tree from the GPU count, in one submission. Returns the checked
+/// views, the tree (when the check passed) and the check's error.
+fn check_on_gpu(
+    ctx: &GpuContext,
+    builder: &GpuViewTreeBuilder,
+    views: &[View],
+    capacity: u32,
+    phi: f32,
+    levels: u32,
+) -> anyhow::Result<(Vec<GpuView>, Option<ViewTree>, Option<MegaViewsError>)> {
+    let s = vk::BufferUsageFlags::STORAGE_BUFFER;
+    let mut recs = records(views);
+    recs.resize(capacity as usize, [f32::NAN; 16]); // slots past the count are never read
+    let mut rec_buf = ctx.buffer_from("made view records", s, &recs)?;
+    let count = ctx.buffer_from("made view count", s, &[views.len() as u32])?;
+    let input = GpuMadeViews {
+        records: rec_buf.address.unwrap(),
+        stride: 16,
+        count: count.address.unwrap(),
+        capacity,
+        phi,
+    };
+    let mut tree = builder.alloc(ctx, capacity, levels)?;
+    let mut checked = Buffer::new(ctx, "checked", capacity as u64 * 32, s, MemoryLocation::GpuOnly)?;
+    let mut report = Buffer::new(ctx, "report", CHECK_REPORT_BYTES, s, MemoryLocation::GpuOnly)?;
+    let before = ctx.submissions.load(std::sync::atomic::Ordering::Relaxed);
+    ctx.one_shot(|cmd| {
+        builder.record_check(ctx, cmd, &input, levels, &checked, &report)?;
+        let r = builder.record(ctx, cmd, &tree, &checked, ViewCount::Gpu(input.count))?;
+        drop(r);
+        Ok(())
+    })?;
+    assert_eq!(ctx.submissions.load(std::sync::atomic::Ordering::Relaxed), before + 1);
+    let err = match check_report(ctx, &mut report, &mut rec_buf, 0, &input, levels) {
+        Ok(()) => None,
+        Err(ViewUploadError::Views(e)) => Some(e),
+        Err(e) => anyhow::bail!("{e}"),
+    };
+    let out: Vec<GpuView> = ctx.readback(&mut checked, 0, views.len())?;
+    let t = if err.is_none() && !views.is_empty() {
+        Some(read_back(ctx, &mut tree, views.len() as u32)?)
+    } else {
+        None
+    };
+    if views.is_empty() {
+        anyhow::ensure!(
+            *read_level_base(ctx, &mut tree)?.last().unwrap() == 0,
+            "no views: no nodes"
+        );
+    }
+    Ok((out, t, err))
+}
+
+/// Views the GPU makes in a frame (VPLs) are checked on the GPU into the same bits as
+/// `ViewTree::check`, their tree is built from the count the GPU wrote, and bad ones give the
+/// CPU's errors.
+#[test]
+fn gpu_made_views_are_checked_and_built_like_the_cpu() {
+    gpu_test("gpu_made_views_are_checked_and_built_like_the_cpu", |ctx| {
+        let builder = GpuViewTreeBuilder::new(ctx)?;
+        let levels = 6;
+        let size = 64.0f32;
+        let mut rng = Rng(5150);
+        // Hemispheres with unnormalized directions, exact zeros, −0, values around the snap
+        // thresholds and positions on the grid's faces.
+        let mut views: Vec<View> = views_in(&mut rng, 1500, 0.0, size * 0.99999)
+            .into_iter()
+            .map(|v| View { phi: FRAC_PI_2, ..v })
+            .collect();
+        let tiny: [f32; 8] = [0.0, -0.0, 1e-7, -3e-7, 2e-19, 1e-30, -1e-38, 5e-20];
+        for (i, &t) in tiny.iter().enumerate() {
+            views.push(View {
+                pos: Vec3::new(t.abs(), size * 0.5, 63.99999),
+                dir: Vec3::new(t, 1.0 + i as f32, -t),
+                phi: FRAC_PI_2,
+            });
+            views.push(View {
+                pos: Vec3::new(-0.0, 1e-7, 3.0),
+                dir: Vec3::new(t, t * 0.5, 1e-18),
+                phi: FRAC_PI_2,
+            });
+        }
+        for capacity in [views.len() as u32, 4096] {
+            let (out, tree, err) = check_on_gpu(ctx, &builder, &views, capacity, FRAC_PI_2, levels)?;
+            anyhow::ensure!(err.is_none(), "capacity {capacity}: {err:?}");
+            let want = gpu_views(&views, levels)?;
+            for (i, (g, c)) in out.iter().zip(&want).enumerate() {
+                anyhow::ensure!(
+                    bytemuck::bytes_of(g) == bytemuck::bytes_of(c),
+                    "view {i} ({:?}): GPU {g:?} != CPU {c:?}",
+                    views[i]
+                );
+            }
+            let gpu = tree.expect("built");
+            let cpu = ViewTree::new(&views, levels)?;
+            check_equal("gpu-made", &cpu, &gpu, &cpu_level_base(&gpu, levels), levels)?;
+        }
+        // A count of 0: no nodes, no error.
+        let (_, _, err) = check_on_gpu(ctx, &builder, &[], 64, FRAC_PI_2, levels)?;
+        anyhow::ensure!(err.is_none());
+        // Bad views: the CPU check's error, the lowest index first.
+        let ok = views[0];
+        let bad: Vec<(usize, View)> = vec![
+            (
+                7,
+                View {
+                    pos: Vec3::new(1.0, f32::NAN, 1.0),
+                    ..ok
+                },
+            ),
+            (
+                9,
+                View {
+                    dir: Vec3::new(0.0, f32::INFINITY, 0.0),
+                    ..ok
+                },
+            ),
+            (3, View { dir: Vec3::ZERO, ..ok }),
+            (
+                4,
+                View {
+                    dir: Vec3::new(1e-30, 0.0, -1e-25),
+                    ..ok
+                },
+            ),
+            (
+                5,
+                View {
+                    dir: Vec3::splat(1e20),
+                    ..ok
+                },
+            ),
+            (6, View { phi: -1.0, ..ok }),
+            (
+                8,
+                View {
+                    pos: Vec3::new(1.0, 64.0, 1.0),
+                    ..ok
+                },
+            ),
+            (
+                2,
+                View {
+                    pos: Vec3::new(-1e-7, 1.0, 1.0),
+                    ..ok
+                },
+            ),
+            (
+                1,
+                View {
+                    pos: Vec3::new(1.0, 1.0, -1e-40),
+                    ..ok
+                },
+            ),
+        ];
+        for (k, v) in &bad {
+            let mut vs = views[..12].to_vec();
+            vs[*k] = *v;
+            // A second, later bad view of another kind: the first one is reported.
+            vs[11] = View { dir: Vec3::ZERO, ..ok };
+            let want = ViewTree::check(&vs, levels).err();
+            let (_, _, got) = check_on_gpu(ctx, &builder, &vs, 16, FRAC_PI_2, levels)?;
+            anyhow::ensure!(got == want && got.is_some(), "{v:?}: GPU {got:?}, CPU {want:?}");
+        }
+        // Only outside views: the lowest index.
+        let mut vs = views[..12].to_vec();
+        vs[10].pos.x = 70.0;
+        vs[4].pos.z = 64.0;
+        let (_, _, got) = check_on_gpu(ctx, &builder, &vs, 12, FRAC_PI_2, levels)?;
+        anyhow::ensure!(got == ViewTree::check(&vs, levels).err() && got.is_some(), "{got:?}");
+        // A valid φ other than the one the GPU-made views share.
+        let mut vs = views[..12].to_vec();
+        vs[6].phi = 0.6;
+        let (_, _, got) = check_on_gpu(ctx, &builder, &vs, 12, FRAC_PI_2, levels)?;
+        anyhow::ensure!(
+            got == Some(MegaViewsError::MixedFov {
+                index: 6,
+                phi: 0.6,
+                expected: FRAC_PI_2
+            }),
+            "{got:?}"
+        );
+        println!("{} GPU-made views checked and built bit-identically", views.len());
         Ok(())
     });
 }

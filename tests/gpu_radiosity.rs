@@ -385,6 +385,62 @@ fn gpu_shadowed_particle_lights_only_the_visible_side() {
     });
 }
 
+/// A frame with GPU maps is one submission: the VPL count, the view hierarchy's size, the
+/// traversal's queues and the gathering's VPL loop all come from GPU counters, and the host
+/// reads only results afterwards. A pair queue too small for the frame gives the same image
+/// through more traversal passes (and a second gathering).
+#[test]
+fn gpu_frame_is_one_submission_and_overflow_gives_the_same_image() {
+    let dag = room();
+    let cam = camera(40, 32);
+    let tree = SceneTree::from_dag(&dag).unwrap();
+    gpu_test("gpu_frame_is_one_submission_and_overflow_gives_the_same_image", |ctx| {
+        use std::sync::atomic::Ordering::Relaxed;
+        let pass = RadiosityPass::new(ctx)?;
+        let scene = GiScene::upload(ctx, &dag, EncodeOptions::all())?;
+        let mut maker = GpuMapMaker::new(ctx, &tree)?;
+        let o = RadiosityOptions {
+            light: light(),
+            vpl_count: 1024,
+            bounces: 4,
+            ..Default::default()
+        };
+        let (sub0, staged0) = (ctx.submissions.load(Relaxed), ctx.staging_transfers.load(Relaxed));
+        let one = render_gi_gpu(ctx, &pass, &scene, Some(&maker), &dag, &cam, &o)?;
+        let (sub1, staged1) = (ctx.submissions.load(Relaxed), ctx.staging_transfers.load(Relaxed));
+        println!(
+            "{} VPLs: {} submissions, {} of them staging readbacks; {:?}",
+            one.vpl_count,
+            sub1 - sub0,
+            staged1 - staged0,
+            one.timings
+        );
+        assert!(one.vpl_count > 100, "{}", one.vpl_count);
+        assert_eq!(one.map_passes, 1);
+        assert_eq!(
+            (sub1 - sub0) - (staged1 - staged0),
+            1,
+            "submissions other than readbacks"
+        );
+        // The CPU frame of the same options agrees (as in the staging test below).
+        let cpu = render_gi_cpu(&dag, &cam, &o)?;
+        assert_eq!(one.vpl_count, cpu.vpl_count);
+        let a = agreement(&one.color, &cpu.color, 3);
+        assert!(a >= 0.99, "{a}");
+        // A 4096-pair queue: more passes, the same image bit for bit.
+        maker.max_queue_bytes = 4096 * 32;
+        let many = render_gi_gpu(ctx, &pass, &scene, Some(&maker), &dag, &cam, &o)?;
+        println!("with a 4096-pair queue: {} passes", many.map_passes);
+        assert!(many.map_passes > 3, "{}", many.map_passes);
+        assert_eq!(many.vpl_count, one.vpl_count);
+        let same = |a: &[[f32; 4]], b: &[[f32; 4]]| {
+            a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.map(f32::to_bits) == y.map(f32::to_bits))
+        };
+        assert!(same(&many.indirect, &one.indirect) && same(&many.color, &one.color));
+        Ok(())
+    });
+}
+
 /// The whole frame on the GPU (VPLs, MegaViews maps, G-buffer, gathering, filter) against
 /// the CPU end-to-end reference, through the staging upload path; the GPU MegaViews maps of
 /// the same views are the CPU reference's, bit for bit.

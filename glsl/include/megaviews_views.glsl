@@ -162,13 +162,19 @@ layout(push_constant) uniform VwBuildPush {
     uint64_t scan_prev;  // u32[n]: the same for the level above
     uint64_t sums;       // u32[blocks]: block totals, then their exclusive scan
     uint64_t args;       // u32[3]: indirect dispatch over the nodes
-    uint n;
+    uint64_t count;      // u32: the view count, written by the GPU (0: n is the count)
+    uint n;              // the view count, or its upper bound when `count` is set
     uint npad;
     uint levels;
     uint level;
     uint j;              // bitonic sort: compare distance
     uint k;              // bitonic sort: block size (0 = sort each 512-key block)
 } pc;
+
+// The view count of this frame.
+uint vw_n() {
+    return pc.count != 0ul ? min(VwU32(pc.count).v[0], pc.n) : pc.n;
+}
 
 // Linear workgroup index of a 2D dispatch (x ≤ 65535 groups).
 uint vw_group() {

@@ -21,13 +21,13 @@ shared uint s_last;
 
 void main() {
     uint first = vw_group() * 256u;
-    if (first >= pc.n) {
+    if (first >= vw_n()) {
         return;
     }
     uint t = gl_LocalInvocationID.x;
     uint i = first + t;
-    bool valid = i < pc.n;
-    uint last_t = min(255u, pc.n - 1u - first);
+    bool valid = i < vw_n();
+    uint last_t = min(255u, vw_n() - 1u - first);
     VwU32 nodes = VwU32(pc.nodes);
     VwU32 scratch = VwU32(pc.scratch);
     VwView view;

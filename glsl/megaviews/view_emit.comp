@@ -12,7 +12,7 @@ layout(local_size_x = 256) in;
 
 void main() {
     uint i = vw_group() * 256u + gl_LocalInvocationID.x;
-    if (i >= pc.n) {
+    if (i >= vw_n()) {
         return;
     }
     VwU32 scan = VwU32(pc.scan_cur);

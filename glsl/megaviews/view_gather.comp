@@ -9,7 +9,7 @@ layout(local_size_x = 256) in;
 
 void main() {
     uint i = vw_group() * 256u + gl_LocalInvocationID.x;
-    if (i >= pc.n) {
+    if (i >= vw_n()) {
         return;
     }
     uint caller = uint(VwU64(pc.keys).v[i] & 0x7ffffffful);

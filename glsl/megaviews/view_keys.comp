@@ -13,7 +13,7 @@ void main() {
         return;
     }
     uint64_t key = ~0ul;
-    if (i < pc.n) {
+    if (i < vw_n()) {
         uvec3 cell = uvec3(floor(VwViews(pc.views).v[i].pos_cos_phi.xyz));
         key = (vw_morton(cell, pc.levels) << 31) | uint64_t(i);
     }

@@ -40,7 +40,7 @@ void main() {
         }
         uint level = nodes.v[w + VW_N_MASK_LEVEL] >> 8;
         uint offset = nodes.v[w + VW_N_OFFSET];
-        uint next = k + 1u < base.v[level + 1u] ? nodes.v[w + VW_NODE_WORDS + VW_N_OFFSET] : pc.n;
+        uint next = k + 1u < base.v[level + 1u] ? nodes.v[w + VW_NODE_WORDS + VW_N_OFFSET] : vw_n();
         for (uint c = 0u; c < 3u; ++c) {
             nodes.v[w + VW_N_CENTER + c] = floatBitsToUint(center[c]);
             nodes.v[w + VW_N_NORMAL + c] = floatBitsToUint(normal[c]);

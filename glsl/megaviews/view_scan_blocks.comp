@@ -12,7 +12,7 @@ shared uint s_sum[256];
 
 void main() {
     uint block = vw_group();
-    if (block * 1024u >= pc.n) {
+    if (block * 1024u >= vw_n()) {
         return;
     }
     uint t = gl_LocalInvocationID.x;
@@ -21,7 +21,7 @@ void main() {
     uint run = 0u;
     for (uint q = 0u; q < 4u; ++q) {
         uint i = first + q;
-        run += (i < pc.n && vw_starts_node(i, pc.level)) ? 1u : 0u;
+        run += (i < vw_n() && vw_starts_node(i, pc.level)) ? 1u : 0u;
         incl[q] = run;
     }
     s_sum[t] = run;
@@ -35,7 +35,7 @@ void main() {
     uint before = s_sum[t] - run;
     VwU32 scan = VwU32(pc.scan_cur);
     for (uint q = 0u; q < 4u; ++q) {
-        if (first + q < pc.n) {
+        if (first + q < vw_n()) {
             scan.v[first + q] = before + incl[q];
         }
     }

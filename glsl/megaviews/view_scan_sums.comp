@@ -12,7 +12,7 @@ shared uint s_sum[256];
 
 void main() {
     uint t = gl_LocalInvocationID.x;
-    uint blocks = (pc.n + 1023u) / 1024u;
+    uint blocks = (vw_n() + 1023u) / 1024u;
     VwU32 sums = VwU32(pc.sums);
     uint carry = 0u;
     for (uint chunk = 0u; chunk < blocks; chunk += 1024u) {
@@ -56,7 +56,7 @@ void main() {
             uint gx = min(groups, 65535u);
             VwU32 args = VwU32(pc.args);
             args.v[0] = gx;
-            args.v[1] = (groups + gx - 1u) / gx;
+            args.v[1] = gx == 0u ? 1u : (groups + gx - 1u) / gx; // no views: no nodes
             args.v[2] = 1u;
         }
     }

@@ -29,8 +29,7 @@ layout(std430, set = 0, binding = 0) readonly buffer Params {
     float slope_bias;
     float pab;
     uint seed_mix;
-    uint pad0;
-    uint pad1;
+    uint64_t count_addr; // u32 VPL count written on the GPU (the VPL header), or 0: n_vpl
 } P;
 
 layout(push_constant) uniform Push { uvec4 pc; };
@@ -68,14 +67,16 @@ void main() {
     px = RtPixels(P.pixels_addr).p[pixel];
     vpls = RtVpls(P.vpls_addr);
     RtVec4s outv = RtVec4s(P.out_addr);
-    if (px.hit == 0u || P.n_vpl == 0u) {
+    uint n_vpl = P.count_addr != 0ul ? min(RtUints(P.count_addr).u[0], P.n_vpl) : P.n_vpl;
+    uint n_supers = (((n_vpl + 63u) / 64u) + 63u) / 64u;
+    if (px.hit == 0u || n_vpl == 0u) {
         outv.v[pixel] = vec4(0.0);
         return;
     }
     RtBoundsBuf groups = RtBoundsBuf(P.groups_addr);
     RtBoundsBuf supers = RtBoundsBuf(P.supers_addr);
     uint c = 0u;
-    for (uint si = 0u; si < P.n_supers; si++) {
+    for (uint si = 0u; si < n_supers; si++) {
         RtBounds s = supers.b[si];
         if (!keep(s)) continue;
         for (uint gi = s.first; gi < s.first + s.count; gi++) {
@@ -89,7 +90,7 @@ void main() {
         return;
     }
     if (c <= P.samples) {
-        for (uint si = 0u; si < P.n_supers; si++) {
+        for (uint si = 0u; si < n_supers; si++) {
             RtBounds s = supers.b[si];
             if (!keep(s)) continue;
             for (uint gi = s.first; gi < s.first + s.count; gi++) {
@@ -106,7 +107,7 @@ void main() {
     uint t = target(key, 0u, c);
     uint base = 0u;
     bool done = false;
-    for (uint si = 0u; si < P.n_supers && !done; si++) {
+    for (uint si = 0u; si < n_supers && !done; si++) {
         RtBounds s = supers.b[si];
         if (!keep(s)) continue;
         for (uint gi = s.first; gi < s.first + s.count && !done; gi++) {

@@ -11,12 +11,11 @@ layout(std430, set = 0, binding = 0) readonly buffer Params {
     uint64_t views_addr;
     uint64_t groups_addr;
     uint64_t supers_addr;
-    uint n_views;
+    uint n_views;       // the view count, or its upper bound when count_addr is set
     uint n_groups;
     uint n_supers;
     uint pad0;
-    uint pad1;
-    uint pad2;
+    uint64_t count_addr; // u32 view count written on the GPU (the VPL header), or 0
 } P;
 
 layout(push_constant) uniform Push { uvec4 pc; };
@@ -43,11 +42,14 @@ RtBounds rt_bounds(vec3 c, float r, uint first, uint count, uint views) {
 
 void main() {
     uint id = gl_GlobalInvocationID.x;
+    uint n_views = P.count_addr != 0ul ? min(RtUints(P.count_addr).u[0], P.n_views) : P.n_views;
+    uint n_groups = (n_views + GROUP - 1u) / GROUP;
+    uint n_supers = (n_groups + GROUP - 1u) / GROUP;
     if (pc.x == 0u) {
-        if (id >= P.n_groups) return;
+        if (id >= n_groups) return;
         RtVpls views = RtVpls(P.views_addr);
         uint first = id * GROUP;
-        uint count = min(GROUP, P.n_views - first);
+        uint count = min(GROUP, n_views - first);
         vec3 lo = vec3(BIG), hi = vec3(-BIG), nsum = vec3(0.0);
         float phi = 0.0;
         for (uint k = first; k < first + count; k++) {
@@ -79,10 +81,10 @@ void main() {
         }
         RtBoundsBuf(P.groups_addr).b[id] = b;
     } else {
-        if (id >= P.n_supers) return;
+        if (id >= n_supers) return;
         RtBoundsBuf groups = RtBoundsBuf(P.groups_addr);
         uint first = id * GROUP;
-        uint count = min(GROUP, P.n_groups - first);
+        uint count = min(GROUP, n_groups - first);
         vec3 lo = vec3(BIG), hi = vec3(-BIG), nsum = vec3(0.0);
         uint views = 0u;
         bool open = false, hemi = true;

@@ -20,7 +20,10 @@ use crate::gpu::{
     Buffer, ComputePipeline, GpuContext, GpuError, GpuResult, GpuTimer, MemoryLocation, Specialization, shaders, vk,
 };
 
-use super::gpu_view_tree::{GpuView, GpuViewNode, GpuViewTree, GpuViewTreeBuilder, ViewUploadError};
+use super::gpu_view_tree::{
+    CHECK_REPORT_BYTES, GpuMadeViews, GpuView, GpuViewNode, GpuViewTree, GpuViewTreeBuilder, ViewCount,
+    ViewUploadError, check_report,
+};
 use super::map_pages::MapPages;
 use super::paraboloid::map_texels;
 use super::scene_tree::SceneTree;
@@ -153,12 +156,22 @@ pub struct GpuViews {
     pub count: u64,
     pub depth: u32,
     pub bytes: u64,
-    _owned: Owned,
+    owned: Owned,
 }
 
 enum Owned {
     Buffers(#[allow(dead_code)] Vec<Buffer>),
     Tree(#[allow(dead_code)] Box<GpuViewTree>, #[allow(dead_code)] Buffer),
+    Made(Box<MadeViews>),
+}
+
+/// The buffers of a hierarchy over views the GPU makes.
+struct MadeViews {
+    tree: GpuViewTree,
+    /// The checked views (the build's input).
+    checked: Buffer,
+    report: Buffer,
+    input: GpuMadeViews,
 }
 
 impl GpuViews {
@@ -183,8 +196,79 @@ impl GpuViews {
             count: 0,
             depth: levels,
             bytes,
-            _owned: Owned::Tree(Box::new(tree), input),
+            owned: Owned::Tree(Box::new(tree), input),
         })
+    }
+
+    /// The hierarchy of views the GPU makes in the same submission (VPLs), for up to
+    /// `input.capacity` of them: buffers only. [`Self::record_build`] records the check and
+    /// the build after the work that writes the views; the frame's passes read the GPU's
+    /// count (`count`); [`Self::check_report`] gives any bad view's error afterwards.
+    pub fn for_gpu_made(
+        ctx: &GpuContext,
+        builder: &GpuViewTreeBuilder,
+        input: GpuMadeViews,
+        levels: u32,
+    ) -> GpuResult<Self> {
+        let tree = builder.alloc(ctx, input.capacity, levels)?;
+        let checked = storage(ctx, "megaviews checked views", input.capacity as u64 * 32)?;
+        let report = Buffer::new(
+            ctx,
+            "megaviews view check report",
+            CHECK_REPORT_BYTES,
+            vk::BufferUsageFlags::STORAGE_BUFFER,
+            MemoryLocation::GpuToCpu,
+        )?;
+        let bytes = tree.nodes.size + tree.sorted.size + tree.order.size + tree.leaf_of.size;
+        Ok(Self {
+            nodes: addr(&tree.nodes),
+            sorted: addr(&tree.sorted),
+            order: addr(&tree.order),
+            leaf_of: addr(&tree.leaf_of),
+            node_capacity: tree.max_nodes,
+            views: input.capacity,
+            count: input.count,
+            depth: levels,
+            bytes,
+            owned: Owned::Made(Box::new(MadeViews {
+                tree,
+                checked,
+                report,
+                input,
+            })),
+        })
+    }
+
+    /// Records the check and the build of the GPU-made views ([`Self::for_gpu_made`]).
+    pub fn record_build(
+        &self,
+        ctx: &GpuContext,
+        cmd: vk::CommandBuffer,
+        builder: &GpuViewTreeBuilder,
+    ) -> GpuResult<()> {
+        let Owned::Made(m) = &self.owned else {
+            return Err(GpuError::Invalid(
+                "only a hierarchy of GPU-made views is built in a frame".into(),
+            ));
+        };
+        builder.record_check(ctx, cmd, &m.input, m.tree.levels, &m.checked, &m.report)?;
+        let recorded = builder.record(ctx, cmd, &m.tree, &m.checked, ViewCount::Gpu(m.input.count))?;
+        drop(recorded); // it holds nothing today (see Recorded)
+        Ok(())
+    }
+
+    /// After the submission: the error [`ViewTree::check`] gives for the GPU-made views, if
+    /// any (`records` holds them at `records_offset`); Ok for other hierarchies.
+    pub fn check_report(
+        &mut self,
+        ctx: &GpuContext,
+        records: &mut Buffer,
+        records_offset: u64,
+    ) -> Result<(), ViewUploadError> {
+        match &mut self.owned {
+            Owned::Made(m) => check_report(ctx, &mut m.report, records, records_offset, &m.input, m.tree.levels),
+            _ => Ok(()),
+        }
     }
 
     /// Uploads a hierarchy built on the CPU.
@@ -219,7 +303,7 @@ impl GpuViews {
             count: 0,
             depth,
             bytes: b.iter().map(|b| b.size).sum(),
-            _owned: Owned::Buffers(b.into()),
+            owned: Owned::Buffers(b.into()),
         })
     }
 

@@ -209,6 +209,9 @@ struct Push {
     scan_prev: u64,
     sums: u64,
     args: u64,
+    /// A u32 view count on the GPU (0: `n` is the count).
+    count: u64,
+    /// The view count, or its upper bound when `count` is set.
     n: u32,
     npad: u32,
     levels: u32,
@@ -216,10 +219,56 @@ struct Push {
     j: u32,
     k: u32,
 }
-const _: () = assert!(std::mem::size_of::<Push>() == 120);
+const _: () = assert!(std::mem::size_of::<Push>() == 128);
+
+/// How many views a build reads.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ViewCount {
+    /// Known to the host.
+    Host(u32),
+    /// A u32 at this device address, written by earlier work of the same submission (views
+    /// the GPU made); at most the tree's capacity are read. A count of 0 gives a tree with no
+    /// nodes.
+    Gpu(u64),
+}
+
+/// Views the GPU makes in the same submission (VPLs), for [`GpuViewTreeBuilder::record_check`]:
+/// records of `stride` u32 words, position xyz (grid units), φ, direction xyz.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GpuMadeViews {
+    pub records: u64,
+    pub stride: u32,
+    /// Address of the u32 record count, written before the check runs.
+    pub count: u64,
+    /// Most records read (the count is clamped to it).
+    pub capacity: u32,
+    /// Every record's φ (a record with another one is an error).
+    pub phi: f32,
+}
+
+/// The push constants of glsl/megaviews/view_check.comp.
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct CheckPush {
+    records: u64,
+    count: u64,
+    out: u64,
+    errors: u64,
+    capacity: u32,
+    stride: u32,
+    levels: u32,
+    phi: f32,
+    cos_phi: f32,
+    pad: u32,
+}
+const _: () = assert!(std::mem::size_of::<CheckPush>() == 56);
+
+/// Bytes of a check report (u32[2]).
+pub const CHECK_REPORT_BYTES: u64 = 8;
 
 /// The pipelines of the build.
 pub struct GpuViewTreeBuilder {
+    check: ComputePipeline,
     keys: ComputePipeline,
     sort_local: ComputePipeline,
     sort_global: ComputePipeline,
@@ -261,6 +310,13 @@ impl GpuViewTreeBuilder {
             ComputePipeline::new(ctx, spirv, &[], push, &spec)
         };
         Ok(Self {
+            check: ComputePipeline::new(
+                ctx,
+                shaders::MEGAVIEWS_VIEW_CHECK_COMP,
+                &[],
+                std::mem::size_of::<CheckPush>() as u32,
+                &Specialization::default(),
+            )?,
             keys: make(shaders::MEGAVIEWS_VIEW_KEYS_COMP, None)?,
             sort_local: make(shaders::MEGAVIEWS_VIEW_SORT_LOCAL_COMP, None)?,
             sort_global: make(shaders::MEGAVIEWS_VIEW_SORT_GLOBAL_COMP, None)?,
@@ -322,7 +378,7 @@ impl GpuViewTreeBuilder {
         })
     }
 
-    /// Records the whole build into `cmd`; `views` holds `n` [`GpuView`] in caller order
+    /// Records the whole build into `cmd`; `views` holds `count` [`GpuView`] in caller order
     /// (checked at `tree.levels`: [`gpu_views`] / [`upload_views`]; unchecked positions outside
     /// the grid would corrupt the tree), reached by device address. Starts
     /// with a barrier after all earlier commands and ends with one before all later commands,
@@ -333,14 +389,21 @@ impl GpuViewTreeBuilder {
         cmd: vk::CommandBuffer,
         tree: &GpuViewTree,
         views: &Buffer,
-        n: u32,
+        count: ViewCount,
     ) -> GpuResult<Recorded> {
-        if n == 0 || n > tree.capacity {
-            return Err(GpuError::Invalid(format!(
-                "{n} views for a view tree of capacity {}",
-                tree.capacity
-            )));
-        }
+        let (n, count) = match count {
+            ViewCount::Host(n) => {
+                if n == 0 || n > tree.capacity {
+                    return Err(GpuError::Invalid(format!(
+                        "{n} views for a view tree of capacity {}",
+                        tree.capacity
+                    )));
+                }
+                (n, 0)
+            }
+            ViewCount::Gpu(0) => return Err(GpuError::Invalid("a GPU view count needs an address".into())),
+            ViewCount::Gpu(a) => (tree.capacity, a),
+        };
         if views.size < n as u64 * 32 {
             return Err(GpuError::Invalid(format!(
                 "views buffer `{}` of {} bytes holds fewer than {n} views",
@@ -361,6 +424,7 @@ impl GpuViewTreeBuilder {
             scan_prev: address(&tree.scan[1])?,
             sums: address(&tree.sums)?,
             args: address(&tree.args)?,
+            count,
             n,
             npad: tree.npad,
             levels: tree.levels,
@@ -432,15 +496,144 @@ impl GpuViewTreeBuilder {
         Ok(Recorded::default())
     }
 
+    /// Records the check of views the GPU made ([`ViewTree::check`] on the GPU, bit-identical)
+    /// into `out` (`VwView[input.capacity]`, caller order: the build's input with
+    /// [`ViewCount::Gpu`]`(input.count)`) and its report into `report`
+    /// ([`CHECK_REPORT_BYTES`]; read it with [`check_report`] after the submission). Starts
+    /// after all earlier commands and ends with a barrier before all later ones.
+    pub fn record_check(
+        &self,
+        ctx: &GpuContext,
+        cmd: vk::CommandBuffer,
+        input: &GpuMadeViews,
+        levels: u32,
+        out: &Buffer,
+        report: &Buffer,
+    ) -> GpuResult<()> {
+        check_made(input, levels)?;
+        if out.size < input.capacity as u64 * 32 || report.size < CHECK_REPORT_BYTES {
+            return Err(GpuError::Invalid(format!(
+                "view check buffers `{}` ({} bytes) and `{}` ({} bytes) are too small for {} views",
+                out.name(),
+                out.size,
+                report.name(),
+                report.size,
+                input.capacity
+            )));
+        }
+        let dev = ctx.device();
+        barrier(dev, cmd, Scope::ALL, Scope::TRANSFER_WRITE);
+        unsafe { dev.cmd_fill_buffer(cmd, report.raw, 0, CHECK_REPORT_BYTES, u32::MAX) };
+        // The fill and the work that wrote the records → the check.
+        barrier(dev, cmd, Scope::ALL, Scope::COMPUTE_READ_WRITE);
+        let push = CheckPush {
+            records: input.records,
+            count: input.count,
+            out: address(out)?,
+            errors: address(report)?,
+            capacity: input.capacity,
+            stride: input.stride,
+            levels,
+            phi: input.phi,
+            cos_phi: View {
+                pos: Vec3::ZERO,
+                dir: Vec3::X,
+                phi: input.phi,
+            }
+            .cos_phi(),
+            pad: 0,
+        };
+        self.check.bind(cmd, &[]);
+        self.check.layout.push(cmd, &push);
+        let (x, y) = split(input.capacity.div_ceil(GROUP));
+        unsafe { dev.cmd_dispatch(cmd, x, y, 1) };
+        barrier(dev, cmd, Scope::COMPUTE_WRITE, Scope::ALL);
+        Ok(())
+    }
+
     /// Records and submits the build of `views` (checked here) and waits: for tests and tools.
     /// Returns the uploaded views buffer.
     pub fn build(&self, ctx: &GpuContext, tree: &GpuViewTree, views: &[View]) -> Result<Buffer, ViewUploadError> {
         let buf = upload_views(ctx, views, tree.levels)?;
         let n = u32::try_from(views.len()).map_err(|_| GpuError::Invalid("too many views".into()))?;
-        let recorded = ctx.one_shot(|cmd| self.record(ctx, cmd, tree, &buf, n))?;
+        let recorded = ctx.one_shot(|cmd| self.record(ctx, cmd, tree, &buf, ViewCount::Host(n)))?;
         drop(recorded); // the submission has completed
         Ok(buf)
     }
+}
+
+fn check_made(input: &GpuMadeViews, levels: u32) -> GpuResult<()> {
+    if !(1..=MAX_LEVELS).contains(&levels) {
+        return Err(GpuError::Invalid(MegaViewsError::BadViewLevels(levels).to_string()));
+    }
+    if !(input.phi > 0.0 && input.phi <= std::f32::consts::PI) {
+        return Err(GpuError::Invalid(
+            MegaViewsError::BadFov {
+                index: 0,
+                phi: input.phi,
+            }
+            .to_string(),
+        ));
+    }
+    if input.stride < 7 || input.records == 0 || input.count == 0 || !(1..=MAX_CAPACITY).contains(&input.capacity) {
+        return Err(GpuError::Invalid(format!(
+            "GPU-made views need records of ≥ 7 words, a count address and a capacity in 1..={MAX_CAPACITY}: {input:?}"
+        )));
+    }
+    Ok(())
+}
+
+/// The error [`ViewTree::check`] would give for the views that
+/// [`GpuViewTreeBuilder::record_check`] checked, from its `report` (after the submission);
+/// `records` is the buffer the records' address points into, at `records_offset` bytes, to
+/// name the bad value.
+pub fn check_report(
+    ctx: &GpuContext,
+    report: &mut Buffer,
+    records: &mut Buffer,
+    records_offset: u64,
+    input: &GpuMadeViews,
+    levels: u32,
+) -> Result<(), ViewUploadError> {
+    let r: Vec<u32> = ctx.readback(report, 0, 2)?;
+    let (bad, outside) = (r[0], r[1]);
+    let record = |ctx: &GpuContext, records: &mut Buffer, index: u32| -> Result<Vec<f32>, ViewUploadError> {
+        let at = records_offset + index as u64 * input.stride as u64 * 4;
+        Ok(ctx.readback::<f32>(records, at, 7)?)
+    };
+    if bad != u32::MAX {
+        let index = bad >> 3;
+        let i = index as usize;
+        let v = record(ctx, records, index)?;
+        return Err(match bad & 7 {
+            1 => MegaViewsError::NonFinite {
+                index: i,
+                what: "position",
+            },
+            2 => MegaViewsError::NonFinite {
+                index: i,
+                what: "direction",
+            },
+            3 if !(v[3] > 0.0 && v[3] <= std::f32::consts::PI) => MegaViewsError::BadFov { index: i, phi: v[3] },
+            3 => MegaViewsError::MixedFov {
+                index: i,
+                phi: v[3],
+                expected: input.phi,
+            },
+            _ => MegaViewsError::ZeroDirection { index: i },
+        }
+        .into());
+    }
+    if outside != u32::MAX {
+        let v = record(ctx, records, outside)?;
+        return Err(MegaViewsError::ViewOutside {
+            index: outside as usize,
+            pos: [v[0], v[1], v[2]],
+            levels,
+        }
+        .into());
+    }
+    Ok(())
 }
 
 /// `level_base` of a built tree: the first node of each level, then the node count.

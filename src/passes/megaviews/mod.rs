@@ -49,6 +49,8 @@ pub enum MegaViewsError {
     ZeroDirection { index: usize },
     #[error("view {index}: half field of view {phi} outside (0, π]")]
     BadFov { index: usize, phi: f32 },
+    #[error("view {index}: half field of view {phi}, but these views must all have {expected}")]
+    MixedFov { index: usize, phi: f32, expected: f32 },
     #[error("view tree levels {0} outside 1..=11 (the view octree spans the scene grid [0, 2^levels)³)")]
     BadViewLevels(u32),
     #[error("view {index} at {pos:?} outside the scene grid [0, 2^{levels})³ (grid units)")]

@@ -38,6 +38,11 @@ pub const MAX_LEVELS: u32 = 11;
 /// +0 by [`check_views`] (see the module doc).
 pub const SNAP: f32 = 1.0 / (1u32 << 20) as f32;
 
+/// Direction components of smaller magnitude (2^−60) are set to +0 before the direction is
+/// normalized, so that its squared length is 0 or a normal float: a device that flushes
+/// subnormal products then normalizes to the same bits (glsl/megaviews/view_check.comp).
+pub const TINY_DIRECTION: f32 = 1.0 / (1u64 << 60) as f32;
+
 /// One camera: position (grid units), view direction, half field of view φ (π = omni).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct View {
@@ -112,8 +117,9 @@ pub struct ViewTree {
 }
 
 /// Checks the views (at least one; finite position and direction, nonzero direction,
-/// φ in (0, π]) and returns them with normalized directions (glam `normalize`) and
-/// components of magnitude below [`SNAP`] set to +0. Needs no grid: ManyLoDs and brute force
+/// φ in (0, π]) and returns them with normalized directions (glam `try_normalize`, after
+/// components below [`TINY_DIRECTION`] are set to +0) and components of magnitude below
+/// [`SNAP`] set to +0. Needs no grid: ManyLoDs and brute force
 /// use it as is.
 pub fn check_views(views: &[View]) -> Result<Vec<View>, MegaViewsError> {
     if views.is_empty() {
@@ -137,7 +143,11 @@ pub fn check_views(views: &[View]) -> Result<Vec<View>, MegaViewsError> {
         if !(v.phi > 0.0 && v.phi <= std::f32::consts::PI) {
             return Err(MegaViewsError::BadFov { index, phi: v.phi });
         }
-        let dir = v.dir.try_normalize().ok_or(MegaViewsError::ZeroDirection { index })?;
+        let dir = v
+            .dir
+            .map(|c| if c.abs() < TINY_DIRECTION { 0.0 } else { c })
+            .try_normalize()
+            .ok_or(MegaViewsError::ZeroDirection { index })?;
         clean.push(View {
             pos: snap(v.pos),
             dir: snap(dir),

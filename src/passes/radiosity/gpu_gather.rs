@@ -39,13 +39,15 @@ struct GroupsParams {
     n_views: u32,
     n_groups: u32,
     n_supers: u32,
-    pad: [u32; 3],
+    pad: u32,
+    /// A u32 view count on the GPU (the VPL header), or 0: `n_views`.
+    count: u64,
 }
 const _: () = assert!(std::mem::size_of::<GroupsParams>() == 48);
 
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct GatherGpuParams {
+pub(crate) struct GatherGpuParams {
     pixels: u64,
     vpls: u64,
     groups: u64,
@@ -66,7 +68,8 @@ struct GatherGpuParams {
     slope_bias: f32,
     pab: f32,
     seed_mix: u32,
-    pad: [u32; 2],
+    /// A u32 VPL count on the GPU (the VPL header), or 0: `n_vpl`.
+    count_addr: u64,
 }
 const _: () = assert!(std::mem::size_of::<GatherGpuParams>() == 112);
 
@@ -117,9 +120,73 @@ pub(crate) struct GpuGroups {
     _set: crate::gpu::DescriptorSet,
 }
 
+/// A G-buffer's params, to be recorded with [`RadiosityPass::record_gbuffer`].
+pub struct GBufferWork {
+    gb: GpuGBuffer,
+    _params: Buffer,
+    set: crate::gpu::DescriptorSet,
+}
+
+impl GBufferWork {
+    pub fn gbuffer(&self) -> &GpuGBuffer {
+        &self.gb
+    }
+}
+
+/// A gathering's buffers and params ([`RadiosityPass::prepare_gather`]); recorded with
+/// [`RadiosityPass::record_gather`], read with [`GatherWork::read`].
+pub struct GatherWork {
+    indirect: Buffer,
+    filtered: Buffer,
+    color: Buffer,
+    gather_params: GatherGpuParams,
+    _bilateral_params: Buffer,
+    bilateral_set: crate::gpu::DescriptorSet,
+    views: u64,
+    count: u64,
+    bound: u32,
+    width: u32,
+    height: u32,
+    /// Kept until the recorded work has run.
+    recorded: Vec<(GpuGroups, Buffer, crate::gpu::DescriptorSet)>,
+}
+
+impl GatherWork {
+    /// The images, after the submission; `vpl_count` is the VPLs gathered from.
+    pub fn read(mut self, ctx: &GpuContext, vpl_count: u32, timings: Vec<Timing>) -> GpuResult<GiImage> {
+        let n_px = self.width as usize * self.height as usize;
+        Ok(GiImage {
+            width: self.width,
+            height: self.height,
+            indirect: ctx.readback(&mut self.indirect, 0, n_px)?,
+            filtered: ctx.readback(&mut self.filtered, 0, n_px)?,
+            color: ctx.readback(&mut self.color, 0, n_px)?,
+            vpl_count,
+            map_passes: 0,
+            timings,
+        })
+    }
+}
+
 impl RadiosityPass {
     /// The G-buffer of `camera` (grid space) with shadow rays towards `light`.
     pub fn gbuffer(&self, ctx: &GpuContext, scene: &GiScene, camera: &Camera, light: &Light) -> GpuResult<GpuGBuffer> {
+        let w = self.prepare_gbuffer(ctx, scene, camera, light)?;
+        let mut timer = GpuTimer::new(ctx, 1)?;
+        ctx.one_shot(|cmd| self.record_gbuffer(ctx, cmd, &w, &mut timer))?;
+        let mut gb = w.gb;
+        gb.timings = timer.results()?;
+        Ok(gb)
+    }
+
+    /// The buffer and params of a G-buffer ([`Self::gbuffer`]), to be recorded.
+    pub fn prepare_gbuffer(
+        &self,
+        ctx: &GpuContext,
+        scene: &GiScene,
+        camera: &Camera,
+        light: &Light,
+    ) -> GpuResult<GBufferWork> {
         let l = light.checked()?;
         let (w, h) = (camera.width, camera.height);
         let buffer = device_buffer(ctx, "gi gbuffer", w as u64 * h as u64 * 64)?;
@@ -139,40 +206,58 @@ impl RadiosityPass {
         };
         let pbuf = params(ctx, "gbuffer params", &p)?;
         let set = self.gbuffer.set(ctx, &[&pbuf])?;
-        let mut timer = GpuTimer::new(ctx, 1)?;
-        ctx.one_shot(|cmd| {
-            let t = timer.begin(cmd, "gbuffer")?;
-            self.gbuffer.dispatch(ctx, cmd, &set, &[0u32; 4], (w, h), (8, 8));
-            timer.end(cmd, t);
-            Ok(())
-        })?;
-        Ok(GpuGBuffer {
-            buffer,
-            camera: *camera,
-            timings: timer.results()?,
+        Ok(GBufferWork {
+            gb: GpuGBuffer {
+                buffer,
+                camera: *camera,
+                timings: Vec::new(),
+            },
+            _params: pbuf,
+            set,
         })
     }
 
-    /// Records the grouping of `n` views at `views` (two dispatches and barriers after).
+    /// Records a prepared G-buffer (span "gbuffer"), with a barrier before later compute work.
+    pub fn record_gbuffer(
+        &self,
+        ctx: &GpuContext,
+        cmd: vk::CommandBuffer,
+        w: &GBufferWork,
+        timer: &mut GpuTimer,
+    ) -> GpuResult<()> {
+        let c = &w.gb.camera;
+        let t = timer.begin(cmd, "gbuffer")?;
+        self.gbuffer
+            .dispatch(ctx, cmd, &w.set, &[0u32; 4], (c.width, c.height), (8, 8));
+        timer.end(cmd, t);
+        compute_barrier(ctx, cmd);
+        Ok(())
+    }
+
+    /// Records the grouping of the views at device address `views`: `n` of them, or when
+    /// `count` is a device address, the u32 there (at most `n`; written earlier in the same
+    /// submission). Two dispatches and barriers after.
     pub(crate) fn record_groups(
         &self,
         ctx: &GpuContext,
         cmd: vk::CommandBuffer,
-        views: &Buffer,
+        views: u64,
         n: u32,
+        count: u64,
     ) -> GpuResult<GpuGroups> {
         let n_groups = n.div_ceil(GROUP);
         let n_supers = n_groups.div_ceil(GROUP);
         let groups = device_buffer(ctx, "view groups", n_groups as u64 * 64)?;
         let supers = device_buffer(ctx, "view super-groups", n_supers as u64 * 64)?;
         let p = GroupsParams {
-            views: addr(views),
+            views,
             groups: addr(&groups),
             supers: addr(&supers),
             n_views: n,
             n_groups,
             n_supers,
-            pad: [0; 3],
+            pad: 0,
+            count,
         };
         let pbuf = params(ctx, "groups params", &p)?;
         let set = self.groups.set(ctx, &[&pbuf])?;
@@ -205,8 +290,25 @@ impl RadiosityPass {
         maps_buf: &Buffer,
         opts: &RadiosityOptions,
     ) -> GpuResult<GiImage> {
+        let mut w = self.prepare_gather(ctx, gb, vpls, maps_buf, opts)?;
+        let mut timer = GpuTimer::new(ctx, 3)?;
+        ctx.one_shot(|cmd| self.record_gather(ctx, cmd, &mut w, &mut timer))?;
+        let timings = timer.results()?;
+        w.read(ctx, vpls.count, timings)
+    }
+
+    /// The buffers and params of a gathering ([`Self::gather`]). Until `vpls`' header is
+    /// read, the GPU's count is used, and `maps_buf` must hold maps for their capacity.
+    pub fn prepare_gather(
+        &self,
+        ctx: &GpuContext,
+        gb: &GpuGBuffer,
+        vpls: &GpuVpls,
+        maps_buf: &Buffer,
+        opts: &RadiosityOptions,
+    ) -> GpuResult<GatherWork> {
         let g = GatherParams::from_options(opts)?;
-        let n = vpls.count;
+        let n = vpls.bound();
         let need = maps::map_len(n as u64, g.res) * 4;
         if maps_buf.size < need {
             return Err(RadiosityError::MapSize {
@@ -225,10 +327,9 @@ impl RadiosityPass {
         let light = opts.light.checked()?;
         let (w, h) = (gb.camera.width, gb.camera.height);
         let pixels = w as u64 * h as u64;
-        let mut indirect = device_buffer(ctx, "gi indirect", pixels * 16)?;
-        let mut filtered = device_buffer(ctx, "gi filtered", pixels * 16)?;
-        let mut color = device_buffer(ctx, "gi color", pixels * 16)?;
-        let mut timer = GpuTimer::new(ctx, 3)?;
+        let indirect = device_buffer(ctx, "gi indirect", pixels * 16)?;
+        let filtered = device_buffer(ctx, "gi filtered", pixels * 16)?;
+        let color = device_buffer(ctx, "gi color", pixels * 16)?;
         let bl = opts.bilateral.unwrap_or_default();
         let bp = BilateralParams {
             pixels: addr(&gb.buffer),
@@ -248,60 +349,88 @@ impl RadiosityPass {
         };
         let bbuf = params(ctx, "bilateral params", &bp)?;
         let bset = self.bilateral.set(ctx, &[&bbuf])?;
-        let (_groups, _gp, _gs) = ctx.one_shot(|cmd| {
-            let t = timer.begin(cmd, "vpl groups")?;
-            let groups = self.record_groups(ctx, cmd, &vpls.buffer, n)?;
-            timer.end(cmd, t);
-            let gp = GatherGpuParams {
-                pixels: addr(&gb.buffer),
-                vpls: addr(&vpls.buffer),
-                groups: addr(&groups.groups),
-                supers: addr(&groups.supers),
-                maps: addr(maps_buf),
-                out: addr(&indirect),
-                width: w,
-                height: h,
-                n_vpl: n,
-                n_groups: groups.n_groups,
-                n_supers: groups.n_supers,
-                samples: g.samples,
-                res: g.res,
-                culling: g.culling as u32,
-                cutoff: g.cutoff,
-                clamp2: g.clamp2,
-                depth_bias: g.depth_bias,
-                slope_bias: g.slope_bias,
-                pab: pixel_angle_bound(g.res),
-                seed_mix: g.seed_mix,
-                pad: [0; 2],
-            };
-            let gbuf = params(ctx, "gather params", &gp)?;
-            let gset = self.gather.set(ctx, &[&gbuf])?;
-            let t = timer.begin(cmd, "gather")?;
-            self.gather.dispatch(ctx, cmd, &gset, &[0u32; 4], (w, h), (8, 8));
-            timer.end(cmd, t);
-            compute_barrier(ctx, cmd);
-            let t = timer.begin(cmd, "bilateral + composite")?;
-            self.bilateral.dispatch(ctx, cmd, &bset, &[0u32; 4], (w, h), (8, 8));
-            timer.end(cmd, t);
-            Ok((groups, gbuf, gset))
-        })?;
-        let n_px = pixels as usize;
-        Ok(GiImage {
+        let count = if vpls.known { 0 } else { addr(&vpls.header) };
+        let gather_params = GatherGpuParams {
+            pixels: addr(&gb.buffer),
+            vpls: addr(&vpls.buffer),
+            groups: 0,
+            supers: 0,
+            maps: if n > 0 { addr(maps_buf) } else { 0 },
+            out: addr(&indirect),
             width: w,
             height: h,
-            indirect: ctx.readback(&mut indirect, 0, n_px)?,
-            filtered: ctx.readback(&mut filtered, 0, n_px)?,
-            color: ctx.readback(&mut color, 0, n_px)?,
-            vpl_count: n,
-            timings: timer.results()?,
+            n_vpl: n,
+            n_groups: 0,
+            n_supers: 0,
+            samples: g.samples,
+            res: g.res,
+            culling: g.culling as u32,
+            cutoff: g.cutoff,
+            clamp2: g.clamp2,
+            depth_bias: g.depth_bias,
+            slope_bias: g.slope_bias,
+            pab: pixel_angle_bound(g.res),
+            seed_mix: g.seed_mix,
+            count_addr: count,
+        };
+        Ok(GatherWork {
+            indirect,
+            filtered,
+            color,
+            gather_params,
+            _bilateral_params: bbuf,
+            bilateral_set: bset,
+            views: addr(&vpls.buffer),
+            count,
+            bound: n,
+            width: w,
+            height: h,
+            recorded: Vec::new(),
         })
+    }
+
+    /// Records a prepared gathering: the VPL grouping, the gathering and the bilateral filter
+    /// with the composite (three spans of `timer`). Can be recorded again (after an overflowed
+    /// MegaViews frame rewrote the maps).
+    pub fn record_gather(
+        &self,
+        ctx: &GpuContext,
+        cmd: vk::CommandBuffer,
+        w: &mut GatherWork,
+        timer: &mut GpuTimer,
+    ) -> GpuResult<()> {
+        let t = timer.begin(cmd, "vpl groups")?;
+        let groups = self.record_groups(ctx, cmd, w.views, w.bound, w.count)?;
+        timer.end(cmd, t);
+        let gp = GatherGpuParams {
+            groups: addr(&groups.groups),
+            supers: addr(&groups.supers),
+            n_groups: groups.n_groups,
+            n_supers: groups.n_supers,
+            ..w.gather_params
+        };
+        let gbuf = params(ctx, "gather params", &gp)?;
+        let gset = self.gather.set(ctx, &[&gbuf])?;
+        let t = timer.begin(cmd, "gather")?;
+        self.gather
+            .dispatch(ctx, cmd, &gset, &[0u32; 4], (w.width, w.height), (8, 8));
+        timer.end(cmd, t);
+        compute_barrier(ctx, cmd);
+        let t = timer.begin(cmd, "bilateral + composite")?;
+        self.bilateral
+            .dispatch(ctx, cmd, &w.bilateral_set, &[0u32; 4], (w.width, w.height), (8, 8));
+        timer.end(cmd, t);
+        w.recorded.push((groups, gbuf, gset));
+        Ok(())
     }
 }
 
-/// One instant-radiosity frame on the GPU: VPLs, G-buffer, gathering and filter; the maps by
-/// the GPU MegaViews (`gpu_maps`) or, when None, by the CPU reference (`opts.maps`) and
-/// uploaded. Only the VPL views go through the host (the view tree build takes them there).
+/// One instant-radiosity frame on the GPU. With `gpu_maps`, one submission: VPL generation,
+/// the GPU check and hierarchy of their views, the MegaViews traversal, push and fusion, the
+/// G-buffer, gathering and filter, every size read from the GPU's counters; the host reads
+/// only the results (and, when the pair queue overflows, finishes the traversal in more
+/// passes and gathers again). Without, the maps are made by the CPU reference (`opts.maps`)
+/// from the VPLs read back, and uploaded.
 pub fn render_gi_gpu(
     ctx: &GpuContext,
     pass: &RadiosityPass,
@@ -312,34 +441,75 @@ pub fn render_gi_gpu(
     opts: &RadiosityOptions,
 ) -> GpuResult<GiImage> {
     opts.check()?;
+    let Some(maker) = gpu_maps else {
+        return render_gi_cpu_maps(ctx, pass, scene, dag, camera, opts);
+    };
+    let mut vpls = pass.prepare_vpls(ctx, scene, dag, &opts.vpl_options())?;
+    let mut mv = maker.prepare(ctx, &vpls, opts.map_res)?;
+    let gbw = pass.prepare_gbuffer(ctx, scene, camera, &opts.light)?;
+    let mut gw = pass.prepare_gather(ctx, gbw.gbuffer(), &vpls, mv.fused(), opts)?;
+    let mut timer = GpuTimer::new(ctx, 7)?;
+    ctx.one_shot(|cmd| {
+        pass.record_vpls(ctx, cmd, &mut vpls, &mut timer)?;
+        maker.record(ctx, cmd, &mut mv, &mut timer)?;
+        pass.record_gbuffer(ctx, cmd, &gbw, &mut timer)?;
+        pass.record_gather(ctx, cmd, &mut gw, &mut timer)
+    })?;
+    let mut timings = timer.results()?;
+    vpls.read_header(ctx)?;
+    let frame = maker.finish(ctx, mv, &mut vpls)?;
+    // The MegaViews stages come after the hierarchy span.
+    let at = timings
+        .iter()
+        .position(|t| t.name == "view hierarchy")
+        .map_or(0, |i| i + 1);
+    for (k, (name, ms)) in frame.stages.iter().enumerate() {
+        timings.insert(
+            at + k,
+            Timing {
+                name: format!("megaviews {name}"),
+                ms: *ms,
+            },
+        );
+    }
+    if frame.rewritten {
+        // The queue overflowed: the gathering read unfinished maps.
+        let mut again = GpuTimer::new(ctx, 3)?;
+        ctx.one_shot(|cmd| pass.record_gather(ctx, cmd, &mut gw, &mut again))?;
+        let redone = again.results()?;
+        for t in &mut timings {
+            if let Some(r) = redone.iter().find(|r| r.name == t.name) {
+                t.ms += r.ms;
+            }
+        }
+    }
+    let mut img = gw.read(ctx, vpls.count, timings)?;
+    img.map_passes = frame.passes;
+    Ok(img)
+}
+
+/// [`render_gi_gpu`] with the maps of the CPU reference: VPLs, G-buffer and gathering on the
+/// GPU, the VPLs read back for the maps.
+fn render_gi_cpu_maps(
+    ctx: &GpuContext,
+    pass: &RadiosityPass,
+    scene: &GiScene,
+    dag: &crate::dag::Dag,
+    camera: &Camera,
+    opts: &RadiosityOptions,
+) -> GpuResult<GiImage> {
     let mut vpls = pass.generate_vpls(ctx, scene, dag, &opts.vpl_options())?;
     let views = vpls.views(ctx)?;
     let mut timings = std::mem::take(&mut vpls.timings);
-    let frame;
-    let uploaded;
-    let maps_buf = match gpu_maps {
-        Some(m) if !views.is_empty() => {
-            let t = std::time::Instant::now();
-            frame = m.maps(ctx, &views, opts.map_res)?;
-            timings.push(Timing {
-                name: "megaviews (host wall)".into(),
-                ms: t.elapsed().as_secs_f64() * 1e3,
-            });
-            &frame.fused
-        }
-        _ => {
-            let cpu_maps = if views.is_empty() {
-                Vec::new()
-            } else {
-                let tree = crate::passes::megaviews::SceneTree::from_dag(dag).map_err(RadiosityError::from)?;
-                maps::cpu_maps(&tree, &views, opts.map_res, opts.maps)?
-            };
-            uploaded = maps::upload_maps(ctx, &cpu_maps)?;
-            &uploaded
-        }
+    let cpu_maps = if views.is_empty() {
+        Vec::new()
+    } else {
+        let tree = crate::passes::megaviews::SceneTree::from_dag(dag).map_err(RadiosityError::from)?;
+        maps::cpu_maps(&tree, &views, opts.map_res, opts.maps)?
     };
+    let uploaded = maps::upload_maps(ctx, &cpu_maps)?;
     let gb = pass.gbuffer(ctx, scene, camera, &opts.light)?;
-    let mut img = pass.gather(ctx, &gb, &vpls, maps_buf, opts)?;
+    let mut img = pass.gather(ctx, &gb, &vpls, &uploaded, opts)?;
     timings.extend(gb.timings.iter().cloned());
     timings.append(&mut img.timings);
     img.timings = timings;

@@ -108,7 +108,7 @@ impl RadiosityPass {
         let mut timer = GpuTimer::new(ctx, 2)?;
         let _keep = ctx.one_shot(|cmd| {
             let t = timer.begin(cmd, "particle groups")?;
-            let groups = self.record_groups(ctx, cmd, &parts.buffer, n)?;
+            let groups = self.record_groups(ctx, cmd, addr(&parts.buffer), n, 0)?;
             timer.end(cmd, t);
             let p = ParticleGpuParams {
                 pixels: addr(&gb.buffer),

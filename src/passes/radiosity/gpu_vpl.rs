@@ -9,8 +9,12 @@ use super::gpu::{DagRef, GiScene, Push, addr, compute_barrier, device_buffer, pa
 use super::vpl::{LightFrame, Vpl, VplOptions, light_frame};
 use crate::dag::Dag;
 use crate::gpu::command::{Scope, barrier};
-use crate::gpu::{Buffer, GpuContext, GpuResult, GpuTimer, Timing};
+use crate::gpu::{Buffer, DescriptorSet, GpuContext, GpuError, GpuResult, GpuTimer, Timing, vk};
 use crate::passes::megaviews::View;
+use crate::passes::megaviews::gpu_view_tree::GpuMadeViews;
+
+/// Every VPL's half field of view: a hemisphere (vpl.comp writes the same f32).
+pub const VPL_PHI: f32 = std::f32::consts::FRAC_PI_2;
 
 /// `Params` of glsl/radiosity/vpl.comp and vpl_scan.comp (std430).
 #[repr(C)]
@@ -53,6 +57,8 @@ pub struct GpuVpls {
     pub buffer: Buffer,
     /// `[count, total, capacity, overflow]` as u32 (the GPU counter).
     pub header: Buffer,
+    /// The header's fields, once read ([`GpuVpls::read_header`]); until then `count` is 0
+    /// and later passes of the same submission read the count on the GPU.
     pub count: u32,
     pub total: u32,
     pub capacity: u32,
@@ -60,11 +66,34 @@ pub struct GpuVpls {
     pub overflow: u32,
     pub frame: LightFrame,
     pub timings: Vec<Timing>,
+    /// Whether the header has been read.
+    pub known: bool,
+    /// The generation's params, descriptor sets and temporaries (alive until it has run).
+    work: Option<VplWork>,
+}
+
+struct VplWork {
+    _params: Buffer,
+    set_trace: DescriptorSet,
+    set_scan: DescriptorSet,
+    _temporaries: [Buffer; 4],
+    n_blocks: u32,
 }
 
 impl GpuVpls {
-    /// The VPLs, read back.
+    /// Reads the header after the submission that generated the VPLs.
+    pub fn read_header(&mut self, ctx: &GpuContext) -> GpuResult<()> {
+        let h: Vec<u32> = ctx.readback(&mut self.header, 0, 4)?;
+        (self.count, self.total, self.capacity, self.overflow) = (h[0], h[1], h[2], h[3]);
+        self.known = true;
+        Ok(())
+    }
+
+    /// The VPLs, read back (after [`GpuVpls::read_header`]).
     pub fn read(&mut self, ctx: &GpuContext) -> GpuResult<Vec<Vpl>> {
+        if !self.known {
+            return Err(GpuError::Invalid("the VPL count has not been read yet".into()));
+        }
         ctx.readback(&mut self.buffer, 0, self.count as usize)
     }
 
@@ -72,12 +101,40 @@ impl GpuVpls {
     pub fn views(&mut self, ctx: &GpuContext) -> GpuResult<Vec<View>> {
         Ok(super::vpl::views(&self.read(ctx)?))
     }
+
+    /// The most VPLs later passes may read: the count once known, else the capacity.
+    pub fn bound(&self) -> u32 {
+        if self.known { self.count } else { self.capacity }
+    }
+
+    /// The VPLs as views the GPU made, for a MegaViews hierarchy built in the same
+    /// submission ([`crate::passes::megaviews::GpuViews::for_gpu_made`]).
+    pub fn made_views(&self) -> GpuMadeViews {
+        GpuMadeViews {
+            records: addr(&self.buffer),
+            stride: 16,
+            count: addr(&self.header),
+            capacity: self.capacity,
+            phi: VPL_PHI,
+        }
+    }
 }
 
 impl RadiosityPass {
-    /// Generates VPLs for `dag` (uploaded as `scene`) on the GPU. The light grid is
-    /// computed on the host from `dag` ([`light_frame`]); everything else runs on the GPU.
+    /// Generates VPLs for `dag` (uploaded as `scene`) on the GPU and reads the header. The
+    /// light grid is computed on the host from `dag` ([`light_frame`]); everything else runs
+    /// on the GPU.
     pub fn generate_vpls(&self, ctx: &GpuContext, scene: &GiScene, dag: &Dag, opts: &VplOptions) -> GpuResult<GpuVpls> {
+        let mut v = self.prepare_vpls(ctx, scene, dag, opts)?;
+        let mut timer = GpuTimer::new(ctx, 2)?;
+        ctx.one_shot(|cmd| self.record_vpls(ctx, cmd, &mut v, &mut timer))?;
+        v.timings = timer.results()?;
+        v.read_header(ctx)?;
+        Ok(v)
+    }
+
+    /// The buffers and params of a VPL generation, to be recorded with [`Self::record_vpls`].
+    pub fn prepare_vpls(&self, ctx: &GpuContext, scene: &GiScene, dag: &Dag, opts: &VplOptions) -> GpuResult<GpuVpls> {
         let f = light_frame(dag, opts)?;
         let capacity = opts.capacity();
         let b = opts.bounces;
@@ -87,7 +144,7 @@ impl RadiosityPass {
         let offsets = device_buffer(ctx, "vpl offsets", f.slots as u64 * 4)?;
         let blocks = device_buffer(ctx, "vpl block sums", n_blocks as u64 * 4)?;
         let out = device_buffer(ctx, "vpls", capacity as u64 * 64)?;
-        let mut header = device_buffer(ctx, "vpl header", 16)?;
+        let header = device_buffer(ctx, "vpl header", 16)?;
         let p = VplParams {
             dag: scene.dag,
             slots: addr(&slots),
@@ -114,37 +171,59 @@ impl RadiosityPass {
         let pbuf = params(ctx, "vpl params", &p)?;
         let set_trace = self.vpl.set(ctx, &[&pbuf])?;
         let set_scan = self.vpl_scan.set(ctx, &[&pbuf])?;
-        let mut timer = GpuTimer::new(ctx, 2)?;
-        ctx.one_shot(|cmd| {
-            ctx.cmd_fill(cmd, &header, 0);
-            barrier(ctx.device(), cmd, Scope::CLEAR_WRITE, Scope::COMPUTE_READ_WRITE);
-            let t = timer.begin(cmd, "vpl trace")?;
-            self.vpl
-                .dispatch(ctx, cmd, &set_trace, &[0u32; 4] as &Push, (f.slots, 1), (64, 1));
-            timer.end(cmd, t);
-            compute_barrier(ctx, cmd);
-            let t = timer.begin(cmd, "vpl compact")?;
-            self.vpl_scan
-                .dispatch(ctx, cmd, &set_scan, &[0u32, 0, 0, 0], (n_blocks, 1), (64, 1));
-            compute_barrier(ctx, cmd);
-            self.vpl_scan
-                .dispatch(ctx, cmd, &set_scan, &[1u32, 0, 0, 0], (1, 1), (64, 1));
-            compute_barrier(ctx, cmd);
-            self.vpl_scan
-                .dispatch(ctx, cmd, &set_scan, &[2u32, 0, 0, 0], (f.slots, 1), (64, 1));
-            timer.end(cmd, t);
-            Ok(())
-        })?;
-        let h: Vec<u32> = ctx.readback(&mut header, 0, 4)?;
         Ok(GpuVpls {
             buffer: out,
             header,
-            count: h[0],
-            total: h[1],
-            capacity: h[2],
-            overflow: h[3],
+            count: 0,
+            total: 0,
+            capacity,
+            overflow: 0,
             frame: f,
-            timings: timer.results()?,
+            timings: Vec::new(),
+            known: false,
+            work: Some(VplWork {
+                _params: pbuf,
+                set_trace,
+                set_scan,
+                _temporaries: [slots, counts, offsets, blocks],
+                n_blocks,
+            }),
         })
+    }
+
+    /// Records the generation ("vpl trace", "vpl compact" spans of `timer`), with a barrier
+    /// before later compute work.
+    pub fn record_vpls(
+        &self,
+        ctx: &GpuContext,
+        cmd: vk::CommandBuffer,
+        v: &mut GpuVpls,
+        timer: &mut GpuTimer,
+    ) -> GpuResult<()> {
+        let w = v
+            .work
+            .as_ref()
+            .ok_or_else(|| GpuError::Invalid("these VPLs were not prepared for recording".into()))?;
+        let slots = v.frame.slots;
+        barrier(ctx.device(), cmd, Scope::ALL, Scope::TRANSFER_WRITE);
+        ctx.cmd_fill(cmd, &v.header, 0);
+        barrier(ctx.device(), cmd, Scope::CLEAR_WRITE, Scope::COMPUTE_READ_WRITE);
+        let t = timer.begin(cmd, "vpl trace")?;
+        self.vpl
+            .dispatch(ctx, cmd, &w.set_trace, &[0u32; 4] as &Push, (slots, 1), (64, 1));
+        timer.end(cmd, t);
+        compute_barrier(ctx, cmd);
+        let t = timer.begin(cmd, "vpl compact")?;
+        self.vpl_scan
+            .dispatch(ctx, cmd, &w.set_scan, &[0u32, 0, 0, 0], (w.n_blocks, 1), (64, 1));
+        compute_barrier(ctx, cmd);
+        self.vpl_scan
+            .dispatch(ctx, cmd, &w.set_scan, &[1u32, 0, 0, 0], (1, 1), (64, 1));
+        compute_barrier(ctx, cmd);
+        self.vpl_scan
+            .dispatch(ctx, cmd, &w.set_scan, &[2u32, 0, 0, 0], (slots, 1), (64, 1));
+        timer.end(cmd, t);
+        compute_barrier(ctx, cmd);
+        Ok(())
     }
 }

@@ -7,9 +7,11 @@
 //! [`crate::passes::megaviews::gpu`], bit-identical to the CPU reference); [`cpu_maps`] on
 //! the CPU, for the CPU references and for [`upload_maps`].
 
+use super::GpuVpls;
 use super::{RadiosityError, bad};
+use crate::gpu::GpuTimer;
 use crate::gpu::{Buffer, GpuContext, GpuError, GpuResult, MemoryLocation, vk};
-use crate::passes::megaviews::gpu::{GpuFrame, GpuOptions, GpuSceneTree, GpuViews, MegaViewsGpu, Method};
+use crate::passes::megaviews::gpu::{GpuFrame, GpuOptions, GpuSceneTree, GpuViews, MegaViewsGpu, Method, PendingFrame};
 use crate::passes::megaviews::gpu_view_tree::GpuViewTreeBuilder;
 use crate::passes::megaviews::{Fusion, SceneTree, TraversalOptions, View, ViewTree, brute_force, fuse, megaviews};
 
@@ -98,6 +100,9 @@ pub struct GpuMapMaker {
     builder: GpuViewTreeBuilder,
     scene: GpuSceneTree,
     pub levels: u32,
+    /// Pair queue memory of each frame (the seed's memory bound; more passes when a frame
+    /// needs more).
+    pub max_queue_bytes: u64,
 }
 
 impl GpuMapMaker {
@@ -108,6 +113,7 @@ impl GpuMapMaker {
             builder: GpuViewTreeBuilder::new(ctx)?,
             scene: GpuSceneTree::upload(ctx, scene)?,
             levels: scene.levels,
+            max_queue_bytes: GpuOptions::default().max_queue_bytes,
         })
     }
 
@@ -120,9 +126,63 @@ impl GpuMapMaker {
             GpuViews::build(ctx, &self.builder, views, self.levels).map_err(|e| GpuError::Invalid(e.to_string()))?;
         let opts = GpuOptions {
             res,
+            max_queue_bytes: self.max_queue_bytes,
             ..Default::default()
         };
         self.pass
             .traverse_and_fuse(ctx, &self.scene, &gv, &opts, Method::MegaViews)
+    }
+
+    /// The maps of VPLs the GPU generates in the same submission: the view hierarchy and the
+    /// frame's buffers, sized for the VPLs' capacity. Record with [`Self::record`] after the
+    /// VPLs, finish with [`Self::finish`] after the submission.
+    pub fn prepare(&self, ctx: &GpuContext, vpls: &GpuVpls, res: u32) -> GpuResult<GpuVplMaps> {
+        check_res(res)?;
+        let views = GpuViews::for_gpu_made(ctx, &self.builder, vpls.made_views(), self.levels)?;
+        let opts = GpuOptions {
+            res,
+            max_queue_bytes: self.max_queue_bytes,
+            ..Default::default()
+        };
+        let frame = self.pass.prepare(ctx, &self.scene, &views, &opts, Method::MegaViews)?;
+        Ok(GpuVplMaps { views, frame })
+    }
+
+    /// Records the check and hierarchy of the VPLs' views (span "view hierarchy" of `timer`)
+    /// and the MegaViews frame (its own spans).
+    pub fn record(
+        &self,
+        ctx: &GpuContext,
+        cmd: vk::CommandBuffer,
+        m: &mut GpuVplMaps,
+        timer: &mut GpuTimer,
+    ) -> GpuResult<()> {
+        let t = timer.begin(cmd, "view hierarchy")?;
+        m.views.record_build(ctx, cmd, &self.builder)?;
+        timer.end(cmd, t);
+        self.pass.record(ctx, cmd, &mut m.frame)
+    }
+
+    /// After the submission: the error of any bad VPL view (as the CPU check gives it), then
+    /// the frame ([`MegaViewsGpu::finish`]; more passes when the pair queue overflowed).
+    pub fn finish(&self, ctx: &GpuContext, m: GpuVplMaps, vpls: &mut GpuVpls) -> GpuResult<GpuFrame> {
+        let GpuVplMaps { mut views, frame } = m;
+        views
+            .check_report(ctx, &mut vpls.buffer, 0)
+            .map_err(|e| GpuError::Invalid(format!("VPL views: {e}")))?;
+        self.pass.finish(ctx, frame)
+    }
+}
+
+/// A MegaViews frame over GPU-generated VPLs ([`GpuMapMaker::prepare`]).
+pub struct GpuVplMaps {
+    views: GpuViews,
+    frame: PendingFrame,
+}
+
+impl GpuVplMaps {
+    /// The fused maps the frame writes (one per VPL slot of the capacity).
+    pub fn fused(&self) -> &Buffer {
+        self.frame.fused()
     }
 }

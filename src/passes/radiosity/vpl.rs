@@ -386,7 +386,7 @@ pub fn trace_slot(dag: &Dag, f: &LightFrame, bounces: u32, push_off: f32, slot: 
         let p = (x + n * push_off).clamp(Vec3::ZERO, Vec3::splat(f.grid_max));
         out.push(Vpl {
             pos: p.to_array(),
-            phi: std::f32::consts::FRAC_PI_2,
+            phi: super::gpu_vpl::VPL_PHI,
             normal: n.to_array(),
             ray: slot,
             radiance: radiance.to_array(),
