@@ -24,10 +24,12 @@ uint view_count() {
     return uint64_t(P.count) != 0ul ? min(P.count.w[0], P.views) : P.views;
 }
 
+// The fewest rows of at most 65535 groups, as even as possible: a CPU device (lavapipe)
+// pays for every workgroup, also for those past the end that only return.
 uvec4 grid(uint n) {
     uint groups = (n + 63u) / 64u;
-    uint x = min(groups, 65535u);
-    uint y = x == 0u ? 1u : (groups + x - 1u) / x;
+    uint y = max((groups + 65534u) / 65535u, 1u);
+    uint x = (groups + y - 1u) / y;
     return uvec4(x, y, 1u, n);
 }
 

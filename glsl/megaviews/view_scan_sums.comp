@@ -53,10 +53,11 @@ void main() {
         base.v[pc.level + 1u] = end;
         if (pc.level == pc.levels) {
             uint groups = (end + 255u) / 256u;
-            uint gx = min(groups, 65535u);
+            // The fewest rows of ≤ 65535 groups, as even as possible (no views: no groups).
+            uint gy = max((groups + 65534u) / 65535u, 1u);
             VwU32 args = VwU32(pc.args);
-            args.v[0] = gx;
-            args.v[1] = gx == 0u ? 1u : (groups + gx - 1u) / gx; // no views: no nodes
+            args.v[0] = (groups + gy - 1u) / gy;
+            args.v[1] = gy;
             args.v[2] = 1u;
         }
     }

@@ -558,6 +558,13 @@ fn fused_buffer(ctx: &GpuContext, name: &str, level0: u64, views: u32) -> GpuRes
     storage(ctx, name, bytes)
 }
 
+/// `groups` workgroups as the fewest rows of at most 65535, as even as possible: a CPU
+/// device (lavapipe) pays for every workgroup, also for those past the end that only return.
+pub(crate) fn even_rows(groups: u64) -> (u32, u32) {
+    let y = groups.div_ceil(65535).max(1);
+    (groups.div_ceil(y) as u32, y as u32)
+}
+
 fn addr(b: &Buffer) -> u64 {
     b.address.expect("storage buffers have a device address")
 }
@@ -655,8 +662,7 @@ impl MegaViewsGpu {
         if groups == 0 {
             return;
         }
-        let x = groups.min(65535) as u32;
-        let y = groups.div_ceil(x as u64) as u32;
+        let (x, y) = even_rows(groups);
         p.bind(cmd, &[]);
         p.layout.push(cmd, push);
         unsafe { ctx.device().cmd_dispatch(cmd, x, y, 1) };

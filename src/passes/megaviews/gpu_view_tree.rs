@@ -152,8 +152,6 @@ const SORT_BLOCK: u32 = 512;
 const SCAN_BLOCK: u32 = 1024;
 /// Threads per workgroup of every build kernel.
 const GROUP: u32 = 256;
-/// Most workgroups along x of one dispatch (lavapipe's limit); more go along y.
-const MAX_GROUPS_X: u32 = 65535;
 
 /// Upper bound of the node count of `capacity` views at `levels`: Σ_l min(8^l, capacity).
 pub fn max_nodes(capacity: u32, levels: u32) -> u64 {
@@ -296,10 +294,9 @@ fn device_buffer(ctx: &GpuContext, name: &str, bytes: u64, extra: vk::BufferUsag
     )
 }
 
-/// One dispatch of `groups` workgroups, split as (≤ 65535, y).
+/// One dispatch of `groups` workgroups (at least one), in even rows of ≤ 65535.
 fn split(groups: u32) -> (u32, u32) {
-    let x = groups.clamp(1, MAX_GROUPS_X);
-    (x, groups.div_ceil(x))
+    super::gpu::even_rows(groups.max(1) as u64)
 }
 
 impl GpuViewTreeBuilder {
