@@ -284,7 +284,7 @@ fn map_pages_give_the_same_maps() {
         let gv = GpuViews::upload(ctx, &t)?;
         let flat = GpuViews::flat(ctx, &vs)?;
         let one = GpuOptions::default();
-        // 7 maps per page.
+        // Room for 7 maps per page: 4 per page (a power of two).
         let paged = GpuOptions {
             max_map_page_bytes: 7 * 4 * map_texels(16) as u64,
             ..one
@@ -298,7 +298,7 @@ fn map_pages_give_the_same_maps() {
             let mut a = pass.traverse_and_fuse(ctx, &gs, g, &one, method)?;
             let mut b = pass.traverse_and_fuse(ctx, &gs, g, &paged, method)?;
             assert!(
-                b.maps.per_page == 7 && b.maps_used > 3 * 7,
+                b.maps.per_page == 4 && b.maps_used > 3 * 4,
                 "{method:?}: {} maps",
                 b.maps_used
             );

@@ -27,8 +27,9 @@ layout(buffer_reference, std430, buffer_reference_align = 4) buffer VwWords { ui
 // The view nodes' maps in pages (src/passes/megaviews/map_pages.rs): slot s lives in page
 // s / per_page at word (s mod per_page) · texels; the table holds each page's address.
 layout(buffer_reference, std430, buffer_reference_align = 8) readonly buffer VwPages { uint64_t a[]; };
-VwWords vw_map(VwPages pages, uint per_page, uint slot) { return VwWords(pages.a[slot / per_page]); }
-uint vw_map_word(uint per_page, uint texels, uint slot, uint t) { return (slot % per_page) * texels + t; }
+// per_page is a power of two (map_pages.rs): shifts, as integer division is slow on CPU devices.
+VwWords vw_map(VwPages pages, uint per_page, uint slot) { return VwWords(pages.a[slot >> findLSB(per_page)]); }
+uint vw_map_word(uint per_page, uint texels, uint slot, uint t) { return (slot & (per_page - 1u)) * texels + t; }
 
 // The frame's counters (one buffer; the indirect arguments live in it too).
 layout(buffer_reference, std430, buffer_reference_align = 16) buffer VwCounters {
@@ -187,10 +188,12 @@ uint vw_mv_pixel(vec3 v, uint res) {
 }
 
 // paraboloid::pixel_to_direction
+// (res is a power of two: shifts and masks for paraboloid.rs's divisions.)
 vec3 vw_mv_direction(uint pixel, uint res) {
-    uint h = pixel / (res * res);
-    uint j = pixel % (res * res) / res;
-    uint i = pixel % res;
+    uint lr = findLSB(res);
+    uint h = pixel >> (2u * lr);
+    uint j = (pixel >> lr) & (res - 1u);
+    uint i = pixel & (res - 1u);
     precise float u = (float(i) + 0.5) / float(res) * 2.0 - 1.0;
     precise float v = (float(j) + 0.5) / float(res) * 2.0 - 1.0;
     precise float r2 = u * u + v * v;
@@ -210,11 +213,12 @@ uint vw_mv_level_offset(uint res, uint m) {
 
 // paraboloid::parent_pixel
 uint vw_mv_parent_pixel(uint p, uint res, uint m) {
-    uint h = p / (res * res);
-    uint j = p % (res * res) / res;
-    uint i = p % res;
-    uint r = res >> m;
-    return h * r * r + (j >> m) * r + (i >> m);
+    uint lr = findLSB(res); // res is a power of two
+    uint h = p >> (2u * lr);
+    uint j = (p >> lr) & (res - 1u);
+    uint i = p & (res - 1u);
+    uint lq = lr - m; // r = res >> m
+    return (h << (2u * lq)) + ((j >> m) << lq) + (i >> m);
 }
 
 // A flat thread index over a 2D grid of 1D workgroups (x ≤ 65535 groups per row).

@@ -21,8 +21,8 @@ void main() {
     uint level0 = 2u * P.res * P.res;
     uint slots = P.slots != 0u ? P.slots : min(P.counters.map_count, 0xFFFFFFFFu / max(level0, 1u));
     if (k >= slots * level0) return;
-    uint slot = k / level0;
-    uint p = k % level0;
+    uint slot = k >> findLSB(level0); // 2·res², a power of two
+    uint p = k & (level0 - 1u);
     if (uint64_t(P.mip_flags) != 0ul && P.mip_flags.w[slot] == 0u) return;
     VwWords page = vw_map(P.maps, P.per_page, slot);
     uint base = vw_map_word(P.per_page, P.texels, slot, 0u);

@@ -2,7 +2,8 @@
 //! maxMemoryAllocationSize (2 GiB on lavapipe), so the maps of a frame are bounded by the map
 //! memory the caller allows (`--max-map-mb`), not by the largest single allocation — a
 //! million views need more than one. The shaders find slot s in page s / per_page, at word
-//! (s mod per_page) · texels (glsl/include/megaviews.glsl `vw_map`).
+//! (s mod per_page) · texels (glsl/include/megaviews.glsl `vw_map`); per_page is a power of
+//! two.
 
 use crate::gpu::{Buffer, GpuContext, GpuError, GpuResult, MemoryLocation, vk};
 
@@ -10,7 +11,7 @@ pub struct MapPages {
     pages: Vec<Buffer>,
     /// The device address of every page (u64 each), what the shaders read.
     table: Buffer,
-    /// Map slots per page.
+    /// Map slots per page (a power of two).
     pub per_page: u32,
     /// Slots in all pages.
     pub slots: u32,
@@ -22,7 +23,10 @@ impl MapPages {
     /// Pages for `slots` maps of `texels` words, each page at most `max_page_bytes`.
     pub fn new(ctx: &GpuContext, name: &str, slots: u32, texels: u32, max_page_bytes: u64) -> GpuResult<Self> {
         let slot_bytes = 4 * texels.max(1) as u64;
-        let per_page = (max_page_bytes / slot_bytes).min(u32::MAX as u64) as u32;
+        // A power of two, so that the shaders find the page with a shift (integer division
+        // is slow on CPU devices); the last page holds only the slots left.
+        let fit = (max_page_bytes / slot_bytes).min(u32::MAX as u64) as u32;
+        let per_page = if fit == 0 { 0 } else { 1u32 << fit.ilog2() };
         if per_page == 0 {
             return Err(GpuError::Invalid(format!(
                 "one map of {slot_bytes} bytes exceeds the {max_page_bytes}-byte allocation limit"
