@@ -18,40 +18,52 @@ struct VwAttr {
     uint64_t len;
 };
 
-uint vw_bits(VwWords w, uint off, uint64_t pos, uint width) {
+// Everything below is 32-bit arithmetic (64-bit multiplies and shifts are slow on CPU
+// devices): uploads refuse Λ > 2^32 − 1, so indices and block starts fit, and a bit position
+// is kept as (word, bit).
+
+// `width` (≤ 32) bits at (word, bit) of `w`; width 0 reads 0.
+uint vw_bits(VwWords w, uint word, uint bit, uint width) {
     if (width == 0u) return 0u;
-    uint word = off + uint(pos >> 5u);
-    uint s = uint(pos & 31ul);
-    uint64_t v = uint64_t(w.w[word]) >> s;
-    if (s + width > 32u) v |= uint64_t(w.w[word + 1u]) << (32u - s);
-    return uint(v & ((1ul << width) - 1ul));
+    uint v = w.w[word] >> bit;
+    if (bit + width > 32u) v |= w.w[word + 1u] << (32u - bit);
+    return width == 32u ? v : v & ((1u << width) - 1u);
 }
 
-uint64_t vw_dir_start(VwWords w, uint dir_off, uint b) {
-    uint at = dir_off + 4u * b;
-    return uint64_t(w.w[at]) | (uint64_t(w.w[at + 1u] & 0xffu) << 32u);
+// The position of element k of width ω after (word0, bit0): k·ω may exceed 2^32, its word
+// part may not (positions lie inside the buffer).
+void vw_bit_pos(uint word0, uint bit0, uint k, uint omega, out uint word, out uint bit) {
+    uint low = (k & 31u) * omega + bit0;
+    word = word0 + (k >> 5u) * omega + (low >> 5u);
+    bit = low & 31u;
 }
 
-uint vw_attr_get(VwAttr a, uint64_t i) {
+uint vw_attr_get(VwAttr a, uint64_t index) {
     uint kind = a.mode & 0xffu;
     if (kind == 2u) return 0u;
     VwWords w = VwWords(a.addr);
-    if (kind == 0u) return w.w[uint(i)];
+    uint i = uint(index);
+    if (kind == 0u) return w.w[i];
     // Last block whose start ≤ i: between the blocks holding the bucket's first index and the
-    // next bucket's (a bucket is no longer than the mean block, so mostly one or two).
-    uint j = a.lut_off + uint(i >> (a.mode >> 8u));
+    // next bucket's (a bucket is no longer than the mean block, so mostly one or two). A start
+    // is 40 bits; its high byte is 0 below 2^32.
+    uint j = a.lut_off + (i >> (a.mode >> 8u));
     uint lo = w.w[j], hi = w.w[j + 1u] + 1u;
     while (hi - lo > 1u) {
         uint mid = (lo + hi) >> 1u;
-        if (vw_dir_start(w, a.dir_off, mid) <= i) lo = mid; else hi = mid;
+        if (w.w[a.dir_off + 4u * mid] <= i) lo = mid; else hi = mid;
     }
     uint at = a.dir_off + 4u * lo;
+    uint start = w.w[at];
     uint y = w.w[at + 1u];
     uint omega = (y >> 8u) & 0xfu;
-    uint64_t bit_offset = uint64_t(w.w[at + 2u]) | (uint64_t(y >> 12u) << 32u);
+    uint b = w.w[at + 2u]; // bit offset: b | (y >> 12) << 32
     uint palette = w.w[at + 3u];
-    uint local = vw_bits(w, a.bits_off, bit_offset + (i - vw_dir_start(w, a.dir_off, lo)) * uint64_t(omega), omega);
-    uint m = vw_bits(w, a.pal_off, uint64_t(palette + local) * uint64_t(a.c), a.c);
+    uint word, bit;
+    vw_bit_pos(a.bits_off + ((b >> 5u) | ((y >> 12u) << 27u)), b & 31u, i - start, omega, word, bit);
+    uint local = vw_bits(w, word, bit, omega);
+    vw_bit_pos(a.pal_off, 0u, palette + local, a.c, word, bit);
+    uint m = vw_bits(w, word, bit, a.c);
     return w.w[a.mat_off + m];
 }
 

@@ -28,11 +28,14 @@ uint vw_byte(VwWords words, uint base, uint a) {
 }
 
 // Little-endian integer of 1 ≤ n ≤ 4 bytes at byte a: always two word loads, no branch (the
-// words buffer has one zero word after its end for this, see upload_dag_words).
+// words buffer has one zero word after its end for this, see upload_dag_words); 32-bit
+// shifts only (64-bit ones are slow on CPU devices).
 uint vw_le32(VwWords words, uint base, uint a, uint n) {
     uint w = base + (a >> 2u);
-    uint64_t v = (uint64_t(words.w[w]) | (uint64_t(words.w[w + 1u]) << 32u)) >> (8u * (a & 3u));
-    return uint(v) & (n >= 4u ? 0xffffffffu : (1u << (8u * n)) - 1u);
+    uint s = 8u * (a & 3u);
+    uint lo = words.w[w], hi = words.w[w + 1u];
+    uint v = s == 0u ? lo : (lo >> s) | (hi << (32u - s));
+    return v & (n >= 4u ? 0xffffffffu : (1u << (8u * n)) - 1u);
 }
 
 // The header's option bits (EncodeOptions::bits). A shader that passes them as a
