@@ -68,7 +68,7 @@ void main() {
     vpls = RtVpls(P.vpls_addr);
     RtVec4s outv = RtVec4s(P.out_addr);
     uint n_vpl = P.count_addr != 0ul ? min(RtUints(P.count_addr).u[0], P.n_vpl) : P.n_vpl;
-    uint n_supers = (((n_vpl + 63u) / 64u) + 63u) / 64u;
+    uint n_supers = (((n_vpl + 63u) / 64u) + 63u) / 64u; // groups of 64 (gather::GROUP), 64 per super
     if (px.hit == 0u || n_vpl == 0u) {
         outv.v[pixel] = vec4(0.0);
         return;

@@ -185,19 +185,26 @@ impl GpuViews {
     ) -> Result<Self, ViewUploadError> {
         let tree = builder.alloc(ctx, views.len() as u32, levels)?;
         let input = builder.build(ctx, &tree, views)?;
-        let bytes = tree.nodes.size + tree.sorted.size + tree.order.size + tree.leaf_of.size;
-        Ok(Self {
+        Ok(Self::on_tree(tree, views.len() as u32, 0, |tree| {
+            Owned::Tree(Box::new(tree), input)
+        }))
+    }
+
+    /// The hierarchy a GPU-built `tree` holds, for `views` views (or their bound, with the
+    /// GPU's `count`); `owned` keeps the tree and its inputs.
+    fn on_tree(tree: GpuViewTree, views: u32, count: u64, owned: impl FnOnce(GpuViewTree) -> Owned) -> Self {
+        Self {
             nodes: addr(&tree.nodes),
             sorted: addr(&tree.sorted),
             order: addr(&tree.order),
             leaf_of: addr(&tree.leaf_of),
             node_capacity: tree.max_nodes,
-            views: views.len() as u32,
-            count: 0,
-            depth: levels,
-            bytes,
-            owned: Owned::Tree(Box::new(tree), input),
-        })
+            views,
+            count,
+            depth: tree.levels,
+            bytes: tree.nodes.size + tree.sorted.size + tree.order.size + tree.leaf_of.size,
+            owned: owned(tree),
+        }
     }
 
     /// The hierarchy of views the GPU makes in the same submission (VPLs), for up to
@@ -219,24 +226,14 @@ impl GpuViews {
             vk::BufferUsageFlags::STORAGE_BUFFER,
             MemoryLocation::GpuToCpu,
         )?;
-        let bytes = tree.nodes.size + tree.sorted.size + tree.order.size + tree.leaf_of.size;
-        Ok(Self {
-            nodes: addr(&tree.nodes),
-            sorted: addr(&tree.sorted),
-            order: addr(&tree.order),
-            leaf_of: addr(&tree.leaf_of),
-            node_capacity: tree.max_nodes,
-            views: input.capacity,
-            count: input.count,
-            depth: levels,
-            bytes,
-            owned: Owned::Made(Box::new(MadeViews {
+        Ok(Self::on_tree(tree, input.capacity, input.count, |tree| {
+            Owned::Made(Box::new(MadeViews {
                 tree,
                 checked,
                 report,
                 input,
-            })),
-        })
+            }))
+        }))
     }
 
     /// Records the check and the build of the GPU-made views ([`Self::for_gpu_made`]).

@@ -47,7 +47,7 @@ const _: () = assert!(std::mem::size_of::<GroupsParams>() == 48);
 
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-pub(crate) struct GatherGpuParams {
+struct GatherGpuParams {
     pixels: u64,
     vpls: u64,
     groups: u64,
