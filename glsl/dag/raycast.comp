@@ -14,9 +14,7 @@ layout(constant_id = 0) const uint LAYOUT = 0u;
 layout(constant_id = 1) const uint OPTIONS = 0u;
 #include "dag_attributes.glsl"
 #define VW_TRACE_LAYOUT LAYOUT
-#include "dag_trace.glsl"
-#include "shading.glsl"
-#include "hash.glsl"
+#define VW_LEVEL(d) P.level[d]
 
 
 // A uniform block: CPU back ends (lavapipe) read it as uniform values, not per-lane loads.
@@ -48,13 +46,20 @@ layout(std140, set = 0, binding = 0) uniform Params {
     uint pad0;
     uint pad1;
     uint pad2;
+    uvec4 level[18];       // the level table (GpuDag::level_table), read as VW_LEVEL
 } P;
+
+#include "dag_trace.glsl"
+#include "shading.glsl"
+#include "hash.glsl"
 
 layout(buffer_reference, std430, buffer_reference_align = 4) writeonly buffer VwOut { uint o[]; };
 
 VwHit trace(vec3 o, vec3 dir, float pixel_size, float lod_pixels) {
-    return vw_trace(P.header_addr, P.words_addr, P.levels, OPTIONS, o, dir, pixel_size, lod_pixels);
+    return vw_trace(P.header_addr, P.words_addr, P.levels, OPTIONS, o, dir, pixel_size, lod_pixels, true);
 }
+
+bool occluded(vec3 o, vec3 dir) { return vw_trace(P.header_addr, P.words_addr, P.levels, OPTIONS, o, dir, 0.0, 0.0, false).found; }
 
 vec3 exit_point(vec3 o, vec3 dir, VwHit h) {
     float size = float(1u << (P.levels - h.level));
@@ -64,7 +69,7 @@ vec3 exit_point(vec3 o, vec3 dir, VwHit h) {
 // N·L, zeroed by a full-resolution shadow ray when shadows are on.
 float direct(vec3 p, vec3 n) {
     float d = max(dot(n, P.light.xyz), 0.0);
-    if (d > 0.0 && P.shadows != 0u && trace(p, P.light.xyz, 0.0, 0.0).found) return 0.0;
+    if (d > 0.0 && P.shadows != 0u && occluded(p, P.light.xyz)) return 0.0;
     return d;
 }
 
@@ -75,11 +80,10 @@ vec3 hemisphere(vec3 n, uint pixel, uint s, uint count) {
 
 void surface(VwHit h, out vec3 albedo, out vec3 n, out float refl) {
     if (LAYOUT != 0u) {
-        VwWords header = VwWords(P.header_addr);
         VwWords words = VwWords(P.words_addr);
         // CDAG: mask first (colors at +1); SVO: mask and first child first (+2).
         uint skip = h.level == P.levels ? 0u : (LAYOUT == 1u ? 1u : 2u);
-        uint a = header.w[h.level] + h.node + skip;
+        uint a = P.level[h.level].x + h.node + skip;
         albedo = vw_unpack_color(words.w[a]);
         n = vw_unpack_normal(words.w[a + 1u]);
         refl = 0.0;

@@ -8,6 +8,8 @@
 #extension GL_EXT_shader_explicit_arithmetic_types_int64 : require
 
 layout(buffer_reference, std430, buffer_reference_align = 4) readonly buffer VwWords { uint w[]; };
+// The same words as aligned pairs (the buffer starts 8-byte aligned).
+layout(buffer_reference, std430, buffer_reference_align = 8) readonly buffer VwPairs { uint64_t p[]; };
 
 const uint VW_HEADER_WORDS = 4u;
 const uint VW_LEVEL_WORDS = 8u;
@@ -27,13 +29,21 @@ uint vw_byte(VwWords words, uint base, uint a) {
     return (words.w[base + (a >> 2u)] >> (8u * (a & 3u))) & 0xffu;
 }
 
-// Little-endian integer of 1 ≤ n ≤ 4 bytes at byte a: always two word loads, no branch (the
-// words buffer has one zero word after its end for this, see upload_dag_words); 32-bit
-// shifts only (64-bit ones are slow on CPU devices).
+// Little-endian integer of 1 ≤ n ≤ 4 bytes at byte a. It lies in words w and w + 1: one
+// 8-byte load holds both when w is even, or when w is odd and the field ends in w; only the
+// rest load a second pair (the words buffer has zero words after its end for this, see
+// upload_dag_words). CPU devices run every memory load as a loop over the lanes, so fewer
+// loads matter more than a few more ALU operations; 32-bit shifts only (64-bit ones are slow
+// there too).
 uint vw_le32(VwWords words, uint base, uint a, uint n) {
     uint w = base + (a >> 2u);
     uint s = 8u * (a & 3u);
-    uint lo = words.w[w], hi = words.w[w + 1u];
+    VwPairs pairs = VwPairs(uint64_t(words));
+    uvec2 q = unpackUint2x32(pairs.p[w >> 1u]);
+    bool odd = (w & 1u) != 0u;
+    uint lo = odd ? q.y : q.x;
+    uint hi = q.y;
+    if (odd && s + 8u * n > 32u) hi = unpackUint2x32(pairs.p[(w >> 1u) + 1u]).x;
     uint v = s == 0u ? lo : (lo >> s) | (hi << (32u - s));
     return v & (n >= 4u ? 0xffffffffu : (1u << (8u * n)) - 1u);
 }
@@ -60,9 +70,8 @@ uint vw_mask_bytes(uint opts) { return (opts & VW_OPT_MASK8) != 0u ? 1u : 4u; }
 uint vw_offset_bytes(uint opts, uint fmt) { return (opts & VW_OPT_BYTE_OFFSETS) != 0u ? (fmt >> 4u) & 0xfu : 4u; }
 
 // The address of the child of rank `rank` (among the set bits of `mask`) of the node at byte
-// address `node` of a non-leaf level d (base, fmt).
-uint vw_child_pointer(VwWords words, VwWords header, uint base, uint fmt, uint d, uint opts, uint node, uint mask,
-                      uint rank) {
+// address `node` of a non-leaf level (base, fmt, entropy pointer table at word `table`).
+uint vw_child_pointer(VwWords words, uint table, uint base, uint fmt, uint opts, uint node, uint mask, uint rank) {
     uint i = opts & VW_OPT_IMPLICIT_FIRST;
     uint p = node + vw_mask_bytes(opts) + (bitCount(mask) - i) * vw_offset_bytes(opts, fmt);
     if ((opts & VW_OPT_UNALIGNED) == 0u) return words.w[base + (p >> 2u) + rank];
@@ -71,7 +80,7 @@ uint vw_child_pointer(VwWords words, VwWords header, uint base, uint fmt, uint d
         for (uint j = 0u; j < rank; j++) p += (vw_byte(words, base, p) & 3u) + 1u;
         uint t = vw_byte(words, base, p) & 3u;
         uint v = vw_le32(words, base, p, t + 1u) >> 2u;
-        return t == 3u ? v : words.w[header.w[VW_HEADER_WORDS + VW_LEVEL_WORDS * d + 5u] + v];
+        return t == 3u ? v : words.w[table + v];
     }
     return vw_le32(words, base, p + rank * mode, mode);
 }

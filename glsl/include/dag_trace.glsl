@@ -62,9 +62,22 @@ uint vw_octant_order(uint mask, uint octant) {
     return m;
 }
 
+// Level d's (data base, field widths, entropy pointer table base, 0): from the header unless the including shader maps
+// VW_LEVEL to a copy in its uniform block, which CPU back ends read as one vector gather
+// instead of a per-lane loop of loads (it is read on every descent and return).
+uvec4 vw_level_words(VwWords header, uint L, uint d) {
+    if (VW_TRACE_LAYOUT != 0u) return uvec4(header.w[d], 0u, 0u, 0u);
+    return uvec4(vw_level_base(header, L, d), vw_level_fmt(header, L, d),
+                 header.w[VW_HEADER_WORDS + VW_LEVEL_WORDS * d + 5u], 0u);
+}
+#ifndef VW_LEVEL
+#define VW_LEVEL(d) vw_level_words(header, L, d)
+#endif
+
 // `opts`: the encoding's option bits (a constant where the caller specializes on them).
+// `want_index`: whether the hit's attribute index is summed (shadow rays need none).
 VwHit vw_trace(uint64_t header_addr, uint64_t words_addr, uint L, uint opts, vec3 o, vec3 dir, float pixel_size,
-               float lod_pixels) {
+               float lod_pixels, bool want_index) {
     VwHit h;
     h.found = false;
     h.level = 0u;
@@ -76,14 +89,16 @@ VwHit vw_trace(uint64_t header_addr, uint64_t words_addr, uint L, uint opts, vec
     uint octant = uint(dir.x < 0.0) | (uint(dir.y < 0.0) << 1u) | (uint(dir.z < 0.0) << 2u);
     VwWords header = VwWords(header_addr);
     VwWords words = VwWords(words_addr);
+    // The level format is read and kept only by encodings whose field widths vary per level.
+    bool per_level_fmt = VW_TRACE_LAYOUT == 0u && (opts & (VW_OPT_BYTE_OFFSETS | VW_OPT_BYTE_POINTERS | VW_OPT_ENTROPY)) != 0u;
 
     // The node being expanded lives in registers (node, childmask, children still to visit,
-    // attribute index, coordinates, level format); the stack holds only its ancestors,
-    // written on descent and read on return: dynamically indexed private arrays are slow on
-    // SIMD back ends. Only the children that exist are visited.
+    // coordinates, level format); the stack holds only its ancestors, written on descent and
+    // read on return: dynamically indexed private arrays are slow on SIMD back ends. Only
+    // the children that exist are visited. The attribute offsets are summed once, along the
+    // hit's path (the stack), not on every descent: most descents end in a miss.
     uint s_node[17];
-    uint s_state[17];      // mask | children still to visit << 8 | level format << 16
-    uint s_index[17];
+    uint s_state[17];      // mask | children still to visit << 8 | level format << 16 | child taken << 28
 
     float side = float(1u << L);
     float t0, t1;
@@ -97,10 +112,11 @@ VwHit vw_trace(uint64_t header_addr, uint64_t words_addr, uint L, uint opts, vec
     }
     uint du = 0u;
     uint node = 0u;
-    uint index = 0u;
+    uint hit_node = 0u, hit_state = 0u, hit_base = 0u;
     uvec3 cur = uvec3(0u);
-    uint base = VW_TRACE_LAYOUT == 0u ? vw_level_base(header, L, 0u) : header.w[0];
-    uint fmt = VW_TRACE_LAYOUT == 0u ? vw_level_fmt(header, L, 0u) : 0u;
+    uvec4 lv = VW_LEVEL(0u);
+    uint base = lv.x;
+    uint fmt = per_level_fmt ? lv.y : 0u;
     uint mask = VW_TRACE_LAYOUT != 0u ? words.w[base] : vw_mask(words, base, opts, 0u);
     uint todo = vw_octant_order(mask, octant);
     while (true) {
@@ -111,10 +127,9 @@ VwHit vw_trace(uint64_t header_addr, uint64_t words_addr, uint L, uint opts, vec
             uint st = s_state[du];
             mask = st & 0xffu;
             todo = (st >> 8u) & 0xffu;
-            fmt = st >> 16u;
-            index = s_index[du];
+            if (per_level_fmt) fmt = (st >> 16u) & 0xfffu;
             cur >>= 1u;
-            base = VW_TRACE_LAYOUT == 0u ? vw_level_base(header, L, du) : header.w[du];
+            base = VW_LEVEL(du).x;
             continue;
         }
         uint k = uint(findLSB(todo)) ^ octant;
@@ -128,14 +143,13 @@ VwHit vw_trace(uint64_t header_addr, uint64_t words_addr, uint L, uint opts, vec
         bool leaf_parent = du + 1u == L;
         uint rank = bitCount(mask & ((1u << k) - 1u));
         uint child = VW_LEAF;
-        uint child_index = 0u;
         if (VW_TRACE_LAYOUT == 1u) {
             child = words.w[base + node + 3u + rank];
         } else if (VW_TRACE_LAYOUT == 2u) {
             child = words.w[base + node + 1u] + rank * (leaf_parent ? 4u : 6u);
-        } else {
-            if (!leaf_parent) child = vw_child_pointer(words, header, base, fmt, du, opts, node, mask, rank);
-            child_index = index + vw_child_offset(words, base, fmt, opts, leaf_parent, node, rank);
+        } else if (!leaf_parent) {
+            uint table = (opts & VW_OPT_ENTROPY) != 0u ? VW_LEVEL(du).z : 0u;
+            child = vw_child_pointer(words, table, base, fmt, opts, node, mask, rank);
         }
         if (leaf_parent || (lod_pixels > 0.0 && half_size < lod_pixels * pixel_size * th)) {
             h.found = true;
@@ -143,24 +157,37 @@ VwHit vw_trace(uint64_t header_addr, uint64_t words_addr, uint L, uint opts, vec
             h.node = child;
             h.coords = c;
             h.t = th;
-            h.index = uint64_t(child_index);
             if (VW_TRACE_LAYOUT == 2u) {
-                uint a = header.w[du + 1u] + child + (leaf_parent ? 2u : 4u);
+                uint a = VW_LEVEL(du + 1u).x + child + (leaf_parent ? 2u : 4u);
                 h.index = uint64_t(words.w[a]) | (uint64_t(words.w[a + 1u]) << 32u);
             }
-            return h;
+            // The hit's own step closes the path the offsets are summed along (in registers:
+            // this block runs, masked, on every iteration of SIMD back ends).
+            hit_node = node;
+            hit_state = mask | (fmt << 16u) | (k << 28u);
+            hit_base = base;
+            break;
         }
         s_node[du] = node;
-        s_state[du] = mask | (todo << 8u) | (fmt << 16u);
-        s_index[du] = index;
+        s_state[du] = mask | (todo << 8u) | (fmt << 16u) | (k << 28u);
         du++;
         node = child;
-        index = child_index;
         cur = c;
-        base = VW_TRACE_LAYOUT == 0u ? vw_level_base(header, L, du) : header.w[du];
-        if (VW_TRACE_LAYOUT == 0u) fmt = vw_level_fmt(header, L, du);
+        lv = VW_LEVEL(du);
+        base = lv.x;
+        if (per_level_fmt) fmt = lv.y;
         mask = VW_TRACE_LAYOUT != 0u ? words.w[base + node] : vw_mask(words, base, opts, node);
         todo = vw_octant_order(mask, octant);
+    }
+    if (VW_TRACE_LAYOUT == 0u && want_index && h.level > 0u) {
+        uint r = bitCount(hit_state & ((1u << (hit_state >> 28u)) - 1u) & 0xffu);
+        uint index = vw_child_offset(words, hit_base, (hit_state >> 16u) & 0xfffu, opts, h.level == L, hit_node, r);
+        for (uint d = 0u; d + 1u < h.level; d++) {
+            uint st = s_state[d];
+            r = bitCount(st & ((1u << (st >> 28u)) - 1u) & 0xffu);
+            index += vw_child_offset(words, VW_LEVEL(d).x, (st >> 16u) & 0xfffu, opts, false, s_node[d], r);
+        }
+        h.index = uint64_t(index);
     }
     return h;
 }

@@ -72,7 +72,10 @@ layout(buffer_reference, std430, buffer_reference_align = 4) buffer RtUints { ui
 layout(buffer_reference, std430, buffer_reference_align = 4) readonly buffer RtFloat { float f; };
 
 // Dag::trace(o, dir, _, 0): the nearest leaf voxel (the ray caster's descent).
-VwHit rt_trace(RtDag g, vec3 o, vec3 dir) { return vw_trace(g.header, g.words, g.levels, g.flags, o, dir, 0.0, 0.0); }
+VwHit rt_trace(RtDag g, vec3 o, vec3 dir) { return vw_trace(g.header, g.words, g.levels, g.flags, o, dir, 0.0, 0.0, true); }
+
+// The same hit without its attribute index (shadow rays).
+VwHit rt_shadow(RtDag g, vec3 o, vec3 dir) { return vw_trace(g.header, g.words, g.levels, g.flags, o, dir, 0.0, 0.0, false); }
 
 // vpl::surface: linear albedo and unit normal of attribute `index`.
 void rt_surface(RtDag g, uint64_t index, out vec3 albedo, out vec3 n) {

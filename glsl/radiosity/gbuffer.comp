@@ -55,7 +55,7 @@ void main() {
         }
         float direct = max(dot(n, l), 0.0) * scale;
         if (direct > 0.0) {
-            VwHit s = rt_trace(P.dag, x, l);
+            VwHit s = rt_shadow(P.dag, x, l);
             if (s.found && s.t < dist) direct = 0.0;
         }
         o.pos = x;

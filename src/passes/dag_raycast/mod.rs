@@ -67,12 +67,17 @@ struct Params {
     reflections: u32,
     gi_samples: u32,
     pad: [u32; 3],
+    /// [`GpuDag::level_table`], read by the trace as `VW_LEVEL(d)`.
+    level: [[u32; 4]; LEVEL_TABLE],
 }
-const _: () = assert!(std::mem::size_of::<Params>() == 320);
+const _: () = assert!(std::mem::size_of::<Params>() == 320 + 16 * LEVEL_TABLE);
 const _: () = assert!(std::mem::offset_of!(Params, color) == 32);
 const _: () = assert!(std::mem::offset_of!(Params, eye) == 176);
 const _: () = assert!(std::mem::offset_of!(Params, width) == 272);
 const _: () = assert!(std::mem::offset_of!(Params, shadows) == 296);
+
+/// Entries of the level table: levels 0..=L for L ≤ MAX_LEVELS.
+pub const LEVEL_TABLE: usize = crate::voxel::MAX_LEVELS as usize + 1;
 
 /// How attributes are laid out on the GPU.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -94,6 +99,10 @@ pub struct GpuDag {
     /// Bytes on the GPU (geometry + attributes).
     pub bytes: u64,
     pub kind: GeometryKind,
+    /// Per level d: (data base, field widths, entropy pointer table base, 0) of an encoded
+    /// DAG; (level base, 0, 0, 0) of a node layout. A copy of the header's level records
+    /// for the shaders' uniform block (glsl/include/dag_trace.glsl `VW_LEVEL`).
+    pub level_table: [[u32; 4]; LEVEL_TABLE],
 }
 
 /// Which geometry layout a [`GpuDag`] holds (the shader's LAYOUT specialization constant).
@@ -126,19 +135,42 @@ pub fn upload_dag_header(ctx: &GpuContext, name: &str, header: &[u32]) -> GpuRes
     storage(ctx, name, &words)
 }
 
-/// Uploads the words of an encoded DAG with one zero word after them: the shaders read every
-/// byte-aligned field as two whole words (glsl/include/dag_geometry.glsl `vw_le32`), and the
-/// last field may end in the last word.
+/// The level table of an encoded DAG's header (see [`GpuDag::level_table`]).
+pub fn encoded_level_table(header: &[u32]) -> [[u32; 4]; LEVEL_TABLE] {
+    use crate::dag::encode::{
+        F_DATA_BASE, F_MASK_BYTES, F_OFFSET_BYTES, F_POINTER_MODE, F_TABLE_BASE, HEADER_WORDS, LEVEL_WORDS,
+    };
+    let levels = header.len().saturating_sub(HEADER_WORDS) / LEVEL_WORDS;
+    let mut t = [[0; 4]; LEVEL_TABLE];
+    for (d, e) in t.iter_mut().enumerate().take(levels) {
+        let r = &header[HEADER_WORDS + LEVEL_WORDS * d..][..LEVEL_WORDS];
+        *e = [
+            r[F_DATA_BASE],
+            r[F_MASK_BYTES] | r[F_OFFSET_BYTES] << 4 | r[F_POINTER_MODE] << 8,
+            r[F_TABLE_BASE],
+            0,
+        ];
+    }
+    t
+}
+
+/// Zero words after an encoded DAG's words: an aligned pair read for a field that ends in the
+/// last word reaches up to three words past it.
+pub const WORDS_PAD: usize = 3;
+
+/// Uploads the words of an encoded DAG with [`WORDS_PAD`] zero words after them: the shaders
+/// read every byte-aligned field as one or two aligned word pairs (glsl/include/dag_geometry.glsl
+/// `vw_le32`), and the last field may end in the last word.
 pub fn upload_dag_words(ctx: &GpuContext, name: &str, words: &[u32]) -> GpuResult<Buffer> {
     let mut b = Buffer::new(
         ctx,
         name,
-        4 * (words.len() as u64 + 1),
+        4 * (words.len() + WORDS_PAD) as u64,
         vk::BufferUsageFlags::STORAGE_BUFFER,
         MemoryLocation::GpuOnly,
     )?;
     ctx.upload(&mut b, 0, words)?;
-    ctx.upload(&mut b, 4 * words.len() as u64, &[0u32])?;
+    ctx.upload(&mut b, 4 * words.len() as u64, &[0u32; WORDS_PAD])?;
     Ok(b)
 }
 
@@ -273,6 +305,7 @@ impl GpuDag {
             )));
         }
         let header = upload_dag_header(ctx, "dag header", &e.header)?;
+        let level_table = encoded_level_table(&e.header);
         let words = upload_dag_words(ctx, "dag words", &e.words)?;
         let color = upload_attr(ctx, "dag colors", &dag.attributes.colors, layout, pre.colors.as_ref())?;
         let normal = upload_attr(
@@ -305,6 +338,7 @@ impl GpuDag {
             options,
             bytes,
             kind: GeometryKind::Encoded,
+            level_table,
         })
     }
 
@@ -332,6 +366,10 @@ impl GpuDag {
                 ctx.info().name
             )));
         }
+        let mut level_table = [[0; 4]; LEVEL_TABLE];
+        for (t, &b) in level_table.iter_mut().zip(header) {
+            t[0] = b;
+        }
         let header = storage(ctx, "node layout header", header)?;
         let words = storage(ctx, "node layout words", words)?;
         let none = || -> GpuResult<(Buffer, AttrDesc)> {
@@ -354,6 +392,7 @@ impl GpuDag {
             options: EncodeOptions::plain(),
             bytes,
             kind,
+            level_table,
         })
     }
 }
@@ -464,6 +503,7 @@ impl DagRaycastPass {
             reflections: opts.reflections as u32,
             gi_samples: opts.gi_samples,
             pad: [0; 3],
+            level: dag.level_table,
         };
         let pbuf = ctx.buffer_from("raycast params", vk::BufferUsageFlags::UNIFORM_BUFFER, &[params])?;
         let set = DescriptorSet::new(ctx, &self.layout, &[Binding::Buffer(&pbuf)])?;
