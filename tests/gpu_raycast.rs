@@ -57,15 +57,23 @@ fn gpu_raycast_matches_cpu_for_every_encoding() {
             }
             for (name, o) in EncodeOptions::table_2_3_rows() {
                 for layout in [AttrLayout::Plain, AttrLayout::Palette] {
-                    let g = GpuDag::upload(ctx, &dag, o, layout)?;
-                    let img = pass.render(ctx, &g, &cam, &opts)?;
-                    let (same, worst) = agreement(&img, &cpu);
-                    rows.push(format!(
-                        "lod {lod} {name:<20} {layout:?}: {:.4}% identical, Δcolor {worst}",
-                        same * 100.0
-                    ));
-                    assert!(same >= 0.999, "{}", rows.last().unwrap());
-                    assert!(worst <= 2, "{}", rows.last().unwrap());
+                    let mut g = GpuDag::upload(ctx, &dag, o, layout)?;
+                    assert!(g.reads_texels(), "a small DAG is read through texel views");
+                    // Both read paths: texel views, and buffer references (the path of DAGs
+                    // beyond maxTexelBufferElements).
+                    for texels in [true, false] {
+                        if !texels {
+                            g.read_by_reference();
+                        }
+                        let img = pass.render(ctx, &g, &cam, &opts)?;
+                        let (same, worst) = agreement(&img, &cpu);
+                        rows.push(format!(
+                            "lod {lod} {name:<20} {layout:?} texels {texels}: {:.4}% identical, Δcolor {worst}",
+                            same * 100.0
+                        ));
+                        assert!(same >= 0.999, "{}", rows.last().unwrap());
+                        assert!(worst <= 2, "{}", rows.last().unwrap());
+                    }
                 }
             }
         }

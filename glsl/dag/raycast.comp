@@ -12,6 +12,15 @@ layout(constant_id = 0) const uint LAYOUT = 0u;
 // The encoded layout's option bits (EncodeOptions::bits, equal to the header's flags): one
 // pipeline per encoding, each with the reads it does not need folded away.
 layout(constant_id = 1) const uint OPTIONS = 0u;
+// 1: the geometry words are read through the texel buffers below (GpuDag::texel, when they
+// fit maxTexelBufferElements), 0: through buffer references.
+layout(constant_id = 2) const uint TEXEL = 0u;
+// The attribute kinds (VwAttr mode low bytes) of color | normal << 2 | reflectance << 4.
+layout(constant_id = 3) const uint ATTR_KINDS = 0u;
+layout(set = 0, binding = 1) uniform usamplerBuffer dag_words;  // R32_UINT
+layout(set = 0, binding = 2) uniform usamplerBuffer dag_pairs;  // R32G32_UINT: words 2i, 2i + 1
+#define VW_WORD(words, i) (TEXEL != 0u ? texelFetch(dag_words, int(i)).x : (words).w[i])
+#define VW_PAIR(words, i) (TEXEL != 0u ? texelFetch(dag_pairs, int(i)).xy : unpackUint2x32(VwPairs(uint64_t(words)).p[i]))
 #include "dag_attributes.glsl"
 #define VW_TRACE_LAYOUT LAYOUT
 #define VW_LEVEL(d) P.level[d]
@@ -84,14 +93,14 @@ void surface(VwHit h, out vec3 albedo, out vec3 n, out float refl) {
         // CDAG: mask first (colors at +1); SVO: mask and first child first (+2).
         uint skip = h.level == P.levels ? 0u : (LAYOUT == 1u ? 1u : 2u);
         uint a = P.level[h.level].x + h.node + skip;
-        albedo = vw_unpack_color(words.w[a]);
-        n = vw_unpack_normal(words.w[a + 1u]);
+        albedo = vw_unpack_color(VW_WORD(words, a));
+        n = vw_unpack_normal(VW_WORD(words, a + 1u));
         refl = 0.0;
         return;
     }
-    albedo = vw_unpack_color(vw_attr_get(P.color, h.index));
-    n = vw_unpack_normal(vw_attr_get(P.normal, h.index));
-    refl = P.reflections != 0u ? float(vw_attr_get(P.reflect, h.index)) / 255.0 : 0.0;
+    albedo = vw_unpack_color(vw_attr_get_kind(P.color, ATTR_KINDS & 3u, h.index));
+    n = vw_unpack_normal(vw_attr_get_kind(P.normal, (ATTR_KINDS >> 2u) & 3u, h.index));
+    refl = P.reflections != 0u ? float(vw_attr_get_kind(P.reflect, (ATTR_KINDS >> 4u) & 3u, h.index)) / 255.0 : 0.0;
 }
 
 void main() {

@@ -9,12 +9,12 @@ struct VwAttr {
     uint64_t addr;   // one buffer: plain words, or materials | pool | directory | bits
     uint mode;       // bits 0..7: 0 plain, 1 palette, 2 absent (reads 0); 8..15: bucket shift b
     uint c;          // material index bits
-    uint mat_off;    // word offsets of the parts
+    uint mat_off;    // word offsets of the parts (dir_off even)
     uint pal_off;
     uint dir_off;
     uint bits_off;
     uint dir_count;
-    uint lut_off;    // bucket table: entry j = the block holding index j · 2^b (upload_attr)
+    uint lut_off;    // bucket table (even): pair j = the blocks holding indices j · 2^b, (j + 1) · 2^b (upload_attr)
     uint64_t len;
 };
 
@@ -38,8 +38,9 @@ void vw_bit_pos(uint word0, uint bit0, uint k, uint omega, out uint word, out ui
     bit = low & 31u;
 }
 
-uint vw_attr_get(VwAttr a, uint64_t index) {
-    uint kind = a.mode & 0xffu;
+// `kind`: a.mode's low byte, or the same value as a constant (a shader specialized on its
+// attribute layouts then holds only the code of each one's kind).
+uint vw_attr_get_kind(VwAttr a, uint kind, uint64_t index) {
     if (kind == 2u) return 0u;
     VwWords w = VwWords(a.addr);
     uint i = uint(index);
@@ -47,18 +48,23 @@ uint vw_attr_get(VwAttr a, uint64_t index) {
     // Last block whose start ≤ i: between the blocks holding the bucket's first index and the
     // next bucket's (a bucket is no longer than the mean block, so mostly one or two). A start
     // is 40 bits; its high byte is 0 below 2^32.
-    uint j = a.lut_off + (i >> (a.mode >> 8u));
-    uint lo = w.w[j], hi = w.w[j + 1u] + 1u;
+    // The bucket table's pairs and the directory's entries are read as aligned 8-byte pairs
+    // (fewer loads: CPU devices run each load lane by lane).
+    VwPairs pairs = VwPairs(a.addr);
+    uvec2 bucket = unpackUint2x32(pairs.p[(a.lut_off >> 1u) + (i >> (a.mode >> 8u))]);
+    uint lo = bucket.x, hi = bucket.y + 1u;
     while (hi - lo > 1u) {
         uint mid = (lo + hi) >> 1u;
         if (w.w[a.dir_off + 4u * mid] <= i) lo = mid; else hi = mid;
     }
-    uint at = a.dir_off + 4u * lo;
-    uint start = w.w[at];
-    uint y = w.w[at + 1u];
+    uint at = (a.dir_off >> 1u) + 2u * lo;
+    uvec2 e0 = unpackUint2x32(pairs.p[at]);
+    uvec2 e1 = unpackUint2x32(pairs.p[at + 1u]);
+    uint start = e0.x;
+    uint y = e0.y;
     uint omega = (y >> 8u) & 0xfu;
-    uint b = w.w[at + 2u]; // bit offset: b | (y >> 12) << 32
-    uint palette = w.w[at + 3u];
+    uint b = e1.x; // bit offset: b | (y >> 12) << 32
+    uint palette = e1.y;
     uint word, bit;
     vw_bit_pos(a.bits_off + ((b >> 5u) | ((y >> 12u) << 27u)), b & 31u, i - start, omega, word, bit);
     uint local = vw_bits(w, word, bit, omega);
@@ -66,5 +72,7 @@ uint vw_attr_get(VwAttr a, uint64_t index) {
     uint m = vw_bits(w, word, bit, a.c);
     return w.w[a.mat_off + m];
 }
+
+uint vw_attr_get(VwAttr a, uint64_t index) { return vw_attr_get_kind(a, a.mode & 0xffu, index); }
 
 #endif

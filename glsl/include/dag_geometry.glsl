@@ -11,6 +11,16 @@ layout(buffer_reference, std430, buffer_reference_align = 4) readonly buffer VwW
 // The same words as aligned pairs (the buffer starts 8-byte aligned).
 layout(buffer_reference, std430, buffer_reference_align = 8) readonly buffer VwPairs { uint64_t p[]; };
 
+// Reads of the words: buffer references unless the including shader maps them to texel
+// buffers (VW_WORD: a u32 at word index i; VW_PAIR: the two words at 2i, 2i + 1), which CPU
+// devices fetch as vector gathers instead of a per-lane loop of loads.
+#ifndef VW_WORD
+#define VW_WORD(words, i) (words).w[i]
+#endif
+#ifndef VW_PAIR
+#define VW_PAIR(words, i) unpackUint2x32(VwPairs(uint64_t(words)).p[i])
+#endif
+
 const uint VW_HEADER_WORDS = 4u;
 const uint VW_LEVEL_WORDS = 8u;
 const uint VW_LEAF = 0xffffffffu;
@@ -26,7 +36,7 @@ uint vw_level_fmt(VwWords header, uint levels, uint d) {
 }
 
 uint vw_byte(VwWords words, uint base, uint a) {
-    return (words.w[base + (a >> 2u)] >> (8u * (a & 3u))) & 0xffu;
+    return (VW_WORD(words, base + (a >> 2u)) >> (8u * (a & 3u))) & 0xffu;
 }
 
 // Little-endian integer of 1 ≤ n ≤ 4 bytes at byte a. It lies in words w and w + 1: one
@@ -38,12 +48,11 @@ uint vw_byte(VwWords words, uint base, uint a) {
 uint vw_le32(VwWords words, uint base, uint a, uint n) {
     uint w = base + (a >> 2u);
     uint s = 8u * (a & 3u);
-    VwPairs pairs = VwPairs(uint64_t(words));
-    uvec2 q = unpackUint2x32(pairs.p[w >> 1u]);
+    uvec2 q = VW_PAIR(words, w >> 1u);
     bool odd = (w & 1u) != 0u;
     uint lo = odd ? q.y : q.x;
     uint hi = q.y;
-    if (odd && s + 8u * n > 32u) hi = unpackUint2x32(pairs.p[(w >> 1u) + 1u]).x;
+    if (odd && s + 8u * n > 32u) hi = VW_PAIR(words, (w >> 1u) + 1u).x;
     uint v = s == 0u ? lo : (lo >> s) | (hi << (32u - s));
     return v & (n >= 4u ? 0xffffffffu : (1u << (8u * n)) - 1u);
 }
@@ -60,7 +69,7 @@ const uint VW_OPT_UNALIGNED = VW_OPT_BYTE_OFFSETS | VW_OPT_BYTE_POINTERS | VW_OP
 
 // The childmask of the node at byte address `node` of a level at word base.
 uint vw_mask(VwWords words, uint base, uint opts, uint node) {
-    if ((opts & VW_OPT_UNALIGNED) == 0u) return words.w[base + (node >> 2u)] & 0xffu;
+    if ((opts & VW_OPT_UNALIGNED) == 0u) return VW_WORD(words, base + (node >> 2u)) & 0xffu;
     return vw_byte(words, base, node);
 }
 
@@ -74,13 +83,13 @@ uint vw_offset_bytes(uint opts, uint fmt) { return (opts & VW_OPT_BYTE_OFFSETS) 
 uint vw_child_pointer(VwWords words, uint table, uint base, uint fmt, uint opts, uint node, uint mask, uint rank) {
     uint i = opts & VW_OPT_IMPLICIT_FIRST;
     uint p = node + vw_mask_bytes(opts) + (bitCount(mask) - i) * vw_offset_bytes(opts, fmt);
-    if ((opts & VW_OPT_UNALIGNED) == 0u) return words.w[base + (p >> 2u) + rank];
+    if ((opts & VW_OPT_UNALIGNED) == 0u) return VW_WORD(words, base + (p >> 2u) + rank);
     uint mode = (opts & (VW_OPT_BYTE_POINTERS | VW_OPT_ENTROPY)) == 0u ? 4u : fmt >> 8u;
     if ((opts & VW_OPT_ENTROPY) != 0u && mode == 5u) {
         for (uint j = 0u; j < rank; j++) p += (vw_byte(words, base, p) & 3u) + 1u;
         uint t = vw_byte(words, base, p) & 3u;
         uint v = vw_le32(words, base, p, t + 1u) >> 2u;
-        return t == 3u ? v : words.w[table + v];
+        return t == 3u ? v : VW_WORD(words, table + v);
     }
     return vw_le32(words, base, p + rank * mode, mode);
 }
@@ -92,7 +101,7 @@ uint vw_child_offset(VwWords words, uint base, uint fmt, uint opts, bool leaf_pa
     if (leaf_parent) return rank + 1u;
     uint i = opts & VW_OPT_IMPLICIT_FIRST;
     if (rank < i) return 1u;
-    if ((opts & VW_OPT_UNALIGNED) == 0u) return words.w[base + (node >> 2u) + 1u + rank - i];
+    if ((opts & VW_OPT_UNALIGNED) == 0u) return VW_WORD(words, base + (node >> 2u) + 1u + rank - i);
     uint ob = vw_offset_bytes(opts, fmt);
     return vw_le32(words, base, node + vw_mask_bytes(opts) + (rank - i) * ob, min(ob, 4u));
 }

@@ -4,9 +4,11 @@
 // (src/dag/encode.rs), 1 the colored DAG (src/dag/cdag.rs), 2 the plain SVO
 // (src/dag/svo_layout.rs).
 //
-// Speed: a child's pointer (and, encoded, its attribute offset) is read only once the ray is
-// known to enter it. Every index is 32-bit: uploads refuse Λ > 2^32 − 1, so no offset or
-// index exceeds that.
+// Speed: a child's pointer is read only once the ray is known to enter it; an encoded DAG's
+// attribute offsets are read once per hit, along its path, not on every descent. SIMD back
+// ends (lavapipe) run every branch of the loop, masked, on every iteration, so what the loop
+// body reads is what costs. Every index is 32-bit: uploads refuse Λ > 2^32 − 1, so no offset
+// or index exceeds that.
 #ifndef VW_DAG_TRACE_GLSL
 #define VW_DAG_TRACE_GLSL
 
@@ -117,7 +119,7 @@ VwHit vw_trace(uint64_t header_addr, uint64_t words_addr, uint L, uint opts, vec
     uvec4 lv = VW_LEVEL(0u);
     uint base = lv.x;
     uint fmt = per_level_fmt ? lv.y : 0u;
-    uint mask = VW_TRACE_LAYOUT != 0u ? words.w[base] : vw_mask(words, base, opts, 0u);
+    uint mask = VW_TRACE_LAYOUT != 0u ? VW_WORD(words, base) : vw_mask(words, base, opts, 0u);
     uint todo = vw_octant_order(mask, octant);
     while (true) {
         if (todo == 0u) {
@@ -144,9 +146,9 @@ VwHit vw_trace(uint64_t header_addr, uint64_t words_addr, uint L, uint opts, vec
         uint rank = bitCount(mask & ((1u << k) - 1u));
         uint child = VW_LEAF;
         if (VW_TRACE_LAYOUT == 1u) {
-            child = words.w[base + node + 3u + rank];
+            child = VW_WORD(words, base + node + 3u + rank);
         } else if (VW_TRACE_LAYOUT == 2u) {
-            child = words.w[base + node + 1u] + rank * (leaf_parent ? 4u : 6u);
+            child = VW_WORD(words, base + node + 1u) + rank * (leaf_parent ? 4u : 6u);
         } else if (!leaf_parent) {
             uint table = (opts & VW_OPT_ENTROPY) != 0u ? VW_LEVEL(du).z : 0u;
             child = vw_child_pointer(words, table, base, fmt, opts, node, mask, rank);
@@ -159,7 +161,7 @@ VwHit vw_trace(uint64_t header_addr, uint64_t words_addr, uint L, uint opts, vec
             h.t = th;
             if (VW_TRACE_LAYOUT == 2u) {
                 uint a = VW_LEVEL(du + 1u).x + child + (leaf_parent ? 2u : 4u);
-                h.index = uint64_t(words.w[a]) | (uint64_t(words.w[a + 1u]) << 32u);
+                h.index = uint64_t(VW_WORD(words, a)) | (uint64_t(VW_WORD(words, a + 1u)) << 32u);
             }
             // The hit's own step closes the path the offsets are summed along (in registers:
             // this block runs, masked, on every iteration of SIMD back ends).
@@ -176,7 +178,7 @@ VwHit vw_trace(uint64_t header_addr, uint64_t words_addr, uint L, uint opts, vec
         lv = VW_LEVEL(du);
         base = lv.x;
         if (per_level_fmt) fmt = lv.y;
-        mask = VW_TRACE_LAYOUT != 0u ? words.w[base + node] : vw_mask(words, base, opts, node);
+        mask = VW_TRACE_LAYOUT != 0u ? VW_WORD(words, base + node) : vw_mask(words, base, opts, node);
         todo = vw_octant_order(mask, octant);
     }
     if (VW_TRACE_LAYOUT == 0u && want_index && h.level > 0u) {

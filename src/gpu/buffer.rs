@@ -142,6 +142,54 @@ impl Buffer {
     }
 }
 
+/// A formatted view of a buffer for uniform texel buffer bindings (`usamplerBuffer`): CPU
+/// devices fetch texels as vector gathers, where they run buffer loads lane by lane.
+pub struct TexelView {
+    pub raw: vk::BufferView,
+    /// Texels in the view.
+    pub texels: u64,
+    shared: Arc<DeviceShared>,
+}
+
+impl TexelView {
+    /// A view of all of `buf` (created with UNIFORM_TEXEL_BUFFER usage) as texels of `format`,
+    /// `texel_bytes` each; refused beyond maxTexelBufferElements.
+    pub fn new(ctx: &GpuContext, buf: &Buffer, format: vk::Format, texel_bytes: u64) -> GpuResult<Self> {
+        if !buf.usage.contains(vk::BufferUsageFlags::UNIFORM_TEXEL_BUFFER) {
+            return Err(GpuError::Invalid(format!(
+                "buffer `{}` lacks UNIFORM_TEXEL_BUFFER usage for a texel view",
+                buf.name
+            )));
+        }
+        let texels = buf.size / texel_bytes;
+        let max = ctx.limits().max_texel_buffer_elements as u64;
+        if texels == 0 || texels > max {
+            return Err(GpuError::Invalid(format!(
+                "a texel view of buffer `{}` would hold {texels} texels; {} allows 1..={max} (maxTexelBufferElements)",
+                buf.name,
+                ctx.info().name
+            )));
+        }
+        let info = vk::BufferViewCreateInfo::default()
+            .buffer(buf.raw)
+            .format(format)
+            .offset(0)
+            .range(texels * texel_bytes);
+        let raw = unsafe { ctx.device().create_buffer_view(&info, None) }.vk("vkCreateBufferView")?;
+        Ok(Self {
+            raw,
+            texels,
+            shared: ctx.shared.clone(),
+        })
+    }
+}
+
+impl Drop for TexelView {
+    fn drop(&mut self) {
+        unsafe { self.shared.raw.destroy_buffer_view(self.raw, None) };
+    }
+}
+
 impl Drop for Buffer {
     fn drop(&mut self) {
         unsafe { self.shared.raw.destroy_buffer(self.raw, None) };

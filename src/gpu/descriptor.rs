@@ -5,7 +5,7 @@ use std::sync::Arc;
 
 use ash::vk;
 
-use super::buffer::Buffer;
+use super::buffer::{Buffer, TexelView};
 use super::context::{DeviceShared, GpuContext};
 use super::error::{GpuError, GpuResult, VkContext};
 use super::image::Image;
@@ -64,6 +64,8 @@ pub enum Binding<'a> {
     Range(&'a Buffer, u64, u64),
     /// An image view in `layout`, with `sampler` for combined image samplers.
     Image(&'a Image, vk::ImageLayout, Option<vk::Sampler>),
+    /// A texel buffer view (UNIFORM_TEXEL_BUFFER bindings).
+    Texel(&'a TexelView),
 }
 
 /// A descriptor set with its own pool; freed on drop.
@@ -111,7 +113,8 @@ impl DescriptorSet {
         let limits = ctx.limits();
         let mut buffer_infos = Vec::with_capacity(bindings.len());
         let mut image_infos = Vec::with_capacity(bindings.len());
-        for (b, &(_, ty)) in bindings.iter().zip(&layout.bindings) {
+        let mut texel_views = vec![None; bindings.len()];
+        for (i, (b, &(_, ty))) in bindings.iter().zip(&layout.bindings).enumerate() {
             match *b {
                 Binding::Buffer(buf) => buffer_infos.push(Some(vk::DescriptorBufferInfo {
                     buffer: buf.raw,
@@ -123,6 +126,13 @@ impl DescriptorSet {
                     offset,
                     range: check_range(limits, ty, buf, offset, range)?,
                 })),
+                Binding::Texel(view) => {
+                    if ty != vk::DescriptorType::UNIFORM_TEXEL_BUFFER {
+                        return Err(GpuError::Invalid(format!("a texel view bound to a {ty:?} binding")));
+                    }
+                    buffer_infos.push(None);
+                    texel_views[i] = Some(view.raw);
+                }
                 Binding::Image(img, layout, sampler) => {
                     buffer_infos.push(None);
                     image_infos.push(vk::DescriptorImageInfo {
@@ -140,9 +150,10 @@ impl DescriptorSet {
                 .dst_set(raw)
                 .dst_binding(binding)
                 .descriptor_type(ty);
-            writes.push(match &buffer_infos[i] {
-                Some(bi) => w.buffer_info(std::slice::from_ref(bi)),
-                None => {
+            writes.push(match (&buffer_infos[i], &texel_views[i]) {
+                (Some(bi), _) => w.buffer_info(std::slice::from_ref(bi)),
+                (None, Some(view)) => w.texel_buffer_view(std::slice::from_ref(view)),
+                (None, None) => {
                     next_image += 1;
                     w.image_info(std::slice::from_ref(&image_infos[next_image - 1]))
                 }

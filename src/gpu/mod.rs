@@ -24,7 +24,7 @@ pub mod testing;
 pub mod timing;
 
 pub use ash::vk;
-pub use buffer::Buffer;
+pub use buffer::{Buffer, TexelView};
 pub use command::{Barriers, Scope, barrier};
 pub use context::{AdoptedHandles, ContextOptions, GpuContext};
 pub use descriptor::{Binding, DescriptorSet, DescriptorSetLayout};

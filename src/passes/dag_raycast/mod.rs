@@ -16,7 +16,7 @@ use crate::dag::{Dag, palette};
 use crate::gpu::pipeline::groups_for;
 use crate::gpu::{
     Binding, Buffer, ComputePipeline, DescriptorSet, DescriptorSetLayout, GpuContext, GpuError, GpuResult, GpuTimer,
-    MemoryLocation, Specialization, Timing, shaders, vk,
+    MemoryLocation, Specialization, TexelView, Timing, shaders, vk,
 };
 
 /// One attribute array as the shaders see it (`VwAttr` in glsl/include/dag_attributes.glsl;
@@ -103,6 +103,28 @@ pub struct GpuDag {
     /// DAG; (level base, 0, 0, 0) of a node layout. A copy of the header's level records
     /// for the shaders' uniform block (glsl/include/dag_trace.glsl `VW_LEVEL`).
     pub level_table: [[u32; 4]; LEVEL_TABLE],
+    /// The words as R32_UINT and R32G32_UINT texel views, when they fit
+    /// maxTexelBufferElements (the ray caster then reads them as texels).
+    texel: Option<WordViews>,
+}
+
+/// Texel views of a words buffer: single words and aligned pairs.
+pub struct WordViews {
+    words: TexelView,
+    pairs: TexelView,
+}
+
+impl WordViews {
+    /// Views of `buf`, or None when it holds more texels than the device allows in a view.
+    fn of(ctx: &GpuContext, buf: &Buffer) -> GpuResult<Option<Self>> {
+        if buf.size / 4 > ctx.limits().max_texel_buffer_elements as u64 {
+            return Ok(None);
+        }
+        Ok(Some(Self {
+            words: TexelView::new(ctx, buf, vk::Format::R32_UINT, 4)?,
+            pairs: TexelView::new(ctx, buf, vk::Format::R32G32_UINT, 8)?,
+        }))
+    }
 }
 
 /// Which geometry layout a [`GpuDag`] holds (the shader's LAYOUT specialization constant).
@@ -154,6 +176,11 @@ pub fn encoded_level_table(header: &[u32]) -> [[u32; 4]; LEVEL_TABLE] {
     t
 }
 
+/// Geometry words are storage buffers (buffer references) that may also be texel views.
+const WORDS_USAGE: vk::BufferUsageFlags = vk::BufferUsageFlags::from_raw(
+    vk::BufferUsageFlags::STORAGE_BUFFER.as_raw() | vk::BufferUsageFlags::UNIFORM_TEXEL_BUFFER.as_raw(),
+);
+
 /// Zero words after an encoded DAG's words: an aligned pair read for a field that ends in the
 /// last word reaches up to three words past it.
 pub const WORDS_PAD: usize = 3;
@@ -166,7 +193,7 @@ pub fn upload_dag_words(ctx: &GpuContext, name: &str, words: &[u32]) -> GpuResul
         ctx,
         name,
         4 * (words.len() + WORDS_PAD) as u64,
-        vk::BufferUsageFlags::STORAGE_BUFFER,
+        WORDS_USAGE,
         MemoryLocation::GpuOnly,
     )?;
     ctx.upload(&mut b, 0, words)?;
@@ -205,11 +232,16 @@ fn upload_attr(
             let mut words = p.materials.clone();
             let pal_off = words.len() as u32;
             words.extend_from_slice(&p.palettes);
+            // The directory and the bucket table start at even words: the shader reads them
+            // as aligned 8-byte pairs.
+            let even = |w: &mut Vec<u32>| w.resize(w.len().next_multiple_of(2), 0);
+            even(&mut words);
             let dir_off = words.len() as u32;
             p.directory.iter().for_each(|e| words.extend_from_slice(e));
             let bits_off = words.len() as u32;
             words.extend_from_slice(&p.bits);
             words.push(0); // a straddling read of the last field may touch one word more
+            even(&mut words);
             let lut_off = words.len() as u32;
             let shift = bucket_table(p, &mut words);
             if words.len() as u64 >= u32::MAX as u64 {
@@ -237,10 +269,10 @@ fn upload_attr(
 }
 
 /// Appends to `words` the bucket table that narrows the shader's directory search: with
-/// buckets of 2^b indices, b = ⌊log2(mean block length)⌋, entry j is the block holding index
-/// min(j · 2^b, Λ − 1), for j = 0..=⌈Λ / 2^b⌉. Returns b. Index i's block lies between entries
-/// i >> b and (i >> b) + 1, so the search mostly ends at once; the table adds about one word
-/// per block to the directory's four.
+/// buckets of 2^b indices, b = ⌊log2(mean block length)⌋, let e_j be the block holding index
+/// min(j · 2^b, Λ − 1); pair j = (e_j, e_(j+1)), for j = 0..⌈Λ / 2^b⌉. Returns b. Index i's
+/// block lies between the two blocks of pair i >> b (one 8-byte read), so the search mostly
+/// ends at once; the table adds about two words per block to the directory's four.
 fn bucket_table(p: &PaletteArray, words: &mut Vec<u32>) -> u32 {
     use crate::dag::palette::DirEntry;
     let blocks = p.directory.len().max(1) as u64;
@@ -248,17 +280,43 @@ fn bucket_table(p: &PaletteArray, words: &mut Vec<u32>) -> u32 {
     let shift = 63 - mean.leading_zeros();
     let buckets = p.len.div_ceil(1 << shift);
     let mut b = 0usize;
+    let mut prev = None;
     for j in 0..=buckets {
         let x = (j << shift).min(p.len.saturating_sub(1));
         while b + 1 < p.directory.len() && DirEntry::start_of(&p.directory[b + 1]) <= x {
             b += 1;
         }
-        words.push(b as u32);
+        if let Some(a) = prev {
+            words.extend_from_slice(&[a, b as u32]);
+        }
+        prev = Some(b as u32);
     }
     shift
 }
 
 impl GpuDag {
+    /// Whether the ray caster reads the geometry words through texel views.
+    pub fn reads_texels(&self) -> bool {
+        self.texel.is_some()
+    }
+
+    /// Drops the texel views: the ray caster then reads the words through buffer references,
+    /// as it does for DAGs beyond maxTexelBufferElements (tests compare both paths).
+    pub fn read_by_reference(&mut self) {
+        self.texel = None;
+    }
+
+    /// The reflectance array's descriptor: kind 2 (reads 0) when no voxel reflects.
+    fn reflect_desc(&self) -> AttrDesc {
+        self.reflect.as_ref().map_or(
+            AttrDesc {
+                mode: 2,
+                ..Default::default()
+            },
+            |r| r.1,
+        )
+    }
+
     /// Encodes and uploads `dag`. Fails with a clear error before upload when the scene
     /// does not fit the device (word indices are 32-bit: 16 GiB per array).
     pub fn upload(ctx: &GpuContext, dag: &Dag, options: EncodeOptions, layout: AttrLayout) -> GpuResult<Self> {
@@ -307,6 +365,7 @@ impl GpuDag {
         let header = upload_dag_header(ctx, "dag header", &e.header)?;
         let level_table = encoded_level_table(&e.header);
         let words = upload_dag_words(ctx, "dag words", &e.words)?;
+        let texel = WordViews::of(ctx, &words)?;
         let color = upload_attr(ctx, "dag colors", &dag.attributes.colors, layout, pre.colors.as_ref())?;
         let normal = upload_attr(
             ctx,
@@ -339,6 +398,7 @@ impl GpuDag {
             bytes,
             kind: GeometryKind::Encoded,
             level_table,
+            texel,
         })
     }
 
@@ -371,7 +431,8 @@ impl GpuDag {
             t[0] = b;
         }
         let header = storage(ctx, "node layout header", header)?;
-        let words = storage(ctx, "node layout words", words)?;
+        let words = ctx.buffer_from("node layout words", WORDS_USAGE, words)?;
+        let texel = WordViews::of(ctx, &words)?;
         let none = || -> GpuResult<(Buffer, AttrDesc)> {
             Ok((
                 storage(ctx, "no attribute", &[0])?,
@@ -393,6 +454,7 @@ impl GpuDag {
             bytes,
             kind,
             level_table,
+            texel,
         })
     }
 }
@@ -416,20 +478,30 @@ pub struct GpuImage {
 
 pub struct DagRaycastPass {
     layout: DescriptorSetLayout,
-    /// One specialization per ([`GeometryKind`], encode option bits) — LAYOUT and OPTIONS of
-    /// the shader — made on first use: 32 encodings × JIT time would slow every start.
-    pipelines: std::sync::Mutex<std::collections::HashMap<(u32, u32), std::sync::Arc<ComputePipeline>>>,
+    /// Bound in place of a DAG's texel views when it has none (TEXEL = 0 never reads them).
+    no_views: (Buffer, WordViews),
+    /// One specialization per ([`GeometryKind`], encode option bits, texel views or not,
+    /// attribute kinds) — LAYOUT, OPTIONS, TEXEL and ATTR_KINDS of the shader — made on first
+    /// use: 32 encodings × JIT time would slow every start.
+    pipelines: std::sync::Mutex<std::collections::HashMap<[u32; 4], std::sync::Arc<ComputePipeline>>>,
 }
 
 impl DagRaycastPass {
     pub fn new(ctx: &GpuContext) -> GpuResult<Self> {
         let layout = DescriptorSetLayout::new(
             ctx,
-            &[(0, vk::DescriptorType::UNIFORM_BUFFER)],
+            &[
+                (0, vk::DescriptorType::UNIFORM_BUFFER),
+                (1, vk::DescriptorType::UNIFORM_TEXEL_BUFFER),
+                (2, vk::DescriptorType::UNIFORM_TEXEL_BUFFER),
+            ],
             vk::ShaderStageFlags::COMPUTE,
         )?;
+        let none = ctx.buffer_from("no dag words", WORDS_USAGE, &[0u32; 2])?;
+        let views = WordViews::of(ctx, &none)?.ok_or_else(|| GpuError::Invalid("no texel views".into()))?;
         Ok(Self {
             layout,
+            no_views: (none, views),
             pipelines: Default::default(),
         })
     }
@@ -441,7 +513,8 @@ impl DagRaycastPass {
         } else {
             0
         };
-        let key = (dag.kind as u32, options);
+        let kinds = dag.color.1.mode & 3 | (dag.normal.1.mode & 3) << 2 | (dag.reflect_desc().mode & 3) << 4;
+        let key = [dag.kind as u32, options, dag.texel.is_some() as u32, kinds];
         let mut cache = self
             .pipelines
             .lock()
@@ -454,7 +527,7 @@ impl DagRaycastPass {
             shaders::DAG_RAYCAST_COMP,
             &[&self.layout],
             0,
-            &Specialization(vec![(0, key.0), (1, key.1)]),
+            &Specialization(vec![(0, key[0]), (1, key[1]), (2, key[2]), (3, key[3])]),
         )?);
         cache.insert(key, p.clone());
         Ok(p)
@@ -480,13 +553,7 @@ impl DagRaycastPass {
             flags: dag.options.bits(),
             color: dag.color.1,
             normal: dag.normal.1,
-            reflect: dag.reflect.as_ref().map_or(
-                AttrDesc {
-                    mode: 2,
-                    ..Default::default()
-                },
-                |r| r.1,
-            ),
+            reflect: dag.reflect_desc(),
             eye: v4(camera.eye, 0.0),
             forward: v4(camera.forward, 0.0),
             right: v4(camera.right, 0.0),
@@ -506,7 +573,16 @@ impl DagRaycastPass {
             level: dag.level_table,
         };
         let pbuf = ctx.buffer_from("raycast params", vk::BufferUsageFlags::UNIFORM_BUFFER, &[params])?;
-        let set = DescriptorSet::new(ctx, &self.layout, &[Binding::Buffer(&pbuf)])?;
+        let views = dag.texel.as_ref().unwrap_or(&self.no_views.1);
+        let set = DescriptorSet::new(
+            ctx,
+            &self.layout,
+            &[
+                Binding::Buffer(&pbuf),
+                Binding::Texel(&views.words),
+                Binding::Texel(&views.pairs),
+            ],
+        )?;
         let mut timer = GpuTimer::new(ctx, 1)?;
         let pipeline = self.pipeline(ctx, dag)?;
         ctx.one_shot(|cmd| {
@@ -575,10 +651,10 @@ mod tests {
             let p = palette::compress(&values[..len]).unwrap();
             let mut lut = Vec::new();
             let shift = bucket_table(&p, &mut lut);
-            assert_eq!(lut.len() as u64, p.len.div_ceil(1 << shift) + 1, "len {len}");
+            assert_eq!(lut.len() as u64, 2 * p.len.div_ceil(1 << shift), "len {len}");
             for i in 0..p.len {
                 let j = (i >> shift) as usize;
-                let (mut lo, mut hi) = (lut[j] as usize, lut[j + 1] as usize + 1);
+                let (mut lo, mut hi) = (lut[2 * j] as usize, lut[2 * j + 1] as usize + 1);
                 while hi - lo > 1 {
                     let mid = (lo + hi) / 2;
                     if DirEntry::start_of(&p.directory[mid]) <= i {
