@@ -12,15 +12,33 @@ layout(constant_id = 0) const uint LAYOUT = 0u;
 // The encoded layout's option bits (EncodeOptions::bits, equal to the header's flags): one
 // pipeline per encoding, each with the reads it does not need folded away.
 layout(constant_id = 1) const uint OPTIONS = 0u;
-// 1: the geometry words are read through the texel buffers below (GpuDag::texel, when they
-// fit maxTexelBufferElements), 0: through buffer references.
+// Bit 0: the geometry words are read through the texel buffers below (when they fit
+// maxTexelBufferElements), else through buffer references; bit 1 + s: the same for
+// attribute slot s (0 color, 1 normal, 2 reflectance).
 layout(constant_id = 2) const uint TEXEL = 0u;
 // The attribute kinds (VwAttr mode low bytes) of color | normal << 2 | reflectance << 4.
 layout(constant_id = 3) const uint ATTR_KINDS = 0u;
 layout(set = 0, binding = 1) uniform usamplerBuffer dag_words;  // R32_UINT
 layout(set = 0, binding = 2) uniform usamplerBuffer dag_pairs;  // R32G32_UINT: words 2i, 2i + 1
-#define VW_WORD(words, i) (TEXEL != 0u ? texelFetch(dag_words, int(i)).x : (words).w[i])
-#define VW_PAIR(words, i) (TEXEL != 0u ? texelFetch(dag_pairs, int(i)).xy : unpackUint2x32(VwPairs(uint64_t(words)).p[i]))
+layout(set = 0, binding = 3) uniform usamplerBuffer color_words;
+layout(set = 0, binding = 4) uniform usamplerBuffer color_pairs;
+layout(set = 0, binding = 5) uniform usamplerBuffer normal_words;
+layout(set = 0, binding = 6) uniform usamplerBuffer normal_pairs;
+layout(set = 0, binding = 7) uniform usamplerBuffer reflect_words;
+layout(set = 0, binding = 8) uniform usamplerBuffer reflect_pairs;
+#define VW_WORD(words, i) ((TEXEL & 1u) != 0u ? texelFetch(dag_words, int(i)).x : (words).w[i])
+#define VW_PAIR(words, i) ((TEXEL & 1u) != 0u ? texelFetch(dag_pairs, int(i)).xy : unpackUint2x32(VwPairs(uint64_t(words)).p[i]))
+// `slot` is a constant at every call, so each read folds to one source.
+#define VW_AWORD(a, slot, i)                                                                    \
+    ((TEXEL & (2u << (slot))) == 0u ? VwWords((a).addr).w[i]                                     \
+     : (slot) == 0u                 ? texelFetch(color_words, int(i)).x                          \
+     : (slot) == 1u                 ? texelFetch(normal_words, int(i)).x                         \
+                                    : texelFetch(reflect_words, int(i)).x)
+#define VW_APAIR(a, slot, i)                                                                    \
+    ((TEXEL & (2u << (slot))) == 0u ? unpackUint2x32(VwPairs((a).addr).p[i])                     \
+     : (slot) == 0u                 ? texelFetch(color_pairs, int(i)).xy                         \
+     : (slot) == 1u                 ? texelFetch(normal_pairs, int(i)).xy                        \
+                                    : texelFetch(reflect_pairs, int(i)).xy)
 #include "dag_attributes.glsl"
 #define VW_TRACE_LAYOUT LAYOUT
 #define VW_LEVEL(d) P.level[d]
@@ -98,9 +116,9 @@ void surface(VwHit h, out vec3 albedo, out vec3 n, out float refl) {
         refl = 0.0;
         return;
     }
-    albedo = vw_unpack_color(vw_attr_get_kind(P.color, ATTR_KINDS & 3u, h.index));
-    n = vw_unpack_normal(vw_attr_get_kind(P.normal, (ATTR_KINDS >> 2u) & 3u, h.index));
-    refl = P.reflections != 0u ? float(vw_attr_get_kind(P.reflect, (ATTR_KINDS >> 4u) & 3u, h.index)) / 255.0 : 0.0;
+    albedo = vw_unpack_color(vw_attr_get_kind(P.color, ATTR_KINDS & 3u, 0u, h.index));
+    n = vw_unpack_normal(vw_attr_get_kind(P.normal, (ATTR_KINDS >> 2u) & 3u, 1u, h.index));
+    refl = P.reflections != 0u ? float(vw_attr_get_kind(P.reflect, (ATTR_KINDS >> 4u) & 3u, 2u, h.index)) / 255.0 : 0.0;
 }
 
 void main() {

@@ -22,11 +22,21 @@ struct VwAttr {
 // devices): uploads refuse Λ > 2^32 − 1, so indices and block starts fit, and a bit position
 // is kept as (word, bit).
 
-// `width` (≤ 32) bits at (word, bit) of `w`; width 0 reads 0.
-uint vw_bits(VwWords w, uint word, uint bit, uint width) {
+// Reads of attribute `slot` (the including shader's numbering): buffer references unless the
+// shader maps them to texel buffers (VW_AWORD: the u32 at word i; VW_APAIR: words 2i, 2i + 1),
+// which CPU devices fetch as vector gathers, overlapping the cache misses of scattered hits.
+#ifndef VW_AWORD
+#define VW_AWORD(a, slot, i) VwWords((a).addr).w[i]
+#endif
+#ifndef VW_APAIR
+#define VW_APAIR(a, slot, i) unpackUint2x32(VwPairs((a).addr).p[i])
+#endif
+
+// `width` (≤ 32) bits at (word, bit) of attribute `a`; width 0 reads 0.
+uint vw_bits(VwAttr a, uint slot, uint word, uint bit, uint width) {
     if (width == 0u) return 0u;
-    uint v = w.w[word] >> bit;
-    if (bit + width > 32u) v |= w.w[word + 1u] << (32u - bit);
+    uint v = VW_AWORD(a, slot, word) >> bit;
+    if (bit + width > 32u) v |= VW_AWORD(a, slot, word + 1u) << (32u - bit);
     return width == 32u ? v : v & ((1u << width) - 1u);
 }
 
@@ -39,27 +49,24 @@ void vw_bit_pos(uint word0, uint bit0, uint k, uint omega, out uint word, out ui
 }
 
 // `kind`: a.mode's low byte, or the same value as a constant (a shader specialized on its
-// attribute layouts then holds only the code of each one's kind).
-uint vw_attr_get_kind(VwAttr a, uint kind, uint64_t index) {
+// attribute layouts then holds only the code of each one's kind). `slot`: see VW_AWORD.
+uint vw_attr_get_kind(VwAttr a, uint kind, uint slot, uint64_t index) {
     if (kind == 2u) return 0u;
-    VwWords w = VwWords(a.addr);
     uint i = uint(index);
-    if (kind == 0u) return w.w[i];
+    if (kind == 0u) return VW_AWORD(a, slot, i);
     // Last block whose start ≤ i: between the blocks holding the bucket's first index and the
     // next bucket's (a bucket is no longer than the mean block, so mostly one or two). A start
-    // is 40 bits; its high byte is 0 below 2^32.
-    // The bucket table's pairs and the directory's entries are read as aligned 8-byte pairs
-    // (fewer loads: CPU devices run each load lane by lane).
-    VwPairs pairs = VwPairs(a.addr);
-    uvec2 bucket = unpackUint2x32(pairs.p[(a.lut_off >> 1u) + (i >> (a.mode >> 8u))]);
+    // is 40 bits; its high byte is 0 below 2^32. The bucket table's pairs and the directory's
+    // entries are read as aligned 8-byte pairs (fewer loads).
+    uvec2 bucket = VW_APAIR(a, slot, (a.lut_off >> 1u) + (i >> (a.mode >> 8u)));
     uint lo = bucket.x, hi = bucket.y + 1u;
     while (hi - lo > 1u) {
         uint mid = (lo + hi) >> 1u;
-        if (w.w[a.dir_off + 4u * mid] <= i) lo = mid; else hi = mid;
+        if (VW_AWORD(a, slot, a.dir_off + 4u * mid) <= i) lo = mid; else hi = mid;
     }
     uint at = (a.dir_off >> 1u) + 2u * lo;
-    uvec2 e0 = unpackUint2x32(pairs.p[at]);
-    uvec2 e1 = unpackUint2x32(pairs.p[at + 1u]);
+    uvec2 e0 = VW_APAIR(a, slot, at);
+    uvec2 e1 = VW_APAIR(a, slot, at + 1u);
     uint start = e0.x;
     uint y = e0.y;
     uint omega = (y >> 8u) & 0xfu;
@@ -67,12 +74,12 @@ uint vw_attr_get_kind(VwAttr a, uint kind, uint64_t index) {
     uint palette = e1.y;
     uint word, bit;
     vw_bit_pos(a.bits_off + ((b >> 5u) | ((y >> 12u) << 27u)), b & 31u, i - start, omega, word, bit);
-    uint local = vw_bits(w, word, bit, omega);
+    uint local = vw_bits(a, slot, word, bit, omega);
     vw_bit_pos(a.pal_off, 0u, palette + local, a.c, word, bit);
-    uint m = vw_bits(w, word, bit, a.c);
-    return w.w[a.mat_off + m];
+    uint m = vw_bits(a, slot, word, bit, a.c);
+    return VW_AWORD(a, slot, a.mat_off + m);
 }
 
-uint vw_attr_get(VwAttr a, uint64_t index) { return vw_attr_get_kind(a, a.mode & 0xffu, index); }
+uint vw_attr_get(VwAttr a, uint64_t index) { return vw_attr_get_kind(a, a.mode & 0xffu, 0u, index); }
 
 #endif

@@ -90,10 +90,10 @@ pub enum AttrLayout {
 pub struct GpuDag {
     header: Buffer,
     words: Buffer,
-    color: (Buffer, AttrDesc),
-    normal: (Buffer, AttrDesc),
+    color: GpuAttr,
+    normal: GpuAttr,
     /// None when no voxel reflects.
-    reflect: Option<(Buffer, AttrDesc)>,
+    reflect: Option<GpuAttr>,
     pub levels: u32,
     pub options: EncodeOptions,
     /// Bytes on the GPU (geometry + attributes).
@@ -106,6 +106,13 @@ pub struct GpuDag {
     /// The words as R32_UINT and R32G32_UINT texel views, when they fit
     /// maxTexelBufferElements (the ray caster then reads them as texels).
     texel: Option<WordViews>,
+}
+
+/// One attribute array on the GPU, with texel views when it fits them.
+struct GpuAttr {
+    buf: Buffer,
+    desc: AttrDesc,
+    views: Option<WordViews>,
 }
 
 /// Texel views of a words buffer: single words and aligned pairs.
@@ -209,16 +216,16 @@ fn upload_attr(
     values: &[u32],
     layout: AttrLayout,
     pre: Option<&PaletteArray>,
-) -> GpuResult<(Buffer, AttrDesc)> {
-    match layout {
+) -> GpuResult<GpuAttr> {
+    let (buf, desc) = match layout {
         AttrLayout::Plain => {
-            let b = storage(ctx, name, values)?;
+            let b = ctx.buffer_from(name, WORDS_USAGE, values)?;
             let d = AttrDesc {
                 addr: b.address.unwrap_or(0),
                 len: values.len() as u64,
                 ..Default::default()
             };
-            Ok((b, d))
+            (b, d)
         }
         AttrLayout::Palette => {
             let owned;
@@ -250,7 +257,7 @@ fn upload_attr(
                     words.len()
                 )));
             }
-            let b = storage(ctx, name, &words)?;
+            let b = ctx.buffer_from(name, WORDS_USAGE, &words)?;
             let d = AttrDesc {
                 addr: b.address.unwrap_or(0),
                 mode: 1 | shift << 8,
@@ -263,9 +270,11 @@ fn upload_attr(
                 lut_off,
                 len: p.len,
             };
-            Ok((b, d))
+            (b, d)
         }
-    }
+    };
+    let views = WordViews::of(ctx, &buf)?;
+    Ok(GpuAttr { buf, desc, views })
 }
 
 /// Appends to `words` the bucket table that narrows the shader's directory search: with
@@ -295,15 +304,18 @@ fn bucket_table(p: &PaletteArray, words: &mut Vec<u32>) -> u32 {
 }
 
 impl GpuDag {
-    /// Whether the ray caster reads the geometry words through texel views.
+    /// Whether the ray caster reads the geometry words and the attributes through texel views.
     pub fn reads_texels(&self) -> bool {
-        self.texel.is_some()
+        self.texel.is_some() && self.color.views.is_some() && self.normal.views.is_some()
     }
 
-    /// Drops the texel views: the ray caster then reads the words through buffer references,
+    /// Drops the texel views: the ray caster then reads everything through buffer references,
     /// as it does for DAGs beyond maxTexelBufferElements (tests compare both paths).
     pub fn read_by_reference(&mut self) {
         self.texel = None;
+        for a in [Some(&mut self.color), Some(&mut self.normal), self.reflect.as_mut()].into_iter().flatten() {
+            a.views = None;
+        }
     }
 
     /// The reflectance array's descriptor: kind 2 (reads 0) when no voxel reflects.
@@ -313,7 +325,7 @@ impl GpuDag {
                 mode: 2,
                 ..Default::default()
             },
-            |r| r.1,
+            |r| r.desc,
         )
     }
 
@@ -386,7 +398,7 @@ impl GpuDag {
                 pre.reflectance.as_ref(),
             )?)
         };
-        let bytes = header.size + words.size + color.0.size + normal.0.size + reflect.as_ref().map_or(0, |r| r.0.size);
+        let bytes = header.size + words.size + color.buf.size + normal.buf.size + reflect.as_ref().map_or(0, |r| r.buf.size);
         Ok(Self {
             header,
             words,
@@ -433,14 +445,15 @@ impl GpuDag {
         let header = storage(ctx, "node layout header", header)?;
         let words = ctx.buffer_from("node layout words", WORDS_USAGE, words)?;
         let texel = WordViews::of(ctx, &words)?;
-        let none = || -> GpuResult<(Buffer, AttrDesc)> {
-            Ok((
-                storage(ctx, "no attribute", &[0])?,
-                AttrDesc {
+        let none = || -> GpuResult<GpuAttr> {
+            Ok(GpuAttr {
+                buf: storage(ctx, "no attribute", &[0])?,
+                desc: AttrDesc {
                     mode: 2,
                     ..Default::default()
                 },
-            ))
+                views: None,
+            })
         };
         let bytes = header.size + words.size;
         Ok(Self {
@@ -490,11 +503,11 @@ impl DagRaycastPass {
     pub fn new(ctx: &GpuContext) -> GpuResult<Self> {
         let layout = DescriptorSetLayout::new(
             ctx,
-            &[
-                (0, vk::DescriptorType::UNIFORM_BUFFER),
-                (1, vk::DescriptorType::UNIFORM_TEXEL_BUFFER),
-                (2, vk::DescriptorType::UNIFORM_TEXEL_BUFFER),
-            ],
+            // The parameters; then words and pairs views of the geometry, colors, normals
+            // and reflectance (glsl/dag/raycast.comp).
+            &std::iter::once((0, vk::DescriptorType::UNIFORM_BUFFER))
+                .chain((1..9).map(|b| (b, vk::DescriptorType::UNIFORM_TEXEL_BUFFER)))
+                .collect::<Vec<_>>(),
             vk::ShaderStageFlags::COMPUTE,
         )?;
         let none = ctx.buffer_from("no dag words", WORDS_USAGE, &[0u32; 2])?;
@@ -513,8 +526,12 @@ impl DagRaycastPass {
         } else {
             0
         };
-        let kinds = dag.color.1.mode & 3 | (dag.normal.1.mode & 3) << 2 | (dag.reflect_desc().mode & 3) << 4;
-        let key = [dag.kind as u32, options, dag.texel.is_some() as u32, kinds];
+        let kinds = dag.color.desc.mode & 3 | (dag.normal.desc.mode & 3) << 2 | (dag.reflect_desc().mode & 3) << 4;
+        let texel = dag.texel.is_some() as u32
+            | (dag.color.views.is_some() as u32) << 1
+            | (dag.normal.views.is_some() as u32) << 2
+            | (dag.reflect.as_ref().is_some_and(|r| r.views.is_some()) as u32) << 3;
+        let key = [dag.kind as u32, options, texel, kinds];
         let mut cache = self
             .pipelines
             .lock()
@@ -551,8 +568,8 @@ impl DagRaycastPass {
             out_addr: out.address.unwrap_or(0),
             levels: dag.levels,
             flags: dag.options.bits(),
-            color: dag.color.1,
-            normal: dag.normal.1,
+            color: dag.color.desc,
+            normal: dag.normal.desc,
             reflect: dag.reflect_desc(),
             eye: v4(camera.eye, 0.0),
             forward: v4(camera.forward, 0.0),
@@ -573,16 +590,19 @@ impl DagRaycastPass {
             level: dag.level_table,
         };
         let pbuf = ctx.buffer_from("raycast params", vk::BufferUsageFlags::UNIFORM_BUFFER, &[params])?;
-        let views = dag.texel.as_ref().unwrap_or(&self.no_views.1);
-        let set = DescriptorSet::new(
-            ctx,
-            &self.layout,
-            &[
-                Binding::Buffer(&pbuf),
-                Binding::Texel(&views.words),
-                Binding::Texel(&views.pairs),
-            ],
-        )?;
+        let none = &self.no_views.1;
+        let views = [
+            dag.texel.as_ref(),
+            dag.color.views.as_ref(),
+            dag.normal.views.as_ref(),
+            dag.reflect.as_ref().and_then(|r| r.views.as_ref()),
+        ]
+        .map(|v| v.unwrap_or(none));
+        let mut bindings = vec![Binding::Buffer(&pbuf)];
+        for v in views {
+            bindings.extend([Binding::Texel(&v.words), Binding::Texel(&v.pairs)]);
+        }
+        let set = DescriptorSet::new(ctx, &self.layout, &bindings)?;
         let mut timer = GpuTimer::new(ctx, 1)?;
         let pipeline = self.pipeline(ctx, dag)?;
         ctx.one_shot(|cmd| {
