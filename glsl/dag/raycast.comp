@@ -18,17 +18,15 @@ layout(constant_id = 1) const uint OPTIONS = 0u;
 layout(constant_id = 2) const uint TEXEL = 0u;
 // The attribute kinds (VwAttr mode low bytes) of color | normal << 2 | reflectance << 4.
 layout(constant_id = 3) const uint ATTR_KINDS = 0u;
-layout(set = 0, binding = 1) uniform usamplerBuffer dag_words;  // R32_UINT
-layout(set = 0, binding = 2) uniform usamplerBuffer dag_pairs;  // R32G32_UINT: words 2i, 2i + 1
-layout(set = 0, binding = 3) uniform usamplerBuffer color_words;
-layout(set = 0, binding = 4) uniform usamplerBuffer color_pairs;
-layout(set = 0, binding = 5) uniform usamplerBuffer normal_words;
-layout(set = 0, binding = 6) uniform usamplerBuffer normal_pairs;
-layout(set = 0, binding = 7) uniform usamplerBuffer reflect_words;
-layout(set = 0, binding = 8) uniform usamplerBuffer reflect_pairs;
-#define VW_WORD(words, i) ((TEXEL & 1u) != 0u ? texelFetch(dag_words, int(i)).x : (words).w[i])
-#define VW_PAIR(words, i) ((TEXEL & 1u) != 0u ? texelFetch(dag_pairs, int(i)).xy : unpackUint2x32(VwPairs(uint64_t(words)).p[i]))
-// `slot` is a constant at every call, so each read folds to one source.
+// R32_UINT views of the geometry words and the attribute arrays (used where TEXEL says).
+layout(set = 0, binding = 1) uniform usamplerBuffer dag_words;
+layout(set = 0, binding = 2) uniform usamplerBuffer color_words;
+layout(set = 0, binding = 3) uniform usamplerBuffer normal_words;
+layout(set = 0, binding = 4) uniform usamplerBuffer reflect_words;
+#define VW_TEXEL_WORDS ((TEXEL & 1u) != 0u)
+#define VW_WORD(words, i) (VW_TEXEL_WORDS ? texelFetch(dag_words, int(i)).x : (words).w[i])
+// `slot` is a constant at every call, so each read folds to one source. Texel pairs are two
+// word fetches (faster on lavapipe than one two-channel fetch).
 #define VW_AWORD(a, slot, i)                                                                    \
     ((TEXEL & (2u << (slot))) == 0u ? VwWords((a).addr).w[i]                                     \
      : (slot) == 0u                 ? texelFetch(color_words, int(i)).x                          \
@@ -36,9 +34,7 @@ layout(set = 0, binding = 8) uniform usamplerBuffer reflect_pairs;
                                     : texelFetch(reflect_words, int(i)).x)
 #define VW_APAIR(a, slot, i)                                                                    \
     ((TEXEL & (2u << (slot))) == 0u ? unpackUint2x32(VwPairs((a).addr).p[i])                     \
-     : (slot) == 0u                 ? texelFetch(color_pairs, int(i)).xy                         \
-     : (slot) == 1u                 ? texelFetch(normal_pairs, int(i)).xy                        \
-                                    : texelFetch(reflect_pairs, int(i)).xy)
+     : uvec2(VW_AWORD(a, slot, 2u * (i)), VW_AWORD(a, slot, 2u * (i) + 1u)))
 #include "dag_attributes.glsl"
 #define VW_TRACE_LAYOUT LAYOUT
 #define VW_LEVEL(d) P.level[d]

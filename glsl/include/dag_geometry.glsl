@@ -20,6 +20,10 @@ layout(buffer_reference, std430, buffer_reference_align = 8) readonly buffer VwP
 #ifndef VW_PAIR
 #define VW_PAIR(words, i) unpackUint2x32(VwPairs(uint64_t(words)).p[i])
 #endif
+// Whether VW_WORD reads texels (a constant expression).
+#ifndef VW_TEXEL_WORDS
+#define VW_TEXEL_WORDS false
+#endif
 
 const uint VW_HEADER_WORDS = 4u;
 const uint VW_LEVEL_WORDS = 8u;
@@ -39,20 +43,26 @@ uint vw_byte(VwWords words, uint base, uint a) {
     return (VW_WORD(words, base + (a >> 2u)) >> (8u * (a & 3u))) & 0xffu;
 }
 
-// Little-endian integer of 1 ≤ n ≤ 4 bytes at byte a. It lies in words w and w + 1: one
-// 8-byte load holds both when w is even, or when w is odd and the field ends in w; only the
-// rest load a second pair (the words buffer has zero words after its end for this, see
-// upload_dag_words). CPU devices run every memory load as a loop over the lanes, so fewer
-// loads matter more than a few more ALU operations; 32-bit shifts only (64-bit ones are slow
-// there too).
+// Little-endian integer of 1 ≤ n ≤ 4 bytes at byte a; it lies in words w and w + 1. Texel
+// reads fetch both words (two vector gathers). Buffer references, which CPU devices run as a
+// loop over the lanes per load, read one 8-byte pair, which holds both when w is even or when
+// the field ends in w, and a second pair only for the rest. The words buffer has zero words
+// after its end for either (upload_dag_words). 32-bit shifts only (64-bit ones are slow on
+// CPU devices).
 uint vw_le32(VwWords words, uint base, uint a, uint n) {
     uint w = base + (a >> 2u);
     uint s = 8u * (a & 3u);
-    uvec2 q = VW_PAIR(words, w >> 1u);
-    bool odd = (w & 1u) != 0u;
-    uint lo = odd ? q.y : q.x;
-    uint hi = q.y;
-    if (odd && s + 8u * n > 32u) hi = VW_PAIR(words, (w >> 1u) + 1u).x;
+    uint lo, hi;
+    if (VW_TEXEL_WORDS) {
+        lo = VW_WORD(words, w);
+        hi = VW_WORD(words, w + 1u);
+    } else {
+        uvec2 q = VW_PAIR(words, w >> 1u);
+        bool odd = (w & 1u) != 0u;
+        lo = odd ? q.y : q.x;
+        hi = q.y;
+        if (odd && s + 8u * n > 32u) hi = VW_PAIR(words, (w >> 1u) + 1u).x;
+    }
     uint v = s == 0u ? lo : (lo >> s) | (hi << (32u - s));
     return v & (n >= 4u ? 0xffffffffu : (1u << (8u * n)) - 1u);
 }

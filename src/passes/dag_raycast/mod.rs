@@ -103,35 +103,25 @@ pub struct GpuDag {
     /// DAG; (level base, 0, 0, 0) of a node layout. A copy of the header's level records
     /// for the shaders' uniform block (glsl/include/dag_trace.glsl `VW_LEVEL`).
     pub level_table: [[u32; 4]; LEVEL_TABLE],
-    /// The words as R32_UINT and R32G32_UINT texel views, when they fit
-    /// maxTexelBufferElements (the ray caster then reads them as texels).
-    texel: Option<WordViews>,
+    /// The words as an R32_UINT texel view, when they fit maxTexelBufferElements (the ray
+    /// caster then reads them as texels).
+    texel: Option<TexelView>,
 }
 
 /// One attribute array on the GPU, with texel views when it fits them.
 struct GpuAttr {
     buf: Buffer,
     desc: AttrDesc,
-    views: Option<WordViews>,
+    view: Option<TexelView>,
 }
 
-/// Texel views of a words buffer: single words and aligned pairs.
-pub struct WordViews {
-    words: TexelView,
-    pairs: TexelView,
-}
-
-impl WordViews {
-    /// Views of `buf`, or None when it holds more texels than the device allows in a view.
-    fn of(ctx: &GpuContext, buf: &Buffer) -> GpuResult<Option<Self>> {
-        if buf.size / 4 > ctx.limits().max_texel_buffer_elements as u64 {
-            return Ok(None);
-        }
-        Ok(Some(Self {
-            words: TexelView::new(ctx, buf, vk::Format::R32_UINT, 4)?,
-            pairs: TexelView::new(ctx, buf, vk::Format::R32G32_UINT, 8)?,
-        }))
+/// An R32_UINT view of `buf`, or None when it holds more words than the device allows in a
+/// view (the shader then reads it through its buffer reference).
+fn word_view(ctx: &GpuContext, buf: &Buffer) -> GpuResult<Option<TexelView>> {
+    if buf.size / 4 > ctx.limits().max_texel_buffer_elements as u64 {
+        return Ok(None);
     }
+    TexelView::new(ctx, buf, vk::Format::R32_UINT, 4).map(Some)
 }
 
 /// Which geometry layout a [`GpuDag`] holds (the shader's LAYOUT specialization constant).
@@ -273,8 +263,8 @@ fn upload_attr(
             (b, d)
         }
     };
-    let views = WordViews::of(ctx, &buf)?;
-    Ok(GpuAttr { buf, desc, views })
+    let view = word_view(ctx, &buf)?;
+    Ok(GpuAttr { buf, desc, view })
 }
 
 /// Appends to `words` the bucket table that narrows the shader's directory search: with
@@ -306,15 +296,18 @@ fn bucket_table(p: &PaletteArray, words: &mut Vec<u32>) -> u32 {
 impl GpuDag {
     /// Whether the ray caster reads the geometry words and the attributes through texel views.
     pub fn reads_texels(&self) -> bool {
-        self.texel.is_some() && self.color.views.is_some() && self.normal.views.is_some()
+        self.texel.is_some() && self.color.view.is_some() && self.normal.view.is_some()
     }
 
     /// Drops the texel views: the ray caster then reads everything through buffer references,
     /// as it does for DAGs beyond maxTexelBufferElements (tests compare both paths).
     pub fn read_by_reference(&mut self) {
         self.texel = None;
-        for a in [Some(&mut self.color), Some(&mut self.normal), self.reflect.as_mut()].into_iter().flatten() {
-            a.views = None;
+        for a in [Some(&mut self.color), Some(&mut self.normal), self.reflect.as_mut()]
+            .into_iter()
+            .flatten()
+        {
+            a.view = None;
         }
     }
 
@@ -377,7 +370,7 @@ impl GpuDag {
         let header = upload_dag_header(ctx, "dag header", &e.header)?;
         let level_table = encoded_level_table(&e.header);
         let words = upload_dag_words(ctx, "dag words", &e.words)?;
-        let texel = WordViews::of(ctx, &words)?;
+        let texel = word_view(ctx, &words)?;
         let color = upload_attr(ctx, "dag colors", &dag.attributes.colors, layout, pre.colors.as_ref())?;
         let normal = upload_attr(
             ctx,
@@ -398,7 +391,8 @@ impl GpuDag {
                 pre.reflectance.as_ref(),
             )?)
         };
-        let bytes = header.size + words.size + color.buf.size + normal.buf.size + reflect.as_ref().map_or(0, |r| r.buf.size);
+        let bytes =
+            header.size + words.size + color.buf.size + normal.buf.size + reflect.as_ref().map_or(0, |r| r.buf.size);
         Ok(Self {
             header,
             words,
@@ -444,7 +438,7 @@ impl GpuDag {
         }
         let header = storage(ctx, "node layout header", header)?;
         let words = ctx.buffer_from("node layout words", WORDS_USAGE, words)?;
-        let texel = WordViews::of(ctx, &words)?;
+        let texel = word_view(ctx, &words)?;
         let none = || -> GpuResult<GpuAttr> {
             Ok(GpuAttr {
                 buf: storage(ctx, "no attribute", &[0])?,
@@ -452,7 +446,7 @@ impl GpuDag {
                     mode: 2,
                     ..Default::default()
                 },
-                views: None,
+                view: None,
             })
         };
         let bytes = header.size + words.size;
@@ -492,7 +486,7 @@ pub struct GpuImage {
 pub struct DagRaycastPass {
     layout: DescriptorSetLayout,
     /// Bound in place of a DAG's texel views when it has none (TEXEL = 0 never reads them).
-    no_views: (Buffer, WordViews),
+    no_view: (Buffer, TexelView),
     /// One specialization per ([`GeometryKind`], encode option bits, texel views or not,
     /// attribute kinds) — LAYOUT, OPTIONS, TEXEL and ATTR_KINDS of the shader — made on first
     /// use: 32 encodings × JIT time would slow every start.
@@ -503,18 +497,19 @@ impl DagRaycastPass {
     pub fn new(ctx: &GpuContext) -> GpuResult<Self> {
         let layout = DescriptorSetLayout::new(
             ctx,
-            // The parameters; then words and pairs views of the geometry, colors, normals
-            // and reflectance (glsl/dag/raycast.comp).
+            // The parameters; then word views of the geometry, colors, normals and
+            // reflectance (glsl/dag/raycast.comp).
             &std::iter::once((0, vk::DescriptorType::UNIFORM_BUFFER))
-                .chain((1..9).map(|b| (b, vk::DescriptorType::UNIFORM_TEXEL_BUFFER)))
+                .chain((1..5).map(|b| (b, vk::DescriptorType::UNIFORM_TEXEL_BUFFER)))
                 .collect::<Vec<_>>(),
             vk::ShaderStageFlags::COMPUTE,
         )?;
-        let none = ctx.buffer_from("no dag words", WORDS_USAGE, &[0u32; 2])?;
-        let views = WordViews::of(ctx, &none)?.ok_or_else(|| GpuError::Invalid("no texel views".into()))?;
+        let none = ctx.buffer_from("no dag words", WORDS_USAGE, &[0u32])?;
+        let view = TexelView::new(ctx, &none, vk::Format::R32_UINT, 4)?;
+
         Ok(Self {
             layout,
-            no_views: (none, views),
+            no_view: (none, view),
             pipelines: Default::default(),
         })
     }
@@ -528,9 +523,9 @@ impl DagRaycastPass {
         };
         let kinds = dag.color.desc.mode & 3 | (dag.normal.desc.mode & 3) << 2 | (dag.reflect_desc().mode & 3) << 4;
         let texel = dag.texel.is_some() as u32
-            | (dag.color.views.is_some() as u32) << 1
-            | (dag.normal.views.is_some() as u32) << 2
-            | (dag.reflect.as_ref().is_some_and(|r| r.views.is_some()) as u32) << 3;
+            | (dag.color.view.is_some() as u32) << 1
+            | (dag.normal.view.is_some() as u32) << 2
+            | (dag.reflect.as_ref().is_some_and(|r| r.view.is_some()) as u32) << 3;
         let key = [dag.kind as u32, options, texel, kinds];
         let mut cache = self
             .pipelines
@@ -590,18 +585,15 @@ impl DagRaycastPass {
             level: dag.level_table,
         };
         let pbuf = ctx.buffer_from("raycast params", vk::BufferUsageFlags::UNIFORM_BUFFER, &[params])?;
-        let none = &self.no_views.1;
+        let none = &self.no_view.1;
         let views = [
             dag.texel.as_ref(),
-            dag.color.views.as_ref(),
-            dag.normal.views.as_ref(),
-            dag.reflect.as_ref().and_then(|r| r.views.as_ref()),
+            dag.color.view.as_ref(),
+            dag.normal.view.as_ref(),
+            dag.reflect.as_ref().and_then(|r| r.view.as_ref()),
         ]
-        .map(|v| v.unwrap_or(none));
-        let mut bindings = vec![Binding::Buffer(&pbuf)];
-        for v in views {
-            bindings.extend([Binding::Texel(&v.words), Binding::Texel(&v.pairs)]);
-        }
+        .map(|v| Binding::Texel(v.unwrap_or(none)));
+        let bindings: Vec<_> = std::iter::once(Binding::Buffer(&pbuf)).chain(views).collect();
         let set = DescriptorSet::new(ctx, &self.layout, &bindings)?;
         let mut timer = GpuTimer::new(ctx, 1)?;
         let pipeline = self.pipeline(ctx, dag)?;
