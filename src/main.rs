@@ -156,9 +156,10 @@ fn devices(sel: &DeviceSelector) -> Result<()> {
         println!("      api            Vulkan {}", d.api_string());
         println!("      subgroup size  {}", d.subgroup_size);
         println!(
-            "      storage range  {}   max allocation {}",
+            "      storage range  {}   max allocation {}   texel buffer {} texels",
             mib(l.max_storage_buffer_range as u64),
-            mib(d.max_memory_allocation_size)
+            mib(d.max_memory_allocation_size),
+            l.max_texel_buffer_elements
         );
         println!(
             "      shared memory  {} KiB   workgroup invocations {}   push constants {} B",

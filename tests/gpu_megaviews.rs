@@ -134,49 +134,58 @@ fn gpu_traversal_equals_cpu_traversal() {
                     pairs(&loose)
                 );
             }
-            let gs = GpuSceneTree::upload(ctx, &s)?;
+            let mut gs = GpuSceneTree::upload(ctx, &s)?;
             // The whole frame on the GPU: the view hierarchy is built there too.
-            let gv = GpuViews::build(ctx, &builder, &vs, levels).map_err(|e| anyhow::anyhow!("{e}"))?;
-            let mut gpu = pass.traverse_and_fuse(ctx, &gs, &gv, &GpuOptions::default(), Method::MegaViews)?;
-            assert_eq!(gpu.iterations, cpu.iterations, "seed {seed}: pair counts per iteration");
-            // Near leaves splat into coarser levels, so the push (which skips maps without
-            // such splats) is exercised.
-            assert!(
-                cpu.iterations.iter().map(|c| c.multi_pixel).sum::<u64>() > 0,
-                "seed {seed}"
-            );
-            assert_eq!(gpu.passes, 1);
-            let maps = gpu.read_node_maps(ctx, t.nodes.len() as u32)?;
-            assert_eq!(maps.len(), cpu.maps.len(), "seed {seed}: allocated maps");
-            for (node, texels) in &maps {
-                let m = &cpu.maps[node];
-                let pushed = m.push_down();
-                let l0 = pushed.depth.len();
-                assert_eq!(
-                    bits(&texels[..l0]),
-                    bits(&pushed.depth),
-                    "seed {seed} node {node}: level 0"
+            let mut gv = GpuViews::build(ctx, &builder, &vs, levels).map_err(|e| anyhow::anyhow!("{e}"))?;
+            assert!(gs.reads_texels() && gv.reads_texels());
+            // Both read paths of the traversal: texel views, then buffer references (the
+            // path of hierarchies beyond maxTexelBufferElements).
+            for texels in [true, false] {
+                if !texels {
+                    gs.read_by_reference();
+                    gv.read_by_reference();
+                }
+                let mut gpu = pass.traverse_and_fuse(ctx, &gs, &gv, &GpuOptions::default(), Method::MegaViews)?;
+                assert_eq!(gpu.iterations, cpu.iterations, "seed {seed}: pair counts per iteration");
+                // Near leaves splat into coarser levels, so the push (which skips maps without
+                // such splats) is exercised.
+                assert!(
+                    cpu.iterations.iter().map(|c| c.multi_pixel).sum::<u64>() > 0,
+                    "seed {seed}"
                 );
-                assert_eq!(bits(&texels[l0..]), bits(&m.mips), "seed {seed} node {node}: mips");
-            }
-            let fused = gpu.read_fused(ctx)?;
-            let want = fuse(&t, &cpu, Fusion::SeedHoleFill);
-            let l0 = 2 * 16 * 16;
-            for (i, f) in want.iter().enumerate() {
-                assert_eq!(
-                    bits(&fused[i * l0..(i + 1) * l0]),
-                    bits(&f.map.depth),
-                    "seed {seed} view {i}: fused"
+                assert_eq!(gpu.passes, 1);
+                let maps = gpu.read_node_maps(ctx, t.nodes.len() as u32)?;
+                assert_eq!(maps.len(), cpu.maps.len(), "seed {seed}: allocated maps");
+                for (node, texels) in &maps {
+                    let m = &cpu.maps[node];
+                    let pushed = m.push_down();
+                    let l0 = pushed.depth.len();
+                    assert_eq!(
+                        bits(&texels[..l0]),
+                        bits(&pushed.depth),
+                        "seed {seed} node {node}: level 0"
+                    );
+                    assert_eq!(bits(&texels[l0..]), bits(&m.mips), "seed {seed} node {node}: mips");
+                }
+                let fused = gpu.read_fused(ctx)?;
+                let want = fuse(&t, &cpu, Fusion::SeedHoleFill);
+                let l0 = 2 * 16 * 16;
+                for (i, f) in want.iter().enumerate() {
+                    assert_eq!(
+                        bits(&fused[i * l0..(i + 1) * l0]),
+                        bits(&f.map.depth),
+                        "seed {seed} view {i}: fused"
+                    );
+                }
+                let filled = fused.iter().filter(|d| d.is_finite()).count();
+                assert!(filled > fused.len() / 4, "{filled} of {}", fused.len());
+                println!(
+                    "seed {seed} texels {texels}: {} iterations, {} maps, {} pairs",
+                    gpu.iterations.len(),
+                    maps.len(),
+                    gpu.iterations.iter().map(|c| c.pairs).sum::<u64>()
                 );
             }
-            let filled = fused.iter().filter(|d| d.is_finite()).count();
-            assert!(filled > fused.len() / 4, "{filled} of {}", fused.len());
-            println!(
-                "seed {seed}: {} iterations, {} maps, {} pairs",
-                gpu.iterations.len(),
-                maps.len(),
-                gpu.iterations.iter().map(|c| c.pairs).sum::<u64>()
-            );
         }
         Ok(())
     });

@@ -16,7 +16,7 @@ layout(push_constant) uniform Push {
     VwWords count;  // the GPU's view count (null: `views` is the count)
     uint mode;
     uint parity;
-    uint texels0;   // level-0 texels per map (mode 2)
+    uint pad;
     uint views;     // the view count, or its upper bound when `count` is set
 } P;
 
@@ -47,8 +47,8 @@ void main() {
     } else if (P.mode == 1u) {
         c.args_render = grid(c.render_count);
     } else if (P.mode == 2u) {
-        c.args_maps = c.overflow != 0u ? uvec4(0u, 1u, 1u, 0u)
-                                       : grid(min(c.map_count, 0xFFFFFFFFu / max(P.texels0, 1u)) * P.texels0);
+        // One workgroup per map (push.comp).
+        c.args_maps = c.overflow != 0u ? uvec4(0u, 1u, 1u, 0u) : grid(min(c.map_count, 0xFFFFFFFFu / 64u) * 64u);
     } else if (P.mode == 3u) {
         c.args_fuse = c.overflow != 0u ? uvec4(0u, 1u, 1u, 0u) : grid(view_count() * 64u);
     } else if (view_count() == 0u) {

@@ -26,10 +26,12 @@ layout(push_constant) uniform Push {
     uint per_page;
 } P;
 
-// The view's path, gathered once per view (one workgroup per view): the map slots of the
-// nodes that have one and their centers, leaf first. The view tree has at most 12 levels.
+// The view's path, gathered once per view (one workgroup per view): the maps of the nodes
+// that have one (the address of their first texel) and their centers, leaf first. The view
+// tree has at most 12 levels. Each thread copies the path into private arrays: CPU devices
+// read those as vector gathers, but shared memory (like buffers) lane by lane.
 const uint VW_PATH_MAX = 16u;
-shared uint s_slot[VW_PATH_MAX];
+shared uint64_t s_map[VW_PATH_MAX];
 shared vec3 s_center[VW_PATH_MAX];
 shared uint s_len;
 
@@ -41,11 +43,14 @@ void main() {
     if (i >= views) return;
     if (P.mode == 2u) {
         uint slot = P.map_index.w[i];
-        for (uint p = lid; p < level0; p += 64u) {
-            P.fused.w[i * level0 + p] = slot < P.map_capacity
-                                            ? vw_map(P.maps, P.per_page, slot).w[vw_map_word(P.per_page, P.texels, slot, p)]
-                                            : VW_EMPTY_BITS;
+        if (slot >= P.map_capacity) {
+            for (uint p = lid; p < level0; p += 64u) P.fused.w[i * level0 + p] = VW_EMPTY_BITS;
+            return;
         }
+        // The map's page and first word once, not per pixel.
+        VwWords map = vw_map(P.maps, P.per_page, slot);
+        uint at = vw_map_word(P.per_page, P.texels, slot, 0u);
+        for (uint p = lid; p < level0; p += 64u) P.fused.w[i * level0 + p] = map.w[at + p];
         return;
     }
     if (lid == 0u) {
@@ -54,7 +59,8 @@ void main() {
         while (node != VW_NONE && n < VW_PATH_MAX) {
             uint slot = P.map_index.w[node];
             if (slot < P.map_capacity) {
-                s_slot[n] = slot;
+                s_map[n] = uint64_t(vw_map(P.maps, P.per_page, slot)) +
+                           4ul * uint64_t(vw_map_word(P.per_page, P.texels, slot, 0u));
                 s_center[n] = P.nodes.v[node].center_radius.xyz;
                 n++;
             }
@@ -66,14 +72,19 @@ void main() {
     vec3 pos = P.sorted.v[i].pos_cos_phi.xyz;
     uint out_base = P.order.w[i] * level0;
     uint len = s_len;
+    uint64_t l_map[VW_PATH_MAX];
+    vec3 l_center[VW_PATH_MAX];
+    for (uint k = 0u; k < len; k++) {
+        l_map[k] = s_map[k];
+        l_center[k] = s_center[k];
+    }
     for (uint p = lid; p < level0; p += 64u) {
         vec3 dir = vw_mv_direction(p, P.res);
         uint best = VW_EMPTY_BITS;
         for (uint k = 0u; k < len; k++) {
-            uint slot = s_slot[k];
-            float t = uintBitsToFloat(vw_map(P.maps, P.per_page, slot).w[vw_map_word(P.per_page, P.texels, slot, p)]);
+            float t = uintBitsToFloat(VwWords(l_map[k]).w[p]);
             if (!isinf(t)) {
-                vec3 c = s_center[k];
+                vec3 c = l_center[k];
                 precise vec3 y = vec3(c.x + t * dir.x - pos.x, c.y + t * dir.y - pos.y, c.z + t * dir.z - pos.z);
                 precise float d = sqrt(vw_dot3(y, y));
                 if (P.mode == 0u) {

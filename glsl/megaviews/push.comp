@@ -17,19 +17,22 @@ layout(push_constant) uniform Push {
 } P;
 
 void main() {
-    uint k = vw_flat_index(64u);
+    // One workgroup per map: a map without splats above level 0 costs one workgroup, not one
+    // per texel, and its page is looked up once.
+    uint slot = vw_flat_index(64u) / 64u;
+    uint lid = gl_LocalInvocationID.x;
     uint level0 = 2u * P.res * P.res;
-    uint slots = P.slots != 0u ? P.slots : min(P.counters.map_count, 0xFFFFFFFFu / max(level0, 1u));
-    if (k >= slots * level0) return;
-    uint slot = k >> findLSB(level0); // 2·res², a power of two
-    uint p = k & (level0 - 1u);
+    uint slots = P.slots != 0u ? P.slots : P.counters.map_count;
+    if (slot >= slots) return;
     if (uint64_t(P.mip_flags) != 0ul && P.mip_flags.w[slot] == 0u) return;
     VwWords page = vw_map(P.maps, P.per_page, slot);
     uint base = vw_map_word(P.per_page, P.texels, slot, 0u);
-    uint best = page.w[base + p];
     uint levels = findLSB(P.res) + 1u;
-    for (uint m = 1u; m < levels; m++) {
-        best = min(best, page.w[base + vw_mv_level_offset(P.res, m) + vw_mv_parent_pixel(p, P.res, m)]);
+    for (uint p = lid; p < level0; p += 64u) {
+        uint best = page.w[base + p];
+        for (uint m = 1u; m < levels; m++) {
+            best = min(best, page.w[base + vw_mv_level_offset(P.res, m) + vw_mv_parent_pixel(p, P.res, m)]);
+        }
+        page.w[base + p] = best;
     }
-    page.w[base + p] = best;
 }

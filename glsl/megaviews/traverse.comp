@@ -9,6 +9,14 @@
 #extension GL_KHR_shader_subgroup_arithmetic : require
 #extension GL_KHR_shader_subgroup_ballot : require
 layout(local_size_x = 64) in;
+// Bit 0: scene nodes and boxes are read through the texel views below (GpuSceneTree::texels),
+// bit 1: view nodes (GpuViews::node_texels), which CPU devices fetch as vector gathers; else
+// through the push constants' addresses (CPU devices run those loads lane by lane).
+layout(constant_id = 0) const uint TEXEL = 0u;
+layout(set = 0, binding = 0) uniform usamplerBuffer scene_nodes;  // RGBA32UI
+layout(set = 0, binding = 1) uniform usamplerBuffer scene_boxes;  // RG32UI
+layout(set = 0, binding = 2) uniform usamplerBuffer view_nodes;   // RGBA32UI, 4 per node
+
 
 layout(push_constant) uniform Push {
     VwSceneNodes scene;
@@ -32,6 +40,27 @@ layout(push_constant) uniform Push {
     uint pad;
 } P;
 
+// The fields of view node i the traversal reads.
+VwViewNode view_node(uint i) {
+    if ((TEXEL & 2u) == 0u) return P.views.v[i];
+    VwViewNode v;
+    uvec4 t0 = texelFetch(view_nodes, int(4u * i));
+    uvec4 t1 = texelFetch(view_nodes, int(4u * i + 1u));
+    uvec4 t2 = texelFetch(view_nodes, int(4u * i + 2u));
+    uvec4 t3 = texelFetch(view_nodes, int(4u * i + 3u));
+    v.center_radius = uintBitsToFloat(t0);
+    v.normal_cos_theta = uintBitsToFloat(t1);
+    v.cos_phi = uintBitsToFloat(t2.x);
+    v.side = uintBitsToFloat(t2.y);
+    v.offset = t2.z;
+    v.count = t2.w;
+    v.first_child = t3.x;
+    v.mask_level = t3.y;
+    v.parent = t3.z;
+    v.pad = t3.w;
+    return v;
+}
+
 // Queue and render-list slots are reserved once per subgroup (subgroup scans), not once per
 // thread: the order of pairs in a queue is free, only the set matters.
 void main() {
@@ -52,9 +81,9 @@ void main() {
         vec3 sc;
         float sr, sside;
         uint slevel, smask;
-        uvec4 sn = P.scene.n[pair.x];
+        uvec4 sn = (TEXEL & 1u) != 0u ? texelFetch(scene_nodes, int(pair.x)) : P.scene.n[pair.x];
         vw_scene_node(sn, P.levels, sc, sr, sside, slevel, smask);
-        VwViewNode v = P.views.v[pair.y];
+        VwViewNode v = view_node(pair.y);
         vec3 vc = v.center_radius.xyz;
         float vr = v.center_radius.w;
         uint vmask = v.mask_level & 0xFFu;
@@ -67,7 +96,8 @@ void main() {
             culled = vw_mv_cull(sc, sr, vc, vr, n, ct, v.cos_phi);
             if (!culled) {
                 vec3 lo, hi;
-                vw_scene_box(sn, P.boxes.b[pair.x], sside, lo, hi);
+                uvec2 b = (TEXEL & 1u) != 0u ? texelFetch(scene_boxes, int(pair.x)).xy : P.boxes.b[pair.x];
+                vw_scene_box(sn, b, sside, lo, hi);
                 culled = vw_mv_cull_box(lo, hi, vc, vr, n, ct, v.cos_phi);
             }
         }

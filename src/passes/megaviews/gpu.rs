@@ -17,7 +17,8 @@ use std::time::Instant;
 
 use crate::gpu::command::{Scope, barrier};
 use crate::gpu::{
-    Buffer, ComputePipeline, GpuContext, GpuError, GpuResult, GpuTimer, MemoryLocation, Specialization, shaders, vk,
+    Binding, Buffer, ComputePipeline, DescriptorSet, DescriptorSetLayout, GpuContext, GpuError, GpuResult, GpuTimer,
+    MemoryLocation, Specialization, TexelView, shaders, vk,
 };
 
 use super::gpu_view_tree::{
@@ -92,6 +93,10 @@ pub struct GpuSceneTree {
     pub nodes: Buffer,
     /// Leaf boxes ([`pack_boxes`]), parallel to `nodes`.
     pub boxes: Buffer,
+    /// Texel views of `nodes` (RGBA32UI) and `boxes` (RG32UI) when they fit
+    /// maxTexelBufferElements: the traversal then reads them as texels, which CPU devices
+    /// fetch as vector gathers (they run buffer loads lane by lane).
+    pub texels: Option<(TexelView, TexelView)>,
     pub node_count: u32,
     pub levels: u32,
     /// Leaves are the last nodes of the breadth-first array (all at level `levels`).
@@ -101,6 +106,17 @@ pub struct GpuSceneTree {
 }
 
 impl GpuSceneTree {
+    /// Whether the traversal reads the nodes and boxes through texel views.
+    pub fn reads_texels(&self) -> bool {
+        self.texels.is_some()
+    }
+
+    /// Drops the texel views: the traversal then reads by buffer address, as it does beyond
+    /// maxTexelBufferElements (tests compare both paths).
+    pub fn read_by_reference(&mut self) {
+        self.texels = None;
+    }
+
     pub fn upload(ctx: &GpuContext, tree: &SceneTree) -> GpuResult<Self> {
         let packed = pack_scene(tree)?;
         if packed.len() >= u32::MAX as usize {
@@ -123,11 +139,21 @@ impl GpuSceneTree {
                 "the scene hierarchy needs {bytes} bytes, the device has {heap}"
             )));
         }
-        let nodes = ctx.buffer_from("megaviews scene nodes", vk::BufferUsageFlags::STORAGE_BUFFER, &packed)?;
-        let boxes = ctx.buffer_from("megaviews scene boxes", vk::BufferUsageFlags::STORAGE_BUFFER, &boxes)?;
+        let usage = vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::UNIFORM_TEXEL_BUFFER;
+        let nodes = ctx.buffer_from("megaviews scene nodes", usage, &packed)?;
+        let boxes = ctx.buffer_from("megaviews scene boxes", usage, &boxes)?;
+        let texels = if packed.len() as u64 <= ctx.limits().max_texel_buffer_elements as u64 {
+            Some((
+                TexelView::new(ctx, &nodes, vk::Format::R32G32B32A32_UINT, 16)?,
+                TexelView::new(ctx, &boxes, vk::Format::R32G32_UINT, 8)?,
+            ))
+        } else {
+            None
+        };
         Ok(Self {
             nodes,
             boxes,
+            texels,
             node_count: packed.len() as u32,
             levels: tree.levels,
             first_leaf,
@@ -156,6 +182,10 @@ pub struct GpuViews {
     pub count: u64,
     pub depth: u32,
     pub bytes: u64,
+    /// An RGBA32UI view of the nodes (4 texels each) when they fit maxTexelBufferElements:
+    /// the traversal then reads them as texels. Declared before `owned`, which holds the
+    /// buffer, so it is destroyed first.
+    node_texels: Option<TexelView>,
     owned: Owned,
 }
 
@@ -174,7 +204,26 @@ struct MadeViews {
     input: GpuMadeViews,
 }
 
+/// The texel view of a view-node buffer ([`GpuViews::node_texels`]), None beyond the limit.
+fn node_texels(ctx: &GpuContext, nodes: &Buffer) -> GpuResult<Option<TexelView>> {
+    if nodes.size / 16 > ctx.limits().max_texel_buffer_elements as u64 {
+        return Ok(None);
+    }
+    TexelView::new(ctx, nodes, vk::Format::R32G32B32A32_UINT, 16).map(Some)
+}
+
 impl GpuViews {
+    /// Whether the traversal reads the nodes through a texel view.
+    pub fn reads_texels(&self) -> bool {
+        self.node_texels.is_some()
+    }
+
+    /// Drops the texel view: the traversal then reads the nodes by buffer address, as it
+    /// does beyond maxTexelBufferElements (tests compare both paths).
+    pub fn read_by_reference(&mut self) {
+        self.node_texels = None;
+    }
+
     /// Builds the hierarchy on the GPU (seed §3.3.1, every frame): the views are checked and
     /// uploaded, then sorted and grouped into the octree by [`GpuViewTreeBuilder`].
     pub fn build(
@@ -185,15 +234,22 @@ impl GpuViews {
     ) -> Result<Self, ViewUploadError> {
         let tree = builder.alloc(ctx, views.len() as u32, levels)?;
         let input = builder.build(ctx, &tree, views)?;
-        Ok(Self::on_tree(tree, views.len() as u32, 0, |tree| {
+        Ok(Self::on_tree(ctx, tree, views.len() as u32, 0, |tree| {
             Owned::Tree(Box::new(tree), input)
-        }))
+        })?)
     }
 
     /// The hierarchy a GPU-built `tree` holds, for `views` views (or their bound, with the
     /// GPU's `count`); `owned` keeps the tree and its inputs.
-    fn on_tree(tree: GpuViewTree, views: u32, count: u64, owned: impl FnOnce(GpuViewTree) -> Owned) -> Self {
-        Self {
+    fn on_tree(
+        ctx: &GpuContext,
+        tree: GpuViewTree,
+        views: u32,
+        count: u64,
+        owned: impl FnOnce(GpuViewTree) -> Owned,
+    ) -> GpuResult<Self> {
+        Ok(Self {
+            node_texels: node_texels(ctx, &tree.nodes)?,
             nodes: addr(&tree.nodes),
             sorted: addr(&tree.sorted),
             order: addr(&tree.order),
@@ -204,7 +260,7 @@ impl GpuViews {
             depth: tree.levels,
             bytes: tree.nodes.size + tree.sorted.size + tree.order.size + tree.leaf_of.size,
             owned: owned(tree),
-        }
+        })
     }
 
     /// The hierarchy of views the GPU makes in the same submission (VPLs), for up to
@@ -226,14 +282,14 @@ impl GpuViews {
             vk::BufferUsageFlags::STORAGE_BUFFER,
             MemoryLocation::GpuToCpu,
         )?;
-        Ok(Self::on_tree(tree, input.capacity, input.count, |tree| {
+        Self::on_tree(ctx, tree, input.capacity, input.count, |tree| {
             Owned::Made(Box::new(MadeViews {
                 tree,
                 checked,
                 report,
                 input,
             }))
-        }))
+        })
     }
 
     /// Records the check and the build of the GPU-made views ([`Self::for_gpu_made`]).
@@ -285,7 +341,11 @@ impl GpuViews {
     ) -> GpuResult<Self> {
         let s = vk::BufferUsageFlags::STORAGE_BUFFER;
         let b = [
-            ctx.buffer_from("megaviews view nodes", s, nodes)?,
+            ctx.buffer_from(
+                "megaviews view nodes",
+                s | vk::BufferUsageFlags::UNIFORM_TEXEL_BUFFER,
+                nodes,
+            )?,
             ctx.buffer_from("megaviews sorted views", s, sorted)?,
             ctx.buffer_from("megaviews view order", s, order)?,
             ctx.buffer_from("megaviews leaf of view", s, leaf_of)?,
@@ -300,6 +360,7 @@ impl GpuViews {
             count: 0,
             depth,
             bytes: b.iter().map(|b| b.size).sum(),
+            node_texels: node_texels(ctx, &b[0])?,
             owned: Owned::Buffers(b.into()),
         })
     }
@@ -408,7 +469,7 @@ struct ArgsPush {
     count: u64,
     mode: u32,
     parity: u32,
-    texels0: u32,
+    pad: u32,
     views: u32,
 }
 
@@ -579,7 +640,13 @@ fn storage(ctx: &GpuContext, name: &str, bytes: u64) -> GpuResult<Buffer> {
 /// The pipelines of the MegaViews passes.
 pub struct MegaViewsGpu {
     args: ComputePipeline,
-    traverse: ComputePipeline,
+    /// The traversal reading scene nodes and boxes (TEXEL bit 0) and view nodes (bit 1) as
+    /// texels or by address.
+    traverse: [ComputePipeline; 4],
+    /// Its set: the scene's node and box views, the view nodes' view.
+    scene_layout: DescriptorSetLayout,
+    /// Bound when a scene has no texel views.
+    no_texels: (Buffer, TexelView, TexelView),
     splat: ComputePipeline,
     push: ComputePipeline,
     fuse: ComputePipeline,
@@ -597,6 +664,10 @@ struct Queues {
 /// host still has to traverse (ManyLoDs chunks after the first) and its GPU timer.
 pub struct PendingFrame {
     q: Queues,
+    /// The traversal's set (the scene's and the view nodes' texel views, or stand-ins) and
+    /// which of them the traversal reads (its TEXEL bits).
+    scene_set: DescriptorSet,
+    texels: u32,
     map_index: Buffer,
     mip_flags: Buffer,
     maps: MapPages,
@@ -637,9 +708,36 @@ impl MegaViewsGpu {
         }
         let k =
             |spirv: &[u32], size: usize| ComputePipeline::new(ctx, spirv, &[], size as u32, &Specialization::default());
+        let scene_layout = DescriptorSetLayout::new(
+            ctx,
+            &[
+                (0, vk::DescriptorType::UNIFORM_TEXEL_BUFFER),
+                (1, vk::DescriptorType::UNIFORM_TEXEL_BUFFER),
+                (2, vk::DescriptorType::UNIFORM_TEXEL_BUFFER),
+            ],
+            vk::ShaderStageFlags::COMPUTE,
+        )?;
+        let traverse = |texel: u32| {
+            ComputePipeline::new(
+                ctx,
+                shaders::MEGAVIEWS_TRAVERSE_COMP,
+                &[&scene_layout],
+                std::mem::size_of::<TraversePush>() as u32,
+                &Specialization(vec![(0, texel)]),
+            )
+        };
+        let traverse = [traverse(0)?, traverse(1)?, traverse(2)?, traverse(3)?];
+        let usage = vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::UNIFORM_TEXEL_BUFFER;
+        let none = ctx.buffer_from("megaviews no scene texels", usage, &[0u32; 4])?;
+        let no_texels = (
+            TexelView::new(ctx, &none, vk::Format::R32G32B32A32_UINT, 16)?,
+            TexelView::new(ctx, &none, vk::Format::R32G32_UINT, 8)?,
+        );
         Ok(Self {
             args: k(shaders::MEGAVIEWS_ARGS_COMP, std::mem::size_of::<ArgsPush>())?,
-            traverse: k(shaders::MEGAVIEWS_TRAVERSE_COMP, std::mem::size_of::<TraversePush>())?,
+            traverse,
+            scene_layout,
+            no_texels: (none, no_texels.0, no_texels.1),
             splat: k(shaders::MEGAVIEWS_SPLAT_COMP, std::mem::size_of::<SplatPush>())?,
             push: k(shaders::MEGAVIEWS_PUSH_COMP, std::mem::size_of::<PushPush>())?,
             fuse: k(shaders::MEGAVIEWS_FUSE_COMP, std::mem::size_of::<FusePush>())?,
@@ -681,7 +779,7 @@ impl MegaViewsGpu {
                 count: f.fuse.count,
                 mode,
                 parity,
-                texels0: 2 * f.traverse.res * f.traverse.res,
+                pad: 0,
                 views: f.fuse.views,
             },
         );
@@ -854,6 +952,19 @@ impl MegaViewsGpu {
                 views: views.bytes,
                 fused: 4 * level0 * views.views as u64,
             },
+            scene_set: {
+                let (n, b) = scene
+                    .texels
+                    .as_ref()
+                    .map_or((&self.no_texels.1, &self.no_texels.2), |(n, b)| (n, b));
+                let v = views.node_texels.as_ref().unwrap_or(&self.no_texels.1);
+                DescriptorSet::new(
+                    ctx,
+                    &self.scene_layout,
+                    &[Binding::Texel(n), Binding::Texel(b), Binding::Texel(v)],
+                )?
+            },
+            texels: scene.texels.is_some() as u32 | (views.node_texels.is_some() as u32) << 1,
             q,
             map_index,
             mip_flags,
@@ -895,8 +1006,9 @@ impl MegaViewsGpu {
         for it in iter0..f.iterations_max {
             let parity = (it - iter0) & 1;
             self.args(ctx, cmd, &f.q, ArgsMode::Traverse(parity), f);
-            self.traverse.bind(cmd, &[]);
-            self.traverse.layout.push(
+            let traverse = &self.traverse[f.texels as usize];
+            traverse.bind(cmd, &[f.scene_set.raw]);
+            traverse.layout.push(
                 cmd,
                 &TraversePush {
                     queue_in: addr(&f.q.queues[parity as usize]),
@@ -1140,7 +1252,7 @@ impl MegaViewsGpu {
                 slots: n,
                 per_page,
             };
-            self.dispatch(ctx, cmd, &self.push, &push, n as u64 * level0);
+            self.dispatch(ctx, cmd, &self.push, &push, n as u64 * GROUP as u64); // a workgroup per map
             barrier(ctx.device(), cmd, RW, RW);
             let push = FusePush {
                 nodes: views.nodes,

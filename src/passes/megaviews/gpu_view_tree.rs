@@ -350,7 +350,13 @@ impl GpuViewTreeBuilder {
         let none = vk::BufferUsageFlags::empty();
         let nodes = max_nodes as u64;
         Ok(GpuViewTree {
-            nodes: device_buffer(ctx, "view tree nodes", nodes * 64, none)?,
+            // Also a texel buffer: the traversal reads the nodes as texels (GpuViews::node_texels).
+            nodes: device_buffer(
+                ctx,
+                "view tree nodes",
+                nodes * 64,
+                vk::BufferUsageFlags::UNIFORM_TEXEL_BUFFER,
+            )?,
             sorted: device_buffer(ctx, "view tree sorted views", cap * 32, none)?,
             order: device_buffer(ctx, "view tree order", cap * 4, none)?,
             leaf_of: device_buffer(ctx, "view tree leaf_of", cap * 4, none)?,
