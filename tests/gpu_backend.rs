@@ -8,7 +8,7 @@ use vastworld::gpu::device::{self, REQUIRED_FEATURES};
 use vastworld::gpu::testing::{Outcome, gpu_test, gpu_test_with, run_validated, test_options};
 use vastworld::gpu::{
     AdoptedHandles, Binding, Buffer, DescriptorSet, DescriptorSetLayout, GpuContext, GpuError, GpuTimer,
-    MemoryLocation, vk,
+    MemoryLocation, TexelView, vk,
 };
 use vastworld::passes::selftest::compact::CompactPass;
 use vastworld::passes::selftest::compact_cpu::{Predicate, compact_reference, test_values};
@@ -286,6 +286,35 @@ fn descriptor_ranges_respect_the_storage_limit() {
         let offset = (size - max) / align * align;
         DescriptorSet::new(ctx, &layout, &[Binding::Range(&buf, offset, size - offset)])?;
         DescriptorSet::new(ctx, &layout, &[Binding::Range(&buf, 0, max)])?;
+        Ok(())
+    });
+}
+
+/// Texel views: refused without the usage flag or bound to another descriptor type; a
+/// valid one binds.
+#[test]
+fn texel_views_check_usage_and_binding_type() {
+    gpu_test("texel_views_check_usage_and_binding_type", |ctx| {
+        let plain = ctx.buffer_from("plain", vk::BufferUsageFlags::STORAGE_BUFFER, &[0u32; 4])?;
+        let err = TexelView::new(ctx, &plain, vk::Format::R32_UINT, 4)
+            .err()
+            .context("a view of a buffer without texel usage should fail")?;
+        ensure!(err.to_string().contains("UNIFORM_TEXEL_BUFFER"), "{err}");
+        let usage = vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::UNIFORM_TEXEL_BUFFER;
+        let texel = ctx.buffer_from("texel", usage, &[0u32; 4])?;
+        let view = TexelView::new(ctx, &texel, vk::Format::R32G32_UINT, 8)?;
+        ensure!(view.texels == 2, "{} texels", view.texels);
+        let storage = DescriptorSetLayout::storage_buffers(ctx, 1, vk::ShaderStageFlags::COMPUTE)?;
+        let err = DescriptorSet::new(ctx, &storage, &[Binding::Texel(&view)])
+            .err()
+            .context("a texel view in a storage-buffer binding should fail")?;
+        ensure!(err.to_string().contains("texel view"), "{err}");
+        let layout = DescriptorSetLayout::new(
+            ctx,
+            &[(0, vk::DescriptorType::UNIFORM_TEXEL_BUFFER)],
+            vk::ShaderStageFlags::COMPUTE,
+        )?;
+        DescriptorSet::new(ctx, &layout, &[Binding::Texel(&view)])?;
         Ok(())
     });
 }

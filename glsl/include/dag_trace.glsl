@@ -64,9 +64,10 @@ uint vw_octant_order(uint mask, uint octant) {
     return m;
 }
 
-// Level d's (data base, field widths, entropy pointer table base, 0): from the header unless the including shader maps
-// VW_LEVEL to a copy in its uniform block, which CPU back ends read as one vector gather
-// instead of a per-lane loop of loads (it is read on every descent and return).
+// Level d's (data base, field widths, entropy pointer table base, 0): from the header,
+// unless the including shader maps VW_LEVEL to a copy in its uniform block, which CPU back
+// ends read as one vector gather instead of a per-lane loop of loads (it is read on every
+// descent and return).
 uvec4 vw_level_words(VwWords header, uint L, uint d) {
     if (VW_TRACE_LAYOUT != 0u) return uvec4(header.w[d], 0u, 0u, 0u);
     return uvec4(vw_level_base(header, L, d), vw_level_fmt(header, L, d),
