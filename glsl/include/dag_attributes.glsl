@@ -14,7 +14,8 @@ struct VwAttr {
     uint dir_off;
     uint bits_off;
     uint dir_count;
-    uint lut_off;    // bucket table (even): pair j = the blocks holding indices j · 2^b, (j + 1) · 2^b (upload_attr)
+    uint lut_off;    // bucket table (even): pair j = the blocks holding indices j · 2^b and
+                     // (j + 1) · 2^b (upload_attr)
     uint64_t len;
 };
 

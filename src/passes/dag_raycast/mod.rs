@@ -88,6 +88,10 @@ pub enum AttrLayout {
 
 /// A DAG uploaded for ray casting: geometry in one encoding, attributes in one layout.
 pub struct GpuDag {
+    /// The words as an R32_UINT texel view, when they fit maxTexelBufferElements (the ray
+    /// caster then reads them as texels). Declared first: views are destroyed before their
+    /// buffers.
+    texel: Option<TexelView>,
     header: Buffer,
     words: Buffer,
     color: GpuAttr,
@@ -103,16 +107,13 @@ pub struct GpuDag {
     /// DAG; (level base, 0, 0, 0) of a node layout. A copy of the header's level records
     /// for the shaders' uniform block (glsl/include/dag_trace.glsl `VW_LEVEL`).
     pub level_table: [[u32; 4]; LEVEL_TABLE],
-    /// The words as an R32_UINT texel view, when they fit maxTexelBufferElements (the ray
-    /// caster then reads them as texels).
-    texel: Option<TexelView>,
 }
 
 /// One attribute array on the GPU, with texel views when it fits them.
 struct GpuAttr {
+    view: Option<TexelView>,
     buf: Buffer,
     desc: AttrDesc,
-    view: Option<TexelView>,
 }
 
 /// An R32_UINT view of `buf`, or None when it holds more words than the device allows in a
@@ -178,13 +179,13 @@ const WORDS_USAGE: vk::BufferUsageFlags = vk::BufferUsageFlags::from_raw(
     vk::BufferUsageFlags::STORAGE_BUFFER.as_raw() | vk::BufferUsageFlags::UNIFORM_TEXEL_BUFFER.as_raw(),
 );
 
-/// Zero words after an encoded DAG's words: an aligned pair read for a field that ends in the
-/// last word reaches up to three words past it.
+/// Zero words after an encoded DAG's words: a field read for one that ends in the last word
+/// reaches at most two words past it (the second aligned pair); one more is spare.
 pub const WORDS_PAD: usize = 3;
 
 /// Uploads the words of an encoded DAG with [`WORDS_PAD`] zero words after them: the shaders
-/// read every byte-aligned field as one or two aligned word pairs (glsl/include/dag_geometry.glsl
-/// `vw_le32`), and the last field may end in the last word.
+/// read every byte-aligned field as two words (texels) or one or two aligned word pairs
+/// (glsl/include/dag_geometry.glsl `vw_le32`), and the last field may end in the last word.
 pub fn upload_dag_words(ctx: &GpuContext, name: &str, words: &[u32]) -> GpuResult<Buffer> {
     let mut b = Buffer::new(
         ctx,
@@ -485,8 +486,9 @@ pub struct GpuImage {
 
 pub struct DagRaycastPass {
     layout: DescriptorSetLayout,
-    /// Bound in place of a DAG's texel views when it has none (TEXEL = 0 never reads them).
-    no_view: (Buffer, TexelView),
+    /// Bound in place of a DAG's texel views when it has none (TEXEL = 0 never reads them;
+    /// the view first: destroyed before its buffer).
+    no_view: (TexelView, Buffer),
     /// One specialization per ([`GeometryKind`], encode option bits, texel views or not,
     /// attribute kinds) — LAYOUT, OPTIONS, TEXEL and ATTR_KINDS of the shader — made on first
     /// use: 32 encodings × JIT time would slow every start.
@@ -509,7 +511,7 @@ impl DagRaycastPass {
 
         Ok(Self {
             layout,
-            no_view: (none, view),
+            no_view: (view, none),
             pipelines: Default::default(),
         })
     }
@@ -585,7 +587,7 @@ impl DagRaycastPass {
             level: dag.level_table,
         };
         let pbuf = ctx.buffer_from("raycast params", vk::BufferUsageFlags::UNIFORM_BUFFER, &[params])?;
-        let none = &self.no_view.1;
+        let none = &self.no_view.0;
         let views = [
             dag.texel.as_ref(),
             dag.color.view.as_ref(),

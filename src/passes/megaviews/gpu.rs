@@ -90,13 +90,14 @@ pub fn pack_boxes(tree: &SceneTree) -> Result<Vec<[u32; 2]>, GpuError> {
 
 /// The scene hierarchy on the GPU.
 pub struct GpuSceneTree {
+    /// Texel views of `nodes` (RGBA32UI) and `boxes` (RG32UI) when they fit
+    /// maxTexelBufferElements: the traversal then reads them as texels, which CPU devices
+    /// fetch as vector gathers (they run buffer loads lane by lane). Declared first: views
+    /// are destroyed before their buffers.
+    pub texels: Option<(TexelView, TexelView)>,
     pub nodes: Buffer,
     /// Leaf boxes ([`pack_boxes`]), parallel to `nodes`.
     pub boxes: Buffer,
-    /// Texel views of `nodes` (RGBA32UI) and `boxes` (RG32UI) when they fit
-    /// maxTexelBufferElements: the traversal then reads them as texels, which CPU devices
-    /// fetch as vector gathers (they run buffer loads lane by lane).
-    pub texels: Option<(TexelView, TexelView)>,
     pub node_count: u32,
     pub levels: u32,
     /// Leaves are the last nodes of the breadth-first array (all at level `levels`).
@@ -645,8 +646,8 @@ pub struct MegaViewsGpu {
     traverse: [ComputePipeline; 4],
     /// Its set: the scene's node and box views, the view nodes' view.
     scene_layout: DescriptorSetLayout,
-    /// Bound when a scene has no texel views.
-    no_texels: (Buffer, TexelView, TexelView),
+    /// Bound when a scene has no texel views (views first: destroyed before their buffer).
+    no_texels: (TexelView, TexelView, Buffer),
     splat: ComputePipeline,
     push: ComputePipeline,
     fuse: ComputePipeline,
@@ -737,7 +738,7 @@ impl MegaViewsGpu {
             args: k(shaders::MEGAVIEWS_ARGS_COMP, std::mem::size_of::<ArgsPush>())?,
             traverse,
             scene_layout,
-            no_texels: (none, no_texels.0, no_texels.1),
+            no_texels: (no_texels.0, no_texels.1, none),
             splat: k(shaders::MEGAVIEWS_SPLAT_COMP, std::mem::size_of::<SplatPush>())?,
             push: k(shaders::MEGAVIEWS_PUSH_COMP, std::mem::size_of::<PushPush>())?,
             fuse: k(shaders::MEGAVIEWS_FUSE_COMP, std::mem::size_of::<FusePush>())?,
@@ -956,8 +957,8 @@ impl MegaViewsGpu {
                 let (n, b) = scene
                     .texels
                     .as_ref()
-                    .map_or((&self.no_texels.1, &self.no_texels.2), |(n, b)| (n, b));
-                let v = views.node_texels.as_ref().unwrap_or(&self.no_texels.1);
+                    .map_or((&self.no_texels.0, &self.no_texels.1), |(n, b)| (n, b));
+                let v = views.node_texels.as_ref().unwrap_or(&self.no_texels.0);
                 DescriptorSet::new(
                     ctx,
                     &self.scene_layout,
