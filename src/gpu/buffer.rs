@@ -184,6 +184,17 @@ impl TexelView {
     }
 }
 
+impl TexelView {
+    /// [`TexelView::new`], or None when `buf` holds more texels than the device allows in a
+    /// view (callers then read it through its buffer address).
+    pub fn if_fits(ctx: &GpuContext, buf: &Buffer, format: vk::Format, texel_bytes: u64) -> GpuResult<Option<Self>> {
+        if buf.size / texel_bytes > ctx.limits().max_texel_buffer_elements as u64 {
+            return Ok(None);
+        }
+        Self::new(ctx, buf, format, texel_bytes).map(Some)
+    }
+}
+
 impl Drop for TexelView {
     fn drop(&mut self) {
         unsafe { self.shared.raw.destroy_buffer_view(self.raw, None) };

@@ -116,13 +116,10 @@ struct GpuAttr {
     desc: AttrDesc,
 }
 
-/// An R32_UINT view of `buf`, or None when it holds more words than the device allows in a
-/// view (the shader then reads it through its buffer reference).
+/// An R32_UINT view of `buf`, or None beyond maxTexelBufferElements (the shader then reads
+/// it through its buffer reference).
 fn word_view(ctx: &GpuContext, buf: &Buffer) -> GpuResult<Option<TexelView>> {
-    if buf.size / 4 > ctx.limits().max_texel_buffer_elements as u64 {
-        return Ok(None);
-    }
-    TexelView::new(ctx, buf, vk::Format::R32_UINT, 4).map(Some)
+    TexelView::if_fits(ctx, buf, vk::Format::R32_UINT, 4)
 }
 
 /// Which geometry layout a [`GpuDag`] holds (the shader's LAYOUT specialization constant).

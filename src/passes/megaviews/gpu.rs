@@ -207,10 +207,7 @@ struct MadeViews {
 
 /// The texel view of a view-node buffer ([`GpuViews::node_texels`]), None beyond the limit.
 fn node_texels(ctx: &GpuContext, nodes: &Buffer) -> GpuResult<Option<TexelView>> {
-    if nodes.size / 16 > ctx.limits().max_texel_buffer_elements as u64 {
-        return Ok(None);
-    }
-    TexelView::new(ctx, nodes, vk::Format::R32G32B32A32_UINT, 16).map(Some)
+    TexelView::if_fits(ctx, nodes, vk::Format::R32G32B32A32_UINT, 16)
 }
 
 impl GpuViews {
