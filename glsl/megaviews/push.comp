@@ -12,7 +12,7 @@ layout(push_constant) uniform Push {
     VwWords mip_flags; // per slot: 1 when anything above level 0 was written; null: push all
     uint res;
     uint texels;   // per map slot
-    uint slots;    // 0: the counters' map_count; else this many (brute force)
+    uint slots;    // map slots; with counters, at most their map_count
     uint per_page;
 } P;
 
@@ -22,7 +22,9 @@ void main() {
     uint slot = vw_flat_index(64u) / 64u;
     uint lid = gl_LocalInvocationID.x;
     uint level0 = 2u * P.res * P.res;
-    uint slots = P.slots != 0u ? P.slots : P.counters.map_count;
+    // With counters, only the slots the traversal claimed (map_count may pass the capacity
+    // when the maps overflow; the frame then reports that error).
+    uint slots = uint64_t(P.counters) != 0ul ? min(P.counters.map_count, P.slots) : P.slots;
     if (slot >= slots) return;
     if (uint64_t(P.mip_flags) != 0ul && P.mip_flags.w[slot] == 0u) return;
     VwWords page = vw_map(P.maps, P.per_page, slot);

@@ -533,6 +533,7 @@ struct PushPush {
     mip_flags: u64,
     res: u32,
     texels: u32,
+    /// Map slots; with counters, at most their map_count (the claimed maps).
     slots: u32,
     per_page: u32,
 }
@@ -1054,7 +1055,7 @@ impl MegaViewsGpu {
                 mip_flags: addr(&f.mip_flags),
                 res: f.traverse.res,
                 texels: f.fuse.texels,
-                slots: 0,
+                slots: f.fuse.map_capacity,
                 per_page: f.fuse.per_page,
             },
         );
