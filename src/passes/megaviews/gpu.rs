@@ -143,14 +143,13 @@ impl GpuSceneTree {
         let usage = vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::UNIFORM_TEXEL_BUFFER;
         let nodes = ctx.buffer_from("megaviews scene nodes", usage, &packed)?;
         let boxes = ctx.buffer_from("megaviews scene boxes", usage, &boxes)?;
-        let texels = if packed.len() as u64 <= ctx.limits().max_texel_buffer_elements as u64 {
-            Some((
-                TexelView::new(ctx, &nodes, vk::Format::R32G32B32A32_UINT, 16)?,
-                TexelView::new(ctx, &boxes, vk::Format::R32G32_UINT, 8)?,
-            ))
-        } else {
-            None
-        };
+        // Nodes and boxes have one texel per node each: both views exist or neither.
+        let texels = TexelView::if_fits(ctx, &nodes, vk::Format::R32G32B32A32_UINT, 16)?.zip(TexelView::if_fits(
+            ctx,
+            &boxes,
+            vk::Format::R32G32_UINT,
+            8,
+        )?);
         Ok(Self {
             nodes,
             boxes,
