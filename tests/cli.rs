@@ -529,25 +529,29 @@ fn views_bench_gi_particles_and_bad_input() {
     args.extend(spot);
     let o = run(&args);
     assert!(o.status.success(), "spot: {}", text(&o));
-    // A tiny queue: several passes, same maps (checked exactly in tests/gpu_megaviews.rs).
-    let o = run(&[
-        "views",
-        d,
-        "--views",
-        "300",
-        "--max-queue-mb",
-        "1",
-        "-o",
-        exr.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", text(&o));
-    let passes: u32 = text(&o)
-        .split(" pass(es)")
-        .next()
-        .and_then(|s| s.rsplit(", ").next())
-        .and_then(|s| s.trim().parse().ok())
-        .unwrap();
-    assert!(passes > 1, "{}", text(&o));
+    // A tiny queue: levels in more chunks, same maps (checked exactly in
+    // tests/gpu_megaviews.rs).
+    let steps = |queue_mb: &str| -> u32 {
+        let o = run(&[
+            "views",
+            d,
+            "--views",
+            "300",
+            "--max-queue-mb",
+            queue_mb,
+            "-o",
+            exr.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", text(&o));
+        text(&o)
+            .split(" traversal steps")
+            .next()
+            .and_then(|s| s.rsplit(", ").next())
+            .and_then(|s| s.trim().parse().ok())
+            .unwrap_or_else(|| panic!("no step count in {}", text(&o)))
+    };
+    let (big, tiny) = (steps("512"), steps("1"));
+    assert!(tiny > big, "{tiny} steps with a 1 MiB queue, {big} with 512 MiB");
 
     let json = dir.path().join("bv.json");
     let o = run(&[

@@ -153,7 +153,8 @@ fn gpu_traversal_equals_cpu_traversal() {
                     cpu.iterations.iter().map(|c| c.multi_pixel).sum::<u64>() > 0,
                     "seed {seed}"
                 );
-                assert_eq!(gpu.passes, 1);
+                // Breadth first: one step per level.
+                assert_eq!(gpu.steps as usize, cpu.iterations.len());
                 let maps = gpu.read_node_maps(ctx, t.nodes.len() as u32)?;
                 assert_eq!(maps.len(), cpu.maps.len(), "seed {seed}: allocated maps");
                 for (node, texels) in &maps {
@@ -230,11 +231,11 @@ fn gpu_baselines_equal_cpu_baselines() {
     });
 }
 
-/// A queue too small for the frame: the traversal runs in several passes and the maps are
-/// the same as in one pass.
+/// A queue too small for the frame: the traversal runs levels in chunks and the maps and the
+/// pair counts are the same as breadth first.
 #[test]
-fn queue_overflow_runs_several_passes_with_the_same_maps() {
-    gpu_test("queue_overflow_runs_several_passes_with_the_same_maps", |ctx| {
+fn small_queue_runs_levels_in_chunks_with_the_same_maps() {
+    gpu_test("small_queue_runs_levels_in_chunks_with_the_same_maps", |ctx| {
         let pass = MegaViewsGpu::new(ctx)?;
         let mut rng = Rng(4);
         let levels = 5;
@@ -251,7 +252,9 @@ fn queue_overflow_runs_several_passes_with_the_same_maps() {
             ..big
         };
         let mut many = pass.traverse_and_fuse(ctx, &gs, &gv, &small, Method::MegaViews)?;
-        assert!(many.passes > 2, "{} passes", many.passes);
+        // Breadth first: one step per level reached.
+        assert_eq!(one.steps as usize, one.iterations.len());
+        assert!(many.steps as usize > one.iterations.len() + 2, "{} steps", many.steps);
         assert_eq!(many.iterations, one.iterations);
         assert_eq!(bits(&many.read_fused(ctx)?), bits(&one.read_fused(ctx)?));
         let a = one.read_node_maps(ctx, t.nodes.len() as u32)?;
@@ -263,17 +266,29 @@ fn queue_overflow_runs_several_passes_with_the_same_maps() {
         };
         assert_eq!(sort(a), sort(b));
         println!(
-            "peak queue {peak} pairs; {} passes with a queue of {} pairs",
-            many.passes,
+            "peak level {peak} pairs; {} steps with a queue of {} pairs",
+            many.steps,
             peak / 5
         );
-        // ManyLoDs with more views than the queue holds: seeded in chunks.
+        // ManyLoDs with more views than the queue holds: level 0 in chunks.
         let flat = GpuViews::flat(ctx, &vs)?;
         let mut ml1 = pass.traverse_and_fuse(ctx, &gs, &flat, &big, Method::ManyLods)?;
         let mut ml2 = pass.traverse_and_fuse(ctx, &gs, &flat, &small, Method::ManyLods)?;
-        assert!(ml2.passes > 1);
+        assert!(ml2.steps > ml1.steps);
         assert_eq!(bits(&ml1.read_fused(ctx)?), bits(&ml2.read_fused(ctx)?));
         assert_eq!(map_texels(16), 682);
+        // The smallest queue (64 pairs per stack): no room for the children of a level's
+        // pending pairs a few levels down, a clear error rather than dropped pairs.
+        let tiny = GpuOptions {
+            max_queue_bytes: 64 * 32,
+            ..big
+        };
+        let e = pass
+            .traverse_and_fuse(ctx, &gs, &gv, &tiny, Method::MegaViews)
+            .err()
+            .expect("a 64-pair queue")
+            .to_string();
+        assert!(e.contains("raise --max-queue-mb"), "{e}");
         Ok(())
     });
 }

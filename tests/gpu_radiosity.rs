@@ -416,7 +416,6 @@ fn gpu_frame_is_one_submission_and_overflow_gives_the_same_image() {
             one.timings
         );
         assert!(one.vpl_count > 100, "{}", one.vpl_count);
-        assert_eq!(one.map_passes, 1);
         assert_eq!(
             (sub1 - sub0) - (staged1 - staged0),
             1,
@@ -427,11 +426,19 @@ fn gpu_frame_is_one_submission_and_overflow_gives_the_same_image() {
         assert_eq!(one.vpl_count, cpu.vpl_count);
         let a = agreement(&one.color, &cpu.color, 3);
         assert!(a >= 0.99, "{a}");
-        // A 4096-pair queue: more passes, the same image bit for bit.
+        // A 4096-pair queue: levels in chunks, the same image bit for bit.
         maker.max_queue_bytes = 4096 * 32;
         let many = render_gi_gpu(ctx, &pass, &scene, Some(&maker), &dag, &cam, &o)?;
-        println!("with a 4096-pair queue: {} passes", many.map_passes);
-        assert!(many.map_passes > 3, "{}", many.map_passes);
+        println!(
+            "traversal steps: {} with the default queue, {} with a 4096-pair one",
+            one.map_steps, many.map_steps
+        );
+        assert!(
+            many.map_steps > one.map_steps + 3,
+            "{} vs {}",
+            many.map_steps,
+            one.map_steps
+        );
         assert_eq!(many.vpl_count, one.vpl_count);
         let same = |a: &[[f32; 4]], b: &[[f32; 4]]| {
             a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.map(f32::to_bits) == y.map(f32::to_bits))

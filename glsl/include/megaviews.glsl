@@ -31,20 +31,40 @@ layout(buffer_reference, std430, buffer_reference_align = 8) readonly buffer VwP
 VwWords vw_map(VwPages pages, uint per_page, uint slot) { return VwWords(pages.a[slot >> findLSB(per_page)]); }
 uint vw_map_word(uint per_page, uint texels, uint slot, uint t) { return (slot & (per_page - 1u)) * texels + t; }
 
-// The frame's counters (one buffer; the indirect arguments live in it too).
+// The frame's counters (one buffer; the indirect arguments live in it too). The pending pairs
+// of traversal level l are level_count[l] pairs from level_base[l] of their buffer: level 0
+// in the seeds, odd levels in stack 1, even levels above 0 in stack 0 (args.comp, seed §3.6).
 layout(buffer_reference, std430, buffer_reference_align = 16) buffer VwCounters {
-    uint queue_count[2];
+    uint level;          // the level of the last chunk scheduled; VW_NONE before the first
+    uint steps;          // chunks traversed
+    uint stuck;          // 0, else why the traversal stopped with pairs left (VW_STUCK_*)
+    uint pad0;
     uint render_count;
-    uint overflow;
-    uint overflow_iter;
     uint map_count;
     uint map_overflow;
-    uint pad0;
+    uint pad1;
     uvec4 args_traverse; // offset 32
     uvec4 args_render;   // offset 48
     uvec4 args_maps;     // offset 64
     uvec4 args_fuse;     // offset 80
-    uint stats[];        // offset 96: VW_MAX_ITERS × (pairs, culled, rendered, subdivided, multi)
+    uint level_count[VW_MAX_ITERS]; // offset 96
+    uint level_base[VW_MAX_ITERS];  // offset 352
+    uint stats[];        // offset 608: VW_MAX_ITERS × (pairs, culled, rendered, subdivided, multi)
+};
+// Why a traversal stopped with pairs left: no room in the stacks for one pair's children;
+// a level past VW_MAX_ITERS; a chunk's children past the stack (never, as chunks are sized
+// for their worst case: a bug).
+const uint VW_STUCK_ROOM = 1u;
+const uint VW_STUCK_DEPTH = 2u;
+const uint VW_STUCK_SPILL = 3u;
+
+// The chunk of pairs one traversal dispatch reads (args.comp writes it, traverse.comp reads
+// it as a uniform block): its level, first pair and count, and where its children go.
+layout(buffer_reference, std430, buffer_reference_align = 16) buffer VwStep {
+    uint level;
+    uint first;
+    uint count;
+    uint out_base;
 };
 
 const float VW_HALF_SQRT3 = 0.8660254;

@@ -1,9 +1,10 @@
 #version 460
-// One iteration of the pair-queue traversal (seed §3.3.2, Fig. 3.2; DESIGN Appendix B), one
-// thread per (scene node, view node) pair: cull (Fig. 3.4), else render when the view is
-// equivalent (Fig. 3.6) — into the render list, claiming the view node's map on first use —
-// else subdivide (Fig. 3.8) onto the next queue. A push that would not fit the queue sets
-// the overflow flag instead of dropping pairs silently.
+// One step of the pair-queue traversal (seed §3.3.2, Fig. 3.2; DESIGN Appendix B) over the
+// chunk args.comp scheduled, one thread per (scene node, view node) pair: cull (Fig. 3.4),
+// else render when the view is equivalent (Fig. 3.6) — into the render list, claiming the
+// view node's map on first use — else subdivide (Fig. 3.8) onto the next level. Chunks are
+// sized so that their children fit; a push that would not fit anyway stops the traversal
+// with an error instead of dropping pairs silently.
 #extension GL_GOOGLE_include_directive : require
 #include "megaviews.glsl"
 #extension GL_KHR_shader_subgroup_arithmetic : require
@@ -16,14 +17,21 @@ layout(constant_id = 0) const uint TEXEL = 0u;
 layout(set = 0, binding = 0) uniform usamplerBuffer scene_nodes;  // RGBA32UI
 layout(set = 0, binding = 1) uniform usamplerBuffer scene_boxes;  // RG32UI
 layout(set = 0, binding = 2) uniform usamplerBuffer view_nodes;   // RGBA32UI, 4 per node
+// This dispatch's chunk (VwStep): uniform reads, vectorized on CPU devices.
+layout(set = 0, binding = 3) uniform Step {
+    uint level;
+    uint first;
+    uint count;
+    uint out_base;
+} S;
 
 
 layout(push_constant) uniform Push {
     VwSceneNodes scene;
     VwSceneBoxes boxes;
     VwViewNodes views;
-    VwPairs queue_in;
-    VwPairs queue_out;
+    VwPairs seeds;     // level 0
+    VwPairs stack[2];  // odd levels in stack 1, even levels above 0 in stack 0
     VwRenders renders;
     VwCounters counters;
     VwWords map_index; // per view node: map slot, VW_NONE or VW_CLAIMED
@@ -32,12 +40,9 @@ layout(push_constant) uniform Push {
     uint res;
     float pixel;
     uint cull;
-    uint iter;
-    uint parity;
-    uint capacity;     // pairs per queue
+    uint capacity;     // pairs per stack
     uint map_capacity; // slots
     uint per_page;     // slots per map page
-    uint pad;
 } P;
 
 // The fields of view node i the traversal reads.
@@ -66,8 +71,7 @@ VwViewNode view_node(uint i) {
 void main() {
     VwCounters c = P.counters;
     uint k = vw_flat_index(64u);
-    uint count = c.queue_count[P.parity];
-    bool live = k < count;
+    bool live = k < S.count;
     // Decision of this thread's pair: 0 none, 1 culled, 2 rendered, 3 subdivided.
     uint what = 0u;
     uvec2 pair = uvec2(0u);
@@ -77,7 +81,8 @@ void main() {
     uint first = 0u;
     bool scene_first = false;
     if (live) {
-        pair = P.queue_in.p[k];
+        VwPairs queue_in = S.level == 0u ? P.seeds : P.stack[S.level & 1u];
+        pair = queue_in.p[S.first + k];
         vec3 sc;
         float sr, sside;
         uint slevel, smask;
@@ -151,19 +156,19 @@ void main() {
     uint r_base = 0u, q_base = 0u;
     if (subgroupElect()) {
         if (r_total != 0u) r_base = atomicAdd(c.render_count, r_total);
-        if (q_total != 0u) q_base = atomicAdd(c.queue_count[1u - P.parity], q_total);
+        if (q_total != 0u) q_base = atomicAdd(c.level_count[S.level + 1u], q_total);
     }
     r_base = subgroupBroadcastFirst(r_base);
     q_base = subgroupBroadcastFirst(q_base);
     if (what == 2u) P.renders.r[r_base + r_off] = render;
     if (what == 3u) {
-        uint base = q_base + q_off;
+        uint base = S.out_base + q_base + q_off;
         if (base + child_n > P.capacity || base + child_n < base) {
-            atomicExchange(c.overflow, 1u);
-            atomicMin(c.overflow_iter, P.iter);
+            atomicExchange(c.stuck, VW_STUCK_SPILL);
         } else {
+            VwPairs queue_out = P.stack[(S.level + 1u) & 1u];
             for (uint r = 0u; r < child_n; r++) {
-                P.queue_out.p[base + r] = scene_first ? uvec2(first + r, pair.y) : uvec2(pair.x, first + r);
+                queue_out.p[base + r] = scene_first ? uvec2(first + r, pair.y) : uvec2(pair.x, first + r);
             }
         }
     }
@@ -172,7 +177,7 @@ void main() {
     uint n_sub = subgroupAdd(what == 3u ? 1u : 0u);
     uint n_multi = subgroupAdd(multi ? 1u : 0u);
     if (subgroupElect() && n_pairs != 0u) {
-        uint at = min(P.iter, VW_MAX_ITERS - 1u) * 5u;
+        uint at = S.level * 5u;
         atomicAdd(c.stats[at + 0u], n_pairs);
         if (n_culled != 0u) atomicAdd(c.stats[at + 1u], n_culled);
         if (r_total != 0u) atomicAdd(c.stats[at + 2u], r_total);

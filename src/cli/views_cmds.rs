@@ -62,8 +62,8 @@ pub struct SceneArgs {
     /// The light that places the VPL distributions.
     #[command(flatten)]
     pub light: super::gi_cmds::LightArgs,
-    /// Pair queue memory in MiB (two ping-pong queues and the render list); a frame that
-    /// would overflow it runs in several passes.
+    /// Pair queue memory in MiB (two pair stacks and the render list); a frame whose levels
+    /// do not fit is traversed in more, smaller chunks.
     #[arg(long, default_value_t = 512)]
     pub max_queue_mb: u64,
     /// Memory for the view nodes' maps in MiB.
@@ -275,14 +275,13 @@ pub fn views_cmd(a: &ViewsArgs) -> Result<()> {
     let mut frame = run_method(&ctx, &pass, &builder, &gs, &views, &opts, a.method.method())?;
     let total: f64 = frame.stages.iter().map(|s| s.1).sum();
     println!(
-        "{} views, {} scene nodes ({} leaves), {}: {total:.1} ms, {} pairs, {} pass(es) ({} pairs redone after overflows), {} maps",
+        "{} views, {} scene nodes ({} leaves), {}: {total:.1} ms, {} pairs, {} traversal steps, {} maps",
         views.len(),
         scene.nodes.len(),
         scene.leaves.len(),
         a.method.method().name(),
         frame.iterations.iter().map(|k| k.pairs).sum::<u64>(),
-        frame.passes,
-        frame.redone_pairs,
+        frame.steps,
         frame.maps_used
     );
     if a.timings {
@@ -402,7 +401,7 @@ pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
     let mut series: Vec<Vec<Point>> = vec![Vec::new(), Vec::new(), Vec::new()];
     let mut rows = Vec::new();
     println!(
-        "{:>8} {:>12} {:>12} {:>12} {:>9} {:>9}  MegaViews stages (ms): hierarchy / traversal / push / fusion, passes, pairs",
+        "{:>8} {:>12} {:>12} {:>12} {:>9} {:>9}  MegaViews stages (ms): hierarchy / traversal / push / fusion, steps, pairs",
         "views", "MegaViews", "ManyLoDs", "brute", "ML/MV", "BF/MV"
     );
     for &n in &counts {
@@ -431,8 +430,7 @@ pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
                 if m == Method::MegaViews {
                     detail = serde_json::json!({
                         "stages_ms": frame.stages.iter().map(|(s, t)| (s.clone(), *t)).collect::<std::collections::BTreeMap<_, _>>(),
-                        "passes": frame.passes,
-                        "redone_pairs": frame.redone_pairs,
+                        "steps": frame.steps,
                         "maps": frame.maps_used,
                         "pairs": frame.iterations.iter().map(|c| c.pairs).sum::<u64>(),
                         "pairs_per_iteration": frame.iterations.iter().map(|c| c.pairs).collect::<Vec<_>>(),
@@ -471,7 +469,7 @@ pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
             st["traversal"].as_f64().unwrap_or(0.0),
             st["push"].as_f64().unwrap_or(0.0),
             st["fusion"].as_f64().unwrap_or(0.0),
-            detail["passes"],
+            detail["steps"],
             detail["pairs"]
         );
         rows.push(serde_json::json!({

@@ -5,13 +5,16 @@
 //! limit. Each decision is the CPU reference's op for op ([`super::exact`]), so on small
 //! problems the GPU maps and pair counts equal [`super::megaviews`]'s exactly.
 //!
-//! Memory bound (seed §3.6): the two ping-pong queues and the render list have a fixed
-//! capacity. A push that does not fit sets an overflow flag; the pass stops after that
-//! iteration, whose input queue is still intact, and the host splits that queue into chunks
-//! that are traversed in further passes. Pairs are independent and depth writes are min
-//! operations, so the maps are identical to a single pass — never a silent drop. Only this
-//! overflow path reads anything back inside a frame: otherwise the traversal, the push and
-//! the fusion are one submission (which callers can extend: [`MegaViewsGpu::record`]).
+//! Memory bound (seed §3.6): the two pair stacks and the render list have a fixed capacity.
+//! The GPU schedules its own traversal (glsl/megaviews/args.comp): each step traverses a
+//! chunk of the deepest level with pending pairs, no larger than the room its children need,
+//! so nothing overflows and nothing is redone. When every level fits, each level is one
+//! chunk (the seed's breadth-first ping-pong); a larger frame goes depth first in more
+//! chunks. Pairs are independent and depth writes are min operations, so the maps and the
+//! pair counts per level are identical either way — never a silent drop. The traversal, the
+//! push and the fusion are one submission (which callers can extend:
+//! [`MegaViewsGpu::record`]); only a frame that needs more chunks than were recorded runs
+//! further submissions of chunks, and nothing but the counters is read back.
 
 use std::time::Instant;
 
@@ -33,12 +36,25 @@ use super::view_tree::{View, ViewTree};
 
 /// Iterations the counters have room for (`VW_MAX_ITERS` in glsl/include/megaviews.glsl).
 pub const MAX_ITERS: u32 = 64;
-/// Byte offset of the per-iteration statistics in the counters (`VwCounters`).
-const STATS_OFFSET: u64 = 96;
+/// Byte offsets in the counters (`VwCounters`): the pending pairs per level, then the
+/// per-level statistics.
+const LEVELS_OFFSET: u64 = 96;
+const LEVELS_WORD: usize = LEVELS_OFFSET as usize / 4;
+const STATS_OFFSET: u64 = LEVELS_OFFSET + 2 * MAX_ITERS as u64 * 4;
 const STATS_WORD: usize = STATS_OFFSET as usize / 4;
 const COUNTERS_BYTES: u64 = STATS_OFFSET + MAX_ITERS as u64 * 5 * 4;
-/// Bytes of queue memory per pair of capacity: two ping-pong queues (8 B each) and the
-/// render list (16 B).
+/// Words of `VwCounters` the host reads.
+const STUCK_WORD: usize = 2;
+const STEPS_WORD: usize = 1;
+const MAP_COUNT_WORD: usize = 5;
+const MAP_OVERFLOW_WORD: usize = 6;
+/// `VwCounters::stuck` values (VW_STUCK_* in glsl/include/megaviews.glsl).
+const STUCK_ROOM: u32 = 1;
+const STUCK_DEPTH: u32 = 2;
+/// Steps recorded past the levels a traversal can reach, for chunked levels.
+const FIRST_EXTRA_STEPS: u32 = 16;
+/// Bytes of queue memory per pair of capacity: two pair stacks (8 B each) and the render
+/// list (16 B).
 pub const BYTES_PER_PAIR: u64 = 32;
 const GROUP: u32 = 64;
 
@@ -398,7 +414,7 @@ pub struct GpuOptions {
     pub res: u32,
     pub pixel: f32,
     pub cull: bool,
-    /// Pair queue memory (two queues and the render list).
+    /// Pair queue memory (two pair stacks and the render list).
     pub max_queue_bytes: u64,
     /// Map memory (slots × all mip levels), in pages of at most the device's largest
     /// allocation.
@@ -444,15 +460,14 @@ pub struct GpuFrame {
     pub map_index: Buffer,
     pub maps_used: u32,
     pub iterations: Vec<IterationCounts>,
-    /// Traversal passes (1 unless the queue overflowed).
-    pub passes: u32,
-    /// Pairs the overflowed iterations processed before their split: work done twice.
-    pub redone_pairs: u64,
-    /// The push and the fusion ran again after the recorded submission (the queue
-    /// overflowed): work recorded after [`MegaViewsGpu::record`] that reads the fused maps
-    /// read unfinished ones and must run again.
+    /// Traversal steps: one per level when every level fits the pair stacks, more when
+    /// levels are traversed in chunks.
+    pub steps: u32,
+    /// The push and the fusion ran again after the recorded submission (the traversal
+    /// needed more chunks than were recorded): work recorded after [`MegaViewsGpu::record`]
+    /// that reads the fused maps read unfinished ones and must run again.
     pub rewritten: bool,
-    /// (stage, ms) in order: GPU time, plus the host's wall time of any overflow passes.
+    /// (stage, ms) in order: GPU time, plus the host's wall time of any further chunks.
     pub stages: Vec<(String, f64)>,
     pub memory: MemoryReport,
     pub res: u32,
@@ -462,19 +477,21 @@ pub struct GpuFrame {
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 struct ArgsPush {
     counters: u64,
+    step: u64,
     /// The GPU's view count (0: `views` is the count).
     count: u64,
     mode: u32,
-    parity: u32,
-    pad: u32,
+    /// Pairs per stack.
+    capacity: u32,
     views: u32,
+    pad: u32,
 }
 
 /// What glsl/megaviews/args.comp computes.
 #[derive(Clone, Copy)]
 enum ArgsMode {
-    /// The traversal of queue `parity`.
-    Traverse(u32),
+    /// Schedules the next traversal chunk.
+    Traverse,
     Splat,
     Push,
     Fuse,
@@ -488,8 +505,10 @@ struct TraversePush {
     scene: u64,
     boxes: u64,
     views: u64,
-    queue_in: u64,
-    queue_out: u64,
+    /// Level 0's pairs.
+    seeds: u64,
+    /// Odd levels in stack 1, even levels above 0 in stack 0.
+    stacks: [u64; 2],
     renders: u64,
     counters: u64,
     map_index: u64,
@@ -499,8 +518,6 @@ struct TraversePush {
     res: u32,
     pixel: f32,
     cull: u32,
-    iter: u32,
-    parity: u32,
     capacity: u32,
     map_capacity: u32,
     per_page: u32,
@@ -641,7 +658,7 @@ pub struct MegaViewsGpu {
     /// The traversal reading scene nodes and boxes (TEXEL bit 0) and view nodes (bit 1) as
     /// texels or by address.
     traverse: [ComputePipeline; 4],
-    /// Its set: the scene's node and box views, the view nodes' view.
+    /// Its set: the scene's node and box views, the view nodes' view, the frame's step.
     scene_layout: DescriptorSetLayout,
     /// Bound when a scene has no texel views (views first: destroyed before their buffer).
     no_texels: (TexelView, TexelView, Buffer),
@@ -652,14 +669,17 @@ pub struct MegaViewsGpu {
 }
 
 struct Queues {
-    queues: [Buffer; 2],
+    /// Level 0 (MegaViews: the root pair; ManyLoDs: the root with every view).
+    seeds: Buffer,
+    stacks: [Buffer; 2],
     renders: Buffer,
     counters: Buffer,
+    /// The scheduled chunk (`VwStep`), which the traversal reads as a uniform block.
+    step: Buffer,
 }
 
 /// A MegaViews or ManyLoDs frame between [`MegaViewsGpu::prepare`] and
-/// [`MegaViewsGpu::finish`]: its buffers, the push constants of its passes, the seeds the
-/// host still has to traverse (ManyLoDs chunks after the first) and its GPU timer.
+/// [`MegaViewsGpu::finish`]: its buffers, the push constants of its passes and its GPU timer.
 pub struct PendingFrame {
     q: Queues,
     /// The traversal's set (the scene's and the view nodes' texel views, or stand-ins) and
@@ -670,14 +690,13 @@ pub struct PendingFrame {
     mip_flags: Buffer,
     maps: MapPages,
     fused: Buffer,
-    /// Every field but the queues, the iteration and the parity.
     traverse: TraversePush,
     fuse: FusePush,
     seed_count: u32,
-    /// The first pass's seeds when small enough to be written in the command buffer (else
-    /// uploaded by `prepare`).
-    first_seed: Vec<[u32; 2]>,
-    work: Vec<(Vec<[u32; 2]>, u32)>,
+    /// The seeds when small enough to be written in the command buffer (else uploaded by
+    /// `prepare`).
+    inline_seeds: Vec<[u32; 2]>,
+    /// Levels a traversal can reach: the steps recorded at first are a few more.
     iterations_max: u32,
     timer: GpuTimer,
     recorded: bool,
@@ -712,6 +731,7 @@ impl MegaViewsGpu {
                 (0, vk::DescriptorType::UNIFORM_TEXEL_BUFFER),
                 (1, vk::DescriptorType::UNIFORM_TEXEL_BUFFER),
                 (2, vk::DescriptorType::UNIFORM_TEXEL_BUFFER),
+                (3, vk::DescriptorType::UNIFORM_BUFFER),
             ],
             vk::ShaderStageFlags::COMPUTE,
         )?;
@@ -762,41 +782,49 @@ impl MegaViewsGpu {
     }
 
     fn args(&self, ctx: &GpuContext, cmd: vk::CommandBuffer, q: &Queues, mode: ArgsMode, f: &PendingFrame) {
-        let (mode, parity) = match mode {
-            ArgsMode::Traverse(parity) => (0, parity),
-            ArgsMode::Splat => (1, 0),
-            ArgsMode::Push => (2, 0),
-            ArgsMode::Fuse => (3, 0),
-            ArgsMode::NoRootWithoutViews => (4, 0),
+        let mode = match mode {
+            ArgsMode::Traverse => 0,
+            ArgsMode::Splat => 1,
+            ArgsMode::Push => 2,
+            ArgsMode::Fuse => 3,
+            ArgsMode::NoRootWithoutViews => 4,
         };
         self.args.bind(cmd, &[]);
         self.args.layout.push(
             cmd,
             &ArgsPush {
                 counters: addr(&q.counters),
+                step: addr(&q.step),
                 count: f.fuse.count,
                 mode,
-                parity,
-                pad: 0,
+                capacity: f.traverse.capacity,
                 views: f.fuse.views,
+                pad: 0,
             },
         );
         unsafe { ctx.device().cmd_dispatch(cmd, 1, 1, 1) };
         barrier(ctx.device(), cmd, RW, RW);
     }
 
-    /// Resets the per-pass counters (not the map count) and seeds queue 0 with `seed` pairs:
-    /// written here when `pairs` is given, else already uploaded there.
-    fn reset(&self, ctx: &GpuContext, cmd: vk::CommandBuffer, q: &Queues, seed: u32, pairs: Option<&[[u32; 2]]>) {
+    /// Resets the counters and the map index, and makes the `seed` pairs level 0: written
+    /// here when `pairs` is given, else already uploaded.
+    fn reset(&self, ctx: &GpuContext, cmd: vk::CommandBuffer, f: &PendingFrame) {
         let dev = ctx.device();
+        let q = &f.q;
         barrier(dev, cmd, Scope::ALL, Scope::TRANSFER_WRITE);
-        let head = [seed, 0u32, 0, 0, u32::MAX];
         unsafe {
-            if let Some(p) = pairs {
-                dev.cmd_update_buffer(cmd, q.queues[0].raw, 0, bytemuck::cast_slice(p));
+            dev.cmd_fill_buffer(cmd, f.map_index.raw, 0, vk::WHOLE_SIZE, u32::MAX);
+            dev.cmd_fill_buffer(cmd, f.mip_flags.raw, 0, vk::WHOLE_SIZE, 0);
+            dev.cmd_fill_buffer(cmd, q.counters.raw, 0, vk::WHOLE_SIZE, 0);
+            if !f.inline_seeds.is_empty() {
+                dev.cmd_update_buffer(cmd, q.seeds.raw, 0, bytemuck::cast_slice(&f.inline_seeds));
             }
-            dev.cmd_update_buffer(cmd, q.counters.raw, 0, bytemuck::cast_slice(&head));
-            dev.cmd_fill_buffer(cmd, q.counters.raw, STATS_OFFSET, COUNTERS_BYTES - STATS_OFFSET, 0);
+        }
+        barrier(dev, cmd, Scope::TRANSFER_WRITE, Scope::TRANSFER_WRITE);
+        unsafe {
+            // No chunk scheduled yet (level VW_NONE); level 0 holds the seeds.
+            dev.cmd_update_buffer(cmd, q.counters.raw, 0, bytemuck::bytes_of(&u32::MAX));
+            dev.cmd_update_buffer(cmd, q.counters.raw, LEVELS_OFFSET, bytemuck::bytes_of(&f.seed_count));
         }
         barrier(dev, cmd, Scope::TRANSFER_WRITE, RW);
     }
@@ -844,13 +872,40 @@ impl MegaViewsGpu {
             .node_capacity
             .min((opts.max_map_bytes / (4 * texels)).min(u32::MAX as u64) as u32)
             .max(1);
+        let iterations_max = scene.levels + views.depth + 2;
+        if iterations_max > MAX_ITERS {
+            return Err(GpuError::Invalid(format!(
+                "{iterations_max} traversal iterations exceed {MAX_ITERS}"
+            )));
+        }
+        // Seeds (level 0): (root, root) for MegaViews, (root, view i) for ManyLoDs.
+        let seeds: Vec<[u32; 2]> = match method {
+            Method::MegaViews => vec![[0, 0]],
+            Method::ManyLods => {
+                if views.count != 0 {
+                    return Err(GpuError::Invalid(
+                        "ManyLoDs needs a view count known to the host".into(),
+                    ));
+                }
+                (0..views.views).map(|i| [0, i]).collect()
+            }
+            Method::BruteForce => return Err(GpuError::Invalid("brute force has its own entry point".into())),
+        };
         let mut q = Queues {
-            queues: [
-                storage(ctx, "megaviews queue 0", 8 * capacity as u64)?,
-                storage(ctx, "megaviews queue 1", 8 * capacity as u64)?,
+            seeds: storage(ctx, "megaviews seeds", 8 * seeds.len() as u64)?,
+            stacks: [
+                storage(ctx, "megaviews pair stack 0", 8 * capacity as u64)?,
+                storage(ctx, "megaviews pair stack 1", 8 * capacity as u64)?,
             ],
             renders: storage(ctx, "megaviews render list", 16 * capacity as u64)?,
             counters: storage(ctx, "megaviews counters", COUNTERS_BYTES)?,
+            step: Buffer::new(
+                ctx,
+                "megaviews step",
+                16,
+                vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::UNIFORM_BUFFER,
+                MemoryLocation::GpuOnly,
+            )?,
         };
         let map_index = storage(ctx, "megaviews map index", 4 * views.node_capacity as u64)?;
         // Most maps get no multi-pixel splat: the push skips them.
@@ -864,35 +919,10 @@ impl MegaViewsGpu {
         )?;
         let level0 = 2 * (res * res) as u64;
         let fused = fused_buffer(ctx, "megaviews fused maps", level0, views.views)?;
-        let iterations_max = scene.levels + views.depth + 2;
-        if iterations_max > MAX_ITERS {
-            return Err(GpuError::Invalid(format!(
-                "{iterations_max} traversal iterations exceed {MAX_ITERS}"
-            )));
-        }
-        // Seeds: (root, root) for MegaViews, (root, view i) for ManyLoDs, in chunks that fit.
-        let mut work: Vec<(Vec<[u32; 2]>, u32)> = match method {
-            Method::MegaViews => vec![(vec![[0, 0]], 0)],
-            Method::ManyLods => {
-                if views.count != 0 {
-                    return Err(GpuError::Invalid(
-                        "ManyLoDs needs a view count known to the host".into(),
-                    ));
-                }
-                let seeds: Vec<[u32; 2]> = (0..views.views).map(|i| [0, i]).collect();
-                seeds
-                    .chunks((capacity / 8) as usize)
-                    .rev()
-                    .map(|c| (c.to_vec(), 0))
-                    .collect()
-            }
-            Method::BruteForce => return Err(GpuError::Invalid("brute force has its own entry point".into())),
-        };
-        let first_seed = work.pop().map_or_else(Vec::new, |w| w.0);
         // Larger seeds than a command's inline update go through an upload before the frame.
-        let inline = first_seed.len() * 8 <= 65536;
+        let inline = seeds.len() * 8 <= 65536;
         if !inline {
-            ctx.upload(&mut q.queues[0], 0, &first_seed)?;
+            ctx.upload(&mut q.seeds, 0, &seeds)?;
         }
         let fuse_mode = match method {
             Method::ManyLods => 2,
@@ -904,8 +934,8 @@ impl MegaViewsGpu {
                 scene: addr(&scene.nodes),
                 boxes: addr(&scene.boxes),
                 views: views.nodes,
-                queue_in: 0,
-                queue_out: 0,
+                seeds: addr(&q.seeds),
+                stacks: [addr(&q.stacks[0]), addr(&q.stacks[1])],
                 renders: addr(&q.renders),
                 counters: addr(&q.counters),
                 map_index: addr(&map_index),
@@ -914,8 +944,6 @@ impl MegaViewsGpu {
                 res,
                 pixel: opts.pixel,
                 cull: opts.cull as u32,
-                iter: 0,
-                parity: 0,
                 capacity,
                 map_capacity,
                 per_page: maps.per_page,
@@ -937,9 +965,8 @@ impl MegaViewsGpu {
                 map_capacity,
                 per_page: maps.per_page,
             },
-            seed_count: first_seed.len() as u32,
-            first_seed: if inline { first_seed } else { Vec::new() },
-            work,
+            seed_count: seeds.len() as u32,
+            inline_seeds: if inline { seeds } else { Vec::new() },
             iterations_max,
             timer: GpuTimer::new(ctx, 3)?,
             recorded: false,
@@ -959,7 +986,12 @@ impl MegaViewsGpu {
                 DescriptorSet::new(
                     ctx,
                     &self.scene_layout,
-                    &[Binding::Texel(n), Binding::Texel(b), Binding::Texel(v)],
+                    &[
+                        Binding::Texel(n),
+                        Binding::Texel(b),
+                        Binding::Texel(v),
+                        Binding::Buffer(&q.step),
+                    ],
                 )?
             },
             texels: scene.texels.is_some() as u32 | (views.node_texels.is_some() as u32) << 1,
@@ -972,50 +1004,36 @@ impl MegaViewsGpu {
         })
     }
 
-    /// Records the frame's first traversal pass, the push and the fusion into `cmd`, each a
-    /// timed span, every dispatch sized by the GPU's counters. After an overflow the push and
-    /// the fusion dispatch nothing, and [`Self::finish`] completes the frame.
+    /// Records the frame's traversal steps, the push and the fusion into `cmd`, each a timed
+    /// span, every dispatch sized by the GPU's counters. If the traversal needs more steps
+    /// than recorded, the push and the fusion dispatch nothing and [`Self::finish`] completes
+    /// the frame.
     pub fn record(&self, ctx: &GpuContext, cmd: vk::CommandBuffer, f: &mut PendingFrame) -> GpuResult<()> {
         if f.recorded {
             return Err(GpuError::Invalid("a MegaViews frame is recorded once".into()));
         }
         f.recorded = true;
-        let dev = ctx.device();
-        barrier(dev, cmd, Scope::ALL, Scope::TRANSFER_WRITE);
-        unsafe {
-            dev.cmd_fill_buffer(cmd, f.map_index.raw, 0, vk::WHOLE_SIZE, u32::MAX);
-            dev.cmd_fill_buffer(cmd, f.mip_flags.raw, 0, vk::WHOLE_SIZE, 0);
-            dev.cmd_fill_buffer(cmd, f.q.counters.raw, 0, vk::WHOLE_SIZE, 0);
-        }
         let t = f.timer.begin(cmd, "traversal")?;
-        let inline = (!f.first_seed.is_empty()).then_some(f.first_seed.as_slice());
-        self.reset(ctx, cmd, &f.q, f.seed_count, inline);
+        self.reset(ctx, cmd, f);
         if f.fuse.count != 0 {
             self.args(ctx, cmd, &f.q, ArgsMode::NoRootWithoutViews, f);
         }
-        self.record_iterations(ctx, cmd, f, 0);
+        // One step per level when every level fits; a few more for chunked levels, so that a
+        // frame slightly over the stacks' capacity still needs one submission.
+        self.record_steps(ctx, cmd, f, f.iterations_max + FIRST_EXTRA_STEPS);
         f.timer.end(cmd, t);
         self.record_push_and_fusion(ctx, cmd, f)
     }
 
-    /// The traversal iterations `iter0..` of one pass, over the seeded queue 0.
-    fn record_iterations(&self, ctx: &GpuContext, cmd: vk::CommandBuffer, f: &PendingFrame, iter0: u32) {
+    /// `steps` traversal steps: schedule a chunk, traverse it, splat its renderings. Steps
+    /// past the end of the traversal dispatch nothing.
+    fn record_steps(&self, ctx: &GpuContext, cmd: vk::CommandBuffer, f: &PendingFrame, steps: u32) {
         let dev = ctx.device();
-        for it in iter0..f.iterations_max {
-            let parity = (it - iter0) & 1;
-            self.args(ctx, cmd, &f.q, ArgsMode::Traverse(parity), f);
-            let traverse = &self.traverse[f.texels as usize];
+        let traverse = &self.traverse[f.texels as usize];
+        for _ in 0..steps {
+            self.args(ctx, cmd, &f.q, ArgsMode::Traverse, f);
             traverse.bind(cmd, &[f.scene_set.raw]);
-            traverse.layout.push(
-                cmd,
-                &TraversePush {
-                    queue_in: addr(&f.q.queues[parity as usize]),
-                    queue_out: addr(&f.q.queues[1 - parity as usize]),
-                    iter: it,
-                    parity,
-                    ..f.traverse
-                },
-            );
+            traverse.layout.push(cmd, &f.traverse);
             unsafe { dev.cmd_dispatch_indirect(cmd, f.q.counters.raw, 32) };
             barrier(dev, cmd, RW, RW);
             self.args(ctx, cmd, &f.q, ArgsMode::Splat, f);
@@ -1039,8 +1057,8 @@ impl MegaViewsGpu {
         }
     }
 
-    /// The push over the allocated maps and the fusion, as timed spans; both empty when the
-    /// last pass overflowed.
+    /// The push over the allocated maps and the fusion, as timed spans; both empty while
+    /// pairs are pending.
     fn record_push_and_fusion(&self, ctx: &GpuContext, cmd: vk::CommandBuffer, f: &mut PendingFrame) -> GpuResult<()> {
         let dev = ctx.device();
         let t = f.timer.begin(cmd, "push")?;
@@ -1072,10 +1090,9 @@ impl MegaViewsGpu {
         Ok(())
     }
 
-    /// After the recorded submission: reads the counters (iteration statistics, overflow);
-    /// when the queue overflowed, traverses the rest in further passes (the overflowed
-    /// iteration's input queue split into chunks, seed §3.6) and runs the push and the
-    /// fusion again ([`GpuFrame::rewritten`]).
+    /// After the recorded submission: reads the counters (statistics per level, errors);
+    /// while pairs are pending (more chunks than recorded), records and runs more steps, then
+    /// the push and the fusion again ([`GpuFrame::rewritten`]).
     pub fn finish(&self, ctx: &GpuContext, mut f: PendingFrame) -> GpuResult<GpuFrame> {
         if !f.recorded {
             return Err(GpuError::Invalid(
@@ -1090,59 +1107,52 @@ impl MegaViewsGpu {
             ("fusion".to_string(), span("fusion")),
         ];
         let map_capacity = f.fuse.map_capacity;
-        let capacity = f.traverse.capacity;
-        let mut counts: Vec<IterationCounts> = Vec::new();
-        let mut passes = 1u32;
-        let mut redone_pairs = 0u64;
-        let mut iter0 = 0u32;
         let host_started = Instant::now();
-        let mut c: Vec<u32> = ctx.readback(&mut f.q.counters, 0, (COUNTERS_BYTES / 4) as usize)?;
-        loop {
-            let (overflow, overflow_iter, map_overflow) = (c[3], c[4], c[6]);
-            if map_overflow != 0 {
+        let mut more = f.iterations_max.max(64);
+        let mut rewritten = false;
+        let c = loop {
+            let c: Vec<u32> = ctx.readback(&mut f.q.counters, 0, (COUNTERS_BYTES / 4) as usize)?;
+            if c[MAP_OVERFLOW_WORD] != 0 {
                 return Err(GpuError::Invalid(format!(
                     "the view nodes that receive renderings need more than {map_capacity} maps ({} bytes each, {} MiB allowed): raise the map memory (--max-map-mb) or use fewer views",
                     4 * f.fuse.texels,
                     f.max_map_bytes >> 20
                 )));
             }
-            let keep_until = if overflow != 0 { overflow_iter } else { f.iterations_max };
-            if overflow != 0 {
-                redone_pairs += c[STATS_WORD + 5 * overflow_iter as usize] as u64;
-            }
-            for it in iter0..keep_until {
-                let s = &c[STATS_WORD + 5 * it as usize..STATS_WORD + 5 + 5 * it as usize];
-                if counts.len() <= it as usize {
-                    counts.resize(it as usize + 1, IterationCounts::default());
+            let pending: u64 = c[LEVELS_WORD..LEVELS_WORD + MAX_ITERS as usize]
+                .iter()
+                .map(|&n| n as u64)
+                .sum();
+            match c[STUCK_WORD] {
+                0 => {}
+                STUCK_ROOM => {
+                    return Err(GpuError::Invalid(format!(
+                        "the pair queue ({} bytes, {} pairs per stack) has no room left for the children of the traversal's {pending} pending pairs: raise --max-queue-mb",
+                        f.memory.pair_queue, f.traverse.capacity
+                    )));
                 }
-                let t = &mut counts[it as usize];
-                t.pairs += s[0] as u64;
-                t.culled += s[1] as u64;
-                t.rendered += s[2] as u64;
-                t.subdivided += s[3] as u64;
-                t.multi_pixel += s[4] as u64;
-            }
-            if overflow != 0 {
-                // The overflowed iteration's input queue is intact: split it.
-                let parity = ((overflow_iter - iter0) & 1) as usize;
-                let n = c[parity] as usize;
-                let pairs: Vec<[u32; 2]> = ctx.readback(&mut f.q.queues[parity], 0, n)?;
-                for chunk in pairs.chunks((capacity / 8) as usize).rev() {
-                    f.work.push((chunk.to_vec(), overflow_iter));
+                why => {
+                    return Err(GpuError::Invalid(format!(
+                        "the MegaViews traversal stopped with {pending} pairs pending (reason {why}: {})",
+                        if why == STUCK_DEPTH {
+                            "deeper than the counters' levels"
+                        } else {
+                            "a chunk's children past its stack"
+                        }
+                    )));
                 }
             }
-            let Some((seed, i0)) = f.work.pop() else { break };
-            passes += 1;
-            iter0 = i0;
-            ctx.upload(&mut f.q.queues[0], 0, &seed)?;
+            if pending == 0 {
+                break c;
+            }
+            // More chunks than recorded: more steps, in growing batches.
+            rewritten = true;
             ctx.one_shot(|cmd| {
-                self.reset(ctx, cmd, &f.q, seed.len() as u32, None);
-                self.record_iterations(ctx, cmd, &f, iter0);
+                self.record_steps(ctx, cmd, &f, more);
                 Ok(())
             })?;
-            c = ctx.readback(&mut f.q.counters, 0, (COUNTERS_BYTES / 4) as usize)?;
-        }
-        let rewritten = passes > 1;
+            more = more.saturating_mul(2).min(4096);
+        };
         if rewritten {
             stages[0].1 += host_started.elapsed().as_secs_f64() * 1e3;
             ctx.one_shot(|cmd| self.record_push_and_fusion(ctx, cmd, &mut f))?;
@@ -1150,10 +1160,22 @@ impl MegaViewsGpu {
             stages[1].1 = spans[0].ms;
             stages[2].1 = spans[1].ms;
         }
+        let mut counts: Vec<IterationCounts> = (0..MAX_ITERS as usize)
+            .map(|l| {
+                let s = &c[STATS_WORD + 5 * l..STATS_WORD + 5 * l + 5];
+                IterationCounts {
+                    pairs: s[0] as u64,
+                    culled: s[1] as u64,
+                    rendered: s[2] as u64,
+                    subdivided: s[3] as u64,
+                    multi_pixel: s[4] as u64,
+                }
+            })
+            .collect();
         while counts.last().is_some_and(|c| c.pairs == 0) {
             counts.pop();
         }
-        let maps_used = c[5].min(map_capacity);
+        let maps_used = c[MAP_COUNT_WORD].min(map_capacity);
         Ok(GpuFrame {
             memory: MemoryReport {
                 maps: maps_used as u64 * f.fuse.texels as u64 * 4,
@@ -1164,8 +1186,7 @@ impl MegaViewsGpu {
             map_index: f.map_index,
             maps_used,
             iterations: counts,
-            passes,
-            redone_pairs,
+            steps: c[STEPS_WORD],
             rewritten,
             stages,
             res: f.traverse.res,
@@ -1285,8 +1306,7 @@ impl MegaViewsGpu {
             map_index,
             maps_used: n,
             iterations: Vec::new(),
-            passes: 1,
-            redone_pairs: 0,
+            steps: 0,
             rewritten: false,
             stages,
             res,

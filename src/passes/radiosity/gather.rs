@@ -508,9 +508,9 @@ pub struct GiImage {
     pub color: Vec<[f32; 4]>,
     /// VPLs gathered from (after the capacity cut).
     pub vpl_count: u32,
-    /// Traversal passes of the GPU MegaViews maps (more than 1 when the pair queue
-    /// overflowed); 0 when the maps came from the CPU.
-    pub map_passes: u32,
+    /// Traversal steps of the GPU MegaViews maps (one per level, more when the pair queue
+    /// splits levels into chunks); 0 when the maps came from the CPU.
+    pub map_steps: u32,
     /// GPU stage times (empty on the CPU).
     pub timings: Vec<crate::gpu::Timing>,
 }
@@ -536,7 +536,7 @@ pub fn render_cpu(
         .map(|(px, f)| composite_pixel(px, Vec3::new(f[0], f[1], f[2]), light, opts.ambient, opts.background))
         .collect();
     Ok(GiImage {
-        map_passes: 0,
+        map_steps: 0,
         width: gb.width(),
         height: gb.height(),
         indirect,

@@ -162,7 +162,7 @@ impl GatherWork {
             filtered: ctx.readback(&mut self.filtered, 0, n_px)?,
             color: ctx.readback(&mut self.color, 0, n_px)?,
             vpl_count,
-            map_passes: 0,
+            map_steps: 0,
             timings,
         })
     }
@@ -484,7 +484,7 @@ pub fn render_gi_gpu(
         }
     }
     let mut img = gw.read(ctx, vpls.count, timings)?;
-    img.map_passes = frame.passes;
+    img.map_steps = frame.steps;
     Ok(img)
 }
 
