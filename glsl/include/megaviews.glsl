@@ -19,9 +19,12 @@ layout(buffer_reference, std430, buffer_reference_align = 8) readonly buffer VwS
 // VwView, VwViewNode and their buffer references: the layouts the view-tree build writes.
 #include "megaviews_views.glsl"
 
-layout(buffer_reference, std430, buffer_reference_align = 8) buffer VwPairs { uvec2 p[]; };
-// Render list entry: view node, texel in its map, depth bits, scene node.
-layout(buffer_reference, std430, buffer_reference_align = 16) buffer VwRenders { uvec4 r[]; };
+// A (scene node, view node) pair in one 64-bit word (scene node in the low half): CPU devices
+// run each component of a vector load or store as its own lane-by-lane loop.
+layout(buffer_reference, std430, buffer_reference_align = 8) buffer VwPairs { uint64_t p[]; };
+// Render list entry: (view node, texel in its map), (depth bits, scene node), each pair in
+// one 64-bit word (as VwPairs).
+layout(buffer_reference, std430, buffer_reference_align = 16) buffer VwRenders { u64vec2 r[]; };
 layout(buffer_reference, std430, buffer_reference_align = 4) buffer VwWords { uint w[]; };
 
 // The view nodes' maps in pages (src/passes/megaviews/map_pages.rs): slot s lives in page

@@ -20,7 +20,8 @@ layout(push_constant) uniform Push {
 void main() {
     uint k = vw_flat_index(64u);
     if (k >= P.counters.render_count) return;
-    uvec4 r = P.renders.r[k];
+    u64vec2 packed = P.renders.r[k];
+    uvec4 r = uvec4(unpackUint2x32(packed.x), unpackUint2x32(packed.y));
     uint slot = P.map_index.w[r.x];
     if (slot >= P.map_capacity) return; // map overflow: reported by the counters
     VwWords page = vw_map(P.maps, P.per_page, slot);

@@ -82,7 +82,7 @@ void main() {
     bool scene_first = false;
     if (live) {
         VwPairs queue_in = S.level == 0u ? P.seeds : P.stack[S.level & 1u];
-        pair = queue_in.p[S.first + k];
+        pair = unpackUint2x32(queue_in.p[S.first + k]);
         vec3 sc;
         float sr, sside;
         uint slevel, smask;
@@ -160,7 +160,7 @@ void main() {
     }
     r_base = subgroupBroadcastFirst(r_base);
     q_base = subgroupBroadcastFirst(q_base);
-    if (what == 2u) P.renders.r[r_base + r_off] = render;
+    if (what == 2u) P.renders.r[r_base + r_off] = u64vec2(packUint2x32(render.xy), packUint2x32(render.zw));
     if (what == 3u) {
         uint base = S.out_base + q_base + q_off;
         if (base + child_n > P.capacity || base + child_n < base) {
@@ -168,7 +168,7 @@ void main() {
         } else {
             VwPairs queue_out = P.stack[(S.level + 1u) & 1u];
             for (uint r = 0u; r < child_n; r++) {
-                queue_out.p[base + r] = scene_first ? uvec2(first + r, pair.y) : uvec2(pair.x, first + r);
+                queue_out.p[base + r] = packUint2x32(scene_first ? uvec2(first + r, pair.y) : uvec2(pair.x, first + r));
             }
         }
     }
