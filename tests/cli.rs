@@ -560,6 +560,11 @@ fn views_bench_gi_particles_and_bad_input() {
         d,
         "--counts",
         "64,256",
+        // Brute force extrapolated beyond the first count, ManyLoDs measured at both.
+        "--max-baseline-s",
+        "0",
+        "--max-manylods-s",
+        "1000",
         "--json",
         json.to_str().unwrap(),
     ]);
@@ -567,6 +572,8 @@ fn views_bench_gi_particles_and_bad_input() {
     let j: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
     assert_eq!(j["rows"].as_array().unwrap().len(), 2);
     assert!(j["rows"][1]["megaviews_ms"].as_f64().unwrap() > 0.0);
+    assert_eq!(j["rows"][1]["brute_extrapolated"], true);
+    assert_eq!(j["rows"][1]["manylods_extrapolated"], false);
     assert!(json.with_extension("png").exists());
 
     let png = dir.path().join("gi.png");

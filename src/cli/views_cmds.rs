@@ -346,6 +346,10 @@ pub struct BenchViewsArgs {
     /// extrapolated linearly from the largest measured count (and marked so).
     #[arg(long, default_value_t = 600.0)]
     pub max_baseline_s: f64,
+    /// The same limit for ManyLoDs alone (default: --max-baseline-s), e.g. to measure
+    /// ManyLoDs at every count while brute force is extrapolated.
+    #[arg(long)]
+    pub max_manylods_s: Option<f64>,
     /// JSON output (the plot goes next to it as .png).
     #[arg(long, default_value = "out/bench_views.json")]
     pub json: PathBuf,
@@ -415,7 +419,11 @@ pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
             // Predict from the largest measured count; extrapolate when over budget.
             let last = series[k].iter().rev().find(|p| !p.extrapolated);
             let predicted = last.map(|p| p.ms * n as f64 / p.views as f64);
-            if k > 0 && predicted.is_some_and(|p| p > a.max_baseline_s * 1e3) {
+            let limit_s = match m {
+                Method::ManyLods => a.max_manylods_s.unwrap_or(a.max_baseline_s),
+                _ => a.max_baseline_s,
+            };
+            if k > 0 && predicted.is_some_and(|p| p > limit_s * 1e3) {
                 ms[k] = predicted.unwrap_or(0.0);
                 extrapolated[k] = true;
             } else {
