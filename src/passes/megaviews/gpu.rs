@@ -51,8 +51,13 @@ const MAP_OVERFLOW_WORD: usize = 6;
 /// `VwCounters::stuck` values (VW_STUCK_* in glsl/include/megaviews.glsl).
 const STUCK_ROOM: u32 = 1;
 const STUCK_DEPTH: u32 = 2;
-/// Steps recorded past the levels a traversal can reach, for chunked levels.
-const FIRST_EXTRA_STEPS: u32 = 16;
+/// Steps a frame records past the levels its traversal can reach, for levels traversed in
+/// chunks. Chunks grow with the pairs, which grow with the views (Sponza, spot VPLs, the
+/// default queue: 71 steps at 4K views, 161 at 16K); a frame that needs still more runs them
+/// in further submissions. Steps past the end dispatch nothing.
+fn first_extra_steps(views: u32) -> u32 {
+    (views / 64).clamp(16, 4096)
+}
 /// Bytes of queue memory per pair of capacity: two pair stacks (8 B each) and the render
 /// list (16 B).
 pub const BYTES_PER_PAIR: u64 = 32;
@@ -806,8 +811,8 @@ impl MegaViewsGpu {
         barrier(ctx.device(), cmd, RW, RW);
     }
 
-    /// Resets the counters and the map index, and makes the `seed` pairs level 0: written
-    /// here when `pairs` is given, else already uploaded.
+    /// Resets the counters, the map index and the mip flags, and makes the frame's seeds
+    /// level 0 (written here when small, else uploaded by `prepare`).
     fn reset(&self, ctx: &GpuContext, cmd: vk::CommandBuffer, f: &PendingFrame) {
         let dev = ctx.device();
         let q = &f.q;
@@ -1018,9 +1023,9 @@ impl MegaViewsGpu {
         if f.fuse.count != 0 {
             self.args(ctx, cmd, &f.q, ArgsMode::NoRootWithoutViews, f);
         }
-        // One step per level when every level fits; a few more for chunked levels, so that a
-        // frame slightly over the stacks' capacity still needs one submission.
-        self.record_steps(ctx, cmd, f, f.iterations_max + FIRST_EXTRA_STEPS);
+        // One step per level when every level fits; more for chunked levels, so that most
+        // frames need one submission.
+        self.record_steps(ctx, cmd, f, f.iterations_max + first_extra_steps(f.fuse.views));
         f.timer.end(cmd, t);
         self.record_push_and_fusion(ctx, cmd, f)
     }

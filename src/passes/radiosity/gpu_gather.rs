@@ -473,7 +473,7 @@ pub fn render_gi_gpu(
         );
     }
     if frame.rewritten {
-        // The queue overflowed: the gathering read unfinished maps.
+        // The traversal needed more steps than recorded: the gathering read unfinished maps.
         let mut again = GpuTimer::new(ctx, 3)?;
         ctx.one_shot(|cmd| pass.record_gather(ctx, cmd, &mut gw, &mut again))?;
         let redone = again.results()?;
