@@ -51,6 +51,7 @@ const MAP_OVERFLOW_WORD: usize = 6;
 /// `VwCounters::stuck` values (VW_STUCK_* in glsl/include/megaviews.glsl).
 const STUCK_ROOM: u32 = 1;
 const STUCK_DEPTH: u32 = 2;
+const STUCK_SPILL: u32 = 3;
 /// Steps a frame records past the levels its traversal can reach, for levels traversed in
 /// chunks. Chunks grow with the pairs, which grow with the views (Sponza, spot VPLs, the
 /// default queue: 71 steps at 4K views, 161 at 16K); a frame that needs still more runs them
@@ -701,7 +702,8 @@ pub struct PendingFrame {
     /// The seeds when small enough to be written in the command buffer (else uploaded by
     /// `prepare`).
     inline_seeds: Vec<[u32; 2]>,
-    /// Levels a traversal can reach: the steps recorded at first are a few more.
+    /// Levels a traversal can reach (the steps a frame records at first are more: see
+    /// `first_extra_steps`).
     iterations_max: u32,
     timer: GpuTimer,
     recorded: bool,
@@ -1137,13 +1139,13 @@ impl MegaViewsGpu {
                     )));
                 }
                 why => {
+                    let reason = match why {
+                        STUCK_DEPTH => "deeper than the counters' levels",
+                        STUCK_SPILL => "a chunk's children past its stack",
+                        _ => "unknown",
+                    };
                     return Err(GpuError::Invalid(format!(
-                        "the MegaViews traversal stopped with {pending} pairs pending (reason {why}: {})",
-                        if why == STUCK_DEPTH {
-                            "deeper than the counters' levels"
-                        } else {
-                            "a chunk's children past its stack"
-                        }
+                        "the MegaViews traversal stopped with {pending} pairs pending (reason {why}: {reason})"
                     )));
                 }
             }
