@@ -7,6 +7,8 @@
 
 const uint VW_NONE = 0xFFFFFFFFu;
 const uint VW_CLAIMED = 0xFFFFFFFEu;
+// Map index bit of a slot claimed in the current traversal step (map slots stay below it).
+const uint VW_FRESH = 0x80000000u;
 const uint VW_EMPTY_BITS = 0x7F800000u; // +inf: an empty texel
 const uint VW_MAX_ITERS = 64u;
 

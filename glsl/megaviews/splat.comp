@@ -1,6 +1,7 @@
 #version 460
-// Writes the iteration's render list into the view nodes' maps: 32-bit depth by atomicMin on
-// the float bits (they order like the values for non-negative floats).
+// Writes the step's render list (the renderings of maps claimed in the step) into the view
+// nodes' maps: 32-bit depth by atomicMin on the float bits (they order like the values for
+// non-negative floats). Clears the claimed slots' VW_FRESH bit, so later steps render directly.
 #extension GL_GOOGLE_include_directive : require
 #include "megaviews.glsl"
 layout(local_size_x = 64) in;
@@ -22,8 +23,10 @@ void main() {
     if (k >= P.counters.render_count) return;
     u64vec2 packed = P.renders.r[k];
     uvec4 r = uvec4(unpackUint2x32(packed.x), unpackUint2x32(packed.y));
-    uint slot = P.map_index.w[r.x];
-    if (slot >= P.map_capacity) return; // map overflow: reported by the counters
+    uint w = P.map_index.w[r.x];
+    if (w >= VW_CLAIMED) return; // map overflow: reported by the counters
+    uint slot = w & ~VW_FRESH;
+    if (w != slot) atomicAnd(P.map_index.w[r.x], ~VW_FRESH);
     VwWords page = vw_map(P.maps, P.per_page, slot);
     atomicMin(page.w[vw_map_word(P.per_page, P.texels, slot, r.y)], r.z);
     if (r.y >= P.level0) P.mip_flags.w[slot] = 1u;

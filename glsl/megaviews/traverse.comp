@@ -1,8 +1,9 @@
 #version 460
 // One step of the pair-queue traversal (seed §3.3.2, Fig. 3.2; DESIGN Appendix B) over the
 // chunk args.comp scheduled, one thread per (scene node, view node) pair: cull (Fig. 3.4),
-// else render when the view is equivalent (Fig. 3.6) — into the render list, claiming the
-// view node's map on first use — else subdivide (Fig. 3.8) onto the next level. Chunks are
+// else render when the view is equivalent (Fig. 3.6) — an atomicMin into the view node's map,
+// or into the render list in the step that claims the map — else subdivide (Fig. 3.8) onto
+// the next level. Chunks are
 // sized so that their children fit; a push that would not fit anyway stops the traversal
 // with an error instead of dropping pairs silently.
 #extension GL_GOOGLE_include_directive : require
@@ -34,8 +35,9 @@ layout(push_constant) uniform Push {
     VwPairs stack[2];  // odd levels in stack 1, even levels above 0 in stack 0
     VwRenders renders;
     VwCounters counters;
-    VwWords map_index; // per view node: map slot, VW_NONE or VW_CLAIMED
+    VwWords map_index; // per view node: map slot (| VW_FRESH in its claiming step), VW_NONE or VW_CLAIMED
     VwPages maps;      // map pages: slots × texels, float bits
+    VwWords mip_flags; // per slot: 1 once a texel above level 0 is written
     uint levels;
     uint res;
     float pixel;
@@ -77,6 +79,7 @@ void main() {
     uvec2 pair = uvec2(0u);
     uvec4 render = uvec4(0u);
     bool multi = false;
+    bool deferred = false; // a rendering for the render list (its map is claimed in this step)
     uint child_n = 0u;
     uint first = 0u;
     bool scene_first = false;
@@ -123,19 +126,29 @@ void main() {
                 precise float depth = sqrt(vw_dot3(vs, vs));
                 uint texel = vw_mv_level_offset(P.res, level) + vw_mv_pixel(vs, P.res >> level);
                 render = uvec4(pair.y, texel, floatBitsToUint(depth), pair.x);
-                // Claim the view node's map on its first rendering; the splat pass reads the
-                // slot after a barrier, so other claimants need not wait here.
-                if (P.map_index.w[pair.y] == VW_NONE &&
-                    atomicCompSwap(P.map_index.w[pair.y], VW_NONE, VW_CLAIMED) == VW_NONE) {
-                    uint slot = atomicAdd(c.map_count, 1u);
-                    if (slot >= P.map_capacity) {
-                        c.map_overflow = 1u;
-                    } else {
-                        uint texels = vw_mv_level_offset(P.res, findLSB(P.res) + 1u);
-                        VwWords page = vw_map(P.maps, P.per_page, slot);
-                        uint at = vw_map_word(P.per_page, texels, slot, 0u);
-                        for (uint t = 0u; t < texels; t++) page.w[at + t] = VW_EMPTY_BITS;
-                        atomicExchange(P.map_index.w[pair.y], slot);
+                // A map published in an earlier step (behind the step's barriers) takes the
+                // depth here. A map claimed in this step is not known to be cleared yet: its
+                // renderings go to the render list, which the splat pass writes after a
+                // barrier (it also clears the slot's VW_FRESH bit). The set of atomicMin
+                // writes is the same either way, so the maps are too.
+                uint w = P.map_index.w[pair.y];
+                uint texels = vw_mv_level_offset(P.res, findLSB(P.res) + 1u);
+                if (w < P.map_capacity) {
+                    VwWords page = vw_map(P.maps, P.per_page, w);
+                    atomicMin(page.w[vw_map_word(P.per_page, texels, w, texel)], render.z);
+                    if (level > 0u) P.mip_flags.w[w] = 1u;
+                } else {
+                    deferred = true;
+                    if (w == VW_NONE && atomicCompSwap(P.map_index.w[pair.y], VW_NONE, VW_CLAIMED) == VW_NONE) {
+                        uint slot = atomicAdd(c.map_count, 1u);
+                        if (slot >= P.map_capacity) {
+                            c.map_overflow = 1u;
+                        } else {
+                            VwWords page = vw_map(P.maps, P.per_page, slot);
+                            uint at = vw_map_word(P.per_page, texels, slot, 0u);
+                            for (uint t = 0u; t < texels; t++) page.w[at + t] = VW_EMPTY_BITS;
+                            atomicExchange(P.map_index.w[pair.y], slot | VW_FRESH);
+                        }
                     }
                 }
             } else {
@@ -148,7 +161,7 @@ void main() {
         }
     }
     // Subgroup-aggregated reservations and counts (uniform control flow from here on).
-    uint r_n = what == 2u ? 1u : 0u;
+    uint r_n = deferred ? 1u : 0u;
     uint r_off = subgroupExclusiveAdd(r_n);
     uint r_total = subgroupAdd(r_n);
     uint q_off = subgroupExclusiveAdd(child_n);
@@ -160,7 +173,7 @@ void main() {
     }
     r_base = subgroupBroadcastFirst(r_base);
     q_base = subgroupBroadcastFirst(q_base);
-    if (what == 2u) P.renders.r[r_base + r_off] = u64vec2(packUint2x32(render.xy), packUint2x32(render.zw));
+    if (deferred) P.renders.r[r_base + r_off] = u64vec2(packUint2x32(render.xy), packUint2x32(render.zw));
     if (what == 3u) {
         uint base = S.out_base + q_base + q_off;
         if (base + child_n > P.capacity || base + child_n < base) {
@@ -176,11 +189,12 @@ void main() {
     uint n_culled = subgroupAdd(what == 1u ? 1u : 0u);
     uint n_sub = subgroupAdd(what == 3u ? 1u : 0u);
     uint n_multi = subgroupAdd(multi ? 1u : 0u);
+    uint n_rendered = subgroupAdd(what == 2u ? 1u : 0u);
     if (subgroupElect() && n_pairs != 0u) {
         uint at = S.level * 5u;
         atomicAdd(c.stats[at + 0u], n_pairs);
         if (n_culled != 0u) atomicAdd(c.stats[at + 1u], n_culled);
-        if (r_total != 0u) atomicAdd(c.stats[at + 2u], r_total);
+        if (n_rendered != 0u) atomicAdd(c.stats[at + 2u], n_rendered);
         if (n_sub != 0u) atomicAdd(c.stats[at + 3u], n_sub);
         if (n_multi != 0u) atomicAdd(c.stats[at + 4u], n_multi);
     }

@@ -520,6 +520,7 @@ struct TraversePush {
     map_index: u64,
     /// The map pages' table (`VwPages`).
     maps: u64,
+    mip_flags: u64,
     levels: u32,
     res: u32,
     pixel: f32,
@@ -529,7 +530,7 @@ struct TraversePush {
     per_page: u32,
     pad: u32,
 }
-const _: () = assert!(std::mem::size_of::<TraversePush>() == 112);
+const _: () = assert!(std::mem::size_of::<TraversePush>() == 120);
 
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
@@ -877,7 +878,8 @@ impl MegaViewsGpu {
         // The maps are paged: --max-map-mb bounds them, each page the largest allocation.
         let map_capacity = views
             .node_capacity
-            .min((opts.max_map_bytes / (4 * texels)).min(u32::MAX as u64) as u32)
+            // Slots stay below the traversal's VW_FRESH bit.
+            .min((opts.max_map_bytes / (4 * texels)).min(0x7FFF_FFFF) as u32)
             .max(1);
         let iterations_max = scene.levels + views.depth + 2;
         if iterations_max > MAX_ITERS {
@@ -947,6 +949,7 @@ impl MegaViewsGpu {
                 counters: addr(&q.counters),
                 map_index: addr(&map_index),
                 maps: maps.table_address(),
+                mip_flags: addr(&mip_flags),
                 levels: scene.levels,
                 res,
                 pixel: opts.pixel,
