@@ -28,8 +28,9 @@ layout(push_constant) uniform Push {
 
 // The view's path, gathered once per view (one workgroup per view): the maps of the nodes
 // that have one (the address of their first texel) and their centers, leaf first. The view
-// tree has at most 12 levels. Each thread copies the path into private arrays: CPU devices
-// read those as vector gathers, but shared memory (like buffers) lane by lane.
+// tree has at most 12 levels. (Copying the path into private arrays, which CPU devices read as
+// vector gathers, costs more than it saves: shared memory is read lane by lane there.) Where
+// the maps fit texel views, fuse_texels.comp does modes 0 and 1 instead.
 const uint VW_PATH_MAX = 16u;
 shared uint64_t s_map[VW_PATH_MAX];
 shared vec3 s_center[VW_PATH_MAX];
@@ -72,19 +73,13 @@ void main() {
     vec3 pos = P.sorted.v[i].pos_cos_phi.xyz;
     uint out_base = P.order.w[i] * level0;
     uint len = s_len;
-    uint64_t l_map[VW_PATH_MAX];
-    vec3 l_center[VW_PATH_MAX];
-    for (uint k = 0u; k < len; k++) {
-        l_map[k] = s_map[k];
-        l_center[k] = s_center[k];
-    }
     for (uint p = lid; p < level0; p += 64u) {
         vec3 dir = vw_mv_direction(p, P.res);
         uint best = VW_EMPTY_BITS;
         for (uint k = 0u; k < len; k++) {
-            float t = uintBitsToFloat(VwWords(l_map[k]).w[p]);
+            float t = uintBitsToFloat(VwWords(s_map[k]).w[p]);
             if (!isinf(t)) {
-                vec3 c = l_center[k];
+                vec3 c = s_center[k];
                 precise vec3 y = vec3(c.x + t * dir.x - pos.x, c.y + t * dir.y - pos.y, c.z + t * dir.z - pos.z);
                 precise float d = sqrt(vw_dot3(y, y));
                 if (P.mode == 0u) {

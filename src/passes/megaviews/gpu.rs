@@ -16,6 +16,7 @@
 //! [`MegaViewsGpu::record`]); only a frame that needs more chunks than were recorded runs
 //! further submissions of chunks, and nothing but the counters is read back.
 
+use std::sync::Mutex;
 use std::time::Instant;
 
 use crate::gpu::command::{Scope, barrier};
@@ -598,6 +599,12 @@ struct BrutePush {
     per_page: u32,
 }
 
+/// Compute shaders' texel-buffer reads (the texel-view fusion).
+const SAMPLED: Scope = Scope::new(
+    vk::PipelineStageFlags2::COMPUTE_SHADER,
+    vk::AccessFlags2::SHADER_SAMPLED_READ,
+);
+
 /// Compute → compute/indirect dependency between the traversal's dispatches.
 const RW: Scope = Scope::new(
     vk::PipelineStageFlags2::from_raw(
@@ -667,13 +674,24 @@ pub struct MegaViewsGpu {
     traverse: [ComputePipeline; 4],
     /// Its set: the scene's node and box views, the view nodes' view, the frame's step.
     scene_layout: DescriptorSetLayout,
+    /// An R32UI stand-in for the fusion's unused map pages (declared before `no_texels`,
+    /// whose buffer it views).
+    no_words: TexelView,
     /// Bound when a scene has no texel views (views first: destroyed before their buffer).
     no_texels: (TexelView, TexelView, Buffer),
     splat: ComputePipeline,
     push: ComputePipeline,
     fuse: ComputePipeline,
+    /// The fusion through texel views (fuse_texels.comp): its set (map index, view nodes, 8
+    /// map pages) and its pipeline per page count, compiled on first use.
+    fuse_texels_layout: DescriptorSetLayout,
+    fuse_texels: Mutex<[Option<ComputePipeline>; FUSE_TEXEL_PAGES]>,
     brute: ComputePipeline,
 }
+
+/// Map pages the texel-view fusion reads at most (fuse_texels.comp's bindings); frames with
+/// more use fuse.comp.
+const FUSE_TEXEL_PAGES: usize = 8;
 
 struct Queues {
     /// Level 0 (MegaViews: the root pair; ManyLoDs: the root with every view).
@@ -693,6 +711,11 @@ pub struct PendingFrame {
     /// which of them the traversal reads (its TEXEL bits).
     scene_set: DescriptorSet,
     texels: u32,
+    /// The texel-view fusion's set and the frame's map page count, when its maps, map index
+    /// and view nodes fit texel views (declared before the buffers it views).
+    fuse_texels: Option<(DescriptorSet, usize)>,
+    #[allow(dead_code)] // viewed by `fuse_texels`
+    index_texels: Option<TexelView>,
     map_index: Buffer,
     mip_flags: Buffer,
     maps: MapPages,
@@ -759,7 +782,17 @@ impl MegaViewsGpu {
             TexelView::new(ctx, &none, vk::Format::R32G32B32A32_UINT, 16)?,
             TexelView::new(ctx, &none, vk::Format::R32G32_UINT, 8)?,
         );
+        let fuse_texels_layout = DescriptorSetLayout::new(
+            ctx,
+            &(0..2 + FUSE_TEXEL_PAGES as u32)
+                .map(|b| (b, vk::DescriptorType::UNIFORM_TEXEL_BUFFER))
+                .collect::<Vec<_>>(),
+            vk::ShaderStageFlags::COMPUTE,
+        )?;
         Ok(Self {
+            no_words: TexelView::new(ctx, &none, vk::Format::R32_UINT, 4)?,
+            fuse_texels_layout,
+            fuse_texels: Mutex::new(Default::default()),
             args: k(shaders::MEGAVIEWS_ARGS_COMP, std::mem::size_of::<ArgsPush>())?,
             traverse,
             scene_layout,
@@ -916,7 +949,18 @@ impl MegaViewsGpu {
                 MemoryLocation::GpuOnly,
             )?,
         };
-        let map_index = storage(ctx, "megaviews map index", 4 * views.node_capacity as u64)?;
+        // MegaViews fuses through texel views where the view nodes have one (ManyLoDs copies
+        // each view's own map: fuse.comp).
+        let texel_fuse = method == Method::MegaViews && views.node_texels.is_some();
+        let map_index = Buffer::new(
+            ctx,
+            "megaviews map index",
+            4 * views.node_capacity.max(4) as u64,
+            vk::BufferUsageFlags::STORAGE_BUFFER
+                | vk::BufferUsageFlags::TRANSFER_DST
+                | vk::BufferUsageFlags::UNIFORM_TEXEL_BUFFER,
+            MemoryLocation::GpuOnly,
+        )?;
         // Most maps get no multi-pixel splat: the push skips them.
         let mip_flags = storage(ctx, "megaviews mip flags", 4 * map_capacity as u64)?;
         let maps = MapPages::new(
@@ -925,7 +969,20 @@ impl MegaViewsGpu {
             map_capacity,
             texels as u32,
             map_page_bytes(ctx, opts),
+            texel_fuse,
         )?;
+        let index_texels = match texel_fuse {
+            true => TexelView::if_fits(ctx, &map_index, vk::Format::R32_UINT, 4)?,
+            false => None,
+        };
+        let fuse_texels = match (&index_texels, &views.node_texels) {
+            (Some(index), Some(nodes)) if maps.views.len() <= FUSE_TEXEL_PAGES => {
+                let mut b = vec![Binding::Texel(index), Binding::Texel(nodes)];
+                b.extend((0..FUSE_TEXEL_PAGES).map(|p| Binding::Texel(maps.views.get(p).unwrap_or(&self.no_words))));
+                Some((DescriptorSet::new(ctx, &self.fuse_texels_layout, &b)?, maps.views.len()))
+            }
+            _ => None,
+        };
         let level0 = 2 * (res * res) as u64;
         let fused = fused_buffer(ctx, "megaviews fused maps", level0, views.views)?;
         // Larger seeds than a command's inline update go through an upload before the frame.
@@ -1005,6 +1062,8 @@ impl MegaViewsGpu {
                 )?
             },
             texels: scene.texels.is_some() as u32 | (views.node_texels.is_some() as u32) << 1,
+            fuse_texels,
+            index_texels,
             q,
             map_index,
             mip_flags,
@@ -1091,10 +1150,38 @@ impl MegaViewsGpu {
         f.timer.end(cmd, t);
         let t = f.timer.begin(cmd, "fusion")?;
         self.args(ctx, cmd, &f.q, ArgsMode::Fuse, f);
-        self.fuse.bind(cmd, &[]);
-        self.fuse.layout.push(cmd, &f.fuse);
+        let mut cache = self
+            .fuse_texels
+            .lock()
+            .map_err(|_| GpuError::Invalid("the fusion pipeline cache is poisoned".into()))?;
+        let fuse = match &f.fuse_texels {
+            Some((set, pages)) => {
+                let slot = &mut cache[pages - 1];
+                if slot.is_none() {
+                    *slot = Some(ComputePipeline::new(
+                        ctx,
+                        shaders::MEGAVIEWS_FUSE_TEXELS_COMP,
+                        &[&self.fuse_texels_layout],
+                        std::mem::size_of::<FusePush>() as u32,
+                        &Specialization(vec![(0, *pages as u32)]),
+                    )?);
+                }
+                let p = slot.as_ref().expect("compiled above");
+                // The map index (filled at the reset) and the maps (written by the traversal
+                // and the push) are now read as texels.
+                barrier(dev, cmd, Scope::ALL, SAMPLED);
+                p.bind(cmd, &[set.raw]);
+                p
+            }
+            None => {
+                self.fuse.bind(cmd, &[]);
+                &self.fuse
+            }
+        };
+        fuse.layout.push(cmd, &f.fuse);
         // One workgroup per view.
         unsafe { dev.cmd_dispatch_indirect(cmd, f.q.counters.raw, 80) };
+        drop(cache);
         barrier(dev, cmd, RW, RW);
         f.timer.end(cmd, t);
         Ok(())
@@ -1222,7 +1309,14 @@ impl MegaViewsGpu {
                 opts.max_map_bytes
             )));
         }
-        let maps = MapPages::new(ctx, "brute force maps", n, texels as u32, map_page_bytes(ctx, opts))?;
+        let maps = MapPages::new(
+            ctx,
+            "brute force maps",
+            n,
+            texels as u32,
+            map_page_bytes(ctx, opts),
+            false,
+        )?;
         let per_page = maps.per_page;
         let identity: Vec<u32> = (0..n).collect();
         let map_index = ctx.buffer_from("brute force map index", vk::BufferUsageFlags::STORAGE_BUFFER, &identity)?;

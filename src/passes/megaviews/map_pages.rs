@@ -3,11 +3,15 @@
 //! memory the caller allows (`--max-map-mb`), not by the largest single allocation — a
 //! million views need more than one. The shaders find slot s in page s / per_page, at word
 //! (s mod per_page) · texels (glsl/include/megaviews.glsl `vw_map`); per_page is a power of
-//! two.
+//! two. With texel views, pages are also kept within maxTexelBufferElements, and each page
+//! gets an R32UI view (the fusion's reads, glsl/megaviews/fuse_texels.comp).
 
-use crate::gpu::{Buffer, GpuContext, GpuError, GpuResult, MemoryLocation, vk};
+use crate::gpu::{Buffer, GpuContext, GpuError, GpuResult, MemoryLocation, TexelView, vk};
 
 pub struct MapPages {
+    /// One R32UI view per page when asked for (declared before `pages`, which they view,
+    /// so that they are destroyed first).
+    pub views: Vec<TexelView>,
     pages: Vec<Buffer>,
     /// The device address of every page (u64 each), what the shaders read.
     table: Buffer,
@@ -20,9 +24,25 @@ pub struct MapPages {
 }
 
 impl MapPages {
-    /// Pages for `slots` maps of `texels` words, each page at most `max_page_bytes`.
-    pub fn new(ctx: &GpuContext, name: &str, slots: u32, texels: u32, max_page_bytes: u64) -> GpuResult<Self> {
+    /// Pages for `slots` maps of `texels` words, each page at most `max_page_bytes`; with
+    /// `texel_views`, also within maxTexelBufferElements words and viewed as R32UI texels.
+    pub fn new(
+        ctx: &GpuContext,
+        name: &str,
+        slots: u32,
+        texels: u32,
+        max_page_bytes: u64,
+        texel_views: bool,
+    ) -> GpuResult<Self> {
         let slot_bytes = 4 * texels.max(1) as u64;
+        let max_page_bytes = match texel_views {
+            true => max_page_bytes.min(4 * ctx.limits().max_texel_buffer_elements as u64),
+            false => max_page_bytes,
+        };
+        let mut usage = vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::TRANSFER_DST;
+        if texel_views {
+            usage |= vk::BufferUsageFlags::UNIFORM_TEXEL_BUFFER;
+        }
         // A power of two, so that the shaders find the page with a shift (integer division
         // is slow on CPU devices); the last page holds only the slots left.
         let fit = (max_page_bytes / slot_bytes).min(u32::MAX as u64) as u32;
@@ -41,10 +61,17 @@ impl MapPages {
                 ctx,
                 &format!("{name} page {p}"),
                 n * slot_bytes,
-                vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::TRANSFER_DST,
+                usage,
                 MemoryLocation::GpuOnly,
             )?);
         }
+        let views = match texel_views {
+            true => pages
+                .iter()
+                .map(|p| TexelView::new(ctx, p, vk::Format::R32_UINT, 4))
+                .collect::<GpuResult<Vec<_>>>()?,
+            false => Vec::new(),
+        };
         let addresses = pages
             .iter()
             .map(|b| {
@@ -58,6 +85,7 @@ impl MapPages {
             &addresses,
         )?;
         Ok(Self {
+            views,
             pages,
             table,
             per_page,
