@@ -326,6 +326,32 @@ fn map_pages_give_the_same_maps() {
                 "{method:?}: {} maps",
                 b.maps_used
             );
+            if method == Method::MegaViews {
+                // One page, and more than 8 pages: the fusion reads the maps as texels, then
+                // by address (fuse_texels.comp takes at most 8 pages).
+                assert_eq!(a.maps.views.len(), 1);
+                assert!(b.maps.views.len() > 8, "{} pages", b.maps.views.len());
+                // 2 to 8 pages: the texel fusion picks each map's page.
+                // (Pages are allocated for every slot; the claimed maps must reach page 1.)
+                let per_page = a
+                    .maps_used
+                    .div_ceil(2)
+                    .next_power_of_two()
+                    .min(a.maps.slots.div_ceil(2));
+                let few = GpuOptions {
+                    max_map_page_bytes: per_page as u64 * 4 * map_texels(16) as u64,
+                    ..one
+                };
+                let mut c = pass.traverse_and_fuse(ctx, &gs, g, &few, method)?;
+                let pages = c.maps.views.len();
+                assert!(
+                    (2..=8).contains(&pages) && c.maps_used > c.maps.per_page,
+                    "{pages} pages of {} maps, {} used",
+                    c.maps.per_page,
+                    c.maps_used
+                );
+                assert_eq!(bits(&a.read_fused(ctx)?), bits(&c.read_fused(ctx)?), "{pages} pages");
+            }
             assert_eq!(a.iterations, b.iterations, "{method:?}");
             assert_eq!(bits(&a.read_fused(ctx)?), bits(&b.read_fused(ctx)?), "{method:?}");
             let nodes = if method == Method::MegaViews {
