@@ -3,9 +3,12 @@
 // through texel views. CPU devices fetch texels as vector gathers but run buffer loads lane by
 // lane, and the fusion is mostly map reads: per pixel the path's maps, leaf first, until a
 // value. Used when the maps fill at most 8 pages that each fit maxTexelBufferElements.
+//
+// One workgroup per view, of one subgroup (8 lanes on lavapipe, 32 or 64 on GPUs): each
+// subgroup walks the view's path once, so fewer threads per view mean fewer walks.
 #extension GL_GOOGLE_include_directive : require
 #include "megaviews.glsl"
-layout(local_size_x = 64) in;
+layout(local_size_x_id = 1) in;
 
 layout(constant_id = 0) const uint PAGES = 1u; // map pages, 1..8
 layout(set = 0, binding = 0) uniform usamplerBuffer map_index;  // R32UI
@@ -56,7 +59,7 @@ uint map_word(uint slot, uint t) {
 }
 
 void main() {
-    uint i = vw_flat_index(64u) / 64u; // the same for the whole workgroup
+    uint i = gl_WorkGroupID.y * gl_NumWorkGroups.x + gl_WorkGroupID.x;
     uint lid = gl_LocalInvocationID.x;
     uint level0 = 2u * P.res * P.res;
     uint views = uint64_t(P.count) != 0ul ? min(P.count.w[0], P.views) : P.views;
@@ -78,7 +81,7 @@ void main() {
     }
     vec3 pos = P.sorted.v[i].pos_cos_phi.xyz;
     uint out_base = P.order.w[i] * level0;
-    for (uint p = lid; p < level0; p += 64u) {
+    for (uint p = lid; p < level0; p += gl_WorkGroupSize.x) {
         vec3 dir = vw_mv_direction(p, P.res);
         uint best = VW_EMPTY_BITS;
         for (uint k = 0u; k < len; k++) {

@@ -3,9 +3,8 @@
 // chunk args.comp scheduled, one thread per (scene node, view node) pair: cull (Fig. 3.4),
 // else render when the view is equivalent (Fig. 3.6) — an atomicMin into the view node's map,
 // or into the render list in the step that claims the map — else subdivide (Fig. 3.8) onto
-// the next level. Chunks are
-// sized so that their children fit; a push that would not fit anyway stops the traversal
-// with an error instead of dropping pairs silently.
+// the next level. Chunks are sized so that their children fit; a push that would not fit
+// anyway stops the traversal with an error instead of dropping pairs silently.
 #extension GL_GOOGLE_include_directive : require
 #include "megaviews.glsl"
 #extension GL_KHR_shader_subgroup_arithmetic : require

@@ -288,6 +288,10 @@ pub fn views_cmd(a: &ViewsArgs) -> Result<()> {
         for (name, ms) in &frame.stages {
             println!("  {name:<16} {ms:>10.2} ms");
         }
+        match frame.fusion_texel_pages {
+            0 => println!("  fusion: maps read by address"),
+            n => println!("  fusion: maps read as texels ({n} pages)"),
+        }
         for (i, k) in frame.iterations.iter().enumerate() {
             println!(
                 "  iteration {i:>2}: {:>10} pairs  {:>9} culled  {:>9} rendered  {:>10} subdivided  {:>8} multi-pixel",

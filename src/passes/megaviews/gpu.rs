@@ -2,8 +2,10 @@
 //! dispatches driven by the queue counters, on-demand map allocation, mipmap splatting, the
 //! push pass and fusion; and the two baselines, ManyLoDs and brute force, on the same maps.
 //! Every buffer is reached by device address, so nothing is bound by the 128 MiB binding
-//! limit. Each decision is the CPU reference's op for op ([`super::exact`]), so on small
-//! problems the GPU maps and pair counts equal [`super::megaviews`]'s exactly.
+//! limit; where they fit maxTexelBufferElements, the traversal and the fusion also read
+//! through texel views, which CPU devices fetch as vector gathers. Each decision is the CPU
+//! reference's op for op ([`super::exact`]), so on small problems the GPU maps and pair counts
+//! equal [`super::megaviews`]'s exactly.
 //!
 //! Memory bound (seed §3.6): the two pair stacks and the render list have a fixed capacity.
 //! The GPU schedules its own traversal (glsl/megaviews/args.comp): each step traverses a
@@ -466,6 +468,8 @@ pub struct GpuFrame {
     pub maps: MapPages,
     pub map_index: Buffer,
     pub maps_used: u32,
+    /// Map pages the fusion read through texel views (fuse_texels.comp); 0: by address.
+    pub fusion_texel_pages: u32,
     pub iterations: Vec<IterationCounts>,
     /// Traversal steps: one per level when every level fits the pair stacks, more when
     /// levels are traversed in chunks.
@@ -692,6 +696,12 @@ pub struct MegaViewsGpu {
 /// Map pages the texel-view fusion reads at most (fuse_texels.comp's bindings); frames with
 /// more use fuse.comp.
 const FUSE_TEXEL_PAGES: usize = 8;
+
+/// The texel-view fusion's workgroup (one per view): one subgroup, within 8..=64 threads, as
+/// each subgroup walks the view's path (the dispatch is still one workgroup per view).
+fn fuse_texels_group(ctx: &GpuContext) -> u32 {
+    ctx.info().subgroup_size.clamp(8, 64)
+}
 
 struct Queues {
     /// Level 0 (MegaViews: the root pair; ManyLoDs: the root with every view).
@@ -1163,7 +1173,7 @@ impl MegaViewsGpu {
                         shaders::MEGAVIEWS_FUSE_TEXELS_COMP,
                         &[&self.fuse_texels_layout],
                         std::mem::size_of::<FusePush>() as u32,
-                        &Specialization(vec![(0, *pages as u32)]),
+                        &Specialization(vec![(0, *pages as u32), (1, fuse_texels_group(ctx))]),
                     )?);
                 }
                 let p = slot.as_ref().expect("compiled above");
@@ -1282,6 +1292,7 @@ impl MegaViewsGpu {
             maps: f.maps,
             map_index: f.map_index,
             maps_used,
+            fusion_texel_pages: f.fuse_texels.as_ref().map_or(0, |t| t.1 as u32),
             iterations: counts,
             steps: c[STEPS_WORD],
             rewritten,
@@ -1409,6 +1420,7 @@ impl MegaViewsGpu {
             maps,
             map_index,
             maps_used: n,
+            fusion_texel_pages: 0,
             iterations: Vec::new(),
             steps: 0,
             rewritten: false,
