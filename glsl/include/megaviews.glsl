@@ -246,6 +246,14 @@ uint vw_mv_parent_pixel(uint p, uint res, uint m) {
     return (h << (2u * lq)) + ((j >> m) << lq) + (i >> m);
 }
 
+// fusion::corrected: depth t along dir from a view node's center c, seen from the view at pos,
+// |c + t·dir − pos| (fuse.comp, fuse_texels.comp).
+float vw_fused_depth(vec3 c, float t, vec3 dir, vec3 pos) {
+    precise vec3 y = vec3(c.x + t * dir.x - pos.x, c.y + t * dir.y - pos.y, c.z + t * dir.z - pos.z);
+    precise float d = sqrt(vw_dot3(y, y));
+    return d;
+}
+
 // A flat thread index over a 2D grid of 1D workgroups (x ≤ 65535 groups per row).
 uint vw_flat_index(uint group_size) {
     return (gl_WorkGroupID.y * gl_NumWorkGroups.x + gl_WorkGroupID.x) * group_size + gl_LocalInvocationID.x;

@@ -79,9 +79,7 @@ void main() {
         for (uint k = 0u; k < len; k++) {
             float t = uintBitsToFloat(VwWords(s_map[k]).w[p]);
             if (!isinf(t)) {
-                vec3 c = s_center[k];
-                precise vec3 y = vec3(c.x + t * dir.x - pos.x, c.y + t * dir.y - pos.y, c.z + t * dir.z - pos.z);
-                precise float d = sqrt(vw_dot3(y, y));
+                float d = vw_fused_depth(s_center[k], t, dir, pos);
                 if (P.mode == 0u) {
                     best = floatBitsToUint(d);
                     break;

@@ -87,9 +87,7 @@ void main() {
         for (uint k = 0u; k < len; k++) {
             float t = uintBitsToFloat(map_word(slot_of[k], p));
             if (!isinf(t)) {
-                vec3 c = center_of[k];
-                precise vec3 y = vec3(c.x + t * dir.x - pos.x, c.y + t * dir.y - pos.y, c.z + t * dir.z - pos.z);
-                precise float d = sqrt(vw_dot3(y, y));
+                float d = vw_fused_depth(center_of[k], t, dir, pos);
                 if (P.mode == 0u) {
                     best = floatBitsToUint(d);
                     break;
