@@ -9,6 +9,7 @@
 #include "megaviews.glsl"
 #extension GL_KHR_shader_subgroup_arithmetic : require
 #extension GL_KHR_shader_subgroup_ballot : require
+#extension GL_EXT_shader_atomic_int64 : require
 layout(local_size_x = 64) in;
 // Bit 0: scene nodes and boxes are read through the texel views below (GpuSceneTree::texels),
 // bit 1: view nodes (GpuViews::node_texels), which CPU devices fetch as vector gathers; else
@@ -159,16 +160,27 @@ void main() {
             }
         }
     }
-    // Subgroup-aggregated reservations and counts (uniform control flow from here on).
-    uint r_n = deferred ? 1u : 0u;
-    uint r_off = subgroupExclusiveAdd(r_n);
-    uint r_total = subgroupAdd(r_n);
-    uint q_off = subgroupExclusiveAdd(child_n);
-    uint q_total = subgroupAdd(child_n);
+    // Subgroup-aggregated reservations and counts (uniform control flow from here on). CPU
+    // devices run each subgroup operation as a loop over the lanes, so one scan and two
+    // reductions of packed fields serve them all: children (at most 8 a lane, so below 2^16
+    // for a subgroup of at most 128) and renderings for the list in the low and high halves;
+    // culled, subdivided and multi-pixel pairs in 8-bit fields. The pairs per level are the
+    // chunks' sizes (args.comp); the rendered ones are the pairs neither culled nor subdivided.
+    uint both = child_n | (deferred ? 1u << 16 : 0u);
+    uint both_off = subgroupExclusiveAdd(both);
+    uint both_total = subgroupAdd(both);
+    uint counts = subgroupAdd((what == 1u ? 1u : 0u) | (what == 3u ? 1u << 8 : 0u) | (multi ? 1u << 16 : 0u));
+    uint q_off = both_off & 0xFFFFu, r_off = both_off >> 16;
+    uint q_total = both_total & 0xFFFFu, r_total = both_total >> 16;
     uint r_base = 0u, q_base = 0u;
-    if (subgroupElect()) {
+    // Lane 0 is active: control flow is uniform here.
+    if (gl_SubgroupInvocationID == 0u) {
         if (r_total != 0u) r_base = atomicAdd(c.render_count, r_total);
         if (q_total != 0u) q_base = atomicAdd(c.level_count[S.level + 1u], q_total);
+        // Culled and subdivided in one 64-bit add (words 2 and 3 of the level's statistics).
+        uint64_t cs = uint64_t(counts & 0xFFu) | uint64_t((counts >> 8) & 0xFFu) << 32;
+        if (cs != 0ul) atomicAdd(vw_stats64(c).s[2u * S.level + 1u], cs);
+        if ((counts >> 16) != 0u) atomicAdd(c.stats[4u * S.level + 1u], counts >> 16);
     }
     r_base = subgroupBroadcastFirst(r_base);
     q_base = subgroupBroadcastFirst(q_base);
@@ -183,18 +195,5 @@ void main() {
                 queue_out.p[base + r] = packUint2x32(scene_first ? uvec2(first + r, pair.y) : uvec2(pair.x, first + r));
             }
         }
-    }
-    uint n_pairs = subgroupAdd(live ? 1u : 0u);
-    uint n_culled = subgroupAdd(what == 1u ? 1u : 0u);
-    uint n_sub = subgroupAdd(what == 3u ? 1u : 0u);
-    uint n_multi = subgroupAdd(multi ? 1u : 0u);
-    uint n_rendered = subgroupAdd(what == 2u ? 1u : 0u);
-    if (subgroupElect() && n_pairs != 0u) {
-        uint at = S.level * 5u;
-        atomicAdd(c.stats[at + 0u], n_pairs);
-        if (n_culled != 0u) atomicAdd(c.stats[at + 1u], n_culled);
-        if (n_rendered != 0u) atomicAdd(c.stats[at + 2u], n_rendered);
-        if (n_sub != 0u) atomicAdd(c.stats[at + 3u], n_sub);
-        if (n_multi != 0u) atomicAdd(c.stats[at + 4u], n_multi);
     }
 }

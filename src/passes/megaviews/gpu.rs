@@ -45,7 +45,9 @@ const LEVELS_OFFSET: u64 = 96;
 const LEVELS_WORD: usize = LEVELS_OFFSET as usize / 4;
 const STATS_OFFSET: u64 = LEVELS_OFFSET + 2 * MAX_ITERS as u64 * 4;
 const STATS_WORD: usize = STATS_OFFSET as usize / 4;
-const COUNTERS_BYTES: u64 = STATS_OFFSET + MAX_ITERS as u64 * 5 * 4;
+/// Per level: pairs, multi-pixel, culled, subdivided (glsl `VwCounters::stats`).
+const STATS_PER_LEVEL: usize = 4;
+const COUNTERS_BYTES: u64 = STATS_OFFSET + MAX_ITERS as u64 * STATS_PER_LEVEL as u64 * 4;
 /// Words of `VwCounters` the host reads.
 const STUCK_WORD: usize = 2;
 const STEPS_WORD: usize = 1;
@@ -1267,18 +1269,25 @@ impl MegaViewsGpu {
             stages[1].1 = spans[0].ms;
             stages[2].1 = spans[1].ms;
         }
-        let mut counts: Vec<IterationCounts> = (0..MAX_ITERS as usize)
+        let mut counts = (0..MAX_ITERS as usize)
             .map(|l| {
-                let s = &c[STATS_WORD + 5 * l..STATS_WORD + 5 * l + 5];
-                IterationCounts {
-                    pairs: s[0] as u64,
-                    culled: s[1] as u64,
-                    rendered: s[2] as u64,
-                    subdivided: s[3] as u64,
-                    multi_pixel: s[4] as u64,
-                }
+                let s = &c[STATS_WORD + STATS_PER_LEVEL * l..][..STATS_PER_LEVEL];
+                let (pairs, culled, subdivided) = (s[0] as u64, s[2] as u64, s[3] as u64);
+                // Every pair is culled, rendered or subdivided.
+                let rendered = pairs.checked_sub(culled + subdivided).ok_or_else(|| {
+                    GpuError::Invalid(format!(
+                        "traversal level {l}: {culled} culled and {subdivided} subdivided pairs of {pairs}"
+                    ))
+                })?;
+                Ok(IterationCounts {
+                    pairs,
+                    culled,
+                    rendered,
+                    subdivided,
+                    multi_pixel: s[1] as u64,
+                })
             })
-            .collect();
+            .collect::<GpuResult<Vec<IterationCounts>>>()?;
         while counts.last().is_some_and(|c| c.pairs == 0) {
             counts.pop();
         }
