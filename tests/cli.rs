@@ -565,6 +565,8 @@ fn views_bench_gi_particles_and_bad_input() {
         "0",
         "--max-manylods-s",
         "1000",
+        "--repeat",
+        "3",
         "--json",
         json.to_str().unwrap(),
     ]);
@@ -572,6 +574,16 @@ fn views_bench_gi_particles_and_bad_input() {
     let j: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
     assert_eq!(j["rows"].as_array().unwrap().len(), 2);
     assert!(j["rows"][1]["megaviews_ms"].as_f64().unwrap() > 0.0);
+    // Three MegaViews runs, sorted; the reported time is the median one.
+    let runs: Vec<f64> = j["rows"][1]["megaviews_runs_ms"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t.as_f64().unwrap())
+        .collect();
+    assert_eq!(runs.len(), 3);
+    assert!(runs[0] <= runs[1] && runs[1] <= runs[2], "{runs:?}");
+    assert_eq!(j["rows"][1]["megaviews_ms"].as_f64().unwrap(), runs[1]);
     assert_eq!(j["rows"][1]["brute_extrapolated"], true);
     assert_eq!(j["rows"][1]["manylods_extrapolated"], false);
     assert!(json.with_extension("png").exists());
@@ -626,6 +638,7 @@ fn views_bench_gi_particles_and_bad_input() {
         (vec!["views", d, "--view-res", "12"], "power of two"),
         (vec!["views", d, "--max-queue-mb", "0"], "at least 64"),
         (vec!["bench", "views", d, "--counts", "0"], "outside 1..=16M"),
+        (vec!["bench", "views", d, "--repeat", "0"], "not in 1..=99"),
         (
             vec!["views", d, "--distribution", "vpl1", "--light-dir", "0,0,0"],
             "--light-dir must be",

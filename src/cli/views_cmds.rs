@@ -354,6 +354,10 @@ pub struct BenchViewsArgs {
     /// ManyLoDs at every count while brute force is extrapolated.
     #[arg(long)]
     pub max_manylods_s: Option<f64>,
+    /// MegaViews runs per count: the table, the JSON and the plot take the median run (all
+    /// run times are in the JSON). The baselines run once per count.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=99))]
+    pub repeat: u32,
     /// JSON output (the plot goes next to it as .png).
     #[arg(long, default_value = "out/bench_views.json")]
     pub json: PathBuf,
@@ -408,6 +412,9 @@ pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
     let methods = [Method::MegaViews, Method::ManyLods, Method::BruteForce];
     let mut series: Vec<Vec<Point>> = vec![Vec::new(), Vec::new(), Vec::new()];
     let mut rows = Vec::new();
+    if a.repeat > 1 {
+        println!("MegaViews: the median of {} runs per count", a.repeat);
+    }
     println!(
         "{:>8} {:>12} {:>12} {:>12} {:>9} {:>9}  MegaViews stages (ms): hierarchy / traversal / push / fusion, steps, pairs",
         "views", "MegaViews", "ManyLoDs", "brute", "ML/MV", "BF/MV"
@@ -419,6 +426,7 @@ pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
         let mut ms = [0.0f64; 3];
         let mut extrapolated = [false; 3];
         let mut detail = serde_json::Value::Null;
+        let mut mv_runs = Vec::new();
         for (k, &m) in methods.iter().enumerate() {
             // Predict from the largest measured count; extrapolate when over budget.
             let last = series[k].iter().rev().find(|p| !p.extrapolated);
@@ -431,15 +439,27 @@ pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
                 ms[k] = predicted.unwrap_or(0.0);
                 extrapolated[k] = true;
             } else {
-                let frame = match run_method(&ctx, &pass, &builder, &gs, &views, &opts, m) {
-                    Ok(f) => f,
-                    Err(e) => {
-                        failed = Some(format!("{} at {n} views: {e:#}", m.name()));
-                        break;
+                let runs = if m == Method::MegaViews { a.repeat } else { 1 };
+                let mut frames = Vec::new();
+                for _ in 0..runs {
+                    match run_method(&ctx, &pass, &builder, &gs, &views, &opts, m) {
+                        Ok(f) => frames.push((f.stages.iter().map(|s| s.1).sum::<f64>(), f)),
+                        Err(e) => {
+                            failed = Some(format!("{} at {n} views: {e:#}", m.name()));
+                            break;
+                        }
                     }
-                };
-                ms[k] = frame.stages.iter().map(|s| s.1).sum();
+                }
+                if failed.is_some() {
+                    break;
+                }
+                // The median run (the upper one of an even count).
+                frames.sort_by(|x, y| x.0.total_cmp(&y.0));
+                let times: Vec<f64> = frames.iter().map(|f| f.0).collect();
+                let (total, frame) = frames.swap_remove(frames.len() / 2);
+                ms[k] = total;
                 if m == Method::MegaViews {
+                    mv_runs = times;
                     detail = serde_json::json!({
                         "stages_ms": frame.stages.iter().map(|(s, t)| (s.clone(), *t)).collect::<std::collections::BTreeMap<_, _>>(),
                         "steps": frame.steps,
@@ -488,7 +508,7 @@ pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
             "views": n,
             "megaviews_ms": ms[0], "manylods_ms": ms[1], "brute_ms": ms[2],
             "manylods_extrapolated": extrapolated[1], "brute_extrapolated": extrapolated[2],
-            "megaviews": detail,
+            "megaviews": detail, "megaviews_runs_ms": mv_runs,
         }));
     }
     println!("(* = extrapolated linearly from the largest measured count)");
