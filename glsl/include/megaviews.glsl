@@ -58,7 +58,7 @@ layout(buffer_reference, std430, buffer_reference_align = 16) buffer VwCounters 
 };
 // The statistics as 64-bit words (culled and subdivided of level l: word 2l + 1).
 layout(buffer_reference, std430, buffer_reference_align = 8) buffer VwStats64 { uint64_t s[]; };
-VwStats64 vw_stats64(VwCounters c) { return VwStats64(uint64_t(c) + 608ul); }
+VwStats64 vw_stats64(VwCounters c) { return VwStats64(uint64_t(c) + 96ul + 8ul * VW_MAX_ITERS); }
 // Why a traversal stopped with pairs left: no room in the stacks for one pair's children;
 // a level past VW_MAX_ITERS; a chunk's children past the stack (never, as chunks are sized
 // for their worst case: a bug).

@@ -164,7 +164,7 @@ void main() {
     // devices run each subgroup operation as a loop over the lanes, so one scan and two
     // reductions of packed fields serve them all: children (at most 8 a lane, so below 2^16
     // for a subgroup of at most 128) and renderings for the list in the low and high halves;
-    // culled, subdivided and multi-pixel pairs in 8-bit fields. The pairs per level are the
+    // culled and subdivided pairs in 8-bit fields, multi-pixel ones above. The pairs per level are the
     // chunks' sizes (args.comp); the rendered ones are the pairs neither culled nor subdivided.
     uint both = child_n | (deferred ? 1u << 16 : 0u);
     uint both_off = subgroupExclusiveAdd(both);
@@ -173,7 +173,8 @@ void main() {
     uint q_off = both_off & 0xFFFFu, r_off = both_off >> 16;
     uint q_total = both_total & 0xFFFFu, r_total = both_total >> 16;
     uint r_base = 0u, q_base = 0u;
-    // Lane 0 is active: control flow is uniform here.
+    // Lane 0 is active: no invocation has returned, control flow has rejoined, and the 64
+    // invocations of a workgroup fill its subgroups from lane 0.
     if (gl_SubgroupInvocationID == 0u) {
         if (r_total != 0u) r_base = atomicAdd(c.render_count, r_total);
         if (q_total != 0u) q_base = atomicAdd(c.level_count[S.level + 1u], q_total);

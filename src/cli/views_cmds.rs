@@ -384,6 +384,22 @@ struct Point {
     extrapolated: bool,
 }
 
+/// What `bench views` keeps of a MegaViews frame: per-stage times, steps, maps, pairs and
+/// memory.
+fn frame_detail(frame: &GpuFrame) -> serde_json::Value {
+    serde_json::json!({
+        "stages_ms": frame.stages.iter().map(|(s, t)| (s.clone(), *t)).collect::<std::collections::BTreeMap<_, _>>(),
+        "steps": frame.steps,
+        "maps": frame.maps_used,
+        "pairs": frame.iterations.iter().map(|c| c.pairs).sum::<u64>(),
+        "pairs_per_iteration": frame.iterations.iter().map(|c| c.pairs).collect::<Vec<_>>(),
+        "memory_bytes": {
+            "pair_queue": frame.memory.pair_queue, "maps": frame.memory.maps,
+            "scene": frame.memory.scene, "views": frame.memory.views, "fused": frame.memory.fused,
+        },
+    })
+}
+
 pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
     let c = &a.common;
     let counts: Vec<u32> = a.counts.iter().map(|s| parse_count(s)).collect::<Result<_>>()?;
@@ -440,10 +456,12 @@ pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
                 extrapolated[k] = true;
             } else {
                 let runs = if m == Method::MegaViews { a.repeat } else { 1 };
-                let mut frames = Vec::new();
+                // Each run's total and details; its frame (and the GPU memory it holds) is
+                // dropped before the next run.
+                let mut done = Vec::new();
                 for _ in 0..runs {
                     match run_method(&ctx, &pass, &builder, &gs, &views, &opts, m) {
-                        Ok(f) => frames.push((f.stages.iter().map(|s| s.1).sum::<f64>(), f)),
+                        Ok(f) => done.push((f.stages.iter().map(|s| s.1).sum::<f64>(), frame_detail(&f))),
                         Err(e) => {
                             failed = Some(format!("{} at {n} views: {e:#}", m.name()));
                             break;
@@ -454,23 +472,13 @@ pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
                     break;
                 }
                 // The median run (the upper one of an even count).
-                frames.sort_by(|x, y| x.0.total_cmp(&y.0));
-                let times: Vec<f64> = frames.iter().map(|f| f.0).collect();
-                let (total, frame) = frames.swap_remove(frames.len() / 2);
+                done.sort_by(|x, y| x.0.total_cmp(&y.0));
+                let times: Vec<f64> = done.iter().map(|f| f.0).collect();
+                let (total, run_detail) = done.swap_remove(done.len() / 2);
                 ms[k] = total;
                 if m == Method::MegaViews {
                     mv_runs = times;
-                    detail = serde_json::json!({
-                        "stages_ms": frame.stages.iter().map(|(s, t)| (s.clone(), *t)).collect::<std::collections::BTreeMap<_, _>>(),
-                        "steps": frame.steps,
-                        "maps": frame.maps_used,
-                        "pairs": frame.iterations.iter().map(|c| c.pairs).sum::<u64>(),
-                        "pairs_per_iteration": frame.iterations.iter().map(|c| c.pairs).collect::<Vec<_>>(),
-                        "memory_bytes": {
-                            "pair_queue": frame.memory.pair_queue, "maps": frame.memory.maps,
-                            "scene": frame.memory.scene, "views": frame.memory.views, "fused": frame.memory.fused,
-                        },
-                    });
+                    detail = run_detail;
                 }
             }
             series[k].push(Point {
