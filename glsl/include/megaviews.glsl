@@ -54,11 +54,10 @@ layout(buffer_reference, std430, buffer_reference_align = 16) buffer VwCounters 
     uvec4 args_fuse;     // offset 80
     uint level_count[VW_MAX_ITERS]; // offset 96
     uint level_base[VW_MAX_ITERS];  // offset 352
-    uint stats[];        // offset 608: VW_MAX_ITERS × (pairs, multi-pixel, culled, subdivided)
+    // Offset 608: VW_MAX_ITERS × (pairs, multi-pixel, culled, subdivided), 64-bit: a level of
+    // ManyLoDs with a million views holds more than 2^32 pairs.
+    uint64_t stats[];
 };
-// The statistics as 64-bit words (culled and subdivided of level l: word 2l + 1).
-layout(buffer_reference, std430, buffer_reference_align = 8) buffer VwStats64 { uint64_t s[]; };
-VwStats64 vw_stats64(VwCounters c) { return VwStats64(uint64_t(c) + 96ul + 8ul * VW_MAX_ITERS); }
 // Why a traversal stopped with pairs left: no room in the stacks for one pair's children;
 // a level past VW_MAX_ITERS; a chunk's children past the stack (never, as chunks are sized
 // for their worst case: a bug).

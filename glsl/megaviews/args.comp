@@ -82,7 +82,7 @@ void schedule(VwCounters c) {
     c.level_count[d + 1u] = 0u;
     c.level = d;
     c.steps += 1u;
-    c.stats[4u * d] += b; // the level's pairs
+    c.stats[4u * d] += uint64_t(b); // the level's pairs
     P.step.level = d;
     P.step.first = c.level_base[d] + n - b;
     P.step.count = b;

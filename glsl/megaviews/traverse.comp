@@ -178,10 +178,12 @@ void main() {
     if (gl_SubgroupInvocationID == 0u) {
         if (r_total != 0u) r_base = atomicAdd(c.render_count, r_total);
         if (q_total != 0u) q_base = atomicAdd(c.level_count[S.level + 1u], q_total);
-        // Culled and subdivided in one 64-bit add (words 2 and 3 of the level's statistics).
-        uint64_t cs = uint64_t(counts & 0xFFu) | uint64_t((counts >> 8) & 0xFFu) << 32;
-        if (cs != 0ul) atomicAdd(vw_stats64(c).s[2u * S.level + 1u], cs);
-        if ((counts >> 16) != 0u) atomicAdd(c.stats[4u * S.level + 1u], counts >> 16);
+        // The statistics are 64-bit (a level can pass 2^32 pairs); culled and subdivided share
+        // a cache line with the level's pairs and multi-pixel count.
+        uint at = 4u * S.level;
+        if ((counts & 0xFFu) != 0u) atomicAdd(c.stats[at + 2u], uint64_t(counts & 0xFFu));
+        if ((counts & 0xFF00u) != 0u) atomicAdd(c.stats[at + 3u], uint64_t((counts >> 8) & 0xFFu));
+        if ((counts >> 16) != 0u) atomicAdd(c.stats[at + 1u], uint64_t(counts >> 16));
     }
     r_base = subgroupBroadcastFirst(r_base);
     q_base = subgroupBroadcastFirst(q_base);

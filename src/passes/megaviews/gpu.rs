@@ -45,9 +45,9 @@ const LEVELS_OFFSET: u64 = 96;
 const LEVELS_WORD: usize = LEVELS_OFFSET as usize / 4;
 const STATS_OFFSET: u64 = LEVELS_OFFSET + 2 * MAX_ITERS as u64 * 4;
 const STATS_WORD: usize = STATS_OFFSET as usize / 4;
-/// Per level: pairs, multi-pixel, culled, subdivided (glsl `VwCounters::stats`).
+/// Per level: pairs, multi-pixel, culled, subdivided, 64-bit each (glsl `VwCounters::stats`).
 const STATS_PER_LEVEL: usize = 4;
-const COUNTERS_BYTES: u64 = STATS_OFFSET + MAX_ITERS as u64 * STATS_PER_LEVEL as u64 * 4;
+const COUNTERS_BYTES: u64 = STATS_OFFSET + MAX_ITERS as u64 * STATS_PER_LEVEL as u64 * 8;
 /// Words of `VwCounters` the host reads.
 const STUCK_WORD: usize = 2;
 const STEPS_WORD: usize = 1;
@@ -1271,8 +1271,9 @@ impl MegaViewsGpu {
         }
         let mut counts = (0..MAX_ITERS as usize)
             .map(|l| {
-                let s = &c[STATS_WORD + STATS_PER_LEVEL * l..][..STATS_PER_LEVEL];
-                let (pairs, culled, subdivided) = (s[0] as u64, s[2] as u64, s[3] as u64);
+                let w = &c[STATS_WORD + 2 * STATS_PER_LEVEL * l..][..2 * STATS_PER_LEVEL];
+                let s: Vec<u64> = w.chunks(2).map(|p| p[0] as u64 | (p[1] as u64) << 32).collect();
+                let (pairs, culled, subdivided) = (s[0], s[2], s[3]);
                 // Every pair is culled, rendered or subdivided.
                 let rendered = pairs.checked_sub(culled + subdivided).ok_or_else(|| {
                     GpuError::Invalid(format!(
@@ -1284,7 +1285,7 @@ impl MegaViewsGpu {
                     culled,
                     rendered,
                     subdivided,
-                    multi_pixel: s[1] as u64,
+                    multi_pixel: s[1],
                 })
             })
             .collect::<GpuResult<Vec<IterationCounts>>>()?;
