@@ -164,8 +164,9 @@ void main() {
     // devices run each subgroup operation as a loop over the lanes, so one scan and two
     // reductions of packed fields serve them all: children (at most 8 a lane, so below 2^16
     // for a subgroup of at most 128) and renderings for the list in the low and high halves;
-    // culled and subdivided pairs in 8-bit fields, multi-pixel ones above. The pairs per level are the
-    // chunks' sizes (args.comp); the rendered ones are the pairs neither culled nor subdivided.
+    // culled and subdivided pairs in 8-bit fields, multi-pixel ones above. The pairs per
+    // level are the chunks' sizes (args.comp); the rendered ones are the pairs neither culled
+    // nor subdivided.
     uint both = child_n | (deferred ? 1u << 16 : 0u);
     uint both_off = subgroupExclusiveAdd(both);
     uint both_total = subgroupAdd(both);
