@@ -327,30 +327,35 @@ fn map_pages_give_the_same_maps() {
                 b.maps_used
             );
             if method == Method::MegaViews {
-                // One page, and more than 8 pages: the fusion reads the maps as texels, then
-                // by address (fuse_texels.comp takes at most 8 pages).
-                assert_eq!(a.maps.views.len(), 1);
-                assert!(b.maps.views.len() > 8, "{} pages", b.maps.views.len());
-                // 2 to 8 pages: the texel fusion picks each map's page.
-                // (Pages are allocated for every slot; the claimed maps must reach page 1.)
-                let per_page = a
-                    .maps_used
-                    .div_ceil(2)
-                    .next_power_of_two()
+                // The fusion reads as texels the pages the claimed maps fill, up to 8
+                // (fuse_texels.comp's bindings), and by address beyond: one page here, more
+                // than 8 there.
+                assert_eq!((a.maps.views.len(), a.fusion_texel_pages), (1, 1));
+                assert!(b.maps_used > 8 * 4, "{} maps", b.maps_used);
+                assert_eq!(b.fusion_texel_pages, 0);
+                // Claimed maps on 2 to 8 pages: as texels, each map from its page; once with
+                // at most 8 pages allocated, once with more (slots are allocated for every
+                // view node, most of which claim no map).
+                for small in [false, true] {
+                    let per_page = match small {
+                        false => a.maps_used.div_ceil(2).next_power_of_two(),
+                        true => a.maps_used.div_ceil(6).next_power_of_two(),
+                    }
                     .min(a.maps.slots.div_ceil(2));
-                let few = GpuOptions {
-                    max_map_page_bytes: per_page as u64 * 4 * map_texels(16) as u64,
-                    ..one
-                };
-                let mut c = pass.traverse_and_fuse(ctx, &gs, g, &few, method)?;
-                let pages = c.maps.views.len();
-                assert!(
-                    (2..=8).contains(&pages) && c.maps_used > c.maps.per_page,
-                    "{pages} pages of {} maps, {} used",
-                    c.maps.per_page,
-                    c.maps_used
-                );
-                assert_eq!(bits(&a.read_fused(ctx)?), bits(&c.read_fused(ctx)?), "{pages} pages");
+                    let few = GpuOptions {
+                        max_map_page_bytes: per_page as u64 * 4 * map_texels(16) as u64,
+                        ..one
+                    };
+                    let mut c = pass.traverse_and_fuse(ctx, &gs, g, &few, method)?;
+                    let (pages, used) = (c.maps.views.len(), c.maps_used.div_ceil(c.maps.per_page));
+                    let what = format!("{pages} pages of {} maps, {} used", c.maps.per_page, c.maps_used);
+                    assert!((2..=8).contains(&used), "{what}");
+                    assert_eq!(c.fusion_texel_pages, used, "{what}");
+                    if small {
+                        assert!(pages > 8, "{what}");
+                    }
+                    assert_eq!(bits(&a.read_fused(ctx)?), bits(&c.read_fused(ctx)?), "{what}");
+                }
             }
             assert_eq!(a.iterations, b.iterations, "{method:?}");
             assert_eq!(bits(&a.read_fused(ctx)?), bits(&b.read_fused(ctx)?), "{method:?}");

@@ -74,6 +74,9 @@ layout(buffer_reference, std430, buffer_reference_align = 16) buffer VwStep {
     uint out_base;
 };
 
+// Indirect dispatch arguments (x, y, z groups; w: the threads they are for).
+layout(buffer_reference, std430, buffer_reference_align = 16) buffer VwArgs { uvec4 a[]; };
+
 const float VW_HALF_SQRT3 = 0.8660254;
 
 // Grid-space sphere of a scene node.
@@ -236,6 +239,17 @@ uint vw_mv_level_offset(uint res, uint m) {
     uint o = 0u;
     for (uint k = 0u; k < m; k++) o += 2u * (res >> k) * (res >> k);
     return o;
+}
+
+// The mip level of word `texel` of a map (the level whose words hold it).
+uint vw_mv_texel_level(uint res, uint texel) {
+    uint m = 0u;
+    uint end = 2u * res * res;
+    while (texel >= end && (res >> m) > 1u) {
+        m++;
+        end += 2u * (res >> m) * (res >> m);
+    }
+    return m;
 }
 
 // paraboloid::parent_pixel

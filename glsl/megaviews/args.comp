@@ -10,7 +10,9 @@
 // chunk can never overflow, and when every level fits, each level is one chunk: the
 // breadth-first ping-pong of the seed. Mode 1: the splat of the render list. Mode 2: the push
 // over the allocated maps; mode 3: the fusion, one workgroup per view; both are empty while
-// pairs are pending (the host then records more chunks and runs them again). Mode 4, after
+// pairs are pending (the host then records more chunks and runs them again). The fusion is
+// recorded once per pipeline it may need (by address; through texel views of 1..=8 map
+// pages) and mode 3 gives groups to the one that reads the pages the claimed maps fill. Mode 4, after
 // the seeding: no seed pair when the GPU's view count is 0 (the view root then does not exist).
 #extension GL_GOOGLE_include_directive : require
 #include "megaviews.glsl"
@@ -20,9 +22,12 @@ layout(push_constant) uniform Push {
     VwCounters counters;
     VwStep step;
     VwWords count;  // the GPU's view count (null: `views` is the count)
+    VwArgs fuse_args; // mode 3: the texel fusion's arguments per page count (null: none)
     uint mode;
     uint capacity;  // pairs per stack, and entries of the render list
     uint views;     // the view count, or its upper bound when `count` is set
+    uint per_page;  // map slots per page (a power of two)
+    uint texel_pages; // mode 3: page counts the texel fusion is recorded for, 0..=8
     uint pad;
 } P;
 
@@ -102,7 +107,13 @@ void main() {
         c.args_maps = wait ? NO_GROUPS : grid(min(c.map_count, 0xFFFFFFFFu / 64u) * 64u);
     } else if (P.mode == 3u) {
         bool wait = pending(c) || c.stuck != 0u;
-        c.args_fuse = wait ? NO_GROUPS : grid(view_count() * 64u);
+        uvec4 g = wait ? NO_GROUPS : grid(view_count() * 64u);
+        // Pages holding the claimed slots (slots are claimed in order from 0).
+        uint used = (c.map_count >> findLSB(P.per_page)) + uint((c.map_count & (P.per_page - 1u)) != 0u);
+        used = max(used, 1u);
+        bool texels = used <= P.texel_pages;
+        c.args_fuse = texels ? NO_GROUPS : g;
+        for (uint p = 0u; p < P.texel_pages; p++) P.fuse_args.a[p] = p + 1u == used ? g : NO_GROUPS;
     } else if (view_count() == 0u) {
         c.level_count[0] = 0u;
     }

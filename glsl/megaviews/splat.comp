@@ -11,11 +11,11 @@ layout(push_constant) uniform Push {
     VwCounters counters;
     VwWords map_index;
     VwPages maps;
-    VwWords mip_flags; // per slot: 1 once a texel above level 0 is written
+    VwWords mip_flags; // per slot: bit m once a texel of mip level m > 0 is written
     uint texels;       // per map slot
     uint map_capacity;
     uint per_page;
-    uint level0;
+    uint res;          // map resolution per hemisphere
 } P;
 
 void main() {
@@ -29,5 +29,5 @@ void main() {
     if (w != slot) atomicAnd(P.map_index.w[r.x], ~VW_FRESH);
     VwWords page = vw_map(P.maps, P.per_page, slot);
     atomicMin(page.w[vw_map_word(P.per_page, P.texels, slot, r.y)], r.z);
-    if (r.y >= P.level0) P.mip_flags.w[slot] = 1u;
+    if (r.y >= 2u * P.res * P.res) atomicOr(P.mip_flags.w[slot], 1u << vw_mv_texel_level(P.res, r.y));
 }

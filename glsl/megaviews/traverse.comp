@@ -37,7 +37,7 @@ layout(push_constant) uniform Push {
     VwCounters counters;
     VwWords map_index; // per view node: map slot (| VW_FRESH in its claiming step), VW_NONE or VW_CLAIMED
     VwPages maps;      // map pages: slots × texels, float bits
-    VwWords mip_flags; // per slot: 1 once a texel above level 0 is written
+    VwWords mip_flags; // per slot: bit m once a texel of mip level m > 0 is written
     uint levels;
     uint res;
     float pixel;
@@ -136,7 +136,7 @@ void main() {
                 if (w < P.map_capacity) {
                     VwWords page = vw_map(P.maps, P.per_page, w);
                     atomicMin(page.w[vw_map_word(P.per_page, texels, w, texel)], render.z);
-                    if (level > 0u) P.mip_flags.w[w] = 1u;
+                    if (level > 0u) atomicOr(P.mip_flags.w[w], 1u << level);
                 } else {
                     deferred = true;
                     if (w == VW_NONE && atomicCompSwap(P.map_index.w[pair.y], VW_NONE, VW_CLAIMED) == VW_NONE) {

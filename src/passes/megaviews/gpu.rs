@@ -493,12 +493,19 @@ struct ArgsPush {
     step: u64,
     /// The GPU's view count (0: `views` is the count).
     count: u64,
+    /// The texel fusion's indirect arguments per page count (`Queues::fuse_args`).
+    fuse_args: u64,
     mode: u32,
     /// Pairs per stack.
     capacity: u32,
     views: u32,
+    /// Map slots per page.
+    per_page: u32,
+    /// Page counts the texel fusion is recorded for (0: it is not).
+    texel_pages: u32,
     pad: u32,
 }
+const _: () = assert!(std::mem::size_of::<ArgsPush>() == 56);
 
 /// What glsl/megaviews/args.comp computes.
 #[derive(Clone, Copy)]
@@ -546,12 +553,12 @@ struct SplatPush {
     counters: u64,
     map_index: u64,
     maps: u64,
-    /// Per map slot: 1 once a texel above level 0 is written (`mip_flags`).
+    /// Per map slot: bit m once a texel of mip level m > 0 is written (`mip_flags`).
     mip_flags: u64,
     texels: u32,
     map_capacity: u32,
     per_page: u32,
-    level0: u32,
+    res: u32,
 }
 
 #[repr(C)]
@@ -559,7 +566,8 @@ struct SplatPush {
 struct PushPush {
     counters: u64,
     maps: u64,
-    /// Per map slot, whether it has anything above level 0 to push; 0: every slot has.
+    /// Per map slot, bit m when its mip level m > 0 has anything to push; 0: every slot has
+    /// every level.
     mip_flags: u64,
     res: u32,
     texels: u32,
@@ -699,6 +707,13 @@ pub struct MegaViewsGpu {
 /// more use fuse.comp.
 const FUSE_TEXEL_PAGES: usize = 8;
 
+/// The map pages the fusion read as texels (args.comp, mode 3): those the `used` claimed
+/// slots fill, when the texel fusion was recorded for that many; 0: it read by address.
+fn texel_pages_read(recorded: usize, used: u32, per_page: u32) -> u32 {
+    let pages = used.div_ceil(per_page.max(1)).max(1);
+    if pages as usize <= recorded { pages } else { 0 }
+}
+
 /// The texel-view fusion's workgroup (one per view): one subgroup, within 8..=64 threads, as
 /// each subgroup walks the view's path (the dispatch is still one workgroup per view).
 fn fuse_texels_group(ctx: &GpuContext) -> u32 {
@@ -713,6 +728,9 @@ struct Queues {
     counters: Buffer,
     /// The scheduled chunk (`VwStep`), which the traversal reads as a uniform block.
     step: Buffer,
+    /// The texel fusion's indirect arguments, one per page count 1..=FUSE_TEXEL_PAGES: only
+    /// the dispatch for the pages the claimed maps fill gets groups (args.comp, mode 3).
+    fuse_args: Buffer,
 }
 
 /// A MegaViews or ManyLoDs frame between [`MegaViewsGpu::prepare`] and
@@ -849,9 +867,12 @@ impl MegaViewsGpu {
                 counters: addr(&q.counters),
                 step: addr(&q.step),
                 count: f.fuse.count,
+                fuse_args: addr(&q.fuse_args),
                 mode,
                 capacity: f.traverse.capacity,
                 views: f.fuse.views,
+                per_page: f.fuse.per_page,
+                texel_pages: f.fuse_texels.as_ref().map_or(0, |t| t.1 as u32),
                 pad: 0,
             },
         );
@@ -960,6 +981,7 @@ impl MegaViewsGpu {
                 vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::UNIFORM_BUFFER,
                 MemoryLocation::GpuOnly,
             )?,
+            fuse_args: storage(ctx, "megaviews fusion arguments", 16 * FUSE_TEXEL_PAGES as u64)?,
         };
         // MegaViews fuses through texel views where the view nodes have one (ManyLoDs copies
         // each view's own map: fuse.comp).
@@ -973,7 +995,7 @@ impl MegaViewsGpu {
                 | vk::BufferUsageFlags::UNIFORM_TEXEL_BUFFER,
             MemoryLocation::GpuOnly,
         )?;
-        // Most maps get no multi-pixel splat: the push skips them.
+        // Per map, the mip levels that got a multi-pixel splat: the push skips the others.
         let mip_flags = storage(ctx, "megaviews mip flags", 4 * map_capacity as u64)?;
         let maps = MapPages::new(
             ctx,
@@ -988,10 +1010,13 @@ impl MegaViewsGpu {
             false => None,
         };
         let fuse_texels = match (&index_texels, &views.node_texels) {
-            (Some(index), Some(nodes)) if maps.views.len() <= FUSE_TEXEL_PAGES => {
+            // The first pages: the claimed slots fill pages from the first, and a frame
+            // whose claimed maps need more pages fuses by address.
+            (Some(index), Some(nodes)) => {
                 let mut b = vec![Binding::Texel(index), Binding::Texel(nodes)];
                 b.extend((0..FUSE_TEXEL_PAGES).map(|p| Binding::Texel(maps.views.get(p).unwrap_or(&self.no_words))));
-                Some((DescriptorSet::new(ctx, &self.fuse_texels_layout, &b)?, maps.views.len()))
+                let pages = maps.views.len().min(FUSE_TEXEL_PAGES);
+                Some((DescriptorSet::new(ctx, &self.fuse_texels_layout, &b)?, pages))
             }
             _ => None,
         };
@@ -1130,7 +1155,7 @@ impl MegaViewsGpu {
                     texels: f.fuse.texels,
                     map_capacity: f.fuse.map_capacity,
                     per_page: f.fuse.per_page,
-                    level0: 2 * f.traverse.res * f.traverse.res,
+                    res: f.traverse.res,
                 },
             );
             unsafe { dev.cmd_dispatch_indirect(cmd, f.q.counters.raw, 48) };
@@ -1162,38 +1187,38 @@ impl MegaViewsGpu {
         f.timer.end(cmd, t);
         let t = f.timer.begin(cmd, "fusion")?;
         self.args(ctx, cmd, &f.q, ArgsMode::Fuse, f);
-        let mut cache = self
-            .fuse_texels
-            .lock()
-            .map_err(|_| GpuError::Invalid("the fusion pipeline cache is poisoned".into()))?;
-        let fuse = match &f.fuse_texels {
-            Some((set, pages)) => {
-                let slot = &mut cache[pages - 1];
+        if let Some((set, pages)) = &f.fuse_texels {
+            let mut cache = self
+                .fuse_texels
+                .lock()
+                .map_err(|_| GpuError::Invalid("the fusion pipeline cache is poisoned".into()))?;
+            // The map index (filled at the reset) and the maps (written by the traversal and
+            // the push) are now read as texels.
+            barrier(dev, cmd, Scope::ALL, SAMPLED);
+            // One dispatch per page count; args.comp gives groups to the one whose pages the
+            // claimed maps fill (reading fewer pages costs fewer gathers per map read).
+            for p in 1..=*pages {
+                let slot = &mut cache[p - 1];
                 if slot.is_none() {
                     *slot = Some(ComputePipeline::new(
                         ctx,
                         shaders::MEGAVIEWS_FUSE_TEXELS_COMP,
                         &[&self.fuse_texels_layout],
                         std::mem::size_of::<FusePush>() as u32,
-                        &Specialization(vec![(0, *pages as u32), (1, fuse_texels_group(ctx))]),
+                        &Specialization(vec![(0, p as u32), (1, fuse_texels_group(ctx))]),
                     )?);
                 }
-                let p = slot.as_ref().expect("compiled above");
-                // The map index (filled at the reset) and the maps (written by the traversal
-                // and the push) are now read as texels.
-                barrier(dev, cmd, Scope::ALL, SAMPLED);
-                p.bind(cmd, &[set.raw]);
-                p
+                let fuse = slot.as_ref().expect("compiled above");
+                fuse.bind(cmd, &[set.raw]);
+                fuse.layout.push(cmd, &f.fuse);
+                // One workgroup per view.
+                unsafe { dev.cmd_dispatch_indirect(cmd, f.q.fuse_args.raw, 16 * (p as u64 - 1)) };
             }
-            None => {
-                self.fuse.bind(cmd, &[]);
-                &self.fuse
-            }
-        };
-        fuse.layout.push(cmd, &f.fuse);
-        // One workgroup per view.
+        }
+        // By address: when the texel views are missing or the claimed maps fill more pages.
+        self.fuse.bind(cmd, &[]);
+        self.fuse.layout.push(cmd, &f.fuse);
         unsafe { dev.cmd_dispatch_indirect(cmd, f.q.counters.raw, 80) };
-        drop(cache);
         barrier(dev, cmd, RW, RW);
         f.timer.end(cmd, t);
         Ok(())
@@ -1302,7 +1327,7 @@ impl MegaViewsGpu {
             maps: f.maps,
             map_index: f.map_index,
             maps_used,
-            fusion_texel_pages: f.fuse_texels.as_ref().map_or(0, |t| t.1 as u32),
+            fusion_texel_pages: texel_pages_read(f.fuse_texels.as_ref().map_or(0, |t| t.1), maps_used, f.fuse.per_page),
             iterations: counts,
             steps: c[STEPS_WORD],
             rewritten,
