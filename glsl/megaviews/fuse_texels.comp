@@ -2,7 +2,8 @@
 // Fusion modes 0 and 1 of fuse.comp, reading the map index, the view nodes and the maps
 // through texel views. CPU devices fetch texels as vector gathers but run buffer loads lane by
 // lane, and the fusion is mostly map reads: per pixel the path's maps, leaf first, until a
-// value. Used when the maps fill at most 8 pages that each fit maxTexelBufferElements.
+// value. Used when the claimed maps fill at most 8 pages (each within maxTexelBufferElements);
+// PAGES is the count they fill, so each map read costs PAGES gathers (args.comp, mode 3).
 //
 // One workgroup per view, of one subgroup (8 lanes on lavapipe, 32 or 64 on GPUs): each
 // subgroup walks the view's path once, so fewer threads per view mean fewer walks.

@@ -703,8 +703,8 @@ pub struct MegaViewsGpu {
     brute: ComputePipeline,
 }
 
-/// Map pages the texel-view fusion reads at most (fuse_texels.comp's bindings); frames with
-/// more use fuse.comp.
+/// Map pages the texel-view fusion reads at most (fuse_texels.comp's bindings); frames whose
+/// claimed maps fill more use fuse.comp.
 const FUSE_TEXEL_PAGES: usize = 8;
 
 /// The map pages the fusion read as texels (args.comp, mode 3): those the `used` claimed
@@ -741,8 +741,9 @@ pub struct PendingFrame {
     /// which of them the traversal reads (its TEXEL bits).
     scene_set: DescriptorSet,
     texels: u32,
-    /// The texel-view fusion's set and the frame's map page count, when its maps, map index
-    /// and view nodes fit texel views (declared before the buffers it views).
+    /// The texel-view fusion's set and the page counts it is recorded for (the frame's pages,
+    /// at most 8), when its map index and view nodes fit texel views (declared before the
+    /// buffers it views).
     fuse_texels: Option<(DescriptorSet, usize)>,
     #[allow(dead_code)] // viewed by `fuse_texels`
     index_texels: Option<TexelView>,
