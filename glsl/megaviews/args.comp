@@ -12,8 +12,9 @@
 // over the allocated maps; mode 3: the fusion, one workgroup per view; both are empty while
 // pairs are pending (the host then records more chunks and runs them again). The fusion is
 // recorded once per pipeline it may need (by address; through texel views of 1..=8 map
-// pages) and mode 3 gives groups to the one that reads the pages the claimed maps fill. Mode 4, after
-// the seeding: no seed pair when the GPU's view count is 0 (the view root then does not exist).
+// pages), and mode 3 gives groups to the one that reads the pages the claimed maps fill.
+// Mode 4, after the seeding: no seed pair when the GPU's view count is 0 (the view root then
+// does not exist).
 #extension GL_GOOGLE_include_directive : require
 #include "megaviews.glsl"
 layout(local_size_x = 1) in;
