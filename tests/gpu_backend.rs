@@ -8,7 +8,7 @@ use vastworld::gpu::device::{self, REQUIRED_FEATURES};
 use vastworld::gpu::testing::{Outcome, gpu_test, gpu_test_with, run_validated, test_options};
 use vastworld::gpu::{
     AdoptedHandles, Binding, Buffer, DescriptorSet, DescriptorSetLayout, GpuContext, GpuError, GpuTimer,
-    MemoryLocation, TexelView, vk,
+    LAVAPIPE_LOOP_LIMIT, LoopGuard, MemoryLocation, TexelView, vk,
 };
 use vastworld::passes::selftest::compact::CompactPass;
 use vastworld::passes::selftest::compact_cpu::{Predicate, compact_reference, test_values};
@@ -381,4 +381,67 @@ fn no_device_fails_unless_allowed() {
     let text = String::from_utf8_lossy(&allowed.stdout).to_string() + &String::from_utf8_lossy(&allowed.stderr);
     assert!(allowed.status.success(), "{text}");
     assert!(text.contains("SKIPPED GPU TEST `probe_no_device`"), "{text}");
+}
+
+/// The loop guard (glsl/include/loop_guard.glsl): a count of loop trips below lavapipe's
+/// limit runs in full with the flag clear; past it, lavapipe cuts the loop short and the
+/// guard reports it as `GpuError::LoopLimit`. A device without the limit runs both in full.
+#[test]
+fn loop_guard_reports_the_lavapipe_loop_limit() {
+    gpu_test("loop_guard_reports_the_lavapipe_loop_limit", |ctx| {
+        #[repr(C)]
+        #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+        struct Push {
+            flag: u64,
+            out: u64,
+            n: u32,
+            pad: u32,
+        }
+        let pipeline = vastworld::gpu::ComputePipeline::new(
+            ctx,
+            vastworld::gpu::shaders::SELFTEST_LOOP_LIMIT_COMP,
+            &[],
+            std::mem::size_of::<Push>() as u32,
+            &Default::default(),
+        )?;
+        let lavapipe = ctx.info().device_type == vk::PhysicalDeviceType::CPU;
+        for n in [1_000u32, 60_000, 70_000] {
+            let mut guard = LoopGuard::new(ctx)?;
+            let mut out = Buffer::new(
+                ctx,
+                "trips",
+                64,
+                vk::BufferUsageFlags::STORAGE_BUFFER,
+                MemoryLocation::GpuOnly,
+            )?;
+            let push = Push {
+                flag: guard.address(),
+                out: out.address.context("no address")?,
+                n,
+                pad: 0,
+            };
+            ctx.one_shot(|cmd| {
+                pipeline.bind(cmd, &[]);
+                pipeline.layout.push(cmd, &push);
+                unsafe { ctx.device().cmd_dispatch(cmd, 2, 1, 1) };
+                Ok(())
+            })?;
+            let trips: Vec<u32> = ctx.readback(&mut out, 0, 16)?;
+            let result = guard.check(ctx, "loop limit test");
+            let cut = lavapipe && n > LAVAPIPE_LOOP_LIMIT - 2;
+            if cut {
+                ensure!(
+                    matches!(result, Err(GpuError::LoopLimit { .. })),
+                    "{n} trips: expected a loop limit error, got {result:?}"
+                );
+                let msg = result.unwrap_err().to_string();
+                ensure!(msg.contains("loop limit test") && msg.contains("65,535"), "{msg}");
+                ensure!(trips.iter().all(|&t| t < n), "{n} trips were not cut: {trips:?}");
+            } else {
+                result?;
+                ensure!(trips.iter().all(|&t| t == n), "{n} trips: {trips:?}");
+            }
+        }
+        Ok(())
+    });
 }

@@ -331,6 +331,76 @@ fn gpu_particles_match_cpu() {
     });
 }
 
+/// A gathering that would loop past lavapipe's 65,535 iterations per pixel (65,536 samples
+/// of ~140K unculled VPLs) is an error naming the pass on a CPU device.
+#[test]
+fn gpu_gather_past_the_loop_limit_is_an_error() {
+    let dag = room();
+    let cam = camera(8, 8);
+    gpu_test("gpu_gather_past_the_loop_limit_is_an_error", |ctx| {
+        let pass = RadiosityPass::new(ctx)?;
+        let scene = GiScene::upload(ctx, &dag, EncodeOptions::plain())?;
+        let ggb = pass.gbuffer(ctx, &scene, &cam, &light())?;
+        let o = RadiosityOptions {
+            light: light(),
+            vpl_count: 140_000,
+            bounces: 1,
+            vpl_samples: 65_536,
+            culling: false,
+            map_res: 1,
+            bilateral: None,
+            ..Default::default()
+        };
+        let mut vpls = pass.generate_vpls(ctx, &scene, &dag, &o.vpl_options())?;
+        let n = vpls.read(ctx)?.len() as u64;
+        assert!(n > 70_000, "{n} VPLs");
+        // The maps' contents do not matter here, only how long the gathering loops.
+        let maps = upload_maps(ctx, &vec![0.0f32; (n * 2) as usize])?;
+        let r = pass.gather(ctx, &ggb, &vpls, &maps, &o);
+        if ctx.info().device_type == vastworld::gpu::vk::PhysicalDeviceType::CPU {
+            match r {
+                Err(vastworld::gpu::GpuError::LoopLimit { pass, .. }) => assert_eq!(pass, "gather"),
+                other => panic!("expected the loop limit, got {:?}", other.map(|_| ())),
+            }
+        } else {
+            r?;
+        }
+        Ok(())
+    });
+}
+
+/// Glow that would loop past lavapipe's 65,535 iterations per pixel (70,000 particles, none
+/// culled) is an error naming the pass on a CPU device, not a silently dimmer image.
+#[test]
+fn gpu_particles_past_the_loop_limit_are_an_error() {
+    let dag = room();
+    let cam = camera(8, 8);
+    gpu_test("gpu_particles_past_the_loop_limit_are_an_error", |ctx| {
+        let pass = RadiosityPass::new(ctx)?;
+        let scene = GiScene::upload(ctx, &dag, EncodeOptions::all())?;
+        let o = ParticleOptions {
+            count: 70_000,
+            radius: 1e4,
+            shadows: false,
+            ..Default::default()
+        };
+        let set = place_particles(&dag, &o)?;
+        let parts = GpuParticles::upload(ctx, &set.particles)?;
+        let ggb = pass.gbuffer(ctx, &scene, &cam, &light())?;
+        let none = upload_maps(ctx, &[])?;
+        let r = pass.render_particles(ctx, &ggb, &parts, &none, &o);
+        if ctx.info().device_type == vastworld::gpu::vk::PhysicalDeviceType::CPU {
+            match r {
+                Err(vastworld::gpu::GpuError::LoopLimit { pass, .. }) => assert_eq!(pass, "particles"),
+                other => panic!("expected the loop limit, got {:?}", other.map(|_| ())),
+            }
+        } else {
+            r?;
+        }
+        Ok(())
+    });
+}
+
 /// One particle next to a wall (x = 14..16): on the GPU too, the floor behind the wall gets
 /// none of its glow, unless shadows are off.
 #[test]

@@ -276,3 +276,88 @@ fn loaded_compressed_sections_upload_as_they_are() {
         Ok(())
     });
 }
+
+/// Color bleeding split over dispatches (lavapipe's loop limit: `CPU_GI_CHUNK` samples per
+/// dispatch) gives the same image bit for bit as one dispatch, and the CPU's image; a pixel
+/// that runs past lavapipe's 65,535 loop iterations is an error, not a cut-short image.
+#[test]
+fn color_bleeding_split_over_dispatches_is_the_same() {
+    use vastworld::gpu::{GpuError, vk};
+    let scene = vastworld::mesh::Mesh::demo().to_scene();
+    let src = vastworld::voxel::MeshSource::new(&scene, 7).unwrap();
+    let dag = vastworld::dag::build::build(&src, src.grid, &Default::default()).unwrap();
+    let g = |v: Vec3| dag.grid.to_grid(v.as_dvec3()).as_vec3();
+    let cam = |px| {
+        Camera::look_at(
+            g(Vec3::new(4.2, 3.4, 5.2)),
+            g(Vec3::new(0.0, 0.5, 0.0)),
+            Vec3::Y,
+            45.0,
+            px,
+            px,
+        )
+    };
+    gpu_test("color_bleeding_split_over_dispatches_is_the_same", |ctx| {
+        let pass = DagRaycastPass::new(ctx)?;
+        let gdag = GpuDag::upload(ctx, &dag, EncodeOptions::all(), AttrLayout::Palette)?;
+        let small = cam(24)?;
+        let opts = TraceOptions {
+            shadows: true,
+            gi_samples: 40,
+            ..Default::default()
+        };
+        let whole = pass.render_in_chunks(ctx, &gdag, &small, &opts, 40)?;
+        for chunk in [16, 7] {
+            let split = pass.render_in_chunks(ctx, &gdag, &small, &opts, chunk)?;
+            assert!(
+                split.color == whole.color,
+                "{chunk} samples per dispatch changed the colors"
+            );
+            assert!(
+                split.hits == whole.hits,
+                "{chunk} samples per dispatch changed the hits"
+            );
+        }
+        let cpu = reference(&dag, &small, &opts);
+        let (same, _) = agreement(&whole, &cpu);
+        assert!(same >= 0.999, "hits agree on {same}");
+
+        // 4096 samples with shadows: 8193 rays per pixel, past 65,535 trips on lavapipe.
+        let big = TraceOptions {
+            shadows: true,
+            gi_samples: 4096,
+            ..Default::default()
+        };
+        let tiny = cam(16)?;
+        let one = pass.render_in_chunks(ctx, &gdag, &tiny, &big, 4096);
+        if ctx.info().device_type == vk::PhysicalDeviceType::CPU {
+            match one {
+                Err(GpuError::LoopLimit { pass, .. }) => assert_eq!(pass, "dag raycast"),
+                other => panic!(
+                    "4096 samples in one dispatch: expected the loop limit, got {:?}",
+                    other.map(|_| ())
+                ),
+            }
+        } else {
+            one?;
+        }
+        let img = pass.render(ctx, &gdag, &tiny, &big)?;
+        let cpu = reference(&dag, &tiny, &big);
+        let close = img
+            .color
+            .iter()
+            .zip(&cpu.color)
+            .filter(|(a, b)| {
+                [0, 8, 16]
+                    .iter()
+                    .all(|s| ((**a >> s) as u8).abs_diff((**b >> s) as u8) <= 2)
+            })
+            .count();
+        assert!(
+            close + 2 >= img.color.len(),
+            "4096 samples: {close} of {} colors within 2/255",
+            img.color.len()
+        );
+        Ok(())
+    });
+}

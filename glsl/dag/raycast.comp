@@ -66,17 +66,21 @@ layout(std140, set = 0, binding = 0) uniform Params {
     uint shadows;
     uint reflections;
     uint gi_samples;
+    uint gi_first;         // this dispatch's color-bleeding samples: gi_first.. + gi_count
+    uint64_t guard;        // the loop guard's flag (loop_guard.glsl)
+    uint gi_count;
     uint pad0;
-    uint pad1;
-    uint pad2;
+    uint64_t gi_addr;      // 3 floats per pixel: the sum of the earlier dispatches' samples
     uvec4 level[18];       // the level table (GpuDag::level_table), read as VW_LEVEL
 } P;
 
 #include "dag_trace.glsl"
 #include "shading.glsl"
 #include "hash.glsl"
+#include "loop_guard.glsl"
 
 layout(buffer_reference, std430, buffer_reference_align = 4) writeonly buffer VwOut { uint o[]; };
+layout(buffer_reference, std430, buffer_reference_align = 4) buffer VwGiSum { float v[]; };
 
 VwHit trace(vec3 o, vec3 dir, float pixel_size, float lod_pixels) {
     return vw_trace(P.header_addr, P.words_addr, P.levels, OPTIONS, o, dir, pixel_size, lod_pixels, true);
@@ -117,10 +121,14 @@ void surface(VwHit h, out vec3 albedo, out vec3 n, out float refl) {
     refl = P.reflections != 0u ? float(vw_attr_get_kind(P.reflect, (ATTR_KINDS >> 4u) & 3u, 2u, h.index)) / 255.0 : 0.0;
 }
 
-void main() {
+// The samples of color bleeding may be split over several dispatches (lavapipe's loop limit:
+// loop_guard.glsl); each one continues the previous one's sum in the same order, so the result
+// does not depend on the split. Only the last one writes the pixel.
+void shade_pixel() {
     uvec2 px = gl_GlobalInvocationID.xy;
     if (px.x >= P.width || px.y >= P.height) return;
     uint pixel = px.y * P.width + px.x;
+    bool last = P.gi_first + P.gi_count >= P.gi_samples;
     float sx = (2.0 * (float(px.x) + 0.5) / float(P.width) - 1.0) * P.tan_half * P.aspect;
     float sy = (1.0 - 2.0 * (float(px.y) + 0.5) / float(P.height)) * P.tan_half;
     vec3 dir = normalize(P.forward.xyz + sx * P.right.xyz + sy * P.up.xyz);
@@ -130,19 +138,24 @@ void main() {
     VwOut out_buf = VwOut(P.out_addr);
     uint at = 8u * pixel;
     if (!h.found) {
-        out_buf.o[at + 0u] = vw_pack_srgb8(P.background.xyz);
-        for (uint i = 1u; i < 7u; i++) out_buf.o[at + i] = 0xffffffffu;
-        out_buf.o[at + 7u] = floatBitsToUint(-1.0);
+        if (last) {
+            out_buf.o[at + 0u] = vw_pack_srgb8(P.background.xyz);
+            for (uint i = 1u; i < 7u; i++) out_buf.o[at + i] = 0xffffffffu;
+            out_buf.o[at + 7u] = floatBitsToUint(-1.0);
+        }
         return;
     }
     vec3 albedo, n;
     float refl;
     surface(h, albedo, n, refl);
     vec3 p = exit_point(o, dir, h);
-    vec3 color = albedo * min(P.light.w + direct(p, n), 1.0);
+    vec3 gi = vec3(0.0);
     if (P.gi_samples > 0u) {
-        vec3 gi = vec3(0.0);
-        for (uint s = 0u; s < P.gi_samples; s++) {
+        VwGiSum sum = VwGiSum(P.gi_addr);
+        if (P.gi_first > 0u) {
+            gi = vec3(sum.v[3u * pixel], sum.v[3u * pixel + 1u], sum.v[3u * pixel + 2u]);
+        }
+        for (uint s = P.gi_first; s < P.gi_first + P.gi_count; s++) {
             vec3 d = hemisphere(n, pixel, s, P.gi_samples);
             VwHit h2 = trace(p, d, 0.0, 0.0);
             if (h2.found) {
@@ -152,6 +165,15 @@ void main() {
                 gi += a2 * direct(exit_point(p, d, h2), n2);
             }
         }
+        if (!last) {
+            sum.v[3u * pixel] = gi.x;
+            sum.v[3u * pixel + 1u] = gi.y;
+            sum.v[3u * pixel + 2u] = gi.z;
+            return;
+        }
+    }
+    vec3 color = albedo * min(P.light.w + direct(p, n), 1.0);
+    if (P.gi_samples > 0u) {
         color += albedo * (gi / float(P.gi_samples));
     }
     if (P.reflections != 0u && refl > 0.0) {
@@ -174,4 +196,9 @@ void main() {
     out_buf.o[at + 5u] = uint(h.index);
     out_buf.o[at + 6u] = uint(h.index >> 32u);
     out_buf.o[at + 7u] = floatBitsToUint(h.t);
+}
+
+void main() {
+    shade_pixel();
+    vw_loop_guard(P.guard);
 }

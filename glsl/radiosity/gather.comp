@@ -5,6 +5,7 @@
 // when the fused map says it sees the pixel's voxel center. Output: rgb irradiance, w = C.
 #extension GL_GOOGLE_include_directive : require
 #include "common.glsl"
+#include "loop_guard.glsl"
 
 layout(local_size_x = 8, local_size_y = 8) in;
 
@@ -30,6 +31,7 @@ layout(std430, set = 0, binding = 0) readonly buffer Params {
     float pab;
     uint seed_mix;
     uint64_t count_addr; // u32 VPL count written on the GPU (the VPL header), or 0: n_vpl
+    uint64_t guard_addr; // the loop guard's flag (loop_guard.glsl)
 } P;
 
 layout(push_constant) uniform Push { uvec4 pc; };
@@ -60,7 +62,7 @@ uint target(uint key, uint s, uint c) {
     return min(uint(((float(s) + vw_sample(key, s, 0u)) / float(P.samples)) * float(c)), c - 1u);
 }
 
-void main() {
+void gather_pixel() {
     uvec2 id = gl_GlobalInvocationID.xy;
     if (id.x >= P.width || id.y >= P.height) return;
     uint pixel = id.y * P.width + id.x;
@@ -126,4 +128,9 @@ void main() {
         }
     }
     outv.v[pixel] = vec4(e * (float(c) / float(P.samples)), float(c));
+}
+
+void main() {
+    gather_pixel();
+    vw_loop_guard(P.guard_addr);
 }

@@ -4,6 +4,7 @@
 // particles as emissive spots along the camera ray, and the composite.
 #extension GL_GOOGLE_include_directive : require
 #include "common.glsl"
+#include "loop_guard.glsl"
 
 layout(local_size_x = 8, local_size_y = 8) in;
 
@@ -28,8 +29,7 @@ layout(std430, set = 0, binding = 0) readonly buffer Params {
     uint n_supers;
     uint res;
     uint shadows;
-    uint pad0;
-    uint pad1;
+    uint64_t guard_addr;   // the loop guard's flag (loop_guard.glsl)
     float tan_half;
     float aspect;
     float radius;
@@ -55,7 +55,7 @@ bool ray_culled(RtBounds b, vec3 eye, vec3 dir, float t_max, float reach) {
     return dist2 > r * r || tc + r < 0.0 || tc - r > t_max;
 }
 
-void main() {
+void shade_pixel() {
     uvec2 id = gl_GlobalInvocationID.xy;
     if (id.x >= P.width || id.y >= P.height) return;
     uint p = id.y * P.width + id.x;
@@ -118,4 +118,9 @@ void main() {
     RtVec4s(P.glow_addr).v[p] = vec4(glow, 0.0);
     RtVec4s(P.spots_addr).v[p] = vec4(spots, 0.0);
     RtVec4s(P.color_addr).v[p] = vec4(base + spots, 1.0);
+}
+
+void main() {
+    shade_pixel();
+    vw_loop_guard(P.guard_addr);
 }

@@ -35,7 +35,9 @@ layout(std430, set = 0, binding = 0) readonly buffer Params {
 
 layout(push_constant) uniform Push { uvec4 pc; };
 
-const uint BLOCK = 256u;
+// 1024: the single-thread scan of pass 1 then loops ≤ 2^24 / 1024 = 16,384 times, well inside
+// lavapipe's 65,535 loop iterations per invocation (256 would reach 65,536).
+const uint BLOCK = 1024u;
 
 void main() {
     uint id = gl_GlobalInvocationID.x;

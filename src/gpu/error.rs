@@ -28,6 +28,10 @@ pub enum GpuError {
     },
     #[error("invalid argument: {0}")]
     Invalid(String),
+    #[error(
+        "{pass}: a shader invocation reached {device}'s limit of 65,535 loop iterations (lavapipe ends the loops there, so the results would be cut short); lower the sample or step counts or the resolution, or run on a GPU"
+    )]
+    LoopLimit { pass: String, device: String },
     #[error("fence wait timed out after {0} s (GPU hang or runaway shader)")]
     Timeout(u64),
 }

@@ -7,6 +7,7 @@
 //! - [`descriptor`], [`pipeline`]: set layouts/sets, compute + dynamic-rendering pipelines
 //! - [`command`]: one-shot submission, synchronization2 barriers
 //! - [`timing`]: timestamp queries
+//! - [`loop_guard`]: the error flag of shaders that could run past lavapipe's loop limit
 //! - [`shaders`]: SPIR-V generated from glsl/
 //! - [`testing`]: the validation-checked GPU test harness
 
@@ -18,6 +19,7 @@ pub mod device;
 pub mod error;
 pub mod image;
 pub mod instance;
+pub mod loop_guard;
 pub mod pipeline;
 pub mod shaders;
 pub mod testing;
@@ -33,5 +35,6 @@ pub use error::{GpuError, GpuResult};
 pub use gpu_allocator::MemoryLocation;
 pub use image::Image;
 pub use instance::{InstanceOptions, ValidationLog, ValidationMessage};
+pub use loop_guard::{LAVAPIPE_LOOP_LIMIT, LoopGuard};
 pub use pipeline::{ComputePipeline, GraphicsDesc, GraphicsPipeline, PipelineLayout, RenderTargets, Specialization};
 pub use timing::{GpuTimer, Timing};

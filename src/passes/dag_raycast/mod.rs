@@ -16,7 +16,7 @@ use crate::dag::{Dag, palette};
 use crate::gpu::pipeline::groups_for;
 use crate::gpu::{
     Binding, Buffer, ComputePipeline, DescriptorSet, DescriptorSetLayout, GpuContext, GpuError, GpuResult, GpuTimer,
-    MemoryLocation, Specialization, TexelView, Timing, shaders, vk,
+    LoopGuard, MemoryLocation, Scope, Specialization, TexelView, Timing, barrier, shaders, vk,
 };
 
 /// One attribute array as the shaders see it (`VwAttr` in glsl/include/dag_attributes.glsl;
@@ -66,15 +66,29 @@ struct Params {
     shadows: u32,
     reflections: u32,
     gi_samples: u32,
-    pad: [u32; 3],
+    /// This dispatch's color-bleeding samples: `gi_first..gi_first + gi_count`.
+    gi_first: u32,
+    /// The [`LoopGuard`] flag.
+    guard: u64,
+    gi_count: u32,
+    pad: u32,
+    /// `f32[3 * pixels]`: the color-bleeding sum carried between dispatches (0: one dispatch).
+    gi_addr: u64,
     /// [`GpuDag::level_table`], read by the trace as `VW_LEVEL(d)`.
     level: [[u32; 4]; LEVEL_TABLE],
 }
-const _: () = assert!(std::mem::size_of::<Params>() == 320 + 16 * LEVEL_TABLE);
+const _: () = assert!(std::mem::size_of::<Params>() == 336 + 16 * LEVEL_TABLE);
+const _: () = assert!(std::mem::offset_of!(Params, guard) == 312);
+const _: () = assert!(std::mem::offset_of!(Params, level) == 336);
 const _: () = assert!(std::mem::offset_of!(Params, color) == 32);
 const _: () = assert!(std::mem::offset_of!(Params, eye) == 176);
 const _: () = assert!(std::mem::offset_of!(Params, width) == 272);
 const _: () = assert!(std::mem::offset_of!(Params, shadows) == 296);
+
+/// Color-bleeding samples per dispatch on a CPU device: lavapipe ends every loop of a shader
+/// invocation after 65,535 iterations in all, and a pixel's samples each trace one or two rays
+/// of up to a few hundred steps. Other devices take all samples in one dispatch.
+pub const CPU_GI_CHUNK: u32 = 16;
 
 /// Entries of the level table: levels 0..=L for L ≤ MAX_LEVELS.
 pub const LEVEL_TABLE: usize = crate::voxel::MAX_LEVELS as usize + 1;
@@ -544,8 +558,43 @@ impl DagRaycastPass {
         Ok(p)
     }
 
-    /// Renders `dag` from `camera` (grid space).
+    /// The descriptor set of one dispatch: its parameters, then the DAG's texel views.
+    fn params_set(&self, ctx: &GpuContext, dag: &GpuDag, pbuf: &Buffer) -> GpuResult<DescriptorSet> {
+        let none = &self.no_view.0;
+        let views = [
+            dag.texel.as_ref(),
+            dag.color.view.as_ref(),
+            dag.normal.view.as_ref(),
+            dag.reflect.as_ref().and_then(|r| r.view.as_ref()),
+        ]
+        .map(|v| Binding::Texel(v.unwrap_or(none)));
+        let bindings: Vec<_> = std::iter::once(Binding::Buffer(pbuf)).chain(views).collect();
+        DescriptorSet::new(ctx, &self.layout, &bindings)
+    }
+
+    /// Renders `dag` from `camera` (grid space). On a CPU device the color-bleeding samples
+    /// are split over dispatches of [`CPU_GI_CHUNK`]; the image is the same either way. A pixel
+    /// that still runs past lavapipe's loop limit is an error ([`GpuError::LoopLimit`]).
     pub fn render(&self, ctx: &GpuContext, dag: &GpuDag, camera: &Camera, opts: &TraceOptions) -> GpuResult<GpuImage> {
+        let chunk = if ctx.info().device_type == vk::PhysicalDeviceType::CPU {
+            CPU_GI_CHUNK
+        } else {
+            opts.gi_samples
+        };
+        self.render_in_chunks(ctx, dag, camera, opts, chunk)
+    }
+
+    /// [`DagRaycastPass::render`] with at most `chunk` (≥ 1) color-bleeding samples per
+    /// dispatch.
+    pub fn render_in_chunks(
+        &self,
+        ctx: &GpuContext,
+        dag: &GpuDag,
+        camera: &Camera,
+        opts: &TraceOptions,
+        chunk: u32,
+    ) -> GpuResult<GpuImage> {
+        let chunk = chunk.max(1);
         let (w, h) = (camera.width, camera.height);
         let pixels = w as u64 * h as u64;
         let mut out = Buffer::new(
@@ -555,6 +604,7 @@ impl DagRaycastPass {
             vk::BufferUsageFlags::STORAGE_BUFFER,
             MemoryLocation::GpuOnly,
         )?;
+        let mut guard = LoopGuard::new(ctx)?;
         let v4 = |v: Vec3, w: f32| [v.x, v.y, v.z, w];
         let params = Params {
             header_addr: dag.header.address.unwrap_or(0),
@@ -580,32 +630,54 @@ impl DagRaycastPass {
             shadows: opts.shadows as u32,
             reflections: opts.reflections as u32,
             gi_samples: opts.gi_samples,
-            pad: [0; 3],
+            gi_first: 0,
+            guard: guard.address(),
+            gi_count: opts.gi_samples,
+            pad: 0,
+            gi_addr: 0,
             level: dag.level_table,
         };
-        let pbuf = ctx.buffer_from("raycast params", vk::BufferUsageFlags::UNIFORM_BUFFER, &[params])?;
-        let none = &self.no_view.0;
-        let views = [
-            dag.texel.as_ref(),
-            dag.color.view.as_ref(),
-            dag.normal.view.as_ref(),
-            dag.reflect.as_ref().and_then(|r| r.view.as_ref()),
-        ]
-        .map(|v| Binding::Texel(v.unwrap_or(none)));
-        let bindings: Vec<_> = std::iter::once(Binding::Buffer(&pbuf)).chain(views).collect();
-        let set = DescriptorSet::new(ctx, &self.layout, &bindings)?;
+        let gi_sum = if opts.gi_samples > chunk {
+            Some(Buffer::new(
+                ctx,
+                "raycast color-bleeding sums",
+                pixels * 12,
+                vk::BufferUsageFlags::STORAGE_BUFFER,
+                MemoryLocation::GpuOnly,
+            )?)
+        } else {
+            None
+        };
+        // One parameter block per dispatch, each with its share of the samples.
+        let firsts: Vec<u32> = (0..opts.gi_samples.div_ceil(chunk).max(1)).map(|c| c * chunk).collect();
+        let mut sets = Vec::with_capacity(firsts.len());
+        for &first in &firsts {
+            let mut p = params;
+            p.gi_first = first;
+            p.gi_count = chunk.min(opts.gi_samples - first);
+            p.gi_addr = gi_sum.as_ref().and_then(|b| b.address).unwrap_or(0);
+            let pbuf = ctx.buffer_from("raycast params", vk::BufferUsageFlags::UNIFORM_BUFFER, &[p])?;
+            let set = self.params_set(ctx, dag, &pbuf)?;
+            sets.push((pbuf, set));
+        }
         let mut timer = GpuTimer::new(ctx, 1)?;
         let pipeline = self.pipeline(ctx, dag)?;
         ctx.one_shot(|cmd| {
             let t = timer.begin(cmd, "dag raycast")?;
-            pipeline.bind(cmd, &[set.raw]);
-            unsafe {
-                ctx.device()
-                    .cmd_dispatch(cmd, groups_for(w as u64, 8), groups_for(h as u64, 8), 1)
-            };
+            for (i, (_, set)) in sets.iter().enumerate() {
+                if i > 0 {
+                    barrier(ctx.device(), cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ_WRITE);
+                }
+                pipeline.bind(cmd, &[set.raw]);
+                unsafe {
+                    ctx.device()
+                        .cmd_dispatch(cmd, groups_for(w as u64, 8), groups_for(h as u64, 8), 1)
+                };
+            }
             timer.end(cmd, t);
             Ok(())
         })?;
+        guard.check(ctx, "dag raycast")?;
         let raw: Vec<u32> = ctx.readback(&mut out, 0, (pixels * 8) as usize)?;
         let mut color = Vec::with_capacity(pixels as usize);
         let mut hits = Vec::with_capacity(pixels as usize);

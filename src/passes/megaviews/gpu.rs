@@ -931,7 +931,7 @@ impl MegaViewsGpu {
         opts: &GpuOptions,
         method: Method,
     ) -> GpuResult<PendingFrame> {
-        check_options(opts)?;
+        check_options(ctx, opts)?;
         let res = opts.res;
         let texels = map_texels(res) as u64;
         let capacity = (opts.max_queue_bytes / BYTES_PER_PAIR).min(u32::MAX as u64 / 2) as u32;
@@ -1345,7 +1345,7 @@ impl MegaViewsGpu {
         views: &GpuViews,
         opts: &GpuOptions,
     ) -> GpuResult<GpuFrame> {
-        check_options(opts)?;
+        check_options(ctx, opts)?;
         let res = opts.res;
         let texels = map_texels(res) as u64;
         let n = views.views;
@@ -1466,10 +1466,25 @@ impl MegaViewsGpu {
     }
 }
 
-fn check_options(opts: &GpuOptions) -> GpuResult<()> {
+/// The largest view resolution on a CPU device. Lavapipe ends every loop of a shader
+/// invocation after 65,535 iterations in all; at 256 the traversal's map clear (one thread,
+/// 2·Σ (res >> m)² ≈ 174,762 words) and the fusion's per-view loop pass it, at 128 they take
+/// at most about 44K and 57K.
+pub const CPU_MAX_RES: u32 = 128;
+
+fn check_options(ctx: &GpuContext, opts: &GpuOptions) -> GpuResult<()> {
     if opts.res == 0 || opts.res > 256 || !opts.res.is_power_of_two() {
         return Err(GpuError::Invalid(format!(
             "view resolution {} must be a power of two in 1..=256",
+            opts.res
+        )));
+    }
+    if opts.res > CPU_MAX_RES && ctx.info().device_type == vk::PhysicalDeviceType::CPU {
+        return Err(GpuError::Invalid(format!(
+            "view resolution {} is more than {CPU_MAX_RES}, the most a CPU device ({}) can render: its shaders stop \
+             after 65,535 loop iterations, and a {}² map takes more",
+            opts.res,
+            ctx.info().name,
             opts.res
         )));
     }

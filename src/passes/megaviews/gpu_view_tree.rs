@@ -11,9 +11,9 @@
 //!    `level_base[l + 1]` (view_scan_sums), then view_emit: node `level_base[l] + rank` with
 //!    offset, level, side, parent, its parent's child mask bit (atomicOr) and first child;
 //!    `leaf_of` at the leaf level;
-//! 4. bounds: view_bounds pass 0 (per view, over its ancestors: bounding boxes of positions and
-//!    directions, min cos φ, as shared then global atomics on order-preserving keys),
-//!    view_nodes pass 0 (per node: count, center, normal), view_bounds pass 1 (max squared
+//! 4. bounds: view_bounds pass 0 (per level and chunk of [`BOUNDS_CHUNK`] sorted views, in
+//!    registers on order-preserving keys: bounding boxes of positions and directions, min cos φ;
+//!    atomics only for nodes that cross a chunk edge), view_nodes pass 0 (per node: count, center, normal), view_bounds pass 1 (max squared
 //!    distance, min n·d), view_nodes pass 1 (radius, cos θ, cos φ). Node passes are indirect
 //!    dispatches over `level_base[levels + 1]` nodes.
 //!
@@ -152,6 +152,9 @@ const SORT_BLOCK: u32 = 512;
 const SCAN_BLOCK: u32 = 1024;
 /// Threads per workgroup of every build kernel.
 const GROUP: u32 = 256;
+/// Sorted views per thread of view_bounds (its `CHUNK`): a bound on each thread's loop, far
+/// below lavapipe's 65,535 loop iterations per invocation.
+const BOUNDS_CHUNK: u32 = 128;
 
 /// Upper bound of the node count of `capacity` views at `levels`: Σ_l min(8^l, capacity).
 pub fn max_nodes(capacity: u32, levels: u32) -> u64 {
@@ -489,8 +492,9 @@ impl GpuViewTreeBuilder {
             p.layout.push(cmd, &base);
             unsafe { dev.cmd_dispatch_indirect(cmd, tree.args.raw, 0) };
         };
+        let bound_groups = ((tree.levels + 1) * n.div_ceil(BOUNDS_CHUNK)).div_ceil(GROUP);
         for pass in 0..2 {
-            dispatch(&self.bounds[pass], &base, view_groups);
+            dispatch(&self.bounds[pass], &base, bound_groups);
             step();
             node_pass(&self.nodes[pass]);
             step();

@@ -6,7 +6,7 @@ use super::gpu::{DagRef, GiScene, addr, compute_barrier, device_buffer, params, 
 use super::vpl::Light;
 use super::{GpuVpls, RadiosityError, RadiosityOptions, RadiosityPass, maps};
 use crate::camera::Camera;
-use crate::gpu::{Buffer, GpuContext, GpuError, GpuResult, GpuTimer, Timing, vk};
+use crate::gpu::{Buffer, GpuContext, GpuError, GpuResult, GpuTimer, LoopGuard, Timing, vk};
 use crate::passes::megaviews::paraboloid::pixel_angle_bound;
 
 #[repr(C)]
@@ -70,8 +70,10 @@ struct GatherGpuParams {
     seed_mix: u32,
     /// A u32 VPL count on the GPU (the VPL header), or 0: `n_vpl`.
     count_addr: u64,
+    /// The [`LoopGuard`] flag.
+    guard: u64,
 }
-const _: () = assert!(std::mem::size_of::<GatherGpuParams>() == 112);
+const _: () = assert!(std::mem::size_of::<GatherGpuParams>() == 120);
 
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
@@ -147,6 +149,7 @@ pub struct GatherWork {
     bound: u32,
     width: u32,
     height: u32,
+    guard: LoopGuard,
     /// Kept until the recorded work has run.
     recorded: Vec<(GpuGroups, Buffer, crate::gpu::DescriptorSet)>,
 }
@@ -154,6 +157,7 @@ pub struct GatherWork {
 impl GatherWork {
     /// The images, after the submission; `vpl_count` is the VPLs gathered from.
     pub fn read(mut self, ctx: &GpuContext, vpl_count: u32, timings: Vec<Timing>) -> GpuResult<GiImage> {
+        self.guard.check(ctx, "gather")?;
         let n_px = self.width as usize * self.height as usize;
         Ok(GiImage {
             width: self.width,
@@ -350,6 +354,7 @@ impl RadiosityPass {
         let bbuf = params(ctx, "bilateral params", &bp)?;
         let bset = self.bilateral.set(ctx, &[&bbuf])?;
         let count = if vpls.known { 0 } else { addr(&vpls.header) };
+        let guard = LoopGuard::new(ctx)?;
         let gather_params = GatherGpuParams {
             pixels: addr(&gb.buffer),
             vpls: addr(&vpls.buffer),
@@ -372,6 +377,7 @@ impl RadiosityPass {
             pab: pixel_angle_bound(g.res),
             seed_mix: g.seed_mix,
             count_addr: count,
+            guard: guard.address(),
         };
         Ok(GatherWork {
             indirect,
@@ -385,6 +391,7 @@ impl RadiosityPass {
             bound: n,
             width: w,
             height: h,
+            guard,
             recorded: Vec::new(),
         })
     }

@@ -7,7 +7,7 @@ use super::gpu_gather::GpuGBuffer;
 use super::particles::{ParticleImage, ParticleOptions, ParticleParams};
 use super::vpl::Vpl;
 use super::{RadiosityError, RadiosityPass, maps};
-use crate::gpu::{Buffer, GpuContext, GpuError, GpuResult, GpuTimer};
+use crate::gpu::{Buffer, GpuContext, GpuError, GpuResult, GpuTimer, LoopGuard};
 use crate::passes::megaviews::paraboloid::pixel_angle_bound;
 
 #[repr(C)]
@@ -33,7 +33,8 @@ struct ParticleGpuParams {
     n_supers: u32,
     res: u32,
     shadows: u32,
-    pad0: [u32; 2],
+    /// The [`LoopGuard`] flag.
+    guard: u64,
     tan_half: f32,
     aspect: f32,
     radius: f32,
@@ -105,6 +106,7 @@ impl RadiosityPass {
         let mut glow = device_buffer(ctx, "particle glow", pixels * 16)?;
         let mut spots = device_buffer(ctx, "particle spots", pixels * 16)?;
         let mut color = device_buffer(ctx, "particle color", pixels * 16)?;
+        let mut guard = LoopGuard::new(ctx)?;
         let mut timer = GpuTimer::new(ctx, 2)?;
         let _keep = ctx.one_shot(|cmd| {
             let t = timer.begin(cmd, "particle groups")?;
@@ -131,7 +133,7 @@ impl RadiosityPass {
                 n_supers: groups.n_supers,
                 res: pp.res,
                 shadows: pp.shadows as u32,
-                pad0: [0; 2],
+                guard: guard.address(),
                 tan_half: (cam.fovy * 0.5).tan(),
                 aspect: cam.aspect(),
                 radius: pp.radius,
@@ -150,6 +152,7 @@ impl RadiosityPass {
             timer.end(cmd, t);
             Ok((groups, pbuf, set))
         })?;
+        guard.check(ctx, "particles")?;
         let n_px = pixels as usize;
         Ok(ParticleImage {
             width: w,

@@ -49,7 +49,7 @@ const _: () = assert!(std::mem::offset_of!(VplParams, side) == 256);
 const _: () = assert!(std::mem::size_of::<VplParams>() == 288);
 
 /// Slots per block of the prefix sum (`BLOCK` in vpl_scan.comp).
-const SCAN_BLOCK: u32 = 256;
+const SCAN_BLOCK: u32 = 1024;
 
 /// VPLs on the GPU: `buffer` holds `count` [`Vpl`]s (64 bytes each, the MegaViews views:
 /// position at byte 0, φ at 12, direction at 16) in (light-ray slot, bounce) order.

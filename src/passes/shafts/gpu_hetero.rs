@@ -21,6 +21,22 @@ pub const REAL_NOISE_SIZE: u32 = 256;
 /// Largest `steps` accepted (a runaway loop guard, not a quality limit).
 pub const MAX_STEPS: u32 = 1 << 16;
 
+/// Lavapipe ends every loop of a shader invocation after 65,535 iterations in all. A step of
+/// hetero.comp loops at most 3 + 2·levels times (the two noise levels' offsets) plus 16 if
+/// its two 8-tap loops are not unrolled; refuse step counts whose total could pass the limit.
+fn check_loop_limit(ctx: &GpuContext, steps: u32, levels: u32) -> GpuResult<()> {
+    let per_step = 3 + 2 * levels as u64 + 16;
+    let most = 60_000 / per_step;
+    if ctx.info().device_type == vk::PhysicalDeviceType::CPU && steps as u64 > most {
+        return invalid(format!(
+            "hetero steps {steps}: a CPU device ({}) stops a shader after 65,535 loop iterations, so at most \
+             {most} steps with {levels} noise levels",
+            ctx.info().name
+        ));
+    }
+    Ok(())
+}
+
 /// The noise chain and blend volumes on the GPU.
 pub struct GpuHeteroVolumes {
     /// Every noise level back to back (level 0 first).
@@ -138,6 +154,7 @@ impl HeteroPass {
         timer: &mut GpuTimer,
     ) -> GpuResult<Recorded> {
         params.validate()?;
+        check_loop_limit(ctx, params.steps, volumes.levels)?;
         let c = &params.camera;
         if (ray_len.width, ray_len.height) != (c.width, c.height) || (out.width, out.height) != (c.width, c.height) {
             return invalid(format!(

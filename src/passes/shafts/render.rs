@@ -264,8 +264,11 @@ impl ShaftRenderer {
         frame.validate().map_err(|e| GpuError::Invalid(e.to_string()))?;
         let steps = match opts.visibility {
             Visibility::Naive(0) => return Err(GpuError::Invalid("naive ray marching needs ≥ 1 step".into())),
-            Visibility::Naive(n) if n > 1 << 16 => {
-                return Err(GpuError::Invalid(format!("{n} naive steps: at most 65536")));
+            // Lavapipe ends every loop of a shader invocation after 65,535 iterations in all.
+            Visibility::Naive(n) if n > 60_000 => {
+                return Err(GpuError::Invalid(format!(
+                    "{n} naive steps: at most 60000 (lavapipe stops a shader after 65,535 loop iterations)"
+                )));
             }
             Visibility::Naive(n) => n,
             Visibility::MinMax | Visibility::Epipolar(_) => 0,
