@@ -4,6 +4,7 @@
 // (for a spot, only hits nearer than the light occlude).
 #extension GL_GOOGLE_include_directive : require
 #include "common.glsl"
+#include "loop_guard.glsl"
 
 layout(local_size_x = 8, local_size_y = 8) in;
 
@@ -20,11 +21,12 @@ layout(std430, set = 0, binding = 0) readonly buffer Params {
     uint height;
     float tan_half;
     float aspect;
+    uint64_t guard_addr;   // the loop guard's flag (loop_guard.glsl)
 } P;
 
 layout(push_constant) uniform Push { uvec4 pc; };
 
-void main() {
+void shade_pixel() {
     uvec2 px = gl_GlobalInvocationID.xy;
     if (px.x >= P.width || px.y >= P.height) return;
     uint pixel = px.y * P.width + px.x;
@@ -67,4 +69,9 @@ void main() {
         o.voxel = h.coords;
     }
     RtPixels(P.out_addr).p[pixel] = o;
+}
+
+void main() {
+    shade_pixel();
+    vw_loop_guard(P.guard_addr);
 }

@@ -5,6 +5,7 @@
 // them in slot order.
 #extension GL_GOOGLE_include_directive : require
 #include "common.glsl"
+#include "loop_guard.glsl"
 
 layout(local_size_x = 64) in;
 
@@ -16,7 +17,7 @@ layout(std430, set = 0, binding = 0) readonly buffer Params {
     uint64_t blocks_addr;
     uint64_t out_addr;
     uint64_t header_addr;
-    uint64_t pad0;
+    uint64_t guard_addr;   // the loop guard's flag (loop_guard.glsl)
     vec4 corner;           // w = 1: a spot at xyz (see vpl::LightFrame)
     vec4 du;               // w: a spot's cos α
     vec4 dv;
@@ -34,7 +35,7 @@ layout(std430, set = 0, binding = 0) readonly buffer Params {
 
 layout(push_constant) uniform Push { uvec4 pc; };
 
-void main() {
+void trace_slot() {
     uint slot = gl_GlobalInvocationID.x;
     if (slot >= P.n_slots) return;
     RtUints counts = RtUints(P.counts_addr);
@@ -86,4 +87,9 @@ void main() {
         }
     }
     counts.u[slot] = n_out;
+}
+
+void main() {
+    trace_slot();
+    vw_loop_guard(P.guard_addr);
 }

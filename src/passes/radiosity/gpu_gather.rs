@@ -26,9 +26,11 @@ struct GBufferParams {
     height: u32,
     tan_half: f32,
     aspect: f32,
+    /// The [`LoopGuard`] flag.
+    guard: u64,
 }
 const _: () = assert!(std::mem::offset_of!(GBufferParams, eye) == 128);
-const _: () = assert!(std::mem::size_of::<GBufferParams>() == 240);
+const _: () = assert!(std::mem::size_of::<GBufferParams>() == 248);
 
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
@@ -127,9 +129,15 @@ pub struct GBufferWork {
     gb: GpuGBuffer,
     _params: Buffer,
     set: crate::gpu::DescriptorSet,
+    guard: LoopGuard,
 }
 
 impl GBufferWork {
+    /// After the submission: an error if a pixel's rays ran past lavapipe's loop limit.
+    pub fn check(&mut self, ctx: &GpuContext) -> GpuResult<()> {
+        self.guard.check(ctx, "gbuffer")
+    }
+
     pub fn gbuffer(&self) -> &GpuGBuffer {
         &self.gb
     }
@@ -175,9 +183,10 @@ impl GatherWork {
 impl RadiosityPass {
     /// The G-buffer of `camera` (grid space) with shadow rays towards `light`.
     pub fn gbuffer(&self, ctx: &GpuContext, scene: &GiScene, camera: &Camera, light: &Light) -> GpuResult<GpuGBuffer> {
-        let w = self.prepare_gbuffer(ctx, scene, camera, light)?;
+        let mut w = self.prepare_gbuffer(ctx, scene, camera, light)?;
         let mut timer = GpuTimer::new(ctx, 1)?;
         ctx.one_shot(|cmd| self.record_gbuffer(ctx, cmd, &w, &mut timer))?;
+        w.check(ctx)?;
         let mut gb = w.gb;
         gb.timings = timer.results()?;
         Ok(gb)
@@ -194,6 +203,7 @@ impl RadiosityPass {
         let l = light.checked()?;
         let (w, h) = (camera.width, camera.height);
         let buffer = device_buffer(ctx, "gi gbuffer", w as u64 * h as u64 * 64)?;
+        let guard = LoopGuard::new(ctx)?;
         let p = GBufferParams {
             dag: scene.dag,
             out: addr(&buffer),
@@ -207,6 +217,7 @@ impl RadiosityPass {
             height: h,
             tan_half: (camera.fovy * 0.5).tan(),
             aspect: camera.aspect(),
+            guard: guard.address(),
         };
         let pbuf = params(ctx, "gbuffer params", &p)?;
         let set = self.gbuffer.set(ctx, &[&pbuf])?;
@@ -218,6 +229,7 @@ impl RadiosityPass {
             },
             _params: pbuf,
             set,
+            guard,
         })
     }
 
@@ -453,7 +465,7 @@ pub fn render_gi_gpu(
     };
     let mut vpls = pass.prepare_vpls(ctx, scene, dag, &opts.vpl_options())?;
     let mut mv = maker.prepare(ctx, &vpls, opts.map_res)?;
-    let gbw = pass.prepare_gbuffer(ctx, scene, camera, &opts.light)?;
+    let mut gbw = pass.prepare_gbuffer(ctx, scene, camera, &opts.light)?;
     let mut gw = pass.prepare_gather(ctx, gbw.gbuffer(), &vpls, mv.fused(), opts)?;
     let mut timer = GpuTimer::new(ctx, 7)?;
     ctx.one_shot(|cmd| {
@@ -464,6 +476,7 @@ pub fn render_gi_gpu(
     })?;
     let mut timings = timer.results()?;
     vpls.read_header(ctx)?;
+    gbw.check(ctx)?;
     let frame = maker.finish(ctx, mv, &mut vpls)?;
     // The MegaViews stages come after the hierarchy span.
     let at = timings

@@ -9,7 +9,7 @@ use super::gpu::{DagRef, GiScene, Push, addr, compute_barrier, device_buffer, pa
 use super::vpl::{LightFrame, Vpl, VplOptions, light_frame};
 use crate::dag::Dag;
 use crate::gpu::command::{Scope, barrier};
-use crate::gpu::{Buffer, DescriptorSet, GpuContext, GpuError, GpuResult, GpuTimer, Timing, vk};
+use crate::gpu::{Buffer, DescriptorSet, GpuContext, GpuError, GpuResult, GpuTimer, LoopGuard, Timing, vk};
 use crate::passes::megaviews::View;
 use crate::passes::megaviews::gpu_view_tree::GpuMadeViews;
 
@@ -27,7 +27,8 @@ struct VplParams {
     blocks: u64,
     out: u64,
     header: u64,
-    pad0: u64,
+    /// The [`LoopGuard`] flag (vpl.comp).
+    guard: u64,
     /// w = 1 for a spot (see [`LightFrame`]).
     corner: [f32; 4],
     /// w: a spot's cos α.
@@ -78,11 +79,15 @@ struct VplWork {
     set_scan: DescriptorSet,
     _temporaries: [Buffer; 4],
     n_blocks: u32,
+    guard: LoopGuard,
 }
 
 impl GpuVpls {
     /// Reads the header after the submission that generated the VPLs.
     pub fn read_header(&mut self, ctx: &GpuContext) -> GpuResult<()> {
+        if let Some(w) = &mut self.work {
+            w.guard.check(ctx, "vpl trace")?;
+        }
         let h: Vec<u32> = ctx.readback(&mut self.header, 0, 4)?;
         (self.count, self.total, self.capacity, self.overflow) = (h[0], h[1], h[2], h[3]);
         self.known = true;
@@ -145,6 +150,7 @@ impl RadiosityPass {
         let blocks = device_buffer(ctx, "vpl block sums", n_blocks as u64 * 4)?;
         let out = device_buffer(ctx, "vpls", capacity as u64 * 64)?;
         let header = device_buffer(ctx, "vpl header", 16)?;
+        let guard = LoopGuard::new(ctx)?;
         let p = VplParams {
             dag: scene.dag,
             slots: addr(&slots),
@@ -153,7 +159,7 @@ impl RadiosityPass {
             blocks: addr(&blocks),
             out: addr(&out),
             header: addr(&header),
-            pad0: 0,
+            guard: guard.address(),
             corner: v4(f.corner, f.spot_cos.is_some() as u32 as f32),
             du: v4(f.du, f.spot_cos.unwrap_or(0.0)),
             dv: v4(f.dv, 0.0),
@@ -187,6 +193,7 @@ impl RadiosityPass {
                 set_scan,
                 _temporaries: [slots, counts, offsets, blocks],
                 n_blocks,
+                guard,
             }),
         })
     }
