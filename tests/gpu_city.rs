@@ -210,6 +210,21 @@ fn bad_views_and_cities_are_rejected() {
     let mut bad = low_and_tower();
     bad.buildings[0].bbox_max[1] = f32::NAN;
     assert!(CityGeometry::pack(&bad).unwrap_err().contains("non-finite"));
+    // A footprint of 20,000 edges would loop past lavapipe's limit in the depth test.
+    let mut bad = low_and_tower();
+    bad.buildings[1].footprint.rings = vec![
+        (0..20_000)
+            .map(|k| {
+                let a = k as f32 * std::f32::consts::TAU / 20_000.0;
+                [a.cos(), a.sin()]
+            })
+            .collect(),
+    ];
+    let e = CityGeometry::pack(&bad).unwrap_err();
+    assert!(
+        e.contains("`tower` has 20000 footprint edges") && e.contains("16384"),
+        "{e}"
+    );
 }
 
 /// Renders `view` on the GPU and the CPU; checks they agree and returns the GPU ids.

@@ -38,6 +38,10 @@ pub struct CityGeometry {
 /// The largest city the packed format takes: ids stay below [`CONTEXT_ID`], counts in u32.
 const MAX_ITEMS: usize = CONTEXT_ID as usize;
 
+/// Footprint edges per building: the footprint depth test (glsl/include/city.glsl) loops over
+/// them at most twice per fragment, well inside lavapipe's 65,535 loop iterations.
+pub const MAX_FOOTPRINT_EDGES: usize = 16_384;
+
 impl CityGeometry {
     pub fn pack(city: &City) -> Result<Self, String> {
         let mut g = CityGeometry::default();
@@ -52,6 +56,14 @@ impl CityGeometry {
             let edges = edge_list(&building.footprint);
             if edges.is_empty() {
                 return Err(format!("building {b} `{}` has an empty footprint", building.name));
+            }
+            if edges.len() > MAX_FOOTPRINT_EDGES {
+                return Err(format!(
+                    "building {b} `{}` has {} footprint edges: at most {MAX_FOOTPRINT_EDGES} (the depth test loops \
+                     over them twice per fragment, and lavapipe stops a shader after 65,535 loop iterations)",
+                    building.name,
+                    edges.len()
+                ));
             }
             let bad = |v: &[f32; 3]| v.iter().any(|c| !c.is_finite());
             if bad(&building.bbox_min) || bad(&building.bbox_max) || edges.iter().flatten().any(|c| !c.is_finite()) {
