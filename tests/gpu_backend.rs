@@ -404,7 +404,7 @@ fn loop_guard_reports_the_lavapipe_loop_limit() {
             std::mem::size_of::<Push>() as u32,
             &Default::default(),
         )?;
-        let lavapipe = ctx.info().device_type == vk::PhysicalDeviceType::CPU;
+        let lavapipe = ctx.info().has_loop_limit();
         for n in [1_000u32, 60_000, 70_000] {
             let mut guard = LoopGuard::new(ctx)?;
             let mut out = Buffer::new(

@@ -423,14 +423,14 @@ fn gpu_bad_options_are_errors() {
                 .to_string();
             assert!(e.contains(what), "{e}");
         }
-        // Lavapipe's loop limit: a 256² map is refused on a CPU device, before any work.
+        // Lavapipe's loop limit: a 256² map is refused on lavapipe, before any work.
         let big = GpuOptions {
             res: 256,
             ..Default::default()
         };
         let r = pass.traverse_and_fuse(ctx, &gs, &gv, &big, Method::MegaViews);
-        if ctx.info().device_type == vastworld::gpu::vk::PhysicalDeviceType::CPU {
-            let e = r.err().expect("res 256 on a CPU device").to_string();
+        if ctx.info().has_loop_limit() {
+            let e = r.err().expect("res 256 on lavapipe").to_string();
             assert!(e.contains("256") && e.contains("65,535 loop iterations"), "{e}");
         } else {
             r?;

@@ -332,7 +332,7 @@ fn gpu_particles_match_cpu() {
 }
 
 /// A gathering that would loop past lavapipe's 65,535 iterations per pixel (65,536 samples
-/// of ~140K unculled VPLs) is an error naming the pass on a CPU device.
+/// of ~140K unculled VPLs) is an error naming the pass on lavapipe.
 #[test]
 fn gpu_gather_past_the_loop_limit_is_an_error() {
     let dag = room();
@@ -357,7 +357,7 @@ fn gpu_gather_past_the_loop_limit_is_an_error() {
         // The maps' contents do not matter here, only how long the gathering loops.
         let maps = upload_maps(ctx, &vec![0.0f32; (n * 2) as usize])?;
         let r = pass.gather(ctx, &ggb, &vpls, &maps, &o);
-        if ctx.info().device_type == vastworld::gpu::vk::PhysicalDeviceType::CPU {
+        if ctx.info().has_loop_limit() {
             match r {
                 Err(vastworld::gpu::GpuError::LoopLimit { pass, .. }) => assert_eq!(pass, "gather"),
                 other => panic!("expected the loop limit, got {:?}", other.map(|_| ())),
@@ -370,7 +370,7 @@ fn gpu_gather_past_the_loop_limit_is_an_error() {
 }
 
 /// Glow that would loop past lavapipe's 65,535 iterations per pixel (70,000 particles, none
-/// culled) is an error naming the pass on a CPU device, not a silently dimmer image.
+/// culled) is an error naming the pass on lavapipe, not a silently dimmer image.
 #[test]
 fn gpu_particles_past_the_loop_limit_are_an_error() {
     let dag = room();
@@ -389,7 +389,7 @@ fn gpu_particles_past_the_loop_limit_are_an_error() {
         let ggb = pass.gbuffer(ctx, &scene, &cam, &light())?;
         let none = upload_maps(ctx, &[])?;
         let r = pass.render_particles(ctx, &ggb, &parts, &none, &o);
-        if ctx.info().device_type == vastworld::gpu::vk::PhysicalDeviceType::CPU {
+        if ctx.info().has_loop_limit() {
             match r {
                 Err(vastworld::gpu::GpuError::LoopLimit { pass, .. }) => assert_eq!(pass, "particles"),
                 other => panic!("expected the loop limit, got {:?}", other.map(|_| ())),

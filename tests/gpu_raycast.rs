@@ -277,12 +277,13 @@ fn loaded_compressed_sections_upload_as_they_are() {
     });
 }
 
-/// Color bleeding split over dispatches (lavapipe's loop limit: `CPU_GI_CHUNK` samples per
-/// dispatch) gives the same image bit for bit as one dispatch, and the CPU's image; a pixel
-/// that runs past lavapipe's 65,535 loop iterations is an error, not a cut-short image.
+/// Color bleeding split over dispatches (lavapipe's loop limit: `LAVAPIPE_GI_CHUNK` samples
+/// per dispatch) gives the same image bit for bit as one dispatch, with the CPU's hits; a
+/// pixel that runs past lavapipe's 65,535 loop iterations is an error, not a cut-short image,
+/// and the default split renders 4096 samples with the CPU's colors (within 2/255).
 #[test]
 fn color_bleeding_split_over_dispatches_is_the_same() {
-    use vastworld::gpu::{GpuError, vk};
+    use vastworld::gpu::GpuError;
     let scene = vastworld::mesh::Mesh::demo().to_scene();
     let src = vastworld::voxel::MeshSource::new(&scene, 7).unwrap();
     let dag = vastworld::dag::build::build(&src, src.grid, &Default::default()).unwrap();
@@ -330,7 +331,7 @@ fn color_bleeding_split_over_dispatches_is_the_same() {
         };
         let tiny = cam(16)?;
         let one = pass.render_in_chunks(ctx, &gdag, &tiny, &big, 4096);
-        if ctx.info().device_type == vk::PhysicalDeviceType::CPU {
+        if ctx.info().has_loop_limit() {
             match one {
                 Err(GpuError::LoopLimit { pass, .. }) => assert_eq!(pass, "dag raycast"),
                 other => panic!(

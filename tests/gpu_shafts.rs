@@ -583,3 +583,37 @@ fn epipolar_dilation_grows_a_spheres_volumetric_shadow_only() {
         Ok(())
     });
 }
+
+/// Lavapipe's loop limit: there, min–max visibility over a shadow map past 4096² and naive
+/// marching past 60,000 steps are refused before any work, with the reason (other devices
+/// have no such limit, and the test checks nothing there).
+#[test]
+fn loop_limit_parameters_are_errors() {
+    let scene = roof_scene();
+    let f = frame(&scene, 8, 8);
+    gpu_test("loop_limit_parameters_are_errors", |ctx| {
+        let r = ShaftRenderer::new(ctx)?;
+        let gs = r.upload(ctx, &scene, &[])?;
+        let naive = ShaftOptions {
+            visibility: Visibility::Naive(60_001),
+            ..Default::default()
+        };
+        if !ctx.info().has_loop_limit() {
+            return Ok(());
+        }
+        let err = |o: &ShaftOptions| match r.render(ctx, &gs, &f, o) {
+            Ok(_) => panic!("{:?} on lavapipe: expected an error", o.visibility),
+            Err(e) => e.to_string(),
+        };
+        let e = err(&naive);
+        assert!(e.contains("at most 60000 on lavapipe"), "{e}");
+        let minmax = ShaftOptions {
+            shadow_size: 8192,
+            visibility: Visibility::MinMax,
+            ..Default::default()
+        };
+        let e = err(&minmax);
+        assert!(e.contains("4096") && e.contains("65,535 loop iterations"), "{e}");
+        Ok(())
+    });
+}

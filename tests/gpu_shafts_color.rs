@@ -156,10 +156,10 @@ fn heterogeneity_matches_cpu() {
             steps,
         };
         assert!(pass.run(ctx, &vols, &len, &bad(0, bounds.min)).is_err());
-        // Lavapipe's loop limit: 50,000 steps are refused on a CPU device, with the reason.
+        // Lavapipe's loop limit: 50,000 steps are refused on lavapipe, with the reason.
         let many = pass.run(ctx, &vols, &len, &bad(50_000, bounds.min));
-        if ctx.info().device_type == vastworld::gpu::vk::PhysicalDeviceType::CPU {
-            let e = many.expect_err("50,000 steps on a CPU device").to_string();
+        if ctx.info().has_loop_limit() {
+            let e = many.expect_err("50,000 steps on lavapipe").to_string();
             assert!(e.contains("50000") && e.contains("65,535 loop iterations"), "{e}");
         }
         assert!(pass.run(ctx, &vols, &len, &bad(8, Vec3::splat(f32::NAN))).is_err());

@@ -154,13 +154,13 @@ fn closing_2d_matches_cpu_exactly() {
         // A radius as large as the map (every row's disc clipped by the edges).
         let m = random_map(40, 24, 9);
         assert_same(&pass.run_closing(ctx, &m, 40.0)?.map, &closing(&m, 40.0)?, "r = side");
-        // Lavapipe's loop limit: a radius past 128 is refused on a CPU device, with the reason.
-        if ctx.info().device_type == vastworld::gpu::vk::PhysicalDeviceType::CPU {
+        // Lavapipe's loop limit: a radius past 128 is refused on lavapipe, with the reason.
+        if ctx.info().has_loop_limit() {
             let big = random_map(200, 200, 4);
             let e = pass
                 .run_closing(ctx, &big, 150.0)
                 .err()
-                .expect("r = 150 on a CPU device")
+                .expect("r = 150 on lavapipe")
                 .to_string();
             assert!(e.contains("150") && e.contains("65,535 loop iterations"), "{e}");
         }

@@ -6,6 +6,8 @@
 // loop, runs a loop of two trips whose count the compiler cannot know. One trip means the
 // counter ran out, so some loop may have been cut: it sets the word at `flag` to 1, and the
 // host turns that into an error. On other devices it costs two iterations and never fires.
+// It also fires when the shader's own loops ended just short of the limit and the guard's
+// first trip used it up: a false alarm, and a rare one.
 #extension GL_EXT_buffer_reference : require
 #extension GL_EXT_shader_explicit_arithmetic_types_int64 : require
 

@@ -1,6 +1,6 @@
 #version 460
 // Compaction of the VPL slots of vpl.comp in slot order (a deterministic order, the CPU
-// reference's): pc.x = 0: one thread per block of 256 slots writes the exclusive prefix of
+// reference's): pc.x = 0: one thread per block of 1024 slots writes the exclusive prefix of
 // counts inside the block and the block's sum; 1: one thread turns the block sums into an
 // exclusive prefix and writes the header (count, total, capacity, overflow); 2: one thread
 // per slot copies its VPLs to out[prefix + b] while below the capacity.
@@ -17,7 +17,7 @@ layout(std430, set = 0, binding = 0) readonly buffer Params {
     uint64_t blocks_addr;
     uint64_t out_addr;
     uint64_t header_addr;
-    uint64_t pad0;
+    uint64_t guard_addr;   // vpl.comp's loop guard flag (unused here)
     vec4 corner;
     vec4 du;
     vec4 dv;

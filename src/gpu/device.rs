@@ -40,6 +40,7 @@ pub struct DeviceInfo {
     pub device_type: vk::PhysicalDeviceType,
     pub driver_name: String,
     pub driver_info: String,
+    pub driver_id: vk::DriverId,
     pub api_version: u32,
     pub limits: vk::PhysicalDeviceLimits,
     pub subgroup_size: u32,
@@ -58,6 +59,12 @@ pub struct DeviceInfo {
 }
 
 impl DeviceInfo {
+    /// Whether the driver is lavapipe (llvmpipe), whose shaders end every loop of an invocation
+    /// once the iterations of all its loops total [`crate::gpu::LAVAPIPE_LOOP_LIMIT`].
+    pub fn has_loop_limit(&self) -> bool {
+        self.driver_id == vk::DriverId::MESA_LLVMPIPE
+    }
+
     pub fn type_name(&self) -> &'static str {
         match self.device_type {
             vk::PhysicalDeviceType::DISCRETE_GPU => "discrete GPU",
@@ -264,6 +271,7 @@ pub(crate) fn describe(
         device_type: props.device_type,
         driver_name: cstr_field(&driver.driver_name),
         driver_info: cstr_field(&driver.driver_info),
+        driver_id: driver.driver_id,
         api_version: props.api_version,
         limits: props.limits,
         subgroup_size: subgroup.subgroup_size,
@@ -389,6 +397,7 @@ mod tests {
             device_type: ty,
             driver_name: String::new(),
             driver_info: String::new(),
+            driver_id: vk::DriverId::default(),
             api_version: API_VERSION,
             limits: vk::PhysicalDeviceLimits::default(),
             subgroup_size: 32,

@@ -31,6 +31,11 @@ impl LoopGuard {
         self.flag.address.unwrap_or(0)
     }
 
+    /// Clears the flag, for guarded work that is recorded again (after the last one completed).
+    pub fn reset(&mut self, ctx: &GpuContext) -> GpuResult<()> {
+        ctx.upload(&mut self.flag, 0, &[0u32])
+    }
+
     /// After the guarded work completed: an error naming `pass` when any invocation ran out of
     /// loop iterations (its results may be cut short, so they must not be used).
     pub fn check(&mut self, ctx: &GpuContext, pass: &str) -> GpuResult<()> {

@@ -85,10 +85,10 @@ const _: () = assert!(std::mem::offset_of!(Params, eye) == 176);
 const _: () = assert!(std::mem::offset_of!(Params, width) == 272);
 const _: () = assert!(std::mem::offset_of!(Params, shadows) == 296);
 
-/// Color-bleeding samples per dispatch on a CPU device: lavapipe ends every loop of a shader
+/// Color-bleeding samples per dispatch on lavapipe, which ends every loop of a shader
 /// invocation after 65,535 iterations in all, and a pixel's samples each trace one or two rays
 /// of up to a few hundred steps. Other devices take all samples in one dispatch.
-pub const CPU_GI_CHUNK: u32 = 16;
+pub const LAVAPIPE_GI_CHUNK: u32 = 16;
 
 /// Entries of the level table: levels 0..=L for L ≤ MAX_LEVELS.
 pub const LEVEL_TABLE: usize = crate::voxel::MAX_LEVELS as usize + 1;
@@ -572,12 +572,12 @@ impl DagRaycastPass {
         DescriptorSet::new(ctx, &self.layout, &bindings)
     }
 
-    /// Renders `dag` from `camera` (grid space). On a CPU device the color-bleeding samples
-    /// are split over dispatches of [`CPU_GI_CHUNK`]; the image is the same either way. A pixel
+    /// Renders `dag` from `camera` (grid space). On lavapipe the color-bleeding samples
+    /// are split over dispatches of [`LAVAPIPE_GI_CHUNK`]; the image is the same either way. A pixel
     /// that still runs past lavapipe's loop limit is an error ([`GpuError::LoopLimit`]).
     pub fn render(&self, ctx: &GpuContext, dag: &GpuDag, camera: &Camera, opts: &TraceOptions) -> GpuResult<GpuImage> {
-        let chunk = if ctx.info().device_type == vk::PhysicalDeviceType::CPU {
-            CPU_GI_CHUNK
+        let chunk = if ctx.info().has_loop_limit() {
+            LAVAPIPE_GI_CHUNK
         } else {
             opts.gi_samples
         };
@@ -632,7 +632,7 @@ impl DagRaycastPass {
             gi_samples: opts.gi_samples,
             gi_first: 0,
             guard: guard.address(),
-            gi_count: opts.gi_samples,
+            gi_count: 0,
             pad: 0,
             gi_addr: 0,
             level: dag.level_table,

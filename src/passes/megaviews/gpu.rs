@@ -1466,11 +1466,11 @@ impl MegaViewsGpu {
     }
 }
 
-/// The largest view resolution on a CPU device. Lavapipe ends every loop of a shader
+/// The largest view resolution on lavapipe, which ends every loop of a shader
 /// invocation after 65,535 iterations in all; at 256 the traversal's map clear (one thread,
 /// 2·Σ (res >> m)² ≈ 174,762 words) and the fusion's per-view loop pass it, at 128 they take
 /// at most about 44K and 57K.
-pub const CPU_MAX_RES: u32 = 128;
+pub const LAVAPIPE_MAX_RES: u32 = 128;
 
 fn check_options(ctx: &GpuContext, opts: &GpuOptions) -> GpuResult<()> {
     if opts.res == 0 || opts.res > 256 || !opts.res.is_power_of_two() {
@@ -1479,9 +1479,9 @@ fn check_options(ctx: &GpuContext, opts: &GpuOptions) -> GpuResult<()> {
             opts.res
         )));
     }
-    if opts.res > CPU_MAX_RES && ctx.info().device_type == vk::PhysicalDeviceType::CPU {
+    if opts.res > LAVAPIPE_MAX_RES && ctx.info().has_loop_limit() {
         return Err(GpuError::Invalid(format!(
-            "view resolution {} is more than {CPU_MAX_RES}, the most a CPU device ({}) can render: its shaders stop \
+            "view resolution {} is more than {LAVAPIPE_MAX_RES}, the most lavapipe ({}) can render: its shaders stop \
              after 65,535 loop iterations, and a {}² map takes more",
             opts.res,
             ctx.info().name,

@@ -13,9 +13,10 @@
 //!    `leaf_of` at the leaf level;
 //! 4. bounds: view_bounds pass 0 (per level and chunk of [`BOUNDS_CHUNK`] sorted views, in
 //!    registers on order-preserving keys: bounding boxes of positions and directions, min cos φ;
-//!    atomics only for nodes that cross a chunk edge), view_nodes pass 0 (per node: count, center, normal), view_bounds pass 1 (max squared
-//!    distance, min n·d), view_nodes pass 1 (radius, cos θ, cos φ). Node passes are indirect
-//!    dispatches over `level_base[levels + 1]` nodes.
+//!    atomics only for nodes that cross a chunk edge), view_nodes pass 0 (per node: count,
+//!    center, normal), view_bounds pass 1 (max squared distance, min n·d), view_nodes pass 1
+//!    (radius, cos θ, cos φ). Node passes are indirect dispatches over `level_base[levels + 1]`
+//!    nodes.
 //!
 //! Bit-exactness: the GPU uses +, −, × in the CPU's order on `precise` variables (no
 //! contraction), min/max through integer keys (IEEE total order, as the CPU) and sqrt and 1/x

@@ -494,6 +494,8 @@ pub fn render_gi_gpu(
     }
     if frame.rewritten {
         // The traversal needed more steps than recorded: the gathering read unfinished maps.
+        // Only the rerun's loop counts matter.
+        gw.guard.reset(ctx)?;
         let mut again = GpuTimer::new(ctx, 3)?;
         ctx.one_shot(|cmd| pass.record_gather(ctx, cmd, &mut gw, &mut again))?;
         let redone = again.results()?;

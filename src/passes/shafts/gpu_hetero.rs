@@ -22,14 +22,15 @@ pub const REAL_NOISE_SIZE: u32 = 256;
 pub const MAX_STEPS: u32 = 1 << 16;
 
 /// Lavapipe ends every loop of a shader invocation after 65,535 iterations in all. A step of
-/// hetero.comp loops at most 3 + 2·levels times (the two noise levels' offsets) plus 16 if
-/// its two 8-tap loops are not unrolled; refuse step counts whose total could pass the limit.
+/// hetero.comp loops once, plus at most 2·(levels − 1) times to find its two noise levels, plus
+/// 40 times if its five 8-tap trilinear loops are not unrolled (counted, to be safe); refuse
+/// step counts whose total could pass the limit.
 fn check_loop_limit(ctx: &GpuContext, steps: u32, levels: u32) -> GpuResult<()> {
-    let per_step = 3 + 2 * levels as u64 + 16;
+    let per_step = 1 + 2 * levels as u64 + 40;
     let most = 60_000 / per_step;
-    if ctx.info().device_type == vk::PhysicalDeviceType::CPU && steps as u64 > most {
+    if ctx.info().has_loop_limit() && steps as u64 > most {
         return invalid(format!(
-            "hetero steps {steps}: a CPU device ({}) stops a shader after 65,535 loop iterations, so at most \
+            "hetero steps {steps}: lavapipe ({}) stops a shader after 65,535 loop iterations, so at most \
              {most} steps with {levels} noise levels",
             ctx.info().name
         ));

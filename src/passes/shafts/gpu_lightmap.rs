@@ -131,6 +131,15 @@ impl LightMapPass {
                 "light transport of {rays} rays × {steps} steps: entries must be 1..={MAX_ENTRIES}"
             ));
         }
+        // lm_apply.comp loops once per step; lavapipe ends every loop of an invocation after
+        // 65,535.
+        if steps > 60_000 && ctx.info().has_loop_limit() {
+            return invalid(format!(
+                "light transport of {steps} steps per ray: at most 60000 on lavapipe ({}), which stops a shader \
+                 after 65,535 loop iterations",
+                ctx.info().name
+            ));
+        }
         lt.medium.validate().map_err(|e| GpuError::Invalid(e.to_string()))?;
         if !lt.bias.is_finite() {
             return invalid(format!("shadow bias {} is not finite", lt.bias));

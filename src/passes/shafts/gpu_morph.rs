@@ -13,9 +13,9 @@ use super::gpu_occluders::{MapOutput, Recorded, barrier_before, bind, check_maps
 use super::map::Map;
 use super::morph::check_radius;
 
-/// The largest filter radius on a CPU device (lavapipe's loop limit: π·128² + 5·257 ≈ 52,750
+/// The largest filter radius on lavapipe (its loop limit: π·128² + 5·257 ≈ 52,750
 /// loop iterations per pixel).
-pub const CPU_MAX_RADIUS: f32 = 128.0;
+pub const LAVAPIPE_MAX_RADIUS: f32 = 128.0;
 
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
@@ -68,9 +68,9 @@ impl MorphPass {
         check_radius(&shape(maps[0].1), r).map_err(invalid)?;
         // A pixel of morph.comp loops about πr² + 5(2r + 1) times; lavapipe ends every loop of
         // an invocation after 65,535 iterations in all.
-        if r > CPU_MAX_RADIUS && ctx.info().device_type == vk::PhysicalDeviceType::CPU {
+        if r > LAVAPIPE_MAX_RADIUS && ctx.info().has_loop_limit() {
             return Err(crate::gpu::GpuError::Invalid(format!(
-                "closing radius {r} is more than {CPU_MAX_RADIUS}, the most a CPU device ({}) can filter: its shaders \
+                "closing radius {r} is more than {LAVAPIPE_MAX_RADIUS}, the most lavapipe ({}) can filter: its shaders \
                  stop after 65,535 loop iterations",
                 ctx.info().name
             )));

@@ -271,6 +271,14 @@ impl ScatterPasses {
         if steps == 0 || steps > 1 << 16 {
             return Err(GpuError::Invalid(format!("light-map steps {steps}: 1..=65536")));
         }
+        // One loop trip per step; lavapipe ends every loop of an invocation after 65,535.
+        if steps > 60_000 && ctx.info().has_loop_limit() {
+            return Err(GpuError::Invalid(format!(
+                "light-map steps {steps}: at most 60000 on lavapipe ({}), which stops a shader after 65,535 loop \
+                 iterations",
+                ctx.info().name
+            )));
+        }
         let set = DescriptorSet::new(
             ctx,
             &self.l5,

@@ -30,6 +30,10 @@ use crate::gpu::command::{Scope, barrier};
 use crate::gpu::{Binding, ComputePipeline, DescriptorSet, DescriptorSetLayout, Specialization, shaders};
 use crate::gpu::{Buffer, GpuContext, GpuError, GpuResult, GpuTimer, MemoryLocation, Timing, vk};
 
+/// The largest shadow map side for min–max visibility on lavapipe (its loop limit:
+/// a segment's descent visits up to about 8·side blocks).
+pub const LAVAPIPE_MAX_MINMAX_SHADOW: u32 = 4096;
+
 /// How V̄ is computed.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Visibility {
@@ -264,15 +268,34 @@ impl ShaftRenderer {
         frame.validate().map_err(|e| GpuError::Invalid(e.to_string()))?;
         let steps = match opts.visibility {
             Visibility::Naive(0) => return Err(GpuError::Invalid("naive ray marching needs ≥ 1 step".into())),
+            Visibility::Naive(n) if n > 1 << 16 => {
+                return Err(GpuError::Invalid(format!("{n} naive steps: at most 65536")));
+            }
             // Lavapipe ends every loop of a shader invocation after 65,535 iterations in all.
-            Visibility::Naive(n) if n > 60_000 => {
+            Visibility::Naive(n) if n > 60_000 && ctx.info().has_loop_limit() => {
                 return Err(GpuError::Invalid(format!(
-                    "{n} naive steps: at most 60000 (lavapipe stops a shader after 65,535 loop iterations)"
+                    "{n} naive steps: at most 60000 on lavapipe ({}), which stops a shader after 65,535 loop \
+                     iterations",
+                    ctx.info().name
                 )));
             }
             Visibility::Naive(n) => n,
             Visibility::MinMax | Visibility::Epipolar(_) => 0,
         };
+        // Lavapipe ends every loop of a shader invocation after 65,535 iterations in all; the
+        // min–max descent of one segment visits up to about 4·(|Δx| + |Δy|) ≤ 8·size blocks.
+        if matches!(opts.visibility, Visibility::MinMax)
+            && opts.shadow_size > LAVAPIPE_MAX_MINMAX_SHADOW
+            && ctx.info().has_loop_limit()
+        {
+            return Err(GpuError::Invalid(format!(
+                "shadow map {0}²: min–max visibility on lavapipe ({1}) takes at most {LAVAPIPE_MAX_MINMAX_SHADOW}² (a \
+                 segment across it could pass the 65,535 loop iterations a shader may run there); use epipolar \
+                 visibility or a smaller map",
+                opts.shadow_size,
+                ctx.info().name
+            )));
+        }
         let cam = &frame.camera;
         let (w, h) = (cam.width, cam.height);
         let n = w as usize * h as usize;
