@@ -331,6 +331,23 @@ fn gpu_particles_match_cpu() {
     });
 }
 
+/// On lavapipe, `r` must be the loop-limit error of `pass`; elsewhere, a success.
+fn expect_loop_limit<T>(
+    ctx: &vastworld::gpu::GpuContext,
+    r: vastworld::gpu::GpuResult<T>,
+    pass: &str,
+) -> anyhow::Result<()> {
+    if !ctx.info().has_loop_limit() {
+        r?;
+        return Ok(());
+    }
+    match r {
+        Err(vastworld::gpu::GpuError::LoopLimit { pass: p, .. }) => assert_eq!(p, pass),
+        other => panic!("expected the loop limit of {pass}, got {:?}", other.map(|_| ())),
+    }
+    Ok(())
+}
+
 /// A gathering that would loop past lavapipe's 65,535 iterations per pixel (65,536 samples
 /// of ~140K unculled VPLs) is an error naming the pass on lavapipe.
 #[test]
@@ -357,15 +374,7 @@ fn gpu_gather_past_the_loop_limit_is_an_error() {
         // The maps' contents do not matter here, only how long the gathering loops.
         let maps = upload_maps(ctx, &vec![0.0f32; (n * 2) as usize])?;
         let r = pass.gather(ctx, &ggb, &vpls, &maps, &o);
-        if ctx.info().has_loop_limit() {
-            match r {
-                Err(vastworld::gpu::GpuError::LoopLimit { pass, .. }) => assert_eq!(pass, "gather"),
-                other => panic!("expected the loop limit, got {:?}", other.map(|_| ())),
-            }
-        } else {
-            r?;
-        }
-        Ok(())
+        expect_loop_limit(ctx, r, "gather")
     });
 }
 
@@ -389,15 +398,7 @@ fn gpu_particles_past_the_loop_limit_are_an_error() {
         let ggb = pass.gbuffer(ctx, &scene, &cam, &light())?;
         let none = upload_maps(ctx, &[])?;
         let r = pass.render_particles(ctx, &ggb, &parts, &none, &o);
-        if ctx.info().has_loop_limit() {
-            match r {
-                Err(vastworld::gpu::GpuError::LoopLimit { pass, .. }) => assert_eq!(pass, "particles"),
-                other => panic!("expected the loop limit, got {:?}", other.map(|_| ())),
-            }
-        } else {
-            r?;
-        }
-        Ok(())
+        expect_loop_limit(ctx, r, "particles")
     });
 }
 

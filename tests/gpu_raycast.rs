@@ -27,6 +27,18 @@ fn monu1() -> vastworld::dag::Dag {
     vastworld::dag::build::build(&src, GridTransform::identity(l), &Default::default()).unwrap()
 }
 
+/// Pixels whose packed sRGB8 colors differ by at most 2/255 in every channel.
+fn colors_within_2(a: &[u32], b: &[u32]) -> usize {
+    a.iter()
+        .zip(b)
+        .filter(|(a, b)| {
+            [0, 8, 16]
+                .iter()
+                .all(|s| ((**a >> s) as u8).abs_diff((**b >> s) as u8) <= 2)
+        })
+        .count()
+}
+
 #[test]
 fn gpu_raycast_matches_cpu_for_every_encoding() {
     let dag = monu1();
@@ -140,17 +152,7 @@ fn gpu_effects_match_cpu() {
             let cpu = reference(&dag, &cam, &opts);
             let img = pass.render(ctx, &gdag, &cam, &opts)?;
             let (same, worst) = agreement(&img, &cpu);
-            let close = img
-                .color
-                .iter()
-                .zip(&cpu.color)
-                .filter(|(a, b)| {
-                    [0, 8, 16]
-                        .iter()
-                        .all(|s| ((**a >> s) as u8).abs_diff((**b >> s) as u8) <= 2)
-                })
-                .count() as f64
-                / img.color.len() as f64;
+            let close = colors_within_2(&img.color, &cpu.color) as f64 / img.color.len() as f64;
             println!(
                 "shadows {shadows} reflections {reflections} gi {gi}: {:.3}% hits, {:.3}% colors ≤ 2/255, worst {worst}",
                 same * 100.0,
@@ -344,16 +346,7 @@ fn color_bleeding_split_over_dispatches_is_the_same() {
         }
         let img = pass.render(ctx, &gdag, &tiny, &big)?;
         let cpu = reference(&dag, &tiny, &big);
-        let close = img
-            .color
-            .iter()
-            .zip(&cpu.color)
-            .filter(|(a, b)| {
-                [0, 8, 16]
-                    .iter()
-                    .all(|s| ((**a >> s) as u8).abs_diff((**b >> s) as u8) <= 2)
-            })
-            .count();
+        let close = colors_within_2(&img.color, &cpu.color);
         assert!(
             close + 2 >= img.color.len(),
             "4096 samples: {close} of {} colors within 2/255",
