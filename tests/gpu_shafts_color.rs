@@ -346,6 +346,17 @@ mod lightmap {
             let huge = vec![1e30f32; y.len()];
             assert!(pass.apply_t(ctx, &mut gt, &huge).is_err());
             assert!(pass.apply_t(ctx, &mut gt, &y).is_ok(), "the flag clears");
+            // Lavapipe's loop limit: each of dot.comp's 256 threads loops over 1/256 of a CG
+            // vector, so a 4096² light map (65,536 trips) is refused there, with the reason.
+            if ctx.info().has_loop_limit() {
+                let big = problem(&sm, 4096, 0.1);
+                let e = pass
+                    .build(ctx, &big)
+                    .map(|_| ())
+                    .expect_err("a 4096² light map on lavapipe");
+                let e = e.to_string();
+                assert!(e.contains("4096×4096") && e.contains("65,535 loop iterations"), "{e}");
+            }
             Ok(())
         });
     }

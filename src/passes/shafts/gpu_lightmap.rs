@@ -145,6 +145,18 @@ impl LightMapPass {
             return invalid(format!("shadow bias {} is not finite", lt.bias));
         }
         let texels = lt.width as u64 * lt.height as u64;
+        // Each of dot.comp's 256 threads loops over 1/256 of a CG vector: texels, or rays (at
+        // most MAX_ENTRIES, 16,384 trips).
+        if texels > 60_000 * 256 && ctx.info().has_loop_limit() {
+            return invalid(format!(
+                "light map of {}×{} texels: at most {} texels on lavapipe ({}), which stops a shader \
+                 after 65,535 loop iterations",
+                lt.width,
+                lt.height,
+                60_000 * 256,
+                ctx.info().name
+            ));
+        }
         let ray_data: Vec<[f32; 8]> = lt
             .rays
             .iter()
