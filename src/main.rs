@@ -231,6 +231,7 @@ fn selftest(gpu: &GpuArgs) -> Result<SelftestReport> {
         report.raster_id_agreement * 100.0,
         report.raster_max_depth_error
     );
+    println!("rounding: {}", report.rounding);
     println!("GPU timings:");
     for t in &report.timings {
         println!("  {:<32} {:>9.3} ms", t.name, t.ms);

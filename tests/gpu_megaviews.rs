@@ -1,6 +1,8 @@
 //! MegaViews on lavapipe (validation on) against the CPU reference: the same pair counts per
 //! iteration, the same node maps (every mip level, after the push), the same fused maps —
-//! bit for bit; ManyLoDs and brute force likewise; the overflow path gives the same maps.
+//! bit for bit; ManyLoDs and brute force likewise; the overflow path gives the same maps. On a
+//! device that rounds sqrt or division less exactly than the CPU (Vulkan allows it; GPUs do),
+//! GPU against CPU is within tolerances instead; GPU against GPU stays bit for bit.
 
 use glam::Vec3;
 use vastworld::gpu::testing::gpu_test;
@@ -8,7 +10,7 @@ use vastworld::passes::megaviews::gpu::{GpuOptions, GpuSceneTree, GpuViews, Mega
 use vastworld::passes::megaviews::gpu_view_tree::GpuViewTreeBuilder;
 use vastworld::passes::megaviews::paraboloid::map_texels;
 use vastworld::passes::megaviews::{
-    Fusion, SceneTree, TraversalOptions, View, ViewTree, Voxel, brute_force, fuse, manylods, megaviews,
+    Fusion, IterationCounts, SceneTree, TraversalOptions, View, ViewTree, Voxel, brute_force, fuse, manylods, megaviews,
 };
 
 struct Rng(u64);
@@ -100,11 +102,52 @@ fn bits(v: &[f32]) -> Vec<u32> {
     v.iter().map(|x| x.to_bits()).collect()
 }
 
+/// Whether the device rounds sqrt and division as the CPU does (probed; lavapipe does). The
+/// CPU reference repeats the shaders operation for operation, so there GPU and CPU agree bit
+/// for bit. Elsewhere (Vulkan's ULP bounds, used by GPUs) a decision at a threshold can flip.
+fn exact(ctx: &vastworld::gpu::GpuContext) -> bool {
+    let r = vastworld::passes::selftest::rounding::probe_rounding(ctx).expect("rounding probe");
+    println!("rounding: {r}");
+    r.exact()
+}
+
+/// GPU values against CPU values: bit for bit on an exact device, else ≥ 99 % identical.
+fn assert_agree(exact: bool, gpu: &[f32], cpu: &[f32], what: &str) {
+    if exact {
+        assert_eq!(bits(gpu), bits(cpu), "{what}");
+        return;
+    }
+    assert_eq!(gpu.len(), cpu.len(), "{what}: length");
+    let same = gpu.iter().zip(cpu).filter(|(a, b)| a.to_bits() == b.to_bits()).count();
+    assert!(
+        same as f64 >= 0.99 * cpu.len() as f64,
+        "{what}: {same} of {} identical",
+        cpu.len()
+    );
+}
+
+/// Pair counts per iteration: equal on an exact device, else the same totals within 1 %.
+fn assert_counts_agree(exact: bool, gpu: &[IterationCounts], cpu: &[IterationCounts], what: &str) {
+    if exact {
+        assert_eq!(gpu, cpu, "{what}: pair counts per iteration");
+        return;
+    }
+    let total = |c: &[IterationCounts]| c.iter().map(|i| i.pairs).sum::<u64>() as f64;
+    let (g, c) = (total(gpu), total(cpu));
+    assert!(
+        (g - c).abs() <= 0.01 * c && gpu.len().abs_diff(cpu.len()) <= 1,
+        "{what}: {g} pairs in {} iterations vs {c} in {}",
+        gpu.len(),
+        cpu.len()
+    );
+}
+
 #[test]
 fn gpu_traversal_equals_cpu_traversal() {
     gpu_test("gpu_traversal_equals_cpu_traversal", |ctx| {
         let pass = MegaViewsGpu::new(ctx)?;
         let builder = GpuViewTreeBuilder::new(ctx)?;
+        let exact = exact(ctx);
         for (seed, levels, count) in [(1u64, 5u32, 300usize), (2, 6, 1000), (3, 5, 400)] {
             let mut rng = Rng(seed);
             let s = scene(&mut rng, levels);
@@ -146,7 +189,7 @@ fn gpu_traversal_equals_cpu_traversal() {
                     gv.read_by_reference();
                 }
                 let mut gpu = pass.traverse_and_fuse(ctx, &gs, &gv, &GpuOptions::default(), Method::MegaViews)?;
-                assert_eq!(gpu.iterations, cpu.iterations, "seed {seed}: pair counts per iteration");
+                assert_counts_agree(exact, &gpu.iterations, &cpu.iterations, &format!("seed {seed}"));
                 // Near leaves splat into coarser levels, so the push (which skips maps without
                 // such splats) is exercised.
                 assert!(
@@ -154,30 +197,47 @@ fn gpu_traversal_equals_cpu_traversal() {
                     "seed {seed}"
                 );
                 // Breadth first: one step per level.
-                assert_eq!(gpu.steps as usize, cpu.iterations.len());
+                assert_eq!(gpu.steps as usize, gpu.iterations.len());
                 let maps = gpu.read_node_maps(ctx, t.nodes.len() as u32)?;
-                assert_eq!(maps.len(), cpu.maps.len(), "seed {seed}: allocated maps");
+                if exact {
+                    assert_eq!(maps.len(), cpu.maps.len(), "seed {seed}: allocated maps");
+                } else {
+                    let d = maps.len().abs_diff(cpu.maps.len());
+                    assert!(
+                        100 * d <= cpu.maps.len(),
+                        "seed {seed}: {} maps vs {}",
+                        maps.len(),
+                        cpu.maps.len()
+                    );
+                }
+                // Every level of the maps both allocated, node after node.
+                let (mut got, mut want) = (Vec::new(), Vec::new());
                 for (node, texels) in &maps {
-                    let m = &cpu.maps[node];
+                    let Some(m) = cpu.maps.get(node) else {
+                        assert!(!exact, "seed {seed}: node {node} has a GPU map and no CPU map");
+                        continue;
+                    };
                     let pushed = m.push_down();
                     let l0 = pushed.depth.len();
-                    assert_eq!(
-                        bits(&texels[..l0]),
-                        bits(&pushed.depth),
-                        "seed {seed} node {node}: level 0"
-                    );
-                    assert_eq!(bits(&texels[l0..]), bits(&m.mips), "seed {seed} node {node}: mips");
+                    if exact {
+                        assert_eq!(
+                            bits(&texels[..l0]),
+                            bits(&pushed.depth),
+                            "seed {seed} node {node}: level 0"
+                        );
+                        assert_eq!(bits(&texels[l0..]), bits(&m.mips), "seed {seed} node {node}: mips");
+                    }
+                    got.extend_from_slice(texels);
+                    want.extend_from_slice(&pushed.depth);
+                    want.extend_from_slice(&m.mips);
                 }
+                assert_agree(exact, &got, &want, &format!("seed {seed}: node maps"));
                 let fused = gpu.read_fused(ctx)?;
-                let want = fuse(&t, &cpu, Fusion::SeedHoleFill);
-                let l0 = 2 * 16 * 16;
-                for (i, f) in want.iter().enumerate() {
-                    assert_eq!(
-                        bits(&fused[i * l0..(i + 1) * l0]),
-                        bits(&f.map.depth),
-                        "seed {seed} view {i}: fused"
-                    );
-                }
+                let want: Vec<f32> = fuse(&t, &cpu, Fusion::SeedHoleFill)
+                    .iter()
+                    .flat_map(|f| f.map.depth.iter().copied())
+                    .collect();
+                assert_agree(exact, &fused, &want, &format!("seed {seed}: fused maps"));
                 let filled = fused.iter().filter(|d| d.is_finite()).count();
                 assert!(filled > fused.len() / 4, "{filled} of {}", fused.len());
                 println!(
@@ -203,30 +263,19 @@ fn gpu_baselines_equal_cpu_baselines() {
         let gs = GpuSceneTree::upload(ctx, &s)?;
         let flat = GpuViews::flat(ctx, &vs)?;
         let opts = GpuOptions::default();
-        let l0 = 2 * 16 * 16;
+        let exact = exact(ctx);
+        let pushed = |maps: &[vastworld::passes::megaviews::DualParaboloidMap]| -> Vec<f32> {
+            maps.iter().flat_map(|m| m.push_down().depth).collect()
+        };
 
         let (cpu_ml, cpu_counts) = manylods(&s, &vs, &TraversalOptions::default())?;
         let mut ml = pass.traverse_and_fuse(ctx, &gs, &flat, &opts, Method::ManyLods)?;
-        assert_eq!(ml.iterations, cpu_counts, "ManyLoDs pair counts");
-        let got = ml.read_fused(ctx)?;
-        for (i, m) in cpu_ml.iter().enumerate() {
-            assert_eq!(
-                bits(&got[i * l0..(i + 1) * l0]),
-                bits(&m.push_down().depth),
-                "ManyLoDs view {i}"
-            );
-        }
+        assert_counts_agree(exact, &ml.iterations, &cpu_counts, "ManyLoDs");
+        assert_agree(exact, &ml.read_fused(ctx)?, &pushed(&cpu_ml), "ManyLoDs maps");
 
         let cpu_bf = brute_force(&s, &vs, 16)?;
         let mut bf = pass.brute_force(ctx, &gs, &flat, &opts)?;
-        let got = bf.read_fused(ctx)?;
-        for (i, m) in cpu_bf.iter().enumerate() {
-            assert_eq!(
-                bits(&got[i * l0..(i + 1) * l0]),
-                bits(&m.push_down().depth),
-                "brute force view {i}"
-            );
-        }
+        assert_agree(exact, &bf.read_fused(ctx)?, &pushed(&cpu_bf), "brute force maps");
         Ok(())
     });
 }

@@ -93,6 +93,8 @@ fn gpu_vpls_match_cpu() {
     gpu_test("gpu_vpls_match_cpu", |ctx| {
         let pass = RadiosityPass::new(ctx)?;
         let scene = GiScene::upload(ctx, &dag, EncodeOptions::all())?;
+        // Tolerances where sqrt/division round as on the CPU, and looser ones elsewhere.
+        let (min_found, max_dpos) = if exact(ctx) { (0.999, 1e-4) } else { (0.99, 1e-3) };
         for (name, light, bounces) in [
             ("sun", light(), 1),
             ("sun", light(), 4),
@@ -118,8 +120,8 @@ fn gpu_vpls_match_cpu() {
                 gpu.timings
             );
             assert!(cpu.vpls.len() > 500);
-            assert!(found >= 0.999 && same >= 0.999, "{found} {same}");
-            assert!(dpos <= 1e-4 && drad <= 1e-5, "{dpos} {drad}");
+            assert!(found >= min_found && same >= min_found, "{found} {same}");
+            assert!(dpos <= max_dpos && drad <= max_dpos / 10.0, "{dpos} {drad}");
             assert_eq!((gpu.total, gpu.overflow, gpu.capacity), (g.len() as u32, 0, 4096));
             // Deterministic order: the GPU's is the CPU's.
             let in_order = g
@@ -139,6 +141,25 @@ fn gpu_vpls_match_cpu() {
         }
         Ok(())
     });
+}
+
+/// Whether the device rounds sqrt and division as the CPU does (probed; lavapipe does): there
+/// the VPLs and the MegaViews maps are the CPU's exactly. Elsewhere (Vulkan's ULP bounds, FMA
+/// contraction, approximate sin/cos) a grazing hit or a culling decision can flip, and counts
+/// and maps are compared within tolerances.
+fn exact(ctx: &vastworld::gpu::GpuContext) -> bool {
+    let r = vastworld::passes::selftest::rounding::probe_rounding(ctx).expect("rounding probe");
+    println!("rounding: {r}");
+    r.exact()
+}
+
+/// VPL counts: equal on an exact device, else within 0.5 %.
+fn assert_vpl_counts(exact: bool, gpu: u32, cpu: u32) {
+    if exact {
+        assert_eq!(gpu, cpu, "VPL count");
+    } else {
+        assert!(200 * gpu.abs_diff(cpu) <= cpu, "{gpu} GPU VPLs vs {cpu} CPU");
+    }
 }
 
 fn close(a: f32, b: f32) -> bool {
@@ -494,7 +515,7 @@ fn gpu_frame_is_one_submission_and_overflow_gives_the_same_image() {
         );
         // The CPU frame of the same options agrees (as in the staging test below).
         let cpu = render_gi_cpu(&dag, &cam, &o)?;
-        assert_eq!(one.vpl_count, cpu.vpl_count);
+        assert_vpl_counts(exact(ctx), one.vpl_count, cpu.vpl_count);
         let a = agreement(&one.color, &cpu.color, 3);
         assert!(a >= 0.99, "{a}");
         // A 4096-pair queue: levels in chunks, the same image bit for bit.
@@ -521,7 +542,7 @@ fn gpu_frame_is_one_submission_and_overflow_gives_the_same_image() {
 
 /// The whole frame on the GPU (VPLs, MegaViews maps, G-buffer, gathering, filter) against
 /// the CPU end-to-end reference, through the staging upload path; the GPU MegaViews maps of
-/// the same views are the CPU reference's, bit for bit.
+/// the same views are the CPU reference's, bit for bit where the device rounds as the CPU does.
 #[test]
 fn gpu_frame_matches_cpu_frame_with_staging() {
     let dag = room();
@@ -547,10 +568,12 @@ fn gpu_frame_matches_cpu_frame_with_staging() {
             .zip(&cpu_maps)
             .filter(|(a, b)| a.to_bits() == b.to_bits())
             .count();
-        assert_eq!(
-            (same, gpu_maps.len()),
-            (cpu_maps.len(), cpu_maps.len()),
-            "GPU MegaViews maps"
+        let exact = exact(ctx);
+        assert_eq!(gpu_maps.len(), cpu_maps.len(), "GPU MegaViews maps");
+        assert!(
+            same == cpu_maps.len() || !exact && same as f64 >= 0.99 * cpu_maps.len() as f64,
+            "GPU MegaViews maps: {same} of {} texels identical",
+            cpu_maps.len()
         );
         let cpu = render_gi_cpu(&dag, &cam, &o)?;
         for maps in [Some(&maker), None] {
@@ -563,7 +586,7 @@ fn gpu_frame_matches_cpu_frame_with_staging() {
                 gpu.timings
             );
             assert!(a >= 0.99, "{a}");
-            assert_eq!(gpu.vpl_count, cpu.vpl_count);
+            assert_vpl_counts(exact, gpu.vpl_count, cpu.vpl_count);
         }
         let gpu = render_gi_gpu(ctx, &pass, &scene, Some(&maker), &dag, &cam, &o)?;
         assert!(ctx.staging_transfers.load(std::sync::atomic::Ordering::Relaxed) > 0);

@@ -8,8 +8,8 @@
 //! division, which lavapipe rounds correctly like the CPU, so there the epipolar passes
 //! must match bit for bit (and the hole maps do). Vulkan allows other devices 2.5 ulp for
 //! division and ~3 ulp for sqrt: a sample position can then land an ulp across a texel
-//! edge and pick the neighbor, so off lavapipe (VASTWORLD_DEVICE) the epipolar maps need
-//! ≥ 99.9 % identical texels. Hole maps: ≥ 99.9 % identical texels and
+//! edge and pick the neighbor, so where the rounding probe finds them inexact
+//! (passes::selftest::rounding) the epipolar maps need ≥ 99.9 % identical texels. Hole maps: ≥ 99.9 % identical texels and
 //! |N_gpu − N_cpu| < 1e-4 on any device (an ulp in the lookup position moves N by ~1e-6
 //! and flips only texels whose noise sits on the threshold).
 
@@ -101,9 +101,25 @@ fn assert_same(gpu: &Map, cpu: &Map, what: &str) {
     assert!(d.is_empty(), "{what}: GPU ≠ CPU at (i, j, gpu, cpu) {d:?}");
 }
 
-/// lavapipe (llvmpipe) rounds sqrt and division correctly, as the CPU does.
+/// Whether the device rounds sqrt and division correctly, as the CPU does (probed; lavapipe
+/// does). Probed once per test process: every test runs on the same device.
 fn exact_device(ctx: &GpuContext) -> bool {
-    ctx.info().name.contains("llvmpipe")
+    static EXACT: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *EXACT.get_or_init(|| {
+        vastworld::passes::selftest::rounding::probe_rounding(ctx)
+            .expect("rounding probe")
+            .exact()
+    })
+}
+
+/// Values computed through sqrt and division: exact on an exact device, else within 1e-5.
+fn assert_values(exact: bool, got: &[f32], want: &[f32], what: &str) {
+    let ok = got.len() == want.len()
+        && got
+            .iter()
+            .zip(want)
+            .all(|(g, w)| if exact { g == w } else { (g - w).abs() <= 1e-5 });
+    assert!(ok, "{what}: {got:?}, expected {want:?}");
 }
 
 /// Bit-identical on lavapipe, ≥ 99.9 % identical texels elsewhere (see the header).
@@ -183,8 +199,14 @@ fn epipolar_passes_match_cpu() {
         let l = Vec3::new(2.5, 8.5, 0.0);
         let d = pass.run_filter(ctx, &single(0.5), EpipolarFilter::Dilate, l, 16)?;
         let row: Vec<f32> = (0..16).map(|i| d.map.get(i, 8)).collect();
+        let exact = exact_device(ctx);
         assert_eq!(&row[..7], &[1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.5]);
-        assert_eq!(&row[7..], &[0.625, 0.75, 0.875, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]);
+        assert_values(
+            exact,
+            &row[7..],
+            &[0.625, 0.75, 0.875, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0],
+            "wedge row",
+        );
         for j in 0..16 {
             for i in 0..16 {
                 if d.map.get(i, j) != single(0.5).get(i, j) {
@@ -196,14 +218,14 @@ fn epipolar_passes_match_cpu() {
                 }
             }
         }
-        assert_same(&d.map, &epipolar_dilate(&single(0.5), l, 16)?, "wedge k=16");
+        assert_epipolar_same(ctx, &d.map, &epipolar_dilate(&single(0.5), l, 16)?, "wedge k=16");
         assert_eq!(names(&d.timings), ["epipolar dilate k=16"]);
         let d3 = pass.run_filter(ctx, &single(0.5), EpipolarFilter::Dilate, l, 3)?;
-        assert_eq!((d3.map.get(8, 8), d3.map.get(9, 8)), (0.75, 1.0));
+        assert_values(exact, &[d3.map.get(8, 8), d3.map.get(9, 8)], &[0.75, 1.0], "k=3");
         // Camera beyond the occluder (z_l = 1): 1 − (i − 2)/8.
         let d = pass.run_filter(ctx, &single(0.5), EpipolarFilter::Dilate, Vec3::new(2.5, 8.5, 1.0), 5)?;
         let row: Vec<f32> = (6..11).map(|i| d.map.get(i, 8)).collect();
-        assert_eq!(row, vec![0.5, 0.375, 0.25, 0.125, 0.0]);
+        assert_values(exact, &row, &[0.5, 0.375, 0.25, 0.125, 0.0], "camera beyond");
 
         // The closure fills a gap of 2 with kernel 3, not with kernel 2.
         let mut m = Map::new(16, 16, 1.0)?;

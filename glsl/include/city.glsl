@@ -1,6 +1,7 @@
 // Canonical-angle city views (seed §4.3): frame parameters, per-building data, the shear
 // of §4.3.1 and the footprint depth of §4.3.2. CPU twins: src/passes/city/shear.rs and
 // src/passes/city/footprint_depth.rs — keep the arithmetic in the same order.
+#include "portable.glsl"
 
 
 const uint CITY_CONTEXT = 0xFFFFFFFEu; // building id of context geometry (terrain, roads)
@@ -75,7 +76,7 @@ float city_footprint_distance(uint b, vec3 dir) {
         }
     }
     if (inside) return 0.0;
-    if (isinf(best)) {
+    if (!vw_finite(best)) {
         for (uint k = 0u; k < count; ++k) {
             vec4 e = edges[first + k];
             vec2 ab = e.zw - e.xy;

@@ -20,6 +20,7 @@ layout(buffer_reference, std430, buffer_reference_align = 8) readonly buffer VwS
 
 // VwView, VwViewNode and their buffer references: the layouts the view-tree build writes.
 #include "megaviews_views.glsl"
+#include "portable.glsl"
 
 // A (scene node, view node) pair in one 64-bit word (scene node in the low half): CPU devices
 // run each component of a vector load or store as its own lane-by-lane loop.
@@ -204,7 +205,7 @@ uint vw_mv_splat_level(float size, uint res) {
 uint vw_mv_pixel(vec3 v, uint res) {
     precise float len = sqrt(vw_dot3(v, v));
     precise vec3 d = vec3(1.0, 0.0, 0.0);
-    if (len > 0.0 && !isinf(len)) {
+    if (len > 0.0 && vw_finite(len)) {
         precise float inv = 1.0 / len;
         d = vec3(v.x * inv, v.y * inv, v.z * inv);
     }

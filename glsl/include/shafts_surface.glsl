@@ -1,5 +1,6 @@
 // Materials of the light-shaft scenes: nearest-texel texture lookups and the alpha
 // cutout. CPU twin: ShaftScene::texel / ShaftScene::surface (src/passes/shafts/scene.rs).
+#include "portable.glsl"
 
 struct ShaftMaterial {
     float cutoff; // < 0: opaque
@@ -16,9 +17,9 @@ layout(std430, set = 0, binding = 1) readonly buffer TextureBuf { ShaftTexture t
 layout(std430, set = 0, binding = 2) readonly buffer TexelBuf { uint texels[]; };
 
 int shaft_wrap(int i, int n, uint code) {
-    if (code == 0u) return ((i % n) + n) % n;
+    if (code == 0u) return vw_floor_mod(i, n);
     if (code == 1u) return clamp(i, 0, n - 1);
-    int p = ((i % (2 * n)) + 2 * n) % (2 * n);
+    int p = vw_floor_mod(i, 2 * n);
     return p < n ? p : 2 * n - 1 - p;
 }
 
@@ -26,8 +27,8 @@ vec4 shaft_texel(uint t, vec2 uv) {
     ShaftTexture tex = textures[t];
     float fx = floor(uv.x * float(tex.width));
     float fy = floor(uv.y * float(tex.height));
-    int x = (isinf(fx) || isnan(fx)) ? 0 : int(clamp(fx, -1e9, 1e9));
-    int y = (isinf(fy) || isnan(fy)) ? 0 : int(clamp(fy, -1e9, 1e9));
+    int x = vw_finite(fx) ? int(clamp(fx, -1e9, 1e9)) : 0;
+    int y = vw_finite(fy) ? int(clamp(fy, -1e9, 1e9)) : 0;
     x = shaft_wrap(x, int(tex.width), tex.wrap & 3u);
     y = shaft_wrap(y, int(tex.height), (tex.wrap >> 2) & 3u);
     uint p = texels[tex.offset + uint(y) * tex.width + uint(x)];

@@ -77,8 +77,9 @@ void main() {
         vec3 dir = vw_mv_direction(p, P.res);
         uint best = VW_EMPTY_BITS;
         for (uint k = 0u; k < len; k++) {
-            float t = uintBitsToFloat(VwWords(s_map[k]).w[p]);
-            if (!isinf(t)) {
+            uint w = VwWords(s_map[k]).w[p];
+            if (w != VW_EMPTY_BITS) { // by the bits: see portable.glsl
+                float t = uintBitsToFloat(w);
                 float d = vw_fused_depth(s_center[k], t, dir, pos);
                 if (P.mode == 0u) {
                     best = floatBitsToUint(d);

@@ -86,8 +86,9 @@ void main() {
         vec3 dir = vw_mv_direction(p, P.res);
         uint best = VW_EMPTY_BITS;
         for (uint k = 0u; k < len; k++) {
-            float t = uintBitsToFloat(map_word(slot_of[k], p));
-            if (!isinf(t)) {
+            uint w = map_word(slot_of[k], p);
+            if (w != VW_EMPTY_BITS) {
+                float t = uintBitsToFloat(w);
                 float d = vw_fused_depth(center_of[k], t, dir, pos);
                 if (P.mode == 0u) {
                     best = floatBitsToUint(d);

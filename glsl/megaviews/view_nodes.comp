@@ -8,6 +8,7 @@
 #extension GL_GOOGLE_include_directive : require
 #define VW_VIEW_BUILD
 #include "megaviews_views.glsl"
+#include "portable.glsl"
 
 layout(local_size_x = 256) in;
 layout(constant_id = 0) const uint PASS = 0u;
@@ -32,7 +33,7 @@ void main() {
         precise vec3 m = (b[2] + b[3]) * 0.5;
         precise float ss = m.x * m.x + m.y * m.y + m.z * m.z;
         float len = vw_sqrt_rn(ss);
-        bool degenerate = len == 0.0 || isinf(len) || isnan(len);
+        bool degenerate = len == 0.0 || !vw_finite(len);
         precise vec3 normal = vec3(1.0, 0.0, 0.0);
         if (!degenerate) {
             float inv = vw_recip_rn(len);

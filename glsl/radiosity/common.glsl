@@ -11,6 +11,7 @@
 #include "dag_trace.glsl"
 #include "shading.glsl"
 #include "hash.glsl"
+#include "portable.glsl"
 
 const float RT_PI = 3.14159265358979323846;
 
@@ -86,7 +87,7 @@ void rt_surface(RtDag g, uint64_t index, out vec3 albedo, out vec3 n) {
 // Twin of paraboloid::direction_to_pixel: hemisphere·R² + j·R + i, front = +x.
 uint rt_dp_pixel(vec3 d, uint res) {
     float rcp = 1.0 / length(d);
-    d = (!isinf(rcp) && !isnan(rcp) && rcp > 0.0) ? d * rcp : vec3(1.0, 0.0, 0.0);
+    d = (vw_finite(rcp) && rcp > 0.0) ? d * rcp : vec3(1.0, 0.0, 0.0);
     uint h = d.x >= 0.0 ? 0u : 1u;
     float s = d.x >= 0.0 ? 1.0 + d.x : 1.0 - d.x;
     float fr = float(res);

@@ -2,6 +2,7 @@
 // V̄ by the epipolar 1D min–max trees (CPU twin: epipolar_minmax::ray_visibility).
 #extension GL_GOOGLE_include_directive : require
 #include "shafts_frame.glsl"
+#include "portable.glsl"
 layout(local_size_x = 8, local_size_y = 8) in;
 
 layout(std430, binding = 0) readonly buffer FrameBuf { ShaftFrame frame; };
@@ -26,8 +27,7 @@ float lit_at(vec3 t) {
 float row_lit(vec2 d2, float len, float za, float dz, float bias) {
     float theta = atan(d2.y, d2.x);
     float kf = round(theta / TAU * float(pc.slices));
-    int ki = int(kf) % int(pc.slices);
-    uint k = uint(ki < 0 ? ki + int(pc.slices) : ki);
+    uint k = uint(vw_floor_mod(int(kf), int(pc.slices)));
     float r0 = r_start[k];
     float lit = clamp(r0, 0.0, len);
     uint top = uint(levels.length()) - 1u;

@@ -201,7 +201,11 @@ impl ShaftArgs {
             visibility: match (self.naive, self.minmax_2d) {
                 (Some(n), _) => Visibility::Naive(n),
                 (_, true) => Visibility::MinMax,
-                _ => Visibility::Epipolar(self.epipolar_slices.unwrap_or(2 * self.shadow_size).clamp(8, 65536)),
+                // The default follows the shadow map within the valid range; a given count
+                // is checked as it is.
+                _ => Visibility::Epipolar(self.epipolar_slices.unwrap_or(
+                    (2 * self.shadow_size).clamp(8, vastworld::passes::shafts::epipolar_minmax::MAX_SLICES),
+                )),
             },
             occluders: Occluders {
                 fill: self.fill,

@@ -619,7 +619,9 @@ const SAMPLED: Scope = Scope::new(
     vk::AccessFlags2::SHADER_SAMPLED_READ,
 );
 
-/// Compute → compute/indirect dependency between the traversal's dispatches.
+/// Compute → compute/indirect dependency between the traversal's dispatches. Uniform reads
+/// too: args.comp writes the step block that traverse.comp reads as a uniform buffer (GPUs
+/// cache uniforms apart from storage).
 const RW: Scope = Scope::new(
     vk::PipelineStageFlags2::from_raw(
         vk::PipelineStageFlags2::COMPUTE_SHADER.as_raw() | vk::PipelineStageFlags2::DRAW_INDIRECT.as_raw(),
@@ -627,6 +629,7 @@ const RW: Scope = Scope::new(
     vk::AccessFlags2::from_raw(
         vk::AccessFlags2::SHADER_STORAGE_READ.as_raw()
             | vk::AccessFlags2::SHADER_STORAGE_WRITE.as_raw()
+            | vk::AccessFlags2::UNIFORM_READ.as_raw()
             | vk::AccessFlags2::INDIRECT_COMMAND_READ.as_raw(),
     ),
 );
@@ -886,7 +889,8 @@ impl MegaViewsGpu {
     fn reset(&self, ctx: &GpuContext, cmd: vk::CommandBuffer, f: &PendingFrame) {
         let dev = ctx.device();
         let q = &f.q;
-        barrier(dev, cmd, Scope::ALL, Scope::TRANSFER_WRITE);
+        // Fills and updates: CLEAR_WRITE, every transfer stage (COPY or CLEAR by spec version).
+        barrier(dev, cmd, Scope::ALL, Scope::CLEAR_WRITE);
         unsafe {
             dev.cmd_fill_buffer(cmd, f.map_index.raw, 0, vk::WHOLE_SIZE, u32::MAX);
             dev.cmd_fill_buffer(cmd, f.mip_flags.raw, 0, vk::WHOLE_SIZE, 0);
@@ -895,13 +899,13 @@ impl MegaViewsGpu {
                 dev.cmd_update_buffer(cmd, q.seeds.raw, 0, bytemuck::cast_slice(&f.inline_seeds));
             }
         }
-        barrier(dev, cmd, Scope::TRANSFER_WRITE, Scope::TRANSFER_WRITE);
+        barrier(dev, cmd, Scope::CLEAR_WRITE, Scope::CLEAR_WRITE);
         unsafe {
             // No chunk scheduled yet (level VW_NONE); level 0 holds the seeds.
             dev.cmd_update_buffer(cmd, q.counters.raw, 0, bytemuck::bytes_of(&u32::MAX));
             dev.cmd_update_buffer(cmd, q.counters.raw, LEVELS_OFFSET, bytemuck::bytes_of(&f.seed_count));
         }
-        barrier(dev, cmd, Scope::TRANSFER_WRITE, RW);
+        barrier(dev, cmd, Scope::CLEAR_WRITE, RW);
     }
 
     /// The pair-queue traversal of `views` against `scene` into node maps; then the push and
@@ -1372,7 +1376,7 @@ impl MegaViewsGpu {
         let t = Instant::now();
         ctx.one_shot(|cmd| {
             maps.record_fill(ctx, cmd, 0x7F80_0000);
-            barrier(ctx.device(), cmd, Scope::TRANSFER_WRITE, RW);
+            barrier(ctx.device(), cmd, Scope::CLEAR_WRITE, RW);
             Ok(())
         })?;
         // Batches keep each submission short: (leaves ≤ 4M) × (views ≤ 65535) per dispatch,

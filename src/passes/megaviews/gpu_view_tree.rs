@@ -530,7 +530,7 @@ impl GpuViewTreeBuilder {
             )));
         }
         let dev = ctx.device();
-        barrier(dev, cmd, Scope::ALL, Scope::TRANSFER_WRITE);
+        barrier(dev, cmd, Scope::ALL, Scope::CLEAR_WRITE);
         unsafe { dev.cmd_fill_buffer(cmd, report.raw, 0, CHECK_REPORT_BYTES, u32::MAX) };
         // The fill and the work that wrote the records → the check.
         barrier(dev, cmd, Scope::ALL, Scope::COMPUTE_READ_WRITE);

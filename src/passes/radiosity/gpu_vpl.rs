@@ -212,7 +212,7 @@ impl RadiosityPass {
             .as_ref()
             .ok_or_else(|| GpuError::Invalid("these VPLs were not prepared for recording".into()))?;
         let slots = v.frame.slots;
-        barrier(ctx.device(), cmd, Scope::ALL, Scope::TRANSFER_WRITE);
+        barrier(ctx.device(), cmd, Scope::ALL, Scope::CLEAR_WRITE);
         ctx.cmd_fill(cmd, &v.header, 0);
         barrier(ctx.device(), cmd, Scope::CLEAR_WRITE, Scope::COMPUTE_READ_WRITE);
         let t = timer.begin(cmd, "vpl trace")?;

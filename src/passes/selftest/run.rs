@@ -28,6 +28,9 @@ pub struct SelftestReport {
     pub raster_id_agreement: f64,
     pub raster_max_depth_error: f32,
     pub raster_covered: usize,
+    /// The device's rounding of sqrt and division: information, not a criterion (Vulkan
+    /// allows GPUs to round less exactly than the CPU).
+    pub rounding: super::rounding::RoundingReport,
     pub timings: Vec<Timing>,
     pub image: RasterOutput,
 }
@@ -121,6 +124,7 @@ pub fn run_selftest(ctx: &GpuContext, width: u32, height: u32) -> anyhow::Result
         .fold(0.0f32, f32::max);
     let covered = img.ids.iter().filter(|&&i| i != u32::MAX).count();
 
+    let rounding = super::rounding::probe_rounding(ctx)?;
     let mut timings = gpu.timings;
     timings.extend(img.timings.iter().cloned());
     Ok(SelftestReport {
@@ -131,6 +135,7 @@ pub fn run_selftest(ctx: &GpuContext, width: u32, height: u32) -> anyhow::Result
         raster_id_agreement: agree as f64 / pixels as f64,
         raster_max_depth_error: max_depth_error,
         raster_covered: covered,
+        rounding,
         timings,
         image: img,
     })

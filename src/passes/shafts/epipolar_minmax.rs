@@ -64,9 +64,15 @@ pub fn row_range(e: Vec2, u: Vec2, n: f32) -> (f32, f32) {
     (r0, r1)
 }
 
+/// The most epipolar slices: one workgroup row each in the rectification, and Vulkan
+/// guarantees 65,535 workgroups per dispatch dimension.
+pub const MAX_SLICES: u32 = 65_535;
+
 pub fn check_slices(slices: u32) -> Result<(), ShaftsError> {
-    if !(8..=65536).contains(&slices) {
-        return Err(ShaftsError::Param(format!("epipolar slices {slices}: 8..=65536")));
+    if !(8..=MAX_SLICES).contains(&slices) {
+        return Err(ShaftsError::Param(format!(
+            "epipolar slices {slices}: 8..={MAX_SLICES} (the GPU builds a row per workgroup row, at most 65,535)"
+        )));
     }
     Ok(())
 }
@@ -285,6 +291,15 @@ mod tests {
                     );
                 }
             }
+        }
+    }
+
+    #[test]
+    fn slice_counts_fit_a_dispatch() {
+        assert!(check_slices(8).is_ok() && check_slices(MAX_SLICES).is_ok());
+        for bad in [0, 7, MAX_SLICES + 1] {
+            let e = check_slices(bad).expect_err("out of range").to_string();
+            assert!(e.contains(&format!("slices {bad}")) && e.contains("65535"), "{e}");
         }
     }
 

@@ -1,0 +1,155 @@
+//! Whether the device rounds `sqrt`, division and reciprocal as the CPU does (to nearest,
+//! correctly). The passes' CPU twins repeat their shaders operation for operation, so where
+//! these three round correctly (lavapipe) GPU and CPU agree bit for bit. Vulkan allows more
+//! error (sqrt and division 2.5 ULP or more), GPUs use it, and there the tests compare within
+//! tolerances instead. Measured, not looked up by device name.
+
+use crate::gpu::{ComputePipeline, GpuContext, GpuError, GpuResult, MemoryLocation, shaders, vk};
+
+/// Inputs per probe: every binade of [2^-40, 2^40) and values next to squares and powers of two.
+pub const PROBE_INPUTS: u32 = 1 << 16;
+
+/// What the probe found.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct RoundingReport {
+    pub inputs: u32,
+    /// Inputs whose sqrt / quotient / reciprocal differ from the correctly rounded f32.
+    pub sqrt_differ: u32,
+    pub div_differ: u32,
+    pub recip_differ: u32,
+}
+
+impl RoundingReport {
+    /// All three operations rounded correctly on every input.
+    pub fn exact(&self) -> bool {
+        self.sqrt_differ == 0 && self.div_differ == 0 && self.recip_differ == 0
+    }
+}
+
+impl std::fmt::Display for RoundingReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.exact() {
+            write!(
+                f,
+                "sqrt, division, reciprocal correctly rounded on {} inputs",
+                self.inputs
+            )
+        } else {
+            write!(
+                f,
+                "not correctly rounded: of {} inputs, sqrt differs on {}, division on {}, reciprocal on {}",
+                self.inputs, self.sqrt_differ, self.div_differ, self.recip_differ
+            )
+        }
+    }
+}
+
+/// The probe's inputs: (a, b) pairs, deterministic.
+fn inputs() -> (Vec<f32>, Vec<f32>) {
+    let mut state = 0x9E37_79B9_7F4A_7C15u64;
+    let mut next = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        state
+    };
+    let n = PROBE_INPUTS as usize;
+    let (mut a, mut b) = (Vec::with_capacity(n), Vec::with_capacity(n));
+    for i in 0..n {
+        let r = next();
+        // Random mantissa and an exponent in [-40, 40); every eighth input a perfect square or
+        // power of two nudged by a few ULP (where rounding ties are near).
+        let f = |bits: u64| {
+            let e = ((bits >> 23) % 80) as i32 - 40;
+            f32::from_bits((((127 + e) as u32) << 23) | (bits as u32 & 0x7F_FFFF))
+        };
+        let (mut x, y) = (f(r), f(r >> 30));
+        if i % 8 == 0 {
+            let k = (r % 4096) as f32 + 1.0;
+            x = f32::from_bits((k * k).to_bits().wrapping_add((r >> 40) as u32 % 5).wrapping_sub(2));
+        }
+        a.push(x);
+        b.push(y);
+    }
+    (a, b)
+}
+
+/// Runs the probe on `ctx`'s device.
+pub fn probe_rounding(ctx: &GpuContext) -> GpuResult<RoundingReport> {
+    #[repr(C)]
+    #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+    struct Push {
+        a: u64,
+        b: u64,
+        out: u64,
+        n: u32,
+        pad: u32,
+    }
+    let (a, b) = inputs();
+    let n = a.len();
+    let usage = vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::SHADER_DEVICE_ADDRESS;
+    let ab = ctx.buffer_from("rounding probe a", usage, &a)?;
+    let bb = ctx.buffer_from("rounding probe b", usage, &b)?;
+    let mut out = crate::gpu::Buffer::new(ctx, "rounding probe out", 12 * n as u64, usage, MemoryLocation::GpuOnly)?;
+    let addr = |buf: &crate::gpu::Buffer| {
+        buf.address
+            .ok_or_else(|| GpuError::Invalid("the rounding probe's buffers have no device address".into()))
+    };
+    let push = Push {
+        a: addr(&ab)?,
+        b: addr(&bb)?,
+        out: addr(&out)?,
+        n: n as u32,
+        pad: 0,
+    };
+    let pipeline = ComputePipeline::new(
+        ctx,
+        shaders::SELFTEST_ROUNDING_COMP,
+        &[],
+        std::mem::size_of::<Push>() as u32,
+        &Default::default(),
+    )?;
+    ctx.one_shot(|cmd| {
+        pipeline.bind(cmd, &[]);
+        pipeline.layout.push(cmd, &push);
+        unsafe { ctx.device().cmd_dispatch(cmd, (n as u32).div_ceil(64), 1, 1) };
+        Ok(())
+    })?;
+    let got: Vec<f32> = ctx.readback(&mut out, 0, 3 * n)?;
+    Ok(compare(&a, &b, &got))
+}
+
+/// `got` (sqrt a, a / b, 1 / b per input) against the CPU's correctly rounded results.
+fn compare(a: &[f32], b: &[f32], got: &[f32]) -> RoundingReport {
+    let differ = |k: usize, want: &dyn Fn(usize) -> f32| {
+        (0..a.len())
+            .filter(|&i| got[3 * i + k].to_bits() != want(i).to_bits())
+            .count() as u32
+    };
+    RoundingReport {
+        inputs: a.len() as u32,
+        sqrt_differ: differ(0, &|i| a[i].sqrt()),
+        div_differ: differ(1, &|i| a[i] / b[i]),
+        recip_differ: differ(2, &|i| 1.0 / b[i]),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn one_ulp_off_is_seen() {
+        let (a, b) = inputs();
+        assert!(a.iter().chain(&b).all(|x| x.is_finite() && *x > 0.0));
+        let mut got: Vec<f32> = (0..a.len())
+            .flat_map(|i| [a[i].sqrt(), a[i] / b[i], 1.0 / b[i]])
+            .collect();
+        assert!(compare(&a, &b, &got).exact());
+        got[3 * 5] = f32::from_bits(got[3 * 5].to_bits() + 1);
+        got[3 * 9 + 1] = f32::from_bits(got[3 * 9 + 1].to_bits() - 1);
+        let r = compare(&a, &b, &got);
+        assert_eq!((r.sqrt_differ, r.div_differ, r.recip_differ), (1, 1, 0));
+        assert!(!r.exact() && r.to_string().contains("sqrt differs on 1"), "{r}");
+    }
+}
