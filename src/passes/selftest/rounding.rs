@@ -6,7 +6,8 @@
 
 use crate::gpu::{ComputePipeline, GpuContext, GpuError, GpuResult, MemoryLocation, shaders, vk};
 
-/// Inputs per probe: every binade of [2^-40, 2^40) and values next to squares and powers of two.
+/// Inputs per probe: random values in every binade of [2^-40, 2^40), and values within two ULP
+/// of perfect squares (where a sqrt is closest to a rounding boundary).
 pub const PROBE_INPUTS: u32 = 1 << 16;
 
 /// What the probe found.
@@ -57,8 +58,8 @@ fn inputs() -> (Vec<f32>, Vec<f32>) {
     let (mut a, mut b) = (Vec::with_capacity(n), Vec::with_capacity(n));
     for i in 0..n {
         let r = next();
-        // Random mantissa and an exponent in [-40, 40); every eighth input a perfect square or
-        // power of two nudged by a few ULP (where rounding ties are near).
+        // Random mantissa and an exponent in [-40, 40); every eighth input within two ULP of a
+        // perfect square (its sqrt is within an ULP of an integer: approximations miss there).
         let f = |bits: u64| {
             let e = ((bits >> 23) % 80) as i32 - 40;
             f32::from_bits((((127 + e) as u32) << 23) | (bits as u32 & 0x7F_FFFF))
