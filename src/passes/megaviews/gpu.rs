@@ -58,11 +58,20 @@ const STUCK_ROOM: u32 = 1;
 const STUCK_DEPTH: u32 = 2;
 const STUCK_SPILL: u32 = 3;
 /// Steps a frame records past the levels its traversal can reach, for levels traversed in
-/// chunks. Chunks grow with the pairs, which grow with the views (Sponza, spot VPLs, the
-/// default queue: 71 steps at 4K views, 161 at 16K); a frame that needs still more runs them
-/// in further submissions. Steps past the end dispatch nothing.
-fn first_extra_steps(views: u32) -> u32 {
-    (views / 64).clamp(16, 4096)
+/// chunks; a frame that needs still more runs them in further submissions. Steps past the end
+/// dispatch nothing, but each still costs four dispatches and four barriers, which on a GPU
+/// (a few µs each) add up to tens of ms over thousands of steps, so the margin follows the
+/// steps frames take. MegaViews (`hierarchy`): they grow about as √views (Sponza, spot VPLs,
+/// the default queue: at L = 10, 60 at 4K views, 221 at 64K, 481 at 1M; at L = 11, 70, 361
+/// and 1,178), so 2·√views. ManyLoDs pairs every scene node with every view, and its steps
+/// grow with the views (12,197 at 256K, L = 11): views / 64.
+fn first_extra_steps(views: u32, hierarchy: bool) -> u32 {
+    let margin = if hierarchy {
+        2 * (views as f64).sqrt().ceil() as u32
+    } else {
+        views / 64
+    };
+    margin.clamp(16, 4096)
 }
 /// Bytes of queue memory per pair of capacity: two pair stacks (8 B each) and the render
 /// list (16 B).
@@ -763,6 +772,8 @@ pub struct PendingFrame {
     /// Levels a traversal can reach (the steps a frame records at first are more: see
     /// `first_extra_steps`).
     iterations_max: u32,
+    /// The views are a hierarchy (MegaViews), not a flat list (ManyLoDs).
+    hierarchy: bool,
     timer: GpuTimer,
     recorded: bool,
     memory: MemoryReport,
@@ -1077,6 +1088,7 @@ impl MegaViewsGpu {
             seed_count: seeds.len() as u32,
             inline_seeds: if inline { seeds } else { Vec::new() },
             iterations_max,
+            hierarchy: method == Method::MegaViews,
             timer: GpuTimer::new(ctx, 3)?,
             recorded: false,
             memory: MemoryReport {
@@ -1131,7 +1143,8 @@ impl MegaViewsGpu {
         }
         // One step per level when every level fits; more for chunked levels, so that most
         // frames need one submission.
-        self.record_steps(ctx, cmd, f, f.iterations_max + first_extra_steps(f.fuse.views));
+        let extra = first_extra_steps(f.fuse.views, f.hierarchy);
+        self.record_steps(ctx, cmd, f, f.iterations_max + extra);
         f.timer.end(cmd, t);
         self.record_push_and_fusion(ctx, cmd, f)
     }
