@@ -445,3 +445,20 @@ fn loop_guard_reports_the_lavapipe_loop_limit() {
         Ok(())
     });
 }
+
+/// The rounding probe runs on every device; lavapipe rounds sqrt, division and reciprocal
+/// correctly (as the CPU), which the GPU-vs-CPU tests rely on to compare bit for bit there.
+#[test]
+fn rounding_probe_finds_lavapipe_exact() {
+    use vastworld::passes::selftest::rounding::{PROBE_INPUTS, bit_exact_device, probe_rounding};
+    gpu_test("rounding_probe_finds_lavapipe_exact", |ctx| {
+        let r = probe_rounding(ctx)?;
+        println!("{}: {r}", ctx.info().name);
+        ensure!(r.inputs == PROBE_INPUTS, "{r:?}");
+        ensure!(bit_exact_device(ctx)? == r.exact());
+        if ctx.info().has_loop_limit() {
+            ensure!(r.exact(), "lavapipe: {r}");
+        }
+        Ok(())
+    });
+}

@@ -102,26 +102,41 @@ fn bits(v: &[f32]) -> Vec<u32> {
     v.iter().map(|x| x.to_bits()).collect()
 }
 
-/// Whether the device rounds sqrt and division as the CPU does (probed; lavapipe does). The
-/// CPU reference repeats the shaders operation for operation, so there GPU and CPU agree bit
-/// for bit. Elsewhere (Vulkan's ULP bounds, used by GPUs) a decision at a threshold can flip.
+/// Whether the device rounds sqrt and division as the CPU does (probed; on lavapipe it must).
+/// The CPU reference repeats the shaders operation for operation, so there GPU and CPU agree
+/// bit for bit. Elsewhere (Vulkan's ULP bounds, used by GPUs) every depth (a sqrt) may be an
+/// ULP off and a decision at a threshold can flip.
 fn exact(ctx: &vastworld::gpu::GpuContext) -> bool {
-    let r = vastworld::passes::selftest::rounding::probe_rounding(ctx).expect("rounding probe");
-    println!("rounding: {r}");
-    r.exact()
+    vastworld::passes::selftest::rounding::bit_exact_device(ctx).expect("rounding probe")
 }
 
-/// GPU values against CPU values: bit for bit on an exact device, else ≥ 99 % identical.
-fn assert_agree(exact: bool, gpu: &[f32], cpu: &[f32], what: &str) {
+/// GPU values against CPU values, `chunk` values per map: bit for bit on an exact device (the
+/// first difference named by map and texel); else ≥ 99 % of the texels agree: both empty, or
+/// both filled within 1e-5 relative.
+fn assert_agree(exact: bool, gpu: &[f32], cpu: &[f32], chunk: usize, what: &str) {
+    assert_eq!(gpu.len(), cpu.len(), "{what}: length");
     if exact {
-        assert_eq!(bits(gpu), bits(cpu), "{what}");
+        if let Some(i) = (0..cpu.len()).find(|&i| gpu[i].to_bits() != cpu[i].to_bits()) {
+            panic!(
+                "{what}: map {} texel {}: GPU {} ≠ CPU {}",
+                i / chunk,
+                i % chunk,
+                gpu[i],
+                cpu[i]
+            );
+        }
         return;
     }
-    assert_eq!(gpu.len(), cpu.len(), "{what}: length");
-    let same = gpu.iter().zip(cpu).filter(|(a, b)| a.to_bits() == b.to_bits()).count();
+    let agree = |(g, c): (&f32, &f32)| {
+        if g.is_finite() != c.is_finite() {
+            return false;
+        }
+        !c.is_finite() || (g - c).abs() <= 1e-5 * c.abs().max(1.0)
+    };
+    let ok = gpu.iter().zip(cpu).filter(|&p| agree(p)).count();
     assert!(
-        same as f64 >= 0.99 * cpu.len() as f64,
-        "{what}: {same} of {} identical",
+        ok as f64 >= 0.99 * cpu.len() as f64,
+        "{what}: {ok} of {} texels agree",
         cpu.len()
     );
 }
@@ -199,24 +214,26 @@ fn gpu_traversal_equals_cpu_traversal() {
                 // Breadth first: one step per level.
                 assert_eq!(gpu.steps as usize, gpu.iterations.len());
                 let maps = gpu.read_node_maps(ctx, t.nodes.len() as u32)?;
+                // The nodes given a map: the same set, or (inexact) ≤ 1 % in one set only.
+                let gpu_only = maps.iter().filter(|(n, _)| !cpu.maps.contains_key(n)).count();
+                let cpu_only = cpu.maps.len() - (maps.len() - gpu_only);
                 if exact {
-                    assert_eq!(maps.len(), cpu.maps.len(), "seed {seed}: allocated maps");
+                    assert_eq!(
+                        (gpu_only, cpu_only),
+                        (0, 0),
+                        "seed {seed}: nodes with a map on one side only"
+                    );
                 } else {
-                    let d = maps.len().abs_diff(cpu.maps.len());
                     assert!(
-                        100 * d <= cpu.maps.len(),
-                        "seed {seed}: {} maps vs {}",
-                        maps.len(),
+                        100 * (gpu_only + cpu_only) <= cpu.maps.len(),
+                        "seed {seed}: {gpu_only} GPU-only and {cpu_only} CPU-only maps of {}",
                         cpu.maps.len()
                     );
                 }
                 // Every level of the maps both allocated, node after node.
                 let (mut got, mut want) = (Vec::new(), Vec::new());
                 for (node, texels) in &maps {
-                    let Some(m) = cpu.maps.get(node) else {
-                        assert!(!exact, "seed {seed}: node {node} has a GPU map and no CPU map");
-                        continue;
-                    };
+                    let Some(m) = cpu.maps.get(node) else { continue };
                     let pushed = m.push_down();
                     let l0 = pushed.depth.len();
                     if exact {
@@ -231,13 +248,14 @@ fn gpu_traversal_equals_cpu_traversal() {
                     want.extend_from_slice(&pushed.depth);
                     want.extend_from_slice(&m.mips);
                 }
-                assert_agree(exact, &got, &want, &format!("seed {seed}: node maps"));
+                let per_map = got.len() / maps.len().max(1);
+                assert_agree(exact, &got, &want, per_map, &format!("seed {seed}: node maps"));
                 let fused = gpu.read_fused(ctx)?;
                 let want: Vec<f32> = fuse(&t, &cpu, Fusion::SeedHoleFill)
                     .iter()
                     .flat_map(|f| f.map.depth.iter().copied())
                     .collect();
-                assert_agree(exact, &fused, &want, &format!("seed {seed}: fused maps"));
+                assert_agree(exact, &fused, &want, 2 * 16 * 16, &format!("seed {seed}: fused maps"));
                 let filled = fused.iter().filter(|d| d.is_finite()).count();
                 assert!(filled > fused.len() / 4, "{filled} of {}", fused.len());
                 println!(
@@ -271,17 +289,29 @@ fn gpu_baselines_equal_cpu_baselines() {
         let (cpu_ml, cpu_counts) = manylods(&s, &vs, &TraversalOptions::default())?;
         let mut ml = pass.traverse_and_fuse(ctx, &gs, &flat, &opts, Method::ManyLods)?;
         assert_counts_agree(exact, &ml.iterations, &cpu_counts, "ManyLoDs");
-        assert_agree(exact, &ml.read_fused(ctx)?, &pushed(&cpu_ml), "ManyLoDs maps");
+        assert_agree(
+            exact,
+            &ml.read_fused(ctx)?,
+            &pushed(&cpu_ml),
+            2 * 16 * 16,
+            "ManyLoDs maps",
+        );
 
         let cpu_bf = brute_force(&s, &vs, 16)?;
         let mut bf = pass.brute_force(ctx, &gs, &flat, &opts)?;
-        assert_agree(exact, &bf.read_fused(ctx)?, &pushed(&cpu_bf), "brute force maps");
+        assert_agree(
+            exact,
+            &bf.read_fused(ctx)?,
+            &pushed(&cpu_bf),
+            2 * 16 * 16,
+            "brute force maps",
+        );
         Ok(())
     });
 }
 
-/// A queue too small for the frame: the traversal runs levels in chunks and the maps and the
-/// pair counts are the same as breadth first.
+/// A queue too small for the frame: the traversal runs levels in chunks, over several
+/// submissions, and the maps and the pair counts are the same as breadth first.
 #[test]
 fn small_queue_runs_levels_in_chunks_with_the_same_maps() {
     gpu_test("small_queue_runs_levels_in_chunks_with_the_same_maps", |ctx| {
@@ -294,13 +324,24 @@ fn small_queue_runs_levels_in_chunks_with_the_same_maps() {
         let gs = GpuSceneTree::upload(ctx, &s)?;
         let gv = GpuViews::upload(ctx, &t)?;
         let big = GpuOptions::default();
+        let submissions = || ctx.submissions.load(std::sync::atomic::Ordering::Relaxed);
+        let s0 = submissions();
         let mut one = pass.traverse_and_fuse(ctx, &gs, &gv, &big, Method::MegaViews)?;
+        let one_submissions = submissions() - s0;
         let peak = one.iterations.iter().map(|c| c.pairs).max().unwrap();
         let small = GpuOptions {
             max_queue_bytes: peak / 5 * 32,
             ..big
         };
+        let s1 = submissions();
         let mut many = pass.traverse_and_fuse(ctx, &gs, &gv, &small, Method::MegaViews)?;
+        let many_submissions = submissions() - s1;
+        // More chunks than the frame records at first: `finish` ran the rest in further
+        // submissions.
+        assert!(
+            many_submissions > one_submissions,
+            "{many_submissions} submissions vs {one_submissions}"
+        );
         // Breadth first: one step per level reached.
         assert_eq!(one.steps as usize, one.iterations.len());
         assert!(many.steps as usize > one.iterations.len() + 2, "{} steps", many.steps);
@@ -315,7 +356,7 @@ fn small_queue_runs_levels_in_chunks_with_the_same_maps() {
         };
         assert_eq!(sort(a), sort(b));
         println!(
-            "peak level {peak} pairs; {} steps with a queue of {} pairs",
+            "peak level {peak} pairs; {} steps in {many_submissions} submissions with a queue of {} pairs",
             many.steps,
             peak / 5
         );

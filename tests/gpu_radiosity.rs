@@ -129,7 +129,7 @@ fn gpu_vpls_match_cpu() {
                 .zip(&cpu.vpls)
                 .filter(|(a, b)| (a.ray, a.bounce) == (b.ray, b.bounce))
                 .count();
-            assert!(in_order as f64 >= 0.999 * cpu.vpls.len() as f64);
+            assert!(in_order as f64 >= min_found * cpu.vpls.len() as f64);
             // A buffer too small: the first VPLs, and the overflow counted.
             let small = VplOptions {
                 capacity: Some(300),
@@ -148,9 +148,7 @@ fn gpu_vpls_match_cpu() {
 /// contraction, approximate sin/cos) a grazing hit or a culling decision can flip, and counts
 /// and maps are compared within tolerances.
 fn exact(ctx: &vastworld::gpu::GpuContext) -> bool {
-    let r = vastworld::passes::selftest::rounding::probe_rounding(ctx).expect("rounding probe");
-    println!("rounding: {r}");
-    r.exact()
+    vastworld::passes::selftest::rounding::bit_exact_device(ctx).expect("rounding probe")
 }
 
 /// VPL counts: equal on an exact device, else within 0.5 %.
@@ -563,16 +561,18 @@ fn gpu_frame_matches_cpu_frame_with_staging() {
         let mut frame = maker.maps(ctx, &views(&set.vpls), 16)?;
         let gpu_maps = frame.read_fused(ctx)?;
         let cpu_maps = cpu_maps(&tree, &views(&set.vpls), 16, MapMethod::MegaViews)?;
-        let same = gpu_maps
-            .iter()
-            .zip(&cpu_maps)
-            .filter(|(a, b)| a.to_bits() == b.to_bits())
-            .count();
+        // Bit for bit where the device rounds as the CPU does; else both empty or both
+        // filled within 1e-5 relative (every depth is a sqrt) on ≥ 99 % of the texels.
         let exact = exact(ctx);
+        let agree = |(a, b): (&f32, &f32)| {
+            a.to_bits() == b.to_bits()
+                || !exact && a.is_finite() && b.is_finite() && (a - b).abs() <= 1e-5 * b.abs().max(1.0)
+        };
+        let same = gpu_maps.iter().zip(&cpu_maps).filter(|&p| agree(p)).count();
         assert_eq!(gpu_maps.len(), cpu_maps.len(), "GPU MegaViews maps");
         assert!(
             same == cpu_maps.len() || !exact && same as f64 >= 0.99 * cpu_maps.len() as f64,
-            "GPU MegaViews maps: {same} of {} texels identical",
+            "GPU MegaViews maps: {same} of {} texels agree",
             cpu_maps.len()
         );
         let cpu = render_gi_cpu(&dag, &cam, &o)?;

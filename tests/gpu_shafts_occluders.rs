@@ -105,11 +105,7 @@ fn assert_same(gpu: &Map, cpu: &Map, what: &str) {
 /// does). Probed once per test process: every test runs on the same device.
 fn exact_device(ctx: &GpuContext) -> bool {
     static EXACT: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    *EXACT.get_or_init(|| {
-        vastworld::passes::selftest::rounding::probe_rounding(ctx)
-            .expect("rounding probe")
-            .exact()
-    })
+    *EXACT.get_or_init(|| vastworld::passes::selftest::rounding::bit_exact_device(ctx).expect("rounding probe"))
 }
 
 /// Values computed through sqrt and division: exact on an exact device, else within 1e-5.
@@ -261,7 +257,8 @@ fn epipolar_passes_match_cpu() {
                         assert_epipolar_same(ctx, &gpu.map, &cpu, &format!("{f:?} {w}x{h} l={l} k={k}"));
                     }
                     let gpu = pass.run_closing(ctx, &m, l, k)?;
-                    assert_same(
+                    assert_epipolar_same(
+                        ctx,
                         &gpu.map,
                         &epipolar_closing(&m, l, k)?,
                         &format!("closure {w}x{h} l={l} k={k}"),

@@ -435,6 +435,34 @@ pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
         "{:>8} {:>12} {:>12} {:>12} {:>9} {:>9}  MegaViews stages (ms): hierarchy / traversal / push / fusion, steps, pairs",
         "views", "MegaViews", "ManyLoDs", "brute", "ML/MV", "BF/MV"
     );
+    // The JSON and the plot of the rows so far (atomically replaced), after every count: an
+    // interrupted run keeps what it measured.
+    if let Some(dir) = a.json.parent() {
+        std::fs::create_dir_all(dir)?;
+    }
+    let save = |rows: &[serde_json::Value], series: &[Vec<Point>]| -> Result<std::path::PathBuf> {
+        let json = serde_json::json!({
+            "device": ctx.info().name,
+            "scene": c.scene.display().to_string(),
+            "levels": scene.levels,
+            "leaves": scene.leaves.len(),
+            "view_res": c.view_res,
+            "distribution": format!("{:?}", c.distribution),
+            "light_dir": c.light.light_dir.to_array(),
+            "spot": c.light.spot.map(|p| serde_json::json!({
+                "pos": p.to_array(),
+                "dir": c.light.spot_dir.to_array(),
+                "half_angle_deg": c.light.spot_angle,
+            })),
+            "rows": rows,
+        });
+        let tmp = a.json.with_extension("json.tmp");
+        std::fs::write(&tmp, serde_json::to_string_pretty(&json)?)?;
+        std::fs::rename(&tmp, &a.json)?;
+        let png = a.json.with_extension("png");
+        plot(&png, series)?;
+        Ok(png)
+    };
     for &n in &counts {
         let views = make_views(&ctx, &dag, &scene, c.distribution, n, c.seed, &c.light)?;
         let n = views.len() as u32;
@@ -518,35 +546,14 @@ pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
             "manylods_extrapolated": extrapolated[1], "brute_extrapolated": extrapolated[2],
             "megaviews": detail, "megaviews_runs_ms": mv_runs,
         }));
+        save(&rows, &series)?;
     }
     println!("(* = extrapolated linearly from the largest measured count)");
     let mv_at = |n: u32| series[0].iter().find(|p| p.views == n).map(|p| p.ms);
     if let (Some(t4), Some(t64)) = (mv_at(4096), mv_at(65536)) {
         println!("MegaViews time(64K)/time(4K) = {:.2}", t64 / t4);
     }
-    if let Some(dir) = a.json.parent() {
-        std::fs::create_dir_all(dir)?;
-    }
-    let json = serde_json::json!({
-        "device": ctx.info().name,
-        "scene": c.scene.display().to_string(),
-        "levels": scene.levels,
-        "leaves": scene.leaves.len(),
-        "view_res": c.view_res,
-        "distribution": format!("{:?}", c.distribution),
-        "light_dir": c.light.light_dir.to_array(),
-        "spot": c.light.spot.map(|p| serde_json::json!({
-            "pos": p.to_array(),
-            "dir": c.light.spot_dir.to_array(),
-            "half_angle_deg": c.light.spot_angle,
-        })),
-        "rows": rows,
-    });
-    let tmp = a.json.with_extension("json.tmp");
-    std::fs::write(&tmp, serde_json::to_string_pretty(&json)?)?;
-    std::fs::rename(&tmp, &a.json)?;
-    let png = a.json.with_extension("png");
-    plot(&png, &series)?;
+    let png = save(&rows, &series)?;
     println!("wrote {} and {}", a.json.display(), png.display());
     Ok(())
 }

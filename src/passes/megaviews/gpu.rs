@@ -59,11 +59,11 @@ const STUCK_DEPTH: u32 = 2;
 const STUCK_SPILL: u32 = 3;
 /// Steps a frame records past the levels its traversal can reach, for levels traversed in
 /// chunks; a frame that needs still more runs them in further submissions. Steps past the end
-/// dispatch nothing, but each still costs four dispatches and four barriers, which on a GPU
+/// traverse nothing, but each still costs four dispatches and four barriers, which on a GPU
 /// (a few µs each) add up to tens of ms over thousands of steps, so the margin follows the
 /// steps frames take. MegaViews (`hierarchy`): they grow about as √views (Sponza, spot VPLs,
-/// the default queue: at L = 10, 60 at 4K views, 221 at 64K, 481 at 1M; at L = 11, 70, 361
-/// and 1,178), so 2·√views. ManyLoDs pairs every scene node with every view, and its steps
+/// the default queue: at L = 10, 60 at 4K views, 221 at 64K, 481–516 at 1M; at L = 11, 70,
+/// 361 and 1,178), so 2·√views. ManyLoDs pairs every scene node with every view, and its steps
 /// grow with the views (12,197 at 256K, L = 11): views / 64.
 fn first_extra_steps(views: u32, hierarchy: bool) -> u32 {
     let margin = if hierarchy {

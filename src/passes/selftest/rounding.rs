@@ -120,6 +120,21 @@ pub fn probe_rounding(ctx: &GpuContext) -> GpuResult<RoundingReport> {
     Ok(compare(&a, &b, &got))
 }
 
+/// Whether GPU-vs-CPU comparisons on `ctx` can be bit for bit: the probe's verdict, printed.
+/// Lavapipe rounds these operations correctly, so there an inexact verdict is an error (a
+/// broken probe or driver): tests cannot fall back to tolerances on it unnoticed.
+pub fn bit_exact_device(ctx: &GpuContext) -> GpuResult<bool> {
+    let r = probe_rounding(ctx)?;
+    println!("rounding on {}: {r}", ctx.info().name);
+    if ctx.info().driver_id == vk::DriverId::MESA_LLVMPIPE && !r.exact() {
+        return Err(GpuError::Invalid(format!(
+            "lavapipe ({}) rounds sqrt and division correctly, but the probe found it {r}",
+            ctx.info().name
+        )));
+    }
+    Ok(r.exact())
+}
+
 /// `got` (sqrt a, a / b, 1 / b per input) against the CPU's correctly rounded results.
 fn compare(a: &[f32], b: &[f32], got: &[f32]) -> RoundingReport {
     let differ = |k: usize, want: &dyn Fn(usize) -> f32| {
