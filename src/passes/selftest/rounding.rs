@@ -47,17 +47,11 @@ impl std::fmt::Display for RoundingReport {
 
 /// The probe's inputs: (a, b) pairs, deterministic.
 fn inputs() -> (Vec<f32>, Vec<f32>) {
-    let mut state = 0x9E37_79B9_7F4A_7C15u64;
-    let mut next = move || {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        state
-    };
     let n = PROBE_INPUTS as usize;
     let (mut a, mut b) = (Vec::with_capacity(n), Vec::with_capacity(n));
     for i in 0..n {
-        let r = next();
+        let h = |k: u32| crate::hash::hash32(k.wrapping_mul(0x9E37_79B9) ^ 0x5EED) as u64;
+        let r = h(2 * i as u32) << 32 | h(2 * i as u32 + 1);
         // Random mantissa and an exponent in [-40, 40); every eighth input within two ULP of a
         // perfect square (its sqrt is within an ULP of an integer: approximations miss there).
         let f = |bits: u64| {
