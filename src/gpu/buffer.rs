@@ -23,6 +23,13 @@ pub struct Buffer {
 }
 
 impl Buffer {
+    /// The device address, or an error naming the buffer when it has none (not a storage
+    /// buffer).
+    pub fn device_address(&self) -> GpuResult<vk::DeviceAddress> {
+        self.address
+            .ok_or_else(|| GpuError::Invalid(format!("buffer `{}` has no device address", self.name())))
+    }
+
     /// Creates a buffer of `size` bytes. Transfer src/dst usage is always added (uploads and
     /// readbacks need it); storage buffers also get a device address.
     pub fn new(

@@ -282,11 +282,6 @@ pub struct GpuViewTreeBuilder {
     nodes: [ComputePipeline; 2],
 }
 
-fn address(b: &Buffer) -> GpuResult<u64> {
-    b.address
-        .ok_or_else(|| GpuError::Invalid(format!("buffer `{}` has no device address", b.name())))
-}
-
 /// A device-local storage buffer of `bytes` reached by device address.
 fn device_buffer(ctx: &GpuContext, name: &str, bytes: u64, extra: vk::BufferUsageFlags) -> GpuResult<Buffer> {
     Buffer::new(
@@ -419,18 +414,18 @@ impl GpuViewTreeBuilder {
             )));
         }
         let base = Push {
-            views: address(views)?,
-            keys: address(&tree.keys)?,
-            sorted: address(&tree.sorted)?,
-            order: address(&tree.order)?,
-            leaf_of: address(&tree.leaf_of)?,
-            nodes: address(&tree.nodes)?,
-            level_base: address(&tree.level_base)?,
-            scratch: address(&tree.scratch)?,
-            scan_cur: address(&tree.scan[0])?,
-            scan_prev: address(&tree.scan[1])?,
-            sums: address(&tree.sums)?,
-            args: address(&tree.args)?,
+            views: views.device_address()?,
+            keys: tree.keys.device_address()?,
+            sorted: tree.sorted.device_address()?,
+            order: tree.order.device_address()?,
+            leaf_of: tree.leaf_of.device_address()?,
+            nodes: tree.nodes.device_address()?,
+            level_base: tree.level_base.device_address()?,
+            scratch: tree.scratch.device_address()?,
+            scan_cur: tree.scan[0].device_address()?,
+            scan_prev: tree.scan[1].device_address()?,
+            sums: tree.sums.device_address()?,
+            args: tree.args.device_address()?,
             count,
             n,
             npad: tree.npad,
@@ -470,8 +465,8 @@ impl GpuViewTreeBuilder {
         for level in 0..=tree.levels {
             let push = Push {
                 level,
-                scan_cur: address(&tree.scan[level as usize % 2])?,
-                scan_prev: address(&tree.scan[(level as usize + 1) % 2])?,
+                scan_cur: tree.scan[level as usize % 2].device_address()?,
+                scan_prev: tree.scan[(level as usize + 1) % 2].device_address()?,
                 ..base
             };
             dispatch(&self.scan_blocks, &push, n.div_ceil(SCAN_BLOCK));
@@ -537,8 +532,8 @@ impl GpuViewTreeBuilder {
         let push = CheckPush {
             records: input.records,
             count: input.count,
-            out: address(out)?,
-            errors: address(report)?,
+            out: out.device_address()?,
+            errors: report.device_address()?,
             capacity: input.capacity,
             stride: input.stride,
             levels,

@@ -86,14 +86,10 @@ pub fn probe_rounding(ctx: &GpuContext) -> GpuResult<RoundingReport> {
     let ab = ctx.buffer_from("rounding probe a", usage, &a)?;
     let bb = ctx.buffer_from("rounding probe b", usage, &b)?;
     let mut out = crate::gpu::Buffer::new(ctx, "rounding probe out", 12 * n as u64, usage, MemoryLocation::GpuOnly)?;
-    let addr = |buf: &crate::gpu::Buffer| {
-        buf.address
-            .ok_or_else(|| GpuError::Invalid("the rounding probe's buffers have no device address".into()))
-    };
     let push = Push {
-        a: addr(&ab)?,
-        b: addr(&bb)?,
-        out: addr(&out)?,
+        a: ab.device_address()?,
+        b: bb.device_address()?,
+        out: out.device_address()?,
         n: n as u32,
         pad: 0,
     };
