@@ -66,13 +66,20 @@ layout(std140, set = 0, binding = 0) uniform Params {
     uint shadows;
     uint reflections;
     uint gi_samples;
-    uint gi_first;         // this dispatch's color-bleeding samples: gi_first.. + gi_count
-    uint64_t guard;        // the loop guard's flag (loop_guard.glsl)
-    uint gi_count;
     uint pad0;
+    uint64_t guard;        // the loop guard's flag (loop_guard.glsl)
     uint64_t gi_addr;      // 3 floats per pixel: the sum of the earlier dispatches' samples
+    uint pad1;
+    uint pad2;
     uvec4 level[18];       // the level table (GpuDag::level_table), read as VW_LEVEL
 } P;
+
+// This dispatch's color-bleeding samples: gi_first .. gi_first + gi_count. Pushed per
+// dispatch, so one parameter block and descriptor set serve every chunk.
+layout(push_constant) uniform Chunk {
+    uint gi_first;
+    uint gi_count;
+} C;
 
 #include "dag_trace.glsl"
 #include "shading.glsl"
@@ -128,7 +135,7 @@ void shade_pixel() {
     uvec2 px = gl_GlobalInvocationID.xy;
     if (px.x >= P.width || px.y >= P.height) return;
     uint pixel = px.y * P.width + px.x;
-    bool last = P.gi_first + P.gi_count >= P.gi_samples;
+    bool last = C.gi_first + C.gi_count >= P.gi_samples;
     float sx = (2.0 * (float(px.x) + 0.5) / float(P.width) - 1.0) * P.tan_half * P.aspect;
     float sy = (1.0 - 2.0 * (float(px.y) + 0.5) / float(P.height)) * P.tan_half;
     vec3 dir = normalize(P.forward.xyz + sx * P.right.xyz + sy * P.up.xyz);
@@ -152,10 +159,10 @@ void shade_pixel() {
     vec3 gi = vec3(0.0);
     if (P.gi_samples > 0u) {
         VwGiSum sum = VwGiSum(P.gi_addr);
-        if (P.gi_first > 0u) {
+        if (C.gi_first > 0u) {
             gi = vec3(sum.v[3u * pixel], sum.v[3u * pixel + 1u], sum.v[3u * pixel + 2u]);
         }
-        for (uint s = P.gi_first; s < P.gi_first + P.gi_count; s++) {
+        for (uint s = C.gi_first; s < C.gi_first + C.gi_count; s++) {
             vec3 d = hemisphere(n, pixel, s, P.gi_samples);
             VwHit h2 = trace(p, d, 0.0, 0.0);
             if (h2.found) {

@@ -66,14 +66,12 @@ struct Params {
     shadows: u32,
     reflections: u32,
     gi_samples: u32,
-    /// This dispatch's color-bleeding samples: `gi_first..gi_first + gi_count`.
-    gi_first: u32,
+    pad0: u32,
     /// The [`LoopGuard`] flag.
     guard: u64,
-    gi_count: u32,
-    pad: u32,
     /// `f32[3 * pixels]`: the color-bleeding sum carried between dispatches (0: one dispatch).
     gi_addr: u64,
+    pad1: [u32; 2],
     /// [`GpuDag::level_table`], read by the trace as `VW_LEVEL(d)`.
     level: [[u32; 4]; LEVEL_TABLE],
 }
@@ -84,6 +82,15 @@ const _: () = assert!(std::mem::offset_of!(Params, color) == 32);
 const _: () = assert!(std::mem::offset_of!(Params, eye) == 176);
 const _: () = assert!(std::mem::offset_of!(Params, width) == 272);
 const _: () = assert!(std::mem::offset_of!(Params, shadows) == 296);
+
+/// The push constants of glsl/dag/raycast.comp: one dispatch's share of the color-bleeding
+/// samples, `gi_first..gi_first + gi_count`.
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct Chunk {
+    gi_first: u32,
+    gi_count: u32,
+}
 
 /// Color-bleeding samples per dispatch on lavapipe, which ends every loop of a shader
 /// invocation after 65,535 iterations in all, and a pixel's samples each trace one or two rays
@@ -551,7 +558,7 @@ impl DagRaycastPass {
             ctx,
             shaders::DAG_RAYCAST_COMP,
             &[&self.layout],
-            0,
+            std::mem::size_of::<Chunk>() as u32,
             &Specialization(vec![(0, key[0]), (1, key[1]), (2, key[2]), (3, key[3])]),
         )?);
         cache.insert(key, p.clone());
@@ -630,11 +637,10 @@ impl DagRaycastPass {
             shadows: opts.shadows as u32,
             reflections: opts.reflections as u32,
             gi_samples: opts.gi_samples,
-            gi_first: 0,
+            pad0: 0,
             guard: guard.address(),
-            gi_count: 0,
-            pad: 0,
             gi_addr: 0,
+            pad1: [0; 2],
             level: dag.level_table,
         };
         let gi_sum = if opts.gi_samples > chunk {
@@ -648,27 +654,27 @@ impl DagRaycastPass {
         } else {
             None
         };
-        // One parameter block per dispatch, each with its share of the samples.
-        let firsts: Vec<u32> = (0..opts.gi_samples.div_ceil(chunk).max(1)).map(|c| c * chunk).collect();
-        let mut sets = Vec::with_capacity(firsts.len());
-        for &first in &firsts {
-            let mut p = params;
-            p.gi_first = first;
-            p.gi_count = chunk.min(opts.gi_samples - first);
-            p.gi_addr = gi_sum.as_ref().and_then(|b| b.address).unwrap_or(0);
-            let pbuf = ctx.buffer_from("raycast params", vk::BufferUsageFlags::UNIFORM_BUFFER, &[p])?;
-            let set = self.params_set(ctx, dag, &pbuf)?;
-            sets.push((pbuf, set));
-        }
+        let params = Params {
+            gi_addr: gi_sum.as_ref().and_then(|b| b.address).unwrap_or(0),
+            ..params
+        };
+        let pbuf = ctx.buffer_from("raycast params", vk::BufferUsageFlags::UNIFORM_BUFFER, &[params])?;
+        let set = self.params_set(ctx, dag, &pbuf)?;
         let mut timer = GpuTimer::new(ctx, 1)?;
         let pipeline = self.pipeline(ctx, dag)?;
         ctx.one_shot(|cmd| {
             let t = timer.begin(cmd, "dag raycast")?;
-            for (i, (_, set)) in sets.iter().enumerate() {
-                if i > 0 {
+            pipeline.bind(cmd, &[set.raw]);
+            // Each dispatch continues the previous one's color-bleeding sum (raycast.comp).
+            for first in (0..opts.gi_samples.max(1)).step_by(chunk as usize) {
+                if first > 0 {
                     barrier(ctx.device(), cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ_WRITE);
                 }
-                pipeline.bind(cmd, &[set.raw]);
+                let share = Chunk {
+                    gi_first: first,
+                    gi_count: chunk.min(opts.gi_samples - first),
+                };
+                pipeline.layout.push(cmd, &share);
                 unsafe {
                     ctx.device()
                         .cmd_dispatch(cmd, groups_for(w as u64, 8), groups_for(h as u64, 8), 1)
