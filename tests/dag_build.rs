@@ -323,6 +323,10 @@ fn hostile_contents_with_valid_checksums_are_errors() {
     // Attribute array of the wrong length.
     let e = from_bytes(&patch_section(&bytes, 4, |s| s.truncate(s.len() - 4))).unwrap_err();
     assert!(e.contains("COLORS"), "{e}");
+    // Per-level SVO counts that the DAG does not have (the leaf count, which META repeats,
+    // left alone).
+    let e = from_bytes(&patch_section(&bytes, 2, |s| s[8] ^= 1)).unwrap_err();
+    assert!(e.contains("SVO_COUNTS") && e.contains("the DAG has"), "{e}");
     // A missing section.
     let e = from_bytes(&patch_section(&bytes, 5, |s| s.clear())).unwrap_err();
     assert!(e.contains("NORMALS"), "{e}");
@@ -523,6 +527,15 @@ fn encoded_files_round_trip_and_reject_corruption() {
     // Specific hostile cases name what is wrong.
     let e = from_bytes(&patch_section(&bytes, 7, |s| s.truncate(6))).unwrap_err();
     assert!(e.contains("GEOMETRY"), "{e}");
+    // Byte-packed levels under a flag word that claims another encoding: the ray caster
+    // takes its strides from the flags, so the loader refuses records that disagree.
+    for flags in [0u32, 1, 16, EncodeOptions::all().bits() & !8] {
+        let e = from_bytes(&patch_section(&bytes, 7, |s| {
+            s[16..20].copy_from_slice(&flags.to_le_bytes())
+        }))
+        .unwrap_err();
+        assert!(e.contains("encoding options"), "flags {flags}: {e}");
+    }
     let e = from_bytes(&patch_section(&bytes, 8, |s| s.truncate(s.len() - 4))).unwrap_err();
     assert!(e.contains("COLORS_PALETTE"), "{e}");
 }

@@ -228,6 +228,35 @@ pub fn bytes_for(v: u64) -> u32 {
     (64 - v.leading_zeros()).div_ceil(8)
 }
 
+/// Whether a level record's widths (mask bytes, offset bytes, pointer mode) are ones
+/// [`encode`] writes under `opts`. The ray caster takes the mask and offset widths and the
+/// pointer kind from the option bits, not from the record, so a file whose records disagree
+/// with its options would be walked with other strides on the GPU than on the CPU.
+pub fn record_fits_options(opts: EncodeOptions, lowest: bool, mask_bytes: u32, offset_bytes: u32, mode: u32) -> bool {
+    let mask = mask_bytes == if opts.mask8 { 1 } else { 4 };
+    if lowest {
+        return mask && offset_bytes == 0 && mode == POINTERS_NONE;
+    }
+    let offsets = if opts.byte_offsets {
+        offset_bytes <= 8
+    } else {
+        offset_bytes == 4 || offset_bytes == 8
+    };
+    let fixed = if opts.byte_pointers {
+        (1..=4).contains(&mode)
+    } else {
+        mode == 4
+    };
+    let pointers = if opts.entropy_pointers {
+        // Entropy where it is smaller; byte pointers where they are (or the table cannot
+        // reach the level below); without byte pointers, the table or an error.
+        mode == POINTERS_ENTROPY || opts.byte_pointers && fixed
+    } else {
+        fixed
+    };
+    mask && offsets && pointers
+}
+
 /// Length in bytes of the entropy-coded form of table index `i` (None: not encodable).
 fn entropy_index_len(i: usize) -> Option<u32> {
     ENTROPY_INDEX_LIMITS
@@ -1040,6 +1069,45 @@ mod tests {
             assert_eq!(e.child(0, 0, 7), Some((0, (1 << 40) + 4)));
             assert_eq!(e.child(0, 0, 0), Some((0, 1)));
         }
+    }
+
+    /// Every record `encode` writes fits its options; a record read under other options
+    /// (what a patched flag word would give) does not.
+    #[test]
+    fn records_fit_their_options() {
+        let mut wide = tiny();
+        wide.nodes[0].offsets[1] = (1 << 40) + 4;
+        for dag in [tiny(), wide] {
+            for o in 0..32 {
+                let opts = EncodeOptions::from_bits(o);
+                let e = encode(&dag, opts).unwrap();
+                for d in 0..dag.levels as usize {
+                    let r = &e.header[HEADER_WORDS + LEVEL_WORDS * d..][..LEVEL_WORDS];
+                    let fits = |opts| {
+                        record_fits_options(
+                            opts,
+                            d + 1 == dag.levels as usize,
+                            r[F_MASK_BYTES],
+                            r[F_OFFSET_BYTES],
+                            r[F_POINTER_MODE],
+                        )
+                    };
+                    assert!(fits(opts), "{opts:?} level {d}: {r:?}");
+                    // Claiming 32-bit masks for 8-bit ones (or the reverse) never fits.
+                    let flipped = EncodeOptions::from_bits(o ^ EncodeOptions::from_bits(8).bits());
+                    assert!(!fits(flipped), "{flipped:?} level {d}: {r:?}");
+                }
+            }
+        }
+        let e = encode(&tiny(), EncodeOptions::all()).unwrap();
+        let r = &e.header[HEADER_WORDS..][..LEVEL_WORDS];
+        assert!(!record_fits_options(
+            EncodeOptions::plain(),
+            false,
+            4,
+            r[F_OFFSET_BYTES],
+            r[F_POINTER_MODE]
+        ));
     }
 
     #[test]

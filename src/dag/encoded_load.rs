@@ -5,7 +5,7 @@
 use super::DagLevel;
 use super::encode::{
     EncodeOptions, F_DATA_BASE, F_DATA_BYTES, F_MASK_BYTES, F_NODE_COUNT, F_OFFSET_BYTES, F_POINTER_MODE, F_TABLE_BASE,
-    F_TABLE_LEN, HEADER_MAGIC, HEADER_WORDS, LEVEL_WORDS, POINTERS_ENTROPY, POINTERS_NONE,
+    F_TABLE_LEN, HEADER_MAGIC, HEADER_WORDS, LEVEL_WORDS, POINTERS_ENTROPY, POINTERS_NONE, record_fits_options,
 };
 
 struct Level<'a> {
@@ -77,6 +77,12 @@ pub fn decode_levels(header: &[u32], words: &[u32]) -> Result<(EncodeOptions, Ve
             || count > bytes
         {
             return Err(format!("GEOMETRY: level {d} has an invalid record {r:?}"));
+        }
+        if !record_fits_options(opts, lowest, mask_bytes, off_bytes, mode) {
+            return Err(format!(
+                "GEOMETRY: level {d}'s widths (mask {mask_bytes} B, offsets {off_bytes} B, pointer mode {mode}) \
+                 are not those of its encoding options {opts:?}"
+            ));
         }
         let lv = Level { words, base, bytes, d };
         let mut level = DagLevel::default();

@@ -87,6 +87,30 @@ const ALL: [Section; 11] = [
 ];
 
 /// The sections a file with `enc` holds, in file order.
+/// SVO nodes per level (root first, leaf voxels last) of DAG levels whose children are in
+/// range: each DAG node counts once per path from the root to it.
+fn svo_counts_of(nodes: &[DagLevel]) -> Vec<u64> {
+    let mut paths = vec![1u64];
+    let mut counts = vec![1u64];
+    for (d, l) in nodes.iter().enumerate() {
+        let mut next = vec![0u64; nodes.get(d + 1).map_or(0, |n| n.masks.len())];
+        let mut total = 0u64;
+        for (i, &m) in l.masks.iter().enumerate() {
+            let (p, n) = (paths[i], m.count_ones() as usize);
+            total = total.saturating_add(p.saturating_mul(n as u64));
+            if !next.is_empty() {
+                let f = l.first[i] as usize;
+                for &c in &l.children[f..f + n] {
+                    next[c as usize] = next[c as usize].saturating_add(p);
+                }
+            }
+        }
+        counts.push(total);
+        paths = next;
+    }
+    counts
+}
+
 fn sections_for(enc: FileEncoding, reflectance: bool) -> Vec<Section> {
     let pick = |on: bool, a: Section, b: Section| if on { a } else { b };
     let mut v = vec![
@@ -716,6 +740,10 @@ pub fn from_bytes_compressed(b: &[u8]) -> Result<(Dag, FileEncoding, Compressed)
             "META: Λ = {lambda}, the DAG has {} SVO nodes",
             nodes[0].sizes[0]
         ));
+    }
+    let counted = svo_counts_of(&nodes);
+    if counted != svo_counts {
+        return Err(format!("SVO_COUNTS: {svo_counts:?} per level, the DAG has {counted:?}"));
     }
     let attr = |s: Section| -> Result<Vec<u32>, String> {
         let b = get(s)?;

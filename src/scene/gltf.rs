@@ -31,7 +31,7 @@ use json::mesh::{Mode, Semantic};
 use json::validation::Checked;
 
 use super::{
-    AlphaMode, Material, Scene, SceneData, SceneError, SceneObjects, Texture, TriangleScene, Wrap, compute_normals,
+    AlphaMode, Material, Scene, SceneData, SceneError, SceneObjects, TriangleScene, Wrap, compute_normals, texture,
 };
 
 /// Output caps (instancing can multiply a small file): ~3 GB of vertex data.
@@ -783,10 +783,10 @@ impl Importer<'_> {
             return t;
         }
         let img = tex.source.value();
-        let result = self.decode_image(img).and_then(|rgba| {
-            Texture::from_srgb8(rgba.width(), rgba.height(), rgba.as_raw(), ws, wt)
-                .ok_or_else(|| "empty image".to_string())
-        });
+        let used = texture::texel_count(&self.out.textures);
+        let result = self
+            .image_bytes(img)
+            .and_then(|bytes| texture::decode_image(&bytes, used, ws, wt));
         let t = match result {
             Ok(t) => {
                 self.out.textures.push(t);
@@ -803,15 +803,14 @@ impl Importer<'_> {
         t
     }
 
-    fn decode_image(&self, img: usize) -> Result<image::RgbaImage, String> {
+    fn image_bytes(&self, img: usize) -> Result<Cow<'_, [u8]>, String> {
         let image = self.root.images.get(img).ok_or("does not exist")?;
         let bytes: Cow<[u8]> = match (&image.buffer_view, &image.uri) {
             (Some(v), _) => Cow::Borrowed(self.view(v.value())?.0),
             (None, Some(uri)) => Cow::Owned(read_uri(uri, &self.base)?),
             (None, None) => return Err("has neither uri nor bufferView".into()),
         };
-        // The image crate's default limits (512 MiB per allocation) bound hostile headers.
-        Ok(image::load_from_memory(&bytes).map_err(|e| e.to_string())?.to_rgba8())
+        Ok(bytes)
     }
 }
 

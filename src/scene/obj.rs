@@ -22,7 +22,7 @@ use std::path::{Path, PathBuf};
 use glam::{Vec2, Vec3, Vec4};
 
 use super::{
-    AlphaMode, Material, Scene, SceneData, SceneError, SceneObjects, Texture, TriangleScene, Wrap, compute_normals,
+    AlphaMode, Material, Scene, SceneData, SceneError, SceneObjects, TriangleScene, Wrap, compute_normals, texture,
 };
 
 const MAX_VERTICES: usize = 1 << 26;
@@ -342,14 +342,10 @@ fn texture(
     if let Some(&t) = cache.get(file) {
         return t;
     }
+    let used = texture::texel_count(&out.textures);
     let decoded = std::fs::read(file)
         .map_err(|e| e.to_string())
-        .and_then(|b| image::load_from_memory(&b).map_err(|e| e.to_string()))
-        .and_then(|img| {
-            let img = img.to_rgba8();
-            Texture::from_srgb8(img.width(), img.height(), img.as_raw(), Wrap::Repeat, Wrap::Repeat)
-                .ok_or_else(|| "empty image".into())
-        });
+        .and_then(|b| texture::decode_image(&b, used, Wrap::Repeat, Wrap::Repeat));
     let t = match decoded {
         Ok(t) => {
             out.textures.push(t);

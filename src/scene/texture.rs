@@ -32,6 +32,44 @@ fn wrap(i: i64, n: u32, mode: Wrap) -> u32 {
     }) as u32
 }
 
+/// Most texels one texture may have (8192 × 4096). A file declaring more is refused from
+/// its header, before decoding: a compressed file of kilobytes can claim gigabytes.
+pub const MAX_TEXTURE_TEXELS: u64 = 1 << 25;
+/// Most texels the textures of one scene may hold together (16 bytes each once decoded).
+pub const MAX_SCENE_TEXELS: u64 = 1 << 27;
+
+/// Decodes an encoded image (PNG or JPEG) into a texture. `used` texels are already held by
+/// the scene's other textures; the image's size is checked against both limits first.
+pub fn decode_image(bytes: &[u8], used: u64, wrap_s: Wrap, wrap_t: Wrap) -> Result<Texture, String> {
+    let reader = || {
+        image::ImageReader::new(std::io::Cursor::new(bytes))
+            .with_guessed_format()
+            .map_err(|e| e.to_string())
+    };
+    let (w, h) = reader()?.into_dimensions().map_err(|e| e.to_string())?;
+    let n = w as u64 * h as u64;
+    if n > MAX_TEXTURE_TEXELS {
+        return Err(format!(
+            "{w} × {h} texels exceed the limit of {MAX_TEXTURE_TEXELS} per texture"
+        ));
+    }
+    if used + n > MAX_SCENE_TEXELS {
+        return Err(format!(
+            "{w} × {h} texels would bring the scene's textures past {MAX_SCENE_TEXELS} texels"
+        ));
+    }
+    let img = reader()?.decode().map_err(|e| e.to_string())?.to_rgba8();
+    if img.dimensions() != (w, h) {
+        return Err(format!("decoded {:?}, the header says {w} × {h}", img.dimensions()));
+    }
+    Texture::from_srgb8(w, h, img.as_raw(), wrap_s, wrap_t).ok_or_else(|| "empty image".into())
+}
+
+/// Texels held by `textures`.
+pub fn texel_count(textures: &[Texture]) -> u64 {
+    textures.iter().map(|t| t.texels.len() as u64).sum()
+}
+
 impl Texture {
     /// Builds a texture from sRGB-encoded 8-bit RGBA rows (top row first).
     pub fn from_srgb8(width: u32, height: u32, rgba: &[u8], wrap_s: Wrap, wrap_t: Wrap) -> Option<Self> {
@@ -115,5 +153,44 @@ mod tests {
         let t2 = Texture::from_srgb8(1, 1, &[188, 0, 0, 255], Wrap::Repeat, Wrap::Repeat).unwrap();
         assert!((t2.sample(Vec2::ZERO).x - 0.5).abs() < 0.01);
         assert!(Texture::from_srgb8(2, 2, &[0; 3], Wrap::Repeat, Wrap::Repeat).is_none());
+    }
+
+    /// A PNG of `w` × `h` 8-bit gray texels whose pixel data is a few bytes of anything: the
+    /// header alone claims the size.
+    fn png_claiming(w: u32, h: u32) -> Vec<u8> {
+        let mut png = b"\x89PNG\r\n\x1a\n".to_vec();
+        let mut chunk = |kind: &[u8; 4], data: &[u8]| {
+            png.extend_from_slice(&(data.len() as u32).to_be_bytes());
+            let body = [&kind[..], data].concat();
+            png.extend_from_slice(&body);
+            png.extend_from_slice(&crc32fast::hash(&body).to_be_bytes());
+        };
+        let ihdr = [&w.to_be_bytes()[..], &h.to_be_bytes(), &[8, 0, 0, 0, 0]].concat();
+        chunk(b"IHDR", &ihdr);
+        chunk(b"IDAT", &[0x78, 0x9c, 0x03, 0x00]);
+        chunk(b"IEND", &[]);
+        png
+    }
+
+    #[test]
+    fn hostile_image_sizes_are_refused_before_decoding() {
+        let e = decode_image(&png_claiming(60_000, 60_000), 0, Wrap::Repeat, Wrap::Repeat).unwrap_err();
+        assert!(e.contains("60000 × 60000") && e.contains("per texture"), "{e}");
+        // A real 4 × 2 image decodes, unless the scene's other textures leave no room.
+        let mut bytes = Vec::new();
+        image::RgbaImage::from_pixel(4, 2, image::Rgba([188, 0, 0, 255]))
+            .write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)
+            .unwrap();
+        let t = decode_image(&bytes, 0, Wrap::Repeat, Wrap::ClampToEdge).unwrap();
+        assert_eq!(
+            (t.width, t.height, t.texels.len(), t.wrap_t),
+            (4, 2, 8, Wrap::ClampToEdge)
+        );
+        assert!((t.sample(Vec2::ZERO).x - 0.5).abs() < 0.01);
+        assert_eq!(texel_count(&[t.clone(), t]), 16);
+        let e = decode_image(&bytes, MAX_SCENE_TEXELS - 7, Wrap::Repeat, Wrap::Repeat).unwrap_err();
+        assert!(e.contains("scene's textures"), "{e}");
+        assert!(decode_image(&bytes, MAX_SCENE_TEXELS - 8, Wrap::Repeat, Wrap::Repeat).is_ok());
+        assert!(decode_image(&bytes[..20], 0, Wrap::Repeat, Wrap::Repeat).is_err());
     }
 }
