@@ -72,6 +72,39 @@ fn build_stats_verify_render_a_vox_scene() {
     for n in ["x", "y", "z", "level", "index_lo", "index_hi", "depth"] {
         assert!(names.iter().any(|m| m == n), "channel {n} missing: {names:?}");
     }
+    // An AOV that cannot be written fails the run before the image is replaced, and
+    // leaves no temporary file behind.
+    std::fs::write(&png, b"precious").unwrap();
+    let missing = dir.path().join("missing/t.exr");
+    let o = run(&[
+        "render",
+        out.to_str().unwrap(),
+        "--cpu",
+        "--space",
+        "grid",
+        "--eye",
+        "180,140,200",
+        "--target",
+        "64,40,64",
+        "--size",
+        "32x16",
+        "-o",
+        png.to_str().unwrap(),
+        "--aov",
+        missing.to_str().unwrap(),
+    ]);
+    assert!(
+        !o.status.success() && text(&o).contains("missing/t.exr"),
+        "{}",
+        text(&o)
+    );
+    assert_eq!(std::fs::read(&png).unwrap(), b"precious");
+    let stray: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".tmp"))
+        .collect();
+    assert!(stray.is_empty(), "{stray:?}");
 }
 
 #[test]
@@ -409,7 +442,13 @@ fn shafts_stylized_and_lightmap_and_bad_input() {
     assert!(text(&o).contains("pixel (10, 20): average visibility"), "{}", text(&o));
     let mut args: Vec<&str> = base.to_vec();
     args.extend(["--probe", "64,0", "-o", png.to_str().unwrap()]);
+    let before = std::fs::read(&png).unwrap();
     assert!(text(&run(&args)).contains("outside the 64x40 image"));
+    assert_eq!(
+        std::fs::read(&png).unwrap(),
+        before,
+        "a refused probe left the image alone"
+    );
 
     // A light map from a painted mask: the left half of the view asks for bright shafts.
     let mask = dir.path().join("mask.png");
@@ -634,7 +673,12 @@ fn views_bench_gi_particles_and_bad_input() {
     // Bad input: clear errors, the existing output untouched.
     let before = std::fs::read(&exr).unwrap();
     for (args, want) in [
-        (vec!["views", d, "--views", "0"], "--views must be"),
+        (vec!["views", d, "--views", "0"], "--views 0: must be 1..=16777216"),
+        (vec!["views", d, "--views", "4000000000"], "must be 1..=16777216"),
+        (
+            vec!["bench", "views", d, "--counts", "18014398509481985k"],
+            "outside 1..=16M",
+        ),
         (vec!["views", d, "--view-res", "12"], "power of two"),
         (vec!["views", d, "--max-queue-mb", "0"], "at least 64"),
         (vec!["bench", "views", d, "--counts", "0"], "outside 1..=16M"),

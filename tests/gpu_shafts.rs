@@ -368,7 +368,7 @@ fn transfer_function_and_heterogeneity_in_the_frame() {
         r#"{"strokes":[{"volume":"intensity","pixel":[30,20],"depth":12,"size":[6,6,8],"opacity":1,"hardness":0.3,"value":3}]}"#,
     )
     .unwrap();
-    blend.paint(&bounds, &f.camera, &strokes);
+    blend.paint(&bounds, &f.camera, &strokes).unwrap();
     gpu_test("transfer_function_and_heterogeneity_in_the_frame", |ctx| {
         let r = ShaftRenderer::new(ctx)?;
         let gs = r.upload(ctx, &scene, &[])?;

@@ -116,7 +116,8 @@ fn hetero_scene() -> (Bounds, Camera, NoiseVolume, BlendVolumes) {
                 st(Target::Intensity, [16.0, 13.0], 2.5),
             ],
         },
-    );
+    )
+    .unwrap();
     (bounds, cam, noise, bv)
 }
 

@@ -280,13 +280,24 @@ pub fn render_cmd(a: &RenderArgs) -> Result<()> {
             (main.color.clone(), id_image(&main.ids), w)
         };
         let out = path_for(&a.output, i);
-        image_io::write_png_rgba8(&out, width, h, &color)?;
+        let mask = id_image(&main.mask);
+        let mut outputs: Vec<super::Output> = vec![(
+            out.clone(),
+            Box::new(|p: &Path| Ok(image_io::write_png_rgba8(p, width, h, &color)?)),
+        )];
         if let Some(p) = &a.ids {
-            image_io::write_png_rgba8(&path_for(p, i), width, h, &ids)?;
+            outputs.push((
+                path_for(p, i),
+                Box::new(|p: &Path| Ok(image_io::write_png_rgba8(p, width, h, &ids)?)),
+            ));
         }
         if let Some(p) = &a.mask {
-            image_io::write_png_rgba8(&path_for(p, i), w, h, &id_image(&main.mask))?;
+            outputs.push((
+                path_for(p, i),
+                Box::new(|p: &Path| Ok(image_io::write_png_rgba8(p, w, h, &mask)?)),
+            ));
         }
+        super::write_together(outputs)?;
         println!("wrote {} (GPU {gpu_ms:.3} ms)", out.display());
         if a.timings {
             print_timings("", &main);

@@ -256,10 +256,18 @@ pub fn gi_cmd(a: &GiArgs) -> Result<()> {
     if s.timings {
         print_timings(&img.timings, ms);
     }
-    vastworld::image_io::write_png_linear(&s.output, img.width, img.height, &img.color)?;
+    let (w, h) = (img.width, img.height);
+    let mut outputs: Vec<super::Output> = vec![(
+        s.output.clone(),
+        Box::new(|p: &std::path::Path| Ok(vastworld::image_io::write_png_linear(p, w, h, &img.color)?)),
+    )];
     if let Some(p) = &a.indirect {
-        vastworld::image_io::write_png_linear(p, img.width, img.height, &img.filtered)?;
+        outputs.push((
+            p.clone(),
+            Box::new(|p: &std::path::Path| Ok(vastworld::image_io::write_png_linear(p, w, h, &img.filtered)?)),
+        ));
     }
+    super::write_together(outputs)?;
     println!("wrote {}", s.output.display());
     Ok(())
 }

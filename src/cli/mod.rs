@@ -8,6 +8,31 @@ pub mod voxel_cmds;
 
 use std::path::{Path, PathBuf};
 
+use anyhow::Context;
+
+/// One output of a command: where it goes, and how to write it to the path it is handed.
+pub type Output<'a> = (PathBuf, Box<dyn FnOnce(&Path) -> anyhow::Result<()> + 'a>);
+
+/// Writes a command's outputs all or none: each goes to a temporary file beside its target
+/// first, and only once every one is written are they renamed over their targets. A failed
+/// second output (a missing directory, a full disk) leaves the first one's old file too.
+pub fn write_together(outputs: Vec<Output<'_>>) -> anyhow::Result<()> {
+    let mut staged = Vec::with_capacity(outputs.len());
+    for (path, write) in outputs {
+        let tmp = vastworld::image_io::temp_beside(&path)
+            .with_context(|| format!("{}: cannot write there", path.display()))?
+            .into_temp_path();
+        write(&tmp).with_context(|| format!("writing {}", path.display()))?;
+        staged.push((path, tmp));
+    }
+    for (path, tmp) in staged {
+        tmp.persist(&path)
+            .map_err(|e| e.error)
+            .with_context(|| format!("renaming onto {}", path.display()))?;
+    }
+    Ok(())
+}
+
 /// `OUT.png` → `OUT_0007.png`: frame `i` of a rendered sequence.
 pub fn numbered(p: &Path, i: usize) -> PathBuf {
     let stem = p

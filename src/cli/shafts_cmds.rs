@@ -175,6 +175,11 @@ impl ShaftArgs {
         if !(16..=16384).contains(&self.shadow_size) {
             bail!("--shadow-size {}: 16..=16384", self.shadow_size);
         }
+        let (w, h) = self.size;
+        // Before rendering: a failed run must leave an existing image alone.
+        if let Some(&(pi, pj)) = self.probe.iter().find(|&&(i, j)| i >= w || j >= h) {
+            bail!("--probe {pi},{pj}: outside the {w}x{h} image");
+        }
         let holes = self
             .holes
             .map(|(frequency, octaves, persistence, threshold)| HoleParams {
@@ -306,20 +311,24 @@ pub fn shafts_cmd(a: &ShaftArgs) -> Result<()> {
         } else {
             a.output.clone()
         };
-        image_io::write_png_linear(&path, w, h, &px)?;
+        let mut outputs: Vec<super::Output> = vec![(
+            path.clone(),
+            Box::new(|p: &std::path::Path| Ok(image_io::write_png_linear(p, w, h, &px)?)),
+        )];
         if let Some(e) = &a.exr {
             let e = if a.camera_path.is_some() {
                 numbered(e, i)
             } else {
                 e.clone()
             };
-            image_io::write_exr_rgba(&e, w, h, &px)?;
+            outputs.push((
+                e,
+                Box::new(|p: &std::path::Path| Ok(image_io::write_exr_rgba(p, w, h, &px)?)),
+            ));
         }
+        super::write_together(outputs)?;
         if let (Some(vis), Some(depth)) = (&out.visibility, &out.depth) {
             for &(pi, pj) in &a.probe {
-                if pi >= w || pj >= h {
-                    bail!("--probe {pi},{pj}: outside the {w}x{h} image");
-                }
                 let lin = vastworld::passes::shafts::tf::linearize_depth(depth.get(pi, pj), f.near, f.far);
                 println!(
                     "pixel ({pi}, {pj}): average visibility {:.4}, linearized depth {lin:.4} (TF position [{:.4}, {lin:.4}])",
@@ -402,7 +411,7 @@ impl HeteroInput {
         let noise = NoiseVolume::perlin(a.hetero_size, 8.0, 17)?;
         let b = a.hetero_blend;
         let mut blend = BlendVolumes::new(a.hetero_size.min(128), b.x, b.y, b.z)?;
-        blend.paint(&bounds, cam, &strokes);
+        blend.paint(&bounds, cam, &strokes)?;
         eprintln!(
             "heterogeneity: {}³ noise volume, {} strokes painted in {:.2} s",
             a.hetero_size,

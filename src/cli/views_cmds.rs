@@ -137,8 +137,9 @@ pub fn make_views(
     seed: u64,
     light: &super::gi_cmds::LightArgs,
 ) -> Result<Vec<View>> {
-    if count == 0 {
-        bail!("--views must be ≥ 1");
+    let most = vastworld::passes::megaviews::gpu_view_tree::MAX_CAPACITY;
+    if count == 0 || count > most {
+        bail!("--views {count}: must be 1..={most} (the view hierarchy's capacity)");
     }
     if !light.light_dir.is_finite() || light.light_dir.length_squared() == 0.0 {
         bail!(
@@ -371,7 +372,7 @@ pub fn parse_count(s: &str) -> Result<u32> {
         _ => (&t[..], 1),
     };
     let n: u64 = num.parse().with_context(|| format!("view count `{s}`"))?;
-    let v = n * mul;
+    let v = n.saturating_mul(mul);
     if v == 0 || v > 1 << 24 {
         bail!("view count `{s}` outside 1..=16M");
     }

@@ -120,6 +120,8 @@ pub fn build_cmd(a: &BuildArgs) -> Result<()> {
         bail!("--color-bits {}: must be 1..=24", a.color_bits);
     }
     quantize::check_normal_bits(a.normal_bits).map_err(anyhow::Error::msg)?;
+    // Parsed before the build, so a typo costs nothing.
+    let geometry = parse_geometry(&a.geometry)?;
     let p = prepare(&a.input, a.levels)?;
     let mut info = serde_json::json!({
         "input": a.input.display().to_string(),
@@ -205,7 +207,7 @@ pub fn build_cmd(a: &BuildArgs) -> Result<()> {
     info["color_centers_lab"] = serde_json::to_value(&quant.centers)?;
     built.info = info.to_string();
     let encoding = format::FileEncoding {
-        geometry: parse_geometry(&a.geometry)?,
+        geometry,
         palette: a.palette,
     };
     built.save_mapped(
@@ -528,7 +530,15 @@ pub fn render_cmd(a: &RenderArgs) -> Result<()> {
     let write = |img: &GpuImage, out: &Path, aov: &Option<PathBuf>, secs: f64| -> Result<()> {
         let hits = img.hits.iter().filter(|h| h.is_some()).count();
         let rgba: Vec<u8> = img.color.iter().flat_map(|c| c.to_le_bytes()).collect();
-        image_io::write_png_rgba8(out, img.width, img.height, &rgba)?;
+        let mut outputs: Vec<super::Output> = vec![(
+            out.to_path_buf(),
+            Box::new(|p: &Path| Ok(image_io::write_png_rgba8(p, img.width, img.height, &rgba)?)),
+        )];
+        if let Some(aov) = aov {
+            let scale = dag.grid.scale as f32;
+            outputs.push((aov.clone(), Box::new(move |p: &Path| write_aov(p, img, scale))));
+        }
+        super::write_together(outputs)?;
         let gpu_ms: f64 = img.timings.iter().map(|t| t.ms).sum();
         println!(
             "rendered {}x{} on the {} in {:.3} s{} ({} of {} pixels hit) -> {}",
@@ -551,7 +561,6 @@ pub fn render_cmd(a: &RenderArgs) -> Result<()> {
             }
         }
         if let Some(aov) = aov {
-            write_aov(aov, img, dag.grid.scale as f32).with_context(|| format!("writing {}", aov.display()))?;
             println!("hit AOV -> {}", aov.display());
         }
         Ok(())

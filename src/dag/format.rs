@@ -757,7 +757,7 @@ pub fn from_bytes_compressed(b: &[u8]) -> Result<(Dag, FileEncoding, Compressed)
         if b.len() % 4 != 0 {
             return Err(format!("{what}: section length is not whole words"));
         }
-        let (arr, values) = super::palette_io::from_words(&u32s(b), what)?;
+        let (arr, values) = super::palette_io::from_words(&u32s(b), what, lambda)?;
         if values.len() as u64 != lambda {
             return Err(format!("{what}: {} entries for Λ = {lambda}", values.len()));
         }

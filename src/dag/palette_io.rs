@@ -57,11 +57,15 @@ fn read_bits(words: &[u32], pos: u64, width: u32) -> Option<u32> {
 /// Parses a section and checks it completely; returns the array and its decoded entries
 /// (the decode is the check: every directory entry, palette index and material index is
 /// bounds-checked on the way).
-pub fn from_words(w: &[u32], what: &str) -> Result<(PaletteArray, Vec<u32>), String> {
+pub fn from_words(w: &[u32], what: &str, lambda: u64) -> Result<(PaletteArray, Vec<u32>), String> {
     if w.len() < HEAD {
         return Err(format!("{what}: palette section of {} words is truncated", w.len()));
     }
     let len = u64_at(w, 0);
+    // Before anything is allocated or decoded for `len` entries.
+    if len != lambda {
+        return Err(format!("{what}: {len} entries for Λ = {lambda}"));
+    }
     let c = w[2];
     let (index_bits, palette_entries, palette_count, phase1) =
         (u64_at(w, 4), u64_at(w, 6), u64_at(w, 8), u64_at(w, 10));
@@ -179,10 +183,10 @@ mod tests {
     fn round_trip() {
         let v = sample();
         let p = compress(&v).unwrap();
-        let (q, dec) = from_words(&to_words(&p), "COLORS").unwrap();
+        let (q, dec) = from_words(&to_words(&p), "COLORS", 5000).unwrap();
         assert_eq!(q, p);
         assert_eq!(dec, v);
-        let (e, dec) = from_words(&to_words(&compress(&[]).unwrap()), "COLORS").unwrap();
+        let (e, dec) = from_words(&to_words(&compress(&[]).unwrap()), "COLORS", 0).unwrap();
         assert!(e.is_empty() && dec.is_empty());
     }
 
@@ -195,12 +199,12 @@ mod tests {
         // Directory out of order: swap the starts of blocks 1 and 2.
         let mut bad = p.clone();
         bad.directory.swap(1, 2);
-        let e = from_words(&to_words(&bad), "COLORS").unwrap_err();
+        let e = from_words(&to_words(&bad), "COLORS", 5000).unwrap_err();
         assert!(e.contains("out of order"), "{e}");
         // Palette index out of range.
         let mut bad = p.clone();
         bad.palette_entries = 1;
-        let e = from_words(&to_words(&bad), "COLORS").unwrap_err();
+        let e = from_words(&to_words(&bad), "COLORS", 5000).unwrap_err();
         assert!(
             e.contains("palette") && e.contains("out of range") || e.contains("exceeds"),
             "{e}"
@@ -208,16 +212,22 @@ mod tests {
         // Material index out of range: shrink the material list.
         let mut bad = p.clone();
         bad.materials.truncate(2);
-        let e = from_words(&to_words(&bad), "COLORS").unwrap_err();
+        let e = from_words(&to_words(&bad), "COLORS", 5000).unwrap_err();
         assert!(e.contains("material"), "{e}");
         // Every single-word corruption is an error or a consistent array, never a panic.
         for i in 0..w.len() {
             for flip in [1u32, 0x8000_0000, 0xffff] {
                 let mut b = w.clone();
                 b[i] ^= flip;
-                let _ = from_words(&b, "COLORS");
+                let _ = from_words(&b, "COLORS", 5000);
             }
         }
-        assert!(from_words(&w[..dir_at], "COLORS").is_err());
+        assert!(from_words(&w[..dir_at], "COLORS", 5000).is_err());
+        // A length other than Λ is refused before 2^31 entries are allocated or walked.
+        let mut b = w.clone();
+        b[0] = 1 << 31;
+        let e = from_words(&b, "COLORS", 5000).unwrap_err();
+        assert!(e.contains("2147483648 entries for Λ = 5000"), "{e}");
+        assert!(from_words(&w, "COLORS", 4999).is_err());
     }
 }

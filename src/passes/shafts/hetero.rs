@@ -231,20 +231,39 @@ impl BlendVolumes {
     /// Applies the strokes in order: voxel value v ← v + w (target − v) with
     /// w = opacity · (1 − smoothstep(hardness, 1, ρ)), ρ the voxel center's ellipsoidal
     /// radius around the splat center eye + ray(pixel) · depth / (ray · F); w = 0 for ρ ≥ 1.
-    pub fn paint(&mut self, bounds: &Bounds, cam: &Camera, strokes: &Strokes) {
-        for st in &strokes.strokes {
-            let ray = cam.ray_dir_at(st.pixel[0], st.pixel[1]);
-            let center = cam.eye + ray * (st.depth / ray.dot(cam.forward));
+    /// Each stroke visits only the voxels of its ellipsoid's bounding box; strokes whose
+    /// boxes hold more than [`MAX_PAINT_VOXELS`] voxels in all are an error, checked first.
+    pub fn paint(&mut self, bounds: &Bounds, cam: &Camera, strokes: &Strokes) -> Result<(), ShaftsError> {
+        let n = self.alpha.size;
+        let splats: Vec<(Vec3, [std::ops::Range<u32>; 3])> = strokes
+            .strokes
+            .iter()
+            .map(|st| {
+                let ray = cam.ray_dir_at(st.pixel[0], st.pixel[1]);
+                let center = cam.eye + ray * (st.depth / ray.dot(cam.forward));
+                (center, splat_box(bounds, cam, st, center, n))
+            })
+            .collect();
+        let work: u64 = splats
+            .iter()
+            .map(|(_, b)| b.iter().map(|r| r.len() as u64).product::<u64>())
+            .sum();
+        if work > MAX_PAINT_VOXELS {
+            return param(format!(
+                "{} strokes paint {work} voxels in all, more than {MAX_PAINT_VOXELS}",
+                strokes.strokes.len()
+            ));
+        }
+        for (st, (center, [xs, ys, zs])) in strokes.strokes.iter().zip(splats) {
             let (vol, k) = match st.volume {
                 Target::Alpha => (&mut self.alpha, 0),
                 Target::Frequency => (&mut self.frequency, 1),
                 Target::Intensity => (&mut self.intensity, 2),
             };
             let target = if st.erase { self.defaults[k] } else { st.value };
-            let n = vol.size;
-            for z in 0..n {
-                for y in 0..n {
-                    for x in 0..n {
+            for z in zs {
+                for y in ys.clone() {
+                    for x in xs.clone() {
                         let p = bounds.to_world((Vec3::new(x as f32, y as f32, z as f32) + 0.5) / n as f32);
                         let d = p - center;
                         let e = Vec3::new(
@@ -263,7 +282,33 @@ impl BlendVolumes {
                 }
             }
         }
+        Ok(())
     }
+}
+
+/// Most voxel visits all strokes of one paint may make (tens of seconds).
+pub const MAX_PAINT_VOXELS: u64 = 1 << 32;
+
+/// The voxel index ranges (of `n` per axis) holding every voxel center of a stroke's
+/// ellipsoid {d : |M d| < 1}, M's rows the camera axes over the stroke's sizes: along world
+/// axis i it reaches |row i of M⁻¹|. One voxel of margin absorbs rounding; a degenerate
+/// camera or bound falls back to the whole axis.
+fn splat_box(bounds: &Bounds, cam: &Camera, st: &Stroke, center: Vec3, n: u32) -> [std::ops::Range<u32>; 3] {
+    let m = glam::Mat3::from_cols(cam.right / st.size[0], cam.up / st.size[1], cam.forward / st.size[2]).transpose();
+    let inv = m.inverse();
+    let ext = bounds.max - bounds.min;
+    std::array::from_fn(|i| {
+        let half = inv.row(i).length();
+        let to_index = |w: f32| ((w - bounds.min[i]) / ext[i] * n as f32 - 0.5) as f64;
+        let (lo, hi) = (
+            to_index(center[i] - half).floor() - 1.0,
+            to_index(center[i] + half).ceil() + 1.0,
+        );
+        if !(lo.is_finite() && hi.is_finite() && ext[i] > 0.0 && m.determinant().is_normal()) {
+            return 0..n;
+        }
+        lo.clamp(0.0, n as f64) as u32..(hi + 1.0).clamp(0.0, n as f64) as u32
+    })
 }
 
 fn smoothstep(a: f32, b: f32, x: f32) -> f32 {
@@ -358,7 +403,7 @@ mod tests {
     fn splat_paints_inside_its_ellipsoid_only() {
         let (b, cam) = setup();
         let mut bv = BlendVolumes::new(16, 0.0, 0.0, 1.0).unwrap();
-        bv.paint(&b, &cam, &stroke(1.0));
+        bv.paint(&b, &cam, &stroke(1.0)).unwrap();
         // Hard brush: exactly `opacity` inside the sphere of radius 0.5 around the origin.
         for z in 0..16 {
             for y in 0..16 {
@@ -372,7 +417,7 @@ mod tests {
         assert_eq!(bv.intensity, Volume::new(16, 1.0).unwrap(), "other volumes untouched");
         // Soft brush: full weight near the center, partial near the rim.
         let mut soft = BlendVolumes::new(16, 0.0, 0.0, 1.0).unwrap();
-        soft.paint(&b, &cam, &stroke(0.3));
+        soft.paint(&b, &cam, &stroke(0.3)).unwrap();
         assert_eq!(soft.alpha.get(8, 8, 8), 0.8);
         let rim = soft.alpha.get(11, 8, 8); // center (0.4375, 0.0625, 0.0625): ρ ≈ 0.89
         assert!(rim > 0.0 && rim < 0.2, "{rim}");
@@ -380,8 +425,95 @@ mod tests {
         let mut er = stroke(1.0);
         er.strokes[0].erase = true;
         er.strokes[0].opacity = 1.0;
-        bv.paint(&b, &cam, &er);
+        bv.paint(&b, &cam, &er).unwrap();
         assert!(bv.alpha.data.iter().all(|&v| v == 0.0));
+    }
+
+    /// Each stroke's bounding box holds every voxel of its ellipsoid: painting visits only
+    /// the boxes and gives the volumes of visiting every voxel, bit for bit, for strokes of
+    /// every shape, size and place (also reaching past the bounds). Past the limit, an error.
+    #[test]
+    fn bounded_splats_paint_what_visiting_every_voxel_paints() {
+        let (b, cam) = setup();
+        let mut h = 0x9e37_79b9u32;
+        let mut r = move || {
+            h = crate::hash::hash32(h);
+            h as f32 / u32::MAX as f32
+        };
+        let strokes = Strokes {
+            strokes: (0..40)
+                .map(|k| Stroke {
+                    volume: [Target::Alpha, Target::Frequency, Target::Intensity][k % 3],
+                    pixel: [40.0 * r() - 4.0, 40.0 * r() - 4.0],
+                    depth: 3.0 + 4.0 * r(),
+                    size: [0.05 + 2.0 * r(), 0.05 + r(), 0.05 + 3.0 * r()],
+                    opacity: r(),
+                    hardness: r(),
+                    value: 4.0 * r() - 1.0,
+                    erase: k % 7 == 0,
+                })
+                .collect(),
+        };
+        let mut fast = BlendVolumes::new(24, 0.2, 0.5, 1.0).unwrap();
+        fast.paint(&b, &cam, &strokes).unwrap();
+        // The reference: the same update at every voxel.
+        let mut slow = BlendVolumes::new(24, 0.2, 0.5, 1.0).unwrap();
+        for st in &strokes.strokes {
+            let ray = cam.ray_dir_at(st.pixel[0], st.pixel[1]);
+            let center = cam.eye + ray * (st.depth / ray.dot(cam.forward));
+            let k = st.volume as usize;
+            let target = if st.erase { slow.defaults[k] } else { st.value };
+            let vol = match st.volume {
+                Target::Alpha => &mut slow.alpha,
+                Target::Frequency => &mut slow.frequency,
+                Target::Intensity => &mut slow.intensity,
+            };
+            for z in 0..24 {
+                for y in 0..24 {
+                    for x in 0..24 {
+                        let p = b.to_world((Vec3::new(x as f32, y as f32, z as f32) + 0.5) / 24.0);
+                        let d = p - center;
+                        let rho = Vec3::new(
+                            d.dot(cam.right) / st.size[0],
+                            d.dot(cam.up) / st.size[1],
+                            d.dot(cam.forward) / st.size[2],
+                        )
+                        .length();
+                        if rho < 1.0 {
+                            let w = st.opacity * (1.0 - smoothstep(st.hardness, 1.0, rho));
+                            let i = vol.idx(x, y, z);
+                            vol.data[i] += w * (target - vol.data[i]);
+                        }
+                    }
+                }
+            }
+        }
+        assert_eq!(fast, slow);
+        // A small stroke's box is a fraction of the volume: its diameter 1 of the 2-wide
+        // bounds spans 12 voxels of 24, plus rounding and one voxel of margin on each side.
+        let st = stroke(1.0).strokes[0];
+        let center = cam.eye + cam.ray_dir_at(16.5, 16.5) * 5.0;
+        for r in splat_box(&b, &cam, &st, center, 24) {
+            assert!(r.len() <= 16 && r.contains(&12), "{r:?}");
+        }
+        assert_ne!(fast, BlendVolumes::new(24, 0.2, 0.5, 1.0).unwrap(), "the strokes paint");
+        // 257 strokes over all of a 256³ volume: past 2^32 visits, refused before any
+        // voxel is painted.
+        let mut big = BlendVolumes::new(256, 0.0, 0.0, 1.0).unwrap();
+        let mut wide = stroke(1.0).strokes[0];
+        wide.size = [1e6; 3];
+        let e = big
+            .paint(
+                &b,
+                &cam,
+                &Strokes {
+                    strokes: vec![wide; 257],
+                },
+            )
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("257 strokes paint 4311744512 voxels"), "{e}");
+        assert!(big.alpha.data.iter().all(|&v| v == 0.0));
     }
 
     #[test]

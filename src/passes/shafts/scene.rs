@@ -59,6 +59,19 @@ pub struct ShaftScene {
 
 /// The most texels the packed array takes (a 128 MiB storage binding holds 32 M).
 pub const MAX_TEXELS: usize = 32 << 20;
+/// The most (unindexed) vertices a shaft scene takes: 11 M triangles, 1.5 GiB. Checked as
+/// they are made, so a small file of many exposed voxels cannot claim tens of gigabytes.
+pub const MAX_VERTICES: usize = 1 << 25;
+
+fn room_for(s: &ShaftScene, more: usize, limit: usize) -> Result<(), String> {
+    if s.vertices.len() + more > limit {
+        return Err(format!(
+            "the scene makes more than {limit} vertices ({} triangles)",
+            limit / 3
+        ));
+    }
+    Ok(())
+}
 
 fn wrap_code(w: Wrap) -> u32 {
     match w {
@@ -93,6 +106,10 @@ impl ShaftScene {
     }
 
     pub fn from_triangles(t: &TriangleScene) -> Result<Self, String> {
+        Self::from_triangles_within(t, MAX_VERTICES)
+    }
+
+    fn from_triangles_within(t: &TriangleScene, limit: usize) -> Result<Self, String> {
         let mut s = ShaftScene::default();
         for tex in &t.textures {
             if s.texels.len() + tex.texels.len() > MAX_TEXELS {
@@ -147,6 +164,7 @@ impl ShaftScene {
                 return Err(format!("triangle {k} names material {m} of {}", s.materials.len()));
             }
             let base = t.materials.get(m).map(|m| m.base_color).unwrap_or(Vec4::ONE);
+            room_for(&s, 3, limit)?;
             for &i in tri {
                 let i = i as usize;
                 if i >= n {
@@ -169,6 +187,10 @@ impl ShaftScene {
 
     /// The exposed faces of every voxel as unit quads in grid space (+Y up).
     pub fn from_voxels(v: &VoxelScene) -> Result<Self, String> {
+        Self::from_voxels_within(v, MAX_VERTICES)
+    }
+
+    fn from_voxels_within(v: &VoxelScene, limit: usize) -> Result<Self, String> {
         let filled: rustc_hash::FxHashSet<[u32; 3]> = v.voxels.iter().map(|(p, _)| *p).collect();
         let mut s = ShaftScene {
             materials: vec![ShaftMaterial {
@@ -207,6 +229,7 @@ impl ShaftScene {
                         c
                     };
                     let quad = [corner(0.0, 0.0), corner(1.0, 0.0), corner(1.0, 1.0), corner(0.0, 1.0)];
+                    room_for(&s, 6, limit)?;
                     for k in [0, 1, 2, 0, 2, 3] {
                         s.indices.push(s.vertices.len() as u32);
                         s.vertices.push(ShaftVertex {
@@ -334,6 +357,27 @@ mod tests {
             let on_shared = t.iter().all(|&i| s.vertices[i as usize].position[0] == 1.0);
             assert!(!on_shared, "an inner face was kept");
         }
+    }
+
+    /// Past the vertex limit the scene is an error naming it, not an allocation of
+    /// whatever the input implies.
+    #[test]
+    fn vertex_limit_is_checked_while_building() {
+        // Three isolated voxels: 3 × 36 vertices.
+        let v = VoxelScene {
+            size: [6, 1, 1],
+            voxels: (0..3).map(|i| ([2 * i, 0, 0], Vec3::ONE)).collect(),
+        };
+        assert_eq!(ShaftScene::from_voxels_within(&v, 108).unwrap().vertices.len(), 108);
+        let e = ShaftScene::from_voxels_within(&v, 107).unwrap_err();
+        assert!(e.contains("more than 107 vertices"), "{e}");
+        let t = crate::mesh::Mesh::demo().to_scene();
+        let tris = t.triangles.len();
+        assert_eq!(
+            ShaftScene::from_triangles_within(&t, 3 * tris).unwrap().indices.len(),
+            3 * tris
+        );
+        assert!(ShaftScene::from_triangles_within(&t, 3 * tris - 1).is_err());
     }
 
     #[test]

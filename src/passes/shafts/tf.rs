@@ -16,6 +16,11 @@ pub type Rgba = [f32; 4];
 
 /// Largest TF side.
 pub const MAX_TF_SIDE: u32 = 4096;
+/// Largest side of a TF with a diffusion layer: the solver's sweeps grow with the side
+/// (SOR takes O(side) sweeps of side² texels), so 512 already takes seconds.
+pub const MAX_DIFFUSION_SIDE: u32 = 512;
+/// Most layer texels one TF may blend (layers × width × height).
+pub const MAX_LAYER_TEXELS: u64 = 1 << 30;
 /// Largest color component (colors may be HDR multipliers).
 pub const MAX_COLOR: f32 = 64.0;
 
@@ -111,6 +116,15 @@ impl TransferFunction {
                 self.width, self.height
             ));
         }
+        let work = self.layers.len() as u64 * self.width as u64 * self.height as u64;
+        if work > MAX_LAYER_TEXELS {
+            return param(format!(
+                "{} layers of {}x{} texels: more than {MAX_LAYER_TEXELS} texels to blend",
+                self.layers.len(),
+                self.width,
+                self.height
+            ));
+        }
         for (n, l) in self.layers.iter().enumerate() {
             let at = format!("layers[{n}]");
             match &l.layer {
@@ -132,6 +146,13 @@ impl TransferFunction {
                 LayerKind::Diffusion { constraints } => {
                     if constraints.is_empty() {
                         return param(format!("{at}.constraints is empty"));
+                    }
+                    if self.width.max(self.height) > MAX_DIFFUSION_SIDE {
+                        return param(format!(
+                            "{at}: a diffusion layer needs a TF of at most {MAX_DIFFUSION_SIDE} texels a side, \
+                             this one is {}x{}",
+                            self.width, self.height
+                        ));
                     }
                     for (k, c) in constraints.iter().enumerate() {
                         check_pos(&format!("{at}.constraints[{k}].pos"), &c.pos)?;
@@ -175,8 +196,18 @@ impl TransferFunction {
         Self::from_json(&text)
     }
 
+    /// Writes the JSON through a temporary file: a failed save keeps the old file.
     pub fn save(&self, path: &std::path::Path) -> Result<(), ShaftsError> {
-        std::fs::write(path, self.to_json()?).map_err(|e| ShaftsError::Param(format!("{}: {e}", path.display())))
+        let json = self.to_json()?;
+        crate::image_io::write_atomic(
+            path,
+            |w| std::io::Write::write_all(w, json.as_bytes()),
+            |source| crate::image_io::ImageIoError::Io {
+                path: path.to_path_buf(),
+                source,
+            },
+        )
+        .map_err(|e| ShaftsError::Param(e.to_string()))
     }
 
     /// Rasterizes and blends the layers in order over transparent black.
@@ -588,6 +619,62 @@ mod tests {
         assert!(TransferFunction { width: 0, ..t.clone() }.bake().is_err());
         let e = TransferFunction::from_json(r#"{"width":8,"height":4,"layers":[],"extra":1}"#).unwrap_err();
         assert!(e.to_string().contains("extra"), "{e}");
+    }
+
+    /// Sizes whose work would take hours are refused by validation, before any texel is made.
+    #[test]
+    fn hostile_work_is_refused() {
+        let diffusion = Layer {
+            blend: Blend::Alpha,
+            layer: LayerKind::Diffusion {
+                constraints: vec![Constraint {
+                    pos: [0.5, 0.5],
+                    color: [1.0; 4],
+                }],
+            },
+        };
+        let wide = TransferFunction {
+            width: MAX_DIFFUSION_SIDE + 1,
+            height: 4,
+            layers: vec![diffusion.clone()],
+        };
+        let e = wide.validate().unwrap_err().to_string();
+        assert!(
+            e.contains("layers[0]") && e.contains("at most 512 texels a side"),
+            "{e}"
+        );
+        assert!(TransferFunction { width: 512, ..wide }.validate().is_ok());
+        let solid = Layer {
+            blend: Blend::Add,
+            layer: LayerKind::Solid { color: [0.5; 4] },
+        };
+        let mut big = TransferFunction {
+            width: 4096,
+            height: 4096,
+            layers: vec![solid; 64],
+        };
+        assert!(big.validate().is_ok());
+        big.layers.push(big.layers[0].clone());
+        let e = big.validate().unwrap_err().to_string();
+        assert!(e.contains("65 layers of 4096x4096"), "{e}");
+    }
+
+    #[test]
+    fn failed_saves_keep_the_old_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("tf.json");
+        let t = tf(vec![]);
+        t.save(&path).unwrap();
+        let before = std::fs::read(&path).unwrap();
+        assert_eq!(TransferFunction::load(&path).unwrap(), t);
+        assert!(TransferFunction { width: 0, ..t.clone() }.save(&path).is_err());
+        assert_eq!(std::fs::read(&path).unwrap(), before);
+        assert!(t.save(&dir.path().join("missing/tf.json")).is_err());
+        let names: Vec<_> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(names, ["tf.json"], "no temporary file left behind");
     }
 
     #[test]
