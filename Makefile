@@ -21,6 +21,7 @@ test: deps
 	$(CARGO) build --release
 	./target/release/vastworld devices
 	./target/release/vastworld selftest
+	bash scripts/cpp-example
 
 bench: deps
 	$(CARGO) bench

@@ -7,6 +7,7 @@
 pub mod camera;
 pub mod city;
 pub mod dag;
+pub mod ffi;
 pub mod gpu;
 pub mod hash;
 pub mod image_compare;

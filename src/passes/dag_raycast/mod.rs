@@ -583,12 +583,7 @@ impl DagRaycastPass {
     /// are split over dispatches of [`LAVAPIPE_GI_CHUNK`]; the image is the same either way. A pixel
     /// that still runs past lavapipe's loop limit is an error ([`GpuError::LoopLimit`]).
     pub fn render(&self, ctx: &GpuContext, dag: &GpuDag, camera: &Camera, opts: &TraceOptions) -> GpuResult<GpuImage> {
-        let chunk = if ctx.info().has_loop_limit() {
-            LAVAPIPE_GI_CHUNK
-        } else {
-            opts.gi_samples
-        };
-        self.render_in_chunks(ctx, dag, camera, opts, chunk)
+        self.render_in_chunks(ctx, dag, camera, opts, gi_chunk(ctx, opts))
     }
 
     /// [`DagRaycastPass::render`] with at most `chunk` (≥ 1) color-bleeding samples per
@@ -601,17 +596,54 @@ impl DagRaycastPass {
         opts: &TraceOptions,
         chunk: u32,
     ) -> GpuResult<GpuImage> {
+        let mut frame = self.prepare_in_chunks(ctx, dag, camera, opts, chunk)?;
+        // Safety: one_shot waits for the submission, while `frame` and `dag` are alive.
+        ctx.one_shot(|cmd| unsafe { frame.record(ctx, cmd) })?;
+        frame.read(ctx)
+    }
+
+    /// A frame of `dag` from `camera`, ready to record into a command buffer (ours or a
+    /// host engine's); chunked as [`DagRaycastPass::render`] chunks.
+    pub fn prepare(
+        &self,
+        ctx: &GpuContext,
+        dag: &GpuDag,
+        camera: &Camera,
+        opts: &TraceOptions,
+    ) -> GpuResult<RaycastFrame> {
+        self.prepare_in_chunks(ctx, dag, camera, opts, gi_chunk(ctx, opts))
+    }
+
+    fn prepare_in_chunks(
+        &self,
+        ctx: &GpuContext,
+        dag: &GpuDag,
+        camera: &Camera,
+        opts: &TraceOptions,
+        chunk: u32,
+    ) -> GpuResult<RaycastFrame> {
         let chunk = chunk.max(1);
         let (w, h) = (camera.width, camera.height);
         let pixels = w as u64 * h as u64;
-        let mut out = Buffer::new(
+        let out = Buffer::new(
             ctx,
             "raycast output",
             pixels * 32,
-            vk::BufferUsageFlags::STORAGE_BUFFER,
+            vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::TRANSFER_SRC,
             MemoryLocation::GpuOnly,
         )?;
-        let mut guard = LoopGuard::new(ctx)?;
+        let guard = LoopGuard::new(ctx)?;
+        let gi_sum = if opts.gi_samples > chunk {
+            Some(Buffer::new(
+                ctx,
+                "raycast color-bleeding sums",
+                pixels * 12,
+                vk::BufferUsageFlags::STORAGE_BUFFER,
+                MemoryLocation::GpuOnly,
+            )?)
+        } else {
+            None
+        };
         let v4 = |v: Vec3, w: f32| [v.x, v.y, v.z, w];
         let params = Params {
             header_addr: dag.header.address.unwrap_or(0),
@@ -639,54 +671,110 @@ impl DagRaycastPass {
             gi_samples: opts.gi_samples,
             pad0: 0,
             guard: guard.address(),
-            gi_addr: 0,
+            gi_addr: gi_sum.as_ref().and_then(|b| b.address).unwrap_or(0),
             pad1: [0; 2],
             level: dag.level_table,
         };
-        let gi_sum = if opts.gi_samples > chunk {
-            Some(Buffer::new(
-                ctx,
-                "raycast color-bleeding sums",
-                pixels * 12,
-                vk::BufferUsageFlags::STORAGE_BUFFER,
-                MemoryLocation::GpuOnly,
-            )?)
-        } else {
-            None
-        };
-        let params = Params {
-            gi_addr: gi_sum.as_ref().and_then(|b| b.address).unwrap_or(0),
-            ..params
-        };
-        let pbuf = ctx.buffer_from("raycast params", vk::BufferUsageFlags::UNIFORM_BUFFER, &[params])?;
-        let set = self.params_set(ctx, dag, &pbuf)?;
-        let mut timer = GpuTimer::new(ctx, 1)?;
-        let pipeline = self.pipeline(ctx, dag)?;
-        ctx.one_shot(|cmd| {
-            let t = timer.begin(cmd, "dag raycast")?;
-            pipeline.bind(cmd, &[set.raw]);
-            // Each dispatch continues the previous one's color-bleeding sum (raycast.comp).
-            for first in (0..opts.gi_samples.max(1)).step_by(chunk as usize) {
-                if first > 0 {
-                    barrier(ctx.device(), cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ_WRITE);
-                }
-                let share = Chunk {
-                    gi_first: first,
-                    gi_count: chunk.min(opts.gi_samples - first),
-                };
-                pipeline.layout.push(cmd, &share);
-                unsafe {
-                    ctx.device()
-                        .cmd_dispatch(cmd, groups_for(w as u64, 8), groups_for(h as u64, 8), 1)
-                };
+        let params = ctx.buffer_from("raycast params", vk::BufferUsageFlags::UNIFORM_BUFFER, &[params])?;
+        let set = self.params_set(ctx, dag, &params)?;
+        Ok(RaycastFrame {
+            pipeline: self.pipeline(ctx, dag)?,
+            set,
+            _params: params,
+            _gi_sum: gi_sum,
+            out,
+            guard,
+            timer: GpuTimer::new(ctx, 1)?,
+            chunk,
+            gi_samples: opts.gi_samples,
+            width: w,
+            height: h,
+        })
+    }
+}
+
+/// Color-bleeding samples per dispatch: [`LAVAPIPE_GI_CHUNK`] under lavapipe's loop limit,
+/// else all of them.
+fn gi_chunk(ctx: &GpuContext, opts: &TraceOptions) -> u32 {
+    if ctx.info().has_loop_limit() {
+        LAVAPIPE_GI_CHUNK
+    } else {
+        opts.gi_samples
+    }
+}
+
+/// One prepared ray-casting frame: its parameters, descriptor set and output buffer. Record
+/// it into a command buffer once, execute that, then [`RaycastFrame::read`] the image.
+pub struct RaycastFrame {
+    pipeline: std::sync::Arc<ComputePipeline>,
+    set: DescriptorSet,
+    _params: Buffer,
+    _gi_sum: Option<Buffer>,
+    out: Buffer,
+    guard: LoopGuard,
+    timer: GpuTimer,
+    chunk: u32,
+    gi_samples: u32,
+    width: u32,
+    height: u32,
+}
+
+impl RaycastFrame {
+    /// Records the frame's dispatches into `cmd` (a primary or secondary compute-capable
+    /// command buffer of the context's queue family), then a barrier that makes the output
+    /// readable by transfers and the host. A host engine that reads [`RaycastFrame::output`]
+    /// in its own shaders adds its barrier after it (source: compute shader, storage write).
+    ///
+    /// # Safety
+    /// `cmd` must be in the recording state, and must finish executing before the frame,
+    /// or the [`GpuDag`] it was prepared from, is dropped.
+    pub unsafe fn record(&mut self, ctx: &GpuContext, cmd: vk::CommandBuffer) -> GpuResult<()> {
+        let dev = ctx.device();
+        let t = self.timer.begin(cmd, "dag raycast")?;
+        self.pipeline.bind(cmd, &[self.set.raw]);
+        // Each dispatch continues the previous one's color-bleeding sum (raycast.comp).
+        for first in (0..self.gi_samples.max(1)).step_by(self.chunk as usize) {
+            if first > 0 {
+                barrier(dev, cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ_WRITE);
             }
-            timer.end(cmd, t);
-            Ok(())
-        })?;
-        guard.check(ctx, "dag raycast")?;
-        let raw: Vec<u32> = ctx.readback(&mut out, 0, (pixels * 8) as usize)?;
-        let mut color = Vec::with_capacity(pixels as usize);
-        let mut hits = Vec::with_capacity(pixels as usize);
+            let share = Chunk {
+                gi_first: first,
+                gi_count: self.chunk.min(self.gi_samples - first),
+            };
+            self.pipeline.layout.push(cmd, &share);
+            unsafe {
+                dev.cmd_dispatch(
+                    cmd,
+                    groups_for(self.width as u64, 8),
+                    groups_for(self.height as u64, 8),
+                    1,
+                )
+            };
+        }
+        self.timer.end(cmd, t);
+        let readable = Scope::new(
+            vk::PipelineStageFlags2::from_raw(
+                vk::PipelineStageFlags2::COPY.as_raw() | vk::PipelineStageFlags2::HOST.as_raw(),
+            ),
+            vk::AccessFlags2::from_raw(vk::AccessFlags2::TRANSFER_READ.as_raw() | vk::AccessFlags2::HOST_READ.as_raw()),
+        );
+        barrier(dev, cmd, Scope::COMPUTE_WRITE, readable);
+        Ok(())
+    }
+
+    /// The output buffer and its size in bytes: per pixel 8 u32 (packed sRGB8 color, x, y,
+    /// z, level, index lo, index hi, t bits; level = u32::MAX for a miss).
+    pub fn output(&self) -> (vk::Buffer, u64) {
+        (self.out.raw, self.width as u64 * self.height as u64 * 32)
+    }
+
+    /// The image, once the recorded command buffer has executed (the loop guard checked).
+    pub fn read(&mut self, ctx: &GpuContext) -> GpuResult<GpuImage> {
+        self.guard.check(ctx, "dag raycast")?;
+        let pixels = self.width as usize * self.height as usize;
+        let raw: Vec<u32> = ctx.readback(&mut self.out, 0, pixels * 8)?;
+        let mut color = Vec::with_capacity(pixels);
+        let mut hits = Vec::with_capacity(pixels);
         for p in raw.chunks_exact(8) {
             color.push(p[0]);
             hits.push(if p[4] == u32::MAX {
@@ -701,11 +789,11 @@ impl DagRaycastPass {
             });
         }
         Ok(GpuImage {
-            width: w,
-            height: h,
+            width: self.width,
+            height: self.height,
             color,
             hits,
-            timings: timer.results()?,
+            timings: self.timer.results()?,
         })
     }
 }

@@ -1,0 +1,159 @@
+/*
+ * vastworld.h: the C ABI of vastworld (src/ffi/), for C and C++ engines.
+ *
+ * A context (the library's own Vulkan device, or the host engine's adopted one), scenes
+ * loaded from .vwdag files (`vastworld build`), and GPU ray casting of them: in one call
+ * (vw_render), or as frames recorded into the host's own command buffers (vw_frame_*).
+ *
+ * Conventions:
+ * - Every fallible call returns a VwStatus; on failure vw_last_error() names what is wrong
+ *   (per thread, valid until the thread's next call). No call aborts the host on bad input.
+ * - Every struct the host fills starts with `struct_size`, which must be sizeof(struct):
+ *   a header that differs from the library is an error, not a misread.
+ * - Handles are reference counted inside: a scene keeps its context alive, a frame its
+ *   scene. Destroy functions accept NULL.
+ * - Calls that submit work (vw_scene_load, vw_render, vw_frame_read) use the context's
+ *   queue; a host that shares the queue does not use it from another thread meanwhile.
+ * - Link with -lvastworld (libvastworld.so or libvastworld.a; the static library also
+ *   needs -lpthread -ldl -lm).
+ */
+#ifndef VASTWORLD_H
+#define VASTWORLD_H
+
+#include <stddef.h>
+#include <stdint.h>
+#include <vulkan/vulkan.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define VW_ABI_VERSION 1u
+
+typedef enum VwStatus {
+    VW_OK = 0,
+    VW_ERROR_INVALID_ARGUMENT = 1, /* NULL, wrong struct_size, non-finite or out of range */
+    VW_ERROR_IO = 2,               /* a file could not be read */
+    VW_ERROR_FORMAT = 3,           /* a file is not a valid .vwdag */
+    VW_ERROR_GPU = 4,              /* Vulkan, device memory or a device limit */
+    VW_ERROR_INTERNAL = 5          /* a bug, caught at the boundary */
+} VwStatus;
+
+typedef struct VwContext VwContext;
+typedef struct VwScene VwScene;
+typedef struct VwFrame VwFrame;
+
+uint32_t vw_abi_version(void);
+const char* vw_version(void);
+const char* vw_last_error(void);
+
+/* ---- contexts ---------------------------------------------------------------------- */
+
+typedef struct VwContextDesc {
+    uint32_t struct_size;   /* sizeof(VwContextDesc) */
+    const char* device;     /* NULL or "auto" (discrete, integrated, then CPU), "cpu",
+                               "discrete", "integrated", an index, or part of a name */
+    uint32_t validation;    /* Khronos validation + synchronization validation */
+    uint32_t force_staging; /* every upload and readback through a staging buffer */
+} VwContextDesc;
+
+VwStatus vw_context_create(const VwContextDesc* desc, VwContext** out);
+
+/* Optional device features the host enabled (VwAdoptDesc.optional_features). */
+#define VW_FEATURE_GEOMETRY_SHADER 1u
+#define VW_FEATURE_VERTEX_STORES_AND_ATOMICS 2u
+
+/*
+ * A host engine's handles. The device was created with Vulkan 1.3 and these features:
+ * synchronization2, dynamicRendering, bufferDeviceAddress, timelineSemaphore, shaderInt64,
+ * shaderBufferInt64Atomics, scalarBlockLayout, hostQueryReset, fragmentStoresAndAtomics;
+ * queue_family supports graphics and compute. The host destroys
+ * its objects only after the context and everything made from it.
+ */
+typedef struct VwAdoptDesc {
+    uint32_t struct_size;                             /* sizeof(VwAdoptDesc) */
+    PFN_vkGetInstanceProcAddr get_instance_proc_addr; /* NULL: the system's libvulkan.so.1 */
+    VkInstance instance;
+    VkPhysicalDevice physical_device;
+    VkDevice device;
+    uint32_t queue_family;
+    VkQueue queue;
+    uint32_t attach_messenger;  /* count validation messages (host enabled debug utils) */
+    uint32_t optional_features; /* VW_FEATURE_* */
+    uint32_t force_staging;
+} VwAdoptDesc;
+
+VwStatus vw_context_adopt(const VwAdoptDesc* desc, VwContext** out);
+const char* vw_context_device_name(const VwContext* ctx);
+/* Validation warnings and errors seen so far (0 without validation). */
+uint32_t vw_context_validation_messages(const VwContext* ctx);
+void vw_context_destroy(VwContext* ctx);
+
+/* ---- scenes ------------------------------------------------------------------------ */
+
+typedef struct VwSceneInfo {
+    uint32_t struct_size; /* sizeof(VwSceneInfo), set by the caller */
+    uint32_t levels;
+    uint64_t voxels;      /* leaf voxels */
+    uint64_t svo_nodes;   /* Λ: SVO nodes, leaves included */
+    uint64_t dag_nodes;   /* inner DAG nodes */
+    uint64_t gpu_bytes;   /* device memory of the uploaded scene */
+    double grid_origin[3];
+    double grid_scale;    /* grid = (world - origin) * scale; the grid is 2^levels a side */
+} VwSceneInfo;
+
+VwStatus vw_scene_load(const VwContext* ctx, const char* path, VwScene** out);
+VwStatus vw_scene_info(const VwScene* scene, VwSceneInfo* info);
+void vw_scene_destroy(VwScene* scene);
+
+/* ---- ray casting ------------------------------------------------------------------- */
+
+typedef struct VwCamera {
+    uint32_t struct_size; /* sizeof(VwCamera) */
+    uint32_t grid_space;  /* 0: eye, target in world space; 1: in grid space (voxels) */
+    float eye[3];
+    float target[3];
+    float up[3];
+    float fovy_degrees;   /* (0, 180) */
+    uint32_t width;       /* 1..=16384 */
+    uint32_t height;
+} VwCamera;
+
+typedef struct VwTraceOptions {
+    uint32_t struct_size; /* sizeof(VwTraceOptions); vw_trace_options_default sets it */
+    float lod_pixels;     /* stop descending below this projected size (0: leaves) */
+    float light_dir[3];   /* towards the light, any length > 0 */
+    float ambient;
+    float background[3];  /* linear RGB of misses */
+    uint32_t shadows;
+    uint32_t reflections;
+    uint32_t gi_samples;  /* color-bleeding samples per pixel, 0..=4096 */
+} VwTraceOptions;
+
+void vw_trace_options_default(VwTraceOptions* out);
+
+/*
+ * Renders and waits. rgba: `pixels` = width * height packed sRGB8 values (r in the low
+ * byte, alpha 255); depth: NULL, or `pixels` world-space distances along the rays (-1: miss).
+ */
+VwStatus vw_render(const VwScene* scene, const VwCamera* camera, const VwTraceOptions* options,
+                   uint32_t* rgba, float* depth, size_t pixels);
+
+/* A frame to record into the host's command buffer: create, record once, submit (host),
+ * wait (host), then read or use the output buffer on the GPU, then destroy. */
+VwStatus vw_frame_create(const VwScene* scene, const VwCamera* camera, const VwTraceOptions* options,
+                         VwFrame** out);
+/* Ends with a barrier from compute-shader writes to transfer and host reads; a host that
+ * reads the output in its own shaders adds its barrier after it. */
+VwStatus vw_frame_record(VwFrame* frame, VkCommandBuffer cmd);
+/* Per pixel 8 uint32: packed color, voxel x, y, z, level (0xffffffff: miss), attribute
+ * index low, high, grid-space distance (float bits). */
+VwStatus vw_frame_output(const VwFrame* frame, VkBuffer* buffer, VkDeviceSize* size);
+VwStatus vw_frame_read(VwFrame* frame, uint32_t* rgba, float* depth, size_t pixels);
+void vw_frame_destroy(VwFrame* frame);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* VASTWORLD_H */

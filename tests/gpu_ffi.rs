@@ -1,0 +1,539 @@
+//! The C ABI (src/ffi, include/vastworld.h) called as a C host calls it: the same image as
+//! the Rust API, a host engine's adopted device with frames recorded into the host's own
+//! command buffers, and named errors for bad arguments. tests/ffi_header.rs checks the
+//! header against the code; scripts/cpp-example builds and runs a C++ host.
+
+mod common;
+
+use std::ffi::{CStr, CString};
+use std::path::{Path, PathBuf};
+use std::ptr::{null, null_mut};
+
+use ash::vk;
+use glam::Vec3;
+use vastworld::camera::Camera;
+use vastworld::dag::encode::EncodeOptions;
+use vastworld::dag::format::{self, FileEncoding};
+use vastworld::ffi::*;
+use vastworld::gpu::device::{self, REQUIRED_FEATURES};
+use vastworld::gpu::testing::{allow_no_gpu, gpu_test, test_options};
+use vastworld::passes::dag_raycast::{AttrLayout, DagRaycastPass, GpuDag, TraceOptions};
+use vastworld::voxel::{GridTransform, VoxSource};
+
+/// monu1.vox built and saved compressed (all geometry options, palettes).
+fn scene_file(dir: &Path) -> (PathBuf, vastworld::dag::Dag) {
+    let p = common::data("vox/monu1.vox");
+    let vastworld::scene::SceneData::Voxels(v) = vastworld::scene::load(&p).unwrap().data else {
+        panic!("not voxels")
+    };
+    let src = VoxSource::new(&v, None).unwrap();
+    let l = vastworld::voxel::LeafSource::levels(&src);
+    let dag = vastworld::dag::build::build(&src, GridTransform::identity(l), &Default::default()).unwrap();
+    let path = dir.join("monu1.vwdag");
+    let enc = FileEncoding {
+        geometry: Some(EncodeOptions::all()),
+        palette: true,
+    };
+    format::save_encoded(&dag, &path, enc).unwrap();
+    (path, dag)
+}
+
+fn last_error() -> String {
+    unsafe { CStr::from_ptr(vw_last_error()) }
+        .to_string_lossy()
+        .into_owned()
+}
+
+fn device() -> CString {
+    CString::new(std::env::var("VASTWORLD_DEVICE").unwrap_or_else(|_| "auto".into())).unwrap()
+}
+
+/// A validated context of the library's own, or None (skipped loudly) without a device
+/// when VASTWORLD_ALLOW_NO_GPU=1.
+fn context(name: &str) -> Option<*mut VwContext> {
+    let dev = device();
+    let desc = VwContextDesc {
+        struct_size: size_of::<VwContextDesc>() as u32,
+        device: dev.as_ptr(),
+        validation: 1,
+        force_staging: 0,
+    };
+    let mut ctx = null_mut();
+    let s = unsafe { vw_context_create(&desc, &mut ctx) };
+    if s != VwStatus::Ok {
+        let e = last_error();
+        assert!(allow_no_gpu(), "GPU test `{name}`: vw_context_create: {s:?}: {e}");
+        eprintln!("!!!!! SKIPPED GPU TEST `{name}`: {e} (VASTWORLD_ALLOW_NO_GPU=1) !!!!!");
+        return None;
+    }
+    Some(ctx)
+}
+
+fn load(ctx: *const VwContext, path: &Path) -> *mut VwScene {
+    let p = CString::new(path.to_str().unwrap()).unwrap();
+    let mut scene = null_mut();
+    let s = unsafe { vw_scene_load(ctx, p.as_ptr(), &mut scene) };
+    assert_eq!(s, VwStatus::Ok, "{}", last_error());
+    scene
+}
+
+/// Grid space, as the Rust tests of the ray caster look at monu1.
+fn camera(w: u32, h: u32) -> VwCamera {
+    VwCamera {
+        struct_size: size_of::<VwCamera>() as u32,
+        grid_space: 1,
+        eye: [120.0, 100.0, 130.0],
+        target: [40.0, 55.0, 40.0],
+        up: [0.0, 1.0, 0.0],
+        fovy_degrees: 50.0,
+        width: w,
+        height: h,
+    }
+}
+
+fn options() -> VwTraceOptions {
+    let mut o = VwTraceOptions {
+        struct_size: 0,
+        lod_pixels: 0.0,
+        light_dir: [0.0; 3],
+        ambient: 0.0,
+        background: [0.0; 3],
+        shadows: 0,
+        reflections: 0,
+        gi_samples: 0,
+    };
+    unsafe { vw_trace_options_default(&mut o) };
+    assert_eq!(o.struct_size as usize, size_of::<VwTraceOptions>());
+    o.shadows = 1;
+    o.gi_samples = 4;
+    o
+}
+
+/// vw_render's image is the Rust API's, bit for bit; vw_scene_info reports the file's DAG.
+#[test]
+fn gpu_ffi_renders_what_the_rust_api_renders() {
+    let dir = tempfile::tempdir().unwrap();
+    let (path, dag) = scene_file(dir.path());
+    let (w, h) = (64u32, 48u32);
+    // The Rust API, validated, on the same device.
+    let Some(want) = gpu_test("gpu_ffi_renders_what_the_rust_api_renders (Rust API)", |ctx| {
+        let (dag, enc, compressed) =
+            format::from_bytes_compressed(&std::fs::read(&path)?).map_err(anyhow::Error::msg)?;
+        let gdag = GpuDag::upload_with(ctx, &dag, enc.geometry.unwrap(), AttrLayout::Palette, &compressed)?;
+        let cam = Camera::look_at(
+            Vec3::new(120.0, 100.0, 130.0),
+            Vec3::new(40.0, 55.0, 40.0),
+            Vec3::Y,
+            50.0,
+            w,
+            h,
+        )?;
+        let opts = TraceOptions {
+            shadows: true,
+            gi_samples: 4,
+            ..Default::default()
+        };
+        Ok(DagRaycastPass::new(ctx)?.render(ctx, &gdag, &cam, &opts)?)
+    }) else {
+        return;
+    };
+    let Some(ctx) = context("gpu_ffi_renders_what_the_rust_api_renders") else {
+        return;
+    };
+    let name = unsafe { CStr::from_ptr(vw_context_device_name(ctx)) }
+        .to_string_lossy()
+        .into_owned();
+    assert!(!name.is_empty());
+    let scene = load(ctx, &path);
+    let mut info = VwSceneInfo {
+        struct_size: size_of::<VwSceneInfo>() as u32,
+        levels: 0,
+        voxels: 0,
+        svo_nodes: 0,
+        dag_nodes: 0,
+        gpu_bytes: 0,
+        grid_origin: [0.0; 3],
+        grid_scale: 0.0,
+    };
+    assert_eq!(
+        unsafe { vw_scene_info(scene, &mut info) },
+        VwStatus::Ok,
+        "{}",
+        last_error()
+    );
+    assert_eq!(
+        (info.levels, info.voxels, info.svo_nodes, info.grid_scale),
+        (dag.levels, dag.voxel_count(), dag.svo_node_count(), 1.0)
+    );
+    assert!(info.dag_nodes > 0 && info.dag_nodes < info.svo_nodes && info.gpu_bytes > 0);
+    let n = (w * h) as usize;
+    let (mut rgba, mut depth) = (vec![0u32; n], vec![0f32; n]);
+    let (cam, opts) = (camera(w, h), options());
+    let s = unsafe { vw_render(scene, &cam, &opts, rgba.as_mut_ptr(), depth.as_mut_ptr(), n) };
+    assert_eq!(s, VwStatus::Ok, "{}", last_error());
+    assert_eq!(last_error(), "");
+    assert_eq!(rgba, want.color);
+    let want_depth: Vec<f32> = want.hits.iter().map(|h| h.map_or(-1.0, |h| h.3)).collect();
+    assert_eq!(depth, want_depth);
+    let hits = depth.iter().filter(|&&d| d > 0.0).count();
+    assert!(hits > n / 4 && hits < n, "{hits} of {n} pixels hit");
+    // The context goes first: the scene keeps it alive and still renders.
+    let messages = unsafe { vw_context_validation_messages(ctx) };
+    unsafe { vw_context_destroy(ctx) };
+    let mut again = vec![0u32; n];
+    let s = unsafe { vw_render(scene, &cam, &opts, again.as_mut_ptr(), null_mut(), n) };
+    assert_eq!(s, VwStatus::Ok, "{}", last_error());
+    assert_eq!(again, rgba);
+    unsafe { vw_scene_destroy(scene) };
+    assert_eq!(messages, 0, "validation messages through the C ABI");
+}
+
+/// A host engine creates instance and device; vastworld adopts them, and a frame recorded
+/// into the host's own command buffer, submitted and awaited by the host, reads back the
+/// image vw_render gives. The host's objects outlive the library's.
+#[test]
+fn gpu_ffi_adopts_a_host_device_and_records_into_its_command_buffer() {
+    let dir = tempfile::tempdir().unwrap();
+    let (path, _) = scene_file(dir.path());
+    let entry = match unsafe { ash::Entry::load() } {
+        Ok(e) => e,
+        Err(e) => {
+            assert!(allow_no_gpu(), "no Vulkan loader: {e}");
+            return;
+        }
+    };
+    let app = vk::ApplicationInfo::default().api_version(vk::API_VERSION_1_3);
+    let layers = [c"VK_LAYER_KHRONOS_validation".as_ptr()];
+    let exts = [ash::ext::debug_utils::NAME.as_ptr()];
+    let ci = vk::InstanceCreateInfo::default()
+        .application_info(&app)
+        .enabled_layer_names(&layers)
+        .enabled_extension_names(&exts);
+    let instance = unsafe { entry.create_instance(&ci, None) }.expect("host instance");
+    let list = device::enumerate(&instance, REQUIRED_FEATURES).unwrap();
+    let info = match device::select(&list, &test_options().device) {
+        Ok(i) => i,
+        Err(e) => {
+            unsafe { instance.destroy_instance(None) };
+            assert!(allow_no_gpu(), "no device: {e}");
+            return;
+        }
+    };
+    let (dev, queue, family) = device::create_device(&instance, &info, REQUIRED_FEATURES).unwrap();
+    let mut optional = 0;
+    for f in &info.optional {
+        optional |= match f {
+            vastworld::gpu::Feature::GeometryShader => VW_FEATURE_GEOMETRY_SHADER,
+            vastworld::gpu::Feature::VertexPipelineStoresAndAtomics => VW_FEATURE_VERTEX_STORES_AND_ATOMICS,
+            _ => 0,
+        };
+    }
+    let desc = VwAdoptDesc {
+        struct_size: size_of::<VwAdoptDesc>() as u32,
+        get_instance_proc_addr: Some(entry.static_fn().get_instance_proc_addr),
+        instance: instance.handle(),
+        physical_device: info.raw,
+        device: dev.handle(),
+        queue_family: family,
+        queue,
+        attach_messenger: 1,
+        optional_features: optional,
+        force_staging: 1,
+    };
+    let mut ctx = null_mut();
+    assert_eq!(
+        unsafe { vw_context_adopt(&desc, &mut ctx) },
+        VwStatus::Ok,
+        "{}",
+        last_error()
+    );
+    let scene = load(ctx, &path);
+    let (w, h) = (48u32, 40u32);
+    let n = (w * h) as usize;
+    let (cam, opts) = (camera(w, h), options());
+    let (mut want, mut want_depth) = (vec![0u32; n], vec![0f32; n]);
+    let s = unsafe { vw_render(scene, &cam, &opts, want.as_mut_ptr(), want_depth.as_mut_ptr(), n) };
+    assert_eq!(s, VwStatus::Ok, "{}", last_error());
+
+    let mut frame = null_mut();
+    assert_eq!(
+        unsafe { vw_frame_create(scene, &cam, &opts, &mut frame) },
+        VwStatus::Ok,
+        "{}",
+        last_error()
+    );
+    let (mut rgba, mut depth) = (vec![0u32; n], vec![0f32; n]);
+    assert_eq!(
+        unsafe { vw_frame_read(frame, rgba.as_mut_ptr(), null_mut(), n) },
+        VwStatus::InvalidArgument
+    );
+    assert!(last_error().contains("not been recorded"), "{}", last_error());
+    let (mut buffer, mut size) = (vk::Buffer::null(), 0u64);
+    assert_eq!(unsafe { vw_frame_output(frame, &mut buffer, &mut size) }, VwStatus::Ok);
+    assert!(buffer != vk::Buffer::null() && size == 32 * n as u64);
+    // The host's command buffer, submission and fence.
+    unsafe {
+        let pool = dev
+            .create_command_pool(&vk::CommandPoolCreateInfo::default().queue_family_index(family), None)
+            .unwrap();
+        let cmd = dev
+            .allocate_command_buffers(
+                &vk::CommandBufferAllocateInfo::default()
+                    .command_pool(pool)
+                    .command_buffer_count(1),
+            )
+            .unwrap()[0];
+        dev.begin_command_buffer(cmd, &vk::CommandBufferBeginInfo::default())
+            .unwrap();
+        assert_eq!(vw_frame_record(frame, cmd), VwStatus::Ok, "{}", last_error());
+        assert_eq!(vw_frame_record(frame, cmd), VwStatus::InvalidArgument);
+        assert!(last_error().contains("already recorded"), "{}", last_error());
+        dev.end_command_buffer(cmd).unwrap();
+        let fence = dev.create_fence(&vk::FenceCreateInfo::default(), None).unwrap();
+        let cmds = [cmd];
+        dev.queue_submit(queue, &[vk::SubmitInfo::default().command_buffers(&cmds)], fence)
+            .unwrap();
+        dev.wait_for_fences(&[fence], true, u64::MAX).unwrap();
+        assert_eq!(
+            vw_frame_read(frame, rgba.as_mut_ptr(), depth.as_mut_ptr(), n),
+            VwStatus::Ok,
+            "{}",
+            last_error()
+        );
+        vw_frame_destroy(frame);
+        dev.destroy_fence(fence, None);
+        dev.destroy_command_pool(pool, None);
+    }
+    assert_eq!(rgba, want);
+    assert_eq!(depth, want_depth);
+    assert!(want.iter().any(|&c| c & 0xff_ffff != 0), "something is lit");
+    unsafe { vw_scene_destroy(scene) };
+    let messages = unsafe { vw_context_validation_messages(ctx) };
+    unsafe { vw_context_destroy(ctx) };
+    assert_eq!(messages, 0, "validation messages on the adopted device");
+    // The host's device is intact: the library destroyed none of it.
+    unsafe {
+        dev.device_wait_idle().expect("host device still valid");
+        dev.destroy_device(None);
+        instance.destroy_instance(None);
+    }
+}
+
+/// Bad arguments are named errors, never a crash; NULL handles are ignored by destroy.
+#[test]
+fn gpu_ffi_bad_input_is_an_error_not_a_crash() {
+    assert_eq!(vw_abi_version(), 1);
+    let v = unsafe { CStr::from_ptr(vw_version()) }.to_str().unwrap();
+    assert_eq!(v, env!("CARGO_PKG_VERSION"));
+    unsafe {
+        vw_context_destroy(null_mut());
+        vw_scene_destroy(null_mut());
+        vw_frame_destroy(null_mut());
+        vw_trace_options_default(null_mut());
+    }
+    let mut ctx = null_mut();
+    let expect = |s: VwStatus, status: VwStatus, words: &str| {
+        assert_eq!(s, status, "{}", last_error());
+        assert!(last_error().contains(words), "`{}` lacks `{words}`", last_error());
+    };
+    expect(
+        unsafe { vw_context_create(null(), &mut ctx) },
+        VwStatus::InvalidArgument,
+        "VwContextDesc is NULL",
+    );
+    let bad = VwContextDesc {
+        struct_size: 8,
+        device: null(),
+        validation: 0,
+        force_staging: 0,
+    };
+    expect(
+        unsafe { vw_context_create(&bad, &mut ctx) },
+        VwStatus::InvalidArgument,
+        "struct_size 8",
+    );
+    let adopt = VwAdoptDesc {
+        struct_size: size_of::<VwAdoptDesc>() as u32,
+        get_instance_proc_addr: None,
+        instance: vk::Instance::null(),
+        physical_device: vk::PhysicalDevice::null(),
+        device: vk::Device::null(),
+        queue_family: 0,
+        queue: vk::Queue::null(),
+        attach_messenger: 0,
+        optional_features: 0,
+        force_staging: 0,
+    };
+    expect(
+        unsafe { vw_context_adopt(&adopt, &mut ctx) },
+        VwStatus::InvalidArgument,
+        "must all be set",
+    );
+    let p = c"x.vwdag";
+    expect(
+        unsafe { vw_scene_load(null(), p.as_ptr(), &mut null_mut()) },
+        VwStatus::InvalidArgument,
+        "context is NULL",
+    );
+
+    let Some(ctx) = context("gpu_ffi_bad_input_is_an_error_not_a_crash") else {
+        return;
+    };
+    let dev = device();
+    let good = VwContextDesc {
+        struct_size: size_of::<VwContextDesc>() as u32,
+        device: dev.as_ptr(),
+        validation: 0,
+        force_staging: 0,
+    };
+    expect(
+        unsafe { vw_context_create(&good, null_mut()) },
+        VwStatus::InvalidArgument,
+        "output handle",
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let mut scene = null_mut();
+    expect(
+        unsafe { vw_scene_load(ctx, null(), &mut scene) },
+        VwStatus::InvalidArgument,
+        "path is NULL",
+    );
+    expect(
+        unsafe { vw_scene_load(ctx, c"/nonexistent/x.vwdag".as_ptr(), &mut scene) },
+        VwStatus::Io,
+        "/nonexistent/x.vwdag",
+    );
+    let junk = dir.path().join("junk.vwdag");
+    std::fs::write(&junk, b"VWDAG\0\0\0 not really").unwrap();
+    let junk_c = CString::new(junk.to_str().unwrap()).unwrap();
+    expect(
+        unsafe { vw_scene_load(ctx, junk_c.as_ptr(), &mut scene) },
+        VwStatus::Format,
+        "junk.vwdag",
+    );
+    assert!(scene.is_null(), "no handle from a failed load");
+
+    let (path, _) = scene_file(dir.path());
+    let scene = load(ctx, &path);
+    let (w, h) = (16u32, 8u32);
+    let n = (w * h) as usize;
+    let mut rgba = vec![0u32; n];
+    let render = |cam: &VwCamera, opts: &VwTraceOptions, rgba: *mut u32, pixels: usize| unsafe {
+        vw_render(scene, cam, opts, rgba, null_mut(), pixels)
+    };
+    let (cam, opts) = (camera(w, h), options());
+    let mut c = camera(w, h);
+    c.eye[1] = f32::NAN;
+    expect(
+        render(&c, &opts, rgba.as_mut_ptr(), n),
+        VwStatus::InvalidArgument,
+        "VwCamera",
+    );
+    let mut c = camera(w, h);
+    c.width = 0;
+    expect(
+        render(&c, &opts, rgba.as_mut_ptr(), 0),
+        VwStatus::InvalidArgument,
+        "VwCamera",
+    );
+    let mut c = camera(w, h);
+    c.target = c.eye;
+    expect(
+        render(&c, &opts, rgba.as_mut_ptr(), n),
+        VwStatus::InvalidArgument,
+        "VwCamera",
+    );
+    let mut c = camera(w, h);
+    c.struct_size += 4;
+    expect(
+        render(&c, &opts, rgba.as_mut_ptr(), n),
+        VwStatus::InvalidArgument,
+        "header and library differ",
+    );
+    expect(
+        render(&cam, &opts, rgba.as_mut_ptr(), n - 1),
+        VwStatus::InvalidArgument,
+        "127 pixels",
+    );
+    expect(
+        render(&cam, &opts, null_mut(), n),
+        VwStatus::InvalidArgument,
+        "rgba is NULL",
+    );
+    let mut o = options();
+    o.gi_samples = 5000;
+    expect(
+        render(&cam, &o, rgba.as_mut_ptr(), n),
+        VwStatus::InvalidArgument,
+        "gi_samples 5000",
+    );
+    let mut o = options();
+    o.light_dir = [0.0; 3];
+    expect(
+        render(&cam, &o, rgba.as_mut_ptr(), n),
+        VwStatus::InvalidArgument,
+        "light_dir",
+    );
+    let mut o = options();
+    o.lod_pixels = f32::INFINITY;
+    expect(
+        render(&cam, &o, rgba.as_mut_ptr(), n),
+        VwStatus::InvalidArgument,
+        "lod_pixels",
+    );
+    assert_eq!(
+        render(&cam, &opts, rgba.as_mut_ptr(), n),
+        VwStatus::Ok,
+        "{}",
+        last_error()
+    );
+    assert_eq!(last_error(), "", "a success clears the last error");
+
+    let mut frame = null_mut();
+    expect(
+        unsafe { vw_frame_create(scene, &cam, &opts, null_mut()) },
+        VwStatus::InvalidArgument,
+        "output handle",
+    );
+    assert_eq!(unsafe { vw_frame_create(scene, &cam, &opts, &mut frame) }, VwStatus::Ok);
+    expect(
+        unsafe { vw_frame_record(frame, vk::CommandBuffer::null()) },
+        VwStatus::InvalidArgument,
+        "VK_NULL_HANDLE",
+    );
+    expect(
+        unsafe { vw_frame_record(null_mut(), vk::CommandBuffer::null()) },
+        VwStatus::InvalidArgument,
+        "frame is NULL",
+    );
+    expect(
+        unsafe { vw_frame_output(frame, null_mut(), null_mut()) },
+        VwStatus::InvalidArgument,
+        "NULL",
+    );
+    unsafe { vw_frame_destroy(frame) };
+    let mut info = VwSceneInfo {
+        struct_size: 4,
+        levels: 0,
+        voxels: 0,
+        svo_nodes: 0,
+        dag_nodes: 0,
+        gpu_bytes: 0,
+        grid_origin: [0.0; 3],
+        grid_scale: 0.0,
+    };
+    expect(
+        unsafe { vw_scene_info(scene, &mut info) },
+        VwStatus::InvalidArgument,
+        "VwSceneInfo: struct_size 4",
+    );
+    expect(
+        unsafe { vw_scene_info(null(), &mut info) },
+        VwStatus::InvalidArgument,
+        "scene is NULL",
+    );
+    unsafe { vw_scene_destroy(scene) };
+    let messages = unsafe { vw_context_validation_messages(ctx) };
+    unsafe { vw_context_destroy(ctx) };
+    assert_eq!(messages, 0);
+}
