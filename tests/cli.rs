@@ -2,6 +2,7 @@
 
 mod common;
 
+use std::path::Path;
 use std::process::{Command, Output};
 
 use common::data;
@@ -39,25 +40,28 @@ fn build_stats_verify_render_a_vox_scene() {
 
     let png = dir.path().join("t.png");
     let aov = dir.path().join("t.exr");
-    let o = run(&[
-        "render",
-        out.to_str().unwrap(),
-        "--cpu",
-        "--space",
-        "grid",
-        "--eye",
-        "180,140,200",
-        "--target",
-        "64,40,64",
-        "--fovy",
-        "45",
-        "--size",
-        "96x64",
-        "-o",
-        png.to_str().unwrap(),
-        "--aov",
-        aov.to_str().unwrap(),
-    ]);
+    let render = |size: &str, aov: &Path| {
+        run(&[
+            "render",
+            out.to_str().unwrap(),
+            "--cpu",
+            "--space",
+            "grid",
+            "--eye",
+            "180,140,200",
+            "--target",
+            "64,40,64",
+            "--fovy",
+            "45",
+            "--size",
+            size,
+            "-o",
+            png.to_str().unwrap(),
+            "--aov",
+            aov.to_str().unwrap(),
+        ])
+    };
+    let o = render("96x64", &aov);
     assert!(o.status.success(), "{}", text(&o));
     let img = image::open(&png).unwrap().to_rgb8();
     assert_eq!(img.dimensions(), (96, 64));
@@ -76,23 +80,7 @@ fn build_stats_verify_render_a_vox_scene() {
     // leaves no temporary file behind.
     std::fs::write(&png, b"precious").unwrap();
     let missing = dir.path().join("missing/t.exr");
-    let o = run(&[
-        "render",
-        out.to_str().unwrap(),
-        "--cpu",
-        "--space",
-        "grid",
-        "--eye",
-        "180,140,200",
-        "--target",
-        "64,40,64",
-        "--size",
-        "32x16",
-        "-o",
-        png.to_str().unwrap(),
-        "--aov",
-        missing.to_str().unwrap(),
-    ]);
+    let o = render("32x16", &missing);
     assert!(
         !o.status.success() && text(&o).contains("missing/t.exr"),
         "{}",

@@ -1,5 +1,7 @@
 //! GPU tests of the Vulkan backend on lavapipe (or `VASTWORLD_DEVICE`), validation on.
 
+mod common;
+
 use std::sync::atomic::Ordering;
 
 use anyhow::{Context, ensure};
@@ -159,38 +161,20 @@ fn harness_catches_leaked_objects() {
 /// and leaves the host's objects alive.
 #[test]
 fn adopts_a_host_engine_device() {
-    let entry = match unsafe { ash::Entry::load() } {
-        Ok(e) => e,
+    let common::Host {
+        entry,
+        instance,
+        info,
+        device: dev,
+        queue,
+        family,
+    } = match common::host() {
+        Ok(h) => h,
         Err(e) => {
-            assert!(vastworld::gpu::testing::allow_no_gpu(), "no Vulkan loader: {e}");
+            assert!(vastworld::gpu::testing::allow_no_gpu(), "{e}");
             return;
         }
     };
-    // The "host": its own instance with the validation layer and debug utils.
-    let app = vk::ApplicationInfo::default().api_version(vk::API_VERSION_1_3);
-    let layers = [c"VK_LAYER_KHRONOS_validation".as_ptr()];
-    let exts = [ash::ext::debug_utils::NAME.as_ptr()];
-    let ci = vk::InstanceCreateInfo::default()
-        .application_info(&app)
-        .enabled_layer_names(&layers)
-        .enabled_extension_names(&exts);
-    let instance = match unsafe { entry.create_instance(&ci, None) } {
-        Ok(i) => i,
-        Err(e) => {
-            assert!(vastworld::gpu::testing::allow_no_gpu(), "no Vulkan instance: {e}");
-            return;
-        }
-    };
-    let list = device::enumerate(&instance, REQUIRED_FEATURES).unwrap();
-    let info = match device::select(&list, &test_options().device) {
-        Ok(i) => i,
-        Err(e) => {
-            unsafe { instance.destroy_instance(None) };
-            assert!(vastworld::gpu::testing::allow_no_gpu(), "no device: {e}");
-            return;
-        }
-    };
-    let (dev, queue, family) = device::create_device(&instance, &info, REQUIRED_FEATURES).unwrap();
 
     let ctx = unsafe {
         GpuContext::adopt(

@@ -15,8 +15,7 @@ use vastworld::camera::Camera;
 use vastworld::dag::encode::EncodeOptions;
 use vastworld::dag::format::{self, FileEncoding};
 use vastworld::ffi::*;
-use vastworld::gpu::device::{self, REQUIRED_FEATURES};
-use vastworld::gpu::testing::{allow_no_gpu, gpu_test, test_options};
+use vastworld::gpu::testing::{allow_no_gpu, gpu_test};
 use vastworld::passes::dag_raycast::{AttrLayout, DagRaycastPass, GpuDag, TraceOptions};
 use vastworld::voxel::{GridTransform, VoxSource};
 
@@ -91,6 +90,19 @@ fn camera(w: u32, h: u32) -> VwCamera {
     }
 }
 
+fn empty_info(struct_size: u32) -> VwSceneInfo {
+    VwSceneInfo {
+        struct_size,
+        levels: 0,
+        voxels: 0,
+        svo_nodes: 0,
+        dag_nodes: 0,
+        gpu_bytes: 0,
+        grid_origin: [0.0; 3],
+        grid_scale: 0.0,
+    }
+}
+
 fn options() -> VwTraceOptions {
     let mut o = VwTraceOptions {
         struct_size: 0,
@@ -145,16 +157,7 @@ fn gpu_ffi_renders_what_the_rust_api_renders() {
         .into_owned();
     assert!(!name.is_empty());
     let scene = load(ctx, &path);
-    let mut info = VwSceneInfo {
-        struct_size: size_of::<VwSceneInfo>() as u32,
-        levels: 0,
-        voxels: 0,
-        svo_nodes: 0,
-        dag_nodes: 0,
-        gpu_bytes: 0,
-        grid_origin: [0.0; 3],
-        grid_scale: 0.0,
-    };
+    let mut info = empty_info(size_of::<VwSceneInfo>() as u32);
     assert_eq!(
         unsafe { vw_scene_info(scene, &mut info) },
         VwStatus::Ok,
@@ -195,31 +198,20 @@ fn gpu_ffi_renders_what_the_rust_api_renders() {
 fn gpu_ffi_adopts_a_host_device_and_records_into_its_command_buffer() {
     let dir = tempfile::tempdir().unwrap();
     let (path, _) = scene_file(dir.path());
-    let entry = match unsafe { ash::Entry::load() } {
-        Ok(e) => e,
+    let common::Host {
+        entry,
+        instance,
+        info,
+        device: dev,
+        queue,
+        family,
+    } = match common::host() {
+        Ok(h) => h,
         Err(e) => {
-            assert!(allow_no_gpu(), "no Vulkan loader: {e}");
+            assert!(allow_no_gpu(), "{e}");
             return;
         }
     };
-    let app = vk::ApplicationInfo::default().api_version(vk::API_VERSION_1_3);
-    let layers = [c"VK_LAYER_KHRONOS_validation".as_ptr()];
-    let exts = [ash::ext::debug_utils::NAME.as_ptr()];
-    let ci = vk::InstanceCreateInfo::default()
-        .application_info(&app)
-        .enabled_layer_names(&layers)
-        .enabled_extension_names(&exts);
-    let instance = unsafe { entry.create_instance(&ci, None) }.expect("host instance");
-    let list = device::enumerate(&instance, REQUIRED_FEATURES).unwrap();
-    let info = match device::select(&list, &test_options().device) {
-        Ok(i) => i,
-        Err(e) => {
-            unsafe { instance.destroy_instance(None) };
-            assert!(allow_no_gpu(), "no device: {e}");
-            return;
-        }
-    };
-    let (dev, queue, family) = device::create_device(&instance, &info, REQUIRED_FEATURES).unwrap();
     let mut optional = 0;
     for f in &info.optional {
         optional |= match f {
@@ -512,16 +504,7 @@ fn gpu_ffi_bad_input_is_an_error_not_a_crash() {
         "NULL",
     );
     unsafe { vw_frame_destroy(frame) };
-    let mut info = VwSceneInfo {
-        struct_size: 4,
-        levels: 0,
-        voxels: 0,
-        svo_nodes: 0,
-        dag_nodes: 0,
-        gpu_bytes: 0,
-        grid_origin: [0.0; 3],
-        grid_scale: 0.0,
-    };
+    let mut info = empty_info(4);
     expect(
         unsafe { vw_scene_info(scene, &mut info) },
         VwStatus::InvalidArgument,

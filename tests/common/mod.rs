@@ -3,6 +3,7 @@
 use std::path::{Path, PathBuf};
 
 /// `rel` under ../shared/data (or `$VASTWORLD_DATA`); a clear failure when it is missing.
+#[allow(dead_code)]
 pub fn data(rel: &str) -> PathBuf {
     let base = std::env::var("VASTWORLD_DATA")
         .map(PathBuf::from)
@@ -14,4 +15,52 @@ pub fn data(rel: &str) -> PathBuf {
         p.display()
     );
     p
+}
+
+/// A host engine's Vulkan objects, as the adoption tests make them: an instance with the
+/// validation layer and debug utils, and a device with vastworld's required features on
+/// the test device (`VASTWORLD_DEVICE`).
+#[allow(dead_code)]
+pub struct Host {
+    pub entry: ash::Entry,
+    pub instance: ash::Instance,
+    pub info: vastworld::gpu::DeviceInfo,
+    pub device: ash::Device,
+    pub queue: ash::vk::Queue,
+    pub family: u32,
+}
+
+/// Makes a [`Host`]; the error says what is missing (no loader, instance or device).
+#[allow(dead_code)]
+pub fn host() -> Result<Host, String> {
+    use ash::vk;
+    use vastworld::gpu::device::{self, REQUIRED_FEATURES};
+    let entry = unsafe { ash::Entry::load() }.map_err(|e| format!("no Vulkan loader: {e}"))?;
+    let app = vk::ApplicationInfo::default().api_version(vk::API_VERSION_1_3);
+    let layers = [c"VK_LAYER_KHRONOS_validation".as_ptr()];
+    let exts = [ash::ext::debug_utils::NAME.as_ptr()];
+    let ci = vk::InstanceCreateInfo::default()
+        .application_info(&app)
+        .enabled_layer_names(&layers)
+        .enabled_extension_names(&exts);
+    let instance = unsafe { entry.create_instance(&ci, None) }.map_err(|e| format!("no Vulkan instance: {e}"))?;
+    let picked = device::enumerate(&instance, REQUIRED_FEATURES)
+        .and_then(|list| device::select(&list, &vastworld::gpu::testing::test_options().device));
+    let info = match picked {
+        Ok(i) => i,
+        Err(e) => {
+            unsafe { instance.destroy_instance(None) };
+            return Err(format!("no device: {e}"));
+        }
+    };
+    let (device, queue, family) =
+        device::create_device(&instance, &info, REQUIRED_FEATURES).map_err(|e| format!("host device: {e}"))?;
+    Ok(Host {
+        entry,
+        instance,
+        info,
+        device,
+        queue,
+        family,
+    })
 }
