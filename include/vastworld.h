@@ -11,9 +11,12 @@
  * - Every struct the host fills starts with `struct_size`, which must be sizeof(struct):
  *   a header that differs from the library is an error, not a misread.
  * - Handles are reference counted inside: a scene keeps its context alive, a frame its
- *   scene. Destroy functions accept NULL.
- * - Calls that submit work (vw_scene_load, vw_render, vw_frame_read) use the context's
- *   queue; a host that shares the queue does not use it from another thread meanwhile.
+ *   scene. Destroy functions accept NULL and leave vw_last_error() alone. A failed call
+ *   that creates a handle sets it to NULL.
+ * - Calls that submit work (vw_scene_load, vw_render, vw_frame_create, vw_frame_read) take
+ *   a lock of their context, so any threads may call them; on an adopted device they use
+ *   the host's queue, which the host does not use from another thread meanwhile. Destroying
+ *   the last handle of an adopted context waits for that queue only, never for the device.
  * - Link with -lvastworld (libvastworld.so or libvastworld.a; the static library also
  *   needs -lpthread -ldl -lm).
  */
@@ -51,8 +54,9 @@ const char* vw_last_error(void);
 
 typedef struct VwContextDesc {
     uint32_t struct_size;   /* sizeof(VwContextDesc) */
-    const char* device;     /* NULL or "auto" (discrete, integrated, then CPU), "cpu",
-                               "discrete", "integrated", an index, or part of a name */
+    const char* device;     /* NULL or "auto" (discrete, integrated, virtual, then CPU),
+                               an index (as `vastworld devices` lists them), or part of
+                               the device name, case-insensitive (e.g. "llvmpipe") */
     uint32_t validation;    /* Khronos validation + synchronization validation */
     uint32_t force_staging; /* every upload and readback through a staging buffer */
 } VwContextDesc;
@@ -85,7 +89,8 @@ typedef struct VwAdoptDesc {
 
 VwStatus vw_context_adopt(const VwAdoptDesc* desc, VwContext** out);
 const char* vw_context_device_name(const VwContext* ctx);
-/* Validation warnings and errors seen so far (0 without validation). */
+/* Validation warnings and errors seen so far (0 without validation; an adopted instance's
+ * messenger also counts the host's own). */
 uint32_t vw_context_validation_messages(const VwContext* ctx);
 void vw_context_destroy(VwContext* ctx);
 
@@ -143,12 +148,14 @@ VwStatus vw_render(const VwScene* scene, const VwCamera* camera, const VwTraceOp
  * wait (host), then read or use the output buffer on the GPU, then destroy. */
 VwStatus vw_frame_create(const VwScene* scene, const VwCamera* camera, const VwTraceOptions* options,
                          VwFrame** out);
-/* Ends with a barrier from compute-shader writes to transfer and host reads; a host that
- * reads the output in its own shaders adds its barrier after it. */
+/* Records once (the host submits it once). Ends with a barrier from compute-shader writes
+ * to transfer and host reads; a host that reads the output in its own shaders adds its
+ * barrier after it. Leaves the frame's compute pipeline, set 0 and push constants bound. */
 VwStatus vw_frame_record(VwFrame* frame, VkCommandBuffer cmd);
 /* Per pixel 8 uint32: packed color, voxel x, y, z, level (0xffffffff: miss), attribute
  * index low, high, grid-space distance (float bits). */
 VwStatus vw_frame_output(const VwFrame* frame, VkBuffer* buffer, VkDeviceSize* size);
+/* After the host's submission has finished (before that: VW_ERROR_INVALID_ARGUMENT). */
 VwStatus vw_frame_read(VwFrame* frame, uint32_t* rgba, float* depth, size_t pixels);
 void vw_frame_destroy(VwFrame* frame);
 

@@ -233,6 +233,16 @@ fn gpu_ffi_adopts_a_host_device_and_records_into_its_command_buffer() {
         force_staging: 1,
     };
     let mut ctx = null_mut();
+    let wrong_family = VwAdoptDesc {
+        queue_family: 99,
+        ..desc
+    };
+    assert_eq!(
+        unsafe { vw_context_adopt(&wrong_family, &mut ctx) },
+        VwStatus::InvalidArgument
+    );
+    assert!(last_error().contains("queue family 99"), "{}", last_error());
+    assert!(ctx.is_null());
     assert_eq!(
         unsafe { vw_context_adopt(&desc, &mut ctx) },
         VwStatus::Ok,
@@ -280,6 +290,12 @@ fn gpu_ffi_adopts_a_host_device_and_records_into_its_command_buffer() {
         assert_eq!(vw_frame_record(frame, cmd), VwStatus::Ok, "{}", last_error());
         assert_eq!(vw_frame_record(frame, cmd), VwStatus::InvalidArgument);
         assert!(last_error().contains("already recorded"), "{}", last_error());
+        // Recorded, not yet submitted: an error, not a wait for timestamps never written.
+        assert_eq!(
+            vw_frame_read(frame, rgba.as_mut_ptr(), null_mut(), n),
+            VwStatus::InvalidArgument
+        );
+        assert!(last_error().contains("not been submitted"), "{}", last_error());
         dev.end_command_buffer(cmd).unwrap();
         let fence = dev.create_fence(&vk::FenceCreateInfo::default(), None).unwrap();
         let cmds = [cmd];

@@ -18,6 +18,16 @@ int fail(const char* what) {
     return 1;
 }
 
+// Destroys the handles whatever way main returns (destroy functions accept NULL).
+struct Handles {
+    VwContext* ctx = nullptr;
+    VwScene* scene = nullptr;
+    ~Handles() {
+        vw_scene_destroy(scene);
+        vw_context_destroy(ctx);
+    }
+};
+
 // Writes through a temporary file, so a failed write keeps an existing image.
 bool write_ppm(const std::string& path, uint32_t w, uint32_t h, const std::vector<uint32_t>& rgba) {
     const std::string tmp = path + ".tmp";
@@ -61,14 +71,11 @@ int main(int argc, char** argv) {
     cd.struct_size = sizeof cd;
     cd.device = std::getenv("VASTWORLD_DEVICE");
     cd.validation = 1;
-    VwContext* ctx = nullptr;
-    if (vw_context_create(&cd, &ctx) != VW_OK) return fail("vw_context_create");
-
-    VwScene* scene = nullptr;
-    if (vw_scene_load(ctx, argv[1], &scene) != VW_OK) {
-        vw_context_destroy(ctx);
-        return fail("vw_scene_load");
-    }
+    Handles h_;
+    if (vw_context_create(&cd, &h_.ctx) != VW_OK) return fail("vw_context_create");
+    if (vw_scene_load(h_.ctx, argv[1], &h_.scene) != VW_OK) return fail("vw_scene_load");
+    VwContext* ctx = h_.ctx;
+    VwScene* scene = h_.scene;
     VwSceneInfo info{};
     info.struct_size = sizeof info;
     if (vw_scene_info(scene, &info) != VW_OK) return fail("vw_scene_info");
@@ -118,8 +125,6 @@ int main(int argc, char** argv) {
     std::printf("vastworld %s on %s: %u levels, %llu voxels; %ux%u rendered, %zu pixels hit, nearest %.3f\n",
                 vw_version(), vw_context_device_name(ctx), info.levels,
                 static_cast<unsigned long long>(info.voxels), w, h, hits, hits ? nearest : -1.0f);
-    vw_scene_destroy(scene);
-    vw_context_destroy(ctx);
     if (messages != 0) {
         std::fprintf(stderr, "%u validation messages\n", messages);
         return 1;

@@ -13,10 +13,14 @@ use anyhow::Context;
 /// One output of a command: where it goes, and how to write it to the path it is handed.
 pub type Output<'a> = (PathBuf, Box<dyn FnOnce(&Path) -> anyhow::Result<()> + 'a>);
 
-/// Writes a command's outputs all or none: each goes to a temporary file beside its target
-/// first, and only once every one is written are they renamed over their targets. A failed
-/// second output (a missing directory, a full disk) leaves the first one's old file too.
+/// Writes a command's outputs together: each goes to a temporary file beside its target
+/// first, and only once every one is written are they renamed over their targets. So a
+/// failed output (a missing directory, a full disk, a directory in the way) leaves every
+/// old file in place; only a rename itself failing midway could not.
 pub fn write_together(outputs: Vec<Output<'_>>) -> anyhow::Result<()> {
+    if let Some((p, _)) = outputs.iter().find(|(p, _)| p.is_dir()) {
+        anyhow::bail!("{} is a directory", p.display());
+    }
     let mut staged = Vec::with_capacity(outputs.len());
     for (path, write) in outputs {
         let tmp = vastworld::image_io::temp_beside(&path)

@@ -86,7 +86,6 @@ const ALL: [Section; 11] = [
     Section::ReflectancePalette,
 ];
 
-/// The sections a file with `enc` holds, in file order.
 /// SVO nodes per level (root first, leaf voxels last) of DAG levels whose children are in
 /// range: each DAG node counts once per path from the root to it.
 fn svo_counts_of(nodes: &[DagLevel]) -> Vec<u64> {
@@ -111,6 +110,7 @@ fn svo_counts_of(nodes: &[DagLevel]) -> Vec<u64> {
     counts
 }
 
+/// The sections a file with `enc` holds, in file order.
 fn sections_for(enc: FileEncoding, reflectance: bool) -> Vec<Section> {
     let pick = |on: bool, a: Section, b: Section| if on { a } else { b };
     let mut v = vec![

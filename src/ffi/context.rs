@@ -14,6 +14,15 @@ pub(crate) struct Shared {
     pub ctx: GpuContext,
     pub raycast: DagRaycastPass,
     name: CString,
+    /// Held by every call that submits: the context's one command pool and queue are used
+    /// by one thread at a time, whichever threads the host calls from.
+    lock: std::sync::Mutex<()>,
+}
+
+impl Shared {
+    pub fn serial(&self) -> std::sync::MutexGuard<'_, ()> {
+        self.lock.lock().unwrap_or_else(|e| e.into_inner())
+    }
 }
 
 /// An opaque context handle.
@@ -21,10 +30,11 @@ pub struct VwContext(pub(crate) Arc<Shared>);
 
 /// `vw_context_create`'s description.
 #[repr(C)]
+#[derive(Clone, Copy)]
 pub struct VwContextDesc {
     pub struct_size: u32,
-    /// "auto" (or NULL): discrete, then integrated, then CPU; "cpu", "discrete",
-    /// "integrated", a device index, or a substring of the device name.
+    /// "auto" (or NULL): discrete, integrated, virtual, then CPU; a device index, or part
+    /// of the device name (case-insensitive).
     pub device: *const c_char,
     /// The Khronos validation layer with synchronization validation.
     pub validation: u32,
@@ -35,6 +45,7 @@ pub struct VwContextDesc {
 /// `vw_context_adopt`'s description: a host engine's handles. The device must have been
 /// created with Vulkan 1.3 and the features vastworld needs (see the header).
 #[repr(C)]
+#[derive(Clone, Copy)]
 pub struct VwAdoptDesc {
     pub struct_size: u32,
     /// The host's loader entry; NULL: the system's libvulkan.so.1.
@@ -58,7 +69,12 @@ pub const VW_FEATURE_VERTEX_STORES_AND_ATOMICS: u32 = 2;
 fn finish(ctx: GpuContext) -> Result<VwContext, Fail> {
     let raycast = DagRaycastPass::new(&ctx)?;
     let name = CString::new(ctx.info().name.replace('\0', " ")).unwrap_or_default();
-    Ok(VwContext(Arc::new(Shared { ctx, raycast, name })))
+    Ok(VwContext(Arc::new(Shared {
+        ctx,
+        raycast,
+        name,
+        lock: Default::default(),
+    })))
 }
 
 /// Creates a context on a device of this machine.
@@ -67,6 +83,7 @@ fn finish(ctx: GpuContext) -> Result<VwContext, Fail> {
 /// `desc` points to a filled `VwContextDesc`; `out` to a writable handle.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn vw_context_create(d: *const VwContextDesc, out: *mut *mut VwContext) -> VwStatus {
+    unsafe { super::clear(out) };
     call(|| {
         let d = unsafe { desc(d, "VwContextDesc")? };
         let device = if d.device.is_null() {
@@ -94,6 +111,7 @@ pub unsafe extern "C" fn vw_context_create(d: *const VwContextDesc, out: *mut *m
 /// and the host synchronizes its own use of the queue with the library's calls.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn vw_context_adopt(d: *const VwAdoptDesc, out: *mut *mut VwContext) -> VwStatus {
+    unsafe { super::clear(out) };
     call(|| {
         let d = unsafe { desc(d, "VwAdoptDesc")? };
         if d.instance == vk::Instance::null()
@@ -158,7 +176,8 @@ pub unsafe extern "C" fn vw_context_device_name(ctx: *const VwContext) -> *const
     }
 }
 
-/// Validation-layer warnings and errors seen so far (0 without validation).
+/// Validation-layer warnings and errors seen so far (0 without validation; with an adopted
+/// instance's messenger, the host's own messages count too).
 ///
 /// # Safety
 /// `ctx` is NULL or a live context.
@@ -174,12 +193,7 @@ pub unsafe extern "C" fn vw_context_validation_messages(ctx: *const VwContext) -
 /// `ctx` is NULL or a live context, not used again.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn vw_context_destroy(ctx: *mut VwContext) {
-    if !ctx.is_null() {
-        let _ = call(|| {
-            drop(unsafe { Box::from_raw(ctx) });
-            Ok(())
-        });
-    }
+    unsafe { super::destroy(ctx) }
 }
 
 /// The shared state behind a context handle.

@@ -49,7 +49,11 @@ pub(crate) fn invalid(m: impl Into<String>) -> Fail {
 
 impl From<crate::gpu::GpuError> for Fail {
     fn from(e: crate::gpu::GpuError) -> Self {
-        Fail(VwStatus::Gpu, e.to_string())
+        let status = match e {
+            crate::gpu::GpuError::Invalid(_) => VwStatus::InvalidArgument,
+            _ => VwStatus::Gpu,
+        };
+        Fail(status, e.to_string())
     }
 }
 
@@ -90,18 +94,41 @@ pub(crate) unsafe fn non_null<'a, T>(p: *const T, what: &str) -> Result<&'a T, F
     unsafe { p.as_ref() }.ok_or_else(|| invalid(format!("{what} is NULL")))
 }
 
-/// A caller's struct, checked for NULL and for the `struct_size` this library was built with
-/// (`struct_size` is the first field of every struct the host fills).
-pub(crate) unsafe fn desc<'a, T>(p: *const T, what: &str) -> Result<&'a T, Fail> {
-    let d = unsafe { non_null(p, what)? };
-    let size = unsafe { *(p as *const u32) } as usize;
+/// Checks a caller's struct for NULL and for the `struct_size` this library was built with
+/// (`struct_size` is the first field of every struct the host fills). Only its first 4
+/// bytes are read, so a smaller struct of another header version is never read past.
+pub(crate) unsafe fn check_size<T>(p: *const T, what: &str) -> Result<(), Fail> {
+    if p.is_null() {
+        return Err(invalid(format!("{what} is NULL")));
+    }
+    let size = unsafe { std::ptr::read_unaligned(p as *const u32) } as usize;
     if size != std::mem::size_of::<T>() {
         return Err(invalid(format!(
             "{what}: struct_size {size}, this library's is {} (header and library differ)",
             std::mem::size_of::<T>()
         )));
     }
-    Ok(d)
+    Ok(())
+}
+
+/// A caller's filled struct, once [`check_size`] has passed.
+pub(crate) unsafe fn desc<'a, T>(p: *const T, what: &str) -> Result<&'a T, Fail> {
+    unsafe { check_size(p, what)? };
+    Ok(unsafe { &*p })
+}
+
+/// Sets a handle out-parameter to NULL first, so a failed call never leaves a stale one.
+pub(crate) unsafe fn clear<T>(out: *mut *mut T) {
+    if !out.is_null() {
+        unsafe { *out = std::ptr::null_mut() };
+    }
+}
+
+/// Drops a handle for a destroy function: never sets the last error, never unwinds.
+pub(crate) unsafe fn destroy<T>(p: *mut T) {
+    if !p.is_null() {
+        let _ = catch_unwind(AssertUnwindSafe(|| drop(unsafe { Box::from_raw(p) })));
+    }
 }
 
 /// A NUL-terminated UTF-8 string argument.

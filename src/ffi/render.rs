@@ -12,6 +12,7 @@ use crate::passes::dag_raycast::{GpuImage, RaycastFrame, TraceOptions};
 
 /// A pinhole camera (DESIGN.md's model).
 #[repr(C)]
+#[derive(Clone, Copy)]
 pub struct VwCamera {
     pub struct_size: u32,
     /// 0: `eye`, `target` in the scene's world space; 1: in grid space (voxels).
@@ -27,6 +28,7 @@ pub struct VwCamera {
 
 /// Shading options; `vw_trace_options_default` fills the library's defaults.
 #[repr(C)]
+#[derive(Clone, Copy)]
 pub struct VwTraceOptions {
     pub struct_size: u32,
     /// Stop descending below this projected node size in pixels (0: always to the leaves).
@@ -134,6 +136,10 @@ unsafe fn write_out(s: &SceneData, img: &GpuImage, rgba: *mut u32, depth: *mut f
     if rgba.is_null() {
         return Err(invalid("rgba is NULL"));
     }
+    let (a, d) = (rgba as usize, depth as usize);
+    if !depth.is_null() && a < d + 4 * n && d < a + 4 * n {
+        return Err(invalid("rgba and depth overlap"));
+    }
     unsafe { std::slice::from_raw_parts_mut(rgba, n) }.copy_from_slice(&img.color);
     if !depth.is_null() {
         let scale = s.dag.grid.scale as f32;
@@ -170,7 +176,10 @@ pub unsafe extern "C" fn vw_render(
                 camera.width, camera.height
             )));
         }
-        let img = s.shared.raycast.render(&s.shared.ctx, &s.gpu, &camera, &o)?;
+        let img = {
+            let _serial = s.shared.serial();
+            s.shared.raycast.render(&s.shared.ctx, &s.gpu, &camera, &o)?
+        };
         unsafe { write_out(s, &img, rgba, depth, pixels) }
     })
 }
@@ -187,6 +196,7 @@ pub unsafe extern "C" fn vw_frame_create(
     opts: *const VwTraceOptions,
     out: *mut *mut VwFrame,
 ) -> VwStatus {
+    unsafe { super::clear(out) };
     call(|| {
         let s = &unsafe { non_null(scene, "the scene")? }.0;
         let camera = camera(s, unsafe { desc(cam, "VwCamera")? })?;
@@ -194,7 +204,10 @@ pub unsafe extern "C" fn vw_frame_create(
         if out.is_null() {
             return Err(invalid("the output handle pointer is NULL"));
         }
-        let frame = s.shared.raycast.prepare(&s.shared.ctx, &s.gpu, &camera, &o)?;
+        let frame = {
+            let _serial = s.shared.serial();
+            s.shared.raycast.prepare(&s.shared.ctx, &s.gpu, &camera, &o)?
+        };
         unsafe {
             give(
                 out,
@@ -209,9 +222,10 @@ pub unsafe extern "C" fn vw_frame_create(
 }
 
 /// Records the frame into the host's command buffer `cmd` (recording, of the context's
-/// queue family), once. Its last command is a barrier from the compute shader's writes to
-/// transfer and host reads; a host that reads `vw_frame_output`'s buffer in its own shaders
-/// adds its barrier after it.
+/// queue family), once; the host submits it once. Its last command is a barrier from the
+/// compute shader's writes to transfer and host reads; a host that reads
+/// `vw_frame_output`'s buffer in its own shaders adds its barrier after it. The compute
+/// pipeline, descriptor set 0 and push constants of `cmd` are left bound to the frame's.
 ///
 /// # Safety
 /// `cmd` is recording; it finishes executing before the frame is destroyed.
@@ -251,7 +265,7 @@ pub unsafe extern "C" fn vw_frame_output(frame: *const VwFrame, buffer: *mut vk:
 }
 
 /// Reads the frame's image as `vw_render` returns it, after the command buffer it was
-/// recorded into has finished executing.
+/// recorded into has finished executing (before that: an error, not a wait).
 ///
 /// # Safety
 /// `frame` is live; `rgba` (and `depth` unless NULL) hold `pixels` values.
@@ -267,7 +281,10 @@ pub unsafe extern "C" fn vw_frame_read(
         if !f.recorded {
             return Err(invalid("the frame has not been recorded (vw_frame_record) yet"));
         }
-        let img = f.frame.read(&f.scene.shared.ctx)?;
+        let img = {
+            let _serial = f.scene.shared.serial();
+            f.frame.read(&f.scene.shared.ctx)?
+        };
         unsafe { write_out(&f.scene, &img, rgba, depth, pixels) }
     })
 }
@@ -278,10 +295,5 @@ pub unsafe extern "C" fn vw_frame_read(
 /// `frame` is NULL or live, its command buffer done executing, and not used again.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn vw_frame_destroy(frame: *mut VwFrame) {
-    if !frame.is_null() {
-        let _ = call(|| {
-            drop(unsafe { Box::from_raw(frame) });
-            Ok(())
-        });
-    }
+    unsafe { super::destroy(frame) }
 }

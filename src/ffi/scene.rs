@@ -4,7 +4,7 @@ use std::ffi::c_char;
 use std::sync::Arc;
 
 use super::context::{Shared, VwContext, shared};
-use super::{Fail, VwStatus, call, desc, give, non_null, string};
+use super::{Fail, VwStatus, call, check_size, give, non_null, string};
 use crate::dag::Dag;
 use crate::dag::format;
 use crate::passes::dag_raycast::{AttrLayout, GpuDag};
@@ -20,6 +20,7 @@ pub struct VwScene(pub(crate) Arc<SceneData>);
 
 /// What `vw_scene_info` reports.
 #[repr(C)]
+#[derive(Clone, Copy)]
 pub struct VwSceneInfo {
     pub struct_size: u32,
     pub levels: u32,
@@ -43,6 +44,7 @@ pub struct VwSceneInfo {
 /// `ctx` is a live context, `path` a NUL-terminated string, `out` a writable handle.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn vw_scene_load(ctx: *const VwContext, path: *const c_char, out: *mut *mut VwScene) -> VwStatus {
+    unsafe { super::clear(out) };
     call(|| {
         let shared = unsafe { shared(ctx)? };
         let path = unsafe { string(path, "path")? };
@@ -59,7 +61,10 @@ pub unsafe extern "C" fn vw_scene_load(ctx: *const VwContext, path: *const c_cha
         } else {
             AttrLayout::Plain
         };
-        let gpu = GpuDag::upload_with(&shared.ctx, &dag, geometry, layout, &compressed)?;
+        let gpu = {
+            let _serial = shared.serial();
+            GpuDag::upload_with(&shared.ctx, &dag, geometry, layout, &compressed)?
+        };
         unsafe { give(out, VwScene(Arc::new(SceneData { shared, dag, gpu }))) }
     })
 }
@@ -72,20 +77,23 @@ pub unsafe extern "C" fn vw_scene_load(ctx: *const VwContext, path: *const c_cha
 pub unsafe extern "C" fn vw_scene_info(scene: *const VwScene, info: *mut VwSceneInfo) -> VwStatus {
     call(|| {
         let s = &unsafe { non_null(scene, "the scene")? }.0;
-        unsafe { desc(info as *const VwSceneInfo, "VwSceneInfo")? };
+        unsafe { check_size(info as *const VwSceneInfo, "VwSceneInfo")? };
         let d = &s.dag;
         let g = d.grid;
         unsafe {
-            *info = VwSceneInfo {
-                struct_size: std::mem::size_of::<VwSceneInfo>() as u32,
-                levels: d.levels,
-                voxels: d.voxel_count(),
-                svo_nodes: d.svo_node_count(),
-                dag_nodes: d.nodes.iter().map(|l| l.masks.len() as u64).sum(),
-                gpu_bytes: s.gpu.bytes,
-                grid_origin: g.origin.to_array(),
-                grid_scale: g.scale,
-            }
+            std::ptr::write_unaligned(
+                info,
+                VwSceneInfo {
+                    struct_size: std::mem::size_of::<VwSceneInfo>() as u32,
+                    levels: d.levels,
+                    voxels: d.voxel_count(),
+                    svo_nodes: d.svo_node_count(),
+                    dag_nodes: d.nodes.iter().map(|l| l.masks.len() as u64).sum(),
+                    gpu_bytes: s.gpu.bytes,
+                    grid_origin: g.origin.to_array(),
+                    grid_scale: g.scale,
+                },
+            )
         };
         Ok(())
     })
@@ -97,10 +105,5 @@ pub unsafe extern "C" fn vw_scene_info(scene: *const VwScene, info: *mut VwScene
 /// `scene` is NULL or a live scene, not used again.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn vw_scene_destroy(scene: *mut VwScene) {
-    if !scene.is_null() {
-        let _ = call(|| {
-            drop(unsafe { Box::from_raw(scene) });
-            Ok(())
-        });
-    }
+    unsafe { super::destroy(scene) }
 }

@@ -192,7 +192,7 @@ impl GpuContext {
         unsafe {
             if result.is_err() {
                 // Whatever was submitted must finish before its command buffer is freed.
-                let _ = dev.device_wait_idle();
+                self.shared.wait_idle();
             }
             dev.destroy_fence(fence, None);
             dev.free_command_buffers(self.pool, &[cmd]);
@@ -276,7 +276,7 @@ fn submit_and_wait(ctx: &GpuContext, cmd: vk::CommandBuffer) -> GpuResult<()> {
             },
         );
     if r.is_err() {
-        let _ = unsafe { dev.device_wait_idle() };
+        ctx.shared.wait_idle();
     }
     unsafe { dev.destroy_fence(fence, None) };
     r
@@ -302,7 +302,7 @@ impl GpuContext {
         let result = record(&mut st).and_then(|r| submit_and_wait(self, st.cmd).map(|_| r));
         let dev = self.device();
         if result.is_err() {
-            let _ = unsafe { dev.device_wait_idle() };
+            self.shared.wait_idle();
         }
         st.retired.push(st.cmd);
         unsafe { dev.free_command_buffers(self.pool, &st.retired) };

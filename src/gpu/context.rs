@@ -31,18 +31,33 @@ pub struct DeviceShared {
     allocator: ManuallyDrop<Mutex<Allocator>>,
     /// False when adopted: the host destroys its device.
     owned: bool,
+    /// The queue the library submits to; an adopted device waits only for it, never for the
+    /// whole device (the host's other queues are not ours to synchronize).
+    queue: vk::Queue,
 }
 
 impl DeviceShared {
     pub(crate) fn allocator(&self) -> MutexGuard<'_, Allocator> {
         self.allocator.lock().unwrap_or_else(|e| e.into_inner())
     }
+
+    /// Waits until the library's work is done: the whole device when it is ours, only our
+    /// queue when it is a host's.
+    pub(crate) fn wait_idle(&self) {
+        unsafe {
+            let _ = if self.owned {
+                self.raw.device_wait_idle()
+            } else {
+                self.raw.queue_wait_idle(self.queue)
+            };
+        }
+    }
 }
 
 impl Drop for DeviceShared {
     fn drop(&mut self) {
+        self.wait_idle();
         unsafe {
-            let _ = self.raw.device_wait_idle();
             // The allocator frees its memory blocks, so it must go before the device.
             ManuallyDrop::drop(&mut self.allocator);
             if self.owned {
@@ -106,6 +121,27 @@ impl GpuContext {
             .ok_or_else(|| GpuError::Invalid("adopted physical device is not one of the instance's".into()))?;
         let mut info = device::describe(&instance.raw, h.physical_device, index, REQUIRED_FEATURES);
         device::check_usable(&info)?;
+        // The host's queue family, not the first one that would do: checked, and its
+        // timestamp bits used.
+        let families = unsafe {
+            instance
+                .raw
+                .get_physical_device_queue_family_properties(h.physical_device)
+        };
+        let want = vk::QueueFlags::GRAPHICS | vk::QueueFlags::COMPUTE;
+        match families.get(h.queue_family as usize) {
+            Some(f) if f.queue_flags.contains(want) => {
+                info.queue_family = Some(h.queue_family);
+                info.timestamp_valid_bits = f.timestamp_valid_bits;
+            }
+            _ => {
+                return Err(GpuError::Invalid(format!(
+                    "adopted queue family {} of {}: not one with graphics and compute",
+                    h.queue_family,
+                    families.len()
+                )));
+            }
+        }
         info.optional.retain(|f| h.optional_features.contains(f));
         let raw = unsafe { ash::Device::load(instance.raw.fp_v1_0(), h.device) };
         Self::finish(instance, raw, info, h.queue, h.queue_family, false, force_staging)
@@ -150,6 +186,7 @@ impl GpuContext {
             raw,
             allocator: ManuallyDrop::new(Mutex::new(allocator)),
             owned,
+            queue,
         });
         let pool_info = vk::CommandPoolCreateInfo::default()
             .queue_family_index(queue_family)
@@ -199,9 +236,7 @@ impl GpuContext {
 
 impl Drop for GpuContext {
     fn drop(&mut self) {
-        unsafe {
-            let _ = self.shared.raw.device_wait_idle();
-            self.shared.raw.destroy_command_pool(self.pool, None);
-        }
+        self.shared.wait_idle();
+        unsafe { self.shared.raw.destroy_command_pool(self.pool, None) };
     }
 }

@@ -81,6 +81,27 @@ impl GpuTimer {
         };
     }
 
+    /// Whether every span recorded so far has been written by the device (never waits).
+    pub fn available(&self) -> GpuResult<bool> {
+        let n = self.names.len() as u32;
+        if n == 0 {
+            return Ok(true);
+        }
+        let mut raw = vec![0u64; (n * 2) as usize];
+        match unsafe {
+            self.shared
+                .raw
+                .get_query_pool_results(self.pool, 0, &mut raw, vk::QueryResultFlags::TYPE_64)
+        } {
+            Ok(()) => Ok(true),
+            Err(vk::Result::NOT_READY) => Ok(false),
+            Err(result) => Err(GpuError::Vk {
+                call: "vkGetQueryPoolResults",
+                result,
+            }),
+        }
+    }
+
     /// Reads every span (the submission must have completed) and resets the timer.
     pub fn results(&mut self) -> GpuResult<Vec<Timing>> {
         let n = self.names.len() as u32;

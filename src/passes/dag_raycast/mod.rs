@@ -724,10 +724,11 @@ impl RaycastFrame {
     /// command buffer of the context's queue family), then a barrier that makes the output
     /// readable by transfers and the host. A host engine that reads [`RaycastFrame::output`]
     /// in its own shaders adds its barrier after it (source: compute shader, storage write).
+    /// It leaves `cmd`'s compute pipeline, descriptor set 0 and push constants bound.
     ///
     /// # Safety
-    /// `cmd` must be in the recording state, and must finish executing before the frame,
-    /// or the [`GpuDag`] it was prepared from, is dropped.
+    /// `cmd` must be in the recording state, be submitted once, and finish executing before
+    /// the frame, or the [`GpuDag`] it was prepared from, is dropped.
     pub unsafe fn record(&mut self, ctx: &GpuContext, cmd: vk::CommandBuffer) -> GpuResult<()> {
         let dev = ctx.device();
         let t = self.timer.begin(cmd, "dag raycast")?;
@@ -768,8 +769,14 @@ impl RaycastFrame {
         (self.out.raw, self.width as u64 * self.height as u64 * 32)
     }
 
-    /// The image, once the recorded command buffer has executed (the loop guard checked).
+    /// The image, once the recorded command buffer has executed (the loop guard checked);
+    /// an error, not a wait, while it has not.
     pub fn read(&mut self, ctx: &GpuContext) -> GpuResult<GpuImage> {
+        if !self.timer.available()? {
+            return Err(GpuError::Invalid(
+                "the frame's command buffer has not been submitted, or has not finished executing".into(),
+            ));
+        }
         self.guard.check(ctx, "dag raycast")?;
         let pixels = self.width as usize * self.height as usize;
         let raw: Vec<u32> = ctx.readback(&mut self.out, 0, pixels * 8)?;

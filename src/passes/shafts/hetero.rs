@@ -234,14 +234,13 @@ impl BlendVolumes {
     /// Each stroke visits only the voxels of its ellipsoid's bounding box; strokes whose
     /// boxes hold more than [`MAX_PAINT_VOXELS`] voxels in all are an error, checked first.
     pub fn paint(&mut self, bounds: &Bounds, cam: &Camera, strokes: &Strokes) -> Result<(), ShaftsError> {
-        let n = self.alpha.size;
         let splats: Vec<(Vec3, [std::ops::Range<u32>; 3])> = strokes
             .strokes
             .iter()
             .map(|st| {
                 let ray = cam.ray_dir_at(st.pixel[0], st.pixel[1]);
                 let center = cam.eye + ray * (st.depth / ray.dot(cam.forward));
-                (center, splat_box(bounds, cam, st, center, n))
+                (center, splat_box(bounds, cam, st, center, self.target(st.volume).size))
             })
             .collect();
         let work: u64 = splats
@@ -261,6 +260,7 @@ impl BlendVolumes {
                 Target::Intensity => (&mut self.intensity, 2),
             };
             let target = if st.erase { self.defaults[k] } else { st.value };
+            let n = vol.size;
             for z in zs {
                 for y in ys.clone() {
                     for x in xs.clone() {
@@ -284,6 +284,14 @@ impl BlendVolumes {
         }
         Ok(())
     }
+
+    fn target(&self, t: Target) -> &Volume {
+        match t {
+            Target::Alpha => &self.alpha,
+            Target::Frequency => &self.frequency,
+            Target::Intensity => &self.intensity,
+        }
+    }
 }
 
 /// Most voxel visits all strokes of one paint may make (tens of seconds).
@@ -291,8 +299,9 @@ pub const MAX_PAINT_VOXELS: u64 = 1 << 32;
 
 /// The voxel index ranges (of `n` per axis) holding every voxel center of a stroke's
 /// ellipsoid {d : |M d| < 1}, M's rows the camera axes over the stroke's sizes: along world
-/// axis i it reaches |row i of M⁻¹|. One voxel of margin absorbs rounding; a degenerate
-/// camera or bound falls back to the whole axis.
+/// axis i it reaches |row i of M⁻¹|. The margin covers the f32 rounding of the voxel
+/// centers and of the test (a few ULPs of the coordinates' magnitude, in voxels), plus one
+/// voxel; a degenerate camera or bound falls back to the whole axis.
 fn splat_box(bounds: &Bounds, cam: &Camera, st: &Stroke, center: Vec3, n: u32) -> [std::ops::Range<u32>; 3] {
     let m = glam::Mat3::from_cols(cam.right / st.size[0], cam.up / st.size[1], cam.forward / st.size[2]).transpose();
     let inv = m.inverse();
@@ -300,9 +309,13 @@ fn splat_box(bounds: &Bounds, cam: &Camera, st: &Stroke, center: Vec3, n: u32) -
     std::array::from_fn(|i| {
         let half = inv.row(i).length();
         let to_index = |w: f32| ((w - bounds.min[i]) / ext[i] * n as f32 - 0.5) as f64;
+        let magnitude = [bounds.min[i], bounds.max[i], center[i], half]
+            .iter()
+            .fold(0.0f32, |m, v| m.max(v.abs()));
+        let margin = 1.0 + (16.0 * f32::EPSILON * magnitude / ext[i] * n as f32).ceil() as f64;
         let (lo, hi) = (
-            to_index(center[i] - half).floor() - 1.0,
-            to_index(center[i] + half).ceil() + 1.0,
+            to_index(center[i] - half).floor() - margin,
+            to_index(center[i] + half).ceil() + margin,
         );
         if !(lo.is_finite() && hi.is_finite() && ext[i] > 0.0 && m.determinant().is_normal()) {
             return 0..n;
@@ -454,47 +467,67 @@ mod tests {
                 })
                 .collect(),
         };
-        let mut fast = BlendVolumes::new(24, 0.2, 0.5, 1.0).unwrap();
-        fast.paint(&b, &cam, &strokes).unwrap();
         // The reference: the same update at every voxel.
-        let mut slow = BlendVolumes::new(24, 0.2, 0.5, 1.0).unwrap();
-        for st in &strokes.strokes {
-            let ray = cam.ray_dir_at(st.pixel[0], st.pixel[1]);
-            let center = cam.eye + ray * (st.depth / ray.dot(cam.forward));
-            let k = st.volume as usize;
-            let target = if st.erase { slow.defaults[k] } else { st.value };
-            let vol = match st.volume {
-                Target::Alpha => &mut slow.alpha,
-                Target::Frequency => &mut slow.frequency,
-                Target::Intensity => &mut slow.intensity,
-            };
-            for z in 0..24 {
-                for y in 0..24 {
-                    for x in 0..24 {
-                        let p = b.to_world((Vec3::new(x as f32, y as f32, z as f32) + 0.5) / 24.0);
-                        let d = p - center;
-                        let rho = Vec3::new(
-                            d.dot(cam.right) / st.size[0],
-                            d.dot(cam.up) / st.size[1],
-                            d.dot(cam.forward) / st.size[2],
-                        )
-                        .length();
-                        if rho < 1.0 {
-                            let w = st.opacity * (1.0 - smoothstep(st.hardness, 1.0, rho));
-                            let i = vol.idx(x, y, z);
-                            vol.data[i] += w * (target - vol.data[i]);
+        let everywhere = |b: &Bounds, cam: &Camera| {
+            let mut slow = BlendVolumes::new(24, 0.2, 0.5, 1.0).unwrap();
+            for st in &strokes.strokes {
+                let ray = cam.ray_dir_at(st.pixel[0], st.pixel[1]);
+                let center = cam.eye + ray * (st.depth / ray.dot(cam.forward));
+                let k = st.volume as usize;
+                let target = if st.erase { slow.defaults[k] } else { st.value };
+                let vol = match st.volume {
+                    Target::Alpha => &mut slow.alpha,
+                    Target::Frequency => &mut slow.frequency,
+                    Target::Intensity => &mut slow.intensity,
+                };
+                for z in 0..24 {
+                    for y in 0..24 {
+                        for x in 0..24 {
+                            let p = b.to_world((Vec3::new(x as f32, y as f32, z as f32) + 0.5) / 24.0);
+                            let d = p - center;
+                            let rho = Vec3::new(
+                                d.dot(cam.right) / st.size[0],
+                                d.dot(cam.up) / st.size[1],
+                                d.dot(cam.forward) / st.size[2],
+                            )
+                            .length();
+                            if rho < 1.0 {
+                                let w = st.opacity * (1.0 - smoothstep(st.hardness, 1.0, rho));
+                                let i = vol.idx(x, y, z);
+                                vol.data[i] += w * (target - vol.data[i]);
+                            }
                         }
                     }
                 }
             }
-        }
-        assert_eq!(fast, slow);
+            slow
+        };
+        let mut fast = BlendVolumes::new(24, 0.2, 0.5, 1.0).unwrap();
+        fast.paint(&b, &cam, &strokes).unwrap();
+        assert_eq!(fast, everywhere(&b, &cam));
+        // Far from the origin (coordinates 2^19 times the bounds' size), where f32 rounding
+        // of the voxel centers is a sizable part of a voxel: still the same volumes.
+        let o = Vec3::splat(1048576.0);
+        let far = Bounds {
+            min: b.min + o,
+            max: b.max + o,
+        };
+        let far_cam = Camera::look_at(cam.eye + o, o, Vec3::Y, 40.0, 33, 33).unwrap();
+        let mut far_fast = BlendVolumes::new(24, 0.2, 0.5, 1.0).unwrap();
+        far_fast.paint(&far, &far_cam, &strokes).unwrap();
+        let far_slow = everywhere(&far, &far_cam);
+        assert_eq!(far_fast, far_slow);
+        assert_ne!(
+            far_slow,
+            BlendVolumes::new(24, 0.2, 0.5, 1.0).unwrap(),
+            "the far strokes paint"
+        );
         // A small stroke's box is a fraction of the volume: its diameter 1 of the 2-wide
-        // bounds spans 12 voxels of 24, plus rounding and one voxel of margin on each side.
+        // bounds spans 12 voxels of 24, plus rounding and two voxels of margin on each side.
         let st = stroke(1.0).strokes[0];
         let center = cam.eye + cam.ray_dir_at(16.5, 16.5) * 5.0;
         for r in splat_box(&b, &cam, &st, center, 24) {
-            assert!(r.len() <= 16 && r.contains(&12), "{r:?}");
+            assert!(r.len() <= 18 && r.contains(&12), "{r:?}");
         }
         assert_ne!(fast, BlendVolumes::new(24, 0.2, 0.5, 1.0).unwrap(), "the strokes paint");
         // 257 strokes over all of a 256³ volume: past 2^32 visits, refused before any
