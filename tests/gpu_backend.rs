@@ -161,19 +161,16 @@ fn harness_catches_leaked_objects() {
 /// and leaves the host's objects alive.
 #[test]
 fn adopts_a_host_engine_device() {
-    let common::Host {
+    let Some(common::Host {
         entry,
         instance,
         info,
         device: dev,
         queue,
         family,
-    } = match common::host() {
-        Ok(h) => h,
-        Err(e) => {
-            assert!(vastworld::gpu::testing::allow_no_gpu(), "{e}");
-            return;
-        }
+    }) = common::host("adopts_a_host_engine_device")
+    else {
+        return;
     };
 
     let ctx = unsafe {

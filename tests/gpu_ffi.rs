@@ -47,16 +47,21 @@ fn device() -> CString {
     CString::new(std::env::var("VASTWORLD_DEVICE").unwrap_or_else(|_| "auto".into())).unwrap()
 }
 
+/// The description of a context on the test device (`dev` from [`device`]).
+fn context_desc(dev: &CString, validation: u32) -> VwContextDesc {
+    VwContextDesc {
+        struct_size: size_of::<VwContextDesc>() as u32,
+        device: dev.as_ptr(),
+        validation,
+        force_staging: 0,
+    }
+}
+
 /// A validated context of the library's own, or None (skipped loudly) without a device
 /// when VASTWORLD_ALLOW_NO_GPU=1.
 fn context(name: &str) -> Option<*mut VwContext> {
     let dev = device();
-    let desc = VwContextDesc {
-        struct_size: size_of::<VwContextDesc>() as u32,
-        device: dev.as_ptr(),
-        validation: 1,
-        force_staging: 0,
-    };
+    let desc = context_desc(&dev, 1);
     let mut ctx = null_mut();
     let s = unsafe { vw_context_create(&desc, &mut ctx) };
     if s != VwStatus::Ok {
@@ -198,19 +203,16 @@ fn gpu_ffi_renders_what_the_rust_api_renders() {
 fn gpu_ffi_adopts_a_host_device_and_records_into_its_command_buffer() {
     let dir = tempfile::tempdir().unwrap();
     let (path, _) = scene_file(dir.path());
-    let common::Host {
+    let Some(common::Host {
         entry,
         instance,
         info,
         device: dev,
         queue,
         family,
-    } = match common::host() {
-        Ok(h) => h,
-        Err(e) => {
-            assert!(allow_no_gpu(), "{e}");
-            return;
-        }
+    }) = common::host("gpu_ffi_adopts_a_host_device_and_records_into_its_command_buffer")
+    else {
+        return;
     };
     let mut optional = 0;
     for f in &info.optional {
@@ -388,12 +390,7 @@ fn gpu_ffi_bad_input_is_an_error_not_a_crash() {
         return;
     };
     let dev = device();
-    let good = VwContextDesc {
-        struct_size: size_of::<VwContextDesc>() as u32,
-        device: dev.as_ptr(),
-        validation: 0,
-        force_staging: 0,
-    };
+    let good = context_desc(&dev, 0);
     expect(
         unsafe { vw_context_create(&good, null_mut()) },
         VwStatus::InvalidArgument,

@@ -30,9 +30,22 @@ pub struct Host {
     pub family: u32,
 }
 
-/// Makes a [`Host`]; the error says what is missing (no loader, instance or device).
+/// Makes a [`Host`] for GPU test `name`. Without a loader, instance or device it fails the
+/// test, or with `VASTWORLD_ALLOW_NO_GPU=1` says loudly that it skips and returns None.
 #[allow(dead_code)]
-pub fn host() -> Result<Host, String> {
+pub fn host(name: &str) -> Option<Host> {
+    match make_host() {
+        Ok(h) => Some(h),
+        Err(e) => {
+            assert!(vastworld::gpu::testing::allow_no_gpu(), "GPU test `{name}`: {e}");
+            eprintln!("!!!!! SKIPPED GPU TEST `{name}`: {e} (VASTWORLD_ALLOW_NO_GPU=1) !!!!!");
+            None
+        }
+    }
+}
+
+#[allow(dead_code)]
+fn make_host() -> Result<Host, String> {
     use ash::vk;
     use vastworld::gpu::device::{self, REQUIRED_FEATURES};
     let entry = unsafe { ash::Entry::load() }.map_err(|e| format!("no Vulkan loader: {e}"))?;
