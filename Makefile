@@ -17,7 +17,12 @@ demo: deps
 test: deps
 	$(CARGO) fmt --check
 	$(CARGO) clippy --all-targets -- -D warnings
-	$(CARGO) test
+	@# The tests read only the repository (tests/data and generated fixtures): no source
+	@# names ../shared, and the benchmarks' data set is hidden behind an empty directory.
+	@! grep -rn --include='*.rs' '\.\./shared' src tests benches || \
+		{ echo "make test: the sources above read ../shared; tests must pass on a clone alone"; exit 1; }
+	mkdir -p target/no-data
+	VASTWORLD_DATA=$(CURDIR)/target/no-data $(CARGO) test
 	$(CARGO) build --release
 	./target/release/vastworld devices
 	./target/release/vastworld selftest

@@ -8,6 +8,9 @@
 
 use glam::{Mat4, Vec3, Vec4};
 
+/// Largest camera coordinate magnitude: squares stay far below f32::MAX (3.4e38).
+pub const MAX_COORDINATE: f32 = 1e18;
+
 /// Errors of camera parameters.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum CameraError {
@@ -15,6 +18,8 @@ pub enum CameraError {
     NotFinite(&'static str),
     #[error("camera eye and target coincide")]
     ZeroForward,
+    #[error("camera {0} has a coordinate of magnitude {1:e}, over the 1e18 that f32 arithmetic can square")]
+    TooLarge(&'static str, f32),
     #[error("camera forward is parallel to the world up vector")]
     ParallelUp,
     #[error("fovy {0}° must lie in (0, 180)")]
@@ -62,6 +67,16 @@ impl Camera {
             return Err(CameraError::Size(width, height));
         }
         let f = target - eye;
+        // |f|² must stay finite for normalize; |v| ≤ 1e18 keeps every product of the
+        // projection finite too.
+        for (v, what) in [(eye, "eye"), (target, "target")] {
+            if v.abs().max_element() > MAX_COORDINATE {
+                return Err(CameraError::TooLarge(what, v.abs().max_element()));
+            }
+        }
+        if !f.length_squared().is_finite() {
+            return Err(CameraError::TooLarge("target − eye", f.abs().max_element()));
+        }
         if f.length_squared() <= f32::MIN_POSITIVE {
             return Err(CameraError::ZeroForward);
         }
@@ -161,6 +176,18 @@ mod tests {
             48,
         )
         .unwrap()
+    }
+
+    /// `--eye -1e30,5,5` overflows |target − eye|²: reported as such, not as a forward
+    /// parallel to the up vector.
+    #[test]
+    fn huge_coordinates_are_named_overflows() {
+        let e = Camera::look_at(Vec3::new(-1e30, 5.0, 5.0), Vec3::ZERO, Vec3::Y, 50.0, 8, 8).unwrap_err();
+        assert_eq!(e, CameraError::TooLarge("eye", 1e30));
+        assert!(e.to_string().contains("magnitude 1e30"), "{e}");
+        let e = Camera::look_at(Vec3::ZERO, Vec3::new(0.0, 0.0, 3e18), Vec3::Y, 50.0, 8, 8).unwrap_err();
+        assert!(matches!(e, CameraError::TooLarge("target", _)), "{e}");
+        assert!(Camera::look_at(Vec3::new(1e17, 5.0, 5.0), Vec3::ZERO, Vec3::Y, 50.0, 8, 8).is_ok());
     }
 
     #[test]

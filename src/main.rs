@@ -19,6 +19,10 @@ use vastworld::passes::selftest::{SelftestReport, run_selftest};
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    /// Let glTF URIs and OBJ material/texture paths name files outside the scene file's
+    /// directory tree (absolute paths, `..`); refused by default.
+    #[arg(long, global = true)]
+    allow_external_uris: bool,
 }
 
 #[derive(Args, Clone)]
@@ -99,7 +103,16 @@ enum BenchCommand {
 }
 
 fn main() -> ExitCode {
+    // A closed stdout (`vastworld devices | head`) ends the process quietly, as it does for
+    // other Unix tools, instead of a panic in println!.
+    #[cfg(unix)]
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = Cli::parse();
+    cli::set_scene_options(vastworld::scene::LoadOptions {
+        allow_external_uris: cli.allow_external_uris,
+    });
     let r = match cli.command {
         Command::Devices { device } => devices(&device),
         Command::Selftest { gpu } => selftest(&gpu).map(|_| ()),
@@ -124,6 +137,20 @@ fn main() -> ExitCode {
     match r {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
+            // A --device that names no device is a usage error (exit 2, as clap's are),
+            // not a GPU failure: say which devices there are.
+            let unknown = e
+                .chain()
+                .find_map(|c| match c.downcast_ref::<vastworld::gpu::GpuError>() {
+                    Some(vastworld::gpu::GpuError::DeviceNotFound { wanted, available }) => {
+                        Some((wanted.clone(), available.clone()))
+                    }
+                    _ => None,
+                });
+            if let Some((wanted, available)) = unknown {
+                eprintln!("error: --device {wanted}: no such Vulkan device; the devices are: {available}");
+                return ExitCode::from(2);
+            }
             eprintln!("error: {e:#}");
             ExitCode::FAILURE
         }

@@ -1,4 +1,5 @@
-//! The voxel commands end to end through the binary, on ../shared/data and on bad input.
+//! The voxel commands end to end through the binary, on the repository's fixtures and on bad
+//! input.
 
 mod common;
 
@@ -156,7 +157,7 @@ fn bad_arguments_are_clear_errors_and_keep_existing_files() {
 #[test]
 fn quantization_quality_is_recomputed_independently() {
     let dir = tempfile::tempdir().unwrap();
-    let vox = data("vox/monu16.vox");
+    let vox = data("vox/monument_pack.vox");
     let (exact, lossy) = (dir.path().join("e.vwdag"), dir.path().join("q.vwdag"));
     let o = run(&[
         "build",
@@ -715,4 +716,109 @@ fn views_bench_gi_particles_and_bad_input() {
     args.extend(shot);
     let o = run(&args);
     assert!(!o.status.success(), "{}", text(&o));
+}
+
+/// The same input built from two directories (by absolute and by relative path, outputs in
+/// two directories) gives byte-identical files, which record the input's file name and
+/// SHA-256 and no directory.
+#[test]
+fn builds_from_two_directories_are_byte_identical() {
+    use sha2::Digest;
+    let root = tempfile::tempdir().unwrap();
+    let vox = std::fs::read(data("vox/teapot.vox")).unwrap();
+    let (a, b) = (root.path().join("a"), root.path().join("elsewhere/deeper/b"));
+    let mut files = Vec::new();
+    for (i, d) in [&a, &b].into_iter().enumerate() {
+        std::fs::create_dir_all(d).unwrap();
+        std::fs::write(d.join("teapot.vox"), &vox).unwrap();
+        // One build by absolute paths, one from inside its directory by relative ones.
+        let o = if i == 0 {
+            run(&[
+                "build",
+                d.join("teapot.vox").to_str().unwrap(),
+                "--palette",
+                "-o",
+                d.join("t.vwdag").to_str().unwrap(),
+            ])
+        } else {
+            Command::new(env!("CARGO_BIN_EXE_vastworld"))
+                .current_dir(d)
+                .args(["build", "teapot.vox", "--palette", "-o", "t.vwdag"])
+                .output()
+                .unwrap()
+        };
+        assert!(o.status.success(), "{}", text(&o));
+        files.push(std::fs::read(d.join("t.vwdag")).unwrap());
+    }
+    assert!(files[0] == files[1], "the two builds differ");
+    let hex: String = sha2::Sha256::digest(&vox).iter().map(|b| format!("{b:02x}")).collect();
+    let dag = vastworld::dag::format::load(&a.join("t.vwdag")).unwrap();
+    let info: serde_json::Value = serde_json::from_str(&dag.build_info).unwrap();
+    assert_eq!(info["input"], "teapot.vox", "{info}");
+    assert_eq!(info["input_sha256"], hex.as_str(), "{info}");
+    let bytes = String::from_utf8_lossy(&files[0]);
+    let root_name = root.path().file_name().unwrap().to_string_lossy();
+    assert!(!bytes.contains(&*root_name), "the file names its build directory");
+}
+
+/// A binary copied away from the tree it was built in behaves the same: no default reads a
+/// path of the build machine. `bench shafts` without scenes needs `$VASTWORLD_DATA` and says
+/// so, or names the file it did not find there; a build gives the same bytes as the
+/// original binary's.
+#[test]
+fn a_copied_binary_uses_no_build_machine_paths() {
+    let dir = tempfile::tempdir().unwrap();
+    let exe = dir.path().join("vastworld");
+    std::fs::copy(env!("CARGO_BIN_EXE_vastworld"), &exe).unwrap();
+    let copied = |args: &[&str], data: Option<&Path>| {
+        let mut c = Command::new(&exe);
+        c.current_dir(dir.path()).args(args).env_remove("VASTWORLD_DATA");
+        if let Some(d) = data {
+            c.env("VASTWORLD_DATA", d);
+        }
+        c.output().unwrap()
+    };
+    let repo = env!("CARGO_MANIFEST_DIR");
+    let o = copied(&["bench", "shafts"], None);
+    assert!(!o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("VASTWORLD_DATA is not set"), "{}", text(&o));
+    assert!(!text(&o).contains(repo), "{}", text(&o));
+    let empty = dir.path().join("empty");
+    std::fs::create_dir(&empty).unwrap();
+    let o = copied(&["bench", "shafts"], Some(&empty));
+    assert!(!o.status.success(), "{}", text(&o));
+    let want = empty.join("mesh/Sponza_LowPoly.gltf");
+    assert!(text(&o).contains(want.to_str().unwrap()), "{}", text(&o));
+    let o = copied(&["build", "@courtyard", "--levels", "6", "-o", "c.vwdag"], None);
+    assert!(o.status.success(), "{}", text(&o));
+    let here = dir.path().join("here.vwdag");
+    let o = run(&["build", "@courtyard", "--levels", "6", "-o", here.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(std::fs::read(dir.path().join("c.vwdag")).unwrap() == std::fs::read(&here).unwrap());
+}
+
+/// A closed stdout (`vastworld … | head`) is a quiet exit, not a panic; a build into a
+/// directory that does not exist names it before any work.
+#[test]
+fn closed_stdout_is_quiet_and_missing_output_directories_are_named() {
+    use std::os::unix::process::ExitStatusExt;
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let o = Command::new(env!("CARGO_BIN_EXE_vastworld"))
+        .args(["build", "@courtyard", "--levels", "5", "-o"])
+        .arg(tempfile::tempdir().unwrap().path().join("c.vwdag"))
+        .stdout(writer)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!err.contains("panicked") && !err.contains("Broken pipe"), "{err}");
+    assert_eq!(o.status.signal(), Some(libc::SIGPIPE), "{:?}: {err}", o.status);
+
+    let o = run(&["build", "@courtyard", "--levels", "5", "-o", "/nonexistent/x.vwdag"]);
+    assert!(!o.status.success());
+    assert!(
+        text(&o).contains("output directory /nonexistent does not exist"),
+        "{}",
+        text(&o)
+    );
 }

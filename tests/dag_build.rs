@@ -1,6 +1,8 @@
 //! DAG build properties on random sparse grids and random triangle soups, the streaming
 //! build against the single-cube build, and the .vwdag loader on hostile files.
 
+mod common;
+
 use std::collections::{BTreeMap, HashMap};
 
 use glam::{Vec2, Vec3, Vec4};
@@ -244,58 +246,19 @@ fn corrupted_sections_are_errors() {
     assert!(from_bytes(&b).unwrap_err().contains("version"));
 }
 
-/// Rewrites one section of a valid file (fixing its checksum) to test the semantic checks.
-fn patch_section(bytes: &[u8], kind: u32, mut f: impl FnMut(&mut Vec<u8>)) -> Vec<u8> {
-    let count = u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize;
-    let mut sections = Vec::new();
-    for i in 0..count {
-        let e = 32 + 32 * i;
-        let k = u32::from_le_bytes(bytes[e..e + 4].try_into().unwrap());
-        let off = u64::from_le_bytes(bytes[e + 8..e + 16].try_into().unwrap()) as usize;
-        let len = u64::from_le_bytes(bytes[e + 16..e + 24].try_into().unwrap()) as usize;
-        let mut s = bytes[off..off + len].to_vec();
-        if k == kind {
-            f(&mut s);
-        }
-        sections.push((k, s));
-    }
-    let mut table = Vec::new();
-    let mut offset = 32 + 32 * count;
-    for (k, s) in &sections {
-        table.extend_from_slice(&k.to_le_bytes());
-        table.extend_from_slice(&0u32.to_le_bytes());
-        table.extend_from_slice(&(offset as u64).to_le_bytes());
-        table.extend_from_slice(&(s.len() as u64).to_le_bytes());
-        table.extend_from_slice(&crc32fast::hash(s).to_le_bytes());
-        table.extend_from_slice(&0u32.to_le_bytes());
-        offset += s.len().next_multiple_of(8);
-    }
-    let mut out = bytes[..32].to_vec();
-    out[16..24].copy_from_slice(&(offset as u64).to_le_bytes());
-    out[24..28].copy_from_slice(&crc32fast::hash(&table).to_le_bytes());
-    out.extend_from_slice(&table);
-    for (_, s) in sections {
-        out.extend_from_slice(&s);
-        while out.len() % 8 != 0 {
-            out.push(0);
-        }
-    }
-    out
-}
-
 #[test]
 fn hostile_contents_with_valid_checksums_are_errors() {
     let dag = sample_dag();
     let bytes = to_bytes(&dag);
     assert!(
-        from_bytes(&patch_section(&bytes, 1, |_| {})).is_ok(),
+        from_bytes(&common::patch_section(&bytes, 1, |_| {})).is_ok(),
         "patching itself is sound"
     );
     // Levels out of range.
-    let e = from_bytes(&patch_section(&bytes, 1, |s| s[0] = 18)).unwrap_err();
+    let e = from_bytes(&common::patch_section(&bytes, 1, |s| s[0] = 18)).unwrap_err();
     assert!(e.contains("levels"), "{e}");
     // Absurd node count at level 1 (declared, not present).
-    let e = from_bytes(&patch_section(&bytes, 3, |s| {
+    let e = from_bytes(&common::patch_section(&bytes, 3, |s| {
         let at = 8 + 8 + 8 + 8; // level 0: n, c, masks (1 → 8), first (4 → 8)
         let c0 = u64::from_le_bytes(s[8..16].try_into().unwrap()) as usize;
         let l1 = at + (4 * c0).next_multiple_of(8) + 8 * c0;
@@ -304,13 +267,13 @@ fn hostile_contents_with_valid_checksums_are_errors() {
     .unwrap_err();
     assert!(e.contains("NODES"), "{e}");
     // A child pointer out of range.
-    let e = from_bytes(&patch_section(&bytes, 3, |s| {
+    let e = from_bytes(&common::patch_section(&bytes, 3, |s| {
         s[32..36].copy_from_slice(&1_000_000u32.to_le_bytes());
     }))
     .unwrap_err();
     assert!(e.contains("points to node"), "{e}");
     // An offset that does not match the subtree sizes.
-    let e = from_bytes(&patch_section(&bytes, 3, |s| {
+    let e = from_bytes(&common::patch_section(&bytes, 3, |s| {
         let c0 = u64::from_le_bytes(s[8..16].try_into().unwrap()) as usize;
         let off = 32 + (4 * c0).next_multiple_of(8);
         s[off] ^= 1;
@@ -318,17 +281,17 @@ fn hostile_contents_with_valid_checksums_are_errors() {
     .unwrap_err();
     assert!(e.contains("offset"), "{e}");
     // An empty childmask.
-    let e = from_bytes(&patch_section(&bytes, 3, |s| s[16] = 0)).unwrap_err();
+    let e = from_bytes(&common::patch_section(&bytes, 3, |s| s[16] = 0)).unwrap_err();
     assert!(e.contains("childmask") || e.contains("children"), "{e}");
     // Attribute array of the wrong length.
-    let e = from_bytes(&patch_section(&bytes, 4, |s| s.truncate(s.len() - 4))).unwrap_err();
+    let e = from_bytes(&common::patch_section(&bytes, 4, |s| s.truncate(s.len() - 4))).unwrap_err();
     assert!(e.contains("COLORS"), "{e}");
     // Per-level SVO counts that the DAG does not have (the leaf count, which META repeats,
     // left alone).
-    let e = from_bytes(&patch_section(&bytes, 2, |s| s[8] ^= 1)).unwrap_err();
+    let e = from_bytes(&common::patch_section(&bytes, 2, |s| s[8] ^= 1)).unwrap_err();
     assert!(e.contains("SVO_COUNTS") && e.contains("the DAG has"), "{e}");
     // A missing section.
-    let e = from_bytes(&patch_section(&bytes, 5, |s| s.clear())).unwrap_err();
+    let e = from_bytes(&common::patch_section(&bytes, 5, |s| s.clear())).unwrap_err();
     assert!(e.contains("NORMALS"), "{e}");
 }
 
@@ -426,22 +389,31 @@ fn streaming_equals_in_memory_for_a_mesh_at_level_10() {
     assert!(r.ok(), "{r:?}");
 }
 
-/// Every .vox scene of ../shared/data: the DAG holds exactly the file's distinct XYZI
-/// voxels (the importer checks those against the file), each with its palette color.
+/// Every generated .vox scene: the DAG holds exactly the file's distinct XYZI voxels (the
+/// importer checks those against the file), each with its palette color.
 #[test]
-fn vox_data_builds_hold_every_voxel_with_its_palette_color() {
-    let base = std::env::var("VASTWORLD_DATA")
-        .map(std::path::PathBuf::from)
-        .unwrap_or_else(|_| std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"));
-    let dir = base.join("vox");
+fn vox_fixture_builds_hold_every_voxel_with_its_palette_color() {
+    let dir = common::vox_fixtures::dir();
+    vox_builds_hold_every_voxel(common::vox_fixtures::NAMES.iter().map(|n| dir.join(n)).collect());
+}
+
+/// The same on the 8 real .vox scenes of the benchmarks' data set (`$VASTWORLD_DATA/vox`).
+#[test]
+#[ignore = "reads the benchmarks' data set: VASTWORLD_DATA=… cargo test --test dag_build -- --ignored"]
+fn vox_data_set_builds_hold_every_voxel_with_its_palette_color() {
+    let dir = common::bench_data("vox");
     let mut files: Vec<_> = std::fs::read_dir(&dir)
-        .unwrap_or_else(|e| panic!("test data {} is missing ({e}): set VASTWORLD_DATA", dir.display()))
+        .unwrap()
         .flatten()
         .map(|e| e.path())
         .filter(|p| p.extension().is_some_and(|x| x == "vox"))
         .collect();
     files.sort();
     assert_eq!(files.len(), 8, "expected the 8 .vox files of the data set");
+    vox_builds_hold_every_voxel(files);
+}
+
+fn vox_builds_hold_every_voxel(files: Vec<std::path::PathBuf>) {
     for f in files {
         let scene = vastworld::scene::load(&f).unwrap();
         let vastworld::scene::SceneData::Voxels(v) = scene.data else {
@@ -504,7 +476,7 @@ fn encoded_files_round_trip_and_reject_corruption() {
         let mut n = 0;
         for word in 0.. {
             let mut in_range = true;
-            let patched = patch_section(&bytes, kind, |s| {
+            let patched = common::patch_section(&bytes, kind, |s| {
                 if word * 4 + 4 > s.len() {
                     in_range = false;
                 } else {
@@ -525,18 +497,18 @@ fn encoded_files_round_trip_and_reject_corruption() {
         }
     }
     // Specific hostile cases name what is wrong.
-    let e = from_bytes(&patch_section(&bytes, 7, |s| s.truncate(6))).unwrap_err();
+    let e = from_bytes(&common::patch_section(&bytes, 7, |s| s.truncate(6))).unwrap_err();
     assert!(e.contains("GEOMETRY"), "{e}");
     // Byte-packed levels under a flag word that claims another encoding: the ray caster
     // takes its strides from the flags, so the loader refuses records that disagree.
     for flags in [0u32, 1, 16, EncodeOptions::all().bits() & !8] {
-        let e = from_bytes(&patch_section(&bytes, 7, |s| {
+        let e = from_bytes(&common::patch_section(&bytes, 7, |s| {
             s[16..20].copy_from_slice(&flags.to_le_bytes())
         }))
         .unwrap_err();
         assert!(e.contains("encoding options"), "flags {flags}: {e}");
     }
-    let e = from_bytes(&patch_section(&bytes, 8, |s| s.truncate(s.len() - 4))).unwrap_err();
+    let e = from_bytes(&common::patch_section(&bytes, 8, |s| s.truncate(s.len() - 4))).unwrap_err();
     assert!(e.contains("COLORS_PALETTE"), "{e}");
 }
 

@@ -1,7 +1,9 @@
-//! The geometry encodings of seed §2.4.4 on random sparse grids and on monu1.vox: every
+//! The geometry encodings of seed §2.4.4 on random sparse grids and on monument.vox: every
 //! option combination decodes to the in-memory DAG, generic queries and rays agree with the
 //! DAG's own, sizes shrink with every option added, and the size tables (printed with
 //! `--nocapture`).
+
+mod common;
 
 use std::collections::{BTreeMap, HashMap};
 
@@ -44,14 +46,11 @@ fn build_scene(scene: &VoxelScene) -> Dag {
     build(&source, GridTransform::identity(levels), &opts).expect("build")
 }
 
-fn monu1() -> Dag {
-    let base = std::env::var("VASTWORLD_DATA")
-        .map(std::path::PathBuf::from)
-        .unwrap_or_else(|_| std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"));
-    let f = base.join("vox/monu1.vox");
-    let scene = vastworld::scene::load(&f).unwrap_or_else(|e| panic!("{}: {e}: set VASTWORLD_DATA", f.display()));
+fn monument() -> Dag {
+    let f = common::data("vox/monument.vox");
+    let scene = vastworld::scene::load(&f).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
     let vastworld::scene::SceneData::Voxels(v) = scene.data else {
-        panic!("monu1.vox is not voxels")
+        panic!("monument.vox is not voxels")
     };
     build_scene(&v)
 }
@@ -267,19 +266,22 @@ fn mb(b: u64) -> f64 {
 }
 
 #[test]
-fn monu1_encodings_and_tables() {
-    let dag = monu1();
+fn monument_encodings_and_tables() {
+    let dag = monument();
     let sizes = check_decoding(&dag, 53);
     let rows = table_2_3(&dag).unwrap();
     let plain = rows[0].1;
     println!(
-        "monu1: L = {}, {} DAG nodes, Λ = {}, {} voxels",
+        "monument: L = {}, {} DAG nodes, Λ = {}, {} voxels",
         dag.levels,
         dag.dag_node_count(),
         dag.svo_node_count(),
         dag.voxel_count()
     );
-    println!("Table 2.3 (monu1)\n{:<22}{:>12}{:>10}{:>8}", "", "bytes", "MiB", "rate");
+    println!(
+        "Table 2.3 (monument)\n{:<22}{:>12}{:>10}{:>8}",
+        "", "bytes", "MiB", "rate"
+    );
     for (name, b) in &rows {
         println!(
             "{name:<22}{b:>12}{:>10.3}{:>7.1}%",
@@ -332,7 +334,7 @@ fn monu1_encodings_and_tables() {
 
     let t = table_2_1_sizes(&dag, 24).unwrap();
     println!(
-        "Table 2.1 (monu1, 24-bit colors): DAG nodes {}, DAG {} B, with offsets {} B, Λ {}, λ {}, A {} B, Ae+M {} B, PC {:?}",
+        "Table 2.1 (monument, 24-bit colors): DAG nodes {}, DAG {} B, with offsets {} B, Λ {}, λ {}, A {} B, Ae+M {} B, PC {:?}",
         t.dag_nodes,
         t.dag_bytes,
         t.with_offsets_bytes,
@@ -444,32 +446,38 @@ fn synthetic_forest_uses_every_entropy_type() {
     assert!((r[F_TABLE_LEN] as usize) < used.len(), "no absolute pointers");
 }
 
-/// Table 2.3 for every .vox scene of the data set and for monu1 scaled one level deeper:
+/// Table 2.3 for every generated .vox scene and for the monument scaled one level deeper:
 /// sizes never grow when an option is added. `--nocapture` prints the numbers.
 #[test]
 fn vox_tables() {
-    let dir = std::env::var("VASTWORLD_DATA")
-        .map(std::path::PathBuf::from)
-        .unwrap_or_else(|_| std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"))
-        .join("vox");
-    let mut files: Vec<_> = std::fs::read_dir(&dir).unwrap().flatten().map(|e| e.path()).collect();
-    files.sort();
-    let mut runs: Vec<(std::path::PathBuf, Option<u32>)> = files.into_iter().map(|f| (f, None)).collect();
-    runs.push((dir.join("monu1.vox"), Some(8)));
+    let dir = common::vox_fixtures::dir();
+    let mut runs: Vec<(std::path::PathBuf, Option<u32>)> = common::vox_fixtures::NAMES
+        .iter()
+        .map(|n| (dir.join(n), None))
+        .collect();
+    runs.push((dir.join("monument.vox"), Some(8)));
     vox_table_rows(runs);
 }
 
-/// The same at benchmark size: monu1 with every voxel scaled to 4³ and 8³ leaves (L = 9, 10;
-/// 10M and 80M voxels, deeper trees as in the seed's 64K³ scenes). Ignored because it takes
+/// The same on every real .vox scene of the benchmarks' data set (`$VASTWORLD_DATA/vox`).
+#[test]
+#[ignore = "reads the benchmarks' data set: VASTWORLD_DATA=… cargo test --test encode -- --ignored"]
+fn vox_tables_of_the_data_set() {
+    let dir = common::bench_data("vox");
+    let mut files: Vec<_> = std::fs::read_dir(&dir).unwrap().flatten().map(|e| e.path()).collect();
+    files.retain(|p| p.extension().is_some_and(|x| x == "vox"));
+    files.sort();
+    vox_table_rows(files.into_iter().map(|f| (f, None)).collect());
+}
+
+/// The same at benchmark size: the monument with every voxel scaled to 4³ and 8³ leaves
+/// (L = 9, 10; deeper trees as in the seed's 64K³ scenes). Ignored because it takes
 /// minutes in the test profile; run `cargo test --release --test encode -- --ignored --nocapture`.
 #[test]
-#[ignore = "benchmark-size (80M voxels); run with --release -- --ignored"]
+#[ignore = "benchmark-size; run with --release -- --ignored"]
 fn vox_tables_deep() {
-    let dir = std::env::var("VASTWORLD_DATA")
-        .map(std::path::PathBuf::from)
-        .unwrap_or_else(|_| std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"))
-        .join("vox");
-    vox_table_rows([9, 10].map(|l| (dir.join("monu1.vox"), Some(l))).to_vec());
+    let dir = common::vox_fixtures::dir();
+    vox_table_rows([9, 10].map(|l| (dir.join("monument.vox"), Some(l))).to_vec());
 }
 
 fn vox_table_rows(runs: Vec<(std::path::PathBuf, Option<u32>)>) {

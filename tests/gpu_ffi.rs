@@ -19,16 +19,16 @@ use vastworld::gpu::testing::{allow_no_gpu, gpu_test};
 use vastworld::passes::dag_raycast::{AttrLayout, DagRaycastPass, GpuDag, TraceOptions};
 use vastworld::voxel::{GridTransform, VoxSource};
 
-/// monu1.vox built and saved compressed (all geometry options, palettes).
+/// monument.vox built and saved compressed (all geometry options, palettes).
 fn scene_file(dir: &Path) -> (PathBuf, vastworld::dag::Dag) {
-    let p = common::data("vox/monu1.vox");
+    let p = common::data("vox/monument.vox");
     let vastworld::scene::SceneData::Voxels(v) = vastworld::scene::load(&p).unwrap().data else {
         panic!("not voxels")
     };
     let src = VoxSource::new(&v, None).unwrap();
     let l = vastworld::voxel::LeafSource::levels(&src);
     let dag = vastworld::dag::build::build(&src, GridTransform::identity(l), &Default::default()).unwrap();
-    let path = dir.join("monu1.vwdag");
+    let path = dir.join("monument.vwdag");
     let enc = FileEncoding {
         geometry: Some(EncodeOptions::all()),
         palette: true,
@@ -81,7 +81,7 @@ fn load(ctx: *const VwContext, path: &Path) -> *mut VwScene {
     scene
 }
 
-/// Grid space, as the Rust tests of the ray caster look at monu1.
+/// Grid space, as the Rust tests of the ray caster look at monument.
 fn camera(w: u32, h: u32) -> VwCamera {
     VwCamera {
         struct_size: size_of::<VwCamera>() as u32,

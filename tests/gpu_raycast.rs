@@ -16,8 +16,8 @@ use vastworld::passes::dag_raycast::cpu::{agreement, reference};
 use vastworld::passes::dag_raycast::{AttrLayout, DagRaycastPass, GpuDag, TraceOptions};
 use vastworld::voxel::{GridTransform, VoxSource};
 
-fn monu1() -> vastworld::dag::Dag {
-    let p = common::data("vox/monu1.vox");
+fn monument() -> vastworld::dag::Dag {
+    let p = common::data("vox/monument.vox");
     let scene = vastworld::scene::load(&p).unwrap_or_else(|e| panic!("test data {}: {e}", p.display()));
     let vastworld::scene::SceneData::Voxels(v) = scene.data else {
         panic!("not voxels")
@@ -41,7 +41,7 @@ fn colors_within_2(a: &[u32], b: &[u32]) -> usize {
 
 #[test]
 fn gpu_raycast_matches_cpu_for_every_encoding() {
-    let dag = monu1();
+    let dag = monument();
     gpu_test("gpu_raycast_matches_cpu_for_every_encoding", |ctx| {
         let pass = DagRaycastPass::new(ctx)?;
         let cam = Camera::look_at(
@@ -169,7 +169,7 @@ fn gpu_effects_match_cpu() {
 /// attribute indices).
 #[test]
 fn gpu_cdag_matches_cpu() {
-    let dag = monu1();
+    let dag = monument();
     gpu_test("gpu_cdag_matches_cpu", |ctx| {
         let pass = DagRaycastPass::new(ctx)?;
         let cam = Camera::look_at(
@@ -212,7 +212,7 @@ fn gpu_cdag_matches_cpu() {
 /// The plain SVO layout: the identical hits, attribute indices included.
 #[test]
 fn gpu_svo_matches_cpu() {
-    let dag = monu1();
+    let dag = monument();
     gpu_test("gpu_svo_matches_cpu", |ctx| {
         let pass = DagRaycastPass::new(ctx)?;
         let cam = Camera::look_at(
@@ -242,7 +242,7 @@ fn gpu_svo_matches_cpu() {
 #[test]
 fn loaded_compressed_sections_upload_as_they_are() {
     use vastworld::dag::format::{FileEncoding, from_bytes_compressed, to_bytes_with};
-    let dag = monu1();
+    let dag = monument();
     let enc = FileEncoding {
         geometry: Some(EncodeOptions::all()),
         palette: true,
@@ -352,6 +352,208 @@ fn color_bleeding_split_over_dispatches_is_the_same() {
             "4096 samples: {close} of {} colors within 2/255",
             img.color.len()
         );
+        Ok(())
+    });
+}
+
+/// The teapot fixture (L = 7), small enough to render all 32 encodings and hundreds of
+/// mutants at a few hundred pixels each.
+fn teapot() -> vastworld::dag::Dag {
+    let p = common::data("vox/teapot.vox");
+    let vastworld::scene::SceneData::Voxels(v) = vastworld::scene::load(&p).unwrap().data else {
+        panic!("not voxels")
+    };
+    let src = VoxSource::new(&v, None).unwrap();
+    let l = vastworld::voxel::LeafSource::levels(&src);
+    vastworld::dag::build::build(&src, GridTransform::identity(l), &Default::default()).unwrap()
+}
+
+fn teapot_camera(w: u32, h: u32) -> Camera {
+    Camera::look_at(
+        Vec3::new(140.0, 90.0, 120.0),
+        Vec3::new(63.0, 30.0, 40.0),
+        Vec3::Y,
+        45.0,
+        w,
+        h,
+    )
+    .unwrap()
+}
+
+/// Every one of the 32 geometry encodings (not only Table 2.3's rows) on the GPU, palette
+/// attributes, each against the CPU with the metric above.
+#[test]
+fn gpu_raycast_matches_cpu_for_all_32_encodings() {
+    let dag = teapot();
+    gpu_test("gpu_raycast_matches_cpu_for_all_32_encodings", |ctx| {
+        let pass = DagRaycastPass::new(ctx)?;
+        let cam = teapot_camera(48, 40);
+        let opts = TraceOptions::default();
+        let cpu = reference(&dag, &cam, &opts);
+        assert!(
+            cpu.hits.iter().filter(|h| h.is_some()).count() > 200,
+            "the teapot fills the view"
+        );
+        for bits in 0..32 {
+            let g = GpuDag::upload(ctx, &dag, EncodeOptions::from_bits(bits), AttrLayout::Palette)?;
+            let (same, worst) = agreement(&pass.render(ctx, &g, &cam, &opts)?, &cpu);
+            assert!(
+                same >= 0.999 && worst <= 2,
+                "encoding {bits}: {same} identical, Δcolor {worst}"
+            );
+        }
+        Ok(())
+    });
+}
+
+/// The GEOMETRY section of a file: header length, data length, header, data words.
+fn geometry_section(header: &[u32], words: &[u32]) -> Vec<u8> {
+    let mut s = Vec::with_capacity(8 + 4 * (header.len() + words.len()));
+    s.extend((header.len() as u32).to_le_bytes());
+    s.extend((words.len() as u32).to_le_bytes());
+    s.extend(header.iter().chain(words).flat_map(|w| w.to_le_bytes()));
+    s
+}
+
+/// The repro of the outside check: a plain encoding (option bits 0) whose root level stores
+/// its offsets in 8 bytes, everything else (later levels' bases) moved to match.
+fn root_with_8_byte_offsets(dag: &vastworld::dag::Dag) -> (Vec<u32>, Vec<u32>) {
+    use vastworld::dag::encode::*;
+    let e = encode(dag, EncodeOptions::plain()).unwrap();
+    let (mut header, words) = (e.header.clone(), e.words.clone());
+    let rec = |h: &[u32], d: usize| h[HEADER_WORDS + LEVEL_WORDS * d..][..LEVEL_WORDS].to_vec();
+    let r0 = rec(&header, 0);
+    assert_eq!((r0[F_MASK_BYTES], r0[F_OFFSET_BYTES], r0[F_POINTER_MODE]), (4, 4, 4));
+    // Root: mask word, n offset words, n pointer words → mask, n offsets as (lo, 0), pointers.
+    let old = &words[r0[F_DATA_BASE] as usize..][..r0[F_DATA_BYTES] as usize / 4];
+    let n = old[0].count_ones() as usize;
+    assert_eq!(old.len(), 1 + 2 * n, "one root node");
+    let mut root = vec![old[0]];
+    for i in 0..n {
+        root.extend([old[1 + i], 0]);
+    }
+    root.extend(&old[1 + n..]);
+    let grow = (root.len() - old.len()) as u32;
+    let mut out = words[..r0[F_DATA_BASE] as usize].to_vec();
+    out.extend(&root);
+    out.extend(&words[(r0[F_DATA_BASE] + r0[F_DATA_BYTES] / 4) as usize..]);
+    for d in 0..dag.levels as usize {
+        let at = HEADER_WORDS + LEVEL_WORDS * d;
+        if d == 0 {
+            header[at + F_OFFSET_BYTES] = 8;
+            header[at + F_DATA_BYTES] += 4 * grow;
+            header[at + F_TABLE_BASE] += grow;
+        } else {
+            header[at + F_DATA_BASE] += grow;
+            header[at + F_TABLE_BASE] += grow;
+        }
+    }
+    header[3] = out.len() as u32;
+    (header, out)
+}
+
+/// Files the loader accepts never mislead the GPU: a few hundred CRC-valid structural
+/// mutants of small files (the outside check's 8-byte-offset repro, then random changes to
+/// GEOMETRY header fields and data bytes under every encoding) are each rejected by the
+/// loader, or ray cast on the GPU as the CPU casts the DAG the loader decoded.
+#[test]
+fn gpu_raycast_of_structural_mutants_is_rejected_or_identical() {
+    use vastworld::dag::encode::{EncodeOptions, HEADER_WORDS, LEVEL_WORDS, encode};
+    use vastworld::dag::format::{FileEncoding, from_bytes_compressed, to_bytes_with};
+    const GEOMETRY: u32 = 7;
+    let dag = teapot();
+    let mut files: Vec<(String, Vec<u8>)> = Vec::new();
+    let plain = to_bytes_with(
+        &dag,
+        FileEncoding {
+            geometry: Some(EncodeOptions::plain()),
+            palette: false,
+        },
+    )
+    .unwrap();
+    let (h, w) = root_with_8_byte_offsets(&dag);
+    files.push((
+        "root offsets 8 B, option bits 0".into(),
+        common::patch_section(&plain, GEOMETRY, |s| *s = geometry_section(&h, &w)),
+    ));
+    let mut rng = 0x9e37_79b9_7f4a_7c15u64;
+    let mut next = move |n: u64| {
+        rng ^= rng << 13;
+        rng ^= rng >> 7;
+        rng ^= rng << 17;
+        rng % n
+    };
+    for bits in 0..32u32 {
+        let opts = EncodeOptions::from_bits(bits);
+        let enc = FileEncoding {
+            geometry: Some(opts),
+            palette: bits % 2 == 0,
+        };
+        let base = to_bytes_with(&dag, enc).unwrap();
+        let e = encode(&dag, opts).unwrap();
+        for k in 0..10 {
+            let (mut header, mut words) = (e.header.clone(), e.words.clone());
+            let what = if k < 5 {
+                // A level record's field: a small value, a neighbor of the true one, or 0.
+                let d = next(dag.levels as u64) as usize;
+                let f = next(LEVEL_WORDS as u64) as usize;
+                let at = HEADER_WORDS + LEVEL_WORDS * d + f;
+                let old = header[at];
+                header[at] = match next(3) {
+                    0 => next(9) as u32,
+                    1 => old.wrapping_add(1 + next(4) as u32),
+                    _ => old.wrapping_sub(1 + next(4) as u32),
+                };
+                format!("bits {bits}: level {d} field {f} {old} → {}", header[at])
+            } else {
+                // A data byte.
+                let i = next(words.len() as u64) as usize;
+                let b = next(4) * 8;
+                words[i] ^= ((1 + next(255)) as u32) << b;
+                format!("bits {bits}: word {i} byte {}", b / 8)
+            };
+            files.push((
+                what,
+                common::patch_section(&base, GEOMETRY, |s| *s = geometry_section(&header, &words)),
+            ));
+        }
+    }
+    gpu_test("gpu_raycast_of_structural_mutants_is_rejected_or_identical", |ctx| {
+        let pass = DagRaycastPass::new(ctx)?;
+        let cam = teapot_camera(32, 24);
+        let opts = TraceOptions::default();
+        let (mut rejected, mut rendered) = (0, 0);
+        for (what, bytes) in &files {
+            let Ok((loaded, enc, compressed)) = from_bytes_compressed(bytes) else {
+                rejected += 1;
+                continue;
+            };
+            let layout = if enc.palette {
+                AttrLayout::Palette
+            } else {
+                AttrLayout::Plain
+            };
+            let g = match GpuDag::upload_with(ctx, &loaded, enc.geometry.unwrap(), layout, &compressed) {
+                Ok(g) => g,
+                Err(vastworld::gpu::GpuError::Invalid(_)) => {
+                    rejected += 1;
+                    continue;
+                }
+                Err(e) => return Err(e.into()),
+            };
+            let cpu = reference(&loaded, &cam, &opts);
+            let (same, worst) = agreement(&pass.render(ctx, &g, &cam, &opts)?, &cpu);
+            assert!(
+                same >= 0.99 && worst <= 2,
+                "{what}: GPU and CPU agree on {same} of the pixels, Δcolor {worst}"
+            );
+            rendered += 1;
+        }
+        println!(
+            "{} mutants: {rejected} rejected, {rendered} rendered as on the CPU",
+            files.len()
+        );
+        assert!(rendered > 0 && rejected > 0, "the mutants must exercise both outcomes");
         Ok(())
     });
 }

@@ -281,10 +281,10 @@ fn ten_million_coherent_entries() {
 }
 
 #[test]
-fn monu1_colors_round_trip() {
-    let scene = vastworld::scene::load(&data("vox/monu1.vox")).expect("load monu1.vox");
+fn monument_colors_round_trip() {
+    let scene = vastworld::scene::load(&data("vox/monument.vox")).expect("load monument.vox");
     let vastworld::scene::SceneData::Voxels(voxels) = &scene.data else {
-        panic!("monu1.vox is not a voxel scene");
+        panic!("monument.vox is not a voxel scene");
     };
     let source = vastworld::voxel::VoxSource::new(voxels, None).unwrap();
     let levels = vastworld::voxel::LeafSource::levels(&source);
@@ -306,7 +306,7 @@ fn monu1_colors_round_trip() {
     let s = a.stats();
     let plain = index_bits(s.lambda) as f64;
     println!(
-        "monu1 colors (L = {levels}): Λ = {}, λ = {}, {} blocks ({} phase 1), {} palettes; \
+        "monument colors (L = {levels}): Λ = {}, λ = {}, {} blocks ({} phase 1), {} palettes; \
          {:.3} bits/entry (indices {:.3}, palettes {:.3}, directory {:.3}, materials {:.3}); \
          A24 = 24, Ae+M = {:.3}; rate vs 24-bit A {:.1} %",
         s.entries,

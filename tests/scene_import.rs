@@ -1,23 +1,14 @@
-//! Scene importers on the real data in ../shared/data (or $VASTWORLD_DATA) and on small
-//! generated files, valid and hostile.
+//! Scene importers on the repository's fixtures (tests/data and the generated .vox scenes),
+//! on the benchmarks' data set (`#[ignore]`d, `$VASTWORLD_DATA`) and on small generated
+//! files, valid and hostile.
+
+mod common;
 
 use std::collections::{HashMap, HashSet};
 use std::path::{Path, PathBuf};
 
 use glam::{Vec2, Vec3, Vec4};
 use vastworld::scene::{self, AlphaMode, Scene, SceneData, SceneError, TriangleScene, VoxelScene};
-
-fn data_dir() -> PathBuf {
-    let dir = std::env::var_os("VASTWORLD_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"));
-    assert!(
-        dir.join("vox").is_dir() && dir.join("mesh").is_dir(),
-        "test data not found at {} (set VASTWORLD_DATA to the shared data directory)",
-        dir.display()
-    );
-    dir
-}
 
 fn triangles(s: &Scene) -> &TriangleScene {
     match &s.data {
@@ -85,8 +76,16 @@ fn raw_vox(bytes: &[u8]) -> RawVox {
 }
 
 #[test]
-fn vox_data_files() {
-    let dir = data_dir().join("vox");
+fn vox_fixture_files() {
+    let dir = common::vox_fixtures::dir();
+    check_vox_files(common::vox_fixtures::NAMES.iter().map(|n| dir.join(n)).collect());
+}
+
+/// The 8 real .vox scenes of the benchmarks' data set.
+#[test]
+#[ignore = "reads the benchmarks' data set: VASTWORLD_DATA=… cargo test --test scene_import -- --ignored"]
+fn vox_data_set_files() {
+    let dir = common::bench_data("vox");
     let mut names: Vec<_> = std::fs::read_dir(&dir)
         .unwrap()
         .map(|e| e.unwrap().path())
@@ -94,6 +93,10 @@ fn vox_data_files() {
         .collect();
     names.sort();
     assert_eq!(names.len(), 8, "expected the 8 .vox files in {}", dir.display());
+    check_vox_files(names);
+}
+
+fn check_vox_files(names: Vec<PathBuf>) {
     for path in names {
         let s = scene::load(&path).unwrap_or_else(|e| panic!("{e}"));
         let v = voxels(&s);
@@ -139,7 +142,7 @@ fn vox_data_files() {
 
 #[test]
 fn tree_gltf_leaf_cutoff() {
-    let s = scene::load(&data_dir().join("mesh/tree/scene.gltf")).unwrap();
+    let s = scene::load(&common::data("mesh/tree/scene.gltf")).unwrap();
     let t = triangles(&s);
     assert_eq!(t.triangles.len(), 778);
     let leaf = t
@@ -166,9 +169,11 @@ fn tree_gltf_leaf_cutoff() {
     assert!(t.normals.iter().all(|n| (n.length() - 1.0).abs() < 1e-4));
 }
 
+/// The jungle (13 MB of textures) stays in the benchmarks' data set.
 #[test]
+#[ignore = "reads the benchmarks' data set: VASTWORLD_DATA=… cargo test --test scene_import -- --ignored"]
 fn jungle_gltf_textures() {
-    let s = scene::load(&data_dir().join("mesh/jungle/scene.gltf")).unwrap();
+    let s = scene::load(&common::bench_data("mesh/jungle/scene.gltf")).unwrap();
     let t = triangles(&s);
     println!(
         "jungle: {} triangles, {} textures, warnings {:?}",
@@ -189,7 +194,7 @@ fn jungle_gltf_textures() {
 
 #[test]
 fn sponza_gltf_computed_normals() {
-    let s = scene::load(&data_dir().join("mesh/Sponza_LowPoly.gltf")).unwrap();
+    let s = scene::load(&common::data("mesh/Sponza_LowPoly.gltf")).unwrap();
     let t = triangles(&s);
     println!(
         "sponza: {} triangles, {} vertices",
@@ -468,4 +473,82 @@ fn obj_generated_and_malformed() {
         scene::load(&write(d, "empty.obj", "")),
         Err(SceneError::Empty { .. })
     ));
+}
+
+/// A triangle whose one buffer (36 bytes of positions) is the file `uri`.
+fn gltf_with_buffer_uri(uri: &str) -> String {
+    format!(
+        r#"{{"asset": {{"version": "2.0"}},
+            "buffers": [{{"byteLength": 36, "uri": "{uri}"}}],
+            "bufferViews": [{{"buffer": 0, "byteLength": 36}}],
+            "accessors": [{{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3"}}],
+            "meshes": [{{"primitives": [{{"attributes": {{"POSITION": 0}}}}]}}],
+            "nodes": [{{"mesh": 0}}], "scenes": [{{"nodes": [0]}}], "scene": 0}}"#
+    )
+}
+
+/// glTF buffer URIs read at most byteLength bytes of a regular file inside the asset's
+/// directory tree; devices, absolute paths and `..` are refused (external files only with
+/// `LoadOptions::allow_external_uris`), and so are OBJ material libraries outside the tree.
+#[test]
+fn referenced_files_stay_inside_the_asset_and_are_read_bounded() {
+    let dir = tempfile::tempdir().unwrap();
+    let (asset, outside) = (dir.path().join("asset"), dir.path().join("outside"));
+    std::fs::create_dir_all(asset.join("sub")).unwrap();
+    std::fs::create_dir_all(&outside).unwrap();
+    let tri: Vec<u8> = [0.0f32, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0]
+        .iter()
+        .flat_map(|f| f.to_le_bytes())
+        .collect();
+    // A buffer file far longer than byteLength: only 36 bytes are used.
+    let mut long = tri.clone();
+    long.resize(1 << 20, 7);
+    write(&asset.join("sub"), "tri.bin", &long);
+    write(&outside, "tri.bin", &tri);
+    let inside = write(&asset, "in.gltf", gltf_with_buffer_uri("sub/tri.bin"));
+    assert_eq!(triangles(&scene::load(&inside).unwrap()).positions.len(), 3);
+
+    let external = scene::LoadOptions {
+        allow_external_uris: true,
+    };
+    let up = write(&asset, "up.gltf", gltf_with_buffer_uri("../outside/tri.bin"));
+    let e = load_err(&up);
+    assert!(
+        e.contains("lies outside the asset's directory") && e.contains("--allow-external-uris"),
+        "{e}"
+    );
+    assert!(scene::load_with(&up, external).is_ok());
+    let abs = outside.join("tri.bin");
+    let abs = write(&asset, "abs.gltf", gltf_with_buffer_uri(abs.to_str().unwrap()));
+    assert!(load_err(&abs).contains("lies outside"), "{}", load_err(&abs));
+    // A symbolic link inside the tree that leaves it is outside too.
+    std::os::unix::fs::symlink(outside.join("tri.bin"), asset.join("link.bin")).unwrap();
+    let link = write(&asset, "link.gltf", gltf_with_buffer_uri("link.bin"));
+    assert!(load_err(&link).contains("lies outside"), "{}", load_err(&link));
+    assert!(scene::load_with(&link, external).is_ok());
+    // Devices and directories are not files, even when external files are allowed.
+    for (name, uri) in [("zero.gltf", "/dev/zero"), ("dir.gltf", "sub")] {
+        let p = write(&asset, name, gltf_with_buffer_uri(uri));
+        let e = scene::load_with(&p, external).unwrap_err().to_string();
+        assert!(e.contains("is not a regular file"), "{uri}: {e}");
+    }
+    // OBJ: a material library outside the tree is refused (a warning; default material).
+    write(&outside, "m.mtl", "newmtl red\nKd 1 0 0\n");
+    let obj = write(
+        &asset,
+        "m.obj",
+        "mtllib ../outside/m.mtl\nusemtl red\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
+    );
+    let s = scene::load(&obj).unwrap();
+    assert!(
+        s.warnings.iter().any(|w| w.contains("lies outside")),
+        "{:?}",
+        s.warnings
+    );
+    let s = scene::load_with(&obj, external).unwrap();
+    assert!(
+        !s.warnings.iter().any(|w| w.contains("lies outside")),
+        "{:?}",
+        s.warnings
+    );
 }

@@ -40,13 +40,13 @@ pub fn parse_vec3(s: &str) -> Result<Vec3, String> {
 pub struct LightArgs {
     /// Direction towards the sun (world = grid axes). How much of the scene it lights
     /// decides how close the VPLs are, hence how much MegaViews can share.
-    #[arg(long, value_parser = parse_vec3, default_value = "0.35,1,0.25")]
+    #[arg(long, allow_hyphen_values = true, value_parser = parse_vec3, default_value = "0.35,1,0.25")]
     pub light_dir: Vec3,
     /// A spot light at X,Y,Z (grid units; `gi`/`particles`: in --space) instead of the sun.
-    #[arg(long, value_parser = parse_vec3)]
+    #[arg(long, allow_hyphen_values = true, value_parser = parse_vec3)]
     pub spot: Option<Vec3>,
     /// The spot's axis.
-    #[arg(long, value_parser = parse_vec3, default_value = "0,-1,0")]
+    #[arg(long, allow_hyphen_values = true, value_parser = parse_vec3, default_value = "0,-1,0")]
     pub spot_dir: Vec3,
     /// The spot's cone half angle in degrees, (0, 180].
     #[arg(long, default_value_t = 60.0)]
@@ -103,9 +103,9 @@ pub struct ShotArgs {
     pub scene: PathBuf,
     #[arg(long, default_value_t = 9)]
     pub levels: u32,
-    #[arg(long, value_parser = parse_vec3)]
+    #[arg(long, allow_hyphen_values = true, value_parser = parse_vec3)]
     pub eye: Vec3,
-    #[arg(long, value_parser = parse_vec3)]
+    #[arg(long, allow_hyphen_values = true, value_parser = parse_vec3)]
     pub target: Vec3,
     /// Units of --eye / --target: world (the scene's own) or grid (voxels).
     #[arg(long, value_enum, default_value = "world")]

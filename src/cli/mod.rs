@@ -13,6 +13,18 @@ use anyhow::Context;
 /// One output of a command: where it goes, and how to write it to the path it is handed.
 pub type Output<'a> = (PathBuf, Box<dyn FnOnce(&Path) -> anyhow::Result<()> + 'a>);
 
+static SCENE_OPTIONS: std::sync::OnceLock<vastworld::scene::LoadOptions> = std::sync::OnceLock::new();
+
+/// The global `--allow-external-uris`, set once by `main`.
+pub fn set_scene_options(o: vastworld::scene::LoadOptions) {
+    let _ = SCENE_OPTIONS.set(o);
+}
+
+/// How every command loads a scene file: with the global policy for the files it names.
+pub fn load_scene(path: &Path) -> Result<vastworld::scene::Scene, vastworld::scene::SceneError> {
+    vastworld::scene::load_with(path, SCENE_OPTIONS.get().copied().unwrap_or_default())
+}
+
 /// Writes a command's outputs together: each goes to a temporary file beside its target
 /// first, and only once every one is written are they renamed over their targets. So a
 /// failed output (a missing directory, a full disk, a directory in the way) leaves every

@@ -114,7 +114,7 @@ pub struct ShaftArgs {
     #[arg(long, default_value_t = 256)]
     pub hetero_size: u32,
     /// Default blending volumes: heterogeneity α, noise frequency f (mip level), intensity I.
-    #[arg(long, value_parser = parse_vec3, default_value = "0.5,1,1")]
+    #[arg(long, allow_hyphen_values = true, value_parser = parse_vec3, default_value = "0.5,1,1")]
     pub hetero_blend: Vec3,
     /// Light-map optimization from painted strokes (JSON: views with a camera and a PNG
     /// mask each; see README); the optimized light map then lights the scattering.
@@ -146,7 +146,7 @@ pub struct ShaftArgs {
 }
 
 pub fn load_scene(path: &std::path::Path) -> Result<ShaftScene> {
-    let scene = vastworld::scene::load(path)?;
+    let scene = super::load_scene(path)?;
     for w in &scene.warnings {
         eprintln!("warning: {w}");
     }
@@ -424,7 +424,8 @@ impl HeteroInput {
 
 #[derive(Args)]
 pub struct BenchShaftsArgs {
-    /// Scenes (default: ../shared/data/mesh/Sponza_LowPoly.gltf and the tree).
+    /// Scenes (default: $VASTWORLD_DATA/mesh/Sponza_LowPoly.gltf and
+    /// $VASTWORLD_DATA/mesh/tree/scene.gltf).
     pub scenes: Vec<PathBuf>,
     #[arg(long, default_value = "480x270", value_parser = parse_size)]
     pub size: (u32, u32),
@@ -479,6 +480,27 @@ fn stage_ms(out: &vastworld::passes::shafts::render::ShaftOutput, name: &str) ->
     out.wall.iter().filter(|t| t.name == name).map(|t| t.ms).sum()
 }
 
+/// `bench shafts` without scenes: Sponza and the tree of the benchmarks' data set, found
+/// through `$VASTWORLD_DATA` only (never a path of the machine that built the binary).
+fn default_bench_scenes() -> Result<Vec<PathBuf>> {
+    let Some(data) = std::env::var_os("VASTWORLD_DATA") else {
+        bail!(
+            "bench shafts: no scenes given and VASTWORLD_DATA is not set; give the scenes \
+             (e.g. Sponza_LowPoly.gltf tree/scene.gltf) or set VASTWORLD_DATA to the data set \
+             that holds mesh/Sponza_LowPoly.gltf and mesh/tree/scene.gltf"
+        );
+    };
+    let mesh = PathBuf::from(data).join("mesh");
+    let scenes = vec![mesh.join("Sponza_LowPoly.gltf"), mesh.join("tree/scene.gltf")];
+    if let Some(missing) = scenes.iter().find(|p| !p.is_file()) {
+        bail!(
+            "bench shafts: default scene {} is missing (looked for in VASTWORLD_DATA)",
+            missing.display()
+        );
+    }
+    Ok(scenes)
+}
+
 pub fn bench_shafts(a: &BenchShaftsArgs) -> Result<()> {
     use vastworld::passes::shafts::render::ShaftOutput;
     if a.repeats == 0 || a.repeats > 100 {
@@ -488,8 +510,7 @@ pub fn bench_shafts(a: &BenchShaftsArgs) -> Result<()> {
         bail!("--kernel {}: odd, ≥ 3 and ≤ the shadow-map size", a.kernel);
     }
     let scenes = if a.scenes.is_empty() {
-        let d = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/mesh");
-        vec![d.join("Sponza_LowPoly.gltf"), d.join("tree/scene.gltf")]
+        default_bench_scenes()?
     } else {
         a.scenes.clone()
     };
@@ -713,12 +734,21 @@ pub fn bench_shafts(a: &BenchShaftsArgs) -> Result<()> {
     Ok(())
 }
 
+/// examples/shafts/sunset_tf.json, the demo's stylized transfer function.
+const SUNSET_TF: &str = include_str!("../../examples/shafts/sunset_tf.json");
+
 /// `make demo`: light shafts of the embedded courtyard, sun through the trees and arches:
 /// physically based (out/courtyard_shafts.png) and stylized — holes filled, silhouettes
 /// dilated along epipolar lines, noise holes, a sunset transfer function
 /// (out/courtyard_shafts_stylized.png).
 pub fn demo_shafts(device: &DeviceSelector, out: &std::path::Path) -> Result<()> {
-    let tf = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/shafts/sunset_tf.json");
+    // The TF is compiled in and written beside the images (an example to edit), so the
+    // demo needs no file of the source tree.
+    let tf = out.join("sunset_tf.json");
+    super::write_together(vec![(
+        tf.clone(),
+        Box::new(|p: &std::path::Path| Ok(std::fs::write(p, SUNSET_TF)?)),
+    )])?;
     let base = ShaftArgs {
         scene: PathBuf::from("@courtyard"),
         light_dir: Vec3::new(0.5, 0.8, -0.4),

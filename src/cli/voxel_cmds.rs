@@ -83,7 +83,7 @@ pub struct Prepared {
 }
 
 pub fn prepare(input: &Path, levels: Option<u32>) -> Result<Prepared> {
-    let scene = scene::load(input)?;
+    let scene = super::load_scene(input)?;
     for w in &scene.warnings {
         eprintln!("warning: {w}");
     }
@@ -114,6 +114,29 @@ pub fn with_source<R>(p: &Prepared, f: impl FnOnce(&dyn LeafSource, GridTransfor
     }
 }
 
+/// The input as a file records it: its file name only (`@courtyard` for the embedded
+/// scene), never the directory it was built in, so the same input built anywhere gives
+/// the same bytes and a shared file does not show the builder's directories.
+fn input_name(input: &Path) -> String {
+    match input.file_name() {
+        Some(n) if !input.to_string_lossy().starts_with('@') => n.to_string_lossy().into_owned(),
+        _ => input.display().to_string(),
+    }
+}
+
+/// SHA-256 of the input file's bytes, in hex (files it references, a glTF's buffers and
+/// textures, are not included); None for an embedded scene.
+fn input_sha256(input: &Path) -> Result<Option<String>> {
+    use sha2::Digest;
+    if input.to_string_lossy().starts_with('@') {
+        return Ok(None);
+    }
+    let mut f = std::fs::File::open(input).with_context(|| format!("reading {}", input.display()))?;
+    let mut h = sha2::Sha256::new();
+    std::io::copy(&mut f, &mut h).with_context(|| format!("reading {}", input.display()))?;
+    Ok(Some(h.finalize().iter().map(|b| format!("{b:02x}")).collect()))
+}
+
 pub fn build_cmd(a: &BuildArgs) -> Result<()> {
     let t0 = std::time::Instant::now();
     if !(1..=24).contains(&a.color_bits) {
@@ -122,20 +145,28 @@ pub fn build_cmd(a: &BuildArgs) -> Result<()> {
     quantize::check_normal_bits(a.normal_bits).map_err(anyhow::Error::msg)?;
     // Parsed before the build, so a typo costs nothing.
     let geometry = parse_geometry(&a.geometry)?;
+    // Attribute chunks spill next to the output, so memory holds only the DAG levels.
+    let spill = match a.output.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    if !spill.is_dir() {
+        bail!(
+            "-o {}: the output directory {} does not exist",
+            a.output.display(),
+            spill.display()
+        );
+    }
     let p = prepare(&a.input, a.levels)?;
     let mut info = serde_json::json!({
-        "input": a.input.display().to_string(),
+        "input": input_name(&a.input),
+        "input_sha256": input_sha256(&a.input)?,
         "levels": p.levels,
         "sub_levels": a.sub_levels,
         "color_bits": a.color_bits,
         "normal_bits": a.normal_bits,
         "vastworld": env!("CARGO_PKG_VERSION"),
     });
-    // Attribute chunks spill next to the output, so memory holds only the DAG levels.
-    let spill = match a.output.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
     let built = with_source(&p, |src, grid| {
         build_parts(
             src,
@@ -446,6 +477,8 @@ pub struct RenderArgs {
     /// Stop descending below this projected node size in pixels (0 = full resolution).
     #[arg(long, default_value_t = 1.0)]
     pub lod_pixels: f32,
+    /// Color of rays that miss: linear RGB, each channel 0–1 (the PNG stores it
+    /// sRGB-encoded), e.g. 0.05,0.05,0.08.
     #[arg(long, allow_hyphen_values = true, value_parser = parse_vec3, default_value = "0,0,0")]
     pub background: Vec3,
     #[arg(short, long)]
@@ -480,6 +513,14 @@ pub fn render_cmd(a: &RenderArgs) -> Result<()> {
     }
     if a.cpu && a.gpu {
         bail!("--cpu and --gpu exclude each other");
+    }
+    if !a.background.cmpge(Vec3::ZERO).all() || !a.background.cmple(Vec3::ONE).all() {
+        bail!(
+            "--background {},{},{}: each channel is linear RGB in 0–1 (not 0–255)",
+            a.background.x,
+            a.background.y,
+            a.background.z
+        );
     }
     let bytes = std::fs::read(&a.file).with_context(|| format!("reading {}", a.file.display()))?;
     let (dag, enc, compressed) =

@@ -68,7 +68,15 @@ impl Stream {
     fn new(spill: Option<&std::path::Path>) -> std::io::Result<Self> {
         Ok(match spill {
             None => Self::Mem(Vec::new(), 0),
-            Some(dir) => Self::File(std::io::BufWriter::with_capacity(1 << 20, tempfile::tempfile_in(dir)?)),
+            Some(dir) => {
+                let f = tempfile::tempfile_in(dir).map_err(|e| {
+                    std::io::Error::new(
+                        e.kind(),
+                        format!("cannot create a temporary file in {}: {e}", dir.display()),
+                    )
+                })?;
+                Self::File(std::io::BufWriter::with_capacity(1 << 20, f))
+            }
         })
     }
     fn push(&mut self, words: &[u32]) -> std::io::Result<()> {

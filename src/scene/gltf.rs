@@ -31,7 +31,8 @@ use json::mesh::{Mode, Semantic};
 use json::validation::Checked;
 
 use super::{
-    AlphaMode, Material, Scene, SceneData, SceneError, SceneObjects, TriangleScene, Wrap, compute_normals, texture,
+    AlphaMode, LoadOptions, MAX_REFERENCED_IMAGE_BYTES, Material, Scene, SceneData, SceneError, SceneObjects,
+    TriangleScene, Wrap, compute_normals, read_referenced, texture,
 };
 
 /// Output caps (instancing can multiply a small file): ~3 GB of vertex data.
@@ -52,11 +53,16 @@ pub fn load(path: &Path) -> Result<Scene, SceneError> {
 
 /// [`load`], also returning which node (mesh instance) each triangle came from.
 pub fn load_objects(path: &Path) -> Result<(Scene, SceneObjects), SceneError> {
+    load_objects_with(path, LoadOptions::default())
+}
+
+/// [`load_objects`] with a policy for the files the URIs name.
+pub fn load_objects_with(path: &Path, opts: LoadOptions) -> Result<(Scene, SceneObjects), SceneError> {
     let bytes = std::fs::read(path).map_err(|source| SceneError::Io {
         path: path.to_path_buf(),
         source,
     })?;
-    parse_objects(&bytes, path)
+    parse_objects_with(&bytes, path, opts)
 }
 
 /// Imports glTF (JSON or GLB) held in memory; relative URIs resolve against `path`'s
@@ -67,6 +73,10 @@ pub fn parse(bytes: &[u8], path: &Path) -> Result<Scene, SceneError> {
 
 /// [`parse`], also returning which node (mesh instance) each triangle came from.
 pub fn parse_objects(bytes: &[u8], path: &Path) -> Result<(Scene, SceneObjects), SceneError> {
+    parse_objects_with(bytes, path, LoadOptions::default())
+}
+
+fn parse_objects_with(bytes: &[u8], path: &Path, opts: LoadOptions) -> Result<(Scene, SceneObjects), SceneError> {
     let invalid = |msg: String| SceneError::invalid(path, msg);
     let (json_bytes, blob) = if bytes.starts_with(b"glTF") {
         split_glb(bytes).map_err(invalid)?
@@ -83,11 +93,12 @@ pub fn parse_objects(bytes: &[u8], path: &Path) -> Result<(Scene, SceneObjects),
         warnings.push(format!("required extension {ext} is not supported; it is ignored"));
     }
     let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
-    let buffers = load_buffers(&root, blob, &base).map_err(invalid)?;
+    let buffers = load_buffers(&root, blob, &base, opts).map_err(invalid)?;
     let mut imp = Importer {
         root: &root,
         buffers,
         base,
+        opts,
         out: TriangleScene::default(),
         warnings,
         materials: HashMap::new(),
@@ -158,9 +169,10 @@ fn split_glb(bytes: &[u8]) -> Result<(&[u8], Option<&[u8]>), String> {
     Ok((json.ok_or("GLB has no JSON chunk")?, bin))
 }
 
-/// Reads a buffer or image URI: base64 `data:` URIs, or paths relative to `base`
-/// (percent-decoded). Other schemes are refused.
-fn read_uri(uri: &str, base: &Path) -> Result<Vec<u8>, String> {
+/// Reads at most `limit` bytes of a buffer or image URI: base64 `data:` URIs, or paths
+/// relative to `base` (percent-decoded), read as [`read_referenced`] allows. Other schemes
+/// are refused.
+fn read_uri(uri: &str, base: &Path, limit: u64, opts: LoadOptions) -> Result<Vec<u8>, String> {
     if let Some(rest) = uri.strip_prefix("data:") {
         let (header, payload) = rest.split_once(',').ok_or("malformed data URI")?;
         if !header.ends_with(";base64") {
@@ -175,7 +187,18 @@ fn read_uri(uri: &str, base: &Path) -> Result<Vec<u8>, String> {
         return Err(format!("URI scheme '{scheme}:' is not supported"));
     }
     let file = base.join(percent_decode(uri)?);
-    std::fs::read(&file).map_err(|e| format!("{}: {e}", file.display()))
+    read_referenced(&file, base, limit, opts)
+}
+
+/// An image URI, refused when its file is larger than [`MAX_REFERENCED_IMAGE_BYTES`].
+fn read_image_uri(uri: &str, base: &Path, opts: LoadOptions) -> Result<Vec<u8>, String> {
+    let b = read_uri(uri, base, MAX_REFERENCED_IMAGE_BYTES + 1, opts)?;
+    if b.len() as u64 > MAX_REFERENCED_IMAGE_BYTES {
+        return Err(format!(
+            "image '{uri}' is larger than {MAX_REFERENCED_IMAGE_BYTES} bytes"
+        ));
+    }
+    Ok(b)
 }
 
 fn percent_decode(s: &str) -> Result<String, String> {
@@ -229,7 +252,12 @@ fn to_usize(v: u64) -> usize {
     usize::try_from(v).unwrap_or(usize::MAX)
 }
 
-fn load_buffers(root: &json::Root, blob: Option<&[u8]>, base: &Path) -> Result<Vec<Vec<u8>>, String> {
+fn load_buffers(
+    root: &json::Root,
+    blob: Option<&[u8]>,
+    base: &Path,
+    opts: LoadOptions,
+) -> Result<Vec<Vec<u8>>, String> {
     let mut out = Vec::with_capacity(root.buffers.len());
     for (i, b) in root.buffers.iter().enumerate() {
         let len = to_usize(b.byte_length.0);
@@ -239,7 +267,7 @@ fn load_buffers(root: &json::Root, blob: Option<&[u8]>, base: &Path) -> Result<V
                 .ok_or("buffer 0 has no uri and there is no GLB BIN chunk")?
                 .to_vec(),
             None => return Err(format!("buffer {i} has no uri")),
-            Some(uri) => read_uri(uri, base).map_err(|e| format!("buffer {i}: {e}"))?,
+            Some(uri) => read_uri(uri, base, len as u64, opts).map_err(|e| format!("buffer {i}: {e}"))?,
         };
         if data.len() < len {
             return Err(format!(
@@ -308,6 +336,7 @@ struct Importer<'a> {
     root: &'a json::Root,
     buffers: Vec<Vec<u8>>,
     base: PathBuf,
+    opts: LoadOptions,
     out: TriangleScene,
     warnings: Vec<String>,
     /// glTF material (None = the default material) → (scene material, TEXCOORD set).
@@ -807,7 +836,7 @@ impl Importer<'_> {
         let image = self.root.images.get(img).ok_or("does not exist")?;
         let bytes: Cow<[u8]> = match (&image.buffer_view, &image.uri) {
             (Some(v), _) => Cow::Borrowed(self.view(v.value())?.0),
-            (None, Some(uri)) => Cow::Owned(read_uri(uri, &self.base)?),
+            (None, Some(uri)) => Cow::Owned(read_image_uri(uri, &self.base, self.opts)?),
             (None, None) => return Err("has neither uri nor bufferView".into()),
         };
         Ok(bytes)

@@ -42,6 +42,53 @@ impl SceneError {
     }
 }
 
+/// How a scene file may read the files it names: glTF buffer and image URIs, OBJ material
+/// libraries and their textures.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct LoadOptions {
+    /// Also read files outside the scene file's directory tree (absolute paths, `..`,
+    /// symbolic links that leave it). Off by default: a downloaded asset cannot make the
+    /// importer read any file of the machine.
+    pub allow_external_uris: bool,
+}
+
+/// The largest image file a scene may name (decoded sizes are capped separately).
+pub const MAX_REFERENCED_IMAGE_BYTES: u64 = 1 << 30;
+
+/// Reads at most `limit` bytes of `file`, which a scene file in `dir` names: it must be a
+/// regular file (not a device, a FIFO or a directory) and, unless `opts` allows external
+/// files, lie inside `dir`'s tree once symbolic links are resolved. Fewer bytes than
+/// `limit` is not an error here; callers that need exactly `limit` check the length.
+pub fn read_referenced(file: &Path, dir: &Path, limit: u64, opts: LoadOptions) -> Result<Vec<u8>, String> {
+    use std::io::Read;
+    let shown = file.display();
+    let meta = std::fs::metadata(file).map_err(|e| format!("{shown}: {e}"))?;
+    if !meta.is_file() {
+        return Err(format!("{shown} is not a regular file"));
+    }
+    if !opts.allow_external_uris {
+        let real = std::fs::canonicalize(file).map_err(|e| format!("{shown}: {e}"))?;
+        let root = std::fs::canonicalize(if dir.as_os_str().is_empty() {
+            Path::new(".")
+        } else {
+            dir
+        })
+        .map_err(|e| format!("{}: {e}", dir.display()))?;
+        if !real.starts_with(&root) {
+            return Err(format!(
+                "{shown} lies outside the asset's directory {} (--allow-external-uris reads it)",
+                root.display()
+            ));
+        }
+    }
+    let f = std::fs::File::open(file).map_err(|e| format!("{shown}: {e}"))?;
+    let mut out = Vec::with_capacity(meta.len().min(limit).min(1 << 28) as usize);
+    f.take(limit)
+        .read_to_end(&mut out)
+        .map_err(|e| format!("{shown}: {e}"))?;
+    Ok(out)
+}
+
 /// How a material's alpha is used.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum AlphaMode {
@@ -122,6 +169,11 @@ pub struct Scene {
 /// Imports `path` by its extension; `@name` is an embedded procedural scene
 /// ([`procedural::NAMES`]).
 pub fn load(path: &Path) -> Result<Scene, SceneError> {
+    load_with(path, LoadOptions::default())
+}
+
+/// [`load`] with a policy for the files the scene names.
+pub fn load_with(path: &Path, opts: LoadOptions) -> Result<Scene, SceneError> {
     if let Some(name) = path.to_str().and_then(|s| s.strip_prefix('@')) {
         return procedural::load(name).ok_or_else(|| {
             SceneError::invalid(
@@ -136,8 +188,8 @@ pub fn load(path: &Path) -> Result<Scene, SceneError> {
         .map(str::to_ascii_lowercase)
         .unwrap_or_default();
     match ext.as_str() {
-        "gltf" | "glb" => gltf::load(path),
-        "obj" => obj::load(path),
+        "gltf" | "glb" => gltf::load_objects_with(path, opts).map(|(s, _)| s),
+        "obj" => obj::load_objects_with(path, opts).map(|(s, _)| s),
         "vox" => vox::load(path),
         _ => Err(SceneError::UnknownFormat {
             path: path.to_path_buf(),
@@ -157,14 +209,19 @@ pub struct SceneObjects {
 
 /// Like [`load`] for .gltf/.glb/.obj, also telling which object each triangle belongs to.
 pub fn load_objects(path: &Path) -> Result<(Scene, SceneObjects), SceneError> {
+    load_objects_with(path, LoadOptions::default())
+}
+
+/// [`load_objects`] with a policy for the files the scene names.
+pub fn load_objects_with(path: &Path, opts: LoadOptions) -> Result<(Scene, SceneObjects), SceneError> {
     let ext = path
         .extension()
         .and_then(|e| e.to_str())
         .map(str::to_ascii_lowercase)
         .unwrap_or_default();
     match ext.as_str() {
-        "gltf" | "glb" => gltf::load_objects(path),
-        "obj" => obj::load_objects(path),
+        "gltf" | "glb" => gltf::load_objects_with(path, opts),
+        "obj" => obj::load_objects_with(path, opts),
         _ => Err(SceneError::UnknownFormat {
             path: path.to_path_buf(),
         }),

@@ -22,10 +22,13 @@ use std::path::{Path, PathBuf};
 use glam::{Vec2, Vec3, Vec4};
 
 use super::{
-    AlphaMode, Material, Scene, SceneData, SceneError, SceneObjects, TriangleScene, Wrap, compute_normals, texture,
+    AlphaMode, LoadOptions, MAX_REFERENCED_IMAGE_BYTES, Material, Scene, SceneData, SceneError, SceneObjects,
+    TriangleScene, Wrap, compute_normals, read_referenced, texture,
 };
 
 const MAX_VERTICES: usize = 1 << 26;
+/// Material libraries are read up to this size (real ones are kilobytes).
+const MAX_MTL_BYTES: u64 = 1 << 26;
 
 pub fn load(path: &Path) -> Result<Scene, SceneError> {
     load_objects(path).map(|(s, _)| s)
@@ -33,6 +36,12 @@ pub fn load(path: &Path) -> Result<Scene, SceneError> {
 
 /// [`load`], also returning which OBJ object each triangle came from.
 pub fn load_objects(path: &Path) -> Result<(Scene, SceneObjects), SceneError> {
+    load_objects_with(path, LoadOptions::default())
+}
+
+/// [`load_objects`] with a policy for the material libraries and textures it names (read
+/// inside the OBJ's directory tree unless `opts` allows external files).
+pub fn load_objects_with(path: &Path, opts: LoadOptions) -> Result<(Scene, SceneObjects), SceneError> {
     let invalid = |msg: String| SceneError::invalid(path, msg);
     let bytes = std::fs::read(path).map_err(|source| SceneError::Io {
         path: path.to_path_buf(),
@@ -53,8 +62,8 @@ pub fn load_objects(path: &Path) -> Result<(Scene, SceneObjects), SceneError> {
                 file.display()
             ))
         };
-        let bytes = std::fs::read(&file).map_err(|e| {
-            fail(e.to_string());
+        let bytes = read_referenced(&file, &dir, MAX_MTL_BYTES, opts).map_err(|e| {
+            fail(e);
             tobj::LoadError::OpenFileFailed
         })?;
         let (text, fixes) = sanitize_mtl(&String::from_utf8_lossy(&bytes));
@@ -97,10 +106,14 @@ pub fn load_objects(path: &Path) -> Result<(Scene, SceneObjects), SceneError> {
                 i < first
             })
             .map_or(dir.as_path(), |(_, d)| d.as_path());
-        let texture = m
-            .diffuse_texture
-            .as_deref()
-            .and_then(|t| texture(t, mtl_dir, &m.name, &mut out, &mut tex_cache, &mut warnings));
+        let texture = m.diffuse_texture.as_deref().and_then(|t| {
+            let at = Referenced {
+                dir: mtl_dir,
+                root: &dir,
+                opts,
+            };
+            texture(t, at, &m.name, &mut out, &mut tex_cache, &mut warnings)
+        });
         let kd = Vec3::from_array(
             m.diffuse
                 .unwrap_or([1.0; 3])
@@ -317,16 +330,26 @@ fn sanitize_mtl(text: &str) -> (String, Vec<String>) {
     (out, fixes)
 }
 
+/// Where a texture name resolves (`dir`, the library's directory) and what it may read
+/// (inside `root`, the OBJ's directory, unless `opts` allows external files).
+#[derive(Clone, Copy)]
+struct Referenced<'a> {
+    dir: &'a Path,
+    root: &'a Path,
+    opts: LoadOptions,
+}
+
 /// Loads `map_Kd` (cached per file). The statement may carry options before the file name
 /// (`-s 1 1 1 tex.png`) and Windows separators.
 fn texture(
     spec: &str,
-    dir: &Path,
+    at: Referenced<'_>,
     material: &str,
     out: &mut TriangleScene,
     cache: &mut HashMap<PathBuf, Option<usize>>,
     warnings: &mut Vec<String>,
 ) -> Option<usize> {
+    let dir = at.dir;
     let spec = spec.replace('\\', "/");
     let mut candidates = vec![dir.join(spec.trim())];
     if let Some(last) = spec.split_whitespace().last() {
@@ -343,9 +366,12 @@ fn texture(
         return t;
     }
     let used = texture::texel_count(&out.textures);
-    let decoded = std::fs::read(file)
-        .map_err(|e| e.to_string())
-        .and_then(|b| texture::decode_image(&b, used, Wrap::Repeat, Wrap::Repeat));
+    let decoded = read_referenced(file, at.root, MAX_REFERENCED_IMAGE_BYTES + 1, at.opts).and_then(|b| {
+        if b.len() as u64 > MAX_REFERENCED_IMAGE_BYTES {
+            return Err(format!("larger than {MAX_REFERENCED_IMAGE_BYTES} bytes"));
+        }
+        texture::decode_image(&b, used, Wrap::Repeat, Wrap::Repeat)
+    });
     let t = match decoded {
         Ok(t) => {
             out.textures.push(t);

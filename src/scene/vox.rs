@@ -10,9 +10,9 @@
 //! transform `(R, t)` maps voxel *centers* about it:
 //! `world_min_corner = R·(v + ½ − p) + t − ½`, exact in integers because `R` is a signed
 //! permutation. Without rotation this is `v − p + t`; under a flip the voxel lands at
-//! `p − 1 − v + t`, so a flipped model covers the same box as the unflipped one. The data
-//! in `../shared/data/vox` has no scene graph (all version 150, one model each), so this
-//! rule is exercised by the synthetic tests only. Files without a scene graph place every
+//! `p − 1 − v + t`, so a flipped model covers the same box as the unflipped one. The
+//! MagicaVoxel samples of the data set have no scene graph (all version 150, one model
+//! each), so this rule is exercised by the synthetic tests only. Files without a scene graph place every
 //! model with the identity transform.
 //!
 //! Frame 0 is used for animated transforms/shapes. Hidden nodes and layers are skipped (a

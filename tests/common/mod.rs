@@ -1,20 +1,80 @@
-//! Shared by the integration tests: where the real test data lives.
+//! Shared by the integration tests: the fixtures they read (all inside the repository or
+//! generated), and a host engine's Vulkan objects.
 
 use std::path::{Path, PathBuf};
 
-/// `rel` under ../shared/data (or `$VASTWORLD_DATA`); a clear failure when it is missing.
+pub mod vox_fixtures;
+
+/// `rel` under tests/data, the fixtures the repository holds; `.vox` names are the generated
+/// scenes of [`vox_fixtures`] (`vox/teapot.vox`, `vox/monument.vox`, …). Test binaries run
+/// away from their source tree (scripts/device-check) set `VASTWORLD_TEST_DATA` to it.
 #[allow(dead_code)]
 pub fn data(rel: &str) -> PathBuf {
-    let base = std::env::var("VASTWORLD_DATA")
+    if let Some(name) = rel.strip_prefix("vox/") {
+        return vox_fixtures::path(name);
+    }
+    let base = std::env::var_os("VASTWORLD_TEST_DATA")
         .map(PathBuf::from)
-        .unwrap_or_else(|_| Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"));
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data"));
     let p = base.join(rel);
     assert!(
         p.exists(),
-        "test data {} is missing: set VASTWORLD_DATA or provide ../shared/data",
+        "test fixture {} is missing from the repository",
         p.display()
     );
     p
+}
+
+/// The full data set of the benchmarks (`$VASTWORLD_DATA`), for the `#[ignore]`d tests
+/// that check every real file; they say what is missing rather than pass without it.
+#[allow(dead_code)]
+pub fn bench_data(rel: &str) -> PathBuf {
+    let base = std::env::var_os("VASTWORLD_DATA").unwrap_or_else(|| {
+        panic!("this test reads the benchmarks' data set: set VASTWORLD_DATA (see the README, \"Data\")")
+    });
+    let p = PathBuf::from(base).join(rel);
+    assert!(p.exists(), "{} is missing (VASTWORLD_DATA)", p.display());
+    p
+}
+
+/// Rewrites one section of a valid file (fixing its checksum) to test the semantic checks.
+#[allow(dead_code)]
+pub fn patch_section(bytes: &[u8], kind: u32, mut f: impl FnMut(&mut Vec<u8>)) -> Vec<u8> {
+    let count = u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize;
+    let mut sections = Vec::new();
+    for i in 0..count {
+        let e = 32 + 32 * i;
+        let k = u32::from_le_bytes(bytes[e..e + 4].try_into().unwrap());
+        let off = u64::from_le_bytes(bytes[e + 8..e + 16].try_into().unwrap()) as usize;
+        let len = u64::from_le_bytes(bytes[e + 16..e + 24].try_into().unwrap()) as usize;
+        let mut s = bytes[off..off + len].to_vec();
+        if k == kind {
+            f(&mut s);
+        }
+        sections.push((k, s));
+    }
+    let mut table = Vec::new();
+    let mut offset = 32 + 32 * count;
+    for (k, s) in &sections {
+        table.extend_from_slice(&k.to_le_bytes());
+        table.extend_from_slice(&0u32.to_le_bytes());
+        table.extend_from_slice(&(offset as u64).to_le_bytes());
+        table.extend_from_slice(&(s.len() as u64).to_le_bytes());
+        table.extend_from_slice(&crc32fast::hash(s).to_le_bytes());
+        table.extend_from_slice(&0u32.to_le_bytes());
+        offset += s.len().next_multiple_of(8);
+    }
+    let mut out = bytes[..32].to_vec();
+    out[16..24].copy_from_slice(&(offset as u64).to_le_bytes());
+    out[24..28].copy_from_slice(&crc32fast::hash(&table).to_le_bytes());
+    out.extend_from_slice(&table);
+    for (_, s) in sections {
+        out.extend_from_slice(&s);
+        while out.len() % 8 != 0 {
+            out.push(0);
+        }
+    }
+    out
 }
 
 /// A host engine's Vulkan objects, as the adoption tests make them: an instance with the
