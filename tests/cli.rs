@@ -822,3 +822,80 @@ fn closed_stdout_is_quiet_and_missing_output_directories_are_named() {
         text(&o)
     );
 }
+
+/// Usability findings of the outside check: small VPL counts work, a .vox is voxelized at
+/// the level count `build` picks, vector options take a leading minus, an unknown device
+/// is a usage error that lists the devices, and --background is refused out of 0–1.
+#[test]
+fn views_and_vector_options_usability() {
+    let dir = tempfile::tempdir().unwrap();
+    let vox = data("vox/teapot.vox");
+    let v = vox.to_str().unwrap();
+    let exr = dir.path().join("m.exr");
+    for n in ["2", "4", "5", "8"] {
+        let o = run(&[
+            "views",
+            v,
+            "--views",
+            n,
+            "--distribution",
+            "vpl1",
+            "-o",
+            exr.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "--views {n}: {}", text(&o));
+        // L = 7 (the teapot's 126 voxels), as `build` picks, not 10.
+        assert!(text(&o).contains("L = 7,"), "{}", text(&o));
+    }
+    let png = dir.path().join("g.png");
+    let o = run(&[
+        "gi",
+        v,
+        "--vpls",
+        "64",
+        "--space",
+        "grid",
+        "--eye",
+        "-40,60,-40",
+        "--target",
+        "64,30,40",
+        "--light-dir",
+        "-0.3,1,0.2",
+        "--size",
+        "24x16",
+        "-o",
+        png.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "leading minus: {}", text(&o));
+    let dag = dir.path().join("t.vwdag");
+    assert!(run(&["build", v, "-o", dag.to_str().unwrap()]).status.success());
+    let render = |extra: &[&str]| {
+        let mut args = vec![
+            "render",
+            dag.to_str().unwrap(),
+            "--space",
+            "grid",
+            "--eye",
+            "-40,60,-40",
+            "--target",
+            "64,30,40",
+            "--size",
+            "16x16",
+            "-o",
+            png.to_str().unwrap(),
+        ];
+        args.extend(extra);
+        run(&args)
+    };
+    let o = render(&["--device", "no-such-gpu"]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(
+        text(&o).contains("no-such-gpu") && text(&o).contains("the devices are"),
+        "{}",
+        text(&o)
+    );
+    let o = render(&["--cpu", "--background", "40,40,60"]);
+    assert!(!o.status.success() && text(&o).contains("0–1"), "{}", text(&o));
+    let o = render(&["--cpu", "--eye", "-1e30,5,5"]);
+    assert!(!o.status.success() && text(&o).contains("magnitude"), "{}", text(&o));
+}

@@ -85,12 +85,8 @@ uint vw_mask(VwWords words, uint base, uint opts, uint node) {
 
 uint vw_mask_bytes(uint opts) { return (opts & VW_OPT_MASK8) != 0u ? 1u : 4u; }
 
-// Stored offset width of a level: its record's, the width the loader walked every node with
-// (src/dag/encoded_load.rs), so every address read here is one the loader checked. (Without
-// byte offsets the encoder writes 4, or 8 where offsets pass 2^32, which the ray caster
-// refuses; the stored offsets are checked against the subtree sizes, so their low 4 bytes
-// are the whole value here.)
-uint vw_offset_bytes(uint opts, uint fmt) { return (fmt >> 4u) & 0xfu; }
+// Stored offset width of a level: per level with byte offsets, else 4.
+uint vw_offset_bytes(uint opts, uint fmt) { return (opts & VW_OPT_BYTE_OFFSETS) != 0u ? (fmt >> 4u) & 0xfu : 4u; }
 
 // The address of the child of rank `rank` (among the set bits of `mask`) of the node at byte
 // address `node` of a non-leaf level (base, fmt, entropy pointer table at word `table`).

@@ -101,8 +101,10 @@ impl LightArgs {
 pub struct ShotArgs {
     /// A .vwdag, or a mesh/.vox voxelized at --levels (≤ 11: the scene hierarchy is expanded).
     pub scene: PathBuf,
-    #[arg(long, default_value_t = 9)]
-    pub levels: u32,
+    /// Levels when voxelizing; default: a .vox's smallest level count that holds it, as
+    /// `build` uses, and 9 for a mesh.
+    #[arg(long)]
+    pub levels: Option<u32>,
     #[arg(long, allow_hyphen_values = true, value_parser = parse_vec3)]
     pub eye: Vec3,
     #[arg(long, allow_hyphen_values = true, value_parser = parse_vec3)]
@@ -190,7 +192,7 @@ struct Shot {
 }
 
 fn prepare(s: &ShotArgs) -> Result<Shot> {
-    let dag = load_dag(&s.scene, s.levels)?;
+    let dag = load_dag(&s.scene, s.levels, 9)?;
     let tree = scene_tree(&dag)?;
     let to_grid = |v: Vec3| match s.space {
         Space::World => dag.grid.to_grid(v.as_dvec3()).as_vec3(),
@@ -314,7 +316,8 @@ pub fn particles_cmd(a: &ParticlesArgs) -> Result<()> {
     Ok(())
 }
 
-/// VPLs generated on the GPU from `light` (1 or 4 bounces), as views.
+/// VPLs generated on the GPU from `light` (1 or 4 bounces), as views (none when every
+/// light ray missed).
 pub fn vpl_views(ctx: &GpuContext, dag: &Dag, count: u32, bounces: u32, light: Light, seed: u32) -> Result<Vec<View>> {
     let scene = GiScene::upload(ctx, dag, EncodeOptions::all())?;
     let pass = RadiosityPass::new(ctx)?;
@@ -326,11 +329,8 @@ pub fn vpl_views(ctx: &GpuContext, dag: &Dag, count: u32, bounces: u32, light: L
         ..Default::default()
     };
     let mut vpls = pass.generate_vpls(ctx, &scene, dag, &opts)?;
-    let views = vpls.views(ctx)?;
-    if views.is_empty() {
-        bail!("the light made no VPLs (does --light-dir or --spot reach the scene?)");
-    }
-    Ok(views)
+    // Possibly none: a coarse light grid can miss a small scene; the caller densifies it.
+    Ok(vpls.views(ctx)?)
 }
 
 /// `make demo`: the courtyard with instant radiosity (out/courtyard_gi.png) and with glowing
@@ -338,7 +338,7 @@ pub fn vpl_views(ctx: &GpuContext, dag: &Dag, count: u32, bounces: u32, light: L
 pub fn demo_gi(device: &DeviceSelector, dag: &std::path::Path, out: &std::path::Path) -> Result<()> {
     let shot = |output: &str| ShotArgs {
         scene: dag.to_path_buf(),
-        levels: 10,
+        levels: Some(10),
         eye: Vec3::new(8.0, 5.0, 9.0),
         target: Vec3::new(0.0, 0.8, 0.0),
         space: Space::World,

@@ -47,9 +47,10 @@ impl MethodArg {
 pub struct SceneArgs {
     /// A .vwdag, or a mesh/.vox voxelized at --levels.
     pub scene: PathBuf,
-    /// Levels when voxelizing a mesh (≤ 11: the scene hierarchy is expanded in memory).
-    #[arg(long, default_value_t = 10)]
-    pub levels: u32,
+    /// Levels when voxelizing (≤ 11: the scene hierarchy is expanded in memory); default:
+    /// a .vox's smallest level count that holds it, as `build` uses, and 10 for a mesh.
+    #[arg(long)]
+    pub levels: Option<u32>,
     /// Map resolution per hemisphere (power of two).
     #[arg(long, default_value_t = 16)]
     pub view_res: u32,
@@ -97,11 +98,18 @@ pub struct ViewsArgs {
 }
 
 /// Loads a .vwdag, or voxelizes any other scene file at `levels`.
-pub fn load_dag(path: &Path, levels: u32) -> Result<Dag> {
+/// A .vwdag as stored, or a scene built at `levels`: when not given, a .vox at the smallest
+/// level count that holds it (as `build` does) and a mesh at `mesh_levels`.
+pub fn load_dag(path: &Path, levels: Option<u32>, mesh_levels: u32) -> Result<Dag> {
     if path.extension().is_some_and(|e| e == "vwdag") {
         return vastworld::dag::format::load(path).with_context(|| format!("loading {}", path.display()));
     }
-    let p = super::voxel_cmds::prepare(path, Some(levels))?;
+    let mut p = super::voxel_cmds::prepare(path, Some(levels.unwrap_or(mesh_levels)))?;
+    if levels.is_none()
+        && let vastworld::scene::SceneData::Voxels(v) = &p.scene.data
+    {
+        p.levels = vastworld::voxel::vox_source::min_levels(v.size);
+    }
     super::voxel_cmds::with_source(&p, |src, grid| {
         vastworld::dag::build::build(src, grid, &Default::default()).map_err(anyhow::Error::from)
     })
@@ -167,17 +175,26 @@ fn vpl_count_views(
 ) -> Result<Vec<View>> {
     let mut rays = count;
     let mut views = super::gi_cmds::vpl_views(ctx, dag, rays, bounces, light, seed as u32)?;
-    for _ in 0..3 {
-        if views.len() >= count as usize {
-            break;
-        }
-        // VPLs per light ray are about constant: scale the ray count by what was missing.
-        let want = (rays as f64 * count as f64 / views.len() as f64 * 1.05).ceil();
+    // At most 3 rescalings once some VPLs exist, and 8 quadruplings while none do (a grid
+    // of a few light rays can miss a small scene entirely).
+    let (mut rescaled, mut grown) = (0, 0);
+    while views.len() < count as usize && rescaled < 3 && grown < 8 {
+        let want = if views.is_empty() {
+            grown += 1;
+            rays as f64 * 4.0
+        } else {
+            // VPLs per light ray are about constant: scale the ray count by what was missing.
+            rescaled += 1;
+            (rays as f64 * count as f64 / views.len() as f64 * 1.05).ceil()
+        };
         if want > u32::MAX as f64 / 2.0 {
             break;
         }
         rays = want as u32;
         views = super::gi_cmds::vpl_views(ctx, dag, rays, bounces, light, seed as u32)?;
+    }
+    if views.is_empty() {
+        bail!("the light made no VPLs with up to {rays} light rays (does --light-dir or --spot reach the scene?)");
     }
     if views.len() > count as usize {
         // A partial Fisher–Yates shuffle picks the subset; it keeps its generation order.
@@ -265,7 +282,7 @@ fn mib(b: u64) -> String {
 
 pub fn views_cmd(a: &ViewsArgs) -> Result<()> {
     let c = &a.common;
-    let dag = load_dag(&c.scene, c.levels)?;
+    let dag = load_dag(&c.scene, c.levels, 10)?;
     let scene = scene_tree(&dag)?;
     let ctx = super::gpu_context(&c.device, c.validation)?;
     let views = make_views(&ctx, &dag, &scene, c.distribution, a.views, c.seed, &c.light)?;
@@ -276,8 +293,9 @@ pub fn views_cmd(a: &ViewsArgs) -> Result<()> {
     let mut frame = run_method(&ctx, &pass, &builder, &gs, &views, &opts, a.method.method())?;
     let total: f64 = frame.stages.iter().map(|s| s.1).sum();
     println!(
-        "{} views, {} scene nodes ({} leaves), {}: {total:.1} ms, {} pairs, {} traversal steps, {} maps",
+        "{} views, L = {}, {} scene nodes ({} leaves), {}: {total:.1} ms, {} pairs, {} traversal steps, {} maps",
         views.len(),
+        dag.levels,
         scene.nodes.len(),
         scene.leaves.len(),
         a.method.method().name(),
@@ -404,7 +422,7 @@ fn frame_detail(frame: &GpuFrame) -> serde_json::Value {
 pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
     let c = &a.common;
     let counts: Vec<u32> = a.counts.iter().map(|s| parse_count(s)).collect::<Result<_>>()?;
-    let dag = load_dag(&c.scene, c.levels)?;
+    let dag = load_dag(&c.scene, c.levels, 10)?;
     let scene = scene_tree(&dag)?;
     let ctx = super::gpu_context(&c.device, c.validation)?;
     println!(

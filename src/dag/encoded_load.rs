@@ -148,6 +148,16 @@ pub fn decode_levels(header: &[u32], words: &[u32]) -> Result<(EncodeOptions, Ve
                 addrs.len()
             ));
         }
+        // Without byte offsets the ray caster reads 4-byte offsets whatever the record says
+        // (glsl/include/dag_geometry.glsl, vw_offset_bytes); the encoder writes 8 only where
+        // an offset passes 2^32, i.e. Λ ≥ 2^32, which the ray caster refuses. Anything else
+        // would be walked with other strides on the GPU than here.
+        if !opts.byte_offsets && off_bytes == 8 && level.offsets.iter().all(|&o| o <= u32::MAX as u64) {
+            return Err(format!(
+                "GEOMETRY: level {d} stores 8-byte offsets that all fit 4 bytes, but its encoding \
+                 has no byte offsets (readers take 4 bytes then)"
+            ));
+        }
         // Pointers stay byte addresses until the next level's addresses are known.
         level.children = ptrs;
         addresses.push(addrs);
