@@ -896,6 +896,16 @@ fn views_and_vector_options_usability() {
     );
     let o = render(&["--cpu", "--background", "40,40,60"]);
     assert!(!o.status.success() && text(&o).contains("0–1"), "{}", text(&o));
-    let o = render(&["--cpu", "--eye", "-1e30,5,5"]);
+    let o = run(&[
+        "render",
+        dag.to_str().unwrap(),
+        "--cpu",
+        "--eye",
+        "-1e30,5,5",
+        "--target",
+        "0,0,0",
+        "-o",
+        png.to_str().unwrap(),
+    ]);
     assert!(!o.status.success() && text(&o).contains("magnitude"), "{}", text(&o));
 }
