@@ -61,9 +61,14 @@ pub struct TraversalResult {
 }
 
 /// Seed Fig. 3.4 for a pair: the scene node's bounding sphere ([`exact::cull`]), else the
-/// tighter box of its leaves ([`exact::cull_box`]).
+/// tighter box of its leaves ([`exact::cull_box`]); and a leaf × point-view pair (which
+/// renders without an equivalence test) by brute force's rule, the leaf's center
+/// ([`exact::leaf_center_culled`]), so that a rendering is only made where it is valid.
 pub fn cull(s: &SceneNode, v: &ViewNode) -> bool {
     exact::cull(s.center, s.radius, v.center, v.radius, v.normal, v.cos_theta, v.cos_phi)
+        || (s.is_leaf()
+            && is_point(v)
+            && exact::leaf_center_culled(s.center, v.center, v.radius, v.normal, v.cos_theta, v.cos_phi))
         || exact::cull_box(
             s.box_lo(),
             s.box_hi(),
@@ -76,8 +81,10 @@ pub fn cull(s: &SceneNode, v: &ViewNode) -> bool {
 }
 
 /// Seed Fig. 3.6 for the dual paraboloid: the scene node's projected size from anywhere in
-/// the view node ([`exact::projected_size`]) is below `pixel`, and the view cell is no larger
-/// than the scene cell (the seed's validity condition, which the subdivision keeps).
+/// the view node ([`exact::projected_size`]) is below `pixel`, the view cell is no larger
+/// than the scene cell (the seed's validity condition, which the subdivision keeps), and the
+/// node is inside the frustum of every view of the node ([`exact::inside_every_view`]: a
+/// rendering is shared only where it is valid for all that share it).
 /// Leaf × leaf pairs are always rendered (they cannot subdivide); a view node of radius 0
 /// counts as a leaf ([`is_point`]).
 /// Returns (render, projected size in pixels).
@@ -85,7 +92,20 @@ pub fn equivalent(s: &SceneNode, v: &ViewNode, res: u32, pixel: f32) -> (bool, f
     let size = exact::projected_size(s.center, s.radius, v.center, v.radius, res);
     let point = is_point(v);
     let leaves = s.is_leaf() && point;
-    (leaves || (size < pixel && (point || v.side <= s.side)), size)
+    let shared = size < pixel
+        && (point || v.side <= s.side)
+        && exact::inside_every_view(
+            s.box_lo(),
+            s.box_hi(),
+            s.center,
+            s.radius,
+            v.center,
+            v.radius,
+            v.normal,
+            v.cos_theta,
+            v.cos_phi,
+        );
+    (leaves || shared, size)
 }
 
 /// A view node whose views all sit at one position (radius 0: a single view, or duplicates)
