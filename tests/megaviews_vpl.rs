@@ -1,0 +1,164 @@
+//! MegaViews against brute force on VPL views (hemispheres half a voxel off the surface
+//! that a light hits), the distribution the outside check found wrong: maps shared by a
+//! view node held the surface next to one VPL (leaves whose box straddles its horizon plane
+//! while their centers are behind it, splatted near and so coarse) and nodes straddling a
+//! view's frustum, which brute force leaves empty.
+//!
+//! Error bound, as for random views: empty/non-empty agree with brute force on ≥ 99 % of
+//! the texels (the rest are shared renderings of sub-pixel nodes landing in a neighboring
+//! pixel, seed §3.3.2), and no hemisphere that brute force leaves mostly empty (< 50 %) is
+//! filled more than 10 % of its texels beyond brute force. On the CPU reference, which the
+//! GPU matches bit for bit on lavapipe (tests/gpu_megaviews.rs).
+
+mod common;
+
+use glam::Vec3;
+use vastworld::passes::megaviews::{
+    EMPTY, Fusion, SceneTree, TraversalOptions, View, ViewTree, brute_force, fuse, megaviews,
+};
+use vastworld::passes::radiosity::vpl::{Light, VplOptions, generate_vpls_cpu, views};
+use vastworld::voxel::{GridTransform, VoxSource};
+
+const RES: u32 = 16;
+
+fn dag(name: &str) -> vastworld::dag::Dag {
+    let p = common::data(&format!("vox/{name}"));
+    let vastworld::scene::SceneData::Voxels(v) = vastworld::scene::load(&p).unwrap().data else {
+        panic!("not voxels")
+    };
+    let src = VoxSource::new(&v, None).unwrap();
+    let l = vastworld::voxel::LeafSource::levels(&src);
+    vastworld::dag::build::build(&src, GridTransform::identity(l), &Default::default()).unwrap()
+}
+
+/// `n` VPL views of `bounces` bounces from a sun (every k-th of the VPLs a 4n-ray grid
+/// or a denser one makes), or with `bounces` 0 `n` omnidirectional views at the centers of empty cells.
+fn make_views(dag: &vastworld::dag::Dag, scene: &SceneTree, bounces: u32, n: usize) -> Vec<View> {
+    if bounces == 0 {
+        let occupied: std::collections::HashSet<[u32; 3]> = scene.leaves.iter().map(|l| l.pos).collect();
+        let side = 1u64 << dag.levels;
+        let mut r = 0x2545_f491_4f6c_dd1du64;
+        let mut out = Vec::new();
+        while out.len() < n {
+            let mut c = [0u32; 3];
+            for x in &mut c {
+                r ^= r << 13;
+                r ^= r >> 7;
+                r ^= r << 17;
+                *x = (r % side) as u32;
+            }
+            if !occupied.contains(&c) {
+                out.push(View::omni(Vec3::new(c[0] as f32, c[1] as f32, c[2] as f32) + 0.5));
+            }
+        }
+        return out;
+    }
+    // Light rays miss: a denser grid until there are enough (as `views` does).
+    let mut rays = 4 * n as u32;
+    let all = loop {
+        let opts = VplOptions {
+            light: Light {
+                to_light: Vec3::new(0.35, 1.0, 0.25).normalize(),
+                color: Vec3::ONE,
+                spot: None,
+            },
+            vpl_count: rays,
+            bounces,
+            ..Default::default()
+        };
+        let all = views(&generate_vpls_cpu(dag, &opts).unwrap().vpls);
+        if all.len() >= n {
+            break all;
+        }
+        rays *= 4;
+    };
+    let step = all.len() / n;
+    all.into_iter().step_by(step).take(n).collect()
+}
+
+struct Agreement {
+    /// Texels empty in both or filled in both.
+    same: f64,
+    /// Hemispheres brute force leaves mostly empty that MegaViews fills > 10 % beyond it.
+    filled_hemispheres: usize,
+    /// Largest MegaViews fill − brute-force fill of one hemisphere (fractions of R²).
+    worst_excess: f32,
+}
+
+fn agreement(name: &str, bounces: u32) -> Agreement {
+    let dag = dag(name);
+    let scene = SceneTree::from_dag(&dag).unwrap();
+    let vs = make_views(&dag, &scene, bounces, 64);
+    let tree = ViewTree::new(&vs, dag.levels).unwrap();
+    let r = megaviews(
+        &scene,
+        &tree,
+        &TraversalOptions {
+            res: RES,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let fused = fuse(&tree, &r, Fusion::SeedHoleFill);
+    let bf: Vec<_> = brute_force(&scene, &vs, RES)
+        .unwrap()
+        .iter()
+        .map(|m| m.push_down())
+        .collect();
+    let (mut same, mut total) = (0u64, 0u64);
+    let hemi = (RES * RES) as usize;
+    let (mut filled_hemispheres, mut worst_excess) = (0, 0.0f32);
+    for (f, b) in fused.iter().zip(&bf) {
+        for h in 0..2 {
+            let texels = h * hemi..(h + 1) * hemi;
+            let mv = texels.clone().filter(|&p| f.map.depth[p] != EMPTY).count() as f32 / hemi as f32;
+            let bt = texels.clone().filter(|&p| b.depth[p] != EMPTY).count() as f32 / hemi as f32;
+            worst_excess = worst_excess.max(mv - bt);
+            filled_hemispheres += (bt < 0.5 && mv > bt + 0.1) as usize;
+            for p in texels {
+                same += ((f.map.depth[p] != EMPTY) == (b.depth[p] != EMPTY)) as u64;
+                total += 1;
+            }
+        }
+    }
+    let a = Agreement {
+        same: same as f64 / total as f64,
+        filled_hemispheres,
+        worst_excess,
+    };
+    println!(
+        "{name} {}: {} views, {:.3} % of texels agree on empty/filled, {} mostly-empty hemispheres filled, worst excess {:.3}",
+        if bounces == 0 {
+            "random".to_string()
+        } else {
+            format!("vpl{bounces}")
+        },
+        vs.len(),
+        100.0 * a.same,
+        a.filled_hemispheres,
+        a.worst_excess
+    );
+    a
+}
+
+#[test]
+fn vpl_views_agree_with_brute_force_as_random_views_do() {
+    for name in ["teapot.vox", "monument.vox"] {
+        let random = agreement(name, 0);
+        for bounces in [1, 4] {
+            let a = agreement(name, bounces);
+            assert!(a.same >= 0.99, "{name} vpl{bounces}: {:.4} agree", a.same);
+            assert!(
+                a.same >= random.same - 0.002,
+                "{name} vpl{bounces}: {:.4} agree, random views {:.4}",
+                a.same,
+                random.same
+            );
+            assert_eq!(
+                a.filled_hemispheres, 0,
+                "{name} vpl{bounces}: worst excess {}",
+                a.worst_excess
+            );
+        }
+    }
+}
