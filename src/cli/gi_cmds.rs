@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
-use clap::Args;
+use clap::{Args, ValueEnum};
 use glam::Vec3;
 
 use vastworld::camera::Camera;
@@ -15,7 +15,7 @@ use vastworld::gpu::{DeviceSelector, GpuContext};
 use vastworld::passes::megaviews::View;
 use vastworld::passes::radiosity::gpu_gather::render_gi_gpu;
 use vastworld::passes::radiosity::gpu_particles::render_particles_gpu;
-use vastworld::passes::radiosity::maps::GpuMapMaker;
+use vastworld::passes::radiosity::maps::{GpuMapMaker, MapMethod};
 use vastworld::passes::radiosity::particles::ParticleOptions;
 use vastworld::passes::radiosity::vpl::{Light, VplOptions};
 use vastworld::passes::radiosity::{GiScene, RadiosityOptions, RadiosityPass};
@@ -136,6 +136,10 @@ pub struct ShotArgs {
 pub struct GiArgs {
     #[command(flatten)]
     pub shot: ShotArgs,
+    /// How the VPLs' shadow maps are made: MegaViews (one frame with the VPLs), or the
+    /// ManyLoDs or brute-force baseline (a submission of their own), to compare the GI.
+    #[arg(long, value_enum, default_value = "megaviews")]
+    pub maps: MapsArg,
     /// VPL budget (the light rays are a square grid, so a few fewer may be made).
     #[arg(long, default_value_t = 16384)]
     pub vpls: u32,
@@ -154,6 +158,13 @@ pub struct GiArgs {
     /// Also write the indirect light alone (filtered) here.
     #[arg(long)]
     pub indirect: Option<PathBuf>,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum MapsArg {
+    Megaviews,
+    Manylods,
+    Brute,
 }
 
 #[derive(Args)]
@@ -234,6 +245,11 @@ pub fn gi_cmd(a: &GiArgs) -> Result<()> {
         map_res: s.view_res,
         ambient: 0.03,
         background: Vec3::new(0.55, 0.7, 0.9),
+        maps: match a.maps {
+            MapsArg::Megaviews => MapMethod::MegaViews,
+            MapsArg::Manylods => MapMethod::ManyLoDs,
+            MapsArg::Brute => MapMethod::BruteForce,
+        },
         ..Default::default()
     };
     if a.no_bilateral {
@@ -353,6 +369,7 @@ pub fn demo_gi(device: &DeviceSelector, dag: &std::path::Path, out: &std::path::
     };
     gi_cmd(&GiArgs {
         shot: shot("courtyard_gi.png"),
+        maps: MapsArg::Megaviews,
         vpls: 16384,
         bounces: 1,
         vpl_samples: 64,

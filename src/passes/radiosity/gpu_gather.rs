@@ -463,6 +463,9 @@ pub fn render_gi_gpu(
     let Some(maker) = gpu_maps else {
         return render_gi_cpu_maps(ctx, pass, scene, dag, camera, opts);
     };
+    if opts.maps != maps::MapMethod::MegaViews {
+        return render_gi_baseline_maps(ctx, pass, scene, maker, dag, camera, opts);
+    }
     let mut vpls = pass.prepare_vpls(ctx, scene, dag, &opts.vpl_options())?;
     let mut mv = maker.prepare(ctx, &vpls, opts.map_res)?;
     let mut gbw = pass.prepare_gbuffer(ctx, scene, camera, &opts.light)?;
@@ -507,6 +510,42 @@ pub fn render_gi_gpu(
     }
     let mut img = gw.read(ctx, vpls.count, timings)?;
     img.map_steps = frame.steps;
+    Ok(img)
+}
+
+/// [`render_gi_gpu`] with the maps of a baseline (ManyLoDs or brute force) made on the GPU:
+/// the VPLs are generated and read back, their maps made in a submission of their own, then
+/// the G-buffer and the gathering; so the GI of each method can be compared.
+fn render_gi_baseline_maps(
+    ctx: &GpuContext,
+    pass: &RadiosityPass,
+    scene: &GiScene,
+    maker: &maps::GpuMapMaker,
+    dag: &crate::dag::Dag,
+    camera: &Camera,
+    opts: &RadiosityOptions,
+) -> GpuResult<GiImage> {
+    let mut vpls = pass.generate_vpls(ctx, scene, dag, &opts.vpl_options())?;
+    let views = vpls.views(ctx)?;
+    let mut timings = std::mem::take(&mut vpls.timings);
+    let gb = pass.gbuffer(ctx, scene, camera, &opts.light)?;
+    let mut img = if views.is_empty() {
+        pass.gather(ctx, &gb, &vpls, &maps::upload_maps(ctx, &[])?, opts)?
+    } else {
+        let frame = maker.maps_by(ctx, &views, opts.map_res, opts.maps)?;
+        let name = match opts.maps {
+            maps::MapMethod::BruteForce => "brute force",
+            _ => "manylods",
+        };
+        timings.extend(frame.stages.iter().map(|(stage, ms)| Timing {
+            name: format!("{name} {stage}"),
+            ms: *ms,
+        }));
+        pass.gather(ctx, &gb, &vpls, &frame.fused, opts)?
+    };
+    timings.extend(gb.timings.iter().cloned());
+    timings.append(&mut img.timings);
+    img.timings = timings;
     Ok(img)
 }
 

@@ -13,13 +13,18 @@ use crate::gpu::GpuTimer;
 use crate::gpu::{Buffer, GpuContext, GpuError, GpuResult, MemoryLocation, vk};
 use crate::passes::megaviews::gpu::{GpuFrame, GpuOptions, GpuSceneTree, GpuViews, MegaViewsGpu, Method, PendingFrame};
 use crate::passes::megaviews::gpu_view_tree::GpuViewTreeBuilder;
-use crate::passes::megaviews::{Fusion, SceneTree, TraversalOptions, View, ViewTree, brute_force, fuse, megaviews};
+use crate::passes::megaviews::{
+    Fusion, SceneTree, TraversalOptions, View, ViewTree, brute_force, fuse, manylods, megaviews,
+};
 
-/// How the CPU makes the maps.
+/// How the maps are made (on the CPU by [`cpu_maps`], on the GPU by
+/// [`GpuMapMaker::maps_by`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum MapMethod {
-    /// The MegaViews reference traversal + fusion with the seed's hole filling.
+    /// The MegaViews traversal + fusion with the seed's hole filling.
     MegaViews,
+    /// The scene hierarchy against each view alone [HREB11] (no view hierarchy).
+    ManyLoDs,
     /// Every leaf voxel center into every view (the ground truth; O(voxels · views)).
     BruteForce,
 }
@@ -75,7 +80,22 @@ pub fn cpu_maps(scene: &SceneTree, views: &[View], res: u32, method: MapMethod) 
                 .map(|f| f.map.depth)
                 .collect()
         }
-        MapMethod::BruteForce => brute_force(scene, views, res)?.into_iter().map(|m| m.depth).collect(),
+        // Each view's own map, its coarser levels pushed down (as the GPU does).
+        MapMethod::ManyLoDs => {
+            let opts = TraversalOptions {
+                res,
+                ..Default::default()
+            };
+            manylods(scene, views, &opts)?
+                .0
+                .iter()
+                .map(|m| m.push_down().depth)
+                .collect()
+        }
+        MapMethod::BruteForce => brute_force(scene, views, res)?
+            .iter()
+            .map(|m| m.push_down().depth)
+            .collect(),
     };
     Ok(per_view.concat())
 }
@@ -131,6 +151,27 @@ impl GpuMapMaker {
         };
         self.pass
             .traverse_and_fuse(ctx, &self.scene, &gv, &opts, Method::MegaViews)
+    }
+
+    /// The maps of `views` made by `method`: MegaViews as [`Self::maps`]; ManyLoDs and brute
+    /// force over one-view trees (the baselines of `bench views`).
+    pub fn maps_by(&self, ctx: &GpuContext, views: &[View], res: u32, method: MapMethod) -> GpuResult<GpuFrame> {
+        if method == MapMethod::MegaViews {
+            return self.maps(ctx, views, res);
+        }
+        check_res(res)?;
+        let gv = GpuViews::flat(ctx, views)?;
+        let opts = GpuOptions {
+            res,
+            max_queue_bytes: self.max_queue_bytes,
+            ..Default::default()
+        };
+        match method {
+            MapMethod::BruteForce => self.pass.brute_force(ctx, &self.scene, &gv, &opts),
+            _ => self
+                .pass
+                .traverse_and_fuse(ctx, &self.scene, &gv, &opts, Method::ManyLods),
+        }
     }
 
     /// The maps of VPLs the GPU generates in the same submission: the view hierarchy and the
