@@ -282,8 +282,12 @@ fn gpu_baselines_equal_cpu_baselines() {
         let flat = GpuViews::flat(ctx, &vs)?;
         let opts = GpuOptions::default();
         let exact = exact(ctx);
+        // Each view's own map as the fusion writes it: pushed, empty outside its frustum.
         let pushed = |maps: &[vastworld::passes::megaviews::DualParaboloidMap]| -> Vec<f32> {
-            maps.iter().flat_map(|m| m.push_down().depth).collect()
+            maps.iter()
+                .zip(&vs)
+                .flat_map(|(m, v)| vastworld::passes::megaviews::view_map(m, v).unwrap())
+                .collect()
         };
 
         let (cpu_ml, cpu_counts) = manylods(&s, &vs, &TraversalOptions::default())?;

@@ -1,8 +1,9 @@
 //! MegaViews against brute force on VPL views (hemispheres half a voxel off the surface
-//! that a light hits), the distribution the outside check found wrong: maps shared by a
-//! view node held the surface next to one VPL (leaves whose box straddles its horizon plane
-//! while their centers are behind it, splatted near and so coarse) and nodes straddling a
-//! view's frustum, which brute force leaves empty.
+//! that a light hits), the distribution the outside check found wrong: leaves whose box
+//! straddles a VPL's horizon plane while their centers are behind it were rendered (brute
+//! force draws a leaf by its center), near and so at a coarse mip level over much of the
+//! hemisphere; and values a view node shares with views of other normals showed outside a
+//! view's frustum, where brute force has none (the fusion now leaves those texels empty).
 //!
 //! Error bound, as for random views: empty/non-empty agree with brute force on ≥ 99 % of
 //! the texels (the rest are shared renderings of sub-pixel nodes landing in a neighboring
@@ -14,7 +15,7 @@ mod common;
 
 use glam::Vec3;
 use vastworld::passes::megaviews::{
-    EMPTY, Fusion, SceneTree, TraversalOptions, View, ViewTree, brute_force, fuse, megaviews,
+    EMPTY, Fusion, SceneTree, TraversalOptions, View, ViewTree, brute_force, fuse, megaviews, view_map,
 };
 use vastworld::passes::radiosity::vpl::{Light, VplOptions, generate_vpls_cpu, views};
 use vastworld::voxel::{GridTransform, VoxSource};
@@ -100,10 +101,11 @@ fn agreement(name: &str, bounces: u32) -> Agreement {
     )
     .unwrap();
     let fused = fuse(&tree, &r, Fusion::SeedHoleFill);
-    let bf: Vec<_> = brute_force(&scene, &vs, RES)
+    let bf: Vec<Vec<f32>> = brute_force(&scene, &vs, RES)
         .unwrap()
         .iter()
-        .map(|m| m.push_down())
+        .zip(&vs)
+        .map(|(m, v)| view_map(m, v).unwrap())
         .collect();
     let (mut same, mut total) = (0u64, 0u64);
     let hemi = (RES * RES) as usize;
@@ -112,11 +114,11 @@ fn agreement(name: &str, bounces: u32) -> Agreement {
         for h in 0..2 {
             let texels = h * hemi..(h + 1) * hemi;
             let mv = texels.clone().filter(|&p| f.map.depth[p] != EMPTY).count() as f32 / hemi as f32;
-            let bt = texels.clone().filter(|&p| b.depth[p] != EMPTY).count() as f32 / hemi as f32;
+            let bt = texels.clone().filter(|&p| b[p] != EMPTY).count() as f32 / hemi as f32;
             worst_excess = worst_excess.max(mv - bt);
             filled_hemispheres += (bt < 0.5 && mv > bt + 0.1) as usize;
             for p in texels {
-                same += ((f.map.depth[p] != EMPTY) == (b.depth[p] != EMPTY)) as u64;
+                same += ((f.map.depth[p] != EMPTY) == (b[p] != EMPTY)) as u64;
                 total += 1;
             }
         }

@@ -156,34 +156,13 @@ bool vw_mv_cull_box(vec3 lo, vec3 hi, vec3 vc, float vr, vec3 n, float cos_theta
     return true;
 }
 
-// exact::inside_cone
-bool vw_mv_inside_cone(vec3 vs, vec3 n, float s_psi, float c_psi, float margin) {
-    precise float len2 = vw_dot3(vs, vs);
-    precise float len = sqrt(len2);
-    precise float nd = vw_dot3(n, vs);
-    precise float fs = nd * s_psi - sqrt(max(len2 - nd * nd, 0.0)) * c_psi;
-    precise float m = margin + 1e-4 * max(len, 1.0);
-    return nd >= len * c_psi && fs > m;
-}
-
-// exact::inside_every_view: the leaves' box inside the cone of half angle φ − θ by more than vr
-// (its corners while that cone is convex, else the bounding sphere); φ = π: always.
-bool vw_mv_inside_every_view(vec3 lo, vec3 hi, vec3 sc, float sr, vec3 vc, float vr, vec3 n, float cos_theta, float cos_phi) {
-    if (cos_phi <= -1.0) return true;
-    precise float st = vw_sin_of(cos_theta);
-    precise float sp = vw_sin_of(cos_phi);
-    precise float s_in = sp * cos_theta - cos_phi * st;
-    precise float c_in = cos_phi * cos_theta + sp * st;
-    if (s_in <= 0.0) return false;
-    if (c_in < 0.0) {
-        precise float margin = sr + vr;
-        return vw_mv_inside_cone(vw_sub3(sc, vc), n, s_in, c_in, margin);
-    }
-    for (uint k = 0u; k < 8u; k++) {
-        vec3 corner = vec3((k & 1u) == 0u ? lo.x : hi.x, (k & 2u) == 0u ? lo.y : hi.y, (k & 4u) == 0u ? lo.z : hi.z);
-        if (!vw_mv_inside_cone(vw_sub3(corner, vc), n, s_in, c_in, vr)) return false;
-    }
-    return true;
+// fusion::texel_in_frustum: whether a view (unit dir, cos φ, φ) sees unit direction d; the
+// fusion leaves every texel outside it empty.
+bool vw_mv_texel_in_frustum(vec3 dir, float cos_phi, float phi, vec3 d) {
+    if (phi >= uintBitsToFloat(0x40490FDBu)) return true; // π as f32
+    precise float len = sqrt(vw_dot3(d, d));
+    precise float lc = len * cos_phi;
+    return len == 0.0 || vw_dot3(dir, d) >= lc;
 }
 
 // exact::leaf_center_culled: a leaf × point-view pair is drawn only when the leaf's center may

@@ -4,7 +4,7 @@
 // node to the root; mode 1: the nearest corrected value on the path; both corrected from the
 // node center to the view's own position, |c + t·d − p|. Mode 2: view i's own map (slot
 // map_index[i]) as it is (ManyLoDs, brute force: every map is rendered from the view's
-// position).
+// position). In every mode a texel outside the view's frustum is empty.
 #extension GL_GOOGLE_include_directive : require
 #include "megaviews.glsl"
 layout(local_size_x = 64) in;
@@ -51,7 +51,11 @@ void main() {
         // The map's page and first word once, not per pixel.
         VwWords map = vw_map(P.maps, P.per_page, slot);
         uint at = vw_map_word(P.per_page, P.texels, slot, 0u);
-        for (uint p = lid; p < level0; p += 64u) P.fused.w[i * level0 + p] = map.w[at + p];
+        VwView view = P.sorted.v[i];
+        for (uint p = lid; p < level0; p += 64u) {
+            bool seen = vw_mv_texel_in_frustum(view.dir_phi.xyz, view.pos_cos_phi.w, view.dir_phi.w, vw_mv_direction(p, P.res));
+            P.fused.w[i * level0 + p] = seen ? map.w[at + p] : VW_EMPTY_BITS;
+        }
         return;
     }
     if (lid == 0u) {
@@ -70,12 +74,18 @@ void main() {
         s_len = n;
     }
     barrier();
-    vec3 pos = P.sorted.v[i].pos_cos_phi.xyz;
+    VwView view = P.sorted.v[i];
+    vec3 pos = view.pos_cos_phi.xyz;
     uint out_base = P.order.w[i] * level0;
     uint len = s_len;
     for (uint p = lid; p < level0; p += 64u) {
         vec3 dir = vw_mv_direction(p, P.res);
         uint best = VW_EMPTY_BITS;
+        // Texels outside the view's frustum stay empty (fusion::texel_in_frustum).
+        if (!vw_mv_texel_in_frustum(view.dir_phi.xyz, view.pos_cos_phi.w, view.dir_phi.w, dir)) {
+            P.fused.w[out_base + p] = best;
+            continue;
+        }
         for (uint k = 0u; k < len; k++) {
             uint w = VwWords(s_map[k]).w[p];
             if (w != VW_EMPTY_BITS) { // by the bits: see portable.glsl

@@ -80,12 +80,15 @@ void main() {
         }
         node = texelFetch(view_nodes, int(4u * node + 3u)).z;
     }
-    vec3 pos = P.sorted.v[i].pos_cos_phi.xyz;
+    VwView view = P.sorted.v[i];
+    vec3 pos = view.pos_cos_phi.xyz;
     uint out_base = P.order.w[i] * level0;
     for (uint p = lid; p < level0; p += gl_WorkGroupSize.x) {
         vec3 dir = vw_mv_direction(p, P.res);
         uint best = VW_EMPTY_BITS;
-        for (uint k = 0u; k < len; k++) {
+        // Texels outside the view's frustum stay empty (fusion::texel_in_frustum).
+        bool seen = vw_mv_texel_in_frustum(view.dir_phi.xyz, view.pos_cos_phi.w, view.dir_phi.w, dir);
+        for (uint k = 0u; seen && k < len; k++) {
             uint w = map_word(slot_of[k], p);
             if (w != VW_EMPTY_BITS) {
                 float t = uintBitsToFloat(w);

@@ -98,14 +98,16 @@ void main() {
         // traverse::is_point: a view node of radius 0 renders like a leaf.
         bool vpoint = vmask == 0u || vr == 0.0;
         bool culled = false;
-        vec3 n = v.normal_cos_theta.xyz;
-        float ct = v.normal_cos_theta.w;
-        vec3 lo, hi;
-        uvec2 b = (TEXEL & 1u) != 0u ? texelFetch(scene_boxes, int(pair.x)).xy : P.boxes.b[pair.x];
-        vw_scene_box(sn, b, sside, lo, hi);
         if (P.cull != 0u) {
+            vec3 n = v.normal_cos_theta.xyz;
+            float ct = v.normal_cos_theta.w;
             culled = vw_mv_cull(sc, sr, vc, vr, n, ct, v.cos_phi);
-            if (!culled) culled = vw_mv_cull_box(lo, hi, vc, vr, n, ct, v.cos_phi);
+            if (!culled) {
+                vec3 lo, hi;
+                uvec2 b = (TEXEL & 1u) != 0u ? texelFetch(scene_boxes, int(pair.x)).xy : P.boxes.b[pair.x];
+                vw_scene_box(sn, b, sside, lo, hi);
+                culled = vw_mv_cull_box(lo, hi, vc, vr, n, ct, v.cos_phi);
+            }
             if (!culled && smask == 0u && vpoint) culled = vw_mv_leaf_center_culled(sc, vc, vr, n, ct, v.cos_phi);
         }
         if (culled) {
@@ -113,10 +115,7 @@ void main() {
         } else {
             float size = vw_mv_size(sc, sr, vc, vr, P.res);
             bool leaves = smask == 0u && vpoint;
-            // traverse::equivalent: shared only where the node is inside every view's frustum.
-            bool share = size < P.pixel && (vpoint || v.side <= sside)
-                && vw_mv_inside_every_view(lo, hi, sc, sr, vc, vr, n, ct, v.cos_phi);
-            if (leaves || share) {
+            if (leaves || (size < P.pixel && (vpoint || v.side <= sside))) {
                 what = 2u;
                 uint level = 0u;
                 if (leaves) {

@@ -146,59 +146,6 @@ pub fn in_frustum(dir: Vec3, cos_phi: f32, phi_is_pi: bool, vs: Vec3) -> bool {
     phi_is_pi || len == 0.0 || dot3(dir, vs) >= len * cos_phi
 }
 
-/// Whether every view of a view node sees the whole of a scene node: its leaves' box
-/// [`lo`, `hi`] lies inside the cone of half angle φ − θ around `n` (the directions every
-/// view of the node looks along) with a clearance above `vr`, so from any position in the
-/// view sphere. A shared rendering puts the node at its center's pixel for all of them, which
-/// is valid only then: a node straddling a view's horizon plane (its leaves' centers behind
-/// it) would fill a pixel that brute force leaves empty. Omnidirectional views (φ = π) see
-/// everything. For φ − θ ≤ π/2 the cone is convex and the box's corners decide; beyond, its
-/// bounding sphere (`sc`, `sr`) does.
-#[allow(clippy::too_many_arguments)]
-pub fn inside_every_view(
-    lo: Vec3,
-    hi: Vec3,
-    sc: Vec3,
-    sr: f32,
-    vc: Vec3,
-    vr: f32,
-    n: Vec3,
-    cos_theta: f32,
-    cos_phi: f32,
-) -> bool {
-    if cos_phi <= -1.0 {
-        return true;
-    }
-    let (st, sp) = (sin_of(cos_theta), sin_of(cos_phi));
-    // (sin, cos) of φ − θ; nothing is inside every view when φ ≤ θ.
-    let (s_in, c_in) = (sp * cos_theta - cos_phi * st, cos_phi * cos_theta + sp * st);
-    if s_in <= 0.0 {
-        return false;
-    }
-    if c_in < 0.0 {
-        return inside_cone(sub3(sc, vc), n, s_in, c_in, sr + vr);
-    }
-    (0..8u32).all(|k| {
-        let corner = Vec3::new(
-            if k & 1 == 0 { lo.x } else { hi.x },
-            if k & 2 == 0 { lo.y } else { hi.y },
-            if k & 4 == 0 { lo.z } else { hi.z },
-        );
-        inside_cone(sub3(corner, vc), n, s_in, c_in, vr)
-    })
-}
-
-/// Whether the point at offset `vs` lies inside the cone (axis `n`, (sin ψ, cos ψ)) with a
-/// clearance above `margin`: α ≤ ψ and |vs|·sin(ψ − α) = nd·sin ψ − √(|vs|² − nd²)·cos ψ
-/// > margin + a small relative margin (below the true distance when ψ − α > π/2).
-fn inside_cone(vs: Vec3, n: Vec3, s_psi: f32, c_psi: f32, margin: f32) -> bool {
-    let len2 = dot3(vs, vs);
-    let len = len2.sqrt();
-    let nd = dot3(n, vs);
-    let fs = nd * s_psi - (len2 - nd * nd).max(0.0).sqrt() * c_psi;
-    nd >= len * c_psi && fs > margin + 1e-4 * len.max(1.0)
-}
-
 /// The leaf rule of brute force for a leaf × point-view pair (a view node whose views sit at
 /// one position, or a leaf cell): cull the leaf when its *center* is outside every view's
 /// frustum, as brute force never draws it. A single view (radius 0, θ = 0) takes brute

@@ -13,16 +13,21 @@
 //!   center direction); the view at p gets |y − p|. Both the correction and the choice are
 //!   made per view, so a query and the fused map agree exactly.
 //!
+//! - Texels outside a view's frustum stay empty ([`texel_in_frustum`]), in every method.
+//!
 //! [`Fusion::MinDepth`] is our variant for depth maps: the nearest corrected value along the
 //! path wins (a near occluder shared at a coarse node is not hidden by a farther one found
 //! deeper); its error bound against brute force is stated in the tests.
 
 use glam::Vec3;
 
-use super::exact::dot3;
-use super::paraboloid::{DualParaboloidMap, direction_to_pixel, pixel_to_direction};
+use std::f32::consts::PI;
+
+use super::MegaViewsError;
+use super::exact::{self, dot3};
+use super::paraboloid::{DualParaboloidMap, EMPTY, direction_to_pixel, pixel_to_direction};
 use super::traverse::TraversalResult;
-use super::view_tree::ViewTree;
+use super::view_tree::{View, ViewTree, check_views};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Fusion {
@@ -83,11 +88,37 @@ fn lookup(
     best
 }
 
+/// Whether view `v` (checked: unit direction) sees texel `pixel`: its center direction is in
+/// the view's frustum. A view's map is its rendering of its frustum only; every texel outside
+/// is empty in every method's output. MegaViews shares a node's map among views whose frusta
+/// differ (VPL hemispheres with other normals), and a value there that is valid for one view
+/// must not appear in another's map outside its frustum, where brute force has none.
+pub fn texel_in_frustum(v: &View, pixel: u32, res: u32) -> bool {
+    exact::in_frustum(v.dir, v.cos_phi(), v.phi >= PI, pixel_to_direction(pixel, res))
+}
+
+/// A view's own map (ManyLoDs, brute force) as the fusion writes it: the push applied, the
+/// texels outside the view's frustum empty. `view` is checked here as the hierarchy does.
+pub fn view_map(map: &DualParaboloidMap, view: &View) -> Result<Vec<f32>, MegaViewsError> {
+    let v = check_views(std::slice::from_ref(view))?[0];
+    let mut depth = map.push_down().depth;
+    for (p, d) in depth.iter_mut().enumerate() {
+        if !texel_in_frustum(&v, p as u32, map.res) {
+            *d = EMPTY;
+        }
+    }
+    Ok(depth)
+}
+
 /// Query: the corrected depth and scene node seen by view `view` (caller index) in direction
-/// `dir`, with the seed's rule (last non-empty value from the root down); `None` = empty.
+/// `dir`, with the seed's rule (last non-empty value from the root down); `None` = empty, also
+/// outside the view's frustum (as the fused map has it).
 pub fn query(tree: &ViewTree, result: &TraversalResult, view: usize, dir: Vec3) -> Option<(f32, u32)> {
     let sorted = *tree.rank.get(view)?;
     let pixel = direction_to_pixel(dir, result.res);
+    if !texel_in_frustum(&tree.views[sorted as usize], pixel, result.res) {
+        return None;
+    }
     lookup(tree, result, sorted, pixel, Fusion::SeedHoleFill).map(|(d, s, ..)| (d, s))
 }
 
@@ -100,7 +131,11 @@ pub fn fuse(tree: &ViewTree, result: &TraversalResult, rule: Fusion) -> Vec<Fuse
             let mut map = DualParaboloidMap::new(res).expect("res checked by the traversal");
             let mut origin = vec![u32::MAX; map.depth.len()];
             let mut levels = vec![0u8; map.depth.len()];
+            let view = &tree.views[sorted as usize];
             for p in 0..map.depth.len() as u32 {
+                if !texel_in_frustum(view, p, res) {
+                    continue;
+                }
                 if let Some((d, s, n, l)) = lookup(tree, result, sorted, p, rule) {
                     map.depth[p as usize] = d;
                     map.source[p as usize] = s;

@@ -32,7 +32,7 @@ pub mod view_tree;
 #[cfg(test)]
 mod tests;
 
-pub use fusion::{FusedMap, Fusion, fuse, query};
+pub use fusion::{FusedMap, Fusion, fuse, query, texel_in_frustum, view_map};
 pub use paraboloid::{DualParaboloidMap, EMPTY};
 pub use scene_tree::{SceneNode, SceneTree, Voxel};
 pub use traverse::{IterationCounts, TraversalOptions, TraversalResult, brute_force, manylods, megaviews};

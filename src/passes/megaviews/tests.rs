@@ -148,7 +148,14 @@ fn assert_covered(c: &Case, label: &str) -> (u32, u32) {
             let (s, vn) = cov[0];
             let (sn, nn) = (&c.scene.nodes[s as usize], &c.tree.nodes[vn as usize]);
             let q = direction_to_pixel(sn.center - nn.center, 16);
-            assert_ne!(fused[i].map.depth[q as usize], EMPTY);
+            // Filled, unless the shared rendering landed outside this view's frustum (a
+            // leaf near its edge seen from the view node's center), where the fusion leaves
+            // the view's map empty.
+            let seen = texel_in_frustum(&c.tree.views[c.tree.rank[i] as usize], q, 16);
+            assert!(
+                !seen || fused[i].map.depth[q as usize] != EMPTY,
+                "{label} view {i} leaf {l}"
+            );
             let t = (sn.center - nn.center).length();
             let allowed = ((sn.radius + nn.radius) / t).min(1.0).asin() + 2.0 * pixel_angle_bound(16) + 1e-4;
             let p = direction_to_pixel(vs, 16);
@@ -292,8 +299,11 @@ fn depth_error_within_the_sharing_bound() {
                         let (s, vn) = covering(&c.scene, &c.tree, &rendered, l, i)[0];
                         let (sn, nn) = (&c.scene.nodes[s as usize], &c.tree.nodes[vn as usize]);
                         let t = (sn.center - nn.center).length();
-                        let q = direction_to_pixel(sn.center - nn.center, 16) as usize;
-                        assert!(f.map.depth[q] <= b + sn.radius + 2.0 * nn.radius + t * a + 1e-3);
+                        let q = direction_to_pixel(sn.center - nn.center, 16);
+                        if !texel_in_frustum(&c.tree.views[c.tree.rank[i] as usize], q, 16) {
+                            continue; // left empty by the fusion (outside the view's frustum)
+                        }
+                        assert!(f.map.depth[q as usize] <= b + sn.radius + 2.0 * nn.radius + t * a + 1e-3);
                     }
                 }
             }

@@ -81,10 +81,11 @@ pub fn cull(s: &SceneNode, v: &ViewNode) -> bool {
 }
 
 /// Seed Fig. 3.6 for the dual paraboloid: the scene node's projected size from anywhere in
-/// the view node ([`exact::projected_size`]) is below `pixel`, the view cell is no larger
-/// than the scene cell (the seed's validity condition, which the subdivision keeps), and the
-/// node is inside the frustum of every view of the node ([`exact::inside_every_view`]: a
-/// rendering is shared only where it is valid for all that share it).
+/// the view node ([`exact::projected_size`]) is below `pixel`, and the view cell is no larger
+/// than the scene cell (the seed's validity condition, which the subdivision keeps). A shared
+/// rendering may lie outside the frustum of some views that share it; the fusion leaves
+/// every texel outside a view's frustum empty ([`super::fusion::texel_in_frustum`]), so each
+/// view keeps only the part valid for it.
 /// Leaf × leaf pairs are always rendered (they cannot subdivide); a view node of radius 0
 /// counts as a leaf ([`is_point`]).
 /// Returns (render, projected size in pixels).
@@ -92,19 +93,7 @@ pub fn equivalent(s: &SceneNode, v: &ViewNode, res: u32, pixel: f32) -> (bool, f
     let size = exact::projected_size(s.center, s.radius, v.center, v.radius, res);
     let point = is_point(v);
     let leaves = s.is_leaf() && point;
-    let shared = size < pixel
-        && (point || v.side <= s.side)
-        && exact::inside_every_view(
-            s.box_lo(),
-            s.box_hi(),
-            s.center,
-            s.radius,
-            v.center,
-            v.radius,
-            v.normal,
-            v.cos_theta,
-            v.cos_phi,
-        );
+    let shared = size < pixel && (point || v.side <= s.side);
     (leaves || shared, size)
 }
 

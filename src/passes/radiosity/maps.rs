@@ -14,7 +14,7 @@ use crate::gpu::{Buffer, GpuContext, GpuError, GpuResult, MemoryLocation, vk};
 use crate::passes::megaviews::gpu::{GpuFrame, GpuOptions, GpuSceneTree, GpuViews, MegaViewsGpu, Method, PendingFrame};
 use crate::passes::megaviews::gpu_view_tree::GpuViewTreeBuilder;
 use crate::passes::megaviews::{
-    Fusion, SceneTree, TraversalOptions, View, ViewTree, brute_force, fuse, manylods, megaviews,
+    Fusion, SceneTree, TraversalOptions, View, ViewTree, brute_force, fuse, manylods, megaviews, view_map,
 };
 
 /// How the maps are made (on the CPU by [`cpu_maps`], on the GPU by
@@ -80,22 +80,25 @@ pub fn cpu_maps(scene: &SceneTree, views: &[View], res: u32, method: MapMethod) 
                 .map(|f| f.map.depth)
                 .collect()
         }
-        // Each view's own map, its coarser levels pushed down (as the GPU does).
+        // Each view's own map, pushed down and limited to its frustum (as the GPU does).
         MapMethod::ManyLoDs => {
             let opts = TraversalOptions {
                 res,
                 ..Default::default()
             };
-            manylods(scene, views, &opts)?
-                .0
-                .iter()
-                .map(|m| m.push_down().depth)
-                .collect()
+            let maps = manylods(scene, views, &opts)?.0;
+            maps.iter()
+                .zip(views)
+                .map(|(m, v)| view_map(m, v))
+                .collect::<Result<_, _>>()?
         }
-        MapMethod::BruteForce => brute_force(scene, views, res)?
-            .iter()
-            .map(|m| m.push_down().depth)
-            .collect(),
+        MapMethod::BruteForce => {
+            let maps = brute_force(scene, views, res)?;
+            maps.iter()
+                .zip(views)
+                .map(|(m, v)| view_map(m, v))
+                .collect::<Result<_, _>>()?
+        }
     };
     Ok(per_view.concat())
 }
