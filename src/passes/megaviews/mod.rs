@@ -14,6 +14,11 @@
 //!   asin((r_s + r_v)/t) + 2a (so coverage is exact per pair, not per pixel: ~0.1% of
 //!   brute-force pixels land in a neighboring pixel on the test scenes);
 //! - a value pushed down from mip level l (a near leaf splatted coarser) uses a = 2·2√2/(R/2^l);
+//! - a leaf × point-view pair (rendered without an equivalence test) is drawn only when the
+//!   leaf's center may be in a view's frustum, brute force's rule; texels outside a view's
+//!   frustum are empty in every method's maps. With both, VPL views (hemispheres) agree with
+//!   brute force on empty/non-empty at least as well as random views do: ≥ 99 % of the
+//!   texels on the test scenes, no mostly-empty hemisphere filled (tests/megaviews_vpl.rs);
 //! - a fused depth is within r_s + t·a of the distance from the view to every leaf of the
 //!   scene node that wrote it; with [`Fusion::MinDepth`] the fused depth at the covering
 //!   pixel is ≤ brute force + r_s + 2·r_v + t·a.
