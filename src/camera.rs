@@ -8,6 +8,19 @@
 
 use glam::{Mat4, Vec3, Vec4};
 
+/// A view of the box [lo, hi] for commands run without --eye/--target, as viewers frame a
+/// scene: the target is the box's center and the eye looks at it from above one corner
+/// (direction (1, 0.6, 1)), far enough that the box's bounding sphere fits the narrower of
+/// the vertical and horizontal fields of view. Returns (eye, target).
+pub fn frame_bounds(lo: Vec3, hi: Vec3, fovy_deg: f32, width: u32, height: u32) -> (Vec3, Vec3) {
+    let center = (lo + hi) * 0.5;
+    let radius = ((hi - lo).length() * 0.5).max(1e-3);
+    let half_y = (fovy_deg.to_radians() * 0.5).clamp(1e-3, 1.5);
+    let half_x = (half_y.tan() * width as f32 / height.max(1) as f32).atan();
+    let dist = radius / half_y.min(half_x).sin();
+    (center + Vec3::new(1.0, 0.6, 1.0).normalize() * dist, center)
+}
+
 /// Largest camera coordinate magnitude: squares stay far below f32::MAX (3.4e38).
 pub const MAX_COORDINATE: f32 = 1e18;
 
@@ -176,6 +189,29 @@ mod tests {
             48,
         )
         .unwrap()
+    }
+
+    #[test]
+    fn framing_sees_the_whole_box() {
+        let (lo, hi) = (Vec3::new(-3.0, 0.0, -1.0), Vec3::new(5.0, 2.0, 7.0));
+        for (w, h) in [(64, 48), (48, 96)] {
+            let (eye, target) = frame_bounds(lo, hi, 50.0, w, h);
+            let c = Camera::look_at(eye, target, Vec3::Y, 50.0, w, h).unwrap();
+            let m = c.view_proj(0.01, 1000.0).unwrap();
+            for k in 0..8 {
+                let p = Vec3::new(
+                    if k & 1 == 0 { lo.x } else { hi.x },
+                    if k & 2 == 0 { lo.y } else { hi.y },
+                    if k & 4 == 0 { lo.z } else { hi.z },
+                );
+                let clip = m * p.extend(1.0);
+                let ndc = clip.truncate() / clip.w;
+                assert!(
+                    clip.w > 0.0 && ndc.x.abs() <= 1.0 && ndc.y.abs() <= 1.0,
+                    "{w}x{h} corner {k}: {ndc}"
+                );
+            }
+        }
     }
 
     /// `--eye -1e30,5,5` overflows |target − eye|²: reported as such, not as a forward

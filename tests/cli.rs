@@ -887,6 +887,38 @@ fn views_and_vector_options_usability() {
         args.extend(extra);
         run(&args)
     };
+    // Without --eye/--target the view frames the scene; the image shows it.
+    let o = run(&[
+        "render",
+        dag.to_str().unwrap(),
+        "--cpu",
+        "--size",
+        "32x24",
+        "-o",
+        png.to_str().unwrap(),
+    ]);
+    assert!(
+        o.status.success() && text(&o).contains("framing the scene"),
+        "{}",
+        text(&o)
+    );
+    let img = image::open(&png).unwrap().to_rgb8();
+    let lit = img.pixels().filter(|p| p.0 != [0, 0, 0]).count();
+    assert!(lit > 32 * 24 / 10, "framed view: {lit} pixels hit");
+    let o = run(&[
+        "render",
+        dag.to_str().unwrap(),
+        "--cpu",
+        "--eye",
+        "1,2,3",
+        "-o",
+        png.to_str().unwrap(),
+    ]);
+    assert!(
+        !o.status.success() && text(&o).contains("both --eye and --target"),
+        "{}",
+        text(&o)
+    );
     let o = render(&["--device", "no-such-gpu"]);
     assert_eq!(o.status.code(), Some(2), "{}", text(&o));
     assert!(
@@ -908,4 +940,103 @@ fn views_and_vector_options_usability() {
         png.to_str().unwrap(),
     ]);
     assert!(!o.status.success() && text(&o).contains("magnitude"), "{}", text(&o));
+}
+
+/// `views --views-out` writes every view (grid and world units, direction, φ) and the atlas
+/// layout; `--views-in` renders exactly those views again (JSON and CSV), here by brute
+/// force, and bad view files are clear errors.
+#[test]
+fn views_out_and_in_round_trip() {
+    let dir = tempfile::tempdir().unwrap();
+    let dag = dir.path().join("t.vwdag");
+    let vox = data("vox/teapot.vox");
+    assert!(
+        run(&["build", vox.to_str().unwrap(), "-o", dag.to_str().unwrap()])
+            .status
+            .success()
+    );
+    let d = dag.to_str().unwrap();
+    let (exr, json, csv) = (
+        dir.path().join("m.exr"),
+        dir.path().join("v.json"),
+        dir.path().join("v.csv"),
+    );
+    for out in [&json, &csv] {
+        let o = run(&[
+            "views",
+            d,
+            "--views",
+            "40",
+            "--distribution",
+            "vpl1",
+            "-o",
+            exr.to_str().unwrap(),
+            "--views-out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", text(&o));
+    }
+    let j: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    let views = j["views"].as_array().unwrap();
+    assert_eq!(views.len(), 40);
+    assert!(j["atlas"].as_str().unwrap().contains("column k mod 32"));
+    let phi = views[0]["phi"].as_f64().unwrap();
+    assert!(
+        (phi - std::f64::consts::FRAC_PI_2).abs() < 1e-6,
+        "VPLs are hemispheres: {phi}"
+    );
+    let lines = std::fs::read_to_string(&csv).unwrap();
+    assert_eq!(lines.lines().count(), 41, "header + a line per view");
+    assert!(lines.starts_with("index,grid_x,grid_y,grid_z,world_x"));
+    for input in [&json, &csv] {
+        let o = run(&[
+            "views",
+            d,
+            "--views-in",
+            input.to_str().unwrap(),
+            "--method",
+            "brute",
+            "-o",
+            exr.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", text(&o));
+        assert!(text(&o).starts_with("40 views"), "{}", text(&o));
+    }
+    let bad = dir.path().join("bad.csv");
+    std::fs::write(
+        &bad,
+        "index,grid_x,grid_y,grid_z,dir_x,dir_y,dir_z,phi\n0,1,2,x,0,1,0,1.5\n",
+    )
+    .unwrap();
+    let o = run(&[
+        "views",
+        d,
+        "--views-in",
+        bad.to_str().unwrap(),
+        "-o",
+        exr.to_str().unwrap(),
+    ]);
+    assert!(
+        !o.status.success() && text(&o).contains("`x` (grid_z) is not a number"),
+        "{}",
+        text(&o)
+    );
+    std::fs::write(
+        &bad,
+        "index,grid_x,grid_y,grid_z,dir_x,dir_y,dir_z,phi\n0,1,2,3000,0,1,0,1.5\n",
+    )
+    .unwrap();
+    let o = run(&[
+        "views",
+        d,
+        "--views-in",
+        bad.to_str().unwrap(),
+        "-o",
+        exr.to_str().unwrap(),
+    ]);
+    assert!(
+        !o.status.success() && text(&o).contains("outside the scene grid"),
+        "{}",
+        text(&o)
+    );
 }

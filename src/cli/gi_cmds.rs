@@ -105,10 +105,11 @@ pub struct ShotArgs {
     /// `build` uses, and 9 for a mesh.
     #[arg(long)]
     pub levels: Option<u32>,
+    /// Camera position and target (without both, the view frames the scene's bounds).
     #[arg(long, allow_hyphen_values = true, value_parser = parse_vec3)]
-    pub eye: Vec3,
+    pub eye: Option<Vec3>,
     #[arg(long, allow_hyphen_values = true, value_parser = parse_vec3)]
-    pub target: Vec3,
+    pub target: Option<Vec3>,
     /// Units of --eye / --target: world (the scene's own) or grid (voxels).
     #[arg(long, value_enum, default_value = "world")]
     pub space: Space,
@@ -209,7 +210,11 @@ fn prepare(s: &ShotArgs) -> Result<Shot> {
         Space::World => dag.grid.to_grid(v.as_dvec3()).as_vec3(),
         Space::Grid => v,
     };
-    let camera = Camera::look_at(to_grid(s.eye), to_grid(s.target), Vec3::Y, s.fovy, s.size.0, s.size.1)?;
+    let (eye, target) = match super::eye_target(s.eye, s.target)? {
+        Some((e, t)) => (to_grid(e), to_grid(t)),
+        None => super::frame_dag(&dag, s.fovy, s.size, s.space == Space::World),
+    };
+    let camera = Camera::look_at(eye, target, Vec3::Y, s.fovy, s.size.0, s.size.1)?;
     let light = s.light.light(&dag, to_grid, Light::default().color)?;
     let ctx = super::gpu_context(&s.device, s.validation)?;
     let pass = RadiosityPass::new(&ctx)?;
@@ -355,8 +360,8 @@ pub fn demo_gi(device: &DeviceSelector, dag: &std::path::Path, out: &std::path::
     let shot = |output: &str| ShotArgs {
         scene: dag.to_path_buf(),
         levels: Some(10),
-        eye: Vec3::new(8.0, 5.0, 9.0),
-        target: Vec3::new(0.0, 0.8, 0.0),
+        eye: Some(Vec3::new(8.0, 5.0, 9.0)),
+        target: Some(Vec3::new(0.0, 0.8, 0.0)),
         space: Space::World,
         fovy: 60.0,
         size: (480, 320),

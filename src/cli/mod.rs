@@ -4,6 +4,7 @@ pub mod city_cmds;
 pub mod gi_cmds;
 pub mod shafts_cmds;
 pub mod views_cmds;
+pub mod views_io;
 pub mod voxel_cmds;
 
 use std::path::{Path, PathBuf};
@@ -23,6 +24,68 @@ pub fn set_scene_options(o: vastworld::scene::LoadOptions) {
 /// How every command loads a scene file: with the global policy for the files it names.
 pub fn load_scene(path: &Path) -> Result<vastworld::scene::Scene, vastworld::scene::SceneError> {
     vastworld::scene::load_with(path, SCENE_OPTIONS.get().copied().unwrap_or_default())
+}
+
+/// --eye and --target: both, or neither (None: the command frames the scene's bounds with
+/// [`vastworld::camera::frame_bounds`] and says so).
+pub fn eye_target(
+    eye: Option<glam::Vec3>,
+    target: Option<glam::Vec3>,
+) -> anyhow::Result<Option<(glam::Vec3, glam::Vec3)>> {
+    match (eye, target) {
+        (Some(e), Some(t)) => Ok(Some((e, t))),
+        (None, None) => Ok(None),
+        _ => anyhow::bail!("give both --eye and --target, or neither (the view then frames the scene)"),
+    }
+}
+
+/// The framing of a DAG's occupied box (grid units), printed in `space`'s units.
+pub fn frame_dag(dag: &vastworld::dag::Dag, fovy: f32, size: (u32, u32), world: bool) -> (glam::Vec3, glam::Vec3) {
+    use glam::Vec3;
+    let (lo, hi) = dag.occupied_box(6).unwrap_or(([0; 3], [1 << dag.levels; 3]));
+    let f = |v: [u32; 3]| Vec3::new(v[0] as f32, v[1] as f32, v[2] as f32);
+    let (eye, target) = vastworld::camera::frame_bounds(f(lo), f(hi), fovy, size.0, size.1);
+    let shown = |v: Vec3| {
+        if world {
+            dag.grid.to_world(v.as_dvec3()).as_vec3()
+        } else {
+            v
+        }
+    };
+    let (e, t) = (shown(eye), shown(target));
+    println!(
+        "no --eye/--target: framing the scene from --eye {},{},{} --target {},{},{} ({} units)",
+        e.x,
+        e.y,
+        e.z,
+        t.x,
+        t.y,
+        t.z,
+        if world { "world" } else { "grid" }
+    );
+    (eye, target)
+}
+
+/// Host memory the system reports available (Linux MemAvailable), if it reports it.
+pub fn available_memory() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
+}
+
+/// Refuses `what` before it allocates when it needs more host memory than is available.
+pub fn check_host_memory(what: &str, bytes: u64) -> anyhow::Result<()> {
+    if let Some(free) = available_memory()
+        && bytes > free
+    {
+        anyhow::bail!(
+            "{what} needs about {:.1} GiB of host memory, {:.1} GiB are available",
+            bytes as f64 / (1u64 << 30) as f64,
+            free as f64 / (1u64 << 30) as f64
+        );
+    }
+    Ok(())
 }
 
 /// Writes a command's outputs together: each goes to a temporary file beside its target
@@ -77,4 +140,23 @@ pub fn gpu_context(
         force_staging: false,
     })
     .context("creating the GPU context")
+}
+
+#[cfg(test)]
+mod tests {
+    /// More memory than any machine has is refused by name, with both sizes; a little is not.
+    #[test]
+    fn host_memory_is_checked_before_allocating() {
+        if super::available_memory().is_none() {
+            return; // not Linux: nothing to check against
+        }
+        let e = super::check_host_memory("render --cpu at 16384x16384", u64::MAX)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("render --cpu at 16384x16384 needs about") && e.contains("GiB are available"),
+            "{e}"
+        );
+        assert!(super::check_host_memory("a small render", 1 << 20).is_ok());
+    }
 }

@@ -28,9 +28,11 @@ pub struct ShaftArgs {
     /// Direction toward the sun.
     #[arg(long, allow_hyphen_values = true, value_parser = parse_vec3, default_value = "0.3,1,0.2")]
     pub light_dir: Vec3,
-    #[arg(long, allow_hyphen_values = true, value_parser = parse_vec3, required_unless_present = "camera_path")]
+    /// Camera position and target (without both, and without --camera-path, the view
+    /// frames the scene's bounds).
+    #[arg(long, allow_hyphen_values = true, value_parser = parse_vec3)]
     pub eye: Option<Vec3>,
-    #[arg(long, allow_hyphen_values = true, value_parser = parse_vec3, required_unless_present = "camera_path")]
+    #[arg(long, allow_hyphen_values = true, value_parser = parse_vec3)]
     pub target: Option<Vec3>,
     #[arg(long, allow_hyphen_values = true, value_parser = parse_vec3, default_value = "0,1,0")]
     pub up: Vec3,
@@ -51,9 +53,11 @@ pub struct ShaftArgs {
     /// Rows of the epipolar rectification (default: twice the shadow-map side).
     #[arg(long)]
     pub epipolar_slices: Option<u32>,
-    /// Extinction σt (1/scene unit), scattering albedo ρ, Henyey–Greenstein g.
-    #[arg(long, default_value_t = 0.05)]
-    pub sigma_t: f32,
+    /// Extinction σt (1/scene unit), scattering albedo ρ, Henyey–Greenstein g. Default:
+    /// 0.75 / the scene's bounding-box diagonal (as `bench shafts`: the same optical depth
+    /// in every scene, whatever its units); the value used is printed.
+    #[arg(long)]
+    pub sigma_t: Option<f32>,
     #[arg(long, default_value_t = 0.8)]
     pub albedo: f32,
     #[arg(long, default_value_t = 0.6)]
@@ -153,6 +157,11 @@ pub fn load_scene(path: &std::path::Path) -> Result<ShaftScene> {
     ShaftScene::from_scene(&scene.data).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
 }
 
+/// The default σt of a scene with bounds [lo, hi]: 0.75 / diagonal (`bench shafts`' rule).
+pub fn scene_sigma_t(lo: Vec3, hi: Vec3) -> f32 {
+    0.75 / (hi - lo).length().max(1e-6)
+}
+
 pub fn context(device: &DeviceSelector, validation: bool) -> Result<GpuContext> {
     super::gpu_context(device, validation)
 }
@@ -161,7 +170,7 @@ impl ShaftArgs {
     pub fn frame(&self, scene: &ShaftScene, cam: Camera) -> Result<ShaftFrame> {
         let (lo, hi) = scene.bounds();
         let mut f = ShaftFrame::new(cam, self.light_dir, lo, hi)?;
-        f.medium.sigma_t = self.sigma_t;
+        f.medium.sigma_t = self.sigma_t.unwrap_or_else(|| scene_sigma_t(lo, hi));
         f.medium.albedo = self.albedo;
         f.medium.g = self.g;
         f.light_radiance = self.light_radiance;
@@ -234,19 +243,34 @@ pub fn shafts_cmd(a: &ShaftArgs) -> Result<()> {
     let scene = load_scene(&a.scene)?;
     let (w, h) = a.size;
     let cams: Vec<Camera> = match &a.camera_path {
-        None => vec![Camera::look_at(
-            a.eye.context("--eye is required")?,
-            a.target.context("--target is required")?,
-            a.up,
-            a.fovy,
-            w,
-            h,
-        )?],
+        None => {
+            let (eye, target) = match super::eye_target(a.eye, a.target)? {
+                Some(et) => et,
+                None => {
+                    let (lo, hi) = scene.bounds();
+                    let (e, t) = vastworld::camera::frame_bounds(lo, hi, a.fovy, w, h);
+                    println!(
+                        "no --eye/--target: framing the scene from --eye {},{},{} --target {},{},{}",
+                        e.x, e.y, e.z, t.x, t.y, t.z
+                    );
+                    (e, t)
+                }
+            };
+            vec![Camera::look_at(eye, target, a.up, a.fovy, w, h)?]
+        }
         Some(p) => parse_camera_path(p, a.fovy)?
             .into_iter()
             .map(|(e, t, fovy)| Ok(Camera::look_at(e, t, a.up, fovy, w, h)?))
             .collect::<Result<_>>()?,
     };
+    if a.sigma_t.is_none() {
+        let (lo, hi) = scene.bounds();
+        println!(
+            "σt = {:.5} per scene unit: 0.75 / the scene's diagonal {:.3} (--sigma-t sets it)",
+            scene_sigma_t(lo, hi),
+            (hi - lo).length()
+        );
+    }
     let lights = match &a.light_path {
         Some(p) => parse_light_path(p)?,
         None => vec![a.light_dir],
@@ -473,7 +497,7 @@ fn bench_view(path: &std::path::Path, scene: &ShaftScene, size: (u32, u32)) -> R
         )
     };
     let cam = Camera::look_at(eye, target, Vec3::Y, 60.0, size.0, size.1)?;
-    Ok((cam, Vec3::new(0.3, 1.0, 0.12), 0.75 / e.length()))
+    Ok((cam, Vec3::new(0.3, 1.0, 0.12), scene_sigma_t(lo, hi)))
 }
 
 fn stage_ms(out: &vastworld::passes::shafts::render::ShaftOutput, name: &str) -> f64 {
@@ -761,7 +785,7 @@ pub fn demo_shafts(device: &DeviceSelector, out: &std::path::Path) -> Result<()>
         naive: None,
         minmax_2d: false,
         epipolar_slices: None,
-        sigma_t: 0.12,
+        sigma_t: Some(0.12),
         albedo: 0.8,
         g: 0.6,
         light_radiance: 5.0,

@@ -12,7 +12,7 @@ use vastworld::dag::Dag;
 use vastworld::gpu::{DeviceSelector, GpuContext};
 use vastworld::passes::megaviews::gpu::{GpuFrame, GpuOptions, GpuSceneTree, GpuViews, MegaViewsGpu, Method};
 use vastworld::passes::megaviews::gpu_view_tree::GpuViewTreeBuilder;
-use vastworld::passes::megaviews::{SceneTree, View};
+use vastworld::passes::megaviews::{SceneTree, View, ViewTree};
 use vastworld::passes::radiosity::vpl::Light;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -92,6 +92,14 @@ pub struct ViewsArgs {
     /// Views in the atlas (the first ones).
     #[arg(long, default_value_t = 1024)]
     pub atlas_views: u32,
+    /// Also write the views (position in grid and world units, direction, φ) and the
+    /// atlas layout: JSON, or CSV for a .csv name.
+    #[arg(long)]
+    pub views_out: Option<PathBuf>,
+    /// Render these views instead of placing them (--views and --distribution are then
+    /// ignored): a file as --views-out writes, JSON or CSV.
+    #[arg(long)]
+    pub views_in: Option<PathBuf>,
     /// Print the stages, pair counts per iteration and memory per component.
     #[arg(long)]
     pub timings: bool,
@@ -285,7 +293,22 @@ pub fn views_cmd(a: &ViewsArgs) -> Result<()> {
     let dag = load_dag(&c.scene, c.levels, 10)?;
     let scene = scene_tree(&dag)?;
     let ctx = super::gpu_context(&c.device, c.validation)?;
-    let views = make_views(&ctx, &dag, &scene, c.distribution, a.views, c.seed, &c.light)?;
+    let views = match &a.views_in {
+        Some(p) => {
+            let v = super::views_io::read_views(p, &dag.grid)?;
+            let most = vastworld::passes::megaviews::gpu_view_tree::MAX_CAPACITY;
+            if v.len() > most as usize {
+                bail!(
+                    "--views-in {}: {} views, the view hierarchy holds at most {most}",
+                    p.display(),
+                    v.len()
+                );
+            }
+            ViewTree::check(&v, dag.levels).map_err(|e| anyhow::anyhow!("--views-in {}: {e}", p.display()))?;
+            v
+        }
+        None => make_views(&ctx, &dag, &scene, c.distribution, a.views, c.seed, &c.light)?,
+    };
     let pass = MegaViewsGpu::new(&ctx)?;
     let builder = GpuViewTreeBuilder::new(&ctx)?;
     let gs = GpuSceneTree::upload(&ctx, &scene)?;
@@ -328,13 +351,25 @@ pub fn views_cmd(a: &ViewsArgs) -> Result<()> {
         );
     }
     let fused = frame.read_fused(&ctx)?;
-    write_atlas(&a.output, &fused, opts.res, a.atlas_views.min(views.len() as u32))?;
+    let (w, h, img) = atlas(&fused, opts.res, a.atlas_views.min(views.len() as u32))?;
+    let mut outputs: Vec<super::Output> = vec![(
+        a.output.clone(),
+        Box::new(move |p: &Path| Ok(vastworld::image_io::write_exr_depth(p, w, h, &img)?)),
+    )];
+    if let Some(p) = &a.views_out {
+        outputs.push(super::views_io::views_output(p, &views, &dag.grid, opts.res)?);
+    }
+    super::write_together(outputs)?;
     println!("wrote {}", a.output.display());
+    if let Some(p) = &a.views_out {
+        println!("wrote {} ({} views)", p.display(), views.len());
+    }
     Ok(())
 }
 
-/// Tiles of 2R×R (front | back hemisphere), 32 per row; empty texels are +∞.
-pub fn write_atlas(path: &Path, fused: &[f32], res: u32, views: u32) -> Result<()> {
+/// Tiles of 2R×R (front | back hemisphere), 32 per row; empty texels are +∞
+/// ([`super::views_io::ATLAS_LAYOUT`]): (width, height, texels).
+pub fn atlas(fused: &[f32], res: u32, views: u32) -> Result<(u32, u32, Vec<f32>)> {
     if views == 0 {
         bail!("--atlas-views must be ≥ 1");
     }
@@ -354,8 +389,7 @@ pub fn write_atlas(path: &Path, fused: &[f32], res: u32, views: u32) -> Result<(
             }
         }
     }
-    vastworld::image_io::write_exr_depth(path, w, h, &img)?;
-    Ok(())
+    Ok((w, h, img))
 }
 
 #[derive(Args)]

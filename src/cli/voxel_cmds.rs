@@ -460,9 +460,11 @@ pub struct RenderArgs {
     /// Single-bounce color bleeding: stratified hemisphere samples per pixel (0 = off).
     #[arg(long, default_value_t = 0)]
     pub gi_samples: u32,
-    #[arg(long, allow_hyphen_values = true, value_parser = parse_vec3, required_unless_present = "camera_path")]
+    /// Camera position and target (without both, and without --camera-path, the view
+    /// frames the scene's bounds).
+    #[arg(long, allow_hyphen_values = true, value_parser = parse_vec3)]
     pub eye: Option<Vec3>,
-    #[arg(long, allow_hyphen_values = true, value_parser = parse_vec3, required_unless_present = "camera_path")]
+    #[arg(long, allow_hyphen_values = true, value_parser = parse_vec3)]
     pub target: Option<Vec3>,
     #[arg(long, allow_hyphen_values = true, value_parser = parse_vec3, default_value = "0,1,0")]
     pub up: Vec3,
@@ -533,14 +535,13 @@ pub fn render_cmd(a: &RenderArgs) -> Result<()> {
     // One camera, or a numbered sequence from --camera-path.
     let frames: Vec<(Camera, PathBuf, Option<PathBuf>)> = match &a.camera_path {
         None => vec![(
-            Camera::look_at(
-                to_grid(a.eye.context("--eye is required")?),
-                to_grid(a.target.context("--target is required")?),
-                a.up,
-                a.fovy,
-                a.size.0,
-                a.size.1,
-            )?,
+            {
+                let (eye, target) = match super::eye_target(a.eye, a.target)? {
+                    Some((e, t)) => (to_grid(e), to_grid(t)),
+                    None => super::frame_dag(&dag, a.fovy, a.size, a.space == Space::World),
+                };
+                Camera::look_at(eye, target, a.up, a.fovy, a.size.0, a.size.1)?
+            },
             a.output.clone(),
             a.aov.clone(),
         )],
@@ -607,6 +608,16 @@ pub fn render_cmd(a: &RenderArgs) -> Result<()> {
         Ok(())
     };
     if a.cpu {
+        // The trace, the image as the GPU's, the PNG's bytes and the AOV's channels.
+        let per_pixel = vastworld::dag::trace::RENDER_BYTES_PER_PIXEL
+            + (std::mem::size_of::<u32>() + std::mem::size_of::<Option<vastworld::passes::dag_raycast::PixelHit>>())
+                as u64
+            + 4
+            + if a.aov.is_some() { 32 } else { 0 };
+        super::check_host_memory(
+            &format!("render --cpu at {}x{}", a.size.0, a.size.1),
+            a.size.0 as u64 * a.size.1 as u64 * per_pixel,
+        )?;
         for (cam, out, aov) in &frames {
             let t0 = std::time::Instant::now();
             let img = cpu::reference(&dag, cam, &opts);

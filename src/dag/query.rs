@@ -36,6 +36,37 @@ impl Dag {
         Some((*self.attributes.colors.get(i)?, *self.attributes.normals.get(i)?))
     }
 
+    /// A box (grid units, [lo, hi]) around every voxel, from the occupied cells `depth` levels
+    /// down (at most `levels`; 2^depth per side, so at most 8^depth nodes are visited): tight to
+    /// 2^(levels − depth) voxels. None for an empty DAG.
+    pub fn occupied_box(&self, depth: u32) -> Option<([u32; 3], [u32; 3])> {
+        let depth = depth.min(self.levels);
+        let cell = 1u32 << (self.levels - depth);
+        let (mut lo, mut hi) = ([u32::MAX; 3], [0u32; 3]);
+        let mut stack = vec![(0u32, 0u32, [0u32; 3])];
+        while let Some((d, node, at)) = stack.pop() {
+            if d == depth {
+                for a in 0..3 {
+                    lo[a] = lo[a].min(at[a]);
+                    hi[a] = hi[a].max(at[a] + cell);
+                }
+                continue;
+            }
+            let half = 1u32 << (self.levels - d - 1);
+            for k in 0..8u32 {
+                if let Some((child, _)) = self.child(d, node, k) {
+                    let c = [
+                        at[0] + (k & 1) * half,
+                        at[1] + (k >> 1 & 1) * half,
+                        at[2] + (k >> 2 & 1) * half,
+                    ];
+                    stack.push((d + 1, child, c));
+                }
+            }
+        }
+        (lo[0] <= hi[0]).then_some((lo, hi))
+    }
+
     /// Every leaf voxel as (x, y, z, attribute index), in Morton order (for verification).
     pub fn leaves(&self) -> Vec<([u32; 3], u64)> {
         let mut out = Vec::new();

@@ -160,6 +160,11 @@ impl Dag {
     }
 }
 
+/// Host bytes per pixel of [`render`]'s output (a caller checks them against the memory
+/// there is before a large render).
+pub const RENDER_BYTES_PER_PIXEL: u64 =
+    (std::mem::size_of::<Option<RayHit>>() + std::mem::size_of::<[f32; 4]>()) as u64;
+
 /// Per-pixel output of a render (row-major, j = 0 on top).
 pub struct TraceImage {
     pub width: u32,
