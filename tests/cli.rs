@@ -1040,3 +1040,41 @@ fn views_out_and_in_round_trip() {
         text(&o)
     );
 }
+
+/// `bench shafts` with its default heterogeneity reference runs on lavapipe too: the step
+/// count is the most the device's loop limit allows there, and the output says so.
+#[test]
+fn bench_shafts_default_hetero_steps_run_on_every_device() {
+    let dir = tempfile::tempdir().unwrap();
+    let json = dir.path().join("b.json");
+    let tree = data("mesh/tree/scene.gltf");
+    let o = run(&[
+        "bench",
+        "shafts",
+        tree.to_str().unwrap(),
+        "--size",
+        "48x32",
+        "--shadow-size",
+        "128",
+        "--naive",
+        "64",
+        "--kernel",
+        "9",
+        "--repeats",
+        "1",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let j: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    let steps = j["rows"][0]["hetero_steps"].as_u64().unwrap();
+    if text(&o).contains("llvmpipe") {
+        assert!(
+            text(&o).contains("heterogeneity reference:") && steps < 2048,
+            "{steps}: {}",
+            text(&o)
+        );
+    } else {
+        assert_eq!(steps, 2048);
+    }
+}

@@ -477,9 +477,9 @@ fn gpu_raycast_of_structural_mutants_is_rejected_or_identical() {
         common::patch_section(&plain, GEOMETRY, |s| *s = geometry_section(&h, &w)),
     ));
     // The loader now refuses it, naming the level (the GPU would read 4-byte offsets).
-    let e = from_bytes_compressed(&files[0].1)
-        .err()
-        .expect("the repro must be refused");
+    let Err(e) = from_bytes_compressed(&files[0].1) else {
+        panic!("the repro must be refused")
+    };
     assert!(e.contains("level 0 stores 8-byte offsets"), "{e}");
     let mut rng = 0x9e37_79b9_7f4a_7c15u64;
     let mut next = move |n: u64| {

@@ -118,8 +118,20 @@ fn frame(scene: &ShaftScene, w: u32, h: u32) -> ShaftFrame {
     f
 }
 
+/// Bounds of the largest per-pixel difference, beyond the fraction `close` allows: lavapipe
+/// shows at most 4e-6; a GPU's fused arithmetic may flip a few samples of a naive march
+/// (1/n each) or a texel edge of a min–max slab, never a whole shaft.
+const WORST_MINMAX_VISIBILITY: f32 = 0.05;
+const WORST_HETERO: f32 = 0.05;
+
 fn close(a: &[f32], b: &[f32], tol: f32) -> f64 {
     a.iter().zip(b).filter(|(x, y)| (*x - *y).abs() <= tol).count() as f64 / a.len() as f64
+}
+
+/// The largest difference: the pixels `close` lets through may differ, but only so much
+/// (a bug confined to a few pixels, shaft edges say, must still fail).
+fn max_diff(a: &[f32], b: &[f32]) -> f32 {
+    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max)
 }
 
 #[test]
@@ -187,6 +199,13 @@ fn shaft_stages_match_their_cpu_references() {
             };
             let a = close(&gv.data, &cv.data, tol);
             assert!(a >= 0.99, "{vis:?}: visibility agreement {a}");
+            let w = max_diff(&gv.data, &cv.data);
+            eprintln!("{vis:?}: visibility agreement {a}, worst |ΔV| {w}");
+            let bound = match vis {
+                Visibility::Naive(n) => 4.01 / n as f32,
+                Visibility::MinMax | Visibility::Epipolar(_) => WORST_MINMAX_VISIBILITY,
+            };
+            assert!(w <= bound, "{vis:?}: worst |ΔV| {w}, bound {bound}");
             if let Visibility::Epipolar(_) = vis {
                 // Against the exact 2D lit fraction: only the snap to the nearest row differs.
                 let exact =
@@ -428,6 +447,12 @@ fn transfer_function_and_heterogeneity_in_the_frame() {
             let got = out.hetero.unwrap();
             let a = close(&got.data, &want.data, 2e-3);
             assert!(a >= 0.99, "downsample {down}: heterogeneity agreement {a}");
+            let w = max_diff(&got.data, &want.data);
+            eprintln!("downsample {down}: heterogeneity agreement {a}, worst {w}");
+            assert!(
+                w <= WORST_HETERO,
+                "downsample {down}: worst heterogeneity difference {w}"
+            );
             let spread =
                 got.data.iter().cloned().fold(f32::MIN, f32::max) - got.data.iter().cloned().fold(f32::MAX, f32::min);
             assert!(

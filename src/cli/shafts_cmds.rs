@@ -464,9 +464,10 @@ pub struct BenchShaftsArgs {
     /// Closure kernel in texels: 2D radius (k − 1)/2 vs the 1D epipolar kernel k.
     #[arg(long, default_value_t = 41)]
     pub kernel: u32,
-    /// Heterogeneity steps compared with the default 64.
-    #[arg(long, default_value_t = 2048)]
-    pub hetero_steps: u32,
+    /// Heterogeneity steps compared with the default 64 (default: 2048; on lavapipe, whose
+    /// loop limit allows fewer, the most it runs; the output says which).
+    #[arg(long)]
+    pub hetero_steps: Option<u32>,
     #[arg(long, default_value_t = 128)]
     pub hetero_size: u32,
     /// Runs per configuration (the median is reported).
@@ -564,6 +565,19 @@ pub fn bench_shafts(a: &BenchShaftsArgs) -> Result<()> {
         let noise = NoiseVolume::perlin(a.hetero_size, 8.0, 17)?;
         let blend = BlendVolumes::new(a.hetero_size.min(128), 0.5, 1.0, 1.0)?;
         let vols = GpuHeteroVolumes::upload(&ctx, &noise, &blend)?;
+        let hetero_steps = match a.hetero_steps {
+            Some(n) => n,
+            None if ctx.info().has_loop_limit() => {
+                let n = vastworld::passes::shafts::gpu_hetero::max_steps(vols.levels).min(2048) as u32;
+                println!(
+                    "  heterogeneity reference: {n} steps, the most {} runs with {} noise levels (2048 on other devices)",
+                    ctx.info().name,
+                    vols.levels
+                );
+                n
+            }
+            None => 2048,
+        };
         let median_run = |opts: &ShaftOptions, extras: &ShaftExtras<'_>| -> Result<Vec<ShaftOutput>> {
             (0..a.repeats)
                 .map(|_| Ok(r.render_with(&ctx, &gs, &f, opts, extras)?))
@@ -664,7 +678,7 @@ pub fn bench_shafts(a: &BenchShaftsArgs) -> Result<()> {
         )?;
         pb.inc(1);
         let mut hetero = Vec::new();
-        for (steps, down) in [(64, 1), (a.hetero_steps, 1), (64, 2), (64, 4)] {
+        for (steps, down) in [(64, 1), (hetero_steps, 1), (64, 2), (64, 4)] {
             let extras = ShaftExtras {
                 lightmap: None,
                 tf: None,
@@ -721,7 +735,7 @@ pub fn bench_shafts(a: &BenchShaftsArgs) -> Result<()> {
         let h64 = hetero[0].1;
         println!(
             "  heterogeneity: 64 steps {h64:.2} ms vs {} steps {:.2} ms: {:.1}x; at 1/4 pixels {:.2} ms, 1/16 {:.2} ms (incl. upsampling)",
-            a.hetero_steps,
+            hetero_steps,
             hetero[1].1,
             hetero[1].1 / h64,
             hetero[2].1,
@@ -729,6 +743,7 @@ pub fn bench_shafts(a: &BenchShaftsArgs) -> Result<()> {
         );
         rows.push(serde_json::json!({
             "scene": path.display().to_string(),
+            "hetero_steps": hetero_steps,
             "stages_ms": stages,
             "visibility_naive_ms": vis_naive, "visibility_minmax_ms": vis_mm, "visibility_ratio": vis_naive / vis_mm,
             "visibility_epipolar_ms": vis_epi, "epipolar_rectification_ms": vis_epi_rect,

@@ -26,8 +26,7 @@ pub const MAX_STEPS: u32 = 1 << 16;
 /// 40 times if its five 8-tap trilinear loops are not unrolled (counted, to be safe); refuse
 /// step counts whose total could pass the limit.
 fn check_loop_limit(ctx: &GpuContext, steps: u32, levels: u32) -> GpuResult<()> {
-    let per_step = 1 + 2 * levels as u64 + 40;
-    let most = 60_000 / per_step;
+    let most = max_steps(levels);
     if ctx.info().has_loop_limit() && steps as u64 > most {
         return invalid(format!(
             "hetero steps {steps}: lavapipe ({}) stops a shader after 65,535 loop iterations, so at most \
@@ -38,12 +37,17 @@ fn check_loop_limit(ctx: &GpuContext, steps: u32, levels: u32) -> GpuResult<()> 
     Ok(())
 }
 
+/// The most heterogeneity steps lavapipe runs with `levels` noise levels (see above).
+pub fn max_steps(levels: u32) -> u64 {
+    60_000 / (1 + 2 * levels as u64 + 40)
+}
+
 /// The noise chain and blend volumes on the GPU.
 pub struct GpuHeteroVolumes {
     /// Every noise level back to back (level 0 first).
     noise: Buffer,
     noise_size: u32,
-    levels: u32,
+    pub levels: u32,
     alpha: Buffer,
     frequency: Buffer,
     intensity: Buffer,
