@@ -121,6 +121,42 @@ fn gpu_city_passes_match_cpu() {
             }
             assert!(gpu.ids.contains(&CONTEXT_ID), "{name}: the ground shows");
             assert_eq!(gpu.color.len(), gpu.ids.len() * 4);
+            // shade.frag against its CPU reference, where both drew the same surface: within
+            // 2/255 inside every face; a pixel next to another face of the CPU's (an edge,
+            // where the two rasterizers may pick either face) may differ, at most 0.1 % of them.
+            let (w, h) = (view.camera.width as usize, view.camera.height as usize);
+            let (mut same, mut close, mut worst) = (0usize, 0usize, 0u8);
+            for p in 0..cpu.ids.len() {
+                if gpu.ids[p] != cpu.ids[p] {
+                    continue;
+                }
+                same += 1;
+                let d = (0..4)
+                    .map(|c| gpu.color[4 * p + c].abs_diff(cpu.color[4 * p + c]))
+                    .max()
+                    .unwrap();
+                if d <= 2 {
+                    close += 1;
+                    continue;
+                }
+                worst = worst.max(d);
+                let (i, j) = ((p % w) as i64, (p / w) as i64);
+                let edge = (-1..=1i64)
+                    .flat_map(|dj| (-1..=1i64).map(move |di| (i + di, j + dj)))
+                    .filter(|&(x, y)| (0..w as i64).contains(&x) && (0..h as i64).contains(&y))
+                    .any(|(x, y)| cpu.triangles[(y * w as i64 + x) as usize] != cpu.triangles[p]);
+                assert!(
+                    edge,
+                    "{name}: pixel ({i}, {j}) inside a face differs by {d}/255: GPU {:?}, CPU {:?}",
+                    &gpu.color[4 * p..4 * p + 4],
+                    &cpu.color[4 * p..4 * p + 4]
+                );
+            }
+            eprintln!("{name}: colors within 2/255 on {close} of {same} pixels; on face edges at most {worst}/255 off");
+            assert!(
+                close as f64 >= 0.999 * same as f64,
+                "{name}: {close} of {same} colors within 2/255"
+            );
             assert_eq!(gpu.timings.len(), if view.canonical { 2 } else { 1 });
         }
         Ok(())

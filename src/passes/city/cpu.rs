@@ -1,9 +1,9 @@
 //! CPU reference of the city passes: the same shear, the footprint-depth mask pass and the
-//! masked z-buffer pass, on the foundation's reference rasterizer.
+//! masked z-buffer pass with its shading, on the foundation's reference rasterizer.
 
 use glam::{Vec3, Vec4};
 
-use crate::passes::selftest::raster_cpu::rasterize_fragments;
+use crate::passes::selftest::raster_cpu::{rasterize_fragments, rasterize_fragments_bary};
 
 use super::footprint_depth::footprint_distance;
 use super::frame::{CityView, setup};
@@ -22,19 +22,52 @@ pub struct CityRaster {
     pub ids: Vec<u32>,
     /// Pass 2 depth.
     pub depth: Vec<f32>,
+    /// Pass 2: the triangle drawn at each pixel (index into the triangle list; u32::MAX for
+    /// none).
+    pub triangles: Vec<u32>,
+    /// Pass 2 color as glsl/city/shade.frag writes it: sRGB-encoded RGBA8, the clear color
+    /// where nothing is drawn.
+    pub color: Vec<u8>,
 }
 
-/// The transformed vertex positions of `geo` for `view` (the vertex shader's work).
-pub fn transformed_positions(geo: &CityGeometry, view: &CityView) -> Vec<Vec3> {
+/// The clear color of the city's color target (linear RGBA; `CityPass::render`'s).
+pub const CLEAR_COLOR: [f32; 4] = [0.62, 0.72, 0.85, 1.0];
+
+/// The vertex shader's outputs that shading reads: the (sheared, unnormalized) normal and
+/// the color of every vertex.
+fn shaded_vertices(geo: &CityGeometry, view: &CityView) -> Vec<(Vec3, Vec3)> {
+    let shears = shears(geo, view);
+    geo.vertices
+        .iter()
+        .zip(&geo.vertex_building)
+        .map(|(v, &b)| {
+            let n = Vec3::from(v.normal);
+            // building.vert: n.y − (k.x·n.x + k.y·n.z) with k the shear per height, not
+            // normalized (shade.frag normalizes the interpolated normal).
+            let n = match shears.get(b as usize).copied().flatten() {
+                Some(s) => Vec3::new(n.x, n.y - (s.per_height.x * n.x + s.per_height.y * n.z), n.z),
+                None => n,
+            };
+            (n, Vec3::from(v.color))
+        })
+        .collect()
+}
+
+/// Every building's shear for `view` (None: drawn unsheared).
+fn shears(geo: &CityGeometry, view: &CityView) -> Vec<Option<super::shear::Shear>> {
     let eye = view.camera.eye;
-    let shears: Vec<_> = geo
-        .buildings
+    geo.buildings
         .iter()
         .map(|b| {
             let (lo, hi) = ([b.bmin[0], b.bmin[1], b.bmin[2]], [b.bmax[0], b.bmax[1], b.bmax[2]]);
             building_shear(lo, hi, eye, view.canonical_angle, view.canonical)
         })
-        .collect();
+        .collect()
+}
+
+/// The transformed vertex positions of `geo` for `view` (the vertex shader's work).
+pub fn transformed_positions(geo: &CityGeometry, view: &CityView) -> Vec<Vec3> {
+    let shears = shears(geo, view);
     geo.vertices
         .iter()
         .zip(&geo.vertex_building)
@@ -85,7 +118,9 @@ pub fn reference(geo: &CityGeometry, view: &CityView, subpixel_bits: u32) -> Res
     }
     let mut ids = vec![NONE_ID; n];
     let mut depth = vec![1.0f32; n];
-    rasterize_fragments(&clip, w, h, subpixel_bits, |t, o, z| {
+    // The fragment that wins each pixel: its triangle and perspective-correct barycentrics.
+    let mut winner: Vec<Option<(usize, Vec3)>> = vec![None; n];
+    rasterize_fragments_bary(&clip, w, h, subpixel_bits, |t, o, z, bary| {
         let b = geo.triangle_building(t);
         if view.canonical && b != CONTEXT_ID && mask[o] != b {
             return;
@@ -93,13 +128,41 @@ pub fn reference(geo: &CityGeometry, view: &CityView, subpixel_bits: u32) -> Res
         if z < depth[o] {
             depth[o] = z;
             ids[o] = b;
+            winner[o] = Some((t, bary));
         }
     });
+    // shade.frag: color · (ambient + (1 − ambient)·|n̂·l|), two-sided.
+    let attrs = shaded_vertices(geo, view);
+    let light = view.light_dir.normalize();
+    let ambient = view.ambient;
+    let mut color = Vec::with_capacity(4 * n);
+    for win in &winner {
+        let rgba = match *win {
+            None => CLEAR_COLOR,
+            Some((t, bary)) => {
+                let v = |k: usize| attrs[geo.indices[3 * t + k] as usize];
+                let (a, b, c) = (v(0), v(1), v(2));
+                let normal = (a.0 * bary.x + b.0 * bary.y + c.0 * bary.z).normalize_or_zero();
+                let albedo = a.1 * bary.x + b.1 * bary.y + c.1 * bary.z;
+                let lit = albedo * (ambient + (1.0 - ambient) * normal.dot(light).abs());
+                [lit.x, lit.y, lit.z, 1.0]
+            }
+        };
+        color.extend([
+            crate::image_io::encode_srgb8(rgba[0]),
+            crate::image_io::encode_srgb8(rgba[1]),
+            crate::image_io::encode_srgb8(rgba[2]),
+            (rgba[3].clamp(0.0, 1.0) * 255.0 + 0.5) as u8,
+        ]);
+    }
+    let triangles = winner.iter().map(|w| w.map_or(u32::MAX, |(t, _)| t as u32)).collect();
     Ok(CityRaster {
         width: w,
         height: h,
         mask,
         ids,
         depth,
+        triangles,
+        color,
     })
 }

@@ -247,7 +247,7 @@ impl CityPass {
                         (
                             color.view,
                             vk::ClearColorValue {
-                                float32: [0.62, 0.72, 0.85, 1.0],
+                                float32: cpu::CLEAR_COLOR,
                             },
                         ),
                         (ids.view, clear_id),
