@@ -18,6 +18,8 @@ pub struct PrepOptions {
     pub max_footprint_vertices: usize,
     /// Fuse buildings whose footprints overlap (needed by the canonical-view depth test).
     pub fuse: bool,
+    /// What a glTF/OBJ city may read of the files it names.
+    pub load: crate::scene::LoadOptions,
 }
 
 impl Default for PrepOptions {
@@ -26,6 +28,7 @@ impl Default for PrepOptions {
             lod: None,
             max_footprint_vertices: footprint::DEFAULT_MAX_VERTICES,
             fuse: true,
+            load: crate::scene::LoadOptions::default(),
         }
     }
 }
@@ -142,7 +145,7 @@ pub fn prepare_cityjson(bytes: &[u8], path: &Path, opts: &PrepOptions) -> Result
 
 /// glTF/OBJ: already +Y up; the origin is the ground center of the bounds.
 fn prepare_mesh_file(path: &Path, opts: &PrepOptions) -> Result<(City, PrepReport), CityError> {
-    let (scene, objects) = crate::scene::load_objects(path)?;
+    let (scene, objects) = crate::scene::load_objects_with(path, opts.load)?;
     let SceneData::Triangles(tris) = scene.data else {
         return Err(SceneError::invalid(path, "not a triangle scene").into());
     };

@@ -121,6 +121,7 @@ fn prep_cmd(a: &PrepArgs) -> Result<()> {
     let opts = PrepOptions {
         lod: a.lod.clone(),
         max_footprint_vertices: a.max_footprint_vertices,
+        load: super::scene_options(),
         ..Default::default()
     };
     let t0 = Instant::now();
@@ -160,6 +161,7 @@ pub fn load_city(path: &Path, lod: &Option<String>) -> Result<City> {
     }
     let opts = PrepOptions {
         lod: lod.clone(),
+        load: super::scene_options(),
         ..Default::default()
     };
     let (city, report) = prepare(path, &opts)?;

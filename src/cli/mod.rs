@@ -21,9 +21,14 @@ pub fn set_scene_options(o: vastworld::scene::LoadOptions) {
     let _ = SCENE_OPTIONS.set(o);
 }
 
+/// The global policy for the files a scene names.
+pub fn scene_options() -> vastworld::scene::LoadOptions {
+    SCENE_OPTIONS.get().copied().unwrap_or_default()
+}
+
 /// How every command loads a scene file: with the global policy for the files it names.
 pub fn load_scene(path: &Path) -> Result<vastworld::scene::Scene, vastworld::scene::SceneError> {
-    vastworld::scene::load_with(path, SCENE_OPTIONS.get().copied().unwrap_or_default())
+    vastworld::scene::load_with(path, scene_options())
 }
 
 /// --eye and --target: both, or neither (None: the command frames the scene's bounds with
