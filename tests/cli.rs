@@ -1078,3 +1078,42 @@ fn bench_shafts_default_hetero_steps_run_on_every_device() {
         assert_eq!(steps, 2048);
     }
 }
+
+/// `gi --maps`: the same frame with MegaViews, ManyLoDs and brute-force shadow maps; the
+/// MegaViews image is close to the brute-force one (SSIM, as the note measures on larger
+/// scenes).
+#[test]
+fn gi_maps_of_every_method_compare() {
+    let dir = tempfile::tempdir().unwrap();
+    let dag = dir.path().join("t.vwdag");
+    let vox = data("vox/teapot.vox");
+    assert!(
+        run(&["build", vox.to_str().unwrap(), "-o", dag.to_str().unwrap()])
+            .status
+            .success()
+    );
+    let png = |m: &str| dir.path().join(format!("{m}.png"));
+    for m in ["megaviews", "manylods", "brute"] {
+        let o = run(&[
+            "gi",
+            dag.to_str().unwrap(),
+            "--maps",
+            m,
+            "--vpls",
+            "256",
+            "--spot",
+            "64,110,40",
+            "--space",
+            "grid",
+            "--size",
+            "64x48",
+            "-o",
+            png(m).to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{m}: {}", text(&o));
+    }
+    let c = vastworld::image_compare::compare_files(&png("megaviews"), &png("brute")).unwrap();
+    assert!(c.ssim >= 0.95, "MegaViews vs brute-force maps: SSIM {}", c.ssim);
+    let c = vastworld::image_compare::compare_files(&png("manylods"), &png("brute")).unwrap();
+    assert!(c.ssim >= 0.95, "ManyLoDs vs brute-force maps: SSIM {}", c.ssim);
+}
