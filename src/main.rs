@@ -217,7 +217,7 @@ fn devices(sel: &DeviceSelector) -> Result<()> {
         }
     }
     if let Err(e) = chosen {
-        anyhow::bail!("no device selected: {e}");
+        return Err(anyhow::Error::new(e).context("no device selected"));
     }
     Ok(())
 }

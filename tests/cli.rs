@@ -919,13 +919,17 @@ fn views_and_vector_options_usability() {
         "{}",
         text(&o)
     );
-    let o = render(&["--device", "no-such-gpu"]);
-    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
-    assert!(
-        text(&o).contains("no-such-gpu") && text(&o).contains("the devices are"),
-        "{}",
-        text(&o)
-    );
+    for o in [
+        render(&["--device", "no-such-gpu"]),
+        run(&["devices", "--device", "no-such-gpu"]),
+    ] {
+        assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+        assert!(
+            text(&o).contains("no-such-gpu") && text(&o).contains("the devices are"),
+            "{}",
+            text(&o)
+        );
+    }
     let o = render(&["--cpu", "--background", "40,40,60"]);
     assert!(!o.status.success() && text(&o).contains("0–1"), "{}", text(&o));
     let o = run(&[
