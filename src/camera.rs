@@ -80,15 +80,12 @@ impl Camera {
             return Err(CameraError::Size(width, height));
         }
         let f = target - eye;
-        // |f|² must stay finite for normalize; |v| ≤ 1e18 keeps every product of the
-        // projection finite too.
+        // |f|² must stay finite for normalize: with |v| ≤ 1e18, |f|² ≤ 1.2e37 < f32::MAX,
+        // and every product of the projection stays finite too.
         for (v, what) in [(eye, "eye"), (target, "target")] {
             if v.abs().max_element() > MAX_COORDINATE {
                 return Err(CameraError::TooLarge(what, v.abs().max_element()));
             }
-        }
-        if !f.length_squared().is_finite() {
-            return Err(CameraError::TooLarge("target − eye", f.abs().max_element()));
         }
         if f.length_squared() <= f32::MIN_POSITIVE {
             return Err(CameraError::ZeroForward);

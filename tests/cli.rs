@@ -947,8 +947,8 @@ fn views_and_vector_options_usability() {
 }
 
 /// `views --views-out` writes every view (grid and world units, direction, φ) and the atlas
-/// layout; `--views-in` renders exactly those views again (JSON and CSV), here by brute
-/// force, and bad view files are clear errors.
+/// layout; `--views-in` renders exactly those views again (JSON and CSV): the same atlas,
+/// byte for byte; and bad view files are clear errors.
 #[test]
 fn views_out_and_in_round_trip() {
     let dir = tempfile::tempdir().unwrap();
@@ -960,12 +960,8 @@ fn views_out_and_in_round_trip() {
             .success()
     );
     let d = dag.to_str().unwrap();
-    let (exr, json, csv) = (
-        dir.path().join("m.exr"),
-        dir.path().join("v.json"),
-        dir.path().join("v.csv"),
-    );
-    for out in [&json, &csv] {
+    let p = |n: &str| dir.path().join(n);
+    for out in ["v.json", "v.csv"] {
         let o = run(&[
             "views",
             d,
@@ -974,13 +970,13 @@ fn views_out_and_in_round_trip() {
             "--distribution",
             "vpl1",
             "-o",
-            exr.to_str().unwrap(),
+            p("placed.exr").to_str().unwrap(),
             "--views-out",
-            out.to_str().unwrap(),
+            p(out).to_str().unwrap(),
         ]);
         assert!(o.status.success(), "{}", text(&o));
     }
-    let j: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    let j: serde_json::Value = serde_json::from_slice(&std::fs::read(p("v.json")).unwrap()).unwrap();
     let views = j["views"].as_array().unwrap();
     assert_eq!(views.len(), 40);
     assert!(j["atlas"].as_str().unwrap().contains("column k mod 32"));
@@ -989,24 +985,28 @@ fn views_out_and_in_round_trip() {
         (phi - std::f64::consts::FRAC_PI_2).abs() < 1e-6,
         "VPLs are hemispheres: {phi}"
     );
-    let lines = std::fs::read_to_string(&csv).unwrap();
+    let lines = std::fs::read_to_string(p("v.csv")).unwrap();
     assert_eq!(lines.lines().count(), 41, "header + a line per view");
     assert!(lines.starts_with("index,grid_x,grid_y,grid_z,world_x"));
-    for input in [&json, &csv] {
+    let placed = std::fs::read(p("placed.exr")).unwrap();
+    for input in ["v.json", "v.csv"] {
+        let again = p(&format!("{input}.exr"));
         let o = run(&[
             "views",
             d,
             "--views-in",
-            input.to_str().unwrap(),
-            "--method",
-            "brute",
+            p(input).to_str().unwrap(),
             "-o",
-            exr.to_str().unwrap(),
+            again.to_str().unwrap(),
         ]);
         assert!(o.status.success(), "{}", text(&o));
         assert!(text(&o).starts_with("40 views"), "{}", text(&o));
+        assert!(
+            std::fs::read(&again).unwrap() == placed,
+            "{input}: the views read back render other maps"
+        );
     }
-    let bad = dir.path().join("bad.csv");
+    let bad = p("bad.csv");
     std::fs::write(
         &bad,
         "index,grid_x,grid_y,grid_z,dir_x,dir_y,dir_z,phi\n0,1,2,x,0,1,0,1.5\n",
@@ -1018,7 +1018,7 @@ fn views_out_and_in_round_trip() {
         "--views-in",
         bad.to_str().unwrap(),
         "-o",
-        exr.to_str().unwrap(),
+        p("x.exr").to_str().unwrap(),
     ]);
     assert!(
         !o.status.success() && text(&o).contains("`x` (grid_z) is not a number"),
@@ -1036,7 +1036,7 @@ fn views_out_and_in_round_trip() {
         "--views-in",
         bad.to_str().unwrap(),
         "-o",
-        exr.to_str().unwrap(),
+        p("x.exr").to_str().unwrap(),
     ]);
     assert!(
         !o.status.success() && text(&o).contains("outside the scene grid"),

@@ -14,17 +14,9 @@ use vastworld::dag::encode::EncodeOptions;
 use vastworld::gpu::testing::gpu_test;
 use vastworld::passes::dag_raycast::cpu::{agreement, reference};
 use vastworld::passes::dag_raycast::{AttrLayout, DagRaycastPass, GpuDag, TraceOptions};
-use vastworld::voxel::{GridTransform, VoxSource};
 
 fn monument() -> vastworld::dag::Dag {
-    let p = common::data("vox/monument.vox");
-    let scene = vastworld::scene::load(&p).unwrap_or_else(|e| panic!("test data {}: {e}", p.display()));
-    let vastworld::scene::SceneData::Voxels(v) = scene.data else {
-        panic!("not voxels")
-    };
-    let src = VoxSource::new(&v, None).unwrap();
-    let l = vastworld::voxel::LeafSource::levels(&src);
-    vastworld::dag::build::build(&src, GridTransform::identity(l), &Default::default()).unwrap()
+    common::vox_dag("monument.vox")
 }
 
 /// Pixels whose packed sRGB8 colors differ by at most 2/255 in every channel.
@@ -359,13 +351,7 @@ fn color_bleeding_split_over_dispatches_is_the_same() {
 /// The teapot fixture (L = 7), small enough to render all 32 encodings and hundreds of
 /// mutants at a few hundred pixels each.
 fn teapot() -> vastworld::dag::Dag {
-    let p = common::data("vox/teapot.vox");
-    let vastworld::scene::SceneData::Voxels(v) = vastworld::scene::load(&p).unwrap().data else {
-        panic!("not voxels")
-    };
-    let src = VoxSource::new(&v, None).unwrap();
-    let l = vastworld::voxel::LeafSource::levels(&src);
-    vastworld::dag::build::build(&src, GridTransform::identity(l), &Default::default()).unwrap()
+    common::vox_dag("teapot.vox")
 }
 
 fn teapot_camera(w: u32, h: u32) -> Camera {

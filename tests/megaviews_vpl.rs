@@ -18,19 +18,8 @@ use vastworld::passes::megaviews::{
     EMPTY, Fusion, SceneTree, TraversalOptions, View, ViewTree, brute_force, fuse, megaviews, view_map,
 };
 use vastworld::passes::radiosity::vpl::{Light, VplOptions, generate_vpls_cpu, views};
-use vastworld::voxel::{GridTransform, VoxSource};
 
 const RES: u32 = 16;
-
-fn dag(name: &str) -> vastworld::dag::Dag {
-    let p = common::data(&format!("vox/{name}"));
-    let vastworld::scene::SceneData::Voxels(v) = vastworld::scene::load(&p).unwrap().data else {
-        panic!("not voxels")
-    };
-    let src = VoxSource::new(&v, None).unwrap();
-    let l = vastworld::voxel::LeafSource::levels(&src);
-    vastworld::dag::build::build(&src, GridTransform::identity(l), &Default::default()).unwrap()
-}
 
 /// `n` VPL views of `bounces` bounces from a sun (every k-th of the VPLs a 4n-ray grid
 /// or a denser one makes), or with `bounces` 0 `n` omnidirectional views at the centers of empty cells.
@@ -57,6 +46,10 @@ fn make_views(dag: &vastworld::dag::Dag, scene: &SceneTree, bounces: u32, n: usi
     // Light rays miss: a denser grid until there are enough (as `views` does).
     let mut rays = 4 * n as u32;
     let all = loop {
+        assert!(
+            rays < 1 << 24,
+            "the sun makes fewer than {n} VPLs even with {rays} light rays"
+        );
         let opts = VplOptions {
             light: Light {
                 to_light: Vec3::new(0.35, 1.0, 0.25).normalize(),
@@ -87,7 +80,7 @@ struct Agreement {
 }
 
 fn agreement(name: &str, bounces: u32) -> Agreement {
-    let dag = dag(name);
+    let dag = common::vox_dag(name);
     let scene = SceneTree::from_dag(&dag).unwrap();
     let vs = make_views(&dag, &scene, bounces, 64);
     let tree = ViewTree::new(&vs, dag.levels).unwrap();
@@ -151,7 +144,7 @@ fn vpl_views_agree_with_brute_force_as_random_views_do() {
             let a = agreement(name, bounces);
             assert!(a.same >= 0.99, "{name} vpl{bounces}: {:.4} agree", a.same);
             assert!(
-                a.same >= random.same - 0.002,
+                a.same >= random.same,
                 "{name} vpl{bounces}: {:.4} agree, random views {:.4}",
                 a.same,
                 random.same

@@ -757,7 +757,7 @@ pub fn bench_shafts(a: &BenchShaftsArgs) -> Result<()> {
     }
     let report = serde_json::json!({
         "device": ctx.info().name, "size": [a.size.0, a.size.1], "shadow_size": a.shadow_size,
-        "naive_steps": a.naive, "kernel": a.kernel, "hetero_steps": a.hetero_steps, "repeats": a.repeats,
+        "naive_steps": a.naive, "kernel": a.kernel, "repeats": a.repeats,
         "rows": rows,
     });
     if let Some(dir) = a.json.parent() {

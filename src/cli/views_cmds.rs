@@ -112,12 +112,7 @@ pub fn load_dag(path: &Path, levels: Option<u32>, mesh_levels: u32) -> Result<Da
     if path.extension().is_some_and(|e| e == "vwdag") {
         return vastworld::dag::format::load(path).with_context(|| format!("loading {}", path.display()));
     }
-    let mut p = super::voxel_cmds::prepare(path, Some(levels.unwrap_or(mesh_levels)))?;
-    if levels.is_none()
-        && let vastworld::scene::SceneData::Voxels(v) = &p.scene.data
-    {
-        p.levels = vastworld::voxel::vox_source::min_levels(v.size);
-    }
+    let p = super::voxel_cmds::prepare_or(path, levels, Some(mesh_levels))?;
     super::voxel_cmds::with_source(&p, |src, grid| {
         vastworld::dag::build::build(src, grid, &Default::default()).map_err(anyhow::Error::from)
     })

@@ -76,7 +76,7 @@ pub fn views_output(path: &Path, views: &[View], grid: &GridTransform, res: u32)
     ))
 }
 
-/// Reads views written by [`write_views`] (or by hand in the same form), in grid units.
+/// Reads views written by [`views_output`] (or by hand in the same form), in grid units.
 pub fn read_views(path: &Path, grid: &GridTransform) -> Result<Vec<View>> {
     let meta = std::fs::metadata(path).with_context(|| format!("--views-in {}", path.display()))?;
     if meta.len() > 1 << 30 {

@@ -83,14 +83,21 @@ pub struct Prepared {
 }
 
 pub fn prepare(input: &Path, levels: Option<u32>) -> Result<Prepared> {
+    prepare_or(input, levels, None)
+}
+
+/// [`prepare`], with `mesh_levels` for a triangle scene without --levels (None: required).
+/// A voxel scene without --levels takes the smallest level count that holds it.
+pub fn prepare_or(input: &Path, levels: Option<u32>, mesh_levels: Option<u32>) -> Result<Prepared> {
     let scene = super::load_scene(input)?;
     for w in &scene.warnings {
         eprintln!("warning: {w}");
     }
-    let levels = match (&scene.data, levels) {
-        (_, Some(l)) => l,
-        (SceneData::Voxels(v), None) => vastworld::voxel::vox_source::min_levels(v.size),
-        (SceneData::Triangles(_), None) => bail!("--levels is required for triangle scenes"),
+    let levels = match (&scene.data, levels, mesh_levels) {
+        (_, Some(l), _) => l,
+        (SceneData::Voxels(v), None, _) => vastworld::voxel::vox_source::min_levels(v.size),
+        (SceneData::Triangles(_), None, Some(l)) => l,
+        (SceneData::Triangles(_), None, None) => bail!("--levels is required for triangle scenes"),
     };
     vastworld::voxel::grid::check_levels(levels).map_err(anyhow::Error::msg)?;
     Ok(Prepared { scene, levels })

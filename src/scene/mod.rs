@@ -89,6 +89,16 @@ pub fn read_referenced(file: &Path, dir: &Path, limit: u64, opts: LoadOptions) -
     Ok(out)
 }
 
+/// [`read_referenced`] of a whole file that may have at most `max` bytes: a longer one is
+/// refused, not cut short.
+pub fn read_referenced_at_most(file: &Path, dir: &Path, max: u64, opts: LoadOptions) -> Result<Vec<u8>, String> {
+    let b = read_referenced(file, dir, max + 1, opts)?;
+    if b.len() as u64 > max {
+        return Err(format!("{} is larger than the {max} bytes it may have", file.display()));
+    }
+    Ok(b)
+}
+
 /// How a material's alpha is used.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum AlphaMode {

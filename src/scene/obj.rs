@@ -23,11 +23,11 @@ use glam::{Vec2, Vec3, Vec4};
 
 use super::{
     AlphaMode, LoadOptions, MAX_REFERENCED_IMAGE_BYTES, Material, Scene, SceneData, SceneError, SceneObjects,
-    TriangleScene, Wrap, compute_normals, read_referenced, texture,
+    TriangleScene, Wrap, compute_normals, read_referenced_at_most, texture,
 };
 
 const MAX_VERTICES: usize = 1 << 26;
-/// Material libraries are read up to this size (real ones are kilobytes).
+/// Largest material library (real ones are kilobytes); a larger one is refused.
 const MAX_MTL_BYTES: u64 = 1 << 26;
 
 pub fn load(path: &Path) -> Result<Scene, SceneError> {
@@ -62,7 +62,7 @@ pub fn load_objects_with(path: &Path, opts: LoadOptions) -> Result<(Scene, Scene
                 file.display()
             ))
         };
-        let bytes = read_referenced(&file, &dir, MAX_MTL_BYTES, opts).map_err(|e| {
+        let bytes = read_referenced_at_most(&file, &dir, MAX_MTL_BYTES, opts).map_err(|e| {
             fail(e);
             tobj::LoadError::OpenFileFailed
         })?;
@@ -366,12 +366,8 @@ fn texture(
         return t;
     }
     let used = texture::texel_count(&out.textures);
-    let decoded = read_referenced(file, at.root, MAX_REFERENCED_IMAGE_BYTES + 1, at.opts).and_then(|b| {
-        if b.len() as u64 > MAX_REFERENCED_IMAGE_BYTES {
-            return Err(format!("larger than {MAX_REFERENCED_IMAGE_BYTES} bytes"));
-        }
-        texture::decode_image(&b, used, Wrap::Repeat, Wrap::Repeat)
-    });
+    let decoded = read_referenced_at_most(file, at.root, MAX_REFERENCED_IMAGE_BYTES, at.opts)
+        .and_then(|b| texture::decode_image(&b, used, Wrap::Repeat, Wrap::Repeat));
     let t = match decoded {
         Ok(t) => {
             out.textures.push(t);

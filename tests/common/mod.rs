@@ -25,6 +25,20 @@ pub fn data(rel: &str) -> PathBuf {
     p
 }
 
+/// A generated .vox scene (`teapot.vox`, `monument.vox`, …) built into a DAG at the smallest
+/// level count that holds it, with the default options.
+#[allow(dead_code)]
+pub fn vox_dag(name: &str) -> vastworld::dag::Dag {
+    let p = vox_fixtures::path(name);
+    let scene = vastworld::scene::load(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    let vastworld::scene::SceneData::Voxels(v) = scene.data else {
+        panic!("{name} is not voxels")
+    };
+    let src = vastworld::voxel::VoxSource::new(&v, None).unwrap();
+    let l = vastworld::voxel::LeafSource::levels(&src);
+    vastworld::dag::build::build(&src, vastworld::voxel::GridTransform::identity(l), &Default::default()).unwrap()
+}
+
 /// The full data set of the benchmarks (`$VASTWORLD_DATA`), for the `#[ignore]`d tests
 /// that check every real file; they say what is missing rather than pass without it.
 #[allow(dead_code)]
