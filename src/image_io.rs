@@ -164,8 +164,11 @@ pub fn write_exr_rgba(path: &Path, width: u32, height: u32, rgba: &[[f32; 4]]) -
                 let c = rgba[y * w + x];
                 (c[0], c[1], c[2], c[3])
             });
+            // One block after another: the same image always gives the same file (blocks
+            // compressed in parallel are written in the order they finish).
             Image::from_channels((width as usize, height as usize), channels)
                 .write()
+                .non_parallel()
                 .to_buffered(out)
         },
         |source| ImageIoError::Exr { path: p, source },
@@ -187,7 +190,7 @@ pub fn write_exr_depth(path: &Path, width: u32, height: u32, depth: &[f32]) -> R
                 Encoding::FAST_LOSSLESS,
                 AnyChannels::sort(vec![z].into()),
             );
-            Image::from_layer(layer).write().to_buffered(out)
+            Image::from_layer(layer).write().non_parallel().to_buffered(out) // deterministic bytes
         },
         |source| ImageIoError::Exr { path: p, source },
     )

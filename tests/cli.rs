@@ -970,7 +970,7 @@ fn views_out_and_in_round_trip() {
             "--distribution",
             "vpl1",
             "-o",
-            p("placed.exr").to_str().unwrap(),
+            p(&format!("{out}.placed.exr")).to_str().unwrap(),
             "--views-out",
             p(out).to_str().unwrap(),
         ]);
@@ -988,8 +988,10 @@ fn views_out_and_in_round_trip() {
     let lines = std::fs::read_to_string(p("v.csv")).unwrap();
     assert_eq!(lines.lines().count(), 41, "header + a line per view");
     assert!(lines.starts_with("index,grid_x,grid_y,grid_z,world_x"));
-    let placed = std::fs::read(p("placed.exr")).unwrap();
+    // Each file against the atlas of the run that wrote it, byte for byte (EXR blocks are
+    // written in order, so the same maps give the same file).
     for input in ["v.json", "v.csv"] {
+        let placed = std::fs::read(p(&format!("{input}.placed.exr"))).unwrap();
         let again = p(&format!("{input}.exr"));
         let o = run(&[
             "views",

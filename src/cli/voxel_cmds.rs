@@ -749,7 +749,7 @@ fn write_aov(path: &Path, img: &vastworld::passes::dag_raycast::GpuImage, grid_s
     );
     image_io::write_atomic(
         path,
-        |w| Image::from_layer(layer).write().to_buffered(w),
+        |w| Image::from_layer(layer).write().non_parallel().to_buffered(w), // deterministic bytes
         |source| image_io::ImageIoError::Exr {
             path: path.to_path_buf(),
             source,
