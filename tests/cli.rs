@@ -1123,3 +1123,30 @@ fn gi_maps_of_every_method_compare() {
     let c = vastworld::image_compare::compare_files(&png("manylods"), &png("brute")).unwrap();
     assert!(c.ssim >= 0.95, "ManyLoDs vs brute-force maps: SSIM {}", c.ssim);
 }
+
+/// `shafts` without a camera frames the scene, and without --sigma-t scales σt to it
+/// (0.75 / the diagonal, printed); --sigma-t still sets it.
+#[test]
+fn shafts_frame_the_scene_and_scale_sigma_t() {
+    let dir = tempfile::tempdir().unwrap();
+    let png = dir.path().join("s.png");
+    let base = ["shafts", "@courtyard", "--size", "32x20", "--shadow-size", "64", "-o"];
+    let mut args = base.to_vec();
+    args.push(png.to_str().unwrap());
+    let o = run(&args);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("framing the scene"), "{}", text(&o));
+    let sigma: f64 = text(&o)
+        .split("σt = ")
+        .nth(1)
+        .and_then(|s| s.split_whitespace().next())
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| panic!("no σt in {}", text(&o)));
+    assert!(
+        sigma > 0.0 && sigma < 0.75,
+        "σt {sigma} for a scene larger than one unit"
+    );
+    args.extend(["--sigma-t", "0.2"]);
+    let o = run(&args);
+    assert!(o.status.success() && !text(&o).contains("σt = "), "{}", text(&o));
+}
