@@ -148,11 +148,11 @@ pub fn in_frustum(dir: Vec3, cos_phi: f32, phi_is_pi: bool, vs: Vec3) -> bool {
 
 /// The leaf rule of brute force for a leaf × point-view pair (a view node whose views sit at
 /// one position, or a leaf cell): cull the leaf when its *center* is outside every view's
-/// frustum, as brute force never draws it. A node of exactly one direction (radius 0,
-/// cos θ = 1: ManyLoDs' one-view trees) takes brute force's own test ([`in_frustum`]);
-/// otherwise, a MegaViews leaf of one view included (its cone's cos θ may be a rounding step
-/// below 1), the center must be outside the node's cone by more than its radius and the
-/// small rounding margin of [`outside_cone`], so a leaf just outside may still be drawn. Boxes and spheres are kept when any part may be visible, which
+/// frustum, as brute force never draws it. A node of one position and one direction (radius
+/// 0, cos θ = 1 with that direction as its normal: a single view, in MegaViews' tree as in
+/// ManyLoDs' one-view trees) takes brute force's own test ([`in_frustum`]), so it draws
+/// exactly the leaves brute force draws; otherwise the center must be outside the node's
+/// cone by more than its radius and the small rounding margin of [`outside_cone`]. Boxes and spheres are kept when any part may be visible, which
 /// is right for inner nodes; but a leaf whose box straddles a VPL's horizon plane while its
 /// center lies behind it was splatted, near and so coarse, over much of the hemisphere.
 pub fn leaf_center_culled(sc: Vec3, vc: Vec3, vr: f32, n: Vec3, cos_theta: f32, cos_phi: f32) -> bool {

@@ -197,7 +197,12 @@ fn node_bound(vs: &[View]) -> (Vec3, f32, Vec3, f32, f32) {
     });
     let m = (dlo + dhi) * 0.5;
     let len = (m.x * m.x + m.y * m.y + m.z * m.z).sqrt();
-    let (normal, cos_theta) = if len == 0.0 || !len.is_finite() {
+    let same = |a: Vec3, b: Vec3| a.to_array().map(f32::to_bits) == b.to_array().map(f32::to_bits);
+    let (normal, cos_theta) = if same(dlo, dhi) {
+        // Every view looks along one direction: the cone is that direction exactly, so a
+        // node of one view decides as brute force does (exact::leaf_center_culled).
+        (dlo, 1.0)
+    } else if len == 0.0 || !len.is_finite() {
         (Vec3::X, -1.0)
     } else {
         let n = m * (1.0 / len);
@@ -371,8 +376,14 @@ pub(crate) mod tests {
                 let d = v.pos - n.center;
                 assert!((d.x * d.x + d.y * d.y + d.z * d.z).sqrt() <= n.radius, "node {ni}");
                 assert!((v.pos - n.center).length() <= n.radius + 1e-4);
-                assert!(dot(n.normal, v.dir) >= n.cos_theta, "node {ni}");
-                assert!(n.normal.dot(v.dir).clamp(-1.0, 1.0).acos() <= n.cos_theta.acos() + 1e-4);
+                // A node of one direction has that direction as its cone (cos θ = 1), which
+                // the rounded dot product of a unit vector with itself may fall just below.
+                let own =
+                    n.cos_theta == 1.0 && n.normal.to_array().map(f32::to_bits) == v.dir.to_array().map(f32::to_bits);
+                if !own {
+                    assert!(dot(n.normal, v.dir) >= n.cos_theta, "node {ni}");
+                    assert!(n.normal.dot(v.dir).clamp(-1.0, 1.0).acos() <= n.cos_theta.acos() + 1e-4);
+                }
                 assert!(v.cos_phi() >= n.cos_phi && v.phi <= n.cos_phi.acos() + 1e-6);
             }
             // Some view attains each bound.
