@@ -1008,43 +1008,26 @@ fn views_out_and_in_round_trip() {
             "{input}: the views read back render other maps"
         );
     }
-    let bad = p("bad.csv");
-    std::fs::write(
-        &bad,
-        "index,grid_x,grid_y,grid_z,dir_x,dir_y,dir_z,phi\n0,1,2,x,0,1,0,1.5\n",
-    )
-    .unwrap();
-    let o = run(&[
-        "views",
-        d,
-        "--views-in",
-        bad.to_str().unwrap(),
-        "-o",
-        p("x.exr").to_str().unwrap(),
-    ]);
-    assert!(
-        !o.status.success() && text(&o).contains("`x` (grid_z) is not a number"),
-        "{}",
-        text(&o)
-    );
-    std::fs::write(
-        &bad,
-        "index,grid_x,grid_y,grid_z,dir_x,dir_y,dir_z,phi\n0,1,2,3000,0,1,0,1.5\n",
-    )
-    .unwrap();
-    let o = run(&[
-        "views",
-        d,
-        "--views-in",
-        bad.to_str().unwrap(),
-        "-o",
-        p("x.exr").to_str().unwrap(),
-    ]);
-    assert!(
-        !o.status.success() && text(&o).contains("outside the scene grid"),
-        "{}",
-        text(&o)
-    );
+    // Bad view files: a clear error naming what is wrong.
+    let refused = |body: &str, needle: &str| {
+        let bad = p("bad.csv");
+        std::fs::write(
+            &bad,
+            format!("index,grid_x,grid_y,grid_z,dir_x,dir_y,dir_z,phi\n{body}\n"),
+        )
+        .unwrap();
+        let o = run(&[
+            "views",
+            d,
+            "--views-in",
+            bad.to_str().unwrap(),
+            "-o",
+            p("x.exr").to_str().unwrap(),
+        ]);
+        assert!(!o.status.success() && text(&o).contains(needle), "{body}: {}", text(&o));
+    };
+    refused("0,1,2,x,0,1,0,1.5", "`x` (grid_z) is not a number");
+    refused("0,1,2,3000,0,1,0,1.5", "outside the scene grid");
 }
 
 /// `bench shafts` with its default heterogeneity reference runs on lavapipe too: the step

@@ -7,6 +7,7 @@ mod common;
 use std::collections::{HashMap, HashSet};
 use std::path::{Path, PathBuf};
 
+use common::vox_fixtures::chunk;
 use glam::{Vec2, Vec3, Vec4};
 use vastworld::scene::{self, AlphaMode, Scene, SceneData, SceneError, TriangleScene, VoxelScene};
 
@@ -219,15 +220,6 @@ fn write(dir: &Path, name: &str, bytes: impl AsRef<[u8]>) -> PathBuf {
     let p = dir.join(name);
     std::fs::write(&p, bytes).unwrap();
     p
-}
-
-fn chunk(id: &[u8; 4], content: &[u8], children: &[u8]) -> Vec<u8> {
-    let mut v = id.to_vec();
-    v.extend((content.len() as u32).to_le_bytes());
-    v.extend((children.len() as u32).to_le_bytes());
-    v.extend(content);
-    v.extend(children);
-    v
 }
 
 fn vox_file(children: &[Vec<u8>]) -> Vec<u8> {

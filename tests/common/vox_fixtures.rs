@@ -71,7 +71,8 @@ pub fn bytes(name: &str) -> Vec<u8> {
     }
 }
 
-fn chunk(id: &[u8; 4], content: &[u8], children: &[u8]) -> Vec<u8> {
+/// A chunk: id, content length, children length, content, children.
+pub fn chunk(id: &[u8; 4], content: &[u8], children: &[u8]) -> Vec<u8> {
     let mut v = id.to_vec();
     v.extend((content.len() as u32).to_le_bytes());
     v.extend((children.len() as u32).to_le_bytes());

@@ -33,26 +33,6 @@ pub struct CityRaster {
 /// The clear color of the city's color target (linear RGBA; `CityPass::render`'s).
 pub const CLEAR_COLOR: [f32; 4] = [0.62, 0.72, 0.85, 1.0];
 
-/// The vertex shader's outputs that shading reads: the (sheared, unnormalized) normal and
-/// the color of every vertex.
-fn shaded_vertices(geo: &CityGeometry, view: &CityView) -> Vec<(Vec3, Vec3)> {
-    let shears = shears(geo, view);
-    geo.vertices
-        .iter()
-        .zip(&geo.vertex_building)
-        .map(|(v, &b)| {
-            let n = Vec3::from(v.normal);
-            // building.vert: n.y − (k.x·n.x + k.y·n.z) with k the shear per height, not
-            // normalized (shade.frag normalizes the interpolated normal).
-            let n = match shears.get(b as usize).copied().flatten() {
-                Some(s) => Vec3::new(n.x, n.y - (s.per_height.x * n.x + s.per_height.y * n.z), n.z),
-                None => n,
-            };
-            (n, Vec3::from(v.color))
-        })
-        .collect()
-}
-
 /// Every building's shear for `view` (None: drawn unsheared).
 fn shears(geo: &CityGeometry, view: &CityView) -> Vec<Option<super::shear::Shear>> {
     let eye = view.camera.eye;
@@ -65,20 +45,31 @@ fn shears(geo: &CityGeometry, view: &CityView) -> Vec<Option<super::shear::Shear
         .collect()
 }
 
-/// The transformed vertex positions of `geo` for `view` (the vertex shader's work).
-pub fn transformed_positions(geo: &CityGeometry, view: &CityView) -> Vec<Vec3> {
+/// What building.vert outputs for every vertex of `geo` in `view`: the sheared position,
+/// the sheared normal (n.y − (k.x·n.x + k.y·n.z), k the shear per height; not normalized,
+/// shade.frag normalizes the interpolated one) and the color.
+fn vertex_stage(geo: &CityGeometry, view: &CityView) -> Vec<(Vec3, Vec3, Vec3)> {
     let shears = shears(geo, view);
     geo.vertices
         .iter()
         .zip(&geo.vertex_building)
         .map(|(v, &b)| {
-            let p = Vec3::from(v.position);
+            let (p, n) = (Vec3::from(v.position), Vec3::from(v.normal));
             match shears.get(b as usize).copied().flatten() {
-                Some(s) => s.apply(p),
-                None => p,
+                Some(s) => (
+                    s.apply(p),
+                    Vec3::new(n.x, n.y - (s.per_height.x * n.x + s.per_height.y * n.z), n.z),
+                    Vec3::from(v.color),
+                ),
+                None => (p, n, Vec3::from(v.color)),
             }
         })
         .collect()
+}
+
+/// The transformed vertex positions of `geo` for `view` (the vertex shader's work).
+pub fn transformed_positions(geo: &CityGeometry, view: &CityView) -> Vec<Vec3> {
+    vertex_stage(geo, view).into_iter().map(|(p, ..)| p).collect()
 }
 
 pub fn reference(geo: &CityGeometry, view: &CityView, subpixel_bits: u32) -> Result<CityRaster, String> {
@@ -86,12 +77,12 @@ pub fn reference(geo: &CityGeometry, view: &CityView, subpixel_bits: u32) -> Res
     let cam = &view.camera;
     let (w, h) = (cam.width, cam.height);
     let n = (w * h) as usize;
-    let pos = transformed_positions(geo, view);
+    let vertices = vertex_stage(geo, view);
     let clip: Vec<[Vec4; 3]> = geo
         .indices
         .chunks_exact(3)
         .map(|t| {
-            let p = |k: usize| f.view_proj * pos[t[k] as usize].extend(1.0);
+            let p = |k: usize| f.view_proj * vertices[t[k] as usize].0.extend(1.0);
             [p(0), p(1), p(2)]
         })
         .collect();
@@ -132,7 +123,6 @@ pub fn reference(geo: &CityGeometry, view: &CityView, subpixel_bits: u32) -> Res
         }
     });
     // shade.frag: color · (ambient + (1 − ambient)·|n̂·l|), two-sided.
-    let attrs = shaded_vertices(geo, view);
     let light = view.light_dir.normalize();
     let ambient = view.ambient;
     let mut color = Vec::with_capacity(4 * n);
@@ -140,10 +130,10 @@ pub fn reference(geo: &CityGeometry, view: &CityView, subpixel_bits: u32) -> Res
         let rgba = match *win {
             None => CLEAR_COLOR,
             Some((t, bary)) => {
-                let v = |k: usize| attrs[geo.indices[3 * t + k] as usize];
+                let v = |k: usize| vertices[geo.indices[3 * t + k] as usize];
                 let (a, b, c) = (v(0), v(1), v(2));
-                let normal = (a.0 * bary.x + b.0 * bary.y + c.0 * bary.z).normalize_or_zero();
-                let albedo = a.1 * bary.x + b.1 * bary.y + c.1 * bary.z;
+                let normal = (a.1 * bary.x + b.1 * bary.y + c.1 * bary.z).normalize_or_zero();
+                let albedo = a.2 * bary.x + b.2 * bary.y + c.2 * bary.z;
                 let lit = albedo * (ambient + (1.0 - ambient) * normal.dot(light).abs());
                 [lit.x, lit.y, lit.z, 1.0]
             }

@@ -460,12 +460,9 @@ pub fn render_gi_gpu(
     opts: &RadiosityOptions,
 ) -> GpuResult<GiImage> {
     opts.check()?;
-    let Some(maker) = gpu_maps else {
-        return render_gi_cpu_maps(ctx, pass, scene, dag, camera, opts);
+    let Some(maker) = gpu_maps.filter(|_| opts.maps == maps::MapMethod::MegaViews) else {
+        return render_gi_readback_maps(ctx, pass, scene, gpu_maps, dag, camera, opts);
     };
-    if opts.maps != maps::MapMethod::MegaViews {
-        return render_gi_baseline_maps(ctx, pass, scene, maker, dag, camera, opts);
-    }
     let mut vpls = pass.prepare_vpls(ctx, scene, dag, &opts.vpl_options())?;
     let mut mv = maker.prepare(ctx, &vpls, opts.map_res)?;
     let mut gbw = pass.prepare_gbuffer(ctx, scene, camera, &opts.light)?;
@@ -513,14 +510,15 @@ pub fn render_gi_gpu(
     Ok(img)
 }
 
-/// [`render_gi_gpu`] with the maps of a baseline (ManyLoDs or brute force) made on the GPU:
-/// the VPLs are generated and read back, their maps made in a submission of their own, then
-/// the G-buffer and the gathering; so the GI of each method can be compared.
-fn render_gi_baseline_maps(
+/// [`render_gi_gpu`] with the VPLs read back for their maps: made by the CPU reference
+/// (`maker` None), or on the GPU by a baseline (ManyLoDs, brute force) in a submission of
+/// their own, so the GI of each method can be compared. VPLs, G-buffer and gathering run on
+/// the GPU.
+fn render_gi_readback_maps(
     ctx: &GpuContext,
     pass: &RadiosityPass,
     scene: &GiScene,
-    maker: &maps::GpuMapMaker,
+    maker: Option<&maps::GpuMapMaker>,
     dag: &crate::dag::Dag,
     camera: &Camera,
     opts: &RadiosityOptions,
@@ -528,47 +526,26 @@ fn render_gi_baseline_maps(
     let mut vpls = pass.generate_vpls(ctx, scene, dag, &opts.vpl_options())?;
     let views = vpls.views(ctx)?;
     let mut timings = std::mem::take(&mut vpls.timings);
-    let gb = pass.gbuffer(ctx, scene, camera, &opts.light)?;
-    let mut img = if views.is_empty() {
-        pass.gather(ctx, &gb, &vpls, &maps::upload_maps(ctx, &[])?, opts)?
-    } else {
-        let frame = maker.maps_by(ctx, &views, opts.map_res, opts.maps)?;
-        let name = match opts.maps {
-            maps::MapMethod::BruteForce => "brute force",
-            _ => "manylods",
-        };
-        timings.extend(frame.stages.iter().map(|(stage, ms)| Timing {
-            name: format!("{name} {stage}"),
-            ms: *ms,
-        }));
-        pass.gather(ctx, &gb, &vpls, &frame.fused, opts)?
+    let uploaded = match maker {
+        _ if views.is_empty() => maps::upload_maps(ctx, &[])?,
+        None => {
+            let tree = crate::passes::megaviews::SceneTree::from_dag(dag).map_err(RadiosityError::from)?;
+            maps::upload_maps(ctx, &maps::cpu_maps(&tree, &views, opts.map_res, opts.maps)?)?
+        }
+        Some(m) => {
+            let frame = m.maps_by(ctx, &views, opts.map_res, opts.maps)?;
+            let name = match opts.maps {
+                maps::MapMethod::BruteForce => "brute force",
+                maps::MapMethod::ManyLoDs => "manylods",
+                maps::MapMethod::MegaViews => "megaviews",
+            };
+            timings.extend(frame.stages.iter().map(|(stage, ms)| Timing {
+                name: format!("{name} {stage}"),
+                ms: *ms,
+            }));
+            frame.fused
+        }
     };
-    timings.extend(gb.timings.iter().cloned());
-    timings.append(&mut img.timings);
-    img.timings = timings;
-    Ok(img)
-}
-
-/// [`render_gi_gpu`] with the maps of the CPU reference: VPLs, G-buffer and gathering on the
-/// GPU, the VPLs read back for the maps.
-fn render_gi_cpu_maps(
-    ctx: &GpuContext,
-    pass: &RadiosityPass,
-    scene: &GiScene,
-    dag: &crate::dag::Dag,
-    camera: &Camera,
-    opts: &RadiosityOptions,
-) -> GpuResult<GiImage> {
-    let mut vpls = pass.generate_vpls(ctx, scene, dag, &opts.vpl_options())?;
-    let views = vpls.views(ctx)?;
-    let mut timings = std::mem::take(&mut vpls.timings);
-    let cpu_maps = if views.is_empty() {
-        Vec::new()
-    } else {
-        let tree = crate::passes::megaviews::SceneTree::from_dag(dag).map_err(RadiosityError::from)?;
-        maps::cpu_maps(&tree, &views, opts.map_res, opts.maps)?
-    };
-    let uploaded = maps::upload_maps(ctx, &cpu_maps)?;
     let gb = pass.gbuffer(ctx, scene, camera, &opts.light)?;
     let mut img = pass.gather(ctx, &gb, &vpls, &uploaded, opts)?;
     timings.extend(gb.timings.iter().cloned());
