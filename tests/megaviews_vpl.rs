@@ -15,7 +15,8 @@ mod common;
 
 use glam::Vec3;
 use vastworld::passes::megaviews::{
-    EMPTY, Fusion, SceneTree, TraversalOptions, View, ViewTree, brute_force, fuse, megaviews, view_map,
+    EMPTY, Fusion, SceneTree, TraversalOptions, View, ViewTree, brute_force, fuse, megaviews, texel_in_frustum,
+    view_map,
 };
 use vastworld::passes::radiosity::vpl::{Light, VplOptions, generate_vpls_cpu, views};
 
@@ -73,6 +74,8 @@ fn make_views(dag: &vastworld::dag::Dag, scene: &SceneTree, bounces: u32, n: usi
 struct Agreement {
     /// Texels empty in both or filled in both.
     same: f64,
+    /// The same over the texels inside each view's frustum only (outside, both are empty).
+    same_in_frustum: f64,
     /// Hemispheres brute force leaves mostly empty that MegaViews fills > 10 % beyond it.
     filled_hemispheres: usize,
     /// Largest MegaViews fill − brute-force fill of one hemisphere (fractions of R²).
@@ -80,7 +83,11 @@ struct Agreement {
 }
 
 fn agreement(name: &str, bounces: u32) -> Agreement {
-    let dag = common::vox_dag(name);
+    agreement_of(name, &common::vox_dag(name), bounces)
+}
+
+fn agreement_of(name: &str, dag: &vastworld::dag::Dag, bounces: u32) -> Agreement {
+    let dag = dag.clone();
     let scene = SceneTree::from_dag(&dag).unwrap();
     let vs = make_views(&dag, &scene, bounces, 64);
     let tree = ViewTree::new(&vs, dag.levels).unwrap();
@@ -100,10 +107,11 @@ fn agreement(name: &str, bounces: u32) -> Agreement {
         .zip(&vs)
         .map(|(m, v)| view_map(m, v).unwrap())
         .collect();
-    let (mut same, mut total) = (0u64, 0u64);
+    let (mut same, mut total, mut same_in, mut total_in) = (0u64, 0u64, 0u64, 0u64);
     let hemi = (RES * RES) as usize;
     let (mut filled_hemispheres, mut worst_excess) = (0, 0.0f32);
-    for (f, b) in fused.iter().zip(&bf) {
+    for (i, (f, b)) in fused.iter().zip(&bf).enumerate() {
+        let view = &tree.views[tree.rank[i] as usize];
         for h in 0..2 {
             let texels = h * hemi..(h + 1) * hemi;
             let mv = texels.clone().filter(|&p| f.map.depth[p] != EMPTY).count() as f32 / hemi as f32;
@@ -111,18 +119,24 @@ fn agreement(name: &str, bounces: u32) -> Agreement {
             worst_excess = worst_excess.max(mv - bt);
             filled_hemispheres += (bt < 0.5 && mv > bt + 0.1) as usize;
             for p in texels {
-                same += ((f.map.depth[p] != EMPTY) == (b[p] != EMPTY)) as u64;
+                let agree = ((f.map.depth[p] != EMPTY) == (b[p] != EMPTY)) as u64;
+                same += agree;
                 total += 1;
+                if texel_in_frustum(view, p as u32, RES) {
+                    same_in += agree;
+                    total_in += 1;
+                }
             }
         }
     }
     let a = Agreement {
         same: same as f64 / total as f64,
+        same_in_frustum: same_in as f64 / total_in.max(1) as f64,
         filled_hemispheres,
         worst_excess,
     };
     println!(
-        "{name} {}: {} views, {:.3} % of texels agree on empty/filled, {} mostly-empty hemispheres filled, worst excess {:.3}",
+        "{name} {}: {} views, {:.3} % of texels agree on empty/filled ({:.3} % in the frusta), {} mostly-empty hemispheres filled, worst excess {:.3}",
         if bounces == 0 {
             "random".to_string()
         } else {
@@ -130,6 +144,7 @@ fn agreement(name: &str, bounces: u32) -> Agreement {
         },
         vs.len(),
         100.0 * a.same,
+        100.0 * a.same_in_frustum,
         a.filled_hemispheres,
         a.worst_excess
     );
@@ -154,6 +169,33 @@ fn vpl_views_agree_with_brute_force_as_random_views_do() {
                 "{name} vpl{bounces}: worst excess {}",
                 a.worst_excess
             );
+        }
+    }
+}
+
+/// The same measure on the real MagicaVoxel scenes of the outside check (teapot, monu1),
+/// which the repository cannot hold: the figures of the session note.
+#[test]
+#[ignore = "reads the benchmarks' data set: VASTWORLD_DATA=… cargo test --release --test megaviews_vpl -- --ignored --nocapture"]
+fn vpl_views_on_the_data_set() {
+    for name in ["teapot.vox", "monu1.vox"] {
+        let p = common::bench_data(&format!("vox/{name}"));
+        let vastworld::scene::SceneData::Voxels(v) = vastworld::scene::load(&p).unwrap().data else {
+            panic!("{name} is not voxels")
+        };
+        let src = vastworld::voxel::VoxSource::new(&v, None).unwrap();
+        let l = vastworld::voxel::LeafSource::levels(&src);
+        let dag = vastworld::dag::build::build(&src, vastworld::voxel::GridTransform::identity(l), &Default::default())
+            .unwrap();
+        let random = agreement_of(name, &dag, 0);
+        for bounces in [1, 4] {
+            let a = agreement_of(name, &dag, bounces);
+            assert!(
+                a.same >= 0.99 && a.same >= random.same,
+                "{name} vpl{bounces}: {:.4}",
+                a.same
+            );
+            assert_eq!(a.filled_hemispheres, 0, "{name} vpl{bounces}");
         }
     }
 }
