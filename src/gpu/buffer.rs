@@ -155,6 +155,10 @@ pub struct TexelView {
     pub raw: vk::BufferView,
     /// Texels in the view.
     pub texels: u64,
+    /// The buffer viewed and the bytes of it the view covers (from offset 0), for the
+    /// frame recorder's hazard tracking.
+    pub buffer: vk::Buffer,
+    pub bytes: u64,
     shared: Arc<DeviceShared>,
 }
 
@@ -186,6 +190,8 @@ impl TexelView {
         Ok(Self {
             raw,
             texels,
+            buffer: buf.raw,
+            bytes: texels * texel_bytes,
             shared: ctx.shared.clone(),
         })
     }

@@ -14,6 +14,7 @@ use super::image::Image;
 pub struct DescriptorSetLayout {
     pub raw: vk::DescriptorSetLayout,
     pub bindings: Vec<(u32, vk::DescriptorType)>,
+    pub stages: vk::ShaderStageFlags,
     shared: Arc<DeviceShared>,
 }
 
@@ -39,6 +40,7 @@ impl DescriptorSetLayout {
         Ok(Self {
             raw,
             bindings: bindings.to_vec(),
+            stages,
             shared: ctx.shared.clone(),
         })
     }
@@ -110,58 +112,77 @@ impl DescriptorSet {
         let raw = unsafe { dev.allocate_descriptor_sets(&alloc) }.vk("vkAllocateDescriptorSets")?[0];
         set.raw = raw;
 
-        let limits = ctx.limits();
-        let mut buffer_infos = Vec::with_capacity(bindings.len());
-        let mut image_infos = Vec::with_capacity(bindings.len());
-        let mut texel_views = vec![None; bindings.len()];
-        for (i, (b, &(_, ty))) in bindings.iter().zip(&layout.bindings).enumerate() {
-            match *b {
-                Binding::Buffer(buf) => buffer_infos.push(Some(vk::DescriptorBufferInfo {
-                    buffer: buf.raw,
-                    offset: 0,
-                    range: check_range(limits, ty, buf, 0, buf.size)?,
-                })),
-                Binding::Range(buf, offset, range) => buffer_infos.push(Some(vk::DescriptorBufferInfo {
-                    buffer: buf.raw,
-                    offset,
-                    range: check_range(limits, ty, buf, offset, range)?,
-                })),
-                Binding::Texel(view) => {
-                    if ty != vk::DescriptorType::UNIFORM_TEXEL_BUFFER {
-                        return Err(GpuError::Invalid(format!("a texel view bound to a {ty:?} binding")));
-                    }
-                    buffer_infos.push(None);
-                    texel_views[i] = Some(view.raw);
-                }
-                Binding::Image(img, layout, sampler) => {
-                    buffer_infos.push(None);
-                    image_infos.push(vk::DescriptorImageInfo {
-                        sampler: sampler.unwrap_or_default(),
-                        image_view: img.view,
-                        image_layout: layout,
-                    });
-                }
-            }
-        }
-        let mut writes = Vec::with_capacity(bindings.len());
-        let mut next_image = 0;
-        for (i, &(binding, ty)) in layout.bindings.iter().enumerate() {
-            let w = vk::WriteDescriptorSet::default()
-                .dst_set(raw)
-                .dst_binding(binding)
-                .descriptor_type(ty);
-            writes.push(match (&buffer_infos[i], &texel_views[i]) {
-                (Some(bi), _) => w.buffer_info(std::slice::from_ref(bi)),
-                (None, Some(view)) => w.texel_buffer_view(std::slice::from_ref(view)),
-                (None, None) => {
-                    next_image += 1;
-                    w.image_info(std::slice::from_ref(&image_infos[next_image - 1]))
-                }
-            });
-        }
-        unsafe { dev.update_descriptor_sets(&writes, &[]) };
+        write_set(ctx, raw, layout, bindings)?;
         Ok(set)
     }
+}
+
+/// Writes `bindings` (in layout order) into the set `raw` of `layout`.
+pub(crate) fn write_set(
+    ctx: &GpuContext,
+    raw: vk::DescriptorSet,
+    layout: &DescriptorSetLayout,
+    bindings: &[Binding<'_>],
+) -> GpuResult<()> {
+    if bindings.len() != layout.bindings.len() {
+        return Err(GpuError::Invalid(format!(
+            "descriptor set has {} bindings, its layout {}",
+            bindings.len(),
+            layout.bindings.len()
+        )));
+    }
+    let dev = ctx.device();
+    let limits = ctx.limits();
+    let mut buffer_infos = Vec::with_capacity(bindings.len());
+    let mut image_infos = Vec::with_capacity(bindings.len());
+    let mut texel_views = vec![None; bindings.len()];
+    for (i, (b, &(_, ty))) in bindings.iter().zip(&layout.bindings).enumerate() {
+        match *b {
+            Binding::Buffer(buf) => buffer_infos.push(Some(vk::DescriptorBufferInfo {
+                buffer: buf.raw,
+                offset: 0,
+                range: check_range(limits, ty, buf, 0, buf.size)?,
+            })),
+            Binding::Range(buf, offset, range) => buffer_infos.push(Some(vk::DescriptorBufferInfo {
+                buffer: buf.raw,
+                offset,
+                range: check_range(limits, ty, buf, offset, range)?,
+            })),
+            Binding::Texel(view) => {
+                if ty != vk::DescriptorType::UNIFORM_TEXEL_BUFFER {
+                    return Err(GpuError::Invalid(format!("a texel view bound to a {ty:?} binding")));
+                }
+                buffer_infos.push(None);
+                texel_views[i] = Some(view.raw);
+            }
+            Binding::Image(img, layout, sampler) => {
+                buffer_infos.push(None);
+                image_infos.push(vk::DescriptorImageInfo {
+                    sampler: sampler.unwrap_or_default(),
+                    image_view: img.view,
+                    image_layout: layout,
+                });
+            }
+        }
+    }
+    let mut writes = Vec::with_capacity(bindings.len());
+    let mut next_image = 0;
+    for (i, &(binding, ty)) in layout.bindings.iter().enumerate() {
+        let w = vk::WriteDescriptorSet::default()
+            .dst_set(raw)
+            .dst_binding(binding)
+            .descriptor_type(ty);
+        writes.push(match (&buffer_infos[i], &texel_views[i]) {
+            (Some(bi), _) => w.buffer_info(std::slice::from_ref(bi)),
+            (None, Some(view)) => w.texel_buffer_view(std::slice::from_ref(view)),
+            (None, None) => {
+                next_image += 1;
+                w.image_info(std::slice::from_ref(&image_infos[next_image - 1]))
+            }
+        });
+    }
+    unsafe { dev.update_descriptor_sets(&writes, &[]) };
+    Ok(())
 }
 
 fn check_range(

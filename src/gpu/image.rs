@@ -18,6 +18,8 @@ pub struct Image {
     pub format: vk::Format,
     pub extent: vk::Extent2D,
     pub aspect: vk::ImageAspectFlags,
+    /// The layout the last completed frame left it in (the recorder's starting point).
+    layout: Arc<std::sync::atomic::AtomicI32>,
     allocation: Option<Allocation>,
     shared: Arc<DeviceShared>,
 }
@@ -103,6 +105,7 @@ impl Image {
             format,
             extent: vk::Extent2D { width, height },
             aspect,
+            layout: Arc::new(std::sync::atomic::AtomicI32::new(vk::ImageLayout::UNDEFINED.as_raw())),
             allocation: Some(allocation),
             shared: ctx.shared.clone(),
         };
@@ -124,6 +127,15 @@ impl Image {
 
     pub fn texel_count(&self) -> usize {
         self.extent.width as usize * self.extent.height as usize
+    }
+
+    /// The layout the last completed frame left the image in (UNDEFINED before any).
+    pub fn layout_before_frame(&self) -> vk::ImageLayout {
+        vk::ImageLayout::from_raw(self.layout.load(std::sync::atomic::Ordering::Relaxed))
+    }
+
+    pub(crate) fn layout_cell(&self) -> Arc<std::sync::atomic::AtomicI32> {
+        self.layout.clone()
     }
 }
 

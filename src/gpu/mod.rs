@@ -6,6 +6,9 @@
 //! - [`buffer`], [`image`]: RAII resources, upload/readback (direct or staging)
 //! - [`descriptor`], [`pipeline`]: set layouts/sets, compute + dynamic-rendering pipelines
 //! - [`command`]: one-shot submission, synchronization2 barriers
+//! - [`frame`]: the frame recorder every pass records through (declared accesses, derived
+//!   barriers, per-frame pools, keep-alive until completion, timestamp spans, stage cuts)
+//! - [`sync`]: the recorder's hazard tracking; [`reflect`]: layouts checked against SPIR-V
 //! - [`timing`]: timestamp queries
 //! - [`loop_guard`]: the error flag of shaders that could run past lavapipe's loop limit
 //! - [`shaders`]: SPIR-V generated from glsl/
@@ -17,11 +20,14 @@ pub mod context;
 pub mod descriptor;
 pub mod device;
 pub mod error;
+pub mod frame;
 pub mod image;
 pub mod instance;
 pub mod loop_guard;
 pub mod pipeline;
+pub mod reflect;
 pub mod shaders;
+pub mod sync;
 pub mod testing;
 pub mod timing;
 
@@ -32,9 +38,11 @@ pub use context::{AdoptedHandles, ContextOptions, GpuContext};
 pub use descriptor::{Binding, DescriptorSet, DescriptorSetLayout};
 pub use device::{DeviceInfo, DeviceSelector, Feature, REQUIRED_FEATURES};
 pub use error::{GpuError, GpuResult};
+pub use frame::{Access, Buf, Done, Frame, Recorded, RenderPass, Transient};
 pub use gpu_allocator::MemoryLocation;
 pub use image::Image;
 pub use instance::{InstanceOptions, ValidationLog, ValidationMessage};
 pub use loop_guard::{LAVAPIPE_LOOP_LIMIT, LoopGuard};
 pub use pipeline::{ComputePipeline, GraphicsDesc, GraphicsPipeline, PipelineLayout, RenderTargets, Specialization};
+pub use reflect::{PushBlock, PushConstants};
 pub use timing::{GpuTimer, Timing};

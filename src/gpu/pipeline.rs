@@ -8,6 +8,7 @@ use ash::vk;
 use super::context::{DeviceShared, GpuContext};
 use super::descriptor::DescriptorSetLayout;
 use super::error::{GpuError, GpuResult, VkContext};
+use super::reflect::{self, PushBlock, Reflection};
 
 /// Push constants are limited to what every device guarantees.
 pub const MAX_PUSH_CONSTANTS: u32 = 128;
@@ -59,17 +60,60 @@ impl Specialization {
 pub struct PipelineLayout {
     pub raw: vk::PipelineLayout,
     pub push_size: u32,
+    /// The Rust declaration of the push constants (checked against the shader's block).
+    pub push: PushBlock,
     pub stages: vk::ShaderStageFlags,
+    /// The shader(s) the layout was made for, for error messages.
+    pub shader: String,
     shared: Arc<DeviceShared>,
+}
+
+impl From<u32> for PushBlock {
+    /// A push block known only by its size (0: none); its members are not checked.
+    fn from(size: u32) -> Self {
+        PushBlock {
+            size,
+            type_name: "push constants declared by size",
+            ..Default::default()
+        }
+    }
+}
+
+/// Reflects `stages` and checks their bindings and push block against the declaration;
+/// returns the reflection (the recorder reads each binding's access from it).
+fn checked_interface(
+    stages: &[&[u32]],
+    sets: &[&DescriptorSetLayout],
+    push: &PushBlock,
+) -> GpuResult<(Reflection, String)> {
+    let shader = stages
+        .iter()
+        .map(|s| reflect::shader_name(s))
+        .collect::<Vec<_>>()
+        .join(" + ");
+    let r = reflect::reflect_stages(stages)?;
+    let declared: Vec<&[(u32, vk::DescriptorType)]> = sets.iter().map(|s| s.bindings.as_slice()).collect();
+    reflect::check_bindings(&shader, &declared, &r.bindings)?;
+    reflect::check_push(&shader, push, r.push.as_ref())?;
+    Ok((r, shader))
+}
+
+/// Copies of `sets` owned by a pipeline, so the recorder can allocate sets of them.
+fn own_sets(ctx: &GpuContext, sets: &[&DescriptorSetLayout]) -> GpuResult<Vec<Arc<DescriptorSetLayout>>> {
+    sets.iter()
+        .map(|s| DescriptorSetLayout::new(ctx, &s.bindings, s.stages).map(Arc::new))
+        .collect()
 }
 
 impl PipelineLayout {
     pub fn new(
         ctx: &GpuContext,
         sets: &[&DescriptorSetLayout],
-        push_size: u32,
+        push: PushBlock,
         stages: vk::ShaderStageFlags,
+        shader: String,
     ) -> GpuResult<Self> {
+        let push_size = push.size;
         if push_size > MAX_PUSH_CONSTANTS || push_size % 4 != 0 {
             return Err(GpuError::Invalid(format!(
                 "push constants of {push_size} bytes (must be a multiple of 4, ≤ {MAX_PUSH_CONSTANTS})"
@@ -89,7 +133,9 @@ impl PipelineLayout {
         Ok(Self {
             raw,
             push_size,
+            push,
             stages,
+            shader,
             shared: ctx.shared.clone(),
         })
     }
@@ -112,18 +158,26 @@ impl Drop for PipelineLayout {
 pub struct ComputePipeline {
     pub raw: vk::Pipeline,
     pub layout: PipelineLayout,
+    /// The shader's bindings (with their accesses) and push block, from its SPIR-V.
+    pub interface: Reflection,
+    /// The descriptor set layouts, owned (the recorder allocates sets of them).
+    pub sets: Vec<Arc<DescriptorSetLayout>>,
     shared: Arc<DeviceShared>,
 }
 
 impl ComputePipeline {
+    /// A compute pipeline of `spirv` with descriptor sets `sets` and push constants `push`
+    /// (`PushBlock::of::<P>()`), both checked against the SPIR-V first.
     pub fn new(
         ctx: &GpuContext,
         spirv: &[u32],
         sets: &[&DescriptorSetLayout],
-        push_size: u32,
+        push: impl Into<PushBlock>,
         spec: &Specialization,
     ) -> GpuResult<Self> {
-        let layout = PipelineLayout::new(ctx, sets, push_size, vk::ShaderStageFlags::COMPUTE)?;
+        let push = push.into();
+        let (interface, shader) = checked_interface(&[spirv], sets, &push)?;
+        let layout = PipelineLayout::new(ctx, sets, push, vk::ShaderStageFlags::COMPUTE, shader)?;
         let dev = ctx.device();
         let module = ShaderModule::new(dev, spirv)?;
         let (entries, data) = spec.entries();
@@ -143,6 +197,8 @@ impl ComputePipeline {
         Ok(Self {
             raw,
             layout,
+            interface,
+            sets: own_sets(ctx, sets)?,
             shared: ctx.shared.clone(),
         })
     }
@@ -214,6 +270,9 @@ impl Default for GraphicsDesc<'_> {
 pub struct GraphicsPipeline {
     pub raw: vk::Pipeline,
     pub layout: PipelineLayout,
+    /// Both stages' bindings (with their accesses) and push block, from the SPIR-V.
+    pub interface: Reflection,
+    pub sets: Vec<Arc<DescriptorSetLayout>>,
     shared: Arc<DeviceShared>,
 }
 
@@ -222,10 +281,12 @@ impl GraphicsPipeline {
         ctx: &GpuContext,
         desc: &GraphicsDesc<'_>,
         sets: &[&DescriptorSetLayout],
-        push_size: u32,
+        push: impl Into<PushBlock>,
     ) -> GpuResult<Self> {
+        let push = push.into();
+        let (interface, shader) = checked_interface(&[desc.vertex, desc.fragment], sets, &push)?;
         let stages_flags = vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT;
-        let layout = PipelineLayout::new(ctx, sets, push_size, stages_flags)?;
+        let layout = PipelineLayout::new(ctx, sets, push, stages_flags, shader)?;
         let dev = ctx.device();
         let vs = ShaderModule::new(dev, desc.vertex)?;
         let fs = ShaderModule::new(dev, desc.fragment)?;
@@ -319,6 +380,8 @@ impl GraphicsPipeline {
         Ok(Self {
             raw,
             layout,
+            interface,
+            sets: own_sets(ctx, sets)?,
             shared: ctx.shared.clone(),
         })
     }
