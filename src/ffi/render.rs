@@ -8,6 +8,7 @@ use glam::Vec3;
 use super::scene::{SceneData, VwScene};
 use super::{Fail, VwStatus, call, desc, give, invalid, non_null};
 use crate::camera::Camera;
+use crate::gpu::{Frame, Recorded};
 use crate::passes::dag_raycast::{GpuImage, RaycastFrame, TraceOptions};
 
 /// A pinhole camera (DESIGN.md's model).
@@ -46,9 +47,13 @@ pub struct VwTraceOptions {
 
 /// A frame prepared for recording into a host command buffer.
 pub struct VwFrame {
-    scene: Arc<SceneData>,
+    /// The recorded work, waiting for the host's command buffer to complete. Declared first:
+    /// dropped before the frame and scene it borrows.
+    recorded: Option<Recorded<'static>>,
+    /// Recorded once (and maybe read) already.
+    used: bool,
     frame: RaycastFrame,
-    recorded: bool,
+    scene: Arc<SceneData>,
 }
 
 /// Fills `out` with the defaults (shadows and reflections off, no color bleeding).
@@ -212,9 +217,10 @@ pub unsafe extern "C" fn vw_frame_create(
             give(
                 out,
                 VwFrame {
-                    scene: s.clone(),
+                    recorded: None,
+                    used: false,
                     frame,
-                    recorded: false,
+                    scene: s.clone(),
                 },
             )
         }
@@ -236,11 +242,16 @@ pub unsafe extern "C" fn vw_frame_record(frame: *mut VwFrame, cmd: vk::CommandBu
         if cmd == vk::CommandBuffer::null() {
             return Err(invalid("the command buffer is VK_NULL_HANDLE"));
         }
-        if f.recorded {
+        if f.used {
             return Err(invalid("the frame is already recorded; create a new one"));
         }
-        unsafe { f.frame.record(&f.scene.shared.ctx, cmd)? };
-        f.recorded = true;
+        let s = &*f.scene;
+        let mut rec = Frame::record_into(&s.shared.ctx, cmd);
+        f.frame.record(&s.shared.raycast, &s.gpu, &mut rec)?;
+        let rec = rec.finish()?;
+        // Safety: the frame and its scene (held by `f`) outlive `recorded`, dropped first.
+        f.recorded = Some(unsafe { rec.detach() });
+        f.used = true;
         Ok(())
     })
 }
@@ -278,12 +289,23 @@ pub unsafe extern "C" fn vw_frame_read(
 ) -> VwStatus {
     call(|| {
         let f = unsafe { frame.as_mut() }.ok_or_else(|| invalid("the frame is NULL"))?;
-        if !f.recorded {
+        if !f.used {
             return Err(invalid("the frame has not been recorded (vw_frame_record) yet"));
         }
+        let timings = match f.recorded.take() {
+            Some(rec) if !rec.available()? => {
+                f.recorded = Some(rec);
+                return Err(invalid(
+                    "the frame's command buffer has not been submitted, or has not finished executing",
+                ));
+            }
+            // Safety: its timestamps are written, so the command buffer has executed.
+            Some(rec) => unsafe { rec.completed()? }.timings,
+            None => Vec::new(),
+        };
         let img = {
             let _serial = f.scene.shared.serial();
-            f.frame.read(&f.scene.shared.ctx)?
+            f.frame.read(&f.scene.shared.ctx, timings)?
         };
         unsafe { write_out(&f.scene, &img, rgba, depth, pixels) }
     })

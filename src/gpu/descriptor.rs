@@ -59,6 +59,7 @@ impl Drop for DescriptorSetLayout {
 }
 
 /// What one binding of a set points at.
+#[derive(Clone, Copy)]
 pub enum Binding<'a> {
     /// The whole buffer (must be ≤ maxStorageBufferRange / maxUniformBufferRange).
     Buffer(&'a Buffer),

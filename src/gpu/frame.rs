@@ -575,6 +575,19 @@ impl<'a> Frame<'a> {
         self.flush();
     }
 
+    /// Records `record` with the raw command buffer, between full barriers, for work not yet
+    /// on the recorder: the tracker cannot see its accesses, so everything before is made
+    /// visible to it and everything it wrote to what follows.
+    pub fn unmanaged<R>(&mut self, record: impl FnOnce(vk::CommandBuffer) -> GpuResult<R>) -> GpuResult<R> {
+        self.pending_memory = Some((Scope::ALL, Scope::ALL));
+        self.flush();
+        let r = record(self.cmd)?;
+        self.pending_memory = Some((Scope::ALL, Scope::ALL));
+        self.flush();
+        self.tracker.forget_buffers();
+        Ok(r)
+    }
+
     /// Starts the timestamp span `name` after all work recorded so far.
     pub fn begin_span(&mut self, name: &str) -> GpuResult<Span> {
         if self.keep.timer.is_none() {
@@ -956,12 +969,7 @@ impl<'f, 'a> Cmd<'f, 'a> {
                     .bindings
                     .iter()
                     .find(|(s, b, _)| *s == set && *b == binding)
-                    .map(|(_, _, b)| match *b {
-                        Binding::Buffer(x) => Binding::Buffer(x),
-                        Binding::Range(x, o, s) => Binding::Range(x, o, s),
-                        Binding::Texel(v) => Binding::Texel(v),
-                        Binding::Image(i, l, s) => Binding::Image(i, l, s),
-                    })
+                    .map(|(_, _, b)| *b)
                     .or_else(|| {
                         self.transient_bindings
                             .iter()
@@ -1061,6 +1069,22 @@ macro_rules! binding_methods {
         /// A buffer the shader writes (and may read) by device address.
         pub fn writes(self, buf: impl Into<Buf<'a>>) -> Self {
             self.uses(buf, Access::ReadWrite)
+        }
+
+        /// Buffers the shader reads by device address.
+        pub fn reads_all(mut self, bufs: impl IntoIterator<Item = &'a Buffer>) -> Self {
+            for b in bufs {
+                self = self.reads(b);
+            }
+            self
+        }
+
+        /// Buffers the shader writes (and may read) by device address.
+        pub fn writes_all(mut self, bufs: impl IntoIterator<Item = &'a Buffer>) -> Self {
+            for b in bufs {
+                self = self.writes(b);
+            }
+            self
         }
 
         /// Declares `size` bytes of `buf` from `offset` reached by device address.
@@ -1292,13 +1316,7 @@ impl<'a> Frame<'a> {
             }
             let mut cmd = Cmd::new(self, &d.pipeline.layout, &d.pipeline.interface, &d.pipeline.sets);
             for (s, b, binding) in &d.bindings {
-                let copy = match *binding {
-                    Binding::Buffer(x) => Binding::Buffer(x),
-                    Binding::Range(x, o, s) => Binding::Range(x, o, s),
-                    Binding::Texel(v) => Binding::Texel(v),
-                    Binding::Image(i, l, s) => Binding::Image(i, l, s),
-                };
-                cmd.bindings.push((*s, *b, copy));
+                cmd.bindings.push((*s, *b, *binding));
             }
             for &(b, a) in &d.declared {
                 cmd.declared.push((Buf::Borrowed(b), 0, b.size, a));

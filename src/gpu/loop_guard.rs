@@ -31,6 +31,11 @@ impl LoopGuard {
         self.flag.address.unwrap_or(0)
     }
 
+    /// The flag's buffer, declared as written by the guarded dispatches.
+    pub fn buffer(&self) -> &super::Buffer {
+        &self.flag
+    }
+
     /// Clears the flag, for guarded work that is recorded again (after the last one completed).
     pub fn reset(&mut self, ctx: &GpuContext) -> GpuResult<()> {
         ctx.upload(&mut self.flag, 0, &[0u32])

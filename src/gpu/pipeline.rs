@@ -203,6 +203,17 @@ impl ComputePipeline {
         })
     }
 
+    /// A pipeline over `n` storage buffers at set 0, bindings 0..n (the most common layout).
+    pub fn over_storage_buffers(
+        ctx: &GpuContext,
+        spirv: &[u32],
+        n: u32,
+        push: impl Into<PushBlock>,
+    ) -> GpuResult<Self> {
+        let layout = DescriptorSetLayout::storage_buffers(ctx, n, vk::ShaderStageFlags::COMPUTE)?;
+        Self::new(ctx, spirv, &[&layout], push, &Specialization::default())
+    }
+
     /// Binds the pipeline and `sets` (from set 0) for dispatches.
     pub fn bind(&self, cmd: vk::CommandBuffer, sets: &[vk::DescriptorSet]) {
         let dev = &self.shared.raw;

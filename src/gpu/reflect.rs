@@ -24,6 +24,18 @@ pub trait PushConstants: bytemuck::Pod {
     fn members() -> Vec<Member>;
 }
 
+/// A push block of N 32-bit words (GLSL `uvec4 pc;` and the like): one member.
+macro_rules! word_arrays {
+    ($($n:literal),*) => {$(
+        impl PushConstants for [u32; $n] {
+            fn members() -> Vec<Member> {
+                vec![Member { name: "words", offset: 0, size: 4 * $n, ty: "[u32; N]" }]
+            }
+        }
+    )*};
+}
+word_arrays!(1, 2, 4);
+
 /// The Rust declaration of a pipeline's push-constant block: its size and members.
 #[derive(Clone, Debug, Default)]
 pub struct PushBlock {

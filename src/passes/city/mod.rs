@@ -10,11 +10,9 @@ pub mod geometry;
 pub mod shear;
 
 use crate::city::City;
-use crate::gpu::command::Barriers;
-use crate::gpu::pipeline::{begin_rendering, end_rendering};
 use crate::gpu::{
-    Binding, Buffer, DescriptorSet, DescriptorSetLayout, GpuContext, GpuError, GpuResult, GpuTimer, GraphicsDesc,
-    GraphicsPipeline, Image, RenderTargets, Scope, Timing, shaders, vk,
+    Buffer, DescriptorSetLayout, Frame, GpuContext, GpuError, GpuResult, GraphicsDesc, GraphicsPipeline, Image,
+    RenderPass, Scope, Timing, shaders, vk,
 };
 use crate::mesh::Vertex;
 
@@ -90,8 +88,6 @@ pub struct CityImage {
 }
 
 pub struct CityPass {
-    mask_layout: DescriptorSetLayout,
-    shade_layout: DescriptorSetLayout,
     mask: GraphicsPipeline,
     shade: GraphicsPipeline,
 }
@@ -130,12 +126,7 @@ impl CityPass {
             &[&shade_layout],
             0,
         )?;
-        Ok(Self {
-            mask_layout,
-            shade_layout,
-            mask,
-            shade,
-        })
+        Ok(Self { mask, shade })
     }
 
     /// Renders `view` of `city` (both passes when canonical) and reads the targets back.
@@ -155,114 +146,49 @@ impl CityPass {
         let ds = vk::ImageUsageFlags::DEPTH_STENCIL_ATTACHMENT;
         let mask_depth = Image::new_2d(ctx, "city footprint depth", DEPTH_FORMAT, w, h, ds)?;
         let depth = Image::new_2d(ctx, "city depth", DEPTH_FORMAT, w, h, ds)?;
-        let buffers = [
-            Binding::Buffer(&frame_buf),
-            Binding::Buffer(&city.buildings),
-            Binding::Buffer(&city.edges),
-        ];
-        let mask_set = DescriptorSet::new(ctx, &self.mask_layout, &buffers)?;
-        let shade_set = DescriptorSet::new(
-            ctx,
-            &self.shade_layout,
-            &[
-                Binding::Buffer(&frame_buf),
-                Binding::Buffer(&city.buildings),
-                Binding::Buffer(&city.edges),
-                Binding::Image(&mask, vk::ImageLayout::GENERAL, None),
-            ],
-        )?;
         let geo = &city.geometry;
-        let mut timer = GpuTimer::new(ctx, 2)?;
         let color_att = vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL;
-        let depth_att = vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL;
-        let undefined = (Scope::NONE, vk::ImageLayout::UNDEFINED);
         let clear_id = vk::ClearColorValue { uint32: [NONE_ID; 4] };
-        ctx.one_shot(|cmd| {
-            let dev = ctx.device();
-            let bind_geometry = || unsafe {
-                dev.cmd_bind_vertex_buffers(cmd, 0, &[city.vertices.raw, city.vertex_building.raw], &[0, 0]);
-                dev.cmd_bind_index_buffer(cmd, city.indices.raw, 0, vk::IndexType::UINT32);
-            };
-            let mut b = Barriers::new()
-                .image(color.raw, color.aspect, undefined, (Scope::COLOR_WRITE, color_att))
-                .image(ids.raw, ids.aspect, undefined, (Scope::COLOR_WRITE, color_att))
-                .image(depth.raw, depth.aspect, undefined, (Scope::DEPTH_WRITE, depth_att));
-            if view.canonical {
-                b = b
-                    .image(mask.raw, mask.aspect, undefined, (Scope::COLOR_WRITE, color_att))
-                    .image(
-                        mask_depth.raw,
-                        mask_depth.aspect,
-                        undefined,
-                        (Scope::DEPTH_WRITE, depth_att),
-                    );
-            } else {
-                // Bound but never read in the plain view.
-                b = b.image(
-                    mask.raw,
-                    mask.aspect,
-                    undefined,
-                    (Scope::FRAGMENT_READ, vk::ImageLayout::GENERAL),
-                );
+        let geometry = [&city.vertices, &city.vertex_building];
+        let mut f = Frame::begin(ctx)?;
+        if view.canonical {
+            let t = f.begin_span("city pass 1: footprint mask")?;
+            let mut pass = RenderPass::new(extent).color(&mask, clear_id).depth(&mask_depth, 1.0);
+            if geo.building_indices > 0 {
+                pass.draw(&self.mask)
+                    .buffer(0, &frame_buf)
+                    .buffer(1, &city.buildings)
+                    .buffer(2, &city.edges)
+                    .vertices(&geometry)
+                    .indexed(&city.indices, geo.building_indices);
             }
-            b.record(dev, cmd);
-            if view.canonical {
-                let t = timer.begin(cmd, "city pass 1: footprint mask")?;
-                begin_rendering(
-                    dev,
-                    cmd,
-                    &RenderTargets {
-                        color: vec![(mask.view, clear_id)],
-                        depth: Some((mask_depth.view, 1.0)),
-                        extent,
-                    },
-                );
-                self.mask.bind(cmd, &[mask_set.raw], extent);
-                bind_geometry();
-                if geo.building_indices > 0 {
-                    unsafe { dev.cmd_draw_indexed(cmd, geo.building_indices, 1, 0, 0, 0) };
-                }
-                end_rendering(dev, cmd);
-                timer.end(cmd, t);
-                Barriers::new()
-                    .image(
-                        mask.raw,
-                        mask.aspect,
-                        (Scope::COLOR_WRITE, color_att),
-                        (Scope::FRAGMENT_READ, vk::ImageLayout::GENERAL),
-                    )
-                    .record(dev, cmd);
-            }
-            let name = if view.canonical {
-                "city pass 2: masked z-buffer"
-            } else {
-                "city plain view"
-            };
-            let t = timer.begin(cmd, name)?;
-            begin_rendering(
-                dev,
-                cmd,
-                &RenderTargets {
-                    color: vec![
-                        (
-                            color.view,
-                            vk::ClearColorValue {
-                                float32: cpu::CLEAR_COLOR,
-                            },
-                        ),
-                        (ids.view, clear_id),
-                    ],
-                    depth: Some((depth.view, 1.0)),
-                    extent,
-                },
-            );
-            self.shade.bind(cmd, &[shade_set.raw], extent);
-            bind_geometry();
-            unsafe { dev.cmd_draw_indexed(cmd, geo.indices.len() as u32, 1, 0, 0, 0) };
-            end_rendering(dev, cmd);
-            timer.end(cmd, t);
-            Ok(())
-        })?;
+            f.render(pass)?;
+            f.end_span(t);
+        }
+        let name = if view.canonical {
+            "city pass 2: masked z-buffer"
+        } else {
+            "city plain view"
+        };
+        let t = f.begin_span(name)?;
+        let color_clear = vk::ClearColorValue {
+            float32: cpu::CLEAR_COLOR,
+        };
+        let mut pass = RenderPass::new(extent)
+            .color(&color, color_clear)
+            .color(&ids, clear_id)
+            .depth(&depth, 1.0);
+        // The plain view binds the mask too (never read there).
+        pass.draw(&self.shade)
+            .buffer(0, &frame_buf)
+            .buffer(1, &city.buildings)
+            .buffer(2, &city.edges)
+            .image(3, &mask, vk::ImageLayout::GENERAL, None)
+            .vertices(&geometry)
+            .indexed(&city.indices, geo.indices.len() as u32);
+        f.render(pass)?;
+        f.end_span(t);
+        let timings = f.submit()?.timings;
         let mask_ids = if view.canonical {
             ctx.read_image(&mask, vk::ImageLayout::GENERAL, Scope::FRAGMENT_READ)?
         } else {
@@ -274,7 +200,7 @@ impl CityPass {
             color: ctx.read_image(&color, color_att, Scope::COLOR_WRITE)?,
             ids: ctx.read_image(&ids, color_att, Scope::COLOR_WRITE)?,
             mask: mask_ids,
-            timings: timer.results()?,
+            timings,
         })
     }
 }

@@ -13,10 +13,9 @@ use crate::dag::encode::{EncodeOptions, EncodedDag, encode};
 use crate::dag::format::Compressed;
 use crate::dag::palette::PaletteArray;
 use crate::dag::{Dag, palette};
-use crate::gpu::pipeline::groups_for;
 use crate::gpu::{
-    Binding, Buffer, ComputePipeline, DescriptorSet, DescriptorSetLayout, GpuContext, GpuError, GpuResult, GpuTimer,
-    LoopGuard, MemoryLocation, Scope, Specialization, TexelView, Timing, barrier, shaders, vk,
+    Buffer, ComputePipeline, DescriptorSetLayout, Frame, GpuContext, GpuError, GpuResult, LoopGuard, MemoryLocation,
+    PushBlock, Scope, Specialization, TexelView, Timing, shaders, vk,
 };
 
 /// One attribute array as the shaders see it (`VwAttr` in glsl/include/dag_attributes.glsl;
@@ -91,6 +90,7 @@ struct Chunk {
     gi_first: u32,
     gi_count: u32,
 }
+crate::push_constants!(Chunk { gi_first, gi_count });
 
 /// Color-bleeding samples per dispatch on lavapipe, which ends every loop of a shader
 /// invocation after 65,535 iterations in all, and a pixel's samples each trace one or two rays
@@ -558,25 +558,11 @@ impl DagRaycastPass {
             ctx,
             shaders::DAG_RAYCAST_COMP,
             &[&self.layout],
-            std::mem::size_of::<Chunk>() as u32,
+            PushBlock::of::<Chunk>(),
             &Specialization(vec![(0, key[0]), (1, key[1]), (2, key[2]), (3, key[3])]),
         )?);
         cache.insert(key, p.clone());
         Ok(p)
-    }
-
-    /// The descriptor set of one dispatch: its parameters, then the DAG's texel views.
-    fn params_set(&self, ctx: &GpuContext, dag: &GpuDag, pbuf: &Buffer) -> GpuResult<DescriptorSet> {
-        let none = &self.no_view.0;
-        let views = [
-            dag.texel.as_ref(),
-            dag.color.view.as_ref(),
-            dag.normal.view.as_ref(),
-            dag.reflect.as_ref().and_then(|r| r.view.as_ref()),
-        ]
-        .map(|v| Binding::Texel(v.unwrap_or(none)));
-        let bindings: Vec<_> = std::iter::once(Binding::Buffer(pbuf)).chain(views).collect();
-        DescriptorSet::new(ctx, &self.layout, &bindings)
     }
 
     /// Renders `dag` from `camera` (grid space). On lavapipe the color-bleeding samples
@@ -597,9 +583,10 @@ impl DagRaycastPass {
         chunk: u32,
     ) -> GpuResult<GpuImage> {
         let mut frame = self.prepare_in_chunks(ctx, dag, camera, opts, chunk)?;
-        // Safety: one_shot waits for the submission, while `frame` and `dag` are alive.
-        ctx.one_shot(|cmd| unsafe { frame.record(ctx, cmd) })?;
-        frame.read(ctx)
+        let mut f = Frame::begin(ctx)?;
+        frame.record(self, dag, &mut f)?;
+        let done = f.submit()?;
+        frame.read(ctx, done.timings)
     }
 
     /// A frame of `dag` from `camera`, ready to record into a command buffer (ours or a
@@ -646,9 +633,9 @@ impl DagRaycastPass {
         };
         let v4 = |v: Vec3, w: f32| [v.x, v.y, v.z, w];
         let params = Params {
-            header_addr: dag.header.address.unwrap_or(0),
-            words_addr: dag.words.address.unwrap_or(0),
-            out_addr: out.address.unwrap_or(0),
+            header_addr: dag.header.device_address()?,
+            words_addr: dag.words.device_address()?,
+            out_addr: out.device_address()?,
             levels: dag.levels,
             flags: dag.options.bits(),
             color: dag.color.desc,
@@ -671,20 +658,21 @@ impl DagRaycastPass {
             gi_samples: opts.gi_samples,
             pad0: 0,
             guard: guard.address(),
-            gi_addr: gi_sum.as_ref().and_then(|b| b.address).unwrap_or(0),
+            // 0 only when every sample fits one dispatch: the shader then never reads it.
+            gi_addr: match &gi_sum {
+                Some(b) => b.device_address()?,
+                None => 0,
+            },
             pad1: [0; 2],
             level: dag.level_table,
         };
         let params = ctx.buffer_from("raycast params", vk::BufferUsageFlags::UNIFORM_BUFFER, &[params])?;
-        let set = self.params_set(ctx, dag, &params)?;
         Ok(RaycastFrame {
             pipeline: self.pipeline(ctx, dag)?,
-            set,
-            _params: params,
-            _gi_sum: gi_sum,
+            params,
+            gi_sum,
             out,
             guard,
-            timer: GpuTimer::new(ctx, 1)?,
             chunk,
             gi_samples: opts.gi_samples,
             width: w,
@@ -703,16 +691,14 @@ fn gi_chunk(ctx: &GpuContext, opts: &TraceOptions) -> u32 {
     }
 }
 
-/// One prepared ray-casting frame: its parameters, descriptor set and output buffer. Record
-/// it into a command buffer once, execute that, then [`RaycastFrame::read`] the image.
+/// One prepared ray-casting frame: its parameters and output buffer. Record it into a
+/// [`Frame`] once, execute that, then [`RaycastFrame::read`] the image.
 pub struct RaycastFrame {
     pipeline: std::sync::Arc<ComputePipeline>,
-    set: DescriptorSet,
-    _params: Buffer,
-    _gi_sum: Option<Buffer>,
+    params: Buffer,
+    gi_sum: Option<Buffer>,
     out: Buffer,
     guard: LoopGuard,
-    timer: GpuTimer,
     chunk: u32,
     gi_samples: u32,
     width: u32,
@@ -720,46 +706,54 @@ pub struct RaycastFrame {
 }
 
 impl RaycastFrame {
-    /// Records the frame's dispatches into `cmd` (a primary or secondary compute-capable
-    /// command buffer of the context's queue family), then a barrier that makes the output
-    /// readable by transfers and the host. A host engine that reads [`RaycastFrame::output`]
-    /// in its own shaders adds its barrier after it (source: compute shader, storage write).
-    /// It leaves `cmd`'s compute pipeline, descriptor set 0 and push constants bound.
-    ///
-    /// # Safety
-    /// `cmd` must be in the recording state, be submitted once, and finish executing before
-    /// the frame, or the [`GpuDag`] it was prepared from, is dropped.
-    pub unsafe fn record(&mut self, ctx: &GpuContext, cmd: vk::CommandBuffer) -> GpuResult<()> {
-        let dev = ctx.device();
-        let t = self.timer.begin(cmd, "dag raycast")?;
-        self.pipeline.bind(cmd, &[self.set.raw]);
+    /// Records the frame's dispatches into `f` (of the pass and DAG it was prepared by),
+    /// then hands the output over to transfer and host reads. A host engine that reads
+    /// [`RaycastFrame::output`] in its own shaders adds its barrier after the frame (source:
+    /// compute shader, storage write).
+    pub fn record<'a>(&'a self, pass: &'a DagRaycastPass, dag: &'a GpuDag, f: &mut Frame<'a>) -> GpuResult<()> {
+        let none = &pass.no_view.0;
+        let views = [
+            dag.texel.as_ref(),
+            dag.color.view.as_ref(),
+            dag.normal.view.as_ref(),
+            dag.reflect.as_ref().and_then(|r| r.view.as_ref()),
+        ]
+        .map(|v| v.unwrap_or(none));
+        let t = f.begin_span("dag raycast")?;
         // Each dispatch continues the previous one's color-bleeding sum (raycast.comp).
         for first in (0..self.gi_samples.max(1)).step_by(self.chunk as usize) {
-            if first > 0 {
-                barrier(dev, cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ_WRITE);
-            }
             let share = Chunk {
                 gi_first: first,
                 gi_count: self.chunk.min(self.gi_samples - first),
             };
-            self.pipeline.layout.push(cmd, &share);
-            unsafe {
-                dev.cmd_dispatch(
-                    cmd,
-                    groups_for(self.width as u64, 8),
-                    groups_for(self.height as u64, 8),
-                    1,
-                )
-            };
+            let mut d = f
+                .compute(&self.pipeline)
+                .buffer(0, &self.params)
+                .texel(1, views[0])
+                .texel(2, views[1])
+                .texel(3, views[2])
+                .texel(4, views[3])
+                .reads(&dag.header)
+                .reads(&dag.words)
+                .writes(&self.out)
+                .writes(self.guard.buffer());
+            for a in [&dag.color, &dag.normal].into_iter().chain(dag.reflect.as_ref()) {
+                d = d.reads(&a.buf);
+            }
+            if let Some(g) = &self.gi_sum {
+                d = d.writes(g);
+            }
+            d.push(&share)
+                .dispatch_for((self.width as u64, self.height as u64), (8, 8))?;
         }
-        self.timer.end(cmd, t);
+        f.end_span(t);
         let readable = Scope::new(
             vk::PipelineStageFlags2::from_raw(
                 vk::PipelineStageFlags2::COPY.as_raw() | vk::PipelineStageFlags2::HOST.as_raw(),
             ),
             vk::AccessFlags2::from_raw(vk::AccessFlags2::TRANSFER_READ.as_raw() | vk::AccessFlags2::HOST_READ.as_raw()),
         );
-        barrier(dev, cmd, Scope::COMPUTE_WRITE, readable);
+        f.hand_over(&self.out, readable);
         Ok(())
     }
 
@@ -769,14 +763,9 @@ impl RaycastFrame {
         (self.out.raw, self.width as u64 * self.height as u64 * 32)
     }
 
-    /// The image, once the recorded command buffer has executed (the loop guard checked);
-    /// an error, not a wait, while it has not.
-    pub fn read(&mut self, ctx: &GpuContext) -> GpuResult<GpuImage> {
-        if !self.timer.available()? {
-            return Err(GpuError::Invalid(
-                "the frame's command buffer has not been submitted, or has not finished executing".into(),
-            ));
-        }
+    /// The image, once the recorded work has completed (the loop guard checked), with the
+    /// frame's `timings`.
+    pub fn read(&mut self, ctx: &GpuContext, timings: Vec<Timing>) -> GpuResult<GpuImage> {
         self.guard.check(ctx, "dag raycast")?;
         let pixels = self.width as usize * self.height as usize;
         let raw: Vec<u32> = ctx.readback(&mut self.out, 0, pixels * 8)?;
@@ -800,7 +789,7 @@ impl RaycastFrame {
             height: self.height,
             color,
             hits,
-            timings: self.timer.results()?,
+            timings,
         })
     }
 }

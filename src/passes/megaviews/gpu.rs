@@ -774,8 +774,10 @@ pub struct PendingFrame {
     iterations_max: u32,
     /// The views are a hierarchy (MegaViews), not a flat list (ManyLoDs).
     hierarchy: bool,
-    timer: GpuTimer,
-    recorded: bool,
+    /// In cells: the frame is recorded through a shared borrow (it is read by later work of
+    /// the same frame).
+    timer: std::cell::RefCell<GpuTimer>,
+    recorded: std::cell::Cell<bool>,
     memory: MemoryReport,
     max_map_bytes: u64,
 }
@@ -931,8 +933,8 @@ impl MegaViewsGpu {
         opts: &GpuOptions,
         method: Method,
     ) -> GpuResult<GpuFrame> {
-        let mut f = self.prepare(ctx, scene, views, opts, method)?;
-        ctx.one_shot(|cmd| self.record(ctx, cmd, &mut f))?;
+        let f = self.prepare(ctx, scene, views, opts, method)?;
+        ctx.one_shot(|cmd| self.record(ctx, cmd, &f))?;
         self.finish(ctx, f)
     }
 
@@ -1089,8 +1091,8 @@ impl MegaViewsGpu {
             inline_seeds: if inline { seeds } else { Vec::new() },
             iterations_max,
             hierarchy: method == Method::MegaViews,
-            timer: GpuTimer::new(ctx, 3)?,
-            recorded: false,
+            timer: std::cell::RefCell::new(GpuTimer::new(ctx, 3)?),
+            recorded: std::cell::Cell::new(false),
             memory: MemoryReport {
                 pair_queue: capacity as u64 * BYTES_PER_PAIR,
                 maps: 0,
@@ -1131,12 +1133,11 @@ impl MegaViewsGpu {
     /// span, every dispatch sized by the GPU's counters. If the traversal needs more steps
     /// than recorded, the push and the fusion dispatch nothing and [`Self::finish`] completes
     /// the frame.
-    pub fn record(&self, ctx: &GpuContext, cmd: vk::CommandBuffer, f: &mut PendingFrame) -> GpuResult<()> {
-        if f.recorded {
+    pub fn record(&self, ctx: &GpuContext, cmd: vk::CommandBuffer, f: &PendingFrame) -> GpuResult<()> {
+        if f.recorded.replace(true) {
             return Err(GpuError::Invalid("a MegaViews frame is recorded once".into()));
         }
-        f.recorded = true;
-        let t = f.timer.begin(cmd, "traversal")?;
+        let t = f.timer.borrow_mut().begin(cmd, "traversal")?;
         self.reset(ctx, cmd, f);
         if f.fuse.count != 0 {
             self.args(ctx, cmd, &f.q, ArgsMode::NoRootWithoutViews, f);
@@ -1145,7 +1146,7 @@ impl MegaViewsGpu {
         // frames need one submission.
         let extra = first_extra_steps(f.fuse.views, f.hierarchy);
         self.record_steps(ctx, cmd, f, f.iterations_max + extra);
-        f.timer.end(cmd, t);
+        f.timer.borrow().end(cmd, t);
         self.record_push_and_fusion(ctx, cmd, f)
     }
 
@@ -1183,9 +1184,9 @@ impl MegaViewsGpu {
 
     /// The push over the allocated maps and the fusion, as timed spans; both empty while
     /// pairs are pending.
-    fn record_push_and_fusion(&self, ctx: &GpuContext, cmd: vk::CommandBuffer, f: &mut PendingFrame) -> GpuResult<()> {
+    fn record_push_and_fusion(&self, ctx: &GpuContext, cmd: vk::CommandBuffer, f: &PendingFrame) -> GpuResult<()> {
         let dev = ctx.device();
-        let t = f.timer.begin(cmd, "push")?;
+        let t = f.timer.borrow_mut().begin(cmd, "push")?;
         self.args(ctx, cmd, &f.q, ArgsMode::Push, f);
         self.push.bind(cmd, &[]);
         self.push.layout.push(
@@ -1202,8 +1203,8 @@ impl MegaViewsGpu {
         );
         unsafe { dev.cmd_dispatch_indirect(cmd, f.q.counters.raw, 64) };
         barrier(dev, cmd, RW, RW);
-        f.timer.end(cmd, t);
-        let t = f.timer.begin(cmd, "fusion")?;
+        f.timer.borrow().end(cmd, t);
+        let t = f.timer.borrow_mut().begin(cmd, "fusion")?;
         self.args(ctx, cmd, &f.q, ArgsMode::Fuse, f);
         if let Some((set, pages)) = &f.fuse_texels {
             let mut cache = self
@@ -1238,7 +1239,7 @@ impl MegaViewsGpu {
         self.fuse.layout.push(cmd, &f.fuse);
         unsafe { dev.cmd_dispatch_indirect(cmd, f.q.counters.raw, 80) };
         barrier(dev, cmd, RW, RW);
-        f.timer.end(cmd, t);
+        f.timer.borrow().end(cmd, t);
         Ok(())
     }
 
@@ -1246,12 +1247,12 @@ impl MegaViewsGpu {
     /// while pairs are pending (more chunks than recorded), records and runs more steps, then
     /// the push and the fusion again ([`GpuFrame::rewritten`]).
     pub fn finish(&self, ctx: &GpuContext, mut f: PendingFrame) -> GpuResult<GpuFrame> {
-        if !f.recorded {
+        if !f.recorded.get() {
             return Err(GpuError::Invalid(
                 "a MegaViews frame must be recorded before it is finished".into(),
             ));
         }
-        let spans = f.timer.results()?;
+        let spans = f.timer.get_mut().results()?;
         let span = |name: &str| spans.iter().find(|s| s.name == name).map_or(0.0, |s| s.ms);
         let mut stages = vec![
             ("traversal".to_string(), span("traversal")),
@@ -1307,8 +1308,8 @@ impl MegaViewsGpu {
         };
         if rewritten {
             stages[0].1 += host_started.elapsed().as_secs_f64() * 1e3;
-            ctx.one_shot(|cmd| self.record_push_and_fusion(ctx, cmd, &mut f))?;
-            let spans = f.timer.results()?;
+            ctx.one_shot(|cmd| self.record_push_and_fusion(ctx, cmd, &f))?;
+            let spans = f.timer.get_mut().results()?;
             stages[1].1 = spans[0].ms;
             stages[2].1 = spans[1].ms;
         }

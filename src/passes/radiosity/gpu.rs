@@ -7,9 +7,7 @@
 
 use crate::dag::Dag;
 use crate::dag::encode::{EncodeOptions, encode};
-use crate::gpu::command::{Scope, barrier};
-use crate::gpu::{Buffer, GpuContext, GpuError, GpuResult, MemoryLocation, shaders, vk};
-use crate::passes::shafts::gpu_util::Kernel;
+use crate::gpu::{Buffer, ComputePipeline, GpuContext, GpuError, GpuResult, MemoryLocation, PushBlock, shaders, vk};
 
 use super::RadiosityError;
 use crate::passes::dag_raycast::AttrDesc;
@@ -30,10 +28,10 @@ const _: () = assert!(std::mem::size_of::<DagRef>() == 120);
 /// A DAG uploaded for the radiosity shaders: an encoded geometry and plain color and normal
 /// arrays.
 pub struct GiScene {
-    _header: Buffer,
-    _words: Buffer,
-    _colors: Buffer,
-    _normals: Buffer,
+    header: Buffer,
+    words: Buffer,
+    colors: Buffer,
+    normals: Buffer,
     pub(crate) dag: DagRef,
     pub levels: u32,
     pub bytes: u64,
@@ -71,25 +69,27 @@ impl GiScene {
         let words = crate::passes::dag_raycast::upload_dag_words(ctx, "gi dag words", &e.words)?;
         let colors = up("gi dag colors", &dag.attributes.colors)?;
         let normals = up("gi dag normals", &dag.attributes.normals)?;
-        let attr = |b: &Buffer, len: usize| AttrDesc {
-            addr: b.address.unwrap_or(0),
-            len: len as u64,
-            ..Default::default()
+        let attr = |b: &Buffer, len: usize| {
+            Ok::<_, GpuError>(AttrDesc {
+                addr: b.device_address()?,
+                len: len as u64,
+                ..Default::default()
+            })
         };
         let dag_ref = DagRef {
-            header: header.address.unwrap_or(0),
-            words: words.address.unwrap_or(0),
+            header: header.device_address()?,
+            words: words.device_address()?,
             levels: dag.levels,
             flags: options.bits(),
-            color: attr(&colors, dag.attributes.colors.len()),
-            normal: attr(&normals, dag.attributes.normals.len()),
+            color: attr(&colors, dag.attributes.colors.len())?,
+            normal: attr(&normals, dag.attributes.normals.len())?,
         };
         let bytes = header.size + words.size + colors.size + normals.size;
         Ok(Self {
-            _header: header,
-            _words: words,
-            _colors: colors,
-            _normals: normals,
+            header,
+            words,
+            colors,
+            normals,
             dag: dag_ref,
             levels: dag.levels,
             bytes,
@@ -97,15 +97,23 @@ impl GiScene {
     }
 }
 
-/// The compute pipelines of the radiosity and particle passes.
+impl GiScene {
+    /// The buffers the shaders read through [`GiScene::dag`]'s addresses.
+    pub(crate) fn buffers(&self) -> [&Buffer; 4] {
+        [&self.header, &self.words, &self.colors, &self.normals]
+    }
+}
+
+/// The compute pipelines of the radiosity and particle passes: each reads its params from
+/// one storage buffer (binding 0) and everything else by device address.
 pub struct RadiosityPass {
-    pub(crate) vpl: Kernel,
-    pub(crate) vpl_scan: Kernel,
-    pub(crate) gbuffer: Kernel,
-    pub(crate) groups: Kernel,
-    pub(crate) gather: Kernel,
-    pub(crate) bilateral: Kernel,
-    pub(crate) particles: Kernel,
+    pub(crate) vpl: ComputePipeline,
+    pub(crate) vpl_scan: ComputePipeline,
+    pub(crate) gbuffer: ComputePipeline,
+    pub(crate) groups: ComputePipeline,
+    pub(crate) gather: ComputePipeline,
+    pub(crate) bilateral: ComputePipeline,
+    pub(crate) particles: ComputePipeline,
 }
 
 /// Push constants of every kernel (a mode word and spares).
@@ -113,7 +121,7 @@ pub(crate) type Push = [u32; 4];
 
 impl RadiosityPass {
     pub fn new(ctx: &GpuContext) -> GpuResult<Self> {
-        let k = |spirv: &[u32]| Kernel::new(ctx, spirv, 1, std::mem::size_of::<Push>());
+        let k = |spirv: &[u32]| ComputePipeline::over_storage_buffers(ctx, spirv, 1, PushBlock::of::<Push>());
         Ok(Self {
             vpl: k(shaders::RADIOSITY_VPL_COMP)?,
             vpl_scan: k(shaders::RADIOSITY_VPL_SCAN_COMP)?,
@@ -142,13 +150,9 @@ pub(crate) fn params<T: bytemuck::Pod>(ctx: &GpuContext, name: &str, p: &T) -> G
     ctx.buffer_from(name, vk::BufferUsageFlags::STORAGE_BUFFER, std::slice::from_ref(p))
 }
 
-pub(crate) fn addr(b: &Buffer) -> u64 {
-    b.address.unwrap_or(0)
-}
-
-/// Compute writes (and reads) before → compute reads and writes after.
-pub(crate) fn compute_barrier(ctx: &GpuContext, cmd: vk::CommandBuffer) {
-    barrier(ctx.device(), cmd, Scope::COMPUTE_READ_WRITE, Scope::COMPUTE_READ_WRITE);
+/// The device address of a storage buffer (an error for a buffer without one, never 0).
+pub(crate) fn addr(b: &Buffer) -> GpuResult<u64> {
+    b.device_address()
 }
 
 pub(crate) fn v4(v: glam::Vec3, w: f32) -> [f32; 4] {

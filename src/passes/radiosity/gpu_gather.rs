@@ -2,11 +2,11 @@
 //! (glsl/radiosity/{gbuffer,groups,gather,bilateral}.comp), twins of [`super::gather`].
 
 use super::gather::{GBuffer, GPixel, GROUP, GatherParams, GiImage};
-use super::gpu::{DagRef, GiScene, addr, compute_barrier, device_buffer, params, v4};
+use super::gpu::{DagRef, GiScene, addr, device_buffer, params, v4};
 use super::vpl::Light;
 use super::{GpuVpls, RadiosityError, RadiosityOptions, RadiosityPass, maps};
 use crate::camera::Camera;
-use crate::gpu::{Buffer, GpuContext, GpuError, GpuResult, GpuTimer, LoopGuard, Timing, vk};
+use crate::gpu::{Buffer, Frame, GpuContext, GpuError, GpuResult, GpuTimer, LoopGuard, Timing, Transient, vk};
 use crate::passes::megaviews::paraboloid::pixel_angle_bound;
 
 #[repr(C)]
@@ -114,21 +114,19 @@ impl GpuGBuffer {
     }
 }
 
-/// A view array on the GPU and its two-level grouping (see [`super::gather::build_hierarchy`]).
+/// A view array's two-level grouping (see [`super::gather::build_hierarchy`]), in buffers of
+/// the frame that recorded it.
 pub(crate) struct GpuGroups {
-    pub groups: Buffer,
-    pub supers: Buffer,
+    pub groups: Transient,
+    pub supers: Transient,
     pub n_groups: u32,
     pub n_supers: u32,
-    _params: Buffer,
-    _set: crate::gpu::DescriptorSet,
 }
 
 /// A G-buffer's params, to be recorded with [`RadiosityPass::record_gbuffer`].
 pub struct GBufferWork {
     gb: GpuGBuffer,
-    _params: Buffer,
-    set: crate::gpu::DescriptorSet,
+    params: Buffer,
     guard: LoopGuard,
 }
 
@@ -143,6 +141,15 @@ impl GBufferWork {
     }
 }
 
+/// What a gathering reads: the G-buffer, the VPLs (their header while the count is on the
+/// GPU) and their fused maps.
+#[derive(Clone, Copy)]
+pub struct GatherInputs<'a> {
+    pub gbuffer: &'a GpuGBuffer,
+    pub vpls: &'a GpuVpls,
+    pub maps: &'a Buffer,
+}
+
 /// A gathering's buffers and params ([`RadiosityPass::prepare_gather`]); recorded with
 /// [`RadiosityPass::record_gather`], read with [`GatherWork::read`].
 pub struct GatherWork {
@@ -150,16 +157,13 @@ pub struct GatherWork {
     filtered: Buffer,
     color: Buffer,
     gather_params: GatherGpuParams,
-    _bilateral_params: Buffer,
-    bilateral_set: crate::gpu::DescriptorSet,
-    views: u64,
-    count: u64,
+    bilateral_params: Buffer,
+    /// The VPL count is read from the VPL header on the GPU (it was unknown when prepared).
+    count_on_gpu: bool,
     bound: u32,
     width: u32,
     height: u32,
     guard: LoopGuard,
-    /// Kept until the recorded work has run.
-    recorded: Vec<(GpuGroups, Buffer, crate::gpu::DescriptorSet)>,
 }
 
 impl GatherWork {
@@ -184,11 +188,12 @@ impl RadiosityPass {
     /// The G-buffer of `camera` (grid space) with shadow rays towards `light`.
     pub fn gbuffer(&self, ctx: &GpuContext, scene: &GiScene, camera: &Camera, light: &Light) -> GpuResult<GpuGBuffer> {
         let mut w = self.prepare_gbuffer(ctx, scene, camera, light)?;
-        let mut timer = GpuTimer::new(ctx, 1)?;
-        ctx.one_shot(|cmd| self.record_gbuffer(ctx, cmd, &w, &mut timer))?;
+        let mut f = Frame::begin(ctx)?;
+        self.record_gbuffer(&mut f, scene, &w)?;
+        let timings = f.submit()?.timings;
         w.check(ctx)?;
         let mut gb = w.gb;
-        gb.timings = timer.results()?;
+        gb.timings = timings;
         Ok(gb)
     }
 
@@ -206,7 +211,7 @@ impl RadiosityPass {
         let guard = LoopGuard::new(ctx)?;
         let p = GBufferParams {
             dag: scene.dag,
-            out: addr(&buffer),
+            out: addr(&buffer)?,
             eye: v4(camera.eye, 0.0),
             forward: v4(camera.forward, 0.0),
             right: v4(camera.right, 0.0),
@@ -220,78 +225,77 @@ impl RadiosityPass {
             guard: guard.address(),
         };
         let pbuf = params(ctx, "gbuffer params", &p)?;
-        let set = self.gbuffer.set(ctx, &[&pbuf])?;
         Ok(GBufferWork {
             gb: GpuGBuffer {
                 buffer,
                 camera: *camera,
                 timings: Vec::new(),
             },
-            _params: pbuf,
-            set,
+            params: pbuf,
             guard,
         })
     }
 
-    /// Records a prepared G-buffer (span "gbuffer"), with a barrier before later compute work.
-    pub fn record_gbuffer(
-        &self,
-        ctx: &GpuContext,
-        cmd: vk::CommandBuffer,
-        w: &GBufferWork,
-        timer: &mut GpuTimer,
-    ) -> GpuResult<()> {
+    /// Records a prepared G-buffer of `scene` (span "gbuffer").
+    pub fn record_gbuffer<'a>(&'a self, f: &mut Frame<'a>, scene: &'a GiScene, w: &'a GBufferWork) -> GpuResult<()> {
         let c = &w.gb.camera;
-        let t = timer.begin(cmd, "gbuffer")?;
-        self.gbuffer
-            .dispatch(ctx, cmd, &w.set, &[0u32; 4], (c.width, c.height), (8, 8));
-        timer.end(cmd, t);
-        compute_barrier(ctx, cmd);
+        let t = f.begin_span("gbuffer")?;
+        f.compute(&self.gbuffer)
+            .buffer(0, &w.params)
+            .reads_all(scene.buffers())
+            .writes(&w.gb.buffer)
+            .writes(w.guard.buffer())
+            .push(&[0u32; 4])
+            .dispatch_for((c.width as u64, c.height as u64), (8, 8))?;
+        f.end_span(t);
         Ok(())
     }
 
-    /// Records the grouping of the views at device address `views`: `n` of them, or when
-    /// `count` is a device address, the u32 there (at most `n`; written earlier in the same
-    /// submission). Two dispatches and barriers after.
-    pub(crate) fn record_groups(
-        &self,
-        ctx: &GpuContext,
-        cmd: vk::CommandBuffer,
-        views: u64,
+    /// Records the grouping of `n` views in `views` (or, with `count`, of as many as the
+    /// u32 there says, at most `n`; written earlier in the same frame) into buffers of the
+    /// frame. Two dispatches.
+    pub(crate) fn record_groups<'a>(
+        &'a self,
+        f: &mut Frame<'a>,
+        views: &'a Buffer,
         n: u32,
-        count: u64,
+        count: Option<&'a Buffer>,
     ) -> GpuResult<GpuGroups> {
         let n_groups = n.div_ceil(GROUP);
         let n_supers = n_groups.div_ceil(GROUP);
-        let groups = device_buffer(ctx, "view groups", n_groups as u64 * 64)?;
-        let supers = device_buffer(ctx, "view super-groups", n_supers as u64 * 64)?;
+        let storage = vk::BufferUsageFlags::STORAGE_BUFFER;
+        let groups = f.transient("view groups", (n_groups as u64 * 64).max(16), storage)?;
+        let supers = f.transient("view super-groups", (n_supers as u64 * 64).max(16), storage)?;
         let p = GroupsParams {
-            views,
-            groups: addr(&groups),
-            supers: addr(&supers),
+            views: addr(views)?,
+            groups: addr(f.buffer(groups.into()))?,
+            supers: addr(f.buffer(supers.into()))?,
             n_views: n,
             n_groups,
             n_supers,
             pad: 0,
-            count,
+            count: count.map(addr).transpose()?.unwrap_or(0),
         };
-        let pbuf = params(ctx, "groups params", &p)?;
-        let set = self.groups.set(ctx, &[&pbuf])?;
+        let pbuf = f.transient_from("groups params", storage, std::slice::from_ref(&p))?;
         if n > 0 {
-            self.groups
-                .dispatch(ctx, cmd, &set, &[0u32, 0, 0, 0], (n_groups, 1), (64, 1));
-            compute_barrier(ctx, cmd);
-            self.groups
-                .dispatch(ctx, cmd, &set, &[1u32, 0, 0, 0], (n_supers, 1), (64, 1));
-            compute_barrier(ctx, cmd);
+            for (mode, items) in [(0u32, n_groups), (1, n_supers)] {
+                let mut d = f
+                    .compute(&self.groups)
+                    .buffer(0, pbuf)
+                    .reads(views)
+                    .writes(groups)
+                    .writes(supers);
+                if let Some(c) = count {
+                    d = d.reads(c);
+                }
+                d.push(&[mode, 0, 0, 0]).dispatch_for((items as u64, 1), (64, 1))?;
+            }
         }
         Ok(GpuGroups {
             groups,
             supers,
             n_groups,
             n_supers,
-            _params: pbuf,
-            _set: set,
         })
     }
 
@@ -306,10 +310,15 @@ impl RadiosityPass {
         maps_buf: &Buffer,
         opts: &RadiosityOptions,
     ) -> GpuResult<GiImage> {
-        let mut w = self.prepare_gather(ctx, gb, vpls, maps_buf, opts)?;
-        let mut timer = GpuTimer::new(ctx, 3)?;
-        ctx.one_shot(|cmd| self.record_gather(ctx, cmd, &mut w, &mut timer))?;
-        let timings = timer.results()?;
+        let w = self.prepare_gather(ctx, gb, vpls, maps_buf, opts)?;
+        let mut f = Frame::begin(ctx)?;
+        let inputs = GatherInputs {
+            gbuffer: gb,
+            vpls,
+            maps: maps_buf,
+        };
+        self.record_gather(&mut f, &w, inputs)?;
+        let timings = f.submit()?.timings;
         w.read(ctx, vpls.count, timings)
     }
 
@@ -348,10 +357,10 @@ impl RadiosityPass {
         let color = device_buffer(ctx, "gi color", pixels * 16)?;
         let bl = opts.bilateral.unwrap_or_default();
         let bp = BilateralParams {
-            pixels: addr(&gb.buffer),
-            input: addr(&indirect),
-            filtered: addr(&filtered),
-            color: addr(&color),
+            pixels: addr(&gb.buffer)?,
+            input: addr(&indirect)?,
+            filtered: addr(&filtered)?,
+            color: addr(&color)?,
             light: v4(light.color, opts.ambient),
             background: v4(opts.background, 0.0),
             width: w,
@@ -364,16 +373,18 @@ impl RadiosityPass {
             pad: 0.0,
         };
         let bbuf = params(ctx, "bilateral params", &bp)?;
-        let bset = self.bilateral.set(ctx, &[&bbuf])?;
-        let count = if vpls.known { 0 } else { addr(&vpls.header) };
+        // 0: the count is known (n_vpl); else the GPU's header holds it.
+        let count = if vpls.known { 0 } else { addr(&vpls.header)? };
         let guard = LoopGuard::new(ctx)?;
         let gather_params = GatherGpuParams {
-            pixels: addr(&gb.buffer),
-            vpls: addr(&vpls.buffer),
+            pixels: addr(&gb.buffer)?,
+            vpls: addr(&vpls.buffer)?,
+            // Filled when recorded (the groups are buffers of that frame).
             groups: 0,
             supers: 0,
-            maps: if n > 0 { addr(maps_buf) } else { 0 },
-            out: addr(&indirect),
+            // 0 only without VPLs: the shader then reads no map.
+            maps: if n > 0 { addr(maps_buf)? } else { 0 },
+            out: addr(&indirect)?,
             width: w,
             height: h,
             n_vpl: n,
@@ -396,50 +407,68 @@ impl RadiosityPass {
             filtered,
             color,
             gather_params,
-            _bilateral_params: bbuf,
-            bilateral_set: bset,
-            views: addr(&vpls.buffer),
-            count,
+            bilateral_params: bbuf,
+            count_on_gpu: !vpls.known,
             bound: n,
             width: w,
             height: h,
             guard,
-            recorded: Vec::new(),
         })
     }
 
-    /// Records a prepared gathering: the VPL grouping, the gathering and the bilateral filter
-    /// with the composite (three spans of `timer`). Can be recorded again (after an overflowed
-    /// MegaViews frame rewrote the maps).
-    pub fn record_gather(
-        &self,
-        ctx: &GpuContext,
-        cmd: vk::CommandBuffer,
-        w: &mut GatherWork,
-        timer: &mut GpuTimer,
+    /// Records a prepared gathering of `inputs`: the VPL grouping, the gathering and the
+    /// bilateral filter with the composite (three spans). Can be recorded again (after an
+    /// overflowed MegaViews frame rewrote the maps).
+    pub fn record_gather<'a>(
+        &'a self,
+        f: &mut Frame<'a>,
+        w: &'a GatherWork,
+        inputs: GatherInputs<'a>,
     ) -> GpuResult<()> {
-        let t = timer.begin(cmd, "vpl groups")?;
-        let groups = self.record_groups(ctx, cmd, w.views, w.bound, w.count)?;
-        timer.end(cmd, t);
+        let vpls = inputs.vpls;
+        let count = w.count_on_gpu.then_some(&vpls.header);
+        let t = f.begin_span("vpl groups")?;
+        let groups = self.record_groups(f, &vpls.buffer, w.bound, count)?;
+        f.end_span(t);
         let gp = GatherGpuParams {
-            groups: addr(&groups.groups),
-            supers: addr(&groups.supers),
+            groups: addr(f.buffer(groups.groups.into()))?,
+            supers: addr(f.buffer(groups.supers.into()))?,
             n_groups: groups.n_groups,
             n_supers: groups.n_supers,
             ..w.gather_params
         };
-        let gbuf = params(ctx, "gather params", &gp)?;
-        let gset = self.gather.set(ctx, &[&gbuf])?;
-        let t = timer.begin(cmd, "gather")?;
-        self.gather
-            .dispatch(ctx, cmd, &gset, &[0u32; 4], (w.width, w.height), (8, 8));
-        timer.end(cmd, t);
-        compute_barrier(ctx, cmd);
-        let t = timer.begin(cmd, "bilateral + composite")?;
-        self.bilateral
-            .dispatch(ctx, cmd, &w.bilateral_set, &[0u32; 4], (w.width, w.height), (8, 8));
-        timer.end(cmd, t);
-        w.recorded.push((groups, gbuf, gset));
+        let gbuf = f.transient_from(
+            "gather params",
+            vk::BufferUsageFlags::STORAGE_BUFFER,
+            std::slice::from_ref(&gp),
+        )?;
+        let t = f.begin_span("gather")?;
+        let mut d = f
+            .compute(&self.gather)
+            .buffer(0, gbuf)
+            .reads(&inputs.gbuffer.buffer)
+            .reads(&vpls.buffer)
+            .reads(groups.groups)
+            .reads(groups.supers)
+            .reads(inputs.maps)
+            .writes(&w.indirect)
+            .writes(w.guard.buffer());
+        if let Some(c) = count {
+            d = d.reads(c);
+        }
+        d.push(&[0u32; 4])
+            .dispatch_for((w.width as u64, w.height as u64), (8, 8))?;
+        f.end_span(t);
+        let t = f.begin_span("bilateral + composite")?;
+        f.compute(&self.bilateral)
+            .buffer(0, &w.bilateral_params)
+            .reads(&inputs.gbuffer.buffer)
+            .reads(&w.indirect)
+            .writes(&w.filtered)
+            .writes(&w.color)
+            .push(&[0u32; 4])
+            .dispatch_for((w.width as u64, w.height as u64), (8, 8))?;
+        f.end_span(t);
         Ok(())
     }
 }
@@ -464,17 +493,25 @@ pub fn render_gi_gpu(
         return render_gi_readback_maps(ctx, pass, scene, gpu_maps, dag, camera, opts);
     };
     let mut vpls = pass.prepare_vpls(ctx, scene, dag, &opts.vpl_options())?;
-    let mut mv = maker.prepare(ctx, &vpls, opts.map_res)?;
+    let mv = maker.prepare(ctx, &vpls, opts.map_res)?;
     let mut gbw = pass.prepare_gbuffer(ctx, scene, camera, &opts.light)?;
-    let mut gw = pass.prepare_gather(ctx, gbw.gbuffer(), &vpls, mv.fused(), opts)?;
-    let mut timer = GpuTimer::new(ctx, 7)?;
-    ctx.one_shot(|cmd| {
-        pass.record_vpls(ctx, cmd, &mut vpls, &mut timer)?;
-        maker.record(ctx, cmd, &mut mv, &mut timer)?;
-        pass.record_gbuffer(ctx, cmd, &gbw, &mut timer)?;
-        pass.record_gather(ctx, cmd, &mut gw, &mut timer)
-    })?;
-    let mut timings = timer.results()?;
+    let gw = pass.prepare_gather(ctx, gbw.gbuffer(), &vpls, mv.fused(), opts)?;
+    // The MegaViews stages are not on the recorder yet: recorded between full barriers,
+    // with their own timer (its spans come after the VPLs').
+    let mut mv_timer = GpuTimer::new(ctx, 4)?;
+    let mut f = Frame::begin(ctx)?;
+    pass.record_vpls(&mut f, scene, &vpls)?;
+    f.unmanaged(|cmd| maker.record(ctx, cmd, &mv, &mut mv_timer))?;
+    pass.record_gbuffer(&mut f, scene, &gbw)?;
+    let inputs = GatherInputs {
+        gbuffer: gbw.gbuffer(),
+        vpls: &vpls,
+        maps: mv.fused(),
+    };
+    pass.record_gather(&mut f, &gw, inputs)?;
+    let mut timings = f.submit()?.timings;
+    let vpl_spans = timings.iter().take_while(|t| t.name.starts_with("vpl")).count();
+    timings.splice(vpl_spans..vpl_spans, mv_timer.results()?);
     vpls.read_header(ctx)?;
     gbw.check(ctx)?;
     let frame = maker.finish(ctx, mv, &mut vpls)?;
@@ -492,13 +529,19 @@ pub fn render_gi_gpu(
             },
         );
     }
+    let mut gw = gw;
     if frame.rewritten {
         // The traversal needed more steps than recorded: the gathering read unfinished maps.
         // Only the rerun's loop counts matter.
         gw.guard.reset(ctx)?;
-        let mut again = GpuTimer::new(ctx, 3)?;
-        ctx.one_shot(|cmd| pass.record_gather(ctx, cmd, &mut gw, &mut again))?;
-        let redone = again.results()?;
+        let mut f = Frame::begin(ctx)?;
+        let inputs = GatherInputs {
+            gbuffer: gbw.gbuffer(),
+            vpls: &vpls,
+            maps: &frame.fused,
+        };
+        pass.record_gather(&mut f, &gw, inputs)?;
+        let redone = f.submit()?.timings;
         for t in &mut timings {
             if let Some(r) = redone.iter().find(|r| r.name == t.name) {
                 t.ms += r.ms;

@@ -2,12 +2,12 @@
 //! [`super::particles::shade_cpu`]. The particles are placed on the CPU
 //! ([`super::particles::place_particles`], a few hashes each) and uploaded per frame.
 
-use super::gpu::{addr, device_buffer, params, v4};
+use super::gpu::{addr, device_buffer, v4};
 use super::gpu_gather::GpuGBuffer;
 use super::particles::{ParticleImage, ParticleOptions, ParticleParams};
 use super::vpl::Vpl;
 use super::{RadiosityError, RadiosityPass, maps};
-use crate::gpu::{Buffer, GpuContext, GpuError, GpuResult, GpuTimer, LoopGuard};
+use crate::gpu::{Buffer, Frame, GpuContext, GpuError, GpuResult, LoopGuard, vk};
 use crate::passes::megaviews::paraboloid::pixel_angle_bound;
 
 #[repr(C)]
@@ -107,51 +107,64 @@ impl RadiosityPass {
         let mut spots = device_buffer(ctx, "particle spots", pixels * 16)?;
         let mut color = device_buffer(ctx, "particle color", pixels * 16)?;
         let mut guard = LoopGuard::new(ctx)?;
-        let mut timer = GpuTimer::new(ctx, 2)?;
-        let _keep = ctx.one_shot(|cmd| {
-            let t = timer.begin(cmd, "particle groups")?;
-            let groups = self.record_groups(ctx, cmd, addr(&parts.buffer), n, 0)?;
-            timer.end(cmd, t);
-            let p = ParticleGpuParams {
-                pixels: addr(&gb.buffer),
-                parts: addr(&parts.buffer),
-                groups: addr(&groups.groups),
-                supers: addr(&groups.supers),
-                maps: addr(maps_buf),
-                glow: addr(&glow),
-                spots: addr(&spots),
-                color: addr(&color),
-                eye: v4(cam.eye, 0.0),
-                forward: v4(cam.forward, 0.0),
-                right: v4(cam.right, 0.0),
-                up: v4(cam.up, 0.0),
-                light: v4(light, opts.ambient),
-                background: v4(opts.background, 0.0),
-                width: w,
-                height: h,
-                n_parts: n,
-                n_supers: groups.n_supers,
-                res: pp.res,
-                shadows: pp.shadows as u32,
-                guard: guard.address(),
-                tan_half: (cam.fovy * 0.5).tan(),
-                aspect: cam.aspect(),
-                radius: pp.radius,
-                clamp2: pp.clamp2,
-                depth_bias: pp.depth_bias,
-                slope_bias: pp.slope_bias,
-                pab: pixel_angle_bound(pp.res),
-                spot_radius: pp.spot_radius,
-                spot_intensity: pp.spot_intensity,
-                pad1: [0.0; 3],
-            };
-            let pbuf = params(ctx, "particle params", &p)?;
-            let set = self.particles.set(ctx, &[&pbuf])?;
-            let t = timer.begin(cmd, "particles")?;
-            self.particles.dispatch(ctx, cmd, &set, &[0u32; 4], (w, h), (8, 8));
-            timer.end(cmd, t);
-            Ok((groups, pbuf, set))
-        })?;
+        let mut f = Frame::begin(ctx)?;
+        let t = f.begin_span("particle groups")?;
+        let groups = self.record_groups(&mut f, &parts.buffer, n, None)?;
+        f.end_span(t);
+        let p = ParticleGpuParams {
+            pixels: addr(&gb.buffer)?,
+            parts: addr(&parts.buffer)?,
+            groups: addr(f.buffer(groups.groups.into()))?,
+            supers: addr(f.buffer(groups.supers.into()))?,
+            maps: addr(maps_buf)?,
+            glow: addr(&glow)?,
+            spots: addr(&spots)?,
+            color: addr(&color)?,
+            eye: v4(cam.eye, 0.0),
+            forward: v4(cam.forward, 0.0),
+            right: v4(cam.right, 0.0),
+            up: v4(cam.up, 0.0),
+            light: v4(light, opts.ambient),
+            background: v4(opts.background, 0.0),
+            width: w,
+            height: h,
+            n_parts: n,
+            n_supers: groups.n_supers,
+            res: pp.res,
+            shadows: pp.shadows as u32,
+            guard: guard.address(),
+            tan_half: (cam.fovy * 0.5).tan(),
+            aspect: cam.aspect(),
+            radius: pp.radius,
+            clamp2: pp.clamp2,
+            depth_bias: pp.depth_bias,
+            slope_bias: pp.slope_bias,
+            pab: pixel_angle_bound(pp.res),
+            spot_radius: pp.spot_radius,
+            spot_intensity: pp.spot_intensity,
+            pad1: [0.0; 3],
+        };
+        let pbuf = f.transient_from(
+            "particle params",
+            vk::BufferUsageFlags::STORAGE_BUFFER,
+            std::slice::from_ref(&p),
+        )?;
+        let t = f.begin_span("particles")?;
+        f.compute(&self.particles)
+            .buffer(0, pbuf)
+            .reads(&gb.buffer)
+            .reads(&parts.buffer)
+            .reads(groups.groups)
+            .reads(groups.supers)
+            .reads(maps_buf)
+            .writes(&glow)
+            .writes(&spots)
+            .writes(&color)
+            .writes(guard.buffer())
+            .push(&[0u32; 4])
+            .dispatch_for((w as u64, h as u64), (8, 8))?;
+        f.end_span(t);
+        let timings = f.submit()?.timings;
         guard.check(ctx, "particles")?;
         let n_px = pixels as usize;
         Ok(ParticleImage {
@@ -161,7 +174,7 @@ impl RadiosityPass {
             spots: ctx.readback(&mut spots, 0, n_px)?,
             color: ctx.readback(&mut color, 0, n_px)?,
             particles: n,
-            timings: timer.results()?,
+            timings,
         })
     }
 }

@@ -5,11 +5,10 @@
 //! capacity. The header (`count, total, capacity, overflow`) stays on the GPU as well.
 
 use super::RadiosityPass;
-use super::gpu::{DagRef, GiScene, Push, addr, compute_barrier, device_buffer, params, v4};
+use super::gpu::{DagRef, GiScene, Push, addr, device_buffer, params, v4};
 use super::vpl::{LightFrame, Vpl, VplOptions, light_frame};
 use crate::dag::Dag;
-use crate::gpu::command::{Scope, barrier};
-use crate::gpu::{Buffer, DescriptorSet, GpuContext, GpuError, GpuResult, GpuTimer, LoopGuard, Timing, vk};
+use crate::gpu::{Buffer, Frame, GpuContext, GpuError, GpuResult, LoopGuard, Timing};
 use crate::passes::megaviews::View;
 use crate::passes::megaviews::gpu_view_tree::GpuMadeViews;
 
@@ -74,10 +73,9 @@ pub struct GpuVpls {
 }
 
 struct VplWork {
-    _params: Buffer,
-    set_trace: DescriptorSet,
-    set_scan: DescriptorSet,
-    _temporaries: [Buffer; 4],
+    params: Buffer,
+    /// Slots, counts, offsets, block sums.
+    temporaries: [Buffer; 4],
     n_blocks: u32,
     guard: LoopGuard,
 }
@@ -114,14 +112,14 @@ impl GpuVpls {
 
     /// The VPLs as views the GPU made, for a MegaViews hierarchy built in the same
     /// submission ([`crate::passes::megaviews::GpuViews::for_gpu_made`]).
-    pub fn made_views(&self) -> GpuMadeViews {
-        GpuMadeViews {
-            records: addr(&self.buffer),
+    pub fn made_views(&self) -> GpuResult<GpuMadeViews> {
+        Ok(GpuMadeViews {
+            records: addr(&self.buffer)?,
             stride: 16,
-            count: addr(&self.header),
+            count: addr(&self.header)?,
             capacity: self.capacity,
             phi: VPL_PHI,
-        }
+        })
     }
 }
 
@@ -131,9 +129,9 @@ impl RadiosityPass {
     /// on the GPU.
     pub fn generate_vpls(&self, ctx: &GpuContext, scene: &GiScene, dag: &Dag, opts: &VplOptions) -> GpuResult<GpuVpls> {
         let mut v = self.prepare_vpls(ctx, scene, dag, opts)?;
-        let mut timer = GpuTimer::new(ctx, 2)?;
-        ctx.one_shot(|cmd| self.record_vpls(ctx, cmd, &mut v, &mut timer))?;
-        v.timings = timer.results()?;
+        let mut f = Frame::begin(ctx)?;
+        self.record_vpls(&mut f, scene, &v)?;
+        v.timings = f.submit()?.timings;
         v.read_header(ctx)?;
         Ok(v)
     }
@@ -153,12 +151,12 @@ impl RadiosityPass {
         let guard = LoopGuard::new(ctx)?;
         let p = VplParams {
             dag: scene.dag,
-            slots: addr(&slots),
-            counts: addr(&counts),
-            offsets: addr(&offsets),
-            blocks: addr(&blocks),
-            out: addr(&out),
-            header: addr(&header),
+            slots: addr(&slots)?,
+            counts: addr(&counts)?,
+            offsets: addr(&offsets)?,
+            blocks: addr(&blocks)?,
+            out: addr(&out)?,
+            header: addr(&header)?,
             guard: guard.address(),
             corner: v4(f.corner, f.spot_cos.is_some() as u32 as f32),
             du: v4(f.du, f.spot_cos.unwrap_or(0.0)),
@@ -175,8 +173,6 @@ impl RadiosityPass {
             pad1: 0,
         };
         let pbuf = params(ctx, "vpl params", &p)?;
-        let set_trace = self.vpl.set(ctx, &[&pbuf])?;
-        let set_scan = self.vpl_scan.set(ctx, &[&pbuf])?;
         Ok(GpuVpls {
             buffer: out,
             header,
@@ -188,49 +184,41 @@ impl RadiosityPass {
             timings: Vec::new(),
             known: false,
             work: Some(VplWork {
-                _params: pbuf,
-                set_trace,
-                set_scan,
-                _temporaries: [slots, counts, offsets, blocks],
+                params: pbuf,
+                temporaries: [slots, counts, offsets, blocks],
                 n_blocks,
                 guard,
             }),
         })
     }
 
-    /// Records the generation ("vpl trace", "vpl compact" spans of `timer`), with a barrier
-    /// before later compute work.
-    pub fn record_vpls(
-        &self,
-        ctx: &GpuContext,
-        cmd: vk::CommandBuffer,
-        v: &mut GpuVpls,
-        timer: &mut GpuTimer,
-    ) -> GpuResult<()> {
+    /// Records the generation (spans "vpl trace", "vpl compact") of VPLs prepared for `scene`.
+    pub fn record_vpls<'a>(&'a self, f: &mut Frame<'a>, scene: &'a GiScene, v: &'a GpuVpls) -> GpuResult<()> {
         let w = v
             .work
             .as_ref()
             .ok_or_else(|| GpuError::Invalid("these VPLs were not prepared for recording".into()))?;
-        let slots = v.frame.slots;
-        barrier(ctx.device(), cmd, Scope::ALL, Scope::CLEAR_WRITE);
-        ctx.cmd_fill(cmd, &v.header, 0);
-        barrier(ctx.device(), cmd, Scope::CLEAR_WRITE, Scope::COMPUTE_READ_WRITE);
-        let t = timer.begin(cmd, "vpl trace")?;
-        self.vpl
-            .dispatch(ctx, cmd, &w.set_trace, &[0u32; 4] as &Push, (slots, 1), (64, 1));
-        timer.end(cmd, t);
-        compute_barrier(ctx, cmd);
-        let t = timer.begin(cmd, "vpl compact")?;
-        self.vpl_scan
-            .dispatch(ctx, cmd, &w.set_scan, &[0u32, 0, 0, 0], (w.n_blocks, 1), (64, 1));
-        compute_barrier(ctx, cmd);
-        self.vpl_scan
-            .dispatch(ctx, cmd, &w.set_scan, &[1u32, 0, 0, 0], (1, 1), (64, 1));
-        compute_barrier(ctx, cmd);
-        self.vpl_scan
-            .dispatch(ctx, cmd, &w.set_scan, &[2u32, 0, 0, 0], (slots, 1), (64, 1));
-        timer.end(cmd, t);
-        compute_barrier(ctx, cmd);
+        let slots = v.frame.slots as u64;
+        // Every pass may write the scratch arrays, the VPLs and the header.
+        let written = w.temporaries.iter().chain([&v.buffer, &v.header, w.guard.buffer()]);
+        f.fill(&v.header, 0);
+        let t = f.begin_span("vpl trace")?;
+        f.compute(&self.vpl)
+            .buffer(0, &w.params)
+            .reads_all(scene.buffers())
+            .writes_all(written.clone())
+            .push(&[0u32; 4] as &Push)
+            .dispatch_for((slots, 1), (64, 1))?;
+        f.end_span(t);
+        let t = f.begin_span("vpl compact")?;
+        for (mode, n) in [(0u32, w.n_blocks as u64), (1, 1), (2, slots)] {
+            f.compute(&self.vpl_scan)
+                .buffer(0, &w.params)
+                .writes_all(written.clone())
+                .push(&[mode, 0, 0, 0])
+                .dispatch_for((n, 1), (64, 1))?;
+        }
+        f.end_span(t);
         Ok(())
     }
 }

@@ -182,7 +182,7 @@ impl GpuMapMaker {
     /// VPLs, finish with [`Self::finish`] after the submission.
     pub fn prepare(&self, ctx: &GpuContext, vpls: &GpuVpls, res: u32) -> GpuResult<GpuVplMaps> {
         check_res(res)?;
-        let views = GpuViews::for_gpu_made(ctx, &self.builder, vpls.made_views(), self.levels)?;
+        let views = GpuViews::for_gpu_made(ctx, &self.builder, vpls.made_views()?, self.levels)?;
         let opts = GpuOptions {
             res,
             max_queue_bytes: self.max_queue_bytes,
@@ -198,13 +198,13 @@ impl GpuMapMaker {
         &self,
         ctx: &GpuContext,
         cmd: vk::CommandBuffer,
-        m: &mut GpuVplMaps,
+        m: &GpuVplMaps,
         timer: &mut GpuTimer,
     ) -> GpuResult<()> {
         let t = timer.begin(cmd, "view hierarchy")?;
         m.views.record_build(ctx, cmd, &self.builder)?;
         timer.end(cmd, t);
-        self.pass.record(ctx, cmd, &mut m.frame)
+        self.pass.record(ctx, cmd, &m.frame)
     }
 
     /// After the submission: the error of any bad VPL view (as the CPU check gives it), then

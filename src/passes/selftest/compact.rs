@@ -2,10 +2,8 @@
 //! queue through an atomic counter, (2) one thread turns the counter into indirect
 //! dispatch arguments, (3) an indirect dispatch processes the queue.
 
-use crate::gpu::command::{Scope, barrier};
-use crate::gpu::pipeline::groups_for;
 use crate::gpu::{
-    Buffer, ComputePipeline, DescriptorSet, DescriptorSetLayout, GpuContext, GpuResult, GpuTimer, MemoryLocation,
+    Buffer, ComputePipeline, DescriptorSetLayout, Frame, GpuContext, GpuResult, MemoryLocation, PushBlock,
     Specialization, Timing, shaders, vk,
 };
 
@@ -22,7 +20,12 @@ struct Push {
     keep_below: u32,
     pad: u32,
 }
-const _: () = assert!(std::mem::size_of::<Push>() == 16);
+crate::push_constants!(Push {
+    n,
+    modulus,
+    keep_below,
+    pad
+});
 
 /// What the GPU produced.
 pub struct CompactOutput {
@@ -34,9 +37,6 @@ pub struct CompactOutput {
 
 /// The three pipelines of the pass.
 pub struct CompactPass {
-    compact_layout: DescriptorSetLayout,
-    args_layout: DescriptorSetLayout,
-    process_layout: DescriptorSetLayout,
     compact: ComputePipeline,
     args: ComputePipeline,
     process: ComputePipeline,
@@ -53,19 +53,12 @@ impl CompactPass {
             ctx,
             shaders::SELFTEST_COMPACT_COMP,
             &[&compact_layout],
-            std::mem::size_of::<Push>() as u32,
+            PushBlock::of::<Push>(),
             &spec,
         )?;
         let args = ComputePipeline::new(ctx, shaders::SELFTEST_INDIRECT_ARGS_COMP, &[&args_layout], 0, &spec)?;
         let process = ComputePipeline::new(ctx, shaders::SELFTEST_PROCESS_COMP, &[&process_layout], 0, &spec)?;
-        Ok(Self {
-            compact_layout,
-            args_layout,
-            process_layout,
-            compact,
-            args,
-            process,
-        })
+        Ok(Self { compact, args, process })
     }
 
     /// Runs the pass on `values` in one submission and reads the queue and results back.
@@ -87,54 +80,38 @@ impl CompactPass {
             storage | vk::BufferUsageFlags::INDIRECT_BUFFER,
             MemoryLocation::GpuOnly,
         )?;
-        use crate::gpu::Binding::Buffer as B;
-        let set_c = DescriptorSet::new(ctx, &self.compact_layout, &[B(&input), B(&counter), B(&queue)])?;
-        let set_a = DescriptorSet::new(ctx, &self.args_layout, &[B(&counter), B(&args)])?;
-        let set_p = DescriptorSet::new(
-            ctx,
-            &self.process_layout,
-            &[B(&input), B(&counter), B(&queue), B(&result)],
-        )?;
-        let mut timer = GpuTimer::new(ctx, 3)?;
         let push = Push {
             n: n as u32,
             modulus: p.modulus,
             keep_below: p.keep_below,
             pad: 0,
         };
-        ctx.one_shot(|cmd| {
-            let dev = ctx.device();
-            ctx.cmd_fill(cmd, &counter, 0);
-            ctx.cmd_fill(cmd, &result, UNTOUCHED);
-            barrier(dev, cmd, Scope::CLEAR_WRITE, Scope::COMPUTE_READ_WRITE);
-
-            let t = timer.begin(cmd, "compact (atomic queue push)")?;
-            self.compact.bind(cmd, &[set_c.raw]);
-            self.compact.layout.push(cmd, &push);
-            unsafe { dev.cmd_dispatch(cmd, groups_for(n as u64, GROUP), 1, 1) };
-            timer.end(cmd, t);
-            barrier(dev, cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ);
-
-            let t = timer.begin(cmd, "indirect args")?;
-            self.args.bind(cmd, &[set_a.raw]);
-            unsafe { dev.cmd_dispatch(cmd, 1, 1, 1) };
-            timer.end(cmd, t);
-            barrier(
-                dev,
-                cmd,
-                Scope::COMPUTE_WRITE,
-                Scope::new(
-                    vk::PipelineStageFlags2::DRAW_INDIRECT | vk::PipelineStageFlags2::COMPUTE_SHADER,
-                    vk::AccessFlags2::INDIRECT_COMMAND_READ | vk::AccessFlags2::SHADER_STORAGE_READ,
-                ),
-            );
-
-            let t = timer.begin(cmd, "process queue (indirect)")?;
-            self.process.bind(cmd, &[set_p.raw]);
-            unsafe { dev.cmd_dispatch_indirect(cmd, args.raw, 0) };
-            timer.end(cmd, t);
-            Ok(())
-        })?;
+        let mut f = Frame::begin(ctx)?;
+        f.fill(&counter, 0);
+        f.fill(&result, UNTOUCHED);
+        let t = f.begin_span("compact (atomic queue push)")?;
+        f.compute(&self.compact)
+            .buffer(0, &input)
+            .buffer(1, &counter)
+            .buffer(2, &queue)
+            .push(&push)
+            .dispatch_for((n as u64, 1), (GROUP, 1))?;
+        f.end_span(t);
+        let t = f.begin_span("indirect args")?;
+        f.compute(&self.args)
+            .buffer(0, &counter)
+            .buffer(1, &args)
+            .dispatch(1, 1, 1)?;
+        f.end_span(t);
+        let t = f.begin_span("process queue (indirect)")?;
+        f.compute(&self.process)
+            .buffer(0, &input)
+            .buffer(1, &counter)
+            .buffer(2, &queue)
+            .buffer(3, &result)
+            .dispatch_indirect(&args, 0)?;
+        f.end_span(t);
+        let done = f.submit()?;
         let count = ctx.readback::<u32>(&mut counter, 0, 1)?[0] as usize;
         if count > n {
             return Err(crate::gpu::GpuError::Invalid(format!(
@@ -144,7 +121,7 @@ impl CompactPass {
         Ok(CompactOutput {
             queue: ctx.readback(&mut queue, 0, count)?,
             result: ctx.readback(&mut result, 0, n)?,
-            timings: timer.results()?,
+            timings: done.timings,
         })
     }
 }

@@ -2,11 +2,9 @@
 //! dynamic rendering; the seed of shadow maps and G-buffers.
 
 use crate::camera::Camera;
-use crate::gpu::command::Barriers;
-use crate::gpu::pipeline::{begin_rendering, end_rendering};
 use crate::gpu::{
-    Feature, GpuContext, GpuError, GpuResult, GpuTimer, GraphicsDesc, GraphicsPipeline, Image, RenderTargets, Scope,
-    Timing, shaders, vk,
+    Feature, Frame, GpuContext, GpuError, GpuResult, GraphicsDesc, GraphicsPipeline, Image, PushBlock, RenderPass,
+    Scope, Timing, shaders, vk,
 };
 use crate::mesh::Mesh;
 
@@ -20,7 +18,7 @@ struct Push {
     view_proj: [f32; 16],
     light_dir: [f32; 4],
 }
-const _: () = assert!(std::mem::size_of::<Push>() == 80);
+crate::push_constants!(Push { view_proj, light_dir });
 
 /// What the GPU rendered (row-major, j = 0 on top).
 pub struct RasterOutput {
@@ -56,7 +54,7 @@ impl RasterPass {
             ..Default::default()
         };
         Ok(Self {
-            pipeline: GraphicsPipeline::new(ctx, &desc, &[], std::mem::size_of::<Push>() as u32)?,
+            pipeline: GraphicsPipeline::new(ctx, &desc, &[], PushBlock::of::<Push>())?,
         })
     }
 
@@ -95,53 +93,33 @@ impl RasterPass {
             view_proj: view_proj.to_cols_array(),
             light_dir: light_dir.normalize_or_zero().extend(0.0).into(),
         };
-        let mut timer = GpuTimer::new(ctx, 1)?;
         let color_att = vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL;
         let depth_att = vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL;
-        let undefined = (Scope::NONE, vk::ImageLayout::UNDEFINED);
-        ctx.one_shot(|cmd| {
-            let dev = ctx.device();
-            Barriers::new()
-                .image(color.raw, color.aspect, undefined, (Scope::COLOR_WRITE, color_att))
-                .image(ids.raw, ids.aspect, undefined, (Scope::COLOR_WRITE, color_att))
-                .image(depth.raw, depth.aspect, undefined, (Scope::DEPTH_WRITE, depth_att))
-                .record(dev, cmd);
-            let t = timer.begin(cmd, "raster mesh")?;
-            begin_rendering(
-                dev,
-                cmd,
-                &RenderTargets {
-                    color: vec![
-                        (
-                            color.view,
-                            vk::ClearColorValue {
-                                float32: [0.02, 0.02, 0.03, 1.0],
-                            },
-                        ),
-                        (ids.view, vk::ClearColorValue { uint32: [u32::MAX; 4] }),
-                    ],
-                    depth: Some((depth.view, 1.0)),
-                    extent: vk::Extent2D { width: w, height: h },
+        let mut f = Frame::begin(ctx)?;
+        let t = f.begin_span("raster mesh")?;
+        let mut pass = RenderPass::new(vk::Extent2D { width: w, height: h })
+            .color(
+                &color,
+                vk::ClearColorValue {
+                    float32: [0.02, 0.02, 0.03, 1.0],
                 },
-            );
-            self.pipeline.bind(cmd, &[], vk::Extent2D { width: w, height: h });
-            self.pipeline.layout.push(cmd, &push);
-            unsafe {
-                dev.cmd_bind_vertex_buffers(cmd, 0, &[vbuf.raw], &[0]);
-                dev.cmd_bind_index_buffer(cmd, ibuf.raw, 0, vk::IndexType::UINT32);
-                dev.cmd_draw_indexed(cmd, mesh.indices.len() as u32, 1, 0, 0, 0);
-            }
-            end_rendering(dev, cmd);
-            timer.end(cmd, t);
-            Ok(())
-        })?;
+            )
+            .color(&ids, vk::ClearColorValue { uint32: [u32::MAX; 4] })
+            .depth(&depth, 1.0);
+        pass.draw(&self.pipeline)
+            .vertices(&[&vbuf])
+            .push(&push)
+            .indexed(&ibuf, mesh.indices.len() as u32);
+        f.render(pass)?;
+        f.end_span(t);
+        let done = f.submit()?;
         Ok(RasterOutput {
             width: w,
             height: h,
             color: ctx.read_image(&color, color_att, Scope::COLOR_WRITE)?,
             ids: ctx.read_image(&ids, color_att, Scope::COLOR_WRITE)?,
             depth: ctx.read_image(&depth, depth_att, Scope::DEPTH_WRITE)?,
-            timings: timer.results()?,
+            timings: done.timings,
         })
     }
 }

@@ -80,6 +80,7 @@ pub fn probe_rounding(ctx: &GpuContext) -> GpuResult<RoundingReport> {
         n: u32,
         pad: u32,
     }
+    crate::push_constants!(Push { a, b, out, n, pad });
     let (a, b) = inputs();
     let n = a.len();
     let usage = vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::SHADER_DEVICE_ADDRESS;
@@ -97,15 +98,17 @@ pub fn probe_rounding(ctx: &GpuContext) -> GpuResult<RoundingReport> {
         ctx,
         shaders::SELFTEST_ROUNDING_COMP,
         &[],
-        std::mem::size_of::<Push>() as u32,
+        crate::gpu::PushBlock::of::<Push>(),
         &Default::default(),
     )?;
-    ctx.one_shot(|cmd| {
-        pipeline.bind(cmd, &[]);
-        pipeline.layout.push(cmd, &push);
-        unsafe { ctx.device().cmd_dispatch(cmd, (n as u32).div_ceil(64), 1, 1) };
-        Ok(())
-    })?;
+    let mut f = crate::gpu::Frame::begin(ctx)?;
+    f.compute(&pipeline)
+        .reads(&ab)
+        .reads(&bb)
+        .writes(&out)
+        .push(&push)
+        .dispatch((n as u32).div_ceil(64), 1, 1)?;
+    f.submit()?;
     let got: Vec<f32> = ctx.readback(&mut out, 0, 3 * n)?;
     Ok(compare(&a, &b, &got))
 }
