@@ -15,7 +15,7 @@
 
 use glam::{Vec2, Vec3};
 use vastworld::gpu::testing::gpu_test;
-use vastworld::gpu::{GpuContext, GpuTimer, Timing};
+use vastworld::gpu::{GpuContext, Timing};
 use vastworld::passes::shafts::Map;
 use vastworld::passes::shafts::epipolar::{epipolar_closing, epipolar_dilate, epipolar_erode};
 use vastworld::passes::shafts::gpu_epipolar::{EpipolarFilter, EpipolarPass};
@@ -414,23 +414,18 @@ fn bad_parameters_fail_before_gpu_work() {
         // record_* reject bad inputs before recording anything.
         let a = GpuMap::upload(ctx, "a", &m)?;
         let small = GpuMap::new(ctx, "small", 8, 8)?;
-        let mut timer = GpuTimer::new(ctx, 4)?;
         let tables = GpuNoiseTables::upload(ctx, &p)?;
-        ctx.one_shot(|cmd| {
-            assert!(morph.record_closing(ctx, cmd, &a, &a, &small, 2.0, &mut timer).is_err());
+        let other = HoleParams { seed: 8, ..p };
+        let done = vastworld::gpu::Frame::run(ctx, |f| {
+            assert!(morph.record_closing(f, &a, &a, &small, 2.0).is_err());
             assert!(
-                epi.record_filter(ctx, cmd, &a, &small, EpipolarFilter::Dilate, Vec3::ZERO, 3, &mut timer)
+                epi.record_filter(f, (&a, &small), EpipolarFilter::Dilate, Vec3::ZERO, 3)
                     .is_err()
             );
-            let other = HoleParams { seed: 8, ..p };
-            assert!(
-                holes
-                    .record_hole_map(ctx, cmd, &tables, &other, None, &a, None, &mut timer)
-                    .is_err()
-            );
+            assert!(holes.record_hole_map(f, (&tables, &other), None, &a, None).is_err());
             Ok(())
         })?;
-        assert!(timer.results()?.is_empty(), "no span was recorded");
+        assert!(done.timings.is_empty(), "no span was recorded");
         Ok(())
     });
 }

@@ -243,6 +243,13 @@ impl<'a> Frame<'a> {
         Self::begin_split(ctx, false)
     }
 
+    /// Records `record` into a frame of ours, submits it and waits.
+    pub fn run(ctx: &'a GpuContext, record: impl FnOnce(&mut Frame<'a>) -> GpuResult<()>) -> GpuResult<Done> {
+        let mut f = Self::begin(ctx)?;
+        record(&mut f)?;
+        f.submit()
+    }
+
     /// [`Frame::begin`]; with `split`, every [`Frame::cut`] submits what was recorded,
     /// waits and notes the host time: the honest stage time on a CPU device (lavapipe),
     /// whose timestamps behind a render pass resolve with the deferred raster work.
@@ -948,7 +955,25 @@ impl<'f, 'a> Cmd<'f, 'a> {
                 },
             ));
         }
+        // One command's uses of a buffer are one use (their union): they must not be ordered
+        // against each other.
+        let mut merged: Vec<(vk::Buffer, u64, u64, Use)> = Vec::with_capacity(uses.len());
         for (raw, o, s, u) in uses {
+            match merged.iter_mut().find(|m| m.0 == raw) {
+                Some(m) => {
+                    let end = (m.1 + m.2).max(o + s);
+                    m.1 = m.1.min(o);
+                    m.2 = end - m.1;
+                    m.3 = Use {
+                        scope: Scope::new(m.3.scope.stage | u.scope.stage, m.3.scope.access | u.scope.access),
+                        reads: m.3.reads || u.reads,
+                        writes: m.3.writes || u.writes,
+                    };
+                }
+                None => merged.push((raw, o, s, u)),
+            }
+        }
+        for (raw, o, s, u) in merged {
             self.frame.use_buffer(raw, o, s, u);
         }
         for (img, layout, u) in image_uses {

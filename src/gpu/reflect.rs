@@ -34,7 +34,18 @@ macro_rules! word_arrays {
         }
     )*};
 }
-word_arrays!(1, 2, 4);
+word_arrays!(1, 2, 3, 4);
+
+impl PushConstants for u32 {
+    fn members() -> Vec<Member> {
+        vec![Member {
+            name: "word",
+            offset: 0,
+            size: 4,
+            ty: "u32",
+        }]
+    }
+}
 
 /// The Rust declaration of a pipeline's push-constant block: its size and members.
 #[derive(Clone, Debug, Default)]

@@ -6,15 +6,11 @@
 
 use glam::Vec3;
 
-use crate::gpu::command::{Scope, barrier};
-use crate::gpu::{
-    Binding, ComputePipeline, DescriptorSet, DescriptorSetLayout, GpuContext, GpuResult, GpuTimer, Specialization,
-    shaders, vk,
-};
+use crate::gpu::{ComputePipeline, Frame, GpuContext, GpuResult, PushBlock, shaders};
 
 use super::epipolar::check;
 use super::gpu_map::GpuMap;
-use super::gpu_occluders::{MapOutput, Recorded, barrier_before, bind, check_maps, dispatch, invalid, shape};
+use super::gpu_occluders::{MapOutput, check_maps, dispatch, invalid, shape};
 use super::map::Map;
 
 #[repr(C)]
@@ -29,6 +25,16 @@ struct Push {
     lz: f32,
     pad: u32,
 }
+crate::push_constants!(Push {
+    width,
+    height,
+    kernel,
+    sign,
+    lx,
+    ly,
+    lz,
+    pad
+});
 
 /// One epipolar filter.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -40,21 +46,14 @@ pub enum EpipolarFilter {
 }
 
 pub struct EpipolarPass {
-    layout: DescriptorSetLayout,
     pipeline: ComputePipeline,
 }
 
 impl EpipolarPass {
     pub fn new(ctx: &GpuContext) -> GpuResult<Self> {
-        let layout = DescriptorSetLayout::storage_buffers(ctx, 2, vk::ShaderStageFlags::COMPUTE)?;
-        let pipeline = ComputePipeline::new(
-            ctx,
-            shaders::SHAFTS_EPIPOLAR_COMP,
-            &[&layout],
-            std::mem::size_of::<Push>() as u32,
-            &Specialization::default(),
-        )?;
-        Ok(Self { layout, pipeline })
+        let pipeline =
+            ComputePipeline::over_storage_buffers(ctx, shaders::SHAFTS_EPIPOLAR_COMP, 2, PushBlock::of::<Push>())?;
+        Ok(Self { pipeline })
     }
 
     fn push(map: &GpuMap, l: Vec3, kernel: u32, f: EpipolarFilter) -> Push {
@@ -78,68 +77,46 @@ impl EpipolarPass {
     /// Records `filter` with epipole `l` (texel space, see [`super::epipolar::epipole`]) and
     /// `kernel` samples from `input` into `output`, timed as "epipolar dilate k=K" /
     /// "epipolar erode k=K".
-    #[allow(clippy::too_many_arguments)]
-    pub fn record_filter(
-        &self,
-        ctx: &GpuContext,
-        cmd: vk::CommandBuffer,
-        input: &GpuMap,
-        output: &GpuMap,
+    pub fn record_filter<'a>(
+        &'a self,
+        f: &mut Frame<'a>,
+        (input, output): (&'a GpuMap, &'a GpuMap),
         filter: EpipolarFilter,
         l: Vec3,
         kernel: u32,
-        timer: &mut GpuTimer,
-    ) -> GpuResult<Recorded> {
-        Self::check(ctx, &[("input", input), ("output", output)], l, kernel)?;
-        let set = DescriptorSet::new(
-            ctx,
-            &self.layout,
-            &[Binding::Buffer(&input.buffer), Binding::Buffer(&output.buffer)],
-        )?;
-        barrier_before(ctx, cmd);
+    ) -> GpuResult<()> {
+        Self::check(f.ctx(), &[("input", input), ("output", output)], l, kernel)?;
         let name = match filter {
             EpipolarFilter::Dilate => format!("epipolar dilate k={kernel}"),
             EpipolarFilter::Erode => format!("epipolar erode k={kernel}"),
         };
-        let t = timer.begin(cmd, &name)?;
+        let t = f.begin_span(&name)?;
         let push = Self::push(input, l, kernel, filter);
-        dispatch(ctx, cmd, &self.pipeline, &set, &push, input.width, input.height);
-        timer.end(cmd, t);
-        Ok(Recorded::new(vec![set]))
+        let size = (input.width, input.height);
+        dispatch(f, &self.pipeline, &[&input.buffer, &output.buffer], &push, size)?;
+        f.end_span(t);
+        Ok(())
     }
 
     /// Records the epipolar closure (erosion of the dilation) into `output` through
     /// `scratch`, timed as one span "epipolar closure k=K".
-    #[allow(clippy::too_many_arguments)]
-    pub fn record_closing(
-        &self,
-        ctx: &GpuContext,
-        cmd: vk::CommandBuffer,
-        input: &GpuMap,
-        scratch: &GpuMap,
-        output: &GpuMap,
+    pub fn record_closing<'a>(
+        &'a self,
+        f: &mut Frame<'a>,
+        (input, scratch, output): (&'a GpuMap, &'a GpuMap, &'a GpuMap),
         l: Vec3,
         kernel: u32,
-        timer: &mut GpuTimer,
-    ) -> GpuResult<Recorded> {
-        Self::check(
-            ctx,
-            &[("input", input), ("scratch", scratch), ("output", output)],
-            l,
-            kernel,
-        )?;
-        let dilate = DescriptorSet::new(ctx, &self.layout, &[bind(input), bind(scratch)])?;
-        let erode = DescriptorSet::new(ctx, &self.layout, &[bind(scratch), bind(output)])?;
-        let (w, h) = (input.width, input.height);
-        barrier_before(ctx, cmd);
-        let t = timer.begin(cmd, &format!("epipolar closure k={kernel}"))?;
+    ) -> GpuResult<()> {
+        let maps = [("input", input), ("scratch", scratch), ("output", output)];
+        Self::check(f.ctx(), &maps, l, kernel)?;
+        let size = (input.width, input.height);
+        let t = f.begin_span(&format!("epipolar closure k={kernel}"))?;
         let push = Self::push(input, l, kernel, EpipolarFilter::Dilate);
-        dispatch(ctx, cmd, &self.pipeline, &dilate, &push, w, h);
-        barrier(ctx.device(), cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ);
+        dispatch(f, &self.pipeline, &[&input.buffer, &scratch.buffer], &push, size)?;
         let push = Self::push(input, l, kernel, EpipolarFilter::Erode);
-        dispatch(ctx, cmd, &self.pipeline, &erode, &push, w, h);
-        timer.end(cmd, t);
-        Ok(Recorded::new(vec![dilate, erode]))
+        dispatch(f, &self.pipeline, &[&scratch.buffer, &output.buffer], &push, size)?;
+        f.end_span(t);
+        Ok(())
     }
 
     /// Uploads `map`, applies `filter` and reads the result back.
@@ -154,12 +131,10 @@ impl EpipolarPass {
         check(map, l, kernel).map_err(invalid)?;
         let input = GpuMap::upload(ctx, "epipolar input", map)?;
         let mut output = GpuMap::new(ctx, "epipolar output", map.width, map.height)?;
-        let mut timer = GpuTimer::new(ctx, 1)?;
-        let _executed =
-            ctx.one_shot(|cmd| self.record_filter(ctx, cmd, &input, &output, filter, l, kernel, &mut timer))?;
+        let timings = Frame::run(ctx, |f| self.record_filter(f, (&input, &output), filter, l, kernel))?.timings;
         Ok(MapOutput {
             map: output.download(ctx)?,
-            timings: timer.results()?,
+            timings,
         })
     }
 
@@ -169,12 +144,10 @@ impl EpipolarPass {
         let input = GpuMap::upload(ctx, "epipolar closure input", map)?;
         let scratch = GpuMap::new(ctx, "epipolar closure dilated", map.width, map.height)?;
         let mut output = GpuMap::new(ctx, "epipolar closure output", map.width, map.height)?;
-        let mut timer = GpuTimer::new(ctx, 1)?;
-        let _executed =
-            ctx.one_shot(|cmd| self.record_closing(ctx, cmd, &input, &scratch, &output, l, kernel, &mut timer))?;
+        let timings = Frame::run(ctx, |f| self.record_closing(f, (&input, &scratch, &output), l, kernel))?.timings;
         Ok(MapOutput {
             map: output.download(ctx)?,
-            timings: timer.results()?,
+            timings,
         })
     }
 }

@@ -8,12 +8,11 @@
 use glam::Vec3;
 
 use crate::camera::Camera;
-use crate::gpu::command::{Scope, barrier};
-use crate::gpu::{Buffer, GpuContext, GpuResult, GpuTimer, Timing, shaders, vk};
+use crate::gpu::{Buffer, ComputePipeline, Frame, GpuContext, GpuResult, PushBlock, Timing, shaders};
 
 use super::Map;
 use super::gpu_map::GpuMap;
-use super::gpu_util::{Kernel, Recorded, invalid, storage_from};
+use super::gpu_util::{dispatch, invalid, storage_from};
 use super::hetero::{BlendVolumes, Bounds, NoiseVolume};
 
 /// The noise volume side of the issue (256³).
@@ -133,33 +132,43 @@ struct Push {
     dims: [u32; 4],
     dims2: [u32; 4],
 }
-const _: () = assert!(std::mem::size_of::<Push>() == 128);
+crate::push_constants!(Push {
+    eye_tan,
+    forward,
+    right,
+    up,
+    bmin,
+    bmax,
+    dims,
+    dims2
+});
 
 pub struct HeteroPass {
-    kernel: Kernel,
+    kernel: ComputePipeline,
 }
 
 impl HeteroPass {
     pub fn new(ctx: &GpuContext) -> GpuResult<Self> {
         Ok(Self {
-            kernel: Kernel::new(ctx, shaders::SHAFTS_HETERO_COMP, 6, std::mem::size_of::<Push>())?,
+            kernel: ComputePipeline::over_storage_buffers(
+                ctx,
+                shaders::SHAFTS_HETERO_COMP,
+                6,
+                PushBlock::of::<Push>(),
+            )?,
         })
     }
 
     /// Records h per pixel of `params.camera` into `out` (a compute write afterwards).
-    #[allow(clippy::too_many_arguments)]
-    pub fn record(
-        &self,
-        ctx: &GpuContext,
-        cmd: vk::CommandBuffer,
-        volumes: &GpuHeteroVolumes,
-        ray_len: &GpuMap,
-        out: &GpuMap,
+    pub fn record<'a>(
+        &'a self,
+        f: &mut Frame<'a>,
+        volumes: &'a GpuHeteroVolumes,
+        (ray_len, out): (&'a GpuMap, &'a GpuMap),
         params: &HeteroParams,
-        timer: &mut GpuTimer,
-    ) -> GpuResult<Recorded> {
+    ) -> GpuResult<()> {
         params.validate()?;
-        check_loop_limit(ctx, params.steps, volumes.levels)?;
+        check_loop_limit(f.ctx(), params.steps, volumes.levels)?;
         let c = &params.camera;
         if (ray_len.width, ray_len.height) != (c.width, c.height) || (out.width, out.height) != (c.width, c.height) {
             return invalid(format!(
@@ -178,23 +187,18 @@ impl HeteroPass {
             dims: [c.width, c.height, params.steps, volumes.noise_size],
             dims2: [volumes.levels, volumes.blend_size, 0, 0],
         };
-        let set = self.kernel.set(
-            ctx,
-            &[
-                &ray_len.buffer,
-                &volumes.noise,
-                &volumes.alpha,
-                &volumes.frequency,
-                &volumes.intensity,
-                &out.buffer,
-            ],
-        )?;
-        barrier(ctx.device(), cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ_WRITE);
-        let t = timer.begin(cmd, "shafts heterogeneity")?;
-        self.kernel.dispatch(ctx, cmd, &set, &push, (c.width, c.height), (8, 8));
-        timer.end(cmd, t);
-        barrier(ctx.device(), cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ);
-        Ok(Recorded(vec![set]))
+        let buffers = [
+            &ray_len.buffer,
+            &volumes.noise,
+            &volumes.alpha,
+            &volumes.frequency,
+            &volumes.intensity,
+            &out.buffer,
+        ];
+        let t = f.begin_span("shafts heterogeneity")?;
+        dispatch(f, &self.kernel, &buffers, &push, (c.width, c.height), (8, 8))?;
+        f.end_span(t);
+        Ok(())
     }
 
     /// Uploads, computes and downloads the heterogeneity image.
@@ -208,9 +212,7 @@ impl HeteroPass {
         params.validate()?;
         let rl = GpuMap::upload(ctx, "hetero ray lengths", ray_len)?;
         let mut out = GpuMap::new(ctx, "hetero h", params.camera.width, params.camera.height)?;
-        let mut timer = GpuTimer::new(ctx, 1)?;
-        let rec = ctx.one_shot(|cmd| self.record(ctx, cmd, volumes, &rl, &out, params, &mut timer))?;
-        drop(rec);
-        Ok((out.download(ctx)?, timer.results()?))
+        let done = Frame::run(ctx, |f| self.record(f, volumes, (&rl, &out), params))?;
+        Ok((out.download(ctx)?, done.timings))
     }
 }

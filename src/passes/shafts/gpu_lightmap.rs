@@ -12,11 +12,10 @@
 //!   readback), axpy passes. The host submits chunks of [`CG_CHUNK`] iterations and reads
 //!   only the done flag between them. Dots are f32 (the CPU's are f64).
 
-use crate::gpu::command::{Scope, barrier};
-use crate::gpu::{Buffer, GpuContext, GpuError, GpuResult, GpuTimer, Timing, shaders, vk};
+use crate::gpu::{Buffer, ComputePipeline, Frame, GpuContext, GpuError, GpuResult, PushBlock, Timing, shaders};
 
 use super::gpu_map::GpuMap;
-use super::gpu_util::{Kernel, Recorded, invalid, storage, storage_from};
+use super::gpu_util::{dispatch, invalid, storage, storage_from};
 use super::lightmap::LightTransport;
 
 pub const FIXED_POINT_BITS: u32 = 32;
@@ -51,7 +50,13 @@ struct WeightsPush {
     counts: [u32; 4],
     medium: [f32; 4],
 }
-const _: () = assert!(std::mem::size_of::<WeightsPush>() == 128);
+crate::push_constants!(WeightsPush {
+    view_proj,
+    light_bias,
+    sizes,
+    counts,
+    medium
+});
 
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
@@ -61,6 +66,7 @@ struct Push4 {
     c: u32,
     d: u32,
 }
+crate::push_constants!(Push4 { a, b, c, d });
 
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
@@ -70,6 +76,12 @@ struct ScatterPush {
     limit: f32,
     pad: u32,
 }
+crate::push_constants!(ScatterPush {
+    steps,
+    nrays,
+    limit,
+    pad
+});
 
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
@@ -77,6 +89,7 @@ struct ScalarPush {
     phase: u32,
     tol2: f32,
 }
+crate::push_constants!(ScalarPush { phase, tol2 });
 
 /// Outcome of [`LightMapPass::solve`].
 #[derive(Clone, Debug)]
@@ -89,17 +102,13 @@ pub struct GpuSolution {
 }
 
 pub struct LightMapPass {
-    weights: Kernel,
-    apply: Kernel,
-    scatter: Kernel,
-    resolve: Kernel,
-    dot: Kernel,
-    scalars: Kernel,
-    vec: Kernel,
-}
-
-fn wait(ctx: &GpuContext, cmd: vk::CommandBuffer) {
-    barrier(ctx.device(), cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ_WRITE);
+    weights: ComputePipeline,
+    apply: ComputePipeline,
+    scatter: ComputePipeline,
+    resolve: ComputePipeline,
+    dot: ComputePipeline,
+    scalars: ComputePipeline,
+    vec: ComputePipeline,
 }
 
 fn f32_vec(ctx: &GpuContext, name: &str, data: &[f32]) -> GpuResult<Buffer> {
@@ -110,15 +119,15 @@ fn f32_vec(ctx: &GpuContext, name: &str, data: &[f32]) -> GpuResult<Buffer> {
 
 impl LightMapPass {
     pub fn new(ctx: &GpuContext) -> GpuResult<Self> {
-        use std::mem::size_of;
+        let k = |spirv: &[u32], n: u32, push: PushBlock| ComputePipeline::over_storage_buffers(ctx, spirv, n, push);
         Ok(Self {
-            weights: Kernel::new(ctx, shaders::SHAFTS_LM_WEIGHTS_COMP, 4, size_of::<WeightsPush>())?,
-            apply: Kernel::new(ctx, shaders::SHAFTS_LM_APPLY_COMP, 5, size_of::<Push4>())?,
-            scatter: Kernel::new(ctx, shaders::SHAFTS_LM_SCATTER_COMP, 5, size_of::<ScatterPush>())?,
-            resolve: Kernel::new(ctx, shaders::SHAFTS_LM_RESOLVE_COMP, 2, 4)?,
-            dot: Kernel::new(ctx, shaders::SHAFTS_DOT_COMP, 3, 8)?,
-            scalars: Kernel::new(ctx, shaders::SHAFTS_CG_SCALARS_COMP, 2, size_of::<ScalarPush>())?,
-            vec: Kernel::new(ctx, shaders::SHAFTS_CG_VEC_COMP, 6, size_of::<Push4>())?,
+            weights: k(shaders::SHAFTS_LM_WEIGHTS_COMP, 4, PushBlock::of::<WeightsPush>())?,
+            apply: k(shaders::SHAFTS_LM_APPLY_COMP, 5, PushBlock::of::<Push4>())?,
+            scatter: k(shaders::SHAFTS_LM_SCATTER_COMP, 5, PushBlock::of::<ScatterPush>())?,
+            resolve: k(shaders::SHAFTS_LM_RESOLVE_COMP, 2, PushBlock::of::<u32>())?,
+            dot: k(shaders::SHAFTS_DOT_COMP, 3, PushBlock::of::<[u32; 2]>())?,
+            scalars: k(shaders::SHAFTS_CG_SCALARS_COMP, 2, PushBlock::of::<ScalarPush>())?,
+            vec: k(shaders::SHAFTS_CG_VEC_COMP, 6, PushBlock::of::<Push4>())?,
         })
     }
 
@@ -186,101 +195,79 @@ impl LightMapPass {
             counts: [lt.steps, rays as u32, 0, 0],
             medium: [lt.medium.sigma_t, lt.medium.albedo, lt.medium.g, 0.0],
         };
-        let set = self.weights.set(ctx, &[&ray_buf, &shadow.buffer, &t.idx, &t.weights])?;
-        ctx.one_shot(|cmd| {
-            ctx.cmd_fill(cmd, &t.acc, 0);
-            ctx.cmd_fill(cmd, &t.overflow, 0);
-            barrier(ctx.device(), cmd, Scope::CLEAR_WRITE, Scope::COMPUTE_READ_WRITE);
-            self.weights
-                .dispatch(ctx, cmd, &set, &push, (entries as u32, 1), (64, 1));
-            Ok(())
+        Frame::run(ctx, |f| {
+            f.fill(&t.acc, 0);
+            f.fill(&t.overflow, 0);
+            let buffers = [&ray_buf, &shadow.buffer, &t.idx, &t.weights];
+            dispatch(f, &self.weights, &buffers, &push, (entries as u32, 1), (64, 1))
         })?;
         Ok(t)
     }
 
-    fn rec_apply(
-        &self,
-        ctx: &GpuContext,
-        cmd: vk::CommandBuffer,
-        t: &GpuLightTransport,
-        x: &Buffer,
-        residual_of: Option<&Buffer>,
-        out: &Buffer,
-    ) -> GpuResult<Recorded> {
-        let set = self
-            .apply
-            .set(ctx, &[&t.idx, &t.weights, x, residual_of.unwrap_or(x), out])?;
+    fn rec_apply<'a>(
+        &'a self,
+        f: &mut Frame<'a>,
+        t: &'a GpuLightTransport,
+        x: &'a Buffer,
+        residual_of: Option<&'a Buffer>,
+        out: &'a Buffer,
+    ) -> GpuResult<()> {
         let push = Push4 {
             a: t.steps,
             b: t.rays,
             c: residual_of.is_some() as u32,
             d: 0,
         };
-        self.apply.dispatch(ctx, cmd, &set, &push, (t.rays, 1), (64, 1));
-        Ok(Recorded(vec![set]))
+        let buffers = [&t.idx, &t.weights, x, residual_of.unwrap_or(x), out];
+        dispatch(f, &self.apply, &buffers, &push, (t.rays, 1), (64, 1))
     }
 
-    fn rec_apply_t(
-        &self,
-        ctx: &GpuContext,
-        cmd: vk::CommandBuffer,
-        t: &GpuLightTransport,
-        b: &Buffer,
-        out: &Buffer,
-    ) -> GpuResult<Recorded> {
-        let sc = self.scatter.set(ctx, &[&t.idx, &t.weights, b, &t.acc, &t.overflow])?;
-        let rs = self.resolve.set(ctx, &[&t.acc, out])?;
+    fn rec_apply_t<'a>(
+        &'a self,
+        f: &mut Frame<'a>,
+        t: &'a GpuLightTransport,
+        b: &'a Buffer,
+        out: &'a Buffer,
+    ) -> GpuResult<()> {
         let push = ScatterPush {
             steps: t.steps,
             nrays: t.rays,
             limit: t.limit,
             pad: 0,
         };
-        self.scatter
-            .dispatch(ctx, cmd, &sc, &push, (t.rays * t.steps, 1), (64, 1));
-        wait(ctx, cmd);
-        self.resolve.dispatch(ctx, cmd, &rs, &t.texels, (t.texels, 1), (64, 1));
-        Ok(Recorded(vec![sc, rs]))
+        let buffers = [&t.idx, &t.weights, b, &t.acc, &t.overflow];
+        dispatch(f, &self.scatter, &buffers, &push, (t.rays * t.steps, 1), (64, 1))?;
+        dispatch(f, &self.resolve, &[&t.acc, out], &t.texels, (t.texels, 1), (64, 1))
     }
 
-    /// Records out (rays) = T x (texels); waits on earlier compute writes.
-    pub fn record_apply(
-        &self,
-        ctx: &GpuContext,
-        cmd: vk::CommandBuffer,
-        t: &GpuLightTransport,
-        x: &Buffer,
-        out: &Buffer,
-        timer: &mut GpuTimer,
-    ) -> GpuResult<Recorded> {
-        wait(ctx, cmd);
-        let s = timer.begin(cmd, "shafts light map T x")?;
-        let r = self.rec_apply(ctx, cmd, t, x, None, out)?;
-        timer.end(cmd, s);
-        wait(ctx, cmd);
-        Ok(r)
+    /// Records out = T x (span "shafts light map T x").
+    pub fn record_apply<'a>(
+        &'a self,
+        f: &mut Frame<'a>,
+        t: &'a GpuLightTransport,
+        x: &'a Buffer,
+        out: &'a Buffer,
+    ) -> GpuResult<()> {
+        let s = f.begin_span("shafts light map T x")?;
+        self.rec_apply(f, t, x, None, out)?;
+        f.end_span(s);
+        Ok(())
     }
 
-    /// Records out (texels) = Tᵀ b (rays); check [`Self::overflowed`] after submission.
-    pub fn record_apply_t(
-        &self,
-        ctx: &GpuContext,
-        cmd: vk::CommandBuffer,
-        t: &GpuLightTransport,
-        b: &Buffer,
-        out: &Buffer,
-        timer: &mut GpuTimer,
-    ) -> GpuResult<Recorded> {
-        wait(ctx, cmd);
-        let s = timer.begin(cmd, "shafts light map Tᵀ b")?;
-        let r = self.rec_apply_t(ctx, cmd, t, b, out)?;
-        timer.end(cmd, s);
-        wait(ctx, cmd);
-        Ok(r)
+    /// Records out = Tᵀ b (span "shafts light map Tᵀ b").
+    pub fn record_apply_t<'a>(
+        &'a self,
+        f: &mut Frame<'a>,
+        t: &'a GpuLightTransport,
+        b: &'a Buffer,
+        out: &'a Buffer,
+    ) -> GpuResult<()> {
+        let s = f.begin_span("shafts light map Tᵀ b")?;
+        self.rec_apply_t(f, t, b, out)?;
+        f.end_span(s);
+        Ok(())
     }
 
-    /// Errors when a fixed-point contribution exceeded the range since the last check,
-    /// and clears the flag.
     pub fn check_overflow(&self, ctx: &GpuContext, t: &mut GpuLightTransport) -> GpuResult<()> {
         let f = ctx.readback::<u32>(&mut t.overflow, 0, 1)?[0];
         if f != 0 {
@@ -308,10 +295,8 @@ impl LightMapPass {
         Self::check_len("light map x", x, t.texels)?;
         let xb = f32_vec(ctx, "lightmap x", x)?;
         let mut out = storage(ctx, "lightmap T x", t.rays as u64 * 4)?;
-        let mut timer = GpuTimer::new(ctx, 1)?;
-        let rec = ctx.one_shot(|cmd| self.record_apply(ctx, cmd, t, &xb, &out, &mut timer))?;
-        drop(rec);
-        Ok((ctx.readback(&mut out, 0, t.rays as usize)?, timer.results()?))
+        let done = Frame::run(ctx, |f| self.record_apply(f, t, &xb, &out))?;
+        Ok((ctx.readback(&mut out, 0, t.rays as usize)?, done.timings))
     }
 
     /// Tᵀ b for ray values `b`.
@@ -324,11 +309,9 @@ impl LightMapPass {
         Self::check_len("ray values b", b, t.rays)?;
         let bb = f32_vec(ctx, "lightmap b", b)?;
         let mut out = storage(ctx, "lightmap Tᵀ b", t.texels as u64 * 4)?;
-        let mut timer = GpuTimer::new(ctx, 1)?;
-        let rec = ctx.one_shot(|cmd| self.record_apply_t(ctx, cmd, t, &bb, &out, &mut timer))?;
-        drop(rec);
+        let done = Frame::run(ctx, |f| self.record_apply_t(f, t, &bb, &out))?;
         self.check_overflow(ctx, t)?;
-        Ok((ctx.readback(&mut out, 0, t.texels as usize)?, timer.results()?))
+        Ok((ctx.readback(&mut out, 0, t.texels as usize)?, done.timings))
     }
 
     /// CGLS for min ½‖T x − b‖² from `x0`, as [`LightTransport::solve`]: until
@@ -357,79 +340,50 @@ impl LightMapPass {
         let q = storage(ctx, "cg q", nr as u64 * 4)?;
         let mut sc = f32_vec(ctx, "cg scalars", &[0.0; S_LEN])?;
         let mut res = storage(ctx, "cg residuals", (max_iter as u64 + 1) * 4)?;
-        let mut keep = Recorded::default();
-        let d = |a: &Buffer, b: &Buffer| self.dot.set(ctx, &[a, b, &sc]);
-        let (dot_qq, dot_ss, dot_rr) = (d(&q, &q)?, d(&s, &s)?, d(&r, &r)?);
-        let scal = self.scalars.set(ctx, &[&sc, &res])?;
-        let vecs = self.vec.set(ctx, &[&xb, &p, &r, &q, &s, &sc])?;
         let tol2 = (tol * tol) as f32;
         let n = nt.max(nr);
-        let dot = |cmd, set, len: u32, slot: u32| {
-            self.dot.dispatch(ctx, cmd, set, &[len, slot], (1, 1), (1, 1));
-            wait(ctx, cmd);
-        };
-        let scalars = |cmd, phase: u32| {
-            self.scalars
-                .dispatch(ctx, cmd, &scal, &ScalarPush { phase, tol2 }, (1, 1), (1, 1));
-            wait(ctx, cmd);
-        };
-        let vec = |cmd, phase: u32| {
-            let push = Push4 {
-                a: nt,
-                b: nr,
-                c: phase,
-                d: 0,
-            };
-            self.vec.dispatch(ctx, cmd, &vecs, &push, (n, 1), (64, 1));
-            wait(ctx, cmd);
-        };
-        let mut timer = GpuTimer::new(ctx, (1 + max_iter.div_ceil(CG_CHUNK)) as u32)?;
-        keep.extend(ctx.one_shot(|cmd| {
-            let mut k = Recorded::default();
-            wait(ctx, cmd);
-            let span = timer.begin(cmd, "shafts CG start")?;
-            k.extend(self.rec_apply_t(ctx, cmd, t, &bb, &s)?);
-            wait(ctx, cmd);
-            dot(cmd, &dot_ss, nt, 4);
-            k.extend(self.rec_apply(ctx, cmd, t, &xb, Some(&bb), &r)?);
-            wait(ctx, cmd);
-            k.extend(self.rec_apply_t(ctx, cmd, t, &r, &s)?);
-            wait(ctx, cmd);
-            vec(cmd, 2);
-            dot(cmd, &dot_ss, nt, 0);
-            dot(cmd, &dot_rr, nr, 3);
-            scalars(cmd, 0);
-            timer.end(cmd, span);
-            Ok(k)
-        })?);
+        let mut timings = Vec::new();
+        {
+            let (t, xb, bb) = (&*t, &xb, &bb);
+            let mut f = Frame::begin(ctx)?;
+            let span = f.begin_span("shafts CG start")?;
+            self.rec_apply_t(&mut f, t, bb, &s)?;
+            self.cg_dot(&mut f, (&s, &s, &sc), nt, 4)?;
+            self.rec_apply(&mut f, t, xb, Some(bb), &r)?;
+            self.rec_apply_t(&mut f, t, &r, &s)?;
+            self.cg_vec(&mut f, [xb, &p, &r, &q, &s, &sc], (nt, nr, n), 2)?;
+            self.cg_dot(&mut f, (&s, &s, &sc), nt, 0)?;
+            self.cg_dot(&mut f, (&r, &r, &sc), nr, 3)?;
+            self.cg_scalars(&mut f, (&sc, &res), 0, tol2)?;
+            f.end_span(span);
+            timings.extend(f.submit()?.timings);
+        }
         let mut recorded = 0;
         while recorded < max_iter {
             let chunk = CG_CHUNK.min(max_iter - recorded);
-            keep.extend(ctx.one_shot(|cmd| {
-                let mut k = Recorded::default();
-                let span = timer.begin(cmd, "shafts CG iterations")?;
+            {
+                let (t, xb) = (&*t, &xb);
+                let mut f = Frame::begin(ctx)?;
+                let span = f.begin_span("shafts CG iterations")?;
                 for _ in 0..chunk {
-                    k.extend(self.rec_apply(ctx, cmd, t, &p, None, &q)?);
-                    wait(ctx, cmd);
-                    dot(cmd, &dot_qq, nr, 1);
-                    scalars(cmd, 1);
-                    vec(cmd, 0);
-                    k.extend(self.rec_apply_t(ctx, cmd, t, &r, &s)?);
-                    wait(ctx, cmd);
-                    dot(cmd, &dot_ss, nt, 2);
-                    dot(cmd, &dot_rr, nr, 3);
-                    scalars(cmd, 2);
-                    vec(cmd, 1);
+                    self.rec_apply(&mut f, t, &p, None, &q)?;
+                    self.cg_dot(&mut f, (&q, &q, &sc), nr, 1)?;
+                    self.cg_scalars(&mut f, (&sc, &res), 1, tol2)?;
+                    self.cg_vec(&mut f, [xb, &p, &r, &q, &s, &sc], (nt, nr, n), 0)?;
+                    self.rec_apply_t(&mut f, t, &r, &s)?;
+                    self.cg_dot(&mut f, (&s, &s, &sc), nt, 2)?;
+                    self.cg_dot(&mut f, (&r, &r, &sc), nr, 3)?;
+                    self.cg_scalars(&mut f, (&sc, &res), 2, tol2)?;
+                    self.cg_vec(&mut f, [xb, &p, &r, &q, &s, &sc], (nt, nr, n), 1)?;
                 }
-                timer.end(cmd, span);
-                Ok(k)
-            })?);
+                f.end_span(span);
+                timings.extend(f.submit()?.timings);
+            }
             recorded += chunk;
             if ctx.readback::<f32>(&mut sc, 0, S_LEN)?[S_DONE] != 0.0 {
                 break;
             }
         }
-        drop(keep);
         self.check_overflow(ctx, t)?;
         let iterations = ctx.readback::<f32>(&mut sc, 0, S_LEN)?[S_ITER] as usize;
         let residuals = ctx
@@ -441,7 +395,53 @@ impl LightMapPass {
             x: ctx.readback(&mut xb, 0, nt as usize)?,
             residuals,
             iterations,
-            timings: timer.results()?,
+            timings,
         })
+    }
+
+    /// The dot product of `a` and `b` (`len` values) into scalar `slot` of `sc`.
+    fn cg_dot<'a>(
+        &'a self,
+        f: &mut Frame<'a>,
+        (a, b, sc): (&'a Buffer, &'a Buffer, &'a Buffer),
+        len: u32,
+        slot: u32,
+    ) -> GpuResult<()> {
+        dispatch(f, &self.dot, &[a, b, sc], &[len, slot], (1, 1), (1, 1))
+    }
+
+    /// The CG scalars of `phase` (α, β, γ and the stop test) from `sc`, residuals into `res`.
+    fn cg_scalars<'a>(
+        &'a self,
+        f: &mut Frame<'a>,
+        (sc, res): (&'a Buffer, &'a Buffer),
+        phase: u32,
+        tol2: f32,
+    ) -> GpuResult<()> {
+        dispatch(
+            f,
+            &self.scalars,
+            &[sc, res],
+            &ScalarPush { phase, tol2 },
+            (1, 1),
+            (1, 1),
+        )
+    }
+
+    /// The CG vector update of `phase` over x, p, r, q, s with the scalars.
+    fn cg_vec<'a>(
+        &'a self,
+        f: &mut Frame<'a>,
+        v: [&'a Buffer; 6],
+        (nt, nr, n): (u32, u32, u32),
+        phase: u32,
+    ) -> GpuResult<()> {
+        let push = Push4 {
+            a: nt,
+            b: nr,
+            c: phase,
+            d: 0,
+        };
+        dispatch(f, &self.vec, &v, &push, (n, 1), (64, 1))
     }
 }

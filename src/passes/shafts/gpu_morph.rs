@@ -2,14 +2,10 @@
 //! [`super::morph`]): dilation (min) then erosion (max), two dispatches with a barrier,
 //! ping-pong through a scratch map. Bit-identical to the CPU (min/max of the same texels).
 
-use crate::gpu::command::{Scope, barrier};
-use crate::gpu::{
-    Binding, ComputePipeline, DescriptorSet, DescriptorSetLayout, GpuContext, GpuResult, GpuTimer, Specialization,
-    shaders, vk,
-};
+use crate::gpu::{ComputePipeline, Frame, GpuContext, GpuResult, PushBlock, shaders};
 
 use super::gpu_map::GpuMap;
-use super::gpu_occluders::{MapOutput, Recorded, barrier_before, bind, check_maps, dispatch, invalid, shape};
+use super::gpu_occluders::{MapOutput, check_maps, dispatch, invalid, shape};
 use super::map::Map;
 use super::morph::check_radius;
 
@@ -26,6 +22,13 @@ struct Push {
     r2: f32,
     take_max: u32,
 }
+crate::push_constants!(Push {
+    width,
+    height,
+    n,
+    r2,
+    take_max
+});
 
 /// One morphological filter of the disc.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -37,21 +40,14 @@ pub enum MorphFilter {
 }
 
 pub struct MorphPass {
-    layout: DescriptorSetLayout,
     pipeline: ComputePipeline,
 }
 
 impl MorphPass {
     pub fn new(ctx: &GpuContext) -> GpuResult<Self> {
-        let layout = DescriptorSetLayout::storage_buffers(ctx, 2, vk::ShaderStageFlags::COMPUTE)?;
-        let pipeline = ComputePipeline::new(
-            ctx,
-            shaders::SHAFTS_MORPH_COMP,
-            &[&layout],
-            std::mem::size_of::<Push>() as u32,
-            &Specialization::default(),
-        )?;
-        Ok(Self { layout, pipeline })
+        let pipeline =
+            ComputePipeline::over_storage_buffers(ctx, shaders::SHAFTS_MORPH_COMP, 2, PushBlock::of::<Push>())?;
+        Ok(Self { pipeline })
     }
 
     fn push(map: &GpuMap, r: f32, f: MorphFilter) -> Push {
@@ -80,82 +76,50 @@ impl MorphPass {
 
     /// Records `filter` of radius `r` from `input` into `output` (different maps), timed as
     /// "dilate 2D r=R" / "erode 2D r=R".
-    #[allow(clippy::too_many_arguments)]
-    pub fn record_filter(
-        &self,
-        ctx: &GpuContext,
-        cmd: vk::CommandBuffer,
-        input: &GpuMap,
-        output: &GpuMap,
+    pub fn record_filter<'a>(
+        &'a self,
+        f: &mut Frame<'a>,
+        input: &'a GpuMap,
+        output: &'a GpuMap,
         filter: MorphFilter,
         r: f32,
-        timer: &mut GpuTimer,
-    ) -> GpuResult<Recorded> {
-        Self::check(ctx, &[("input", input), ("output", output)], r)?;
-        let set = DescriptorSet::new(
-            ctx,
-            &self.layout,
-            &[Binding::Buffer(&input.buffer), Binding::Buffer(&output.buffer)],
-        )?;
-        barrier_before(ctx, cmd);
+    ) -> GpuResult<()> {
+        Self::check(f.ctx(), &[("input", input), ("output", output)], r)?;
         let name = match filter {
             MorphFilter::Dilate => format!("dilate 2D r={r}"),
             MorphFilter::Erode => format!("erode 2D r={r}"),
         };
-        let t = timer.begin(cmd, &name)?;
-        dispatch(
-            ctx,
-            cmd,
-            &self.pipeline,
-            &set,
-            &Self::push(input, r, filter),
-            input.width,
-            input.height,
-        );
-        timer.end(cmd, t);
-        Ok(Recorded::new(vec![set]))
+        let t = f.begin_span(&name)?;
+        let push = Self::push(input, r, filter);
+        let size = (input.width, input.height);
+        dispatch(f, &self.pipeline, &[&input.buffer, &output.buffer], &push, size)?;
+        f.end_span(t);
+        Ok(())
     }
 
     /// Records closing = erosion(dilation(`input`)) of radius `r` into `output`, through
     /// `scratch` (three distinct maps), timed as one span "closing 2D r=R".
-    #[allow(clippy::too_many_arguments)]
-    pub fn record_closing(
-        &self,
-        ctx: &GpuContext,
-        cmd: vk::CommandBuffer,
-        input: &GpuMap,
-        scratch: &GpuMap,
-        output: &GpuMap,
+    pub fn record_closing<'a>(
+        &'a self,
+        f: &mut Frame<'a>,
+        input: &'a GpuMap,
+        scratch: &'a GpuMap,
+        output: &'a GpuMap,
         r: f32,
-        timer: &mut GpuTimer,
-    ) -> GpuResult<Recorded> {
-        Self::check(ctx, &[("input", input), ("scratch", scratch), ("output", output)], r)?;
-        let dilate = DescriptorSet::new(ctx, &self.layout, &[bind(input), bind(scratch)])?;
-        let erode = DescriptorSet::new(ctx, &self.layout, &[bind(scratch), bind(output)])?;
-        let (w, h) = (input.width, input.height);
-        barrier_before(ctx, cmd);
-        let t = timer.begin(cmd, &format!("closing 2D r={r}"))?;
-        dispatch(
-            ctx,
-            cmd,
-            &self.pipeline,
-            &dilate,
-            &Self::push(input, r, MorphFilter::Dilate),
-            w,
-            h,
-        );
-        barrier(ctx.device(), cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ);
-        dispatch(
-            ctx,
-            cmd,
-            &self.pipeline,
-            &erode,
-            &Self::push(input, r, MorphFilter::Erode),
-            w,
-            h,
-        );
-        timer.end(cmd, t);
-        Ok(Recorded::new(vec![dilate, erode]))
+    ) -> GpuResult<()> {
+        Self::check(
+            f.ctx(),
+            &[("input", input), ("scratch", scratch), ("output", output)],
+            r,
+        )?;
+        let size = (input.width, input.height);
+        let t = f.begin_span(&format!("closing 2D r={r}"))?;
+        let push = Self::push(input, r, MorphFilter::Dilate);
+        dispatch(f, &self.pipeline, &[&input.buffer, &scratch.buffer], &push, size)?;
+        let push = Self::push(input, r, MorphFilter::Erode);
+        dispatch(f, &self.pipeline, &[&scratch.buffer, &output.buffer], &push, size)?;
+        f.end_span(t);
+        Ok(())
     }
 
     /// Uploads `map`, applies `filter` and reads the result back.
@@ -163,11 +127,10 @@ impl MorphPass {
         check_radius(map, r).map_err(invalid)?;
         let input = GpuMap::upload(ctx, "morph input", map)?;
         let mut output = GpuMap::new(ctx, "morph output", map.width, map.height)?;
-        let mut timer = GpuTimer::new(ctx, 1)?;
-        let _executed = ctx.one_shot(|cmd| self.record_filter(ctx, cmd, &input, &output, filter, r, &mut timer))?;
+        let timings = Frame::run(ctx, |f| self.record_filter(f, &input, &output, filter, r))?.timings;
         Ok(MapOutput {
             map: output.download(ctx)?,
-            timings: timer.results()?,
+            timings,
         })
     }
 
@@ -177,11 +140,10 @@ impl MorphPass {
         let input = GpuMap::upload(ctx, "closing input", map)?;
         let scratch = GpuMap::new(ctx, "closing dilated", map.width, map.height)?;
         let mut output = GpuMap::new(ctx, "closing output", map.width, map.height)?;
-        let mut timer = GpuTimer::new(ctx, 1)?;
-        let _executed = ctx.one_shot(|cmd| self.record_closing(ctx, cmd, &input, &scratch, &output, r, &mut timer))?;
+        let timings = Frame::run(ctx, |f| self.record_closing(f, &input, &scratch, &output, r))?.timings;
         Ok(MapOutput {
             map: output.download(ctx)?,
-            timings: timer.results()?,
+            timings,
         })
     }
 }

@@ -4,15 +4,11 @@
 //! ([`super::noise::apply_holes`]) and the min composition with the rest of the scene
 //! ([`super::noise::compose_min`]).
 
-use crate::gpu::command::{Scope, barrier};
-use crate::gpu::{
-    Binding, Buffer, ComputePipeline, DescriptorSet, DescriptorSetLayout, GpuContext, GpuResult, GpuTimer,
-    Specialization, Timing, shaders, vk,
-};
+use crate::gpu::{Buffer, ComputePipeline, Frame, GpuContext, GpuResult, PushBlock, Timing, shaders, vk};
 
 use super::error::{ShaftsError, param};
 use super::gpu_map::GpuMap;
-use super::gpu_occluders::{Recorded, barrier_before, check_maps, dispatch, invalid};
+use super::gpu_occluders::{check_maps, dispatch, invalid};
 use super::map::{Map, check_size};
 use super::noise::{HoleParams, Perlin};
 
@@ -33,6 +29,18 @@ struct HolesPush {
     sin_a: f32,
     threshold: f32,
 }
+crate::push_constants!(HolesPush {
+    width,
+    height,
+    octaves,
+    flags,
+    grid,
+    frequency,
+    center,
+    cos_a,
+    sin_a,
+    threshold
+});
 
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
@@ -42,6 +50,12 @@ struct ComposePush {
     take_max: u32,
     pad: u32,
 }
+crate::push_constants!(ComposePush {
+    width,
+    height,
+    take_max,
+    pad
+});
 
 const ANIMATED: u32 = 1;
 const WRITE_NOISE: u32 = 2;
@@ -127,72 +141,41 @@ pub struct ObjectHolesOutput {
 }
 
 pub struct HolesPass {
-    holes_layout: DescriptorSetLayout,
-    compose_layout: DescriptorSetLayout,
     holes: ComputePipeline,
     compose: ComputePipeline,
 }
 
 impl HolesPass {
     pub fn new(ctx: &GpuContext) -> GpuResult<Self> {
-        let stage = vk::ShaderStageFlags::COMPUTE;
-        let holes_layout = DescriptorSetLayout::storage_buffers(ctx, 4, stage)?;
-        let compose_layout = DescriptorSetLayout::storage_buffers(ctx, 3, stage)?;
-        let spec = Specialization::default();
-        let holes = ComputePipeline::new(
-            ctx,
-            shaders::SHAFTS_HOLES_COMP,
-            &[&holes_layout],
-            std::mem::size_of::<HolesPush>() as u32,
-            &spec,
-        )?;
-        let compose = ComputePipeline::new(
+        let holes =
+            ComputePipeline::over_storage_buffers(ctx, shaders::SHAFTS_HOLES_COMP, 4, PushBlock::of::<HolesPush>())?;
+        let compose = ComputePipeline::over_storage_buffers(
             ctx,
             shaders::SHAFTS_COMPOSE_COMP,
-            &[&compose_layout],
-            std::mem::size_of::<ComposePush>() as u32,
-            &spec,
+            3,
+            PushBlock::of::<ComposePush>(),
         )?;
-        Ok(Self {
-            holes_layout,
-            compose_layout,
-            holes,
-            compose,
-        })
+        Ok(Self { holes, compose })
     }
 
     /// Records the hole map H of Eq. 5.4 (1 = hole) into `holes` and, when given, the fBm
     /// N into `noise`; `angle` = Some(a) selects the animated lookup. Span "hole map" or
     /// "hole map animated".
-    #[allow(clippy::too_many_arguments)]
-    pub fn record_hole_map(
-        &self,
-        ctx: &GpuContext,
-        cmd: vk::CommandBuffer,
-        tables: &GpuNoiseTables,
-        p: &HoleParams,
+    pub fn record_hole_map<'a>(
+        &'a self,
+        f: &mut Frame<'a>,
+        (tables, p): (&'a GpuNoiseTables, &HoleParams),
         angle: Option<f32>,
-        holes: &GpuMap,
-        noise: Option<&GpuMap>,
-        timer: &mut GpuTimer,
-    ) -> GpuResult<Recorded> {
+        holes: &'a GpuMap,
+        noise: Option<&'a GpuMap>,
+    ) -> GpuResult<()> {
         tables.check(p).map_err(invalid)?;
         check_angle(angle).map_err(invalid)?;
         let mut maps = vec![("holes", holes)];
         maps.extend(noise.map(|n| ("noise", n)));
-        check_maps(ctx, &maps)?;
+        check_maps(f.ctx(), &maps)?;
         // Without a noise output the (never written) binding aliases the hole map.
         let noise_buf = noise.unwrap_or(holes);
-        let set = DescriptorSet::new(
-            ctx,
-            &self.holes_layout,
-            &[
-                Binding::Buffer(&tables.perm),
-                Binding::Buffer(&tables.tables),
-                Binding::Buffer(&holes.buffer),
-                Binding::Buffer(&noise_buf.buffer),
-            ],
-        )?;
         let rot = glam::Vec2::from_angle(angle.unwrap_or(0.0));
         let push = HolesPush {
             width: holes.width,
@@ -206,81 +189,54 @@ impl HolesPass {
             sin_a: rot.y,
             threshold: p.threshold,
         };
-        barrier_before(ctx, cmd);
-        let t = timer.begin(
-            cmd,
-            if angle.is_some() {
-                "hole map animated"
-            } else {
-                "hole map"
-            },
-        )?;
-        dispatch(ctx, cmd, &self.holes, &set, &push, holes.width, holes.height);
-        timer.end(cmd, t);
-        Ok(Recorded::new(vec![set]))
+        let t = f.begin_span(if angle.is_some() {
+            "hole map animated"
+        } else {
+            "hole map"
+        })?;
+        let buffers = [&tables.perm, &tables.tables, &holes.buffer, &noise_buf.buffer];
+        dispatch(f, &self.holes, &buffers, &push, (holes.width, holes.height))?;
+        f.end_span(t);
+        Ok(())
     }
 
     /// Records `output` = op(`a`, `b`) texel by texel. Span "apply holes (max)" or
     /// "compose (min)".
-    #[allow(clippy::too_many_arguments)]
-    pub fn record_compose(
-        &self,
-        ctx: &GpuContext,
-        cmd: vk::CommandBuffer,
-        a: &GpuMap,
-        b: &GpuMap,
-        output: &GpuMap,
+    pub fn record_compose<'a>(
+        &'a self,
+        f: &mut Frame<'a>,
+        (a, b, output): (&'a GpuMap, &'a GpuMap, &'a GpuMap),
         op: Compose,
-        timer: &mut GpuTimer,
-    ) -> GpuResult<Recorded> {
-        check_maps(ctx, &[("a", a), ("b", b), ("output", output)])?;
-        let set = DescriptorSet::new(
-            ctx,
-            &self.compose_layout,
-            &[
-                Binding::Buffer(&a.buffer),
-                Binding::Buffer(&b.buffer),
-                Binding::Buffer(&output.buffer),
-            ],
-        )?;
+    ) -> GpuResult<()> {
+        check_maps(f.ctx(), &[("a", a), ("b", b), ("output", output)])?;
         let push = ComposePush {
             width: a.width,
             height: a.height,
             take_max: (op == Compose::Max) as u32,
             pad: 0,
         };
-        barrier_before(ctx, cmd);
-        let t = timer.begin(
-            cmd,
-            if op == Compose::Max {
-                "apply holes (max)"
-            } else {
-                "compose (min)"
-            },
-        )?;
-        dispatch(ctx, cmd, &self.compose, &set, &push, a.width, a.height);
-        timer.end(cmd, t);
-        Ok(Recorded::new(vec![set]))
+        let t = f.begin_span(if op == Compose::Max {
+            "apply holes (max)"
+        } else {
+            "compose (min)"
+        })?;
+        let buffers = [&a.buffer, &b.buffer, &output.buffer];
+        dispatch(f, &self.compose, &buffers, &push, (a.width, a.height))?;
+        f.end_span(t);
+        Ok(())
     }
 
     /// Records holes restricted to chosen objects: the hole map into `holes`,
     /// `holed` = max(`objects`, holes) and `output` = min(`rest`, holed), where `objects`
     /// is the shadow map of the chosen objects alone and `rest` that of everything else.
-    #[allow(clippy::too_many_arguments)]
-    pub fn record_holes_on_objects(
-        &self,
-        ctx: &GpuContext,
-        cmd: vk::CommandBuffer,
-        tables: &GpuNoiseTables,
-        p: &HoleParams,
+    pub fn record_holes_on_objects<'a>(
+        &'a self,
+        f: &mut Frame<'a>,
+        (tables, p): (&'a GpuNoiseTables, &HoleParams),
         angle: Option<f32>,
-        objects: &GpuMap,
-        rest: &GpuMap,
-        holes: &GpuMap,
-        holed: &GpuMap,
-        output: &GpuMap,
-        timer: &mut GpuTimer,
-    ) -> GpuResult<Recorded> {
+        (objects, rest): (&'a GpuMap, &'a GpuMap),
+        (holes, holed, output): (&'a GpuMap, &'a GpuMap, &'a GpuMap),
+    ) -> GpuResult<()> {
         tables.check(p).map_err(invalid)?;
         check_angle(angle).map_err(invalid)?;
         let maps = [
@@ -290,15 +246,10 @@ impl HolesPass {
             ("holed", holed),
             ("output", output),
         ];
-        check_maps(ctx, &maps)?;
-        let a = self.record_hole_map(ctx, cmd, tables, p, angle, holes, None, timer)?;
-        barrier(ctx.device(), cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ);
-        let b = self.record_compose(ctx, cmd, objects, holes, holed, Compose::Max, timer)?;
-        barrier(ctx.device(), cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ);
-        let c = self.record_compose(ctx, cmd, rest, holed, output, Compose::Min, timer)?;
-        Ok(Recorded::new(
-            [a, b, c].into_iter().flat_map(|r| r.into_sets()).collect(),
-        ))
+        check_maps(f.ctx(), &maps)?;
+        self.record_hole_map(f, (tables, p), angle, holes, None)?;
+        self.record_compose(f, (objects, holes, holed), Compose::Max)?;
+        self.record_compose(f, (rest, holed, output), Compose::Min)
     }
 
     /// The `width`×`height` hole map and its noise, read back.
@@ -315,13 +266,13 @@ impl HolesPass {
         let tables = GpuNoiseTables::upload(ctx, p)?;
         let mut holes = GpuMap::new(ctx, "hole map", width, height)?;
         let mut noise = GpuMap::new(ctx, "hole noise", width, height)?;
-        let mut timer = GpuTimer::new(ctx, 1)?;
-        let _executed =
-            ctx.one_shot(|cmd| self.record_hole_map(ctx, cmd, &tables, p, angle, &holes, Some(&noise), &mut timer))?;
+        let done = Frame::run(ctx, |f| {
+            self.record_hole_map(f, (&tables, p), angle, &holes, Some(&noise))
+        })?;
         Ok(HoleMapOutput {
             holes: holes.download(ctx)?,
             noise: noise.download(ctx)?,
-            timings: timer.results()?,
+            timings: done.timings,
         })
     }
 
@@ -349,17 +300,14 @@ impl HolesPass {
         let mut holes = GpuMap::new(ctx, "hole map", w, h)?;
         let mut holed = GpuMap::new(ctx, "holed objects", w, h)?;
         let mut output = GpuMap::new(ctx, "holed shadow map", w, h)?;
-        let mut timer = GpuTimer::new(ctx, 3)?;
-        let _executed = ctx.one_shot(|cmd| {
-            self.record_holes_on_objects(
-                ctx, cmd, &tables, p, angle, &objects, &rest, &holes, &holed, &output, &mut timer,
-            )
+        let done = Frame::run(ctx, |f| {
+            self.record_holes_on_objects(f, (&tables, p), angle, (&objects, &rest), (&holes, &holed, &output))
         })?;
         Ok(ObjectHolesOutput {
             holes: holes.download(ctx)?,
             holed_objects: holed.download(ctx)?,
             shadow_map: output.download(ctx)?,
-            timings: timer.results()?,
+            timings: done.timings,
         })
     }
 }

@@ -1,14 +1,10 @@
 //! What the GPU occluder-manipulation passes ([`super::gpu_morph`], [`super::gpu_epipolar`],
-//! [`super::gpu_noise`]) share: the keep-alive of recorded descriptor sets, parameter checks
-//! before any GPU work, one 2D compute dispatch, and the 2D-closing vs 1D-epipolar-closure
-//! timing of seed Table 5.2.
+//! [`super::gpu_noise`]) share: parameter checks before any GPU work, one 2D compute
+//! dispatch over maps, and the 2D-closing vs 1D-epipolar-closure timing of seed Table 5.2.
 
 use glam::Vec3;
 
-use crate::gpu::Binding;
-use crate::gpu::command::{Scope, barrier};
-use crate::gpu::pipeline::groups_for;
-use crate::gpu::{ComputePipeline, DescriptorSet, GpuContext, GpuError, GpuResult, Timing, vk};
+use crate::gpu::{Buffer, ComputePipeline, Frame, GpuContext, GpuError, GpuResult, PushConstants, Timing};
 
 use super::error::ShaftsError;
 use super::gpu_epipolar::EpipolarPass;
@@ -19,23 +15,6 @@ use super::map::Map;
 /// Workgroup side of every occluder shader (8×8 threads, one texel each).
 pub const GROUP_SIDE: u32 = 8;
 
-/// Descriptor sets a `record` call allocated: keep it alive until the command buffer has
-/// finished executing.
-#[must_use = "the recorded commands use these descriptor sets until they have executed"]
-pub struct Recorded {
-    sets: Vec<DescriptorSet>,
-}
-
-impl Recorded {
-    pub(crate) fn new(sets: Vec<DescriptorSet>) -> Self {
-        Self { sets }
-    }
-
-    pub(crate) fn into_sets(self) -> Vec<DescriptorSet> {
-        self.sets
-    }
-}
-
 /// A map's output and the GPU spans that produced it.
 pub struct MapOutput {
     pub map: Map,
@@ -44,11 +23,6 @@ pub struct MapOutput {
 
 pub(crate) fn invalid(e: ShaftsError) -> GpuError {
     GpuError::Invalid(e.to_string())
-}
-
-/// `m`'s storage buffer as a descriptor binding.
-pub(crate) fn bind(m: &GpuMap) -> Binding<'_> {
-    Binding::Buffer(&m.buffer)
 }
 
 /// A data-less [`Map`] of `m`'s size, for the CPU references' parameter checks.
@@ -83,25 +57,16 @@ pub(crate) fn check_maps(ctx: &GpuContext, maps: &[(&str, &GpuMap)]) -> GpuResul
     Ok(())
 }
 
-/// Orders this pass after whatever earlier compute work read or wrote its maps.
-pub(crate) fn barrier_before(ctx: &GpuContext, cmd: vk::CommandBuffer) {
-    barrier(ctx.device(), cmd, Scope::COMPUTE_READ_WRITE, Scope::COMPUTE_READ_WRITE);
-}
-
-/// Binds `pipe` with `set` and `push` and dispatches one thread per texel of `w`×`h`.
-pub(crate) fn dispatch<T: bytemuck::Pod>(
-    ctx: &GpuContext,
-    cmd: vk::CommandBuffer,
-    pipe: &ComputePipeline,
-    set: &DescriptorSet,
-    push: &T,
-    w: u32,
-    h: u32,
-) {
-    pipe.bind(cmd, &[set.raw]);
-    pipe.layout.push(cmd, push);
-    let (gx, gy) = (groups_for(w as u64, GROUP_SIDE), groups_for(h as u64, GROUP_SIDE));
-    unsafe { ctx.device().cmd_dispatch(cmd, gx, gy, 1) };
+/// Records `pipe` over `buffers` (bindings 0..n) with `push`, one thread per texel of
+/// `w`×`h`.
+pub(crate) fn dispatch<'a, P: PushConstants + 'static>(
+    f: &mut Frame<'a>,
+    pipe: &'a ComputePipeline,
+    buffers: &[&'a Buffer],
+    push: &P,
+    (w, h): (u32, u32),
+) -> GpuResult<()> {
+    super::gpu_util::dispatch(f, pipe, buffers, push, (w, h), (GROUP_SIDE, GROUP_SIDE))
 }
 
 /// GPU times of the two hole-filling closures at equal kernel extent (seed Table 5.2).

@@ -4,11 +4,9 @@
 
 use glam::Mat4;
 
-use crate::gpu::command::Barriers;
-use crate::gpu::pipeline::{begin_rendering, end_rendering};
 use crate::gpu::{
-    Binding, Buffer, DescriptorSet, DescriptorSetLayout, GpuContext, GpuResult, GpuTimer, GraphicsDesc,
-    GraphicsPipeline, Image, MemoryLocation, RenderTargets, Scope, shaders, vk,
+    Buffer, DescriptorSetLayout, Frame, GpuContext, GpuResult, GraphicsDesc, GraphicsPipeline, Image, MemoryLocation,
+    PushBlock, RenderPass, shaders, vk,
 };
 
 use super::gpu_map::GpuMap;
@@ -22,14 +20,13 @@ pub struct GpuShaftScene {
     vertices: Buffer,
     indices: Buffer,
     index_count: u32,
-    set: DescriptorSet,
-    _materials: Buffer,
-    _textures: Buffer,
-    _texels: Buffer,
+    materials: Buffer,
+    textures: Buffer,
+    texels: Buffer,
 }
 
 impl GpuShaftScene {
-    pub fn upload(ctx: &GpuContext, passes: &RasterPasses, scene: &ShaftScene) -> GpuResult<Self> {
+    pub fn upload(ctx: &GpuContext, scene: &ShaftScene) -> GpuResult<Self> {
         let sb = vk::BufferUsageFlags::STORAGE_BUFFER;
         let materials = ctx.buffer_from("shaft materials", sb, &scene.materials)?;
         // Empty arrays still bind one (never read) element.
@@ -43,23 +40,13 @@ impl GpuShaftScene {
         } else {
             ctx.buffer_from("shaft texels", sb, &scene.texels)?
         };
-        let set = DescriptorSet::new(
-            ctx,
-            &passes.layout,
-            &[
-                Binding::Buffer(&materials),
-                Binding::Buffer(&textures),
-                Binding::Buffer(&texels),
-            ],
-        )?;
         Ok(Self {
             vertices: ctx.buffer_from("shaft vertices", vk::BufferUsageFlags::VERTEX_BUFFER, &scene.vertices)?,
             indices: ctx.buffer_from("shaft indices", vk::BufferUsageFlags::INDEX_BUFFER, &scene.indices)?,
             index_count: scene.indices.len() as u32,
-            set,
-            _materials: materials,
-            _textures: textures,
-            _texels: texels,
+            materials,
+            textures,
+            texels,
         })
     }
 }
@@ -127,9 +114,9 @@ impl GBuffer {
 struct Push {
     view_proj: [f32; 16],
 }
+crate::push_constants!(Push { view_proj });
 
 pub struct RasterPasses {
-    layout: DescriptorSetLayout,
     shadow: GraphicsPipeline,
     gbuffer: GraphicsPipeline,
 }
@@ -152,195 +139,72 @@ fn desc<'a>(fragment: &'a [u32], colors: Vec<vk::Format>) -> GraphicsDesc<'a> {
     }
 }
 
-fn copy_to_buffer(dev: &ash::Device, cmd: vk::CommandBuffer, img: &Image, buf: &Buffer) {
-    let region = vk::BufferImageCopy::default()
-        .image_subresource(
-            vk::ImageSubresourceLayers::default()
-                .aspect_mask(img.aspect)
-                .layer_count(1),
-        )
-        .image_extent(vk::Extent3D {
-            width: img.extent.width,
-            height: img.extent.height,
-            depth: 1,
-        });
-    unsafe {
-        dev.cmd_copy_image_to_buffer(cmd, img.raw, vk::ImageLayout::TRANSFER_SRC_OPTIMAL, buf.raw, &[region]);
-    }
-}
-
 impl RasterPasses {
     pub fn new(ctx: &GpuContext) -> GpuResult<Self> {
         let stages = vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT;
         let layout = DescriptorSetLayout::storage_buffers(ctx, 3, stages)?;
-        let push = std::mem::size_of::<Push>() as u32;
-        let shadow = GraphicsPipeline::new(ctx, &desc(shaders::SHAFTS_SHADOW_FRAG, vec![]), &[&layout], push)?;
+        let push = || PushBlock::of::<Push>();
+        let shadow = GraphicsPipeline::new(ctx, &desc(shaders::SHAFTS_SHADOW_FRAG, vec![]), &[&layout], push())?;
         let gbuffer = GraphicsPipeline::new(
             ctx,
             &desc(shaders::SHAFTS_GBUFFER_FRAG, vec![GBUFFER_FORMAT, GBUFFER_FORMAT]),
             &[&layout],
-            push,
+            push(),
         )?;
-        Ok(Self {
-            layout,
-            shadow,
-            gbuffer,
-        })
+        Ok(Self { shadow, gbuffer })
     }
 
-    fn draw(
-        &self,
-        dev: &ash::Device,
-        cmd: vk::CommandBuffer,
-        pipe: &GraphicsPipeline,
-        scene: &GpuShaftScene,
-        view_proj: Mat4,
-        extent: vk::Extent2D,
-    ) {
-        pipe.bind(cmd, &[scene.set.raw], extent);
-        pipe.layout.push(
-            cmd,
-            &Push {
+    fn draw<'a>(pass: &mut RenderPass<'a>, pipe: &'a GraphicsPipeline, scene: &'a GpuShaftScene, view_proj: Mat4) {
+        pass.draw(pipe)
+            .buffer(0, &scene.materials)
+            .buffer(1, &scene.textures)
+            .buffer(2, &scene.texels)
+            .vertices(&[&scene.vertices])
+            .push(&Push {
                 view_proj: view_proj.to_cols_array(),
-            },
-        );
-        unsafe {
-            dev.cmd_bind_vertex_buffers(cmd, 0, &[scene.vertices.raw], &[0]);
-            dev.cmd_bind_index_buffer(cmd, scene.indices.raw, 0, vk::IndexType::UINT32);
-            dev.cmd_draw_indexed(cmd, scene.index_count, 1, 0, 0, 0);
-        }
+            })
+            .indexed(&scene.indices, scene.index_count);
     }
 
-    /// Records the shadow map of `scene` under the light's `view_proj` into `target`; its
-    /// depth buffer is ready for compute reads afterwards.
-    pub fn record_shadow(
-        &self,
-        ctx: &GpuContext,
-        cmd: vk::CommandBuffer,
-        scene: &GpuShaftScene,
+    /// Records the shadow map of `scene` under the light's `view_proj` into `target` and
+    /// copies its depth into `target.depth`.
+    pub fn record_shadow<'a>(
+        &'a self,
+        f: &mut Frame<'a>,
+        scene: &'a GpuShaftScene,
         view_proj: Mat4,
-        target: &ShadowTarget,
-        timer: &mut GpuTimer,
+        target: &'a ShadowTarget,
     ) -> GpuResult<()> {
-        let dev = ctx.device();
         let img = &target.image;
-        let att = vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL;
-        let src = vk::ImageLayout::TRANSFER_SRC_OPTIMAL;
-        Barriers::new()
-            .image(
-                img.raw,
-                img.aspect,
-                (Scope::NONE, vk::ImageLayout::UNDEFINED),
-                (Scope::DEPTH_WRITE, att),
-            )
-            .record(dev, cmd);
-        let t = timer.begin(cmd, "shadow map")?;
-        begin_rendering(
-            dev,
-            cmd,
-            &RenderTargets {
-                color: vec![],
-                depth: Some((img.view, 1.0)),
-                extent: img.extent,
-            },
-        );
-        self.draw(dev, cmd, &self.shadow, scene, view_proj, img.extent);
-        end_rendering(dev, cmd);
-        Barriers::new()
-            .image(
-                img.raw,
-                img.aspect,
-                (Scope::DEPTH_WRITE, att),
-                (Scope::TRANSFER_READ, src),
-            )
-            .memory(Scope::ALL, Scope::TRANSFER_WRITE)
-            .record(dev, cmd);
-        copy_to_buffer(dev, cmd, img, &target.depth.buffer);
-        Barriers::new()
-            .memory(Scope::TRANSFER_WRITE, Scope::COMPUTE_READ)
-            .record(dev, cmd);
-        timer.end(cmd, t);
+        let t = f.begin_span("shadow map")?;
+        let mut pass = RenderPass::new(img.extent).depth(img, 1.0);
+        Self::draw(&mut pass, &self.shadow, scene, view_proj);
+        f.render(pass)?;
+        f.copy_image_to_buffer(img, &target.depth.buffer)?;
+        f.end_span(t);
         Ok(())
     }
 
     /// Records the camera G-buffer of `scene` under `view_proj` into `g`.
-    pub fn record_gbuffer(
-        &self,
-        ctx: &GpuContext,
-        cmd: vk::CommandBuffer,
-        scene: &GpuShaftScene,
+    pub fn record_gbuffer<'a>(
+        &'a self,
+        f: &mut Frame<'a>,
+        scene: &'a GpuShaftScene,
         view_proj: Mat4,
-        g: &GBuffer,
-        timer: &mut GpuTimer,
+        g: &'a GBuffer,
     ) -> GpuResult<()> {
-        let dev = ctx.device();
-        let (ca, da) = (
-            vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL,
-            vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL,
-        );
-        let src = vk::ImageLayout::TRANSFER_SRC_OPTIMAL;
-        let undefined = (Scope::NONE, vk::ImageLayout::UNDEFINED);
-        Barriers::new()
-            .image(
-                g.albedo_image.raw,
-                g.albedo_image.aspect,
-                undefined,
-                (Scope::COLOR_WRITE, ca),
-            )
-            .image(
-                g.normal_image.raw,
-                g.normal_image.aspect,
-                undefined,
-                (Scope::COLOR_WRITE, ca),
-            )
-            .image(
-                g.depth_image.raw,
-                g.depth_image.aspect,
-                undefined,
-                (Scope::DEPTH_WRITE, da),
-            )
-            .record(dev, cmd);
-        let t = timer.begin(cmd, "G-buffer")?;
+        let t = f.begin_span("G-buffer")?;
         let zero = vk::ClearColorValue { float32: [0.0; 4] };
-        begin_rendering(
-            dev,
-            cmd,
-            &RenderTargets {
-                color: vec![(g.albedo_image.view, zero), (g.normal_image.view, zero)],
-                depth: Some((g.depth_image.view, 1.0)),
-                extent: g.depth_image.extent,
-            },
-        );
-        self.draw(dev, cmd, &self.gbuffer, scene, view_proj, g.depth_image.extent);
-        end_rendering(dev, cmd);
-        Barriers::new()
-            .image(
-                g.albedo_image.raw,
-                g.albedo_image.aspect,
-                (Scope::COLOR_WRITE, ca),
-                (Scope::TRANSFER_READ, src),
-            )
-            .image(
-                g.normal_image.raw,
-                g.normal_image.aspect,
-                (Scope::COLOR_WRITE, ca),
-                (Scope::TRANSFER_READ, src),
-            )
-            .image(
-                g.depth_image.raw,
-                g.depth_image.aspect,
-                (Scope::DEPTH_WRITE, da),
-                (Scope::TRANSFER_READ, src),
-            )
-            .memory(Scope::ALL, Scope::TRANSFER_WRITE)
-            .record(dev, cmd);
-        copy_to_buffer(dev, cmd, &g.albedo_image, &g.albedo);
-        copy_to_buffer(dev, cmd, &g.normal_image, &g.normal);
-        copy_to_buffer(dev, cmd, &g.depth_image, &g.depth.buffer);
-        Barriers::new()
-            .memory(Scope::TRANSFER_WRITE, Scope::COMPUTE_READ)
-            .record(dev, cmd);
-        timer.end(cmd, t);
+        let mut pass = RenderPass::new(g.depth_image.extent)
+            .color(&g.albedo_image, zero)
+            .color(&g.normal_image, zero)
+            .depth(&g.depth_image, 1.0);
+        Self::draw(&mut pass, &self.gbuffer, scene, view_proj);
+        f.render(pass)?;
+        f.copy_image_to_buffer(&g.albedo_image, &g.albedo)?;
+        f.copy_image_to_buffer(&g.normal_image, &g.normal)?;
+        f.copy_image_to_buffer(&g.depth_image, &g.depth.buffer)?;
+        f.end_span(t);
         Ok(())
     }
 }

@@ -1,14 +1,13 @@
 //! Light-shaft compute passes: average visibility along each view ray by naive ray
 //! marching and by min–max mipmaps, and the final composite (surface + scattering).
 
-use crate::gpu::command::{Scope, barrier};
 use crate::gpu::{
-    Binding, Buffer, ComputePipeline, DescriptorSet, DescriptorSetLayout, GpuContext, GpuError, GpuResult, GpuTimer,
-    MemoryLocation, Specialization, shaders, vk,
+    Buffer, ComputePipeline, Frame, GpuContext, GpuError, GpuResult, MemoryLocation, PushBlock, shaders, vk,
 };
 
 use super::gpu_map::GpuMap;
 use super::gpu_raster::GBuffer;
+use super::gpu_util::dispatch;
 
 /// Min–max mipmaps of a shadow map on the GPU: all levels in one buffer of (min, max).
 pub struct MinMaxTarget {
@@ -52,13 +51,16 @@ struct BuildPush {
     dst_w: u32,
     dst_h: u32,
 }
+crate::push_constants!(BuildPush {
+    src_offset,
+    src_w,
+    src_h,
+    dst_offset,
+    dst_w,
+    dst_h
+});
 
 pub struct ScatterPasses {
-    l4: DescriptorSetLayout,
-    l5: DescriptorSetLayout,
-    l10: DescriptorSetLayout,
-    l2: DescriptorSetLayout,
-    l1: DescriptorSetLayout,
     naive: ComputePipeline,
     seed: ComputePipeline,
     build: ComputePipeline,
@@ -67,95 +69,52 @@ pub struct ScatterPasses {
     lightmap: ComputePipeline,
 }
 
-/// Descriptor sets that must outlive the submission they were recorded into.
-pub type KeepAlive = Vec<DescriptorSet>;
-
-fn groups(n: u32) -> u32 {
-    n.div_ceil(8)
-}
-
 impl ScatterPasses {
     pub fn new(ctx: &GpuContext) -> GpuResult<Self> {
-        let st = vk::ShaderStageFlags::COMPUTE;
-        let l = |n| DescriptorSetLayout::storage_buffers(ctx, n, st);
-        let (l1, l2, l4, l5, l10) = (l(1)?, l(2)?, l(4)?, l(5)?, l(10)?);
-        let none = Specialization::default();
-        let build_push = std::mem::size_of::<BuildPush>() as u32;
+        let k = |spirv: &[u32], n: u32, push: PushBlock| ComputePipeline::over_storage_buffers(ctx, spirv, n, push);
         Ok(Self {
-            naive: ComputePipeline::new(ctx, shaders::SHAFTS_VISIBILITY_NAIVE_COMP, &[&l4], 0, &none)?,
-            seed: ComputePipeline::new(ctx, shaders::SHAFTS_MINMAX_SEED_COMP, &[&l2], 4, &none)?,
-            build: ComputePipeline::new(ctx, shaders::SHAFTS_MINMAX_BUILD_COMP, &[&l1], build_push, &none)?,
-            minmax: ComputePipeline::new(ctx, shaders::SHAFTS_VISIBILITY_MINMAX_COMP, &[&l5], 0, &none)?,
-            composite: ComputePipeline::new(ctx, shaders::SHAFTS_COMPOSITE_COMP, &[&l10], 0, &none)?,
-            lightmap: ComputePipeline::new(ctx, shaders::SHAFTS_SCATTER_LIGHTMAP_COMP, &[&l5], 12, &none)?,
-            l1,
-            l2,
-            l4,
-            l5,
-            l10,
+            naive: k(shaders::SHAFTS_VISIBILITY_NAIVE_COMP, 4, PushBlock::none())?,
+            seed: k(shaders::SHAFTS_MINMAX_SEED_COMP, 2, PushBlock::of::<u32>())?,
+            build: k(shaders::SHAFTS_MINMAX_BUILD_COMP, 1, PushBlock::of::<BuildPush>())?,
+            minmax: k(shaders::SHAFTS_VISIBILITY_MINMAX_COMP, 5, PushBlock::none())?,
+            composite: k(shaders::SHAFTS_COMPOSITE_COMP, 10, PushBlock::none())?,
+            lightmap: k(shaders::SHAFTS_SCATTER_LIGHTMAP_COMP, 5, PushBlock::of::<[u32; 3]>())?,
         })
     }
 
-    /// Naive V̄ into `out` (the frame's `size.w` steps); inputs must be visible to compute.
-    #[allow(clippy::too_many_arguments)]
-    pub fn record_naive(
-        &self,
-        ctx: &GpuContext,
-        cmd: vk::CommandBuffer,
-        frame: &Buffer,
-        shadow: &GpuMap,
-        depth: &GpuMap,
-        out: &GpuMap,
-        timer: &mut GpuTimer,
-        keep: &mut KeepAlive,
+    /// Naive V̄ into `out` (the frame's `size.w` steps).
+    pub fn record_naive<'a>(
+        &'a self,
+        f: &mut Frame<'a>,
+        frame: &'a Buffer,
+        (shadow, depth): (&'a GpuMap, &'a GpuMap),
+        out: &'a GpuMap,
     ) -> GpuResult<()> {
-        let set = DescriptorSet::new(
-            ctx,
-            &self.l4,
-            &[
-                Binding::Buffer(frame),
-                Binding::Buffer(&shadow.buffer),
-                Binding::Buffer(&depth.buffer),
-                Binding::Buffer(&out.buffer),
-            ],
-        )?;
-        let t = timer.begin(cmd, "visibility: naive ray marching")?;
-        self.naive.bind(cmd, &[set.raw]);
-        unsafe { ctx.device().cmd_dispatch(cmd, groups(out.width), groups(out.height), 1) };
-        timer.end(cmd, t);
-        barrier(ctx.device(), cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ);
-        keep.push(set);
+        let t = f.begin_span("visibility: naive ray marching")?;
+        f.compute(&self.naive)
+            .buffer(0, frame)
+            .buffer(1, &shadow.buffer)
+            .buffer(2, &depth.buffer)
+            .buffer(3, &out.buffer)
+            .dispatch_for((out.width as u64, out.height as u64), (8, 8))?;
+        f.end_span(t);
         Ok(())
     }
 
     /// Builds the min–max mipmaps of `shadow` into `target`.
-    pub fn record_minmax_build(
-        &self,
-        ctx: &GpuContext,
-        cmd: vk::CommandBuffer,
-        shadow: &GpuMap,
-        target: &MinMaxTarget,
-        timer: &mut GpuTimer,
-        keep: &mut KeepAlive,
+    pub fn record_minmax_build<'a>(
+        &'a self,
+        f: &mut Frame<'a>,
+        shadow: &'a GpuMap,
+        target: &'a MinMaxTarget,
     ) -> GpuResult<()> {
         if target.level_list[0][1] != shadow.width || target.level_list[0][2] != shadow.height {
             return Err(GpuError::Invalid("min-max target does not match the shadow map".into()));
         }
-        let dev = ctx.device();
-        let seed = DescriptorSet::new(
-            ctx,
-            &self.l2,
-            &[Binding::Buffer(&shadow.buffer), Binding::Buffer(&target.mips)],
-        )?;
-        let mips = DescriptorSet::new(ctx, &self.l1, &[Binding::Buffer(&target.mips)])?;
-        let t = timer.begin(cmd, "min-max mipmaps")?;
+        let t = f.begin_span("min-max mipmaps")?;
         let n = shadow.width * shadow.height;
-        self.seed.bind(cmd, &[seed.raw]);
-        self.seed.layout.push(cmd, &n);
-        unsafe { dev.cmd_dispatch(cmd, n.div_ceil(64), 1, 1) };
-        self.build.bind(cmd, &[mips.raw]);
+        dispatch(f, &self.seed, &[&shadow.buffer, &target.mips], &n, (n, 1), (64, 1))?;
         for w in target.level_list.windows(2) {
-            barrier(dev, cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ_WRITE);
             let (s, d) = (w[0], w[1]);
             let push = BuildPush {
                 src_offset: s[0],
@@ -165,140 +124,104 @@ impl ScatterPasses {
                 dst_w: d[1],
                 dst_h: d[2],
             };
-            self.build.layout.push(cmd, &push);
-            unsafe { dev.cmd_dispatch(cmd, groups(d[1]), groups(d[2]), 1) };
+            // One binding read at `src` and written at `dst`: ordered by the whole buffer.
+            dispatch(f, &self.build, &[&target.mips], &push, (d[1], d[2]), (8, 8))?;
         }
-        barrier(dev, cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ);
-        timer.end(cmd, t);
-        keep.push(seed);
-        keep.push(mips);
+        f.end_span(t);
         Ok(())
     }
 
     /// Accelerated V̄ into `out` by descending `mips` (built from the scattering shadow map).
-    #[allow(clippy::too_many_arguments)]
-    pub fn record_minmax(
-        &self,
-        ctx: &GpuContext,
-        cmd: vk::CommandBuffer,
-        frame: &Buffer,
-        mips: &MinMaxTarget,
-        depth: &GpuMap,
-        out: &GpuMap,
-        timer: &mut GpuTimer,
-        keep: &mut KeepAlive,
+    pub fn record_minmax<'a>(
+        &'a self,
+        f: &mut Frame<'a>,
+        frame: &'a Buffer,
+        (mips, depth): (&'a MinMaxTarget, &'a GpuMap),
+        out: &'a GpuMap,
     ) -> GpuResult<()> {
-        let set = DescriptorSet::new(
-            ctx,
-            &self.l5,
-            &[
-                Binding::Buffer(frame),
-                Binding::Buffer(&mips.mips),
-                Binding::Buffer(&mips.levels),
-                Binding::Buffer(&depth.buffer),
-                Binding::Buffer(&out.buffer),
-            ],
-        )?;
-        let t = timer.begin(cmd, "visibility: min-max mipmaps")?;
-        self.minmax.bind(cmd, &[set.raw]);
-        unsafe { ctx.device().cmd_dispatch(cmd, groups(out.width), groups(out.height), 1) };
-        barrier(ctx.device(), cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ);
-        timer.end(cmd, t);
-        keep.push(set);
+        let t = f.begin_span("visibility: min-max mipmaps")?;
+        f.compute(&self.minmax)
+            .buffer(0, frame)
+            .buffer(1, &mips.mips)
+            .buffer(2, &mips.levels)
+            .buffer(3, &depth.buffer)
+            .buffer(4, &out.buffer)
+            .dispatch_for((out.width as u64, out.height as u64), (8, 8))?;
+        f.end_span(t);
         Ok(())
     }
 
-    /// The final linear RGBA image into `out` (vec4 per pixel).
-    #[allow(clippy::too_many_arguments)]
-    pub fn record_composite(
-        &self,
-        ctx: &GpuContext,
-        cmd: vk::CommandBuffer,
-        frame: &Buffer,
-        surface_shadow: &GpuMap,
-        g: &GBuffer,
-        vis: &GpuMap,
-        tint: &Buffer,
-        hetero: &GpuMap,
-        lm_scatter: &GpuMap,
-        out: &Buffer,
-        timer: &mut GpuTimer,
-        keep: &mut KeepAlive,
+    /// The final linear RGBA image into `out` (vec4 per pixel) from `inputs`.
+    pub fn record_composite<'a>(
+        &'a self,
+        f: &mut Frame<'a>,
+        frame: &'a Buffer,
+        inputs: CompositeInputs<'a>,
+        out: &'a Buffer,
     ) -> GpuResult<()> {
-        let set = DescriptorSet::new(
-            ctx,
-            &self.l10,
-            &[
-                Binding::Buffer(frame),
-                Binding::Buffer(&surface_shadow.buffer),
-                Binding::Buffer(&g.depth.buffer),
-                Binding::Buffer(&g.albedo),
-                Binding::Buffer(&g.normal),
-                Binding::Buffer(&vis.buffer),
-                Binding::Buffer(tint),
-                Binding::Buffer(&hetero.buffer),
-                Binding::Buffer(out),
-                Binding::Buffer(&lm_scatter.buffer),
-            ],
-        )?;
-        let t = timer.begin(cmd, "composite")?;
-        self.composite.bind(cmd, &[set.raw]);
-        unsafe { ctx.device().cmd_dispatch(cmd, groups(g.width), groups(g.height), 1) };
-        barrier(ctx.device(), cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ);
-        timer.end(cmd, t);
-        keep.push(set);
+        let g = inputs.g;
+        let t = f.begin_span("composite")?;
+        f.compute(&self.composite)
+            .buffer(0, frame)
+            .buffer(1, &inputs.surface_shadow.buffer)
+            .buffer(2, &g.depth.buffer)
+            .buffer(3, &g.albedo)
+            .buffer(4, &g.normal)
+            .buffer(5, &inputs.vis.buffer)
+            .buffer(6, inputs.tint)
+            .buffer(7, &inputs.hetero.buffer)
+            .buffer(8, out)
+            .buffer(9, &inputs.lm_scatter.buffer)
+            .dispatch_for((g.width as u64, g.height as u64), (8, 8))?;
+        f.end_span(t);
         Ok(())
     }
-}
 
-impl ScatterPasses {
     /// In-scattering with light map `x` (`x.width`×`x.height` over the light's view) into
     /// `out`, `steps` midpoint steps per ray, shadowed by `shadow`.
-    #[allow(clippy::too_many_arguments)]
-    pub fn record_lightmap_scatter(
-        &self,
-        ctx: &GpuContext,
-        cmd: vk::CommandBuffer,
-        frame: &Buffer,
-        shadow: &GpuMap,
-        depth: &GpuMap,
-        x: &GpuMap,
+    pub fn record_lightmap_scatter<'a>(
+        &'a self,
+        f: &mut Frame<'a>,
+        frame: &'a Buffer,
+        (shadow, depth, x): (&'a GpuMap, &'a GpuMap, &'a GpuMap),
         steps: u32,
-        out: &GpuMap,
-        timer: &mut GpuTimer,
-        keep: &mut KeepAlive,
+        out: &'a GpuMap,
     ) -> GpuResult<()> {
         if steps == 0 || steps > 1 << 16 {
             return Err(GpuError::Invalid(format!("light-map steps {steps}: 1..=65536")));
         }
         // One loop trip per step; lavapipe ends every loop of an invocation after 65,535.
-        if steps > 60_000 && ctx.info().has_loop_limit() {
+        if steps > 60_000 && f.ctx().info().has_loop_limit() {
             return Err(GpuError::Invalid(format!(
                 "light-map steps {steps}: at most 60000 on lavapipe ({}), which stops a shader after 65,535 loop \
                  iterations",
-                ctx.info().name
+                f.ctx().info().name
             )));
         }
-        let set = DescriptorSet::new(
-            ctx,
-            &self.l5,
-            &[
-                Binding::Buffer(frame),
-                Binding::Buffer(&shadow.buffer),
-                Binding::Buffer(&depth.buffer),
-                Binding::Buffer(&x.buffer),
-                Binding::Buffer(&out.buffer),
-            ],
+        let t = f.begin_span("scattering with the light map")?;
+        let buffers = [frame, &shadow.buffer, &depth.buffer, &x.buffer, &out.buffer];
+        dispatch(
+            f,
+            &self.lightmap,
+            &buffers,
+            &[x.width, x.height, steps],
+            (out.width, out.height),
+            (8, 8),
         )?;
-        let t = timer.begin(cmd, "scattering with the light map")?;
-        self.lightmap.bind(cmd, &[set.raw]);
-        self.lightmap.layout.push(cmd, &[x.width, x.height, steps]);
-        unsafe { ctx.device().cmd_dispatch(cmd, groups(out.width), groups(out.height), 1) };
-        timer.end(cmd, t);
-        barrier(ctx.device(), cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ);
-        keep.push(set);
+        f.end_span(t);
         Ok(())
     }
+}
+
+/// What the composite reads besides the frame parameters.
+#[derive(Clone, Copy)]
+pub struct CompositeInputs<'a> {
+    pub surface_shadow: &'a GpuMap,
+    pub g: &'a GBuffer,
+    pub vis: &'a GpuMap,
+    pub tint: &'a Buffer,
+    pub hetero: &'a GpuMap,
+    pub lm_scatter: &'a GpuMap,
 }
 
 /// The rectified shadow map with its rows' 1D min–max trees on the GPU.
@@ -365,6 +288,13 @@ struct RectifyPush {
     samples: u32,
     first_row: u32,
 }
+crate::push_constants!(RectifyPush {
+    epipole,
+    n,
+    slices,
+    samples,
+    first_row
+});
 
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
@@ -376,12 +306,17 @@ struct EpiBuildPush {
     slices: u32,
     first_row: u32,
 }
+crate::push_constants!(EpiBuildPush {
+    src_offset,
+    src_len,
+    dst_offset,
+    dst_len,
+    slices,
+    first_row
+});
 
 /// The epipolar passes (separate from [`ScatterPasses`] to keep its layouts small).
 pub struct EpipolarVisibility {
-    l1: DescriptorSetLayout,
-    l4: DescriptorSetLayout,
-    l7: DescriptorSetLayout,
     rectify: ComputePipeline,
     build: ComputePipeline,
     visibility: ComputePipeline,
@@ -389,47 +324,24 @@ pub struct EpipolarVisibility {
 
 impl EpipolarVisibility {
     pub fn new(ctx: &GpuContext) -> GpuResult<Self> {
-        let st = vk::ShaderStageFlags::COMPUTE;
-        let l = |n| DescriptorSetLayout::storage_buffers(ctx, n, st);
-        let (l1, l4, l7) = (l(1)?, l(4)?, l(7)?);
-        let none = Specialization::default();
-        let size = |n: usize| n as u32;
+        let k = |spirv: &[u32], n: u32, push: PushBlock| ComputePipeline::over_storage_buffers(ctx, spirv, n, push);
         Ok(Self {
-            rectify: ComputePipeline::new(
-                ctx,
-                shaders::SHAFTS_EPI_RECTIFY_COMP,
-                &[&l4],
-                size(std::mem::size_of::<RectifyPush>()),
-                &none,
-            )?,
-            build: ComputePipeline::new(
-                ctx,
-                shaders::SHAFTS_EPI_BUILD_COMP,
-                &[&l1],
-                size(std::mem::size_of::<EpiBuildPush>()),
-                &none,
-            )?,
-            visibility: ComputePipeline::new(ctx, shaders::SHAFTS_VISIBILITY_EPIPOLAR_COMP, &[&l7], 4, &none)?,
-            l1,
-            l4,
-            l7,
+            rectify: k(shaders::SHAFTS_EPI_RECTIFY_COMP, 4, PushBlock::of::<RectifyPush>())?,
+            build: k(shaders::SHAFTS_EPI_BUILD_COMP, 1, PushBlock::of::<EpiBuildPush>())?,
+            visibility: k(shaders::SHAFTS_VISIBILITY_EPIPOLAR_COMP, 7, PushBlock::of::<u32>())?,
         })
     }
 
     /// Rectifies `shadow` around `epipole` (texel coordinates) and builds the row trees,
     /// for rows `rows.0 .. rows.0 + rows.1` (mod slices) — the rows the image's rays snap
     /// to ([`super::epipolar_minmax::rows_in_view`]); the others are left unset.
-    #[allow(clippy::too_many_arguments)]
-    pub fn record_build(
-        &self,
-        ctx: &GpuContext,
-        cmd: vk::CommandBuffer,
-        shadow: &GpuMap,
+    pub fn record_build<'a>(
+        &'a self,
+        f: &mut Frame<'a>,
+        shadow: &'a GpuMap,
         epipole: glam::Vec2,
         rows: (u32, u32),
-        target: &EpipolarTarget,
-        timer: &mut GpuTimer,
-        keep: &mut KeepAlive,
+        target: &'a EpipolarTarget,
     ) -> GpuResult<()> {
         let (first_row, nrows) = (rows.0 % target.slices, rows.1.clamp(1, target.slices));
         if shadow.width != shadow.height || !epipole.is_finite() {
@@ -437,87 +349,58 @@ impl EpipolarVisibility {
                 "epipolar rectification needs a square map and a finite epipole".into(),
             ));
         }
-        let dev = ctx.device();
-        let rect = DescriptorSet::new(
-            ctx,
-            &self.l4,
-            &[
-                Binding::Buffer(&shadow.buffer),
-                Binding::Buffer(&target.dirs),
-                Binding::Buffer(&target.mips),
-                Binding::Buffer(&target.r_start),
-            ],
-        )?;
-        let mips = DescriptorSet::new(ctx, &self.l1, &[Binding::Buffer(&target.mips)])?;
-        let t = timer.begin(cmd, "epipolar rectification + 1D min-max")?;
-        self.rectify.bind(cmd, &[rect.raw]);
-        self.rectify.layout.push(
-            cmd,
-            &RectifyPush {
-                epipole: epipole.into(),
-                n: shadow.width,
-                slices: target.slices,
-                samples: target.samples,
-                first_row,
-            },
-        );
-        unsafe { dev.cmd_dispatch(cmd, target.samples.div_ceil(64), nrows, 1) };
-        self.build.bind(cmd, &[mips.raw]);
+        let t = f.begin_span("epipolar rectification + 1D min-max")?;
+        let push = RectifyPush {
+            epipole: epipole.into(),
+            n: shadow.width,
+            slices: target.slices,
+            samples: target.samples,
+            first_row,
+        };
+        let buffers = [&shadow.buffer, &target.dirs, &target.mips, &target.r_start];
+        dispatch(f, &self.rectify, &buffers, &push, (target.samples, nrows), (64, 1))?;
         for w in target.level_list.windows(2) {
-            barrier(dev, cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ_WRITE);
-            self.build.layout.push(
-                cmd,
-                &EpiBuildPush {
-                    src_offset: w[0][0],
-                    src_len: w[0][1],
-                    dst_offset: w[1][0],
-                    dst_len: w[1][1],
-                    slices: target.slices,
-                    first_row,
-                },
-            );
-            unsafe { dev.cmd_dispatch(cmd, w[1][1].div_ceil(64), nrows, 1) };
+            let push = EpiBuildPush {
+                src_offset: w[0][0],
+                src_len: w[0][1],
+                dst_offset: w[1][0],
+                dst_len: w[1][1],
+                slices: target.slices,
+                first_row,
+            };
+            dispatch(f, &self.build, &[&target.mips], &push, (w[1][1], nrows), (64, 1))?;
         }
-        barrier(dev, cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ);
-        timer.end(cmd, t);
-        keep.push(rect);
-        keep.push(mips);
+        f.end_span(t);
         Ok(())
     }
 
-    #[allow(clippy::too_many_arguments)]
-    pub fn record_visibility(
-        &self,
-        ctx: &GpuContext,
-        cmd: vk::CommandBuffer,
-        frame: &Buffer,
-        target: &EpipolarTarget,
-        shadow: &GpuMap,
-        depth: &GpuMap,
-        out: &GpuMap,
-        timer: &mut GpuTimer,
-        keep: &mut KeepAlive,
+    pub fn record_visibility<'a>(
+        &'a self,
+        f: &mut Frame<'a>,
+        frame: &'a Buffer,
+        target: &'a EpipolarTarget,
+        (shadow, depth): (&'a GpuMap, &'a GpuMap),
+        out: &'a GpuMap,
     ) -> GpuResult<()> {
-        let set = DescriptorSet::new(
-            ctx,
-            &self.l7,
-            &[
-                Binding::Buffer(frame),
-                Binding::Buffer(&target.mips),
-                Binding::Buffer(&target.levels),
-                Binding::Buffer(&target.r_start),
-                Binding::Buffer(&shadow.buffer),
-                Binding::Buffer(&depth.buffer),
-                Binding::Buffer(&out.buffer),
-            ],
+        let t = f.begin_span("visibility: epipolar 1D min-max")?;
+        let buffers = [
+            frame,
+            &target.mips,
+            &target.levels,
+            &target.r_start,
+            &shadow.buffer,
+            &depth.buffer,
+            &out.buffer,
+        ];
+        dispatch(
+            f,
+            &self.visibility,
+            &buffers,
+            &target.slices,
+            (out.width, out.height),
+            (8, 8),
         )?;
-        let t = timer.begin(cmd, "visibility: epipolar 1D min-max")?;
-        self.visibility.bind(cmd, &[set.raw]);
-        self.visibility.layout.push(cmd, &target.slices);
-        unsafe { ctx.device().cmd_dispatch(cmd, groups(out.width), groups(out.height), 1) };
-        timer.end(cmd, t);
-        barrier(ctx.device(), cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ);
-        keep.push(set);
+        f.end_span(t);
         Ok(())
     }
 }

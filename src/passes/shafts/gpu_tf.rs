@@ -4,11 +4,10 @@
 //! f32 storage buffer, not a sampled image, so the filter is the reference's arithmetic
 //! rather than the device's fixed-point sampler weights.
 
-use crate::gpu::command::{Scope, barrier};
-use crate::gpu::{Buffer, GpuContext, GpuResult, GpuTimer, Timing, shaders, vk};
+use crate::gpu::{Buffer, ComputePipeline, Frame, GpuContext, GpuResult, PushBlock, Timing, shaders};
 
 use super::gpu_map::GpuMap;
-use super::gpu_util::{Kernel, Recorded, invalid, storage, storage_from};
+use super::gpu_util::{dispatch, invalid, storage, storage_from};
 use super::tf::{Rgba, TfTexture};
 
 /// An RGBA f32 image on the GPU: `width·height` vec4 texels, row-major, j = 0 on top.
@@ -78,31 +77,37 @@ struct Push {
     tf_w: u32,
     tf_h: u32,
 }
+crate::push_constants!(Push {
+    width,
+    height,
+    tf_w,
+    tf_h
+});
 
 pub struct TfLookupPass {
-    kernel: Kernel,
+    kernel: ComputePipeline,
 }
 
 impl TfLookupPass {
     pub fn new(ctx: &GpuContext) -> GpuResult<Self> {
         Ok(Self {
-            kernel: Kernel::new(ctx, shaders::SHAFTS_TF_LOOKUP_COMP, 4, std::mem::size_of::<Push>())?,
+            kernel: ComputePipeline::over_storage_buffers(
+                ctx,
+                shaders::SHAFTS_TF_LOOKUP_COMP,
+                4,
+                PushBlock::of::<Push>(),
+            )?,
         })
     }
 
-    /// Records out = TF(vis, depth) per pixel. Inputs must be written before (the pass
-    /// waits on compute writes); `out` is a compute write for whatever follows.
-    #[allow(clippy::too_many_arguments)]
-    pub fn record(
-        &self,
-        ctx: &GpuContext,
-        cmd: vk::CommandBuffer,
-        vis: &GpuMap,
-        depth: &GpuMap,
-        tf: &GpuTf,
-        out: &GpuRgbaMap,
-        timer: &mut GpuTimer,
-    ) -> GpuResult<Recorded> {
+    /// Records out = TF(vis, depth) per pixel.
+    pub fn record<'a>(
+        &'a self,
+        f: &mut Frame<'a>,
+        (vis, depth): (&'a GpuMap, &'a GpuMap),
+        tf: &'a GpuTf,
+        out: &'a GpuRgbaMap,
+    ) -> GpuResult<()> {
         let (w, h) = (vis.width, vis.height);
         if (depth.width, depth.height) != (w, h) || (out.width, out.height) != (w, h) {
             return invalid(format!(
@@ -110,21 +115,17 @@ impl TfLookupPass {
                 depth.width, depth.height, out.width, out.height
             ));
         }
-        let set = self
-            .kernel
-            .set(ctx, &[&vis.buffer, &depth.buffer, &tf.buffer, &out.buffer])?;
-        barrier(ctx.device(), cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ_WRITE);
-        let t = timer.begin(cmd, "shafts tf lookup")?;
+        let t = f.begin_span("shafts tf lookup")?;
         let push = Push {
             width: w,
             height: h,
             tf_w: tf.width,
             tf_h: tf.height,
         };
-        self.kernel.dispatch(ctx, cmd, &set, &push, (w, h), (8, 8));
-        timer.end(cmd, t);
-        barrier(ctx.device(), cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ);
-        Ok(Recorded(vec![set]))
+        let buffers = [&vis.buffer, &depth.buffer, &tf.buffer, &out.buffer];
+        dispatch(f, &self.kernel, &buffers, &push, (w, h), (8, 8))?;
+        f.end_span(t);
+        Ok(())
     }
 
     /// Uploads, looks up, downloads: the RGBA per pixel and the GPU time.
@@ -139,9 +140,7 @@ impl TfLookupPass {
         let gd = GpuMap::upload(ctx, "tf depth", depth)?;
         let gt = GpuTf::upload(ctx, tf)?;
         let mut out = GpuRgbaMap::new(ctx, "tf color", vis.width, vis.height)?;
-        let mut timer = GpuTimer::new(ctx, 1)?;
-        let rec = ctx.one_shot(|cmd| self.record(ctx, cmd, &gv, &gd, &gt, &out, &mut timer))?;
-        drop(rec);
-        Ok((out.download(ctx)?, timer.results()?))
+        let done = Frame::run(ctx, |f| self.record(f, (&gv, &gd), &gt, &out))?;
+        Ok((out.download(ctx)?, done.timings))
     }
 }

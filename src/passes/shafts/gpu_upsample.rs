@@ -1,12 +1,11 @@
 //! GPU depth-aware upsampling of a half- or quarter-resolution term (issue #6 item 6),
 //! matching [`super::upsample::upsample`] (joint bilateral weights, bilinear fallback).
 
-use crate::gpu::command::{Scope, barrier};
-use crate::gpu::{GpuContext, GpuResult, GpuTimer, Timing, shaders, vk};
+use crate::gpu::{ComputePipeline, Frame, GpuContext, GpuResult, PushBlock, Timing, shaders};
 
 use super::Map;
 use super::gpu_map::GpuMap;
-use super::gpu_util::{Kernel, Recorded, invalid};
+use super::gpu_util::{dispatch, invalid};
 use super::upsample::MIN_WEIGHT;
 
 #[repr(C)]
@@ -19,32 +18,41 @@ struct Push {
     sigma: f32,
     min_weight: f32,
 }
+crate::push_constants!(Push {
+    width,
+    height,
+    low_w,
+    low_h,
+    sigma,
+    min_weight
+});
 
 pub struct UpsamplePass {
-    kernel: Kernel,
+    kernel: ComputePipeline,
 }
 
 impl UpsamplePass {
     pub fn new(ctx: &GpuContext) -> GpuResult<Self> {
         Ok(Self {
-            kernel: Kernel::new(ctx, shaders::SHAFTS_UPSAMPLE_COMP, 4, std::mem::size_of::<Push>())?,
+            kernel: ComputePipeline::over_storage_buffers(
+                ctx,
+                shaders::SHAFTS_UPSAMPLE_COMP,
+                4,
+                PushBlock::of::<Push>(),
+            )?,
         })
     }
 
     /// Records `out` (depth's size) = the upsampling of `low` (with depths `low_depth`)
     /// guided by the full-res `depth`, depth similarity scale `sigma` (> 0, depth units).
-    #[allow(clippy::too_many_arguments)]
-    pub fn record(
-        &self,
-        ctx: &GpuContext,
-        cmd: vk::CommandBuffer,
-        low: &GpuMap,
-        low_depth: &GpuMap,
-        depth: &GpuMap,
-        out: &GpuMap,
+    pub fn record<'a>(
+        &'a self,
+        f: &mut Frame<'a>,
+        (low, low_depth): (&'a GpuMap, &'a GpuMap),
+        depth: &'a GpuMap,
+        out: &'a GpuMap,
         sigma: f32,
-        timer: &mut GpuTimer,
-    ) -> GpuResult<Recorded> {
+    ) -> GpuResult<()> {
         if !(sigma.is_finite() && sigma > 0.0) {
             return invalid(format!("upsampling depth sigma {sigma} must be finite and > 0"));
         }
@@ -65,9 +73,6 @@ impl UpsamplePass {
                 out.height
             ));
         }
-        let set = self
-            .kernel
-            .set(ctx, &[&low.buffer, &low_depth.buffer, &depth.buffer, &out.buffer])?;
         let push = Push {
             width: depth.width,
             height: depth.height,
@@ -76,13 +81,11 @@ impl UpsamplePass {
             sigma,
             min_weight: MIN_WEIGHT,
         };
-        barrier(ctx.device(), cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ_WRITE);
-        let t = timer.begin(cmd, "shafts depth-aware upsampling")?;
-        self.kernel
-            .dispatch(ctx, cmd, &set, &push, (depth.width, depth.height), (8, 8));
-        timer.end(cmd, t);
-        barrier(ctx.device(), cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ);
-        Ok(Recorded(vec![set]))
+        let t = f.begin_span("shafts depth-aware upsampling")?;
+        let buffers = [&low.buffer, &low_depth.buffer, &depth.buffer, &out.buffer];
+        dispatch(f, &self.kernel, &buffers, &push, (depth.width, depth.height), (8, 8))?;
+        f.end_span(t);
+        Ok(())
     }
 
     pub fn run(
@@ -99,9 +102,7 @@ impl UpsamplePass {
         let gld = GpuMap::upload(ctx, "upsample low depth", low_depth)?;
         let gd = GpuMap::upload(ctx, "upsample depth", depth)?;
         let mut out = GpuMap::new(ctx, "upsample out", depth.width, depth.height)?;
-        let mut timer = GpuTimer::new(ctx, 1)?;
-        let rec = ctx.one_shot(|cmd| self.record(ctx, cmd, &gl, &gld, &gd, &out, sigma, &mut timer))?;
-        drop(rec);
-        Ok((out.download(ctx)?, timer.results()?))
+        let done = Frame::run(ctx, |f| self.record(f, (&gl, &gld), &gd, &out, sigma))?;
+        Ok((out.download(ctx)?, done.timings))
     }
 }

@@ -14,21 +14,19 @@ use super::gpu_hetero::{GpuHeteroVolumes, HeteroParams, HeteroPass};
 use super::gpu_map::GpuMap;
 use super::gpu_morph::MorphPass;
 use super::gpu_noise::{Compose, GpuNoiseTables, HolesPass};
-use super::gpu_occluders::Recorded;
 use super::gpu_raster::{GBuffer, GpuShaftScene, RasterPasses, ShadowTarget};
-use super::gpu_scatter::{EpipolarTarget, EpipolarVisibility, KeepAlive, MinMaxTarget, ScatterPasses};
+use super::gpu_scatter::{CompositeInputs, EpipolarTarget, EpipolarVisibility, MinMaxTarget, ScatterPasses};
 use super::gpu_tf::{GpuRgbaMap, GpuTf, TfLookupPass};
 use super::gpu_upsample::UpsamplePass;
-use super::gpu_util::Recorded as ColorRecorded;
+use super::gpu_util::dispatch;
 use super::hetero::Bounds;
 use super::map::Map;
 use super::noise::HoleParams;
 use super::scene::ShaftScene;
 use super::shadow_map::ShadowMap;
 use crate::camera::Camera;
-use crate::gpu::command::{Scope, barrier};
-use crate::gpu::{Binding, ComputePipeline, DescriptorSet, DescriptorSetLayout, Specialization, shaders};
-use crate::gpu::{Buffer, GpuContext, GpuError, GpuResult, GpuTimer, MemoryLocation, Timing, vk};
+use crate::gpu::{Buffer, ComputePipeline, Frame, GpuContext, GpuError, GpuResult, MemoryLocation, PushBlock, Timing};
+use crate::gpu::{shaders, vk};
 
 /// The largest shadow map side for min–max visibility on lavapipe (its loop limit:
 /// a segment's descent visits up to about 8·side blocks).
@@ -143,7 +141,6 @@ pub struct ShaftRenderer {
     pub hetero: HeteroPass,
     pub upsample: UpsamplePass,
     pub epipolar_vis: EpipolarVisibility,
-    ray_layout: DescriptorSetLayout,
     ray_params: ComputePipeline,
     pub morph: MorphPass,
     pub epipolar: EpipolarPass,
@@ -159,7 +156,6 @@ pub struct ShaftGpuScene {
 
 impl ShaftRenderer {
     pub fn new(ctx: &GpuContext) -> GpuResult<Self> {
-        let ray_layout = DescriptorSetLayout::storage_buffers(ctx, 4, vk::ShaderStageFlags::COMPUTE)?;
         Ok(Self {
             raster: RasterPasses::new(ctx)?,
             scatter: ScatterPasses::new(ctx)?,
@@ -170,49 +166,34 @@ impl ShaftRenderer {
             hetero: HeteroPass::new(ctx)?,
             upsample: UpsamplePass::new(ctx)?,
             epipolar_vis: EpipolarVisibility::new(ctx)?,
-            ray_params: ComputePipeline::new(
+            ray_params: ComputePipeline::over_storage_buffers(
                 ctx,
                 shaders::SHAFTS_RAY_PARAMS_COMP,
-                &[&ray_layout],
-                8,
-                &Specialization::default(),
+                4,
+                PushBlock::of::<[u32; 2]>(),
             )?,
-            ray_layout,
         })
     }
 
     /// Records ray lengths and linearized depths of a `width`×`height` image of the frame's
     /// camera from the full-res G-buffer depth.
-    #[allow(clippy::too_many_arguments)]
-    fn record_ray_params(
-        &self,
-        ctx: &GpuContext,
-        cmd: vk::CommandBuffer,
-        frame: &Buffer,
-        depth: &GpuMap,
-        ray_len: &GpuMap,
-        lin_depth: &GpuMap,
-        keep: &mut KeepAlive,
+    fn record_ray_params<'a>(
+        &'a self,
+        f: &mut Frame<'a>,
+        frame: &'a Buffer,
+        depth: &'a GpuMap,
+        (ray_len, lin_depth): (&'a GpuMap, &'a GpuMap),
     ) -> GpuResult<()> {
-        let set = DescriptorSet::new(
-            ctx,
-            &self.ray_layout,
-            &[
-                Binding::Buffer(frame),
-                Binding::Buffer(&depth.buffer),
-                Binding::Buffer(&ray_len.buffer),
-                Binding::Buffer(&lin_depth.buffer),
-            ],
-        )?;
-        self.ray_params.bind(cmd, &[set.raw]);
-        self.ray_params.layout.push(cmd, &[ray_len.width, ray_len.height]);
-        unsafe {
-            ctx.device()
-                .cmd_dispatch(cmd, ray_len.width.div_ceil(8), ray_len.height.div_ceil(8), 1)
-        };
-        barrier(ctx.device(), cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ);
-        keep.push(set);
-        Ok(())
+        let buffers = [frame, &depth.buffer, &ray_len.buffer, &lin_depth.buffer];
+        let size = (ray_len.width, ray_len.height);
+        dispatch(
+            f,
+            &self.ray_params,
+            &buffers,
+            &[ray_len.width, ray_len.height],
+            size,
+            (8, 8),
+        )
     }
 
     /// Uploads `scene`; `hole_materials` (if not empty) restricts hole creation to the
@@ -236,12 +217,12 @@ impl ShaftRenderer {
                 )));
             }
             Some((
-                GpuShaftScene::upload(ctx, &self.raster, &objects)?,
-                GpuShaftScene::upload(ctx, &self.raster, &rest)?,
+                GpuShaftScene::upload(ctx, &objects)?,
+                GpuShaftScene::upload(ctx, &rest)?,
             ))
         };
         Ok(ShaftGpuScene {
-            all: GpuShaftScene::upload(ctx, &self.raster, scene)?,
+            all: GpuShaftScene::upload(ctx, scene)?,
             split,
         })
     }
@@ -382,230 +363,137 @@ impl ShaftRenderer {
             },
             cam.eye,
         );
-        let mut timer = GpuTimer::new(ctx, 24)?;
-        let mut keep = KeepAlive::new();
-        let mut recorded: Vec<Recorded> = Vec::new();
-        let mut recorded2: Vec<ColorRecorded> = Vec::new();
-        let mut scatter_index: Option<usize> = None;
         let light_vp = frame.light.view_proj;
         let view_proj = cam
             .view_proj(frame.near, frame.far)
             .map_err(|e| GpuError::Invalid(e.to_string()))?;
-        let (_, wall) = ctx.staged(opts.stage_wall, |st| {
-            let dev = ctx.device();
-            let mut cmd = st.cmd();
-            ctx.cmd_fill(cmd, &tint.buffer, 1.0f32.to_bits());
-            ctx.cmd_fill(cmd, &hetero.buffer, 1.0f32.to_bits());
-            barrier(dev, cmd, Scope::CLEAR_WRITE, Scope::COMPUTE_READ_WRITE);
-            self.raster
-                .record_shadow(ctx, cmd, &scene.all, light_vp, &shadow, &mut timer)?;
-            cmd = st.cut("shadow map")?;
-            self.raster
-                .record_gbuffer(ctx, cmd, &scene.all, view_proj, &g, &mut timer)?;
-            cmd = st.cut("G-buffer")?;
-            // Hole creation restricted to chosen objects starts from their own shadow maps.
-            let restricted = match (&scene.split, &split_shadows) {
-                (Some((objects, rest)), Some((so, sr))) => {
-                    self.raster.record_shadow(ctx, cmd, objects, light_vp, so, &mut timer)?;
-                    self.raster.record_shadow(ctx, cmd, rest, light_vp, sr, &mut timer)?;
-                    cmd = st.cut("object shadow maps")?;
-                    Some((so, sr))
+        let empty_map = |size| ShadowMap {
+            light: frame.light,
+            depth: Map {
+                width: size,
+                height: size,
+                data: vec![],
+            },
+        };
+        let mut f = Frame::begin_split(ctx, opts.stage_wall)?;
+        f.fill(&tint.buffer, 1.0f32.to_bits());
+        f.fill(&hetero.buffer, 1.0f32.to_bits());
+        self.raster.record_shadow(&mut f, &scene.all, light_vp, &shadow)?;
+        f.cut("shadow map")?;
+        self.raster.record_gbuffer(&mut f, &scene.all, view_proj, &g)?;
+        f.cut("G-buffer")?;
+        // Hole creation restricted to chosen objects starts from their own shadow maps.
+        let restricted = match (&scene.split, &split_shadows) {
+            (Some((objects, rest)), Some((so, sr))) => {
+                self.raster.record_shadow(&mut f, objects, light_vp, so)?;
+                self.raster.record_shadow(&mut f, rest, light_vp, sr)?;
+                f.cut("object shadow maps")?;
+                Some((so, sr))
+            }
+            _ => None,
+        };
+        // Fill and epipolar enhancement apply to the whole map, or to the rest only
+        // when holes are restricted (the chosen objects get holes, not filling).
+        let mut cur: Option<usize> = None;
+        let base = restricted.map_or(&shadow.depth, |(_, sr)| &sr.depth);
+        let input = |cur: Option<usize>| cur.map_or(base, |k| &maps[k]);
+        if let Some(r) = occ.fill {
+            self.morph.record_closing(&mut f, input(cur), &maps[0], &maps[1], r)?;
+            cur = Some(1);
+            f.cut("hole filling (2D closing)")?;
+        }
+        if let Some(e) = occ.epipolar {
+            let out = if cur == Some(1) { 3 } else { 1 };
+            match e {
+                Epipolar::Dilate(k) => {
+                    let io = (input(cur), &maps[out]);
+                    self.epipolar
+                        .record_filter(&mut f, io, EpipolarFilter::Dilate, epipole, k)?
                 }
-                _ => None,
-            };
-            // Fill and epipolar enhancement apply to the whole map, or to the rest only
-            // when holes are restricted (the chosen objects get holes, not filling).
-            let mut cur: Option<usize> = None;
-            let base = restricted.map_or(&shadow.depth, |(_, sr)| &sr.depth);
-            let input = |cur: Option<usize>| cur.map_or(base, |k| &maps[k]);
-            if let Some(r) = occ.fill {
-                recorded.push(
-                    self.morph
-                        .record_closing(ctx, cmd, input(cur), &maps[0], &maps[1], r, &mut timer)?,
-                );
-                cur = Some(1);
-                cmd = st.cut("hole filling (2D closing)")?;
-            }
-            if let Some(e) = occ.epipolar {
-                let out = if cur == Some(1) { 3 } else { 1 };
-                recorded.push(match e {
-                    Epipolar::Dilate(k) => self.epipolar.record_filter(
-                        ctx,
-                        cmd,
-                        input(cur),
-                        &maps[out],
-                        EpipolarFilter::Dilate,
-                        epipole,
-                        k,
-                        &mut timer,
-                    )?,
-                    Epipolar::Close(k) => self.epipolar.record_closing(
-                        ctx,
-                        cmd,
-                        input(cur),
-                        &maps[2],
-                        &maps[out],
-                        epipole,
-                        k,
-                        &mut timer,
-                    )?,
-                });
-                cur = Some(out);
-                cmd = st.cut("epipolar enhancement")?;
-            }
-            if let (Some(p), Some(t)) = (&occ.holes, &tables) {
-                barrier(dev, cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ);
-                match restricted {
-                    Some((so, _)) => recorded.push(self.holes.record_holes_on_objects(
-                        ctx,
-                        cmd,
-                        t,
-                        p,
-                        occ.holes_angle,
-                        &so.depth,
-                        input(cur),
-                        &maps[4],
-                        &maps[2],
-                        &maps[5],
-                        &mut timer,
-                    )?),
-                    None => {
-                        recorded.push(self.holes.record_hole_map(
-                            ctx,
-                            cmd,
-                            t,
-                            p,
-                            occ.holes_angle,
-                            &maps[4],
-                            None,
-                            &mut timer,
-                        )?);
-                        barrier(dev, cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ);
-                        recorded.push(self.holes.record_compose(
-                            ctx,
-                            cmd,
-                            input(cur),
-                            &maps[4],
-                            &maps[5],
-                            Compose::Max,
-                            &mut timer,
-                        )?);
-                    }
+                Epipolar::Close(k) => {
+                    let io = (input(cur), &maps[2], &maps[out]);
+                    self.epipolar.record_closing(&mut f, io, epipole, k)?
                 }
-                cur = Some(5);
-                cmd = st.cut("hole creation")?;
             }
-            barrier(dev, cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ);
-            self.record_ray_params(ctx, cmd, &frame_buf, &g.depth, &ray_len, &lin_depth, &mut keep)?;
-            cmd = st.cut("ray parameters")?;
-            if let (Some(hs), Some((params, low_len, low_lin, low_h))) = (&extras.hetero, &low) {
-                if hs.downsample == 1 {
-                    recorded2.push(
-                        self.hetero
-                            .record(ctx, cmd, hs.volumes, &ray_len, &hetero, params, &mut timer)?,
-                    );
-                } else {
-                    self.record_ray_params(ctx, cmd, &frame_buf, &g.depth, low_len, low_lin, &mut keep)?;
-                    recorded2.push(
-                        self.hetero
-                            .record(ctx, cmd, hs.volumes, low_len, low_h, params, &mut timer)?,
-                    );
-                    barrier(dev, cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ);
-                    recorded2.push(
-                        self.upsample
-                            .record(ctx, cmd, low_h, low_lin, &lin_depth, &hetero, hs.sigma, &mut timer)?,
-                    );
+            cur = Some(out);
+            f.cut("epipolar enhancement")?;
+        }
+        if let (Some(p), Some(t)) = (&occ.holes, &tables) {
+            match restricted {
+                Some((so, _)) => self.holes.record_holes_on_objects(
+                    &mut f,
+                    (t, p),
+                    occ.holes_angle,
+                    (&so.depth, input(cur)),
+                    (&maps[4], &maps[2], &maps[5]),
+                )?,
+                None => {
+                    self.holes
+                        .record_hole_map(&mut f, (t, p), occ.holes_angle, &maps[4], None)?;
+                    self.holes
+                        .record_compose(&mut f, (input(cur), &maps[4], &maps[5]), Compose::Max)?;
                 }
-                barrier(dev, cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ);
-                cmd = st.cut("heterogeneity")?;
             }
-            scatter_index = cur;
-            let scatter_map = input(cur);
-            let s = &self.scatter;
-            match &mips {
-                Some(m) => {
-                    s.record_minmax_build(ctx, cmd, scatter_map, m, &mut timer, &mut keep)?;
-                    s.record_minmax(ctx, cmd, &frame_buf, m, &g.depth, &vis, &mut timer, &mut keep)?;
-                }
-                None => match &epi {
-                    Some(e) => {
-                        let ep = glam::Vec2::new(epipole.x, epipole.y);
-                        let rows = rows_in_view(
-                            &ShadowMap {
-                                light: frame.light,
-                                depth: Map {
-                                    width: size,
-                                    height: size,
-                                    data: vec![],
-                                },
-                            },
-                            cam,
-                            e.slices,
-                        );
-                        self.epipolar_vis
-                            .record_build(ctx, cmd, scatter_map, ep, rows, e, &mut timer, &mut keep)?;
-                        cmd = st.cut("epipolar rectification")?;
-                        self.epipolar_vis.record_visibility(
-                            ctx,
-                            cmd,
-                            &frame_buf,
-                            e,
-                            scatter_map,
-                            &g.depth,
-                            &vis,
-                            &mut timer,
-                            &mut keep,
-                        )?;
-                    }
-                    None => s.record_naive(ctx, cmd, &frame_buf, scatter_map, &g.depth, &vis, &mut timer, &mut keep)?,
-                },
+            cur = Some(5);
+            f.cut("hole creation")?;
+        }
+        self.record_ray_params(&mut f, &frame_buf, &g.depth, (&ray_len, &lin_depth))?;
+        f.cut("ray parameters")?;
+        if let (Some(hs), Some((params, low_len, low_lin, low_h))) = (&extras.hetero, &low) {
+            if hs.downsample == 1 {
+                self.hetero.record(&mut f, hs.volumes, (&ray_len, &hetero), params)?;
+            } else {
+                self.record_ray_params(&mut f, &frame_buf, &g.depth, (low_len, low_lin))?;
+                self.hetero.record(&mut f, hs.volumes, (low_len, low_h), params)?;
+                self.upsample
+                    .record(&mut f, (low_h, low_lin), &lin_depth, &hetero, hs.sigma)?;
             }
-            cmd = st.cut(match opts.visibility {
-                Visibility::MinMax => "visibility (min-max mipmaps)",
-                Visibility::Naive(_) => "visibility (naive)",
-                Visibility::Epipolar(_) => "visibility (epipolar 1D min-max)",
-            })?;
-            if let Some((x, lm_steps)) = extras.lightmap {
-                s.record_lightmap_scatter(
-                    ctx,
-                    cmd,
-                    &frame_buf,
-                    scatter_map,
-                    &g.depth,
-                    x,
-                    lm_steps,
-                    &lm_scatter,
-                    &mut timer,
-                    &mut keep,
-                )?;
-                cmd = st.cut("scattering with the light map")?;
+            f.cut("heterogeneity")?;
+        }
+        let scatter_index = cur;
+        let scatter_map = input(cur);
+        let s = &self.scatter;
+        match (&mips, &epi) {
+            (Some(m), _) => {
+                s.record_minmax_build(&mut f, scatter_map, m)?;
+                s.record_minmax(&mut f, &frame_buf, (m, &g.depth), &vis)?;
             }
-            if let Some(tf) = extras.tf {
-                recorded2.push(self.tf.record(ctx, cmd, &vis, &lin_depth, tf, &tint, &mut timer)?);
-                barrier(dev, cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ);
-                cmd = st.cut("TF lookup")?;
+            (None, Some(e)) => {
+                let ep = glam::Vec2::new(epipole.x, epipole.y);
+                let rows = rows_in_view(&empty_map(size), cam, e.slices);
+                self.epipolar_vis.record_build(&mut f, scatter_map, ep, rows, e)?;
+                f.cut("epipolar rectification")?;
+                self.epipolar_vis
+                    .record_visibility(&mut f, &frame_buf, e, (scatter_map, &g.depth), &vis)?;
             }
-            s.record_composite(
-                ctx,
-                cmd,
-                &frame_buf,
-                &shadow.depth,
-                &g,
-                &vis,
-                &tint.buffer,
-                &hetero,
-                &lm_scatter,
-                &out,
-                &mut timer,
-                &mut keep,
-            )?;
-            st.cut("composite")?;
-            Ok(())
+            (None, None) => s.record_naive(&mut f, &frame_buf, (scatter_map, &g.depth), &vis)?,
+        }
+        f.cut(match opts.visibility {
+            Visibility::MinMax => "visibility (min-max mipmaps)",
+            Visibility::Naive(_) => "visibility (naive)",
+            Visibility::Epipolar(_) => "visibility (epipolar 1D min-max)",
         })?;
-        drop(recorded);
-        let wall: Vec<Timing> = wall.into_iter().map(|(name, ms)| Timing { name, ms }).collect();
-        drop(recorded2);
-        let timings = timer.results()?;
+        if let Some((x, lm_steps)) = extras.lightmap {
+            s.record_lightmap_scatter(&mut f, &frame_buf, (scatter_map, &g.depth, x), lm_steps, &lm_scatter)?;
+            f.cut("scattering with the light map")?;
+        }
+        if let Some(tf) = extras.tf {
+            self.tf.record(&mut f, (&vis, &lin_depth), tf, &tint)?;
+            f.cut("TF lookup")?;
+        }
+        let inputs = CompositeInputs {
+            surface_shadow: &shadow.depth,
+            g: &g,
+            vis: &vis,
+            tint: &tint.buffer,
+            hetero: &hetero,
+            lm_scatter: &lm_scatter,
+        };
+        s.record_composite(&mut f, &frame_buf, inputs, &out)?;
+        f.cut("composite")?;
+        let done = f.submit()?;
+        let wall: Vec<Timing> = done.wall.into_iter().map(|(name, ms)| Timing { name, ms }).collect();
+        let timings = done.timings;
         let color: Vec<[f32; 4]> = ctx.readback(&mut out, 0, n)?;
         let color = color.into_iter().map(Vec4::from).collect();
         let mut result = ShaftOutput {
