@@ -172,12 +172,10 @@ fn gpu_view_tree_rebuilds_in_one_command_buffer() {
         let a = views_in(&mut rng, 2000, 0.0, 63.9);
         let b = views_in(&mut rng, 555, 10.0, 30.0);
         let (ba, bb) = (upload_views(ctx, &a, levels)?, upload_views(ctx, &b, levels)?);
-        let recorded = ctx.one_shot(|cmd| {
-            let ra = builder.record(ctx, cmd, &tree, &ba, ViewCount::Host(a.len() as u32))?;
-            let rb = builder.record(ctx, cmd, &tree, &bb, ViewCount::Host(b.len() as u32))?;
-            Ok((ra, rb))
+        vastworld::gpu::Frame::run(ctx, |f| {
+            builder.record(f, &tree, &ba, ViewCount::Host(a.len() as u32), &[])?;
+            builder.record(f, &tree, &bb, ViewCount::Host(b.len() as u32), &[])
         })?;
-        drop(recorded);
         let gpu = read_back(ctx, &mut tree, b.len() as u32)?;
         let base = read_level_base(ctx, &mut tree)?;
         check_equal("rebuild", &ViewTree::new(&b, levels)?, &gpu, &base, levels)?;
@@ -237,9 +235,9 @@ fn bad_views_are_caught_before_upload() {
         assert!(builder.alloc(ctx, 0, 4).is_err());
         let tree: GpuViewTree = builder.alloc(ctx, 10, 4)?;
         let buf = upload_views(ctx, &[ok; 10], 4)?;
-        ctx.one_shot(|cmd| {
-            assert!(builder.record(ctx, cmd, &tree, &buf, ViewCount::Host(0)).is_err());
-            assert!(builder.record(ctx, cmd, &tree, &buf, ViewCount::Host(11)).is_err());
+        vastworld::gpu::Frame::run(ctx, |f| {
+            assert!(builder.record(f, &tree, &buf, ViewCount::Host(0), &[]).is_err());
+            assert!(builder.record(f, &tree, &buf, ViewCount::Host(11), &[]).is_err());
             Ok(())
         })?;
         Ok(())
@@ -420,11 +418,9 @@ fn check_on_gpu(
     let mut checked = Buffer::new(ctx, "checked", capacity as u64 * 32, s, MemoryLocation::GpuOnly)?;
     let mut report = Buffer::new(ctx, "report", CHECK_REPORT_BYTES, s, MemoryLocation::GpuOnly)?;
     let before = ctx.submissions.load(std::sync::atomic::Ordering::Relaxed);
-    ctx.one_shot(|cmd| {
-        builder.record_check(ctx, cmd, &input, levels, &checked, &report)?;
-        let r = builder.record(ctx, cmd, &tree, &checked, ViewCount::Gpu(input.count))?;
-        drop(r);
-        Ok(())
+    vastworld::gpu::Frame::run(ctx, |f| {
+        builder.record_check(f, (&input, &[&rec_buf, &count]), levels, &checked, &report)?;
+        builder.record(f, &tree, &checked, ViewCount::Gpu(input.count), &[&count])
     })?;
     assert_eq!(ctx.submissions.load(std::sync::atomic::Ordering::Relaxed), before + 1);
     let err = match check_report(ctx, &mut report, &mut rec_buf, 0, &input, levels) {

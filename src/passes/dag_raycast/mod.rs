@@ -230,7 +230,7 @@ fn upload_attr(
         AttrLayout::Plain => {
             let b = ctx.buffer_from(name, WORDS_USAGE, values)?;
             let d = AttrDesc {
-                addr: b.address.unwrap_or(0),
+                addr: b.device_address()?,
                 len: values.len() as u64,
                 ..Default::default()
             };
@@ -268,7 +268,7 @@ fn upload_attr(
             }
             let b = ctx.buffer_from(name, WORDS_USAGE, &words)?;
             let d = AttrDesc {
-                addr: b.address.unwrap_or(0),
+                addr: b.device_address()?,
                 mode: 1 | shift << 8,
                 c: p.material_bits,
                 mat_off: 0,

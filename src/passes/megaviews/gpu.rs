@@ -18,13 +18,11 @@
 //! [`MegaViewsGpu::record`]); only a frame that needs more chunks than were recorded runs
 //! further submissions of chunks, and nothing but the counters is read back.
 
-use std::sync::Mutex;
 use std::time::Instant;
 
-use crate::gpu::command::{Scope, barrier};
 use crate::gpu::{
-    Binding, Buffer, ComputePipeline, DescriptorSet, DescriptorSetLayout, GpuContext, GpuError, GpuResult, GpuTimer,
-    MemoryLocation, Specialization, TexelView, shaders, vk,
+    Buffer, ComputePipeline, DescriptorSetLayout, Frame, GpuContext, GpuError, GpuResult, MemoryLocation, PushBlock,
+    PushConstants, Specialization, TexelView, Timing, shaders, vk,
 };
 
 use super::gpu_view_tree::{
@@ -325,22 +323,34 @@ impl GpuViews {
         })
     }
 
-    /// Records the check and the build of the GPU-made views ([`Self::for_gpu_made`]).
-    pub fn record_build(
-        &self,
-        ctx: &GpuContext,
-        cmd: vk::CommandBuffer,
-        builder: &GpuViewTreeBuilder,
+    /// The buffers the hierarchy's addresses point into (nodes, sorted views, order,
+    /// leaf of view, and what they were built from).
+    pub fn buffers(&self) -> Vec<&Buffer> {
+        fn tree(t: &GpuViewTree) -> [&Buffer; 4] {
+            [&t.nodes, &t.sorted, &t.order, &t.leaf_of]
+        }
+        match &self.owned {
+            Owned::Buffers(b) => b.iter().collect(),
+            Owned::Tree(t, input) => tree(t).into_iter().chain([input]).collect(),
+            Owned::Made(m) => tree(&m.tree).into_iter().chain([&m.checked, &m.report]).collect(),
+        }
+    }
+
+    /// Records the check and the build of the GPU-made views ([`Self::for_gpu_made`]), which
+    /// (and whose count) live in `made_from`.
+    pub fn record_build<'a>(
+        &'a self,
+        f: &mut Frame<'a>,
+        builder: &'a GpuViewTreeBuilder,
+        made_from: &[&'a Buffer],
     ) -> GpuResult<()> {
         let Owned::Made(m) = &self.owned else {
             return Err(GpuError::Invalid(
                 "only a hierarchy of GPU-made views is built in a frame".into(),
             ));
         };
-        builder.record_check(ctx, cmd, &m.input, m.tree.levels, &m.checked, &m.report)?;
-        let recorded = builder.record(ctx, cmd, &m.tree, &m.checked, ViewCount::Gpu(m.input.count))?;
-        drop(recorded); // it holds nothing today (see Recorded)
-        Ok(())
+        builder.record_check(f, (&m.input, made_from), m.tree.levels, &m.checked, &m.report)?;
+        builder.record(f, &m.tree, &m.checked, ViewCount::Gpu(m.input.count), made_from)
     }
 
     /// After the submission: the error [`ViewTree::check`] gives for the GPU-made views, if
@@ -514,7 +524,18 @@ struct ArgsPush {
     texel_pages: u32,
     pad: u32,
 }
-const _: () = assert!(std::mem::size_of::<ArgsPush>() == 56);
+crate::push_constants!(ArgsPush {
+    counters,
+    step,
+    count,
+    fuse_args,
+    mode,
+    capacity,
+    views,
+    per_page,
+    texel_pages,
+    pad
+});
 
 /// What glsl/megaviews/args.comp computes.
 #[derive(Clone, Copy)]
@@ -553,7 +574,26 @@ struct TraversePush {
     per_page: u32,
     pad: u32,
 }
-const _: () = assert!(std::mem::size_of::<TraversePush>() == 120);
+crate::push_constants!(TraversePush {
+    scene,
+    boxes,
+    views,
+    seeds,
+    stacks,
+    renders,
+    counters,
+    map_index,
+    maps,
+    mip_flags,
+    levels,
+    res,
+    pixel,
+    cull,
+    capacity,
+    map_capacity,
+    per_page,
+    pad
+});
 
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
@@ -569,6 +609,17 @@ struct SplatPush {
     per_page: u32,
     res: u32,
 }
+crate::push_constants!(SplatPush {
+    renders,
+    counters,
+    map_index,
+    maps,
+    mip_flags,
+    texels,
+    map_capacity,
+    per_page,
+    res
+});
 
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
@@ -584,6 +635,15 @@ struct PushPush {
     slots: u32,
     per_page: u32,
 }
+crate::push_constants!(PushPush {
+    counters,
+    maps,
+    mip_flags,
+    res,
+    texels,
+    slots,
+    per_page
+});
 
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
@@ -604,7 +664,22 @@ struct FusePush {
     map_capacity: u32,
     per_page: u32,
 }
-const _: () = assert!(std::mem::size_of::<FusePush>() == 88);
+crate::push_constants!(FusePush {
+    nodes,
+    sorted,
+    order,
+    leaf_of,
+    map_index,
+    maps,
+    fused,
+    count,
+    res,
+    texels,
+    views,
+    mode,
+    map_capacity,
+    per_page
+});
 
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
@@ -621,27 +696,19 @@ struct BrutePush {
     texels: u32,
     per_page: u32,
 }
-
-/// Compute shaders' texel-buffer reads (the texel-view fusion).
-const SAMPLED: Scope = Scope::new(
-    vk::PipelineStageFlags2::COMPUTE_SHADER,
-    vk::AccessFlags2::SHADER_SAMPLED_READ,
-);
-
-/// Compute → compute/indirect dependency between the traversal's dispatches. Uniform reads
-/// too: args.comp writes the step block that traverse.comp reads as a uniform buffer (GPUs
-/// cache uniforms apart from storage).
-const RW: Scope = Scope::new(
-    vk::PipelineStageFlags2::from_raw(
-        vk::PipelineStageFlags2::COMPUTE_SHADER.as_raw() | vk::PipelineStageFlags2::DRAW_INDIRECT.as_raw(),
-    ),
-    vk::AccessFlags2::from_raw(
-        vk::AccessFlags2::SHADER_STORAGE_READ.as_raw()
-            | vk::AccessFlags2::SHADER_STORAGE_WRITE.as_raw()
-            | vk::AccessFlags2::UNIFORM_READ.as_raw()
-            | vk::AccessFlags2::INDIRECT_COMMAND_READ.as_raw(),
-    ),
-);
+crate::push_constants!(BrutePush {
+    scene,
+    views,
+    maps,
+    levels,
+    res,
+    first_leaf,
+    leaf_count,
+    view_begin,
+    view_count,
+    texels,
+    per_page
+});
 /// The device's largest allocation (no limit when it reports none).
 fn max_allocation(ctx: &GpuContext) -> u64 {
     match ctx.info().max_memory_allocation_size {
@@ -698,8 +765,6 @@ pub struct MegaViewsGpu {
     /// The traversal reading scene nodes and boxes (TEXEL bit 0) and view nodes (bit 1) as
     /// texels or by address.
     traverse: [ComputePipeline; 4],
-    /// Its set: the scene's node and box views, the view nodes' view, the frame's step.
-    scene_layout: DescriptorSetLayout,
     /// An R32UI stand-in for the fusion's unused map pages (declared before `no_texels`,
     /// whose buffer it views).
     no_words: TexelView,
@@ -711,8 +776,24 @@ pub struct MegaViewsGpu {
     /// The fusion through texel views (fuse_texels.comp): its set (map index, view nodes, 8
     /// map pages) and its pipeline per page count, compiled on first use.
     fuse_texels_layout: DescriptorSetLayout,
-    fuse_texels: Mutex<[Option<ComputePipeline>; FUSE_TEXEL_PAGES]>,
+    fuse_texels: [std::sync::OnceLock<ComputePipeline>; FUSE_TEXEL_PAGES],
     brute: ComputePipeline,
+}
+
+/// What every MegaViews dispatch of a frame may touch: conservatively, each writes every
+/// buffer of the frame and reads the scene's and the views'.
+struct Touch<'a> {
+    writes: Vec<&'a Buffer>,
+    reads: Vec<&'a Buffer>,
+}
+
+/// How a MegaViews dispatch is sized.
+enum How<'a> {
+    /// One thread per item, in even rows of workgroups (none for 0 items).
+    Items(u64),
+    Groups(u32, u32),
+    /// Group counts at an offset of a buffer the GPU wrote.
+    Indirect(&'a Buffer, u64),
 }
 
 /// Map pages the texel-view fusion reads at most (fuse_texels.comp's bindings); frames whose
@@ -749,15 +830,13 @@ struct Queues {
 /// [`MegaViewsGpu::finish`]: its buffers, the push constants of its passes and its GPU timer.
 pub struct PendingFrame {
     q: Queues,
-    /// The traversal's set (the scene's and the view nodes' texel views, or stand-ins) and
-    /// which of them the traversal reads (its TEXEL bits).
-    scene_set: DescriptorSet,
+    /// Which of the scene's and the view nodes' texel views the traversal reads (its TEXEL
+    /// bits; stand-ins are bound for the others).
     texels: u32,
-    /// The texel-view fusion's set and the page counts it is recorded for (the frame's pages,
-    /// at most 8), when its map index and view nodes fit texel views (declared before the
-    /// buffers it views).
-    fuse_texels: Option<(DescriptorSet, usize)>,
-    #[allow(dead_code)] // viewed by `fuse_texels`
+    /// The page counts the texel-view fusion is recorded for (the frame's pages, at most 8),
+    /// when its map index and view nodes fit texel views.
+    fuse_texels: Option<usize>,
+    /// The map index as texels (for the texel-view fusion).
     index_texels: Option<TexelView>,
     map_index: Buffer,
     mip_flags: Buffer,
@@ -774,10 +853,12 @@ pub struct PendingFrame {
     iterations_max: u32,
     /// The views are a hierarchy (MegaViews), not a flat list (ManyLoDs).
     hierarchy: bool,
-    /// In cells: the frame is recorded through a shared borrow (it is read by later work of
-    /// the same frame).
-    timer: std::cell::RefCell<GpuTimer>,
+    /// In a cell: the frame is recorded through a shared borrow (later work of the same
+    /// frame reads its maps).
     recorded: std::cell::Cell<bool>,
+    /// Its scene and views (their addresses), which every recording must be given.
+    scene_nodes: u64,
+    view_nodes: u64,
     memory: MemoryReport,
     max_map_bytes: u64,
 }
@@ -839,10 +920,9 @@ impl MegaViewsGpu {
         Ok(Self {
             no_words: TexelView::new(ctx, &none, vk::Format::R32_UINT, 4)?,
             fuse_texels_layout,
-            fuse_texels: Mutex::new(Default::default()),
+            fuse_texels: Default::default(),
             args: k(shaders::MEGAVIEWS_ARGS_COMP, std::mem::size_of::<ArgsPush>())?,
             traverse,
-            scene_layout,
             no_texels: (no_texels.0, no_texels.1, none),
             splat: k(shaders::MEGAVIEWS_SPLAT_COMP, std::mem::size_of::<SplatPush>())?,
             push: k(shaders::MEGAVIEWS_PUSH_COMP, std::mem::size_of::<PushPush>())?,
@@ -851,25 +931,35 @@ impl MegaViewsGpu {
         })
     }
 
-    fn dispatch<P: bytemuck::Pod>(
-        &self,
-        ctx: &GpuContext,
-        cmd: vk::CommandBuffer,
-        p: &ComputePipeline,
+    /// Records `p` with `push`, as `how` says, declaring what every MegaViews dispatch may
+    /// touch: it writes the frame's buffers and reads the scene's and the views'.
+    fn run<'a, P: PushConstants + 'static>(
+        f: &mut Frame<'a>,
+        touch: &Touch<'a>,
+        p: &'a ComputePipeline,
         push: &P,
-        n: u64,
-    ) {
-        let groups = n.div_ceil(GROUP as u64);
-        if groups == 0 {
-            return;
+        how: How<'a>,
+    ) -> GpuResult<()> {
+        let d = f
+            .compute(p)
+            .writes_all(touch.writes.iter().copied())
+            .reads_all(touch.reads.iter().copied())
+            .push(push);
+        match how {
+            How::Items(n) => {
+                let groups = n.div_ceil(GROUP as u64);
+                if groups == 0 {
+                    return Ok(());
+                }
+                let (x, y) = even_rows(groups);
+                d.dispatch(x, y, 1)
+            }
+            How::Groups(x, y) => d.dispatch(x, y, 1),
+            How::Indirect(buf, offset) => d.dispatch_indirect(buf, offset),
         }
-        let (x, y) = even_rows(groups);
-        p.bind(cmd, &[]);
-        p.layout.push(cmd, push);
-        unsafe { ctx.device().cmd_dispatch(cmd, x, y, 1) };
     }
 
-    fn args(&self, ctx: &GpuContext, cmd: vk::CommandBuffer, q: &Queues, mode: ArgsMode, f: &PendingFrame) {
+    fn args<'a>(&'a self, f: &mut Frame<'a>, touch: &Touch<'a>, pf: &'a PendingFrame, mode: ArgsMode) -> GpuResult<()> {
         let mode = match mode {
             ArgsMode::Traverse => 0,
             ArgsMode::Splat => 1,
@@ -877,48 +967,35 @@ impl MegaViewsGpu {
             ArgsMode::Fuse => 3,
             ArgsMode::NoRootWithoutViews => 4,
         };
-        self.args.bind(cmd, &[]);
-        self.args.layout.push(
-            cmd,
-            &ArgsPush {
-                counters: addr(&q.counters),
-                step: addr(&q.step),
-                count: f.fuse.count,
-                fuse_args: addr(&q.fuse_args),
-                mode,
-                capacity: f.traverse.capacity,
-                views: f.fuse.views,
-                per_page: f.fuse.per_page,
-                texel_pages: f.fuse_texels.as_ref().map_or(0, |t| t.1 as u32),
-                pad: 0,
-            },
-        );
-        unsafe { ctx.device().cmd_dispatch(cmd, 1, 1, 1) };
-        barrier(ctx.device(), cmd, RW, RW);
+        let q = &pf.q;
+        let push = ArgsPush {
+            counters: addr(&q.counters),
+            step: addr(&q.step),
+            count: pf.fuse.count,
+            fuse_args: addr(&q.fuse_args),
+            mode,
+            capacity: pf.traverse.capacity,
+            views: pf.fuse.views,
+            per_page: pf.fuse.per_page,
+            texel_pages: pf.fuse_texels.unwrap_or(0) as u32,
+            pad: 0,
+        };
+        Self::run(f, touch, &self.args, &push, How::Groups(1, 1))
     }
 
     /// Resets the counters, the map index and the mip flags, and makes the frame's seeds
     /// level 0 (written here when small, else uploaded by `prepare`).
-    fn reset(&self, ctx: &GpuContext, cmd: vk::CommandBuffer, f: &PendingFrame) {
-        let dev = ctx.device();
-        let q = &f.q;
-        // Fills and updates: CLEAR_WRITE, every transfer stage (COPY or CLEAR by spec version).
-        barrier(dev, cmd, Scope::ALL, Scope::CLEAR_WRITE);
-        unsafe {
-            dev.cmd_fill_buffer(cmd, f.map_index.raw, 0, vk::WHOLE_SIZE, u32::MAX);
-            dev.cmd_fill_buffer(cmd, f.mip_flags.raw, 0, vk::WHOLE_SIZE, 0);
-            dev.cmd_fill_buffer(cmd, q.counters.raw, 0, vk::WHOLE_SIZE, 0);
-            if !f.inline_seeds.is_empty() {
-                dev.cmd_update_buffer(cmd, q.seeds.raw, 0, bytemuck::cast_slice(&f.inline_seeds));
-            }
+    fn reset<'a>(&self, f: &mut Frame<'a>, pf: &'a PendingFrame) {
+        let q = &pf.q;
+        f.fill(&pf.map_index, u32::MAX);
+        f.fill(&pf.mip_flags, 0);
+        f.fill(&q.counters, 0);
+        if !pf.inline_seeds.is_empty() {
+            f.update(&q.seeds, 0, &pf.inline_seeds);
         }
-        barrier(dev, cmd, Scope::CLEAR_WRITE, Scope::CLEAR_WRITE);
-        unsafe {
-            // No chunk scheduled yet (level VW_NONE); level 0 holds the seeds.
-            dev.cmd_update_buffer(cmd, q.counters.raw, 0, bytemuck::bytes_of(&u32::MAX));
-            dev.cmd_update_buffer(cmd, q.counters.raw, LEVELS_OFFSET, bytemuck::bytes_of(&f.seed_count));
-        }
-        barrier(dev, cmd, Scope::CLEAR_WRITE, RW);
+        // No chunk scheduled yet (level VW_NONE); level 0 holds the seeds.
+        f.update(&q.counters, 0, &[u32::MAX]);
+        f.update(&q.counters, LEVELS_OFFSET, &[pf.seed_count]);
     }
 
     /// The pair-queue traversal of `views` against `scene` into node maps; then the push and
@@ -933,9 +1010,9 @@ impl MegaViewsGpu {
         opts: &GpuOptions,
         method: Method,
     ) -> GpuResult<GpuFrame> {
-        let f = self.prepare(ctx, scene, views, opts, method)?;
-        ctx.one_shot(|cmd| self.record(ctx, cmd, &f))?;
-        self.finish(ctx, f)
+        let pf = self.prepare(ctx, scene, views, opts, method)?;
+        let done = Frame::run(ctx, |f| self.record(f, &pf, (scene, views), &[]))?;
+        self.finish(ctx, pf, (scene, views), &[], done.timings)
     }
 
     /// Allocates a frame's queues and maps and checks its options; nothing is recorded yet.
@@ -1030,12 +1107,7 @@ impl MegaViewsGpu {
         let fuse_texels = match (&index_texels, &views.node_texels) {
             // The first pages: the claimed slots fill pages from the first, and a frame
             // whose claimed maps need more pages fuses by address.
-            (Some(index), Some(nodes)) => {
-                let mut b = vec![Binding::Texel(index), Binding::Texel(nodes)];
-                b.extend((0..FUSE_TEXEL_PAGES).map(|p| Binding::Texel(maps.views.get(p).unwrap_or(&self.no_words))));
-                let pages = maps.views.len().min(FUSE_TEXEL_PAGES);
-                Some((DescriptorSet::new(ctx, &self.fuse_texels_layout, &b)?, pages))
-            }
+            (Some(_), Some(_)) => Some(maps.views.len().min(FUSE_TEXEL_PAGES)),
             _ => None,
         };
         let level0 = 2 * (res * res) as u64;
@@ -1091,31 +1163,15 @@ impl MegaViewsGpu {
             inline_seeds: if inline { seeds } else { Vec::new() },
             iterations_max,
             hierarchy: method == Method::MegaViews,
-            timer: std::cell::RefCell::new(GpuTimer::new(ctx, 3)?),
             recorded: std::cell::Cell::new(false),
+            scene_nodes: addr(&scene.nodes),
+            view_nodes: views.nodes,
             memory: MemoryReport {
                 pair_queue: capacity as u64 * BYTES_PER_PAIR,
                 maps: 0,
                 scene: scene.bytes,
                 views: views.bytes,
                 fused: 4 * level0 * views.views as u64,
-            },
-            scene_set: {
-                let (n, b) = scene
-                    .texels
-                    .as_ref()
-                    .map_or((&self.no_texels.0, &self.no_texels.1), |(n, b)| (n, b));
-                let v = views.node_texels.as_ref().unwrap_or(&self.no_texels.0);
-                DescriptorSet::new(
-                    ctx,
-                    &self.scene_layout,
-                    &[
-                        Binding::Texel(n),
-                        Binding::Texel(b),
-                        Binding::Texel(v),
-                        Binding::Buffer(&q.step),
-                    ],
-                )?
             },
             texels: scene.texels.is_some() as u32 | (views.node_texels.is_some() as u32) << 1,
             fuse_texels,
@@ -1129,135 +1185,193 @@ impl MegaViewsGpu {
         })
     }
 
-    /// Records the frame's traversal steps, the push and the fusion into `cmd`, each a timed
-    /// span, every dispatch sized by the GPU's counters. If the traversal needs more steps
-    /// than recorded, the push and the fusion dispatch nothing and [`Self::finish`] completes
-    /// the frame.
-    pub fn record(&self, ctx: &GpuContext, cmd: vk::CommandBuffer, f: &PendingFrame) -> GpuResult<()> {
-        if f.recorded.replace(true) {
+    /// What every dispatch of frame `pf` over `scene` and `views` may touch (and the
+    /// buffers `made_from` the GPU-made views and their count live in).
+    fn touch<'a>(
+        &self,
+        pf: &'a PendingFrame,
+        (scene, views): (&'a GpuSceneTree, &'a GpuViews),
+        made_from: &[&'a Buffer],
+    ) -> GpuResult<Touch<'a>> {
+        if pf.scene_nodes != addr(&scene.nodes) || pf.view_nodes != views.nodes {
+            return Err(GpuError::Invalid(
+                "a MegaViews frame is recorded with the scene and views it was prepared for".into(),
+            ));
+        }
+        let q = &pf.q;
+        let mut writes = vec![
+            &q.seeds,
+            &q.stacks[0],
+            &q.stacks[1],
+            &q.renders,
+            &q.counters,
+            &q.step,
+            &q.fuse_args,
+            &pf.map_index,
+            &pf.mip_flags,
+            &pf.fused,
+        ];
+        writes.extend(pf.maps.buffers());
+        let mut reads = vec![&scene.nodes, &scene.boxes];
+        reads.extend(views.buffers());
+        reads.extend_from_slice(made_from);
+        Ok(Touch { writes, reads })
+    }
+
+    /// Records the frame's traversal steps, the push and the fusion into `f` (spans
+    /// "traversal", "push", "fusion"), every dispatch sized by the GPU's counters. If the
+    /// traversal needs more steps than recorded, the push and the fusion dispatch nothing and
+    /// [`Self::finish`] completes the frame. `made_from`: the buffers of GPU-made views.
+    pub fn record<'a>(
+        &'a self,
+        f: &mut Frame<'a>,
+        pf: &'a PendingFrame,
+        sv: (&'a GpuSceneTree, &'a GpuViews),
+        made_from: &[&'a Buffer],
+    ) -> GpuResult<()> {
+        let touch = self.touch(pf, sv, made_from)?;
+        if pf.recorded.replace(true) {
             return Err(GpuError::Invalid("a MegaViews frame is recorded once".into()));
         }
-        let t = f.timer.borrow_mut().begin(cmd, "traversal")?;
-        self.reset(ctx, cmd, f);
-        if f.fuse.count != 0 {
-            self.args(ctx, cmd, &f.q, ArgsMode::NoRootWithoutViews, f);
+        let t = f.begin_span("traversal")?;
+        self.reset(f, pf);
+        if pf.fuse.count != 0 {
+            self.args(f, &touch, pf, ArgsMode::NoRootWithoutViews)?;
         }
         // One step per level when every level fits; more for chunked levels, so that most
         // frames need one submission.
-        let extra = first_extra_steps(f.fuse.views, f.hierarchy);
-        self.record_steps(ctx, cmd, f, f.iterations_max + extra);
-        f.timer.borrow().end(cmd, t);
-        self.record_push_and_fusion(ctx, cmd, f)
+        let extra = first_extra_steps(pf.fuse.views, pf.hierarchy);
+        self.record_steps(f, &touch, pf, sv, pf.iterations_max + extra)?;
+        f.end_span(t);
+        self.record_push_and_fusion(f, &touch, pf, sv)
     }
 
     /// `steps` traversal steps: schedule a chunk, traverse it, splat its renderings. Steps
     /// past the end of the traversal dispatch nothing.
-    fn record_steps(&self, ctx: &GpuContext, cmd: vk::CommandBuffer, f: &PendingFrame, steps: u32) {
-        let dev = ctx.device();
-        let traverse = &self.traverse[f.texels as usize];
+    fn record_steps<'a>(
+        &'a self,
+        f: &mut Frame<'a>,
+        touch: &Touch<'a>,
+        pf: &'a PendingFrame,
+        (scene, views): (&'a GpuSceneTree, &'a GpuViews),
+        steps: u32,
+    ) -> GpuResult<()> {
+        let traverse = &self.traverse[pf.texels as usize];
+        let (n, b) = scene
+            .texels
+            .as_ref()
+            .map_or((&self.no_texels.0, &self.no_texels.1), |(n, b)| (n, b));
+        let v = views.node_texels.as_ref().unwrap_or(&self.no_texels.0);
+        let splat = SplatPush {
+            renders: addr(&pf.q.renders),
+            counters: addr(&pf.q.counters),
+            map_index: addr(&pf.map_index),
+            maps: pf.maps.table_address(),
+            mip_flags: addr(&pf.mip_flags),
+            texels: pf.fuse.texels,
+            map_capacity: pf.fuse.map_capacity,
+            per_page: pf.fuse.per_page,
+            res: pf.traverse.res,
+        };
         for _ in 0..steps {
-            self.args(ctx, cmd, &f.q, ArgsMode::Traverse, f);
-            traverse.bind(cmd, &[f.scene_set.raw]);
-            traverse.layout.push(cmd, &f.traverse);
-            unsafe { dev.cmd_dispatch_indirect(cmd, f.q.counters.raw, 32) };
-            barrier(dev, cmd, RW, RW);
-            self.args(ctx, cmd, &f.q, ArgsMode::Splat, f);
-            self.splat.bind(cmd, &[]);
-            self.splat.layout.push(
-                cmd,
-                &SplatPush {
-                    renders: addr(&f.q.renders),
-                    counters: addr(&f.q.counters),
-                    map_index: addr(&f.map_index),
-                    maps: f.maps.table_address(),
-                    mip_flags: addr(&f.mip_flags),
-                    texels: f.fuse.texels,
-                    map_capacity: f.fuse.map_capacity,
-                    per_page: f.fuse.per_page,
-                    res: f.traverse.res,
-                },
-            );
-            unsafe { dev.cmd_dispatch_indirect(cmd, f.q.counters.raw, 48) };
-            barrier(dev, cmd, RW, RW);
+            self.args(f, touch, pf, ArgsMode::Traverse)?;
+            f.compute(traverse)
+                .texel(0, n)
+                .texel(1, b)
+                .texel(2, v)
+                .buffer(3, &pf.q.step)
+                .writes_all(touch.writes.iter().copied())
+                .reads_all(touch.reads.iter().copied())
+                .push(&pf.traverse)
+                .dispatch_indirect(&pf.q.counters, 32)?;
+            self.args(f, touch, pf, ArgsMode::Splat)?;
+            Self::run(f, touch, &self.splat, &splat, How::Indirect(&pf.q.counters, 48))?;
         }
+        Ok(())
     }
 
     /// The push over the allocated maps and the fusion, as timed spans; both empty while
     /// pairs are pending.
-    fn record_push_and_fusion(&self, ctx: &GpuContext, cmd: vk::CommandBuffer, f: &PendingFrame) -> GpuResult<()> {
-        let dev = ctx.device();
-        let t = f.timer.borrow_mut().begin(cmd, "push")?;
-        self.args(ctx, cmd, &f.q, ArgsMode::Push, f);
-        self.push.bind(cmd, &[]);
-        self.push.layout.push(
-            cmd,
-            &PushPush {
-                counters: addr(&f.q.counters),
-                maps: f.maps.table_address(),
-                mip_flags: addr(&f.mip_flags),
-                res: f.traverse.res,
-                texels: f.fuse.texels,
-                slots: f.fuse.map_capacity,
-                per_page: f.fuse.per_page,
-            },
-        );
-        unsafe { dev.cmd_dispatch_indirect(cmd, f.q.counters.raw, 64) };
-        barrier(dev, cmd, RW, RW);
-        f.timer.borrow().end(cmd, t);
-        let t = f.timer.borrow_mut().begin(cmd, "fusion")?;
-        self.args(ctx, cmd, &f.q, ArgsMode::Fuse, f);
-        if let Some((set, pages)) = &f.fuse_texels {
-            let mut cache = self
-                .fuse_texels
-                .lock()
-                .map_err(|_| GpuError::Invalid("the fusion pipeline cache is poisoned".into()))?;
-            // The map index (filled at the reset) and the maps (written by the traversal and
-            // the push) are now read as texels.
-            barrier(dev, cmd, Scope::ALL, SAMPLED);
+    fn record_push_and_fusion<'a>(
+        &'a self,
+        f: &mut Frame<'a>,
+        touch: &Touch<'a>,
+        pf: &'a PendingFrame,
+        (_, views): (&'a GpuSceneTree, &'a GpuViews),
+    ) -> GpuResult<()> {
+        let t = f.begin_span("push")?;
+        self.args(f, touch, pf, ArgsMode::Push)?;
+        let push = PushPush {
+            counters: addr(&pf.q.counters),
+            maps: pf.maps.table_address(),
+            mip_flags: addr(&pf.mip_flags),
+            res: pf.traverse.res,
+            texels: pf.fuse.texels,
+            slots: pf.fuse.map_capacity,
+            per_page: pf.fuse.per_page,
+        };
+        Self::run(f, touch, &self.push, &push, How::Indirect(&pf.q.counters, 64))?;
+        f.end_span(t);
+        let t = f.begin_span("fusion")?;
+        self.args(f, touch, pf, ArgsMode::Fuse)?;
+        if let (Some(pages), Some(index), Some(nodes)) = (pf.fuse_texels, &pf.index_texels, &views.node_texels) {
             // One dispatch per page count; args.comp gives groups to the one whose pages the
             // claimed maps fill (reading fewer pages costs fewer gathers per map read).
-            for p in 1..=*pages {
-                let slot = &mut cache[p - 1];
-                if slot.is_none() {
-                    *slot = Some(ComputePipeline::new(
-                        ctx,
+            for p in 1..=pages {
+                let slot = &self.fuse_texels[p - 1];
+                if slot.get().is_none() {
+                    let made = ComputePipeline::new(
+                        f.ctx(),
                         shaders::MEGAVIEWS_FUSE_TEXELS_COMP,
                         &[&self.fuse_texels_layout],
-                        std::mem::size_of::<FusePush>() as u32,
-                        &Specialization(vec![(0, p as u32), (1, fuse_texels_group(ctx))]),
-                    )?);
+                        PushBlock::of::<FusePush>(),
+                        &Specialization(vec![(0, p as u32), (1, fuse_texels_group(f.ctx()))]),
+                    )?;
+                    // Another thread may have set it meanwhile: either pipeline is the same.
+                    let _ = slot.set(made);
                 }
-                let fuse = slot.as_ref().expect("compiled above");
-                fuse.bind(cmd, &[set.raw]);
-                fuse.layout.push(cmd, &f.fuse);
+                let fuse = slot.get().expect("set above");
+                let mut d = f.compute(fuse).texel(0, index).texel(1, nodes);
+                for k in 0..FUSE_TEXEL_PAGES {
+                    d = d.texel(2 + k as u32, pf.maps.views.get(k).unwrap_or(&self.no_words));
+                }
                 // One workgroup per view.
-                unsafe { dev.cmd_dispatch_indirect(cmd, f.q.fuse_args.raw, 16 * (p as u64 - 1)) };
+                d.writes_all(touch.writes.iter().copied())
+                    .reads_all(touch.reads.iter().copied())
+                    .push(&pf.fuse)
+                    .dispatch_indirect(&pf.q.fuse_args, 16 * (p as u64 - 1))?;
             }
         }
         // By address: when the texel views are missing or the claimed maps fill more pages.
-        self.fuse.bind(cmd, &[]);
-        self.fuse.layout.push(cmd, &f.fuse);
-        unsafe { dev.cmd_dispatch_indirect(cmd, f.q.counters.raw, 80) };
-        barrier(dev, cmd, RW, RW);
-        f.timer.borrow().end(cmd, t);
+        Self::run(f, touch, &self.fuse, &pf.fuse, How::Indirect(&pf.q.counters, 80))?;
+        f.end_span(t);
         Ok(())
     }
 
     /// After the recorded submission: reads the counters (statistics per level, errors);
     /// while pairs are pending (more chunks than recorded), records and runs more steps, then
     /// the push and the fusion again ([`GpuFrame::rewritten`]).
-    pub fn finish(&self, ctx: &GpuContext, mut f: PendingFrame) -> GpuResult<GpuFrame> {
+    /// `spans` are the timings of the frame it was recorded in; `sv` and `made_from` what it
+    /// was recorded with.
+    pub fn finish(
+        &self,
+        ctx: &GpuContext,
+        mut f: PendingFrame,
+        sv: (&GpuSceneTree, &GpuViews),
+        made_from: &[&Buffer],
+        spans: Vec<Timing>,
+    ) -> GpuResult<GpuFrame> {
         if !f.recorded.get() {
             return Err(GpuError::Invalid(
                 "a MegaViews frame must be recorded before it is finished".into(),
             ));
         }
-        let spans = f.timer.get_mut().results()?;
-        let span = |name: &str| spans.iter().find(|s| s.name == name).map_or(0.0, |s| s.ms);
+        let span = |spans: &[Timing], name: &str| spans.iter().find(|s| s.name == name).map_or(0.0, |s| s.ms);
+        let span_of = |name: &str| span(&spans, name);
         let mut stages = vec![
-            ("traversal".to_string(), span("traversal")),
-            ("push".to_string(), span("push")),
-            ("fusion".to_string(), span("fusion")),
+            ("traversal".to_string(), span_of("traversal")),
+            ("push".to_string(), span_of("push")),
+            ("fusion".to_string(), span_of("fusion")),
         ];
         let map_capacity = f.fuse.map_capacity;
         let host_started = Instant::now();
@@ -1300,18 +1414,20 @@ impl MegaViewsGpu {
             }
             // More chunks than recorded: more steps, in growing batches.
             rewritten = true;
-            ctx.one_shot(|cmd| {
-                self.record_steps(ctx, cmd, &f, more);
-                Ok(())
+            Frame::run(ctx, |fr| {
+                let touch = self.touch(&f, sv, made_from)?;
+                self.record_steps(fr, &touch, &f, sv, more)
             })?;
             more = more.saturating_mul(2).min(4096);
         };
         if rewritten {
             stages[0].1 += host_started.elapsed().as_secs_f64() * 1e3;
-            ctx.one_shot(|cmd| self.record_push_and_fusion(ctx, cmd, &f))?;
-            let spans = f.timer.get_mut().results()?;
-            stages[1].1 = spans[0].ms;
-            stages[2].1 = spans[1].ms;
+            let again = Frame::run(ctx, |fr| {
+                let touch = self.touch(&f, sv, made_from)?;
+                self.record_push_and_fusion(fr, &touch, &f, sv)
+            })?;
+            stages[1].1 = span(&again.timings, "push");
+            stages[2].1 = span(&again.timings, "fusion");
         }
         let mut counts = (0..MAX_ITERS as usize)
             .map(|l| {
@@ -1346,7 +1462,7 @@ impl MegaViewsGpu {
             maps: f.maps,
             map_index: f.map_index,
             maps_used,
-            fusion_texel_pages: texel_pages_read(f.fuse_texels.as_ref().map_or(0, |t| t.1), maps_used, f.fuse.per_page),
+            fusion_texel_pages: texel_pages_read(f.fuse_texels.unwrap_or(0), maps_used, f.fuse.per_page),
             iterations: counts,
             steps: c[STEPS_WORD],
             rewritten,
@@ -1387,10 +1503,16 @@ impl MegaViewsGpu {
         let map_index = ctx.buffer_from("brute force map index", vk::BufferUsageFlags::STORAGE_BUFFER, &identity)?;
         let level0 = 2 * (res * res) as u64;
         let fused = fused_buffer(ctx, "brute force fused maps", level0, n)?;
+        let touch = Touch {
+            writes: maps.buffers().chain([&map_index, &fused]).collect(),
+            reads: [&scene.nodes, &scene.boxes]
+                .into_iter()
+                .chain(views.buffers())
+                .collect(),
+        };
         let t = Instant::now();
-        ctx.one_shot(|cmd| {
-            maps.record_fill(ctx, cmd, 0x7F80_0000);
-            barrier(ctx.device(), cmd, Scope::CLEAR_WRITE, RW);
+        Frame::run(ctx, |f| {
+            maps.record_fill(f, 0x7F80_0000);
             Ok(())
         })?;
         // Batches keep each submission short: (leaves ≤ 4M) × (views ≤ 65535) per dispatch,
@@ -1400,28 +1522,24 @@ impl MegaViewsGpu {
         let mut v0 = 0;
         while v0 < n {
             let vc = view_batch.min(n - v0);
-            ctx.one_shot(|cmd| {
+            Frame::run(ctx, |f| {
                 let mut l0 = 0;
                 while l0 < scene.leaf_count {
                     let lc = leaf_batch.min(scene.leaf_count - l0);
-                    self.brute.bind(cmd, &[]);
-                    self.brute.layout.push(
-                        cmd,
-                        &BrutePush {
-                            scene: addr(&scene.nodes),
-                            views: views.sorted,
-                            maps: maps.table_address(),
-                            levels: scene.levels,
-                            res,
-                            first_leaf: scene.first_leaf + l0,
-                            leaf_count: lc,
-                            view_begin: v0,
-                            view_count: vc,
-                            texels: texels as u32,
-                            per_page,
-                        },
-                    );
-                    unsafe { ctx.device().cmd_dispatch(cmd, lc.div_ceil(GROUP), vc, 1) };
+                    let push = BrutePush {
+                        scene: addr(&scene.nodes),
+                        views: views.sorted,
+                        maps: maps.table_address(),
+                        levels: scene.levels,
+                        res,
+                        first_leaf: scene.first_leaf + l0,
+                        leaf_count: lc,
+                        view_begin: v0,
+                        view_count: vc,
+                        texels: texels as u32,
+                        per_page,
+                    };
+                    Self::run(f, &touch, &self.brute, &push, How::Groups(lc.div_ceil(GROUP), vc))?;
                     l0 += lc;
                 }
                 Ok(())
@@ -1430,7 +1548,7 @@ impl MegaViewsGpu {
         }
         let mut stages = vec![("brute force".to_string(), t.elapsed().as_secs_f64() * 1e3)];
         let t = Instant::now();
-        ctx.one_shot(|cmd| {
+        Frame::run(ctx, |f| {
             let push = PushPush {
                 counters: 0,
                 maps: maps.table_address(),
@@ -1440,8 +1558,8 @@ impl MegaViewsGpu {
                 slots: n,
                 per_page,
             };
-            self.dispatch(ctx, cmd, &self.push, &push, n as u64 * GROUP as u64); // a workgroup per map
-            barrier(ctx.device(), cmd, RW, RW);
+            // A workgroup per map.
+            Self::run(f, &touch, &self.push, &push, How::Items(n as u64 * GROUP as u64))?;
             let push = FusePush {
                 nodes: views.nodes,
                 sorted: views.sorted,
@@ -1458,8 +1576,7 @@ impl MegaViewsGpu {
                 map_capacity: n,
                 per_page,
             };
-            self.dispatch(ctx, cmd, &self.fuse, &push, n as u64 * GROUP as u64);
-            Ok(())
+            Self::run(f, &touch, &self.fuse, &push, How::Items(n as u64 * GROUP as u64))
         })?;
         stages.push(("push + copy".to_string(), t.elapsed().as_secs_f64() * 1e3));
         Ok(GpuFrame {

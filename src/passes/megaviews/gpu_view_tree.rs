@@ -31,9 +31,9 @@ use glam::Vec3;
 
 use super::MegaViewsError;
 use super::view_tree::{MAX_LEVELS, View, ViewNode, ViewTree};
-use crate::gpu::command::{Scope, barrier};
 use crate::gpu::{
-    Buffer, ComputePipeline, GpuContext, GpuError, GpuResult, MemoryLocation, Specialization, shaders, vk,
+    Buffer, ComputePipeline, Frame, GpuContext, GpuError, GpuResult, MemoryLocation, PushBlock, Specialization,
+    shaders, vk,
 };
 
 /// An input view as the GPU reads it (std430 `VwView`, 32 B): xyz position, w = cos φ; xyz
@@ -186,13 +186,23 @@ pub struct GpuViewTree {
     npad: u32,
 }
 
-/// What [`GpuViewTreeBuilder::record`] hands back: the recorded work binds nothing but push
-/// constants and the tree's own buffers, so this holds nothing today; keep it until the
-/// submission completes so that later temporaries can be added without changing callers.
-#[must_use = "keep until the submission has completed"]
-#[derive(Default)]
-pub struct Recorded {
-    _private: (),
+impl GpuViewTree {
+    /// Every buffer of the tree (what each build kernel may read or write by address).
+    fn buffers(&self) -> [&Buffer; 11] {
+        [
+            &self.nodes,
+            &self.sorted,
+            &self.order,
+            &self.leaf_of,
+            &self.level_base,
+            &self.keys,
+            &self.scratch,
+            &self.scan[0],
+            &self.scan[1],
+            &self.sums,
+            &self.args,
+        ]
+    }
 }
 
 /// The push constants of every build kernel (`VwBuildPush` of megaviews_views.glsl).
@@ -221,7 +231,27 @@ struct Push {
     j: u32,
     k: u32,
 }
-const _: () = assert!(std::mem::size_of::<Push>() == 128);
+crate::push_constants!(Push {
+    views,
+    keys,
+    sorted,
+    order,
+    leaf_of,
+    nodes,
+    level_base,
+    scratch,
+    scan_cur,
+    scan_prev,
+    sums,
+    args,
+    count,
+    n,
+    npad,
+    levels,
+    level,
+    j,
+    k
+});
 
 /// How many views a build reads.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -263,7 +293,18 @@ struct CheckPush {
     cos_phi: f32,
     pad: u32,
 }
-const _: () = assert!(std::mem::size_of::<CheckPush>() == 56);
+crate::push_constants!(CheckPush {
+    records,
+    count,
+    out,
+    errors,
+    capacity,
+    stride,
+    levels,
+    phi,
+    cos_phi,
+    pad
+});
 
 /// Bytes of a check report (u32[2]).
 pub const CHECK_REPORT_BYTES: u64 = 8;
@@ -300,17 +341,16 @@ fn split(groups: u32) -> (u32, u32) {
 
 impl GpuViewTreeBuilder {
     pub fn new(ctx: &GpuContext) -> GpuResult<Self> {
-        let push = std::mem::size_of::<Push>() as u32;
         let make = |spirv: &[u32], pass: Option<u32>| {
             let spec = pass.map_or_else(Specialization::default, |p| Specialization(vec![(0, p)]));
-            ComputePipeline::new(ctx, spirv, &[], push, &spec)
+            ComputePipeline::new(ctx, spirv, &[], PushBlock::of::<Push>(), &spec)
         };
         Ok(Self {
             check: ComputePipeline::new(
                 ctx,
                 shaders::MEGAVIEWS_VIEW_CHECK_COMP,
                 &[],
-                std::mem::size_of::<CheckPush>() as u32,
+                PushBlock::of::<CheckPush>(),
                 &Specialization::default(),
             )?,
             keys: make(shaders::MEGAVIEWS_VIEW_KEYS_COMP, None)?,
@@ -380,19 +420,19 @@ impl GpuViewTreeBuilder {
         })
     }
 
-    /// Records the whole build into `cmd`; `views` holds `count` [`GpuView`] in caller order
+    /// Records the whole build into `f`; `views` holds `count` [`GpuView`] in caller order
     /// (checked at `tree.levels`: [`gpu_views`] / [`upload_views`]; unchecked positions outside
-    /// the grid would corrupt the tree), reached by device address. Starts
-    /// with a barrier after all earlier commands and ends with one before all later commands,
-    /// so the tree can be used (and rebuilt next frame) in the same command buffer.
-    pub fn record(
-        &self,
-        ctx: &GpuContext,
-        cmd: vk::CommandBuffer,
-        tree: &GpuViewTree,
-        views: &Buffer,
+    /// the grid would corrupt the tree), reached by device address. A GPU count lives in one
+    /// of `made_from` (the buffers of the work that made the views). The tree can be used
+    /// (and rebuilt next frame) in the same frame.
+    pub fn record<'a>(
+        &'a self,
+        f: &mut Frame<'a>,
+        tree: &'a GpuViewTree,
+        views: &'a Buffer,
         count: ViewCount,
-    ) -> GpuResult<Recorded> {
+        made_from: &[&'a Buffer],
+    ) -> GpuResult<()> {
         let (n, count) = match count {
             ViewCount::Host(n) => {
                 if n == 0 || n > tree.capacity {
@@ -432,36 +472,43 @@ impl GpuViewTreeBuilder {
             levels: tree.levels,
             ..Default::default()
         };
-        let dev = ctx.device();
-        let dispatch = |p: &ComputePipeline, push: &Push, groups: u32| {
-            p.bind(cmd, &[]);
-            p.layout.push(cmd, push);
-            let (x, y) = split(groups);
-            unsafe { dev.cmd_dispatch(cmd, x, y, 1) };
+        let made_from = made_from.to_vec();
+        // Every kernel may read the views and write any of the tree's buffers.
+        let dispatch = |f: &mut Frame<'a>, p: &'a ComputePipeline, push: &Push, groups: Option<u32>| {
+            let d = f
+                .compute(p)
+                .reads(views)
+                .reads_all(made_from.iter().copied())
+                .writes_all(tree.buffers())
+                .push(push);
+            match groups {
+                Some(g) => {
+                    let (x, y) = split(g);
+                    d.dispatch(x, y, 1)
+                }
+                None => d.dispatch_indirect(&tree.args, 0),
+            }
         };
-        let step = || barrier(dev, cmd, Scope::COMPUTE_WRITE, Scope::COMPUTE_READ_WRITE);
         let view_groups = n.div_ceil(GROUP);
-
-        barrier(dev, cmd, Scope::ALL, Scope::COMPUTE_READ_WRITE);
-        dispatch(&self.keys, &base, tree.npad / GROUP);
-        step();
+        dispatch(f, &self.keys, &base, Some(tree.npad / GROUP))?;
         let blocks = tree.npad / SORT_BLOCK;
-        dispatch(&self.sort_local, &base, blocks);
-        step();
+        dispatch(f, &self.sort_local, &base, Some(blocks))?;
         let mut k = 2 * SORT_BLOCK;
         while k <= tree.npad {
             let mut j = k / 2;
             while j >= SORT_BLOCK {
-                dispatch(&self.sort_global, &Push { j, k, ..base }, tree.npad / 2 / GROUP);
-                step();
+                dispatch(
+                    f,
+                    &self.sort_global,
+                    &Push { j, k, ..base },
+                    Some(tree.npad / 2 / GROUP),
+                )?;
                 j /= 2;
             }
-            dispatch(&self.sort_local, &Push { k, ..base }, blocks);
-            step();
+            dispatch(f, &self.sort_local, &Push { k, ..base }, Some(blocks))?;
             k *= 2;
         }
-        dispatch(&self.gather, &base, view_groups);
-        step();
+        dispatch(f, &self.gather, &base, Some(view_groups))?;
         for level in 0..=tree.levels {
             let push = Push {
                 level,
@@ -469,49 +516,30 @@ impl GpuViewTreeBuilder {
                 scan_prev: tree.scan[(level as usize + 1) % 2].device_address()?,
                 ..base
             };
-            dispatch(&self.scan_blocks, &push, n.div_ceil(SCAN_BLOCK));
-            step();
-            dispatch(&self.scan_sums, &push, 1);
-            step();
-            dispatch(&self.emit, &push, view_groups);
-            step();
+            dispatch(f, &self.scan_blocks, &push, Some(n.div_ceil(SCAN_BLOCK)))?;
+            dispatch(f, &self.scan_sums, &push, Some(1))?;
+            dispatch(f, &self.emit, &push, Some(view_groups))?;
         }
-        let indirect = Scope::new(
-            vk::PipelineStageFlags2::DRAW_INDIRECT | vk::PipelineStageFlags2::COMPUTE_SHADER,
-            vk::AccessFlags2::INDIRECT_COMMAND_READ
-                | vk::AccessFlags2::SHADER_STORAGE_READ
-                | vk::AccessFlags2::SHADER_STORAGE_WRITE,
-        );
-        barrier(dev, cmd, Scope::COMPUTE_WRITE, indirect);
-        let node_pass = |p: &ComputePipeline| {
-            p.bind(cmd, &[]);
-            p.layout.push(cmd, &base);
-            unsafe { dev.cmd_dispatch_indirect(cmd, tree.args.raw, 0) };
-        };
         let bound_groups = ((tree.levels + 1) * n.div_ceil(BOUNDS_CHUNK)).div_ceil(GROUP);
         for pass in 0..2 {
-            dispatch(&self.bounds[pass], &base, bound_groups);
-            step();
-            node_pass(&self.nodes[pass]);
-            step();
+            dispatch(f, &self.bounds[pass], &base, Some(bound_groups))?;
+            dispatch(f, &self.nodes[pass], &base, None)?;
         }
-        barrier(dev, cmd, Scope::COMPUTE_WRITE, Scope::ALL);
-        Ok(Recorded::default())
+        Ok(())
     }
 
     /// Records the check of views the GPU made ([`ViewTree::check`] on the GPU, bit-identical)
     /// into `out` (`VwView[input.capacity]`, caller order: the build's input with
     /// [`ViewCount::Gpu`]`(input.count)`) and its report into `report`
-    /// ([`CHECK_REPORT_BYTES`]; read it with [`check_report`] after the submission). Starts
-    /// after all earlier commands and ends with a barrier before all later ones.
-    pub fn record_check(
-        &self,
-        ctx: &GpuContext,
-        cmd: vk::CommandBuffer,
-        input: &GpuMadeViews,
+    /// ([`CHECK_REPORT_BYTES`]; read it with [`check_report`] after the submission). The
+    /// records and their count live in `made_from`.
+    pub fn record_check<'a>(
+        &'a self,
+        f: &mut Frame<'a>,
+        (input, made_from): (&GpuMadeViews, &[&'a Buffer]),
         levels: u32,
-        out: &Buffer,
-        report: &Buffer,
+        out: &'a Buffer,
+        report: &'a Buffer,
     ) -> GpuResult<()> {
         check_made(input, levels)?;
         if out.size < input.capacity as u64 * 32 || report.size < CHECK_REPORT_BYTES {
@@ -524,11 +552,7 @@ impl GpuViewTreeBuilder {
                 input.capacity
             )));
         }
-        let dev = ctx.device();
-        barrier(dev, cmd, Scope::ALL, Scope::CLEAR_WRITE);
-        unsafe { dev.cmd_fill_buffer(cmd, report.raw, 0, CHECK_REPORT_BYTES, u32::MAX) };
-        // The fill and the work that wrote the records → the check.
-        barrier(dev, cmd, Scope::ALL, Scope::COMPUTE_READ_WRITE);
+        f.fill_bytes(report, 0, CHECK_REPORT_BYTES, u32::MAX);
         let push = CheckPush {
             records: input.records,
             count: input.count,
@@ -546,12 +570,13 @@ impl GpuViewTreeBuilder {
             .cos_phi(),
             pad: 0,
         };
-        self.check.bind(cmd, &[]);
-        self.check.layout.push(cmd, &push);
         let (x, y) = split(input.capacity.div_ceil(GROUP));
-        unsafe { dev.cmd_dispatch(cmd, x, y, 1) };
-        barrier(dev, cmd, Scope::COMPUTE_WRITE, Scope::ALL);
-        Ok(())
+        f.compute(&self.check)
+            .reads_all(made_from.iter().copied())
+            .writes(out)
+            .writes(report)
+            .push(&push)
+            .dispatch(x, y, 1)
     }
 
     /// Records and submits the build of `views` (checked here) and waits: for tests and tools.
@@ -559,8 +584,7 @@ impl GpuViewTreeBuilder {
     pub fn build(&self, ctx: &GpuContext, tree: &GpuViewTree, views: &[View]) -> Result<Buffer, ViewUploadError> {
         let buf = upload_views(ctx, views, tree.levels)?;
         let n = u32::try_from(views.len()).map_err(|_| GpuError::Invalid("too many views".into()))?;
-        let recorded = ctx.one_shot(|cmd| self.record(ctx, cmd, tree, &buf, ViewCount::Host(n)))?;
-        drop(recorded); // the submission has completed
+        Frame::run(ctx, |f| self.record(f, tree, &buf, ViewCount::Host(n), &[]))?;
         Ok(buf)
     }
 }

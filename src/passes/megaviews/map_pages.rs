@@ -96,7 +96,7 @@ impl MapPages {
 
     /// The page table's device address (the shaders' `VwPages`).
     pub fn table_address(&self) -> u64 {
-        self.table.address.unwrap_or(0)
+        self.table.address.expect("the page table is a storage buffer")
     }
 
     /// Bytes of all pages.
@@ -104,10 +104,15 @@ impl MapPages {
         self.pages.iter().map(|p| p.size).sum()
     }
 
+    /// Every page and the page table (what the shaders reach through the table).
+    pub fn buffers(&self) -> impl Iterator<Item = &Buffer> {
+        self.pages.iter().chain(std::iter::once(&self.table))
+    }
+
     /// Records filling every word of every page with `value`.
-    pub fn record_fill(&self, ctx: &GpuContext, cmd: vk::CommandBuffer, value: u32) {
+    pub fn record_fill<'a>(&'a self, f: &mut crate::gpu::Frame<'a>, value: u32) {
         for p in &self.pages {
-            unsafe { ctx.device().cmd_fill_buffer(cmd, p.raw, 0, vk::WHOLE_SIZE, value) };
+            f.fill(p, value);
         }
     }
 

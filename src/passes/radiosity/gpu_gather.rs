@@ -6,7 +6,7 @@ use super::gpu::{DagRef, GiScene, addr, device_buffer, params, v4};
 use super::vpl::Light;
 use super::{GpuVpls, RadiosityError, RadiosityOptions, RadiosityPass, maps};
 use crate::camera::Camera;
-use crate::gpu::{Buffer, Frame, GpuContext, GpuError, GpuResult, GpuTimer, LoopGuard, Timing, Transient, vk};
+use crate::gpu::{Buffer, Frame, GpuContext, GpuError, GpuResult, LoopGuard, Timing, Transient, vk};
 use crate::passes::megaviews::paraboloid::pixel_angle_bound;
 
 #[repr(C)]
@@ -496,12 +496,9 @@ pub fn render_gi_gpu(
     let mv = maker.prepare(ctx, &vpls, opts.map_res)?;
     let mut gbw = pass.prepare_gbuffer(ctx, scene, camera, &opts.light)?;
     let gw = pass.prepare_gather(ctx, gbw.gbuffer(), &vpls, mv.fused(), opts)?;
-    // The MegaViews stages are not on the recorder yet: recorded between full barriers,
-    // with their own timer (its spans come after the VPLs').
-    let mut mv_timer = GpuTimer::new(ctx, 4)?;
     let mut f = Frame::begin(ctx)?;
     pass.record_vpls(&mut f, scene, &vpls)?;
-    f.unmanaged(|cmd| maker.record(ctx, cmd, &mv, &mut mv_timer))?;
+    maker.record(&mut f, &mv, &vpls)?;
     pass.record_gbuffer(&mut f, scene, &gbw)?;
     let inputs = GatherInputs {
         gbuffer: gbw.gbuffer(),
@@ -509,12 +506,13 @@ pub fn render_gi_gpu(
         maps: mv.fused(),
     };
     pass.record_gather(&mut f, &gw, inputs)?;
-    let mut timings = f.submit()?.timings;
-    let vpl_spans = timings.iter().take_while(|t| t.name.starts_with("vpl")).count();
-    timings.splice(vpl_spans..vpl_spans, mv_timer.results()?);
+    let spans = f.submit()?.timings;
     vpls.read_header(ctx)?;
     gbw.check(ctx)?;
-    let frame = maker.finish(ctx, mv, &mut vpls)?;
+    // The MegaViews spans become its stages (below); the frame's other spans stay.
+    let is_megaviews = |t: &Timing| matches!(t.name.as_str(), "traversal" | "push" | "fusion");
+    let mut timings: Vec<Timing> = spans.iter().filter(|t| !is_megaviews(t)).cloned().collect();
+    let frame = maker.finish(ctx, mv, &mut vpls, spans)?;
     // The MegaViews stages come after the hierarchy span.
     let at = timings
         .iter()

@@ -9,8 +9,8 @@
 
 use super::GpuVpls;
 use super::{RadiosityError, bad};
-use crate::gpu::GpuTimer;
 use crate::gpu::{Buffer, GpuContext, GpuError, GpuResult, MemoryLocation, vk};
+use crate::gpu::{Frame, Timing};
 use crate::passes::megaviews::gpu::{GpuFrame, GpuOptions, GpuSceneTree, GpuViews, MegaViewsGpu, Method, PendingFrame};
 use crate::passes::megaviews::gpu_view_tree::GpuViewTreeBuilder;
 use crate::passes::megaviews::{
@@ -192,29 +192,32 @@ impl GpuMapMaker {
         Ok(GpuVplMaps { views, frame })
     }
 
-    /// Records the check and hierarchy of the VPLs' views (span "view hierarchy" of `timer`)
-    /// and the MegaViews frame (its own spans).
-    pub fn record(
-        &self,
-        ctx: &GpuContext,
-        cmd: vk::CommandBuffer,
-        m: &GpuVplMaps,
-        timer: &mut GpuTimer,
-    ) -> GpuResult<()> {
-        let t = timer.begin(cmd, "view hierarchy")?;
-        m.views.record_build(ctx, cmd, &self.builder)?;
-        timer.end(cmd, t);
-        self.pass.record(ctx, cmd, &m.frame)
+    /// Records the check and hierarchy of the VPLs' views (span "view hierarchy") and the
+    /// MegaViews frame (spans "traversal", "push", "fusion").
+    pub fn record<'a>(&'a self, f: &mut Frame<'a>, m: &'a GpuVplMaps, vpls: &'a GpuVpls) -> GpuResult<()> {
+        let made_from = [&vpls.buffer, &vpls.header];
+        let t = f.begin_span("view hierarchy")?;
+        m.views.record_build(f, &self.builder, &made_from)?;
+        f.end_span(t);
+        self.pass.record(f, &m.frame, (&self.scene, &m.views), &made_from)
     }
 
-    /// After the submission: the error of any bad VPL view (as the CPU check gives it), then
-    /// the frame ([`MegaViewsGpu::finish`]; more passes when the pair queue overflowed).
-    pub fn finish(&self, ctx: &GpuContext, m: GpuVplMaps, vpls: &mut GpuVpls) -> GpuResult<GpuFrame> {
+    /// After the submission (whose `spans` these are): the error of any bad VPL view (as the
+    /// CPU check gives it), then the frame ([`MegaViewsGpu::finish`]; more passes when the
+    /// pair queue overflowed).
+    pub fn finish(
+        &self,
+        ctx: &GpuContext,
+        m: GpuVplMaps,
+        vpls: &mut GpuVpls,
+        spans: Vec<Timing>,
+    ) -> GpuResult<GpuFrame> {
         let GpuVplMaps { mut views, frame } = m;
         views
             .check_report(ctx, &mut vpls.buffer, 0)
             .map_err(|e| GpuError::Invalid(format!("VPL views: {e}")))?;
-        self.pass.finish(ctx, frame)
+        let made_from = [&vpls.buffer, &vpls.header];
+        self.pass.finish(ctx, frame, (&self.scene, &views), &made_from, spans)
     }
 }
 
