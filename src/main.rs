@@ -10,7 +10,7 @@ use clap::{Args, Parser, Subcommand};
 
 use vastworld::gpu::device::{self, REQUIRED_FEATURES};
 use vastworld::gpu::instance::{Instance, InstanceOptions};
-use vastworld::gpu::{ContextOptions, DeviceSelector, GpuContext};
+use vastworld::gpu::{ContextOptions, DeviceSelector};
 use vastworld::image_io;
 use vastworld::passes::selftest::{SelftestReport, run_selftest};
 
@@ -134,6 +134,11 @@ fn main() -> ExitCode {
         Command::Particles(a) => cli::gi_cmds::particles_cmd(&a),
         Command::Shafts(a) => cli::shafts_cmds::shafts_cmd(&a),
     };
+    // Every command's validation messages end here: printed, and the run fails.
+    let r = match (r, cli::validation_verdict()) {
+        (Ok(()), v) => v,
+        (Err(e), _) => Err(e),
+    };
     match r {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
@@ -235,7 +240,7 @@ fn validated_options(gpu: &GpuArgs) -> ContextOptions {
 
 /// Runs the self-test with validation; fails on any mismatch or validation message.
 fn selftest(gpu: &GpuArgs) -> Result<SelftestReport> {
-    let ctx = GpuContext::new(&validated_options(gpu)).context("creating the GPU context")?;
+    let ctx = cli::gpu_context_with(&validated_options(gpu))?;
     let log = ctx.validation_log();
     println!(
         "device: {} ({}, Vulkan {}){}",
@@ -263,13 +268,11 @@ fn selftest(gpu: &GpuArgs) -> Result<SelftestReport> {
     for t in &report.timings {
         println!("  {:<32} {:>9.3} ms", t.name, t.ms);
     }
-    let messages = log.take();
-    for m in &messages {
-        eprintln!("validation: {m}");
-    }
+    // The shared exit path prints the messages; the verdict counts them here too.
+    let messages = log.count();
     let mut failures = report.failures();
-    if !messages.is_empty() {
-        failures.push(format!("{} validation message(s)", messages.len()));
+    if messages != 0 {
+        failures.push(format!("{messages} validation message(s)"));
     }
     if !failures.is_empty() {
         anyhow::bail!("self-test FAILED:\n  {}", failures.join("\n  "));

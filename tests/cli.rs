@@ -1133,3 +1133,67 @@ fn shafts_frame_the_scene_and_scale_sigma_t() {
     let o = run(&args);
     assert!(o.status.success() && !text(&o).contains("σt = "), "{}", text(&o));
 }
+
+/// `--validation` means the same for every command: a validation message (injected here at
+/// context creation) is printed and fails the run, through the one exit path in main.
+#[test]
+fn every_validated_command_fails_on_a_validation_message() {
+    if vastworld::gpu::testing::allow_no_gpu() && std::env::var("VK_ICD_FILENAMES").is_ok_and(|v| v.is_empty()) {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let vox = data("vox/teapot.vox");
+    let dag = dir.path().join("teapot.vwdag");
+    let o = run(&["build", vox.to_str().unwrap(), "-o", dag.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    let city = dir.path().join("delft.vwcity");
+    let o = run(&[
+        "city",
+        "prep",
+        data("city/delft.json").to_str().unwrap(),
+        "-o",
+        city.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let (d, c) = (dag.to_str().unwrap(), city.to_str().unwrap());
+    let out = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
+    let (png, exr, json) = (out("o.png"), out("o.exr"), out("o.json"));
+    let commands: Vec<Vec<&str>> = vec![
+        vec!["render", d, "--size", "32x24", "-o", &png],
+        vec!["views", d, "--views", "40", "-o", &exr],
+        vec!["gi", d, "--size", "32x24", "--vpls", "32", "-o", &png],
+        vec!["particles", d, "--size", "32x24", "--count", "8", "-o", &png],
+        vec![
+            "shafts",
+            "@courtyard",
+            "--size",
+            "32x24",
+            "--shadow-size",
+            "64",
+            "-o",
+            &png,
+        ],
+        vec![
+            "city", "render", c, "--eye", "30,90,70", "--target", "0,0,-10", "--size", "32x24", "-o", &png,
+        ],
+        vec!["bench", "views", d, "--counts", "16", "--repeat", "1", "--json", &json],
+        vec!["bench", "city", c, "--size", "32x24", "--frames", "1", "--json", &json],
+    ];
+    for args in commands {
+        let mut args = args.clone();
+        args.push("--validation");
+        let ok = run(&args);
+        assert!(ok.status.success(), "{args:?} without a message: {}", text(&ok));
+        let o = Command::new(env!("CARGO_BIN_EXE_vastworld"))
+            .args(&args)
+            .env("VASTWORLD_TEST_INJECT_VALIDATION_MESSAGE", "1")
+            .output()
+            .expect("run vastworld");
+        let t = text(&o);
+        assert!(!o.status.success(), "{args:?} passed with a validation message: {t}");
+        assert!(
+            t.contains("validation: [ERROR] VASTWORLD-injected") && t.contains("1 validation message(s)"),
+            "{args:?}: {t}"
+        );
+    }
+}

@@ -117,10 +117,7 @@ pub fn bench_raycast(a: &BenchRaycastArgs) -> Result<()> {
         bail!("--frames must be ≥ 1");
     }
     let dag = vastworld::dag::format::load(&a.file)?;
-    let ctx = vastworld::gpu::GpuContext::new(&vastworld::gpu::ContextOptions {
-        device: a.device.clone(),
-        ..Default::default()
-    })?;
+    let ctx = super::gpu_context(&a.device, false)?;
     println!(
         "device {} ({}), LP_NUM_THREADS={}",
         ctx.info().name,

@@ -131,12 +131,12 @@ pub fn numbered(p: &Path, i: usize) -> PathBuf {
 }
 
 /// A GPU context on `device`, with validation (and synchronization validation) on request.
+/// Every command makes its contexts here, so that [`validation_verdict`] sees their logs.
 pub fn gpu_context(
     device: &vastworld::gpu::DeviceSelector,
     validation: bool,
 ) -> anyhow::Result<vastworld::gpu::GpuContext> {
-    use anyhow::Context;
-    vastworld::gpu::GpuContext::new(&vastworld::gpu::ContextOptions {
+    gpu_context_with(&vastworld::gpu::ContextOptions {
         instance: vastworld::gpu::InstanceOptions {
             validation,
             sync_validation: validation,
@@ -144,7 +144,51 @@ pub fn gpu_context(
         device: device.clone(),
         force_staging: false,
     })
-    .context("creating the GPU context")
+}
+
+/// The validation logs of every context a command made with validation on, read once by
+/// [`validation_verdict`] when the command has returned (its contexts dropped: the layer's
+/// teardown messages, leaks among them, are in).
+static VALIDATED: std::sync::Mutex<Vec<std::sync::Arc<vastworld::gpu::ValidationLog>>> =
+    std::sync::Mutex::new(Vec::new());
+
+/// Set in tests: every validated context starts with one message, to show that a command
+/// reports it and fails (tests/cli.rs).
+pub const INJECT_VALIDATION_ENV: &str = "VASTWORLD_TEST_INJECT_VALIDATION_MESSAGE";
+
+/// [`gpu_context`] with explicit options.
+pub fn gpu_context_with(opts: &vastworld::gpu::ContextOptions) -> anyhow::Result<vastworld::gpu::GpuContext> {
+    use anyhow::Context;
+    let ctx = vastworld::gpu::GpuContext::new(opts).context("creating the GPU context")?;
+    if opts.instance.validation {
+        let log = ctx.validation_log();
+        if std::env::var_os(INJECT_VALIDATION_ENV).is_some() {
+            log.push(vastworld::gpu::ValidationMessage {
+                severity: vastworld::gpu::vk::DebugUtilsMessageSeverityFlagsEXT::ERROR,
+                id_name: "VASTWORLD-injected".into(),
+                text: format!("a message injected by {INJECT_VALIDATION_ENV}"),
+            });
+        }
+        VALIDATED.lock().unwrap_or_else(|e| e.into_inner()).push(log);
+    }
+    Ok(ctx)
+}
+
+/// The one exit path of `--validation`: prints every message the command's validated
+/// contexts collected and fails when there was any. Called by main after every command.
+pub fn validation_verdict() -> anyhow::Result<()> {
+    let logs = std::mem::take(&mut *VALIDATED.lock().unwrap_or_else(|e| e.into_inner()));
+    let messages: Vec<_> = logs.iter().flat_map(|l| l.take()).collect();
+    for m in &messages {
+        eprintln!("validation: {m}");
+    }
+    if !messages.is_empty() {
+        anyhow::bail!(
+            "{} validation message(s) from the Khronos validation layer (above)",
+            messages.len()
+        );
+    }
+    Ok(())
 }
 
 #[cfg(test)]

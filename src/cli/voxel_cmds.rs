@@ -632,15 +632,7 @@ pub fn render_cmd(a: &RenderArgs) -> Result<()> {
         }
         return Ok(());
     }
-    let ctx = vastworld::gpu::GpuContext::new(&vastworld::gpu::ContextOptions {
-        instance: vastworld::gpu::InstanceOptions {
-            validation: a.validation,
-            sync_validation: a.validation,
-        },
-        device: a.device.clone(),
-        force_staging: false,
-    })
-    .context("creating the GPU context (use --cpu for the CPU reference)")?;
+    let ctx = super::gpu_context(&a.device, a.validation).context("use --cpu for the CPU reference")?;
     // The GPU reads the file's encodings (all compressions for NODES files).
     let geometry = enc.geometry.unwrap_or_else(vastworld::dag::encode::EncodeOptions::all);
     let layout = if enc.palette {
@@ -657,15 +649,7 @@ pub fn render_cmd(a: &RenderArgs) -> Result<()> {
         let img = pass.render(&ctx, &gdag, cam, &opts)?;
         write(&img, out, aov, t0.elapsed().as_secs_f64())?;
     }
-    let log = ctx.validation_log();
-    drop((pass, gdag, ctx));
-    let messages = log.take();
-    for m in &messages {
-        eprintln!("validation: {m}");
-    }
-    if !messages.is_empty() {
-        bail!("{} validation message(s)", messages.len());
-    }
+    // The validation messages (teardown included) are read by the shared exit path.
     Ok(())
 }
 

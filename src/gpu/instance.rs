@@ -63,7 +63,8 @@ impl ValidationLog {
         // A panic while holding the lock cannot corrupt a Vec of messages.
         self.messages.lock().unwrap_or_else(|e| e.into_inner())
     }
-    fn push(&self, m: ValidationMessage) {
+    /// Adds a message (the messenger's; also the CLI's fault injection in tests).
+    pub fn push(&self, m: ValidationMessage) {
         self.lock().push(m);
     }
 }

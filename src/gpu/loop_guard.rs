@@ -11,6 +11,7 @@ pub const LAVAPIPE_LOOP_LIMIT: u32 = 65_535;
 /// One u32 flag, zeroed at creation, reached by device address.
 pub struct LoopGuard {
     flag: Buffer,
+    address: u64,
 }
 
 impl LoopGuard {
@@ -20,15 +21,13 @@ impl LoopGuard {
             vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::SHADER_DEVICE_ADDRESS,
             &[0u32],
         )?;
-        if flag.address.is_none() {
-            return Err(GpuError::Invalid("the loop guard flag has no device address".into()));
-        }
-        Ok(Self { flag })
+        let address = flag.device_address()?;
+        Ok(Self { flag, address })
     }
 
     /// The flag's device address, for the shader's `vw_loop_guard`.
     pub fn address(&self) -> u64 {
-        self.flag.address.unwrap_or(0)
+        self.address
     }
 
     /// The flag's buffer, declared as written by the guarded dispatches.

@@ -258,8 +258,14 @@ pub fn reflect(spirv: &[u32]) -> GpuResult<Reflection> {
                     desc_bind,
                     desc_ty,
                     nbind,
-                    ..
+                    ty,
                 } => {
+                    // An anonymous block (`buffer B { … };`) is named by its block type.
+                    let block = match ty {
+                        Type::Struct(s) => s.name().map(str::to_string),
+                        _ => None,
+                    };
+                    let var_name = var_name.clone().filter(|n| !n.is_empty()).or(block);
                     let (ty, reads, writes) = descriptor_type(desc_ty);
                     let b = ReflectedBinding {
                         set: desc_bind.set(),
@@ -268,7 +274,7 @@ pub fn reflect(spirv: &[u32]) -> GpuResult<Reflection> {
                         count: *nbind,
                         reads,
                         writes,
-                        name: var_name.clone().unwrap_or_default(),
+                        name: var_name.unwrap_or_default(),
                     };
                     if !out.bindings.contains(&b) {
                         out.bindings.push(b);
