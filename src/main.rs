@@ -331,6 +331,6 @@ fn demo(gpu: &GpuArgs, out: &Path) -> Result<()> {
     })?;
     cli::gi_cmds::demo_gi(&gpu.device, &dag_path, out)?;
     cli::city_cmds::demo_city(&gpu.device, out)?;
-    cli::shafts_cmds::demo_shafts(&gpu.device, out)?;
+    cli::shafts_cmds::demo_shafts(&gpu.device, &dag_path, out)?;
     Ok(())
 }

@@ -169,6 +169,11 @@ pub fn context(device: &DeviceSelector, validation: bool) -> Result<GpuContext> 
 impl ShaftArgs {
     pub fn frame(&self, scene: &ShaftScene, cam: Camera) -> Result<ShaftFrame> {
         let (lo, hi) = scene.bounds();
+        self.frame_in(lo, hi, cam)
+    }
+
+    /// The frame of a scene with bounds `lo..hi` (its units: world, or grid for a DAG).
+    pub fn frame_in(&self, lo: Vec3, hi: Vec3, cam: Camera) -> Result<ShaftFrame> {
         let mut f = ShaftFrame::new(cam, self.light_dir, lo, hi)?;
         f.medium.sigma_t = self.sigma_t.unwrap_or_else(|| scene_sigma_t(lo, hi));
         f.medium.albedo = self.albedo;
@@ -238,6 +243,9 @@ impl ShaftArgs {
 }
 
 pub fn shafts_cmd(a: &ShaftArgs) -> Result<()> {
+    if a.scene.extension().is_some_and(|e| e == "vwdag") {
+        return shafts_dag_cmd(a);
+    }
     let mut opts = a.options()?;
     opts.intermediates |= !a.probe.is_empty();
     let scene = load_scene(&a.scene)?;
@@ -329,50 +337,129 @@ pub fn shafts_cmd(a: &ShaftArgs) -> Result<()> {
             },
         };
         let out = r.render_with(&ctx, &gs, f, &opts, &extras)?;
-        let px: Vec<[f32; 4]> = out.color.iter().map(|c| c.to_array()).collect();
         let path = if sequence {
             numbered(&a.output, i)
         } else {
             a.output.clone()
         };
-        let mut outputs: Vec<super::Output> = vec![(
-            path.clone(),
-            Box::new(|p: &std::path::Path| Ok(image_io::write_png_linear(p, w, h, &px)?)),
-        )];
-        if let Some(e) = &a.exr {
-            let e = if a.camera_path.is_some() {
+        let exr = a.exr.as_ref().map(|e| {
+            if a.camera_path.is_some() {
                 numbered(e, i)
             } else {
                 e.clone()
-            };
-            outputs.push((
-                e,
-                Box::new(|p: &std::path::Path| Ok(image_io::write_exr_rgba(p, w, h, &px)?)),
-            ));
-        }
-        super::write_together(outputs)?;
-        if let (Some(vis), Some(depth)) = (&out.visibility, &out.depth) {
-            for &(pi, pj) in &a.probe {
-                let lin = vastworld::passes::shafts::tf::linearize_depth(depth.get(pi, pj), f.near, f.far);
-                println!(
-                    "pixel ({pi}, {pj}): average visibility {:.4}, linearized depth {lin:.4} (TF position [{:.4}, {lin:.4}])",
-                    vis.get(pi, pj),
-                    vis.get(pi, pj)
-                );
             }
-        }
-        let total: f64 = out.timings.iter().map(|t| t.ms).sum();
-        println!("wrote {} (GPU {total:.3} ms)", path.display());
-        if a.timings {
-            for t in &out.timings {
-                println!("  {:<36} {:>10.3} ms", t.name, t.ms);
-            }
-        }
-        for t in &out.wall {
-            println!("  {:<36} {:>10.3} ms (host wall, own submission)", t.name, t.ms);
-        }
+        });
+        write_output(a, f, &out, &path, exr)?;
     }
     Ok(())
+}
+
+/// Writes a frame's image (PNG, and the EXR when asked) and prints its probes and times.
+fn write_output(
+    a: &ShaftArgs,
+    f: &ShaftFrame,
+    out: &vastworld::passes::shafts::render::ShaftOutput,
+    path: &std::path::Path,
+    exr: Option<PathBuf>,
+) -> Result<()> {
+    let (w, h) = (f.camera.width, f.camera.height);
+    let px: Vec<[f32; 4]> = out.color.iter().map(|c| c.to_array()).collect();
+    let mut outputs: Vec<super::Output> = vec![(
+        path.to_path_buf(),
+        Box::new(|p: &std::path::Path| Ok(image_io::write_png_linear(p, w, h, &px)?)),
+    )];
+    if let Some(e) = exr {
+        outputs.push((
+            e,
+            Box::new(|p: &std::path::Path| Ok(image_io::write_exr_rgba(p, w, h, &px)?)),
+        ));
+    }
+    super::write_together(outputs)?;
+    if let (Some(vis), Some(depth)) = (&out.visibility, &out.depth) {
+        for &(pi, pj) in &a.probe {
+            let lin = vastworld::passes::shafts::tf::linearize_depth(depth.get(pi, pj), f.near, f.far);
+            println!(
+                "pixel ({pi}, {pj}): average visibility {:.4}, linearized depth {lin:.4} (TF position [{:.4}, {lin:.4}])",
+                vis.get(pi, pj),
+                vis.get(pi, pj)
+            );
+        }
+    }
+    let total: f64 = out.timings.iter().map(|t| t.ms).sum();
+    println!("wrote {} (GPU {total:.3} ms)", path.display());
+    if a.timings {
+        for t in &out.timings {
+            println!("  {:<36} {:>10.3} ms", t.name, t.ms);
+        }
+    }
+    for t in &out.wall {
+        println!("  {:<36} {:>10.3} ms (host wall, own submission)", t.name, t.ms);
+    }
+    Ok(())
+}
+
+/// `shafts FILE.vwdag`: light shafts over a voxel DAG. The frame is in grid units (--eye and
+/// --target in the file's world units, converted; σt per voxel); the shadow map and the
+/// G-buffer are ray cast from the DAG on the GPU, every later stage is the mesh frame's.
+fn shafts_dag_cmd(a: &ShaftArgs) -> Result<()> {
+    use vastworld::passes::shafts::dag_source::{DagShaftPasses, DagShaftScene, dag_bounds};
+    use vastworld::passes::shafts::render::ShaftSource;
+    for (given, what) in [
+        (
+            !a.holes_materials.is_empty(),
+            "--holes-materials (a mesh's material indices)",
+        ),
+        (a.lightmap_strokes.is_some(), "--lightmap-strokes"),
+        (a.hetero.is_some(), "--hetero"),
+        (a.camera_path.is_some(), "--camera-path"),
+        (a.light_path.is_some(), "--light-path"),
+    ] {
+        if given {
+            bail!("{what} works on mesh scenes only; {} is a .vwdag", a.scene.display());
+        }
+    }
+    let mut opts = a.options()?;
+    opts.intermediates |= !a.probe.is_empty();
+    let dag = vastworld::dag::format::load(&a.scene)?;
+    let (w, h) = a.size;
+    let to_grid = |v: Vec3| dag.grid.to_grid(v.as_dvec3()).as_vec3();
+    let (eye, target) = match super::eye_target(a.eye, a.target)? {
+        Some((e, t)) => (to_grid(e), to_grid(t)),
+        None => super::frame_dag(&dag, a.fovy, (w, h), true),
+    };
+    let cam = Camera::look_at(eye, target, a.up, a.fovy, w, h)?;
+    let (lo, hi) = dag_bounds(&dag);
+    if a.sigma_t.is_none() {
+        println!(
+            "σt = {:.6} per voxel: 0.75 / the occupied box's diagonal {:.1} voxels (--sigma-t sets it, per voxel)",
+            scene_sigma_t(lo, hi),
+            (hi - lo).length()
+        );
+    }
+    let frame = a.frame_in(lo, hi, cam)?;
+    let tf = a.tf.as_ref().map(|p| load_tf(p, a.time)).transpose()?;
+    let ctx = context(&a.device, a.validation)?;
+    let r = ShaftRenderer::new(&ctx)?;
+    let passes = DagShaftPasses::new(&ctx)?;
+    let scene = DagShaftScene::upload(&ctx, &dag)?;
+    let gtf = tf.as_ref().map(|t| GpuTf::upload(&ctx, t)).transpose()?;
+    println!(
+        "GPU: {}; DAG of {} levels, {} voxels",
+        ctx.info().name,
+        dag.levels,
+        dag.voxel_count()
+    );
+    let extras = ShaftExtras {
+        lightmap: None,
+        tf: gtf.as_ref(),
+        hetero: None,
+    };
+    let source = ShaftSource::Dag {
+        passes: &passes,
+        scene: &scene,
+    };
+    let out = r.render_source(&ctx, source, &frame, &opts, &extras)?;
+    write_output(a, &frame, &out, &a.output, a.exr.clone())
 }
 
 /// "f,o,p,h": frequency, octaves, persistence, threshold.
@@ -780,7 +867,7 @@ const SUNSET_TF: &str = include_str!("../../examples/shafts/sunset_tf.json");
 /// physically based (out/courtyard_shafts.png) and stylized — holes filled, silhouettes
 /// dilated along epipolar lines, noise holes, a sunset transfer function
 /// (out/courtyard_shafts_stylized.png).
-pub fn demo_shafts(device: &DeviceSelector, out: &std::path::Path) -> Result<()> {
+pub fn demo_shafts(device: &DeviceSelector, dag: &std::path::Path, out: &std::path::Path) -> Result<()> {
     // The TF is compiled in and written beside the images (an example to edit), so the
     // demo needs no file of the source tree.
     let tf = out.join("sunset_tf.json");
@@ -837,9 +924,20 @@ pub fn demo_shafts(device: &DeviceSelector, out: &std::path::Path) -> Result<()>
         fill: Some(2.0),
         epipolar_dilate: Some(10),
         holes: Some((2.0, 4, 0.5, 0.35)),
-        tf: Some(tf),
+        tf: Some(tf.clone()),
         output: out.join("courtyard_shafts_stylized.png"),
         ..base.clone()
+    })?;
+    // The same courtyard as a voxel DAG: its shadow map and G-buffer ray cast; the frame is
+    // in grid units, so σt per voxel is the mesh's per world unit over the grid scale.
+    let scale = vastworld::dag::format::load(dag)?.grid.scale;
+    shafts_cmd(&ShaftArgs {
+        scene: dag.to_path_buf(),
+        sigma_t: base.sigma_t.map(|s| (s as f64 / scale) as f32),
+        fill: Some(2.0),
+        tf: Some(tf),
+        output: out.join("courtyard_dag_shafts.png"),
+        ..base
     })
 }
 

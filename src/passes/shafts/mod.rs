@@ -6,6 +6,7 @@
 //! in one submission.
 
 pub mod composite;
+pub mod dag_source;
 pub mod epipolar;
 pub mod epipolar_minmax;
 pub mod error;

@@ -6,6 +6,7 @@
 
 use glam::Vec4;
 
+use super::dag_source::{DagShaftPasses, DagShaftScene};
 use super::epipolar::epipole;
 use super::epipolar_minmax::rows_in_view;
 use super::frame::ShaftFrame;
@@ -147,6 +148,18 @@ pub struct ShaftRenderer {
     pub holes: HolesPass,
 }
 
+/// Where a frame's shadow map and G-buffer come from.
+#[derive(Clone, Copy)]
+pub enum ShaftSource<'s> {
+    /// A mesh scene, rasterized.
+    Mesh(&'s ShaftGpuScene),
+    /// A voxel DAG, ray cast (the frame's camera and light in grid units).
+    Dag {
+        passes: &'s DagShaftPasses,
+        scene: &'s DagShaftScene,
+    },
+}
+
 /// A scene on the GPU, with the chosen objects of restricted hole creation split off.
 pub struct ShaftGpuScene {
     pub all: GpuShaftScene,
@@ -242,6 +255,19 @@ impl ShaftRenderer {
         &self,
         ctx: &GpuContext,
         scene: &ShaftGpuScene,
+        frame: &ShaftFrame,
+        opts: &ShaftOptions,
+        extras: &ShaftExtras<'_>,
+    ) -> GpuResult<ShaftOutput> {
+        self.render_source(ctx, ShaftSource::Mesh(scene), frame, opts, extras)
+    }
+
+    /// [`Self::render_with`] of a frame whose shadow map and G-buffer come from `source`:
+    /// a mesh (rasterized) or a voxel DAG (ray cast; the frame in grid units).
+    pub fn render_source(
+        &self,
+        ctx: &GpuContext,
+        source: ShaftSource<'_>,
         frame: &ShaftFrame,
         opts: &ShaftOptions,
         extras: &ShaftExtras<'_>,
@@ -347,9 +373,17 @@ impl ShaftRenderer {
         let maps: Vec<GpuMap> = (0..if manipulated { 6 } else { 0 })
             .map(|k| GpuMap::new(ctx, &format!("scatter shadow map {k}"), size, size))
             .collect::<GpuResult<_>>()?;
-        let split_shadows = match &scene.split {
+        let split = match source {
+            ShaftSource::Mesh(scene) => scene.split.as_ref(),
+            ShaftSource::Dag { .. } => None,
+        };
+        let split_shadows = match split {
             Some(_) if occ.holes.is_some() => Some((ShadowTarget::new(ctx, size)?, ShadowTarget::new(ctx, size)?)),
             _ => None,
+        };
+        let mut dag_stages = match source {
+            ShaftSource::Dag { passes, scene } => Some(passes.prepare(ctx, scene, frame, size)?),
+            ShaftSource::Mesh(_) => None,
         };
         let tables = occ.holes.as_ref().map(|p| GpuNoiseTables::upload(ctx, p)).transpose()?;
         let epipole = epipole(
@@ -378,12 +412,23 @@ impl ShaftRenderer {
         let mut f = Frame::begin_split(ctx, opts.stage_wall)?;
         f.fill(&tint.buffer, 1.0f32.to_bits());
         f.fill(&hetero.buffer, 1.0f32.to_bits());
-        self.raster.record_shadow(&mut f, &scene.all, light_vp, &shadow)?;
-        f.cut("shadow map")?;
-        self.raster.record_gbuffer(&mut f, &scene.all, view_proj, &g)?;
-        f.cut("G-buffer")?;
+        match (source, &dag_stages) {
+            (ShaftSource::Dag { passes, scene }, Some(st)) => {
+                passes.record_shadow(&mut f, scene, st, &shadow.depth)?;
+                f.cut("shadow map")?;
+                passes.record_gbuffer(&mut f, scene, st, &frame_buf, &g)?;
+                f.cut("G-buffer")?;
+            }
+            (ShaftSource::Mesh(scene), _) => {
+                self.raster.record_shadow(&mut f, &scene.all, light_vp, &shadow)?;
+                f.cut("shadow map")?;
+                self.raster.record_gbuffer(&mut f, &scene.all, view_proj, &g)?;
+                f.cut("G-buffer")?;
+            }
+            (ShaftSource::Dag { .. }, None) => unreachable!("prepared above"),
+        }
         // Hole creation restricted to chosen objects starts from their own shadow maps.
-        let restricted = match (&scene.split, &split_shadows) {
+        let restricted = match (split, &split_shadows) {
             (Some((objects, rest)), Some((so, sr))) => {
                 self.raster.record_shadow(&mut f, objects, light_vp, so)?;
                 self.raster.record_shadow(&mut f, rest, light_vp, sr)?;
@@ -492,6 +537,9 @@ impl ShaftRenderer {
         s.record_composite(&mut f, &frame_buf, inputs, &out)?;
         f.cut("composite")?;
         let done = f.submit()?;
+        if let Some(st) = &mut dag_stages {
+            st.check(ctx)?;
+        }
         let wall: Vec<Timing> = done.wall.into_iter().map(|(name, ms)| Timing { name, ms }).collect();
         let timings = done.timings;
         let color: Vec<[f32; 4]> = ctx.readback(&mut out, 0, n)?;
