@@ -5,7 +5,6 @@
 pub mod compact;
 pub mod compact_cpu;
 pub mod raster;
-pub mod raster_cpu;
 pub mod rounding;
 pub mod run;
 

@@ -9,7 +9,7 @@ use crate::mesh::Mesh;
 use super::compact::CompactPass;
 use super::compact_cpu::{Predicate, compact_reference, test_values};
 use super::raster::{RasterOutput, RasterPass};
-use super::raster_cpu::rasterize;
+use crate::passes::raster_cpu::rasterize;
 
 /// Elements of the compute check (≥ 1M, deliberately not a multiple of the group size).
 pub const COMPACT_N: usize = (1 << 20) + 12_345;
