@@ -1199,6 +1199,8 @@ pub struct RenderPass<'a> {
     pub color: Vec<Attachment<'a>>,
     pub depth: Option<Attachment<'a>>,
     pub extent: vk::Extent2D,
+    /// A timestamp span around the rendering itself (after the barriers it needs).
+    pub span: Option<String>,
     draws: Vec<DrawCmd<'a>>,
 }
 
@@ -1218,8 +1220,15 @@ impl<'a> RenderPass<'a> {
             color: Vec::new(),
             depth: None,
             extent,
+            span: None,
             draws: Vec::new(),
         }
+    }
+
+    /// Times the rendering as span `name` (its barriers excluded).
+    pub fn named(mut self, name: &str) -> Self {
+        self.span = Some(name.to_string());
+        self
     }
 
     /// Adds a color attachment cleared to `clear`.
@@ -1372,6 +1381,10 @@ impl<'a> Frame<'a> {
             prepared.push(sets);
         }
         self.flush();
+        let span = match &pass.span {
+            Some(name) => Some(self.begin_span(name)?),
+            None => None,
+        };
         let colors: Vec<_> = pass
             .color
             .iter()
@@ -1436,6 +1449,9 @@ impl<'a> Frame<'a> {
                 dev.cmd_draw_indexed(cmd, d.index_count, 1, 0, 0, 0);
             }
             dev.cmd_end_rendering(cmd);
+        }
+        if let Some(t) = span {
+            self.end_span(t);
         }
         Ok(())
     }

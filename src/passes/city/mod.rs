@@ -152,8 +152,10 @@ impl CityPass {
         let geometry = [&city.vertices, &city.vertex_building];
         let mut f = Frame::begin(ctx)?;
         if view.canonical {
-            let t = f.begin_span("city pass 1: footprint mask")?;
-            let mut pass = RenderPass::new(extent).color(&mask, clear_id).depth(&mask_depth, 1.0);
+            let mut pass = RenderPass::new(extent)
+                .named("city pass 1: footprint mask")
+                .color(&mask, clear_id)
+                .depth(&mask_depth, 1.0);
             if geo.building_indices > 0 {
                 pass.draw(&self.mask)
                     .buffer(0, &frame_buf)
@@ -163,18 +165,17 @@ impl CityPass {
                     .indexed(&city.indices, geo.building_indices);
             }
             f.render(pass)?;
-            f.end_span(t);
         }
         let name = if view.canonical {
             "city pass 2: masked z-buffer"
         } else {
             "city plain view"
         };
-        let t = f.begin_span(name)?;
         let color_clear = vk::ClearColorValue {
             float32: cpu::CLEAR_COLOR,
         };
         let mut pass = RenderPass::new(extent)
+            .named(name)
             .color(&color, color_clear)
             .color(&ids, clear_id)
             .depth(&depth, 1.0);
@@ -187,7 +188,6 @@ impl CityPass {
             .vertices(&geometry)
             .indexed(&city.indices, geo.indices.len() as u32);
         f.render(pass)?;
-        f.end_span(t);
         let timings = f.submit()?.timings;
         let mask_ids = if view.canonical {
             ctx.read_image(&mask, vk::ImageLayout::GENERAL, Scope::FRAGMENT_READ)?

@@ -96,8 +96,8 @@ impl RasterPass {
         let color_att = vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL;
         let depth_att = vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL;
         let mut f = Frame::begin(ctx)?;
-        let t = f.begin_span("raster mesh")?;
         let mut pass = RenderPass::new(vk::Extent2D { width: w, height: h })
+            .named("raster mesh")
             .color(
                 &color,
                 vk::ClearColorValue {
@@ -111,7 +111,6 @@ impl RasterPass {
             .push(&push)
             .indexed(&ibuf, mesh.indices.len() as u32);
         f.render(pass)?;
-        f.end_span(t);
         let done = f.submit()?;
         Ok(RasterOutput {
             width: w,
