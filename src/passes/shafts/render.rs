@@ -386,21 +386,11 @@ impl ShaftRenderer {
             ShaftSource::Mesh(_) => None,
         };
         let tables = occ.holes.as_ref().map(|p| GpuNoiseTables::upload(ctx, p)).transpose()?;
-        let epipole = epipole(
-            &ShadowMap {
-                light: frame.light,
-                depth: Map {
-                    width: size,
-                    height: size,
-                    data: vec![],
-                },
-            },
-            cam.eye,
-        );
         let light_vp = frame.light.view_proj;
         let view_proj = cam
             .view_proj(frame.near, frame.far)
             .map_err(|e| GpuError::Invalid(e.to_string()))?;
+        // The light's texel grid (no data): where the epipole and the epipolar rows lie.
         let empty_map = |size| ShadowMap {
             light: frame.light,
             depth: Map {
@@ -409,6 +399,7 @@ impl ShaftRenderer {
                 data: vec![],
             },
         };
+        let epipole = epipole(&empty_map(size), cam.eye);
         let mut f = Frame::begin_split(ctx, opts.stage_wall)?;
         f.fill(&tint.buffer, 1.0f32.to_bits());
         f.fill(&hetero.buffer, 1.0f32.to_bits());
