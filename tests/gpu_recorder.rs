@@ -294,6 +294,44 @@ fn host_command_buffer_frames_complete_on_a_timeline() {
     });
 }
 
+/// A render pass clears an image, the frame hands it over in the layout a later user asks
+/// for, and that layout is where the next frame starts from.
+#[test]
+fn images_are_transitioned_and_handed_over_in_the_layout_asked_for() {
+    gpu_test(
+        "images_are_transitioned_and_handed_over_in_the_layout_asked_for",
+        |ctx| {
+            let format = vk::Format::R32_UINT;
+            let img =
+                vastworld::gpu::Image::new_2d(ctx, "target", format, 8, 4, vk::ImageUsageFlags::COLOR_ATTACHMENT)?;
+            ensure!(img.layout_before_frame() == vk::ImageLayout::UNDEFINED);
+            let src = vk::ImageLayout::TRANSFER_SRC_OPTIMAL;
+            Frame::run(ctx, |f| {
+                let pass = vastworld::gpu::RenderPass::new(img.extent)
+                    .named("clear")
+                    .color(&img, vk::ClearColorValue { uint32: [7; 4] });
+                f.render(pass)?;
+                f.hand_over_image(img.raw, img.aspect, 1, src, vastworld::gpu::Scope::TRANSFER_READ);
+                Ok(())
+            })?;
+            ensure!(img.layout_before_frame() == src, "{:?}", img.layout_before_frame());
+            let texels: Vec<u32> = ctx.read_image(&img, src, vastworld::gpu::Scope::TRANSFER_READ)?;
+            ensure!(texels.len() == 32 && texels.iter().all(|&t| t == 7), "{texels:?}");
+            // The next frame starts from that layout: rendering again transitions from it.
+            Frame::run(ctx, |f| {
+                let pass =
+                    vastworld::gpu::RenderPass::new(img.extent).color(&img, vk::ClearColorValue { uint32: [9; 4] });
+                f.render(pass)
+            })?;
+            let color = vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL;
+            ensure!(img.layout_before_frame() == color);
+            let texels: Vec<u32> = ctx.read_image(&img, color, vastworld::gpu::Scope::COLOR_WRITE)?;
+            ensure!(texels.iter().all(|&t| t == 9), "{texels:?}");
+            Ok(())
+        },
+    );
+}
+
 /// No pass records raw Vulkan: no `unsafe`, no `cmd_*` call and no hand-placed barrier in
 /// src/passes (the recorder in src/gpu does all of it), and no keep-alive type of its own.
 #[test]

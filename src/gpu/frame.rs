@@ -577,19 +577,6 @@ impl<'a> Frame<'a> {
         self.flush();
     }
 
-    /// Records `record` with the raw command buffer, between full barriers, for work not yet
-    /// on the recorder: the tracker cannot see its accesses, so everything before is made
-    /// visible to it and everything it wrote to what follows.
-    pub fn unmanaged<R>(&mut self, record: impl FnOnce(vk::CommandBuffer) -> GpuResult<R>) -> GpuResult<R> {
-        self.pending_memory = Some((Scope::ALL, Scope::ALL));
-        self.flush();
-        let r = record(self.cmd)?;
-        self.pending_memory = Some((Scope::ALL, Scope::ALL));
-        self.flush();
-        self.tracker.forget_buffers();
-        Ok(r)
-    }
-
     /// Starts the timestamp span `name` after all work recorded so far.
     pub fn begin_span(&mut self, name: &str) -> GpuResult<Span> {
         if self.keep.timer.is_none() {

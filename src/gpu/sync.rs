@@ -178,11 +178,6 @@ impl Tracker {
         })
     }
 
-    /// Forgets every buffer's state (after a full barrier made all writes visible).
-    pub fn forget_buffers(&mut self) {
-        self.buffers.clear();
-    }
-
     /// Tells the tracker the layout an image is in before the frame touches it (default:
     /// UNDEFINED, for images made for the frame).
     pub fn image_state(&mut self, image: vk::Image, aspect: vk::ImageAspectFlags, mips: u32, layout: vk::ImageLayout) {
