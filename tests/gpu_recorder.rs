@@ -360,7 +360,6 @@ fn passes_record_only_through_the_frame_recorder() {
         "KeepAlive",
         "struct Recorded",
         "begin_rendering",
-        ".staged(",
     ];
     let mut found = Vec::new();
     for f in &files {

@@ -201,43 +201,8 @@ impl GpuContext {
     }
 }
 
-/// Command recording that can be cut into separately submitted pieces, each waited for
-/// and timed on the host. On a CPU device (lavapipe) host wall time is the honest stage
-/// time: its timestamp queries after rasterization are resolved with the deferred raster
-/// work, so compute spans recorded behind a render pass read as near zero.
-pub struct Stages<'a> {
-    ctx: &'a GpuContext,
-    cmd: vk::CommandBuffer,
-    split: bool,
-    started: std::time::Instant,
-    /// (stage name, host ms from the previous cut to this one) when split.
-    pub wall: Vec<(String, f64)>,
-    retired: Vec<vk::CommandBuffer>,
-}
-
-impl Stages<'_> {
-    /// The command buffer to record into now.
-    pub fn cmd(&self) -> vk::CommandBuffer {
-        self.cmd
-    }
-
-    /// Ends the stage `name`: when splitting, submits what was recorded, waits, and starts
-    /// a new command buffer; otherwise nothing happens.
-    pub fn cut(&mut self, name: &str) -> GpuResult<vk::CommandBuffer> {
-        if !self.split {
-            return Ok(self.cmd);
-        }
-        submit_and_wait(self.ctx, self.cmd)?;
-        self.wall
-            .push((name.to_string(), self.started.elapsed().as_secs_f64() * 1e3));
-        self.retired.push(self.cmd);
-        self.cmd = begin_one(self.ctx)?;
-        self.started = std::time::Instant::now();
-        Ok(self.cmd)
-    }
-}
-
-fn begin_one(ctx: &GpuContext) -> GpuResult<vk::CommandBuffer> {
+/// A new primary command buffer of the context's pool, begun for one submission.
+pub(super) fn begin_one(ctx: &GpuContext) -> GpuResult<vk::CommandBuffer> {
     let dev = ctx.device();
     let alloc = vk::CommandBufferAllocateInfo::default()
         .command_pool(ctx.pool)
@@ -253,7 +218,7 @@ fn begin_one(ctx: &GpuContext) -> GpuResult<vk::CommandBuffer> {
 }
 
 /// Ends `cmd` (after an all → host barrier), submits it and waits for it.
-fn submit_and_wait(ctx: &GpuContext, cmd: vk::CommandBuffer) -> GpuResult<()> {
+pub(super) fn submit_and_wait(ctx: &GpuContext, cmd: vk::CommandBuffer) -> GpuResult<()> {
     let dev = ctx.device();
     barrier(dev, cmd, Scope::ALL, Scope::HOST_READ);
     unsafe { dev.end_command_buffer(cmd) }.vk("vkEndCommandBuffer")?;
@@ -280,32 +245,4 @@ fn submit_and_wait(ctx: &GpuContext, cmd: vk::CommandBuffer) -> GpuResult<()> {
     }
     unsafe { dev.destroy_fence(fence, None) };
     r
-}
-
-impl GpuContext {
-    /// Like [`GpuContext::one_shot`], but `record` may cut the work into stages
-    /// ([`Stages::cut`]) that are submitted and timed one by one when `split` is set.
-    /// Returns `record`'s value and the per-stage host times (empty unless split).
-    pub fn staged<R>(
-        &self,
-        split: bool,
-        record: impl FnOnce(&mut Stages<'_>) -> GpuResult<R>,
-    ) -> GpuResult<(R, Vec<(String, f64)>)> {
-        let mut st = Stages {
-            ctx: self,
-            cmd: begin_one(self)?,
-            split,
-            started: std::time::Instant::now(),
-            wall: Vec::new(),
-            retired: Vec::new(),
-        };
-        let result = record(&mut st).and_then(|r| submit_and_wait(self, st.cmd).map(|_| r));
-        let dev = self.device();
-        if result.is_err() {
-            self.shared.wait_idle();
-        }
-        st.retired.push(st.cmd);
-        unsafe { dev.free_command_buffers(self.pool, &st.retired) };
-        result.map(|r| (r, st.wall))
-    }
 }

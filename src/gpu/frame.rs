@@ -18,7 +18,7 @@ use ash::vk;
 use gpu_allocator::MemoryLocation;
 
 use super::buffer::{Buffer, TexelView};
-use super::command::{FENCE_TIMEOUT_S, Scope};
+use super::command::{FENCE_TIMEOUT_S, Scope, begin_one, submit_and_wait};
 use super::context::GpuContext;
 use super::descriptor::{Binding, DescriptorSetLayout, write_set};
 use super::error::{GpuError, GpuResult, VkContext};
@@ -195,51 +195,6 @@ pub struct Frame<'a> {
     _borrows: PhantomData<&'a ()>,
 }
 
-fn begin_command_buffer(ctx: &GpuContext) -> GpuResult<vk::CommandBuffer> {
-    let dev = ctx.device();
-    let alloc = vk::CommandBufferAllocateInfo::default()
-        .command_pool(ctx.pool)
-        .level(vk::CommandBufferLevel::PRIMARY)
-        .command_buffer_count(1);
-    let cmd = unsafe { dev.allocate_command_buffers(&alloc) }.vk("vkAllocateCommandBuffers")?[0];
-    let begin = vk::CommandBufferBeginInfo::default().flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT);
-    if let Err(e) = unsafe { dev.begin_command_buffer(cmd, &begin) }.vk("vkBeginCommandBuffer") {
-        unsafe { dev.free_command_buffers(ctx.pool, &[cmd]) };
-        return Err(e);
-    }
-    Ok(cmd)
-}
-
-/// Ends `cmd` after an all → host barrier, submits it, and waits for it.
-fn submit_wait(ctx: &GpuContext, cmd: vk::CommandBuffer) -> GpuResult<()> {
-    let dev = ctx.device();
-    super::command::barrier(dev, cmd, Scope::ALL, Scope::HOST_READ);
-    unsafe { dev.end_command_buffer(cmd) }.vk("vkEndCommandBuffer")?;
-    let fence = unsafe { dev.create_fence(&vk::FenceCreateInfo::default(), None) }.vk("vkCreateFence")?;
-    let cmds = [vk::CommandBufferSubmitInfo::default().command_buffer(cmd)];
-    let submit = [vk::SubmitInfo2::default().command_buffer_infos(&cmds)];
-    let r = unsafe { dev.queue_submit2(ctx.queue, &submit, fence) }
-        .vk("vkQueueSubmit2")
-        .inspect(|_| {
-            ctx.submissions.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        })
-        .and_then(
-            |_| match unsafe { dev.wait_for_fences(&[fence], true, FENCE_TIMEOUT_S * 1_000_000_000) } {
-                Ok(()) => Ok(()),
-                Err(vk::Result::TIMEOUT) => Err(GpuError::Timeout(FENCE_TIMEOUT_S)),
-                Err(result) => Err(GpuError::Vk {
-                    call: "vkWaitForFences",
-                    result,
-                }),
-            },
-        );
-    if r.is_err() {
-        ctx.shared.wait_idle();
-    }
-    unsafe { dev.destroy_fence(fence, None) };
-    r
-}
-
 impl<'a> Frame<'a> {
     /// A frame in a new command buffer of ours, submitted by [`Frame::submit`].
     pub fn begin(ctx: &'a GpuContext) -> GpuResult<Self> {
@@ -257,7 +212,7 @@ impl<'a> Frame<'a> {
     /// waits and notes the host time: the honest stage time on a CPU device (lavapipe),
     /// whose timestamps behind a render pass resolve with the deferred raster work.
     pub fn begin_split(ctx: &'a GpuContext, split: bool) -> GpuResult<Self> {
-        let cmd = begin_command_buffer(ctx)?;
+        let cmd = begin_one(ctx)?;
         Ok(Self::new(
             ctx,
             cmd,
@@ -604,12 +559,12 @@ impl<'a> Frame<'a> {
         else {
             return Ok(());
         };
-        submit_wait(self.ctx, self.cmd)?;
+        submit_and_wait(self.ctx, self.cmd)?;
         self.keep
             .wall
             .push((name.to_string(), since.elapsed().as_secs_f64() * 1e3));
         retired.push(self.cmd);
-        self.cmd = begin_command_buffer(self.ctx)?;
+        self.cmd = begin_one(self.ctx)?;
         *since = Instant::now();
         Ok(())
     }
@@ -622,7 +577,7 @@ impl<'a> Frame<'a> {
             ));
         }
         self.flush();
-        let r = submit_wait(self.ctx, self.cmd);
+        let r = submit_and_wait(self.ctx, self.cmd);
         self.store_layouts();
         let Owner::Ours { retired, .. } = &mut self.owner else {
             unreachable!("checked above")
