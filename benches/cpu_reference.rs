@@ -3,8 +3,8 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use vastworld::mesh::Mesh;
-use vastworld::passes::raster_cpu::rasterize;
-use vastworld::passes::selftest::compact_cpu::{Predicate, compact_reference, test_values};
+use vastworld::passes::raster::rasterize;
+use vastworld::passes::selftest::compact::{Predicate, compact_reference, test_values};
 use vastworld::passes::selftest::run::{FAR, NEAR, selftest_camera};
 
 fn bench(c: &mut Criterion) {

@@ -9,9 +9,9 @@ use std::collections::{BTreeMap, HashMap};
 
 use glam::Vec3;
 use proptest::prelude::*;
-use vastworld::dag::Dag;
 use vastworld::dag::build::{BuildOptions, build};
 use vastworld::dag::encode::*;
+use vastworld::dag::{Dag, query, trace};
 use vastworld::scene::VoxelScene;
 use vastworld::voxel::{GridTransform, LeafSource, VoxSource, morton};
 
@@ -107,8 +107,7 @@ fn check_decoding(dag: &Dag, query_stride: usize) -> Vec<u64> {
 
 fn check_query(dag: &Dag, e: &EncodedDag, addr: &[Vec<u32>], [x, y, z]: [u32; 3], level: u32) {
     let want = dag.query(x, y, z, level);
-    assert_eq!(query_generic(dag, x, y, z, level), want);
-    let got = query_generic(e, x, y, z, level);
+    let got = query::query(e, x, y, z, level);
     let map = |h: vastworld::dag::query::NodeHit| {
         let node = if h.level == dag.levels {
             LEAF
@@ -245,8 +244,7 @@ fn generic_rays_match_the_reference_caster() {
         for &(o, d) in &rays {
             for lod in [0.0, 1.0] {
                 let want = dag.trace(o, d, 0.01, lod);
-                assert_eq!(trace_generic(&dag, o, d, 0.01, lod), want);
-                let got = trace_generic(&e, o, d, 0.01, lod);
+                let got = trace::trace(&e, o, d, 0.01, lod);
                 let want = want.map(|mut h| {
                     if h.node.level < dag.levels {
                         h.node.node = addr[h.node.level as usize][h.node.node as usize];

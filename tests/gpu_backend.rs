@@ -12,8 +12,8 @@ use vastworld::gpu::{
     AdoptedHandles, Binding, Buffer, DescriptorSet, DescriptorSetLayout, GpuContext, GpuError, GpuTimer,
     LAVAPIPE_LOOP_LIMIT, LoopGuard, MemoryLocation, TexelView, vk,
 };
-use vastworld::passes::selftest::compact::CompactPass;
-use vastworld::passes::selftest::compact_cpu::{Predicate, compact_reference, test_values};
+use vastworld::passes::selftest::compact::{Predicate, compact_reference, test_values};
+use vastworld::passes::selftest::gpu_compact::CompactPass;
 use vastworld::passes::selftest::run::{MAX_DEPTH_ERROR, MIN_COVERAGE_AGREEMENT, run_selftest};
 
 const PRED: Predicate = Predicate {
@@ -431,7 +431,7 @@ fn loop_guard_reports_the_lavapipe_loop_limit() {
 /// correctly (as the CPU), which the GPU-vs-CPU tests rely on to compare bit for bit there.
 #[test]
 fn rounding_probe_finds_lavapipe_exact() {
-    use vastworld::passes::selftest::rounding::{PROBE_INPUTS, bit_exact_device, probe_rounding};
+    use vastworld::passes::selftest::gpu_rounding::{PROBE_INPUTS, bit_exact_device, probe_rounding};
     gpu_test("rounding_probe_finds_lavapipe_exact", |ctx| {
         let r = probe_rounding(ctx)?;
         println!("{}: {r}", ctx.info().name);

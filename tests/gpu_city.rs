@@ -12,9 +12,9 @@ use vastworld::city::footprint::footprint_of_mesh;
 use vastworld::city::{Building, City, flat};
 use vastworld::gpu::testing::gpu_test;
 use vastworld::mesh::Mesh;
-use vastworld::passes::city::cpu::{reference, transformed_positions};
+use vastworld::passes::city::view::{reference, transformed_positions};
 use vastworld::passes::city::{CONTEXT_ID, CityGeometry, CityPass, CityView, GpuCity, NONE_ID};
-use vastworld::passes::raster_cpu::rasterize_fragments;
+use vastworld::passes::raster::rasterize_fragments;
 
 /// A box building with its footprint computed by the prep code.
 fn box_building(name: &str, lo: Vec3, hi: Vec3, color: [f32; 3]) -> Building {

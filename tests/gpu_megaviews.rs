@@ -6,7 +6,7 @@
 
 use glam::Vec3;
 use vastworld::gpu::testing::gpu_test;
-use vastworld::passes::megaviews::gpu::{GpuOptions, GpuSceneTree, GpuViews, MegaViewsGpu, Method};
+use vastworld::passes::megaviews::gpu_traverse::{GpuOptions, GpuSceneTree, GpuViews, MegaViewsGpu, Method};
 use vastworld::passes::megaviews::gpu_view_tree::GpuViewTreeBuilder;
 use vastworld::passes::megaviews::paraboloid::map_texels;
 use vastworld::passes::megaviews::{
@@ -107,7 +107,7 @@ fn bits(v: &[f32]) -> Vec<u32> {
 /// bit for bit. Elsewhere (Vulkan's ULP bounds, used by GPUs) every depth (a sqrt) may be an
 /// ULP off and a decision at a threshold can flip.
 fn exact(ctx: &vastworld::gpu::GpuContext) -> bool {
-    vastworld::passes::selftest::rounding::bit_exact_device(ctx).expect("rounding probe")
+    vastworld::passes::selftest::gpu_rounding::bit_exact_device(ctx).expect("rounding probe")
 }
 
 /// GPU values against CPU values, `chunk` values per map: bit for bit on an exact device (the

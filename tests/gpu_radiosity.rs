@@ -148,7 +148,7 @@ fn gpu_vpls_match_cpu() {
 /// contraction, approximate sin/cos) a grazing hit or a culling decision can flip, and counts
 /// and maps are compared within tolerances.
 fn exact(ctx: &vastworld::gpu::GpuContext) -> bool {
-    vastworld::passes::selftest::rounding::bit_exact_device(ctx).expect("rounding probe")
+    vastworld::passes::selftest::gpu_rounding::bit_exact_device(ctx).expect("rounding probe")
 }
 
 /// VPL counts: equal on an exact device, else within 0.5 %.

@@ -12,7 +12,7 @@ use glam::Vec3;
 use vastworld::camera::Camera;
 use vastworld::dag::encode::EncodeOptions;
 use vastworld::gpu::testing::gpu_test;
-use vastworld::passes::dag_raycast::cpu::{agreement, reference};
+use vastworld::passes::dag_raycast::raycast::{agreement, reference};
 use vastworld::passes::dag_raycast::{AttrLayout, DagRaycastPass, GpuDag, TraceOptions};
 
 fn monument() -> vastworld::dag::Dag {

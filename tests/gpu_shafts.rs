@@ -9,10 +9,10 @@ use vastworld::passes::shafts::composite::composite;
 use vastworld::passes::shafts::epipolar_minmax::{EpipolarMips, visibility_epipolar};
 use vastworld::passes::shafts::frame::ShaftFrame;
 use vastworld::passes::shafts::map::Map;
+use vastworld::passes::shafts::raster::{CpuGBuffer, gbuffer, shadow_depth};
 use vastworld::passes::shafts::render::{ShaftOptions, ShaftRenderer, Visibility};
 use vastworld::passes::shafts::scatter::{MinMaxMips, visibility_minmax, visibility_naive};
 use vastworld::passes::shafts::scene::{ShaftMaterial, ShaftScene, ShaftTexture, ShaftVertex};
-use vastworld::passes::shafts::scene_raster::{CpuGBuffer, gbuffer, shadow_depth};
 use vastworld::passes::shafts::shadow_map::ShadowMap;
 
 fn quad(s: &mut ShaftScene, corners: [Vec3; 4], color: Vec3, material: u32) {

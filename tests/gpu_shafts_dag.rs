@@ -8,10 +8,9 @@ use glam::{Vec3, Vec4};
 use vastworld::camera::{Camera, frame_bounds};
 use vastworld::gpu::testing::gpu_test;
 use vastworld::gpu::{Buffer, Frame, vk};
-use vastworld::passes::shafts::dag_source::{
-    DagShaftPasses, DagShaftScene, dag_bounds, dag_gbuffer_cpu, dag_shadow_cpu,
-};
+use vastworld::passes::shafts::dag_source::{dag_bounds, dag_gbuffer_cpu, dag_shadow_cpu};
 use vastworld::passes::shafts::frame::ShaftFrame;
+use vastworld::passes::shafts::gpu_dag_source::{DagShaftPasses, DagShaftScene};
 use vastworld::passes::shafts::gpu_map::GpuMap;
 use vastworld::passes::shafts::gpu_raster::GBuffer;
 use vastworld::passes::shafts::map::Map;

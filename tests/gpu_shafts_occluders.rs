@@ -9,7 +9,7 @@
 //! must match bit for bit (and the hole maps do). Vulkan allows other devices 2.5 ulp for
 //! division and ~3 ulp for sqrt: a sample position can then land an ulp across a texel
 //! edge and pick the neighbor, so where the rounding probe finds them inexact
-//! (passes::selftest::rounding) the epipolar maps need ≥ 99.9 % identical texels. Hole maps: ≥ 99.9 % identical texels and
+//! (passes::selftest::gpu_rounding) the epipolar maps need ≥ 99.9 % identical texels. Hole maps: ≥ 99.9 % identical texels and
 //! |N_gpu − N_cpu| < 1e-4 on any device (an ulp in the lookup position moves N by ~1e-6
 //! and flips only texels whose noise sits on the threshold).
 
@@ -105,7 +105,7 @@ fn assert_same(gpu: &Map, cpu: &Map, what: &str) {
 /// does). Probed once per test process: every test runs on the same device.
 fn exact_device(ctx: &GpuContext) -> bool {
     static EXACT: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    *EXACT.get_or_init(|| vastworld::passes::selftest::rounding::bit_exact_device(ctx).expect("rounding probe"))
+    *EXACT.get_or_init(|| vastworld::passes::selftest::gpu_rounding::bit_exact_device(ctx).expect("rounding probe"))
 }
 
 /// Values computed through sqrt and division: exact on an exact device, else within 1e-5.

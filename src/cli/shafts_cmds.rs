@@ -402,7 +402,8 @@ fn write_output(
 /// --target in the file's world units, converted; σt per voxel); the shadow map and the
 /// G-buffer are ray cast from the DAG on the GPU, every later stage is the mesh frame's.
 fn shafts_dag_cmd(a: &ShaftArgs) -> Result<()> {
-    use vastworld::passes::shafts::dag_source::{DagShaftPasses, DagShaftScene, dag_bounds};
+    use vastworld::passes::shafts::dag_source::dag_bounds;
+    use vastworld::passes::shafts::gpu_dag_source::{DagShaftPasses, DagShaftScene};
     use vastworld::passes::shafts::render::ShaftSource;
     for (given, what) in [
         (

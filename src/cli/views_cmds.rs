@@ -10,7 +10,7 @@ use glam::Vec3;
 
 use vastworld::dag::Dag;
 use vastworld::gpu::{DeviceSelector, GpuContext};
-use vastworld::passes::megaviews::gpu::{GpuFrame, GpuOptions, GpuSceneTree, GpuViews, MegaViewsGpu, Method};
+use vastworld::passes::megaviews::gpu_traverse::{GpuFrame, GpuOptions, GpuSceneTree, GpuViews, MegaViewsGpu, Method};
 use vastworld::passes::megaviews::gpu_view_tree::GpuViewTreeBuilder;
 use vastworld::passes::megaviews::{SceneTree, View, ViewTree};
 use vastworld::passes::radiosity::vpl::Light;

@@ -516,7 +516,7 @@ pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
 }
 
 pub fn render_cmd(a: &RenderArgs) -> Result<()> {
-    use vastworld::passes::dag_raycast::{AttrLayout, DagRaycastPass, GpuDag, GpuImage, cpu};
+    use vastworld::passes::dag_raycast::{AttrLayout, DagRaycastPass, GpuDag, GpuImage, raycast};
     if !(a.lod_pixels >= 0.0 && a.lod_pixels.is_finite()) {
         bail!("--lod-pixels must be a finite number ≥ 0");
     }
@@ -627,7 +627,7 @@ pub fn render_cmd(a: &RenderArgs) -> Result<()> {
         )?;
         for (cam, out, aov) in &frames {
             let t0 = std::time::Instant::now();
-            let img = cpu::reference(&dag, cam, &opts);
+            let img = raycast::reference(&dag, cam, &opts);
             write(&img, out, aov, t0.elapsed().as_secs_f64())?;
         }
         return Ok(());

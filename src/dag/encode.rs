@@ -55,12 +55,9 @@
 //!           v = le(p, t + 1) >> 2; child = t == 3 ? v : words[table_base + v]
 //! ```
 
-use glam::Vec3;
 use rustc_hash::{FxHashMap, FxHashSet};
 
 use super::Dag;
-use super::query::NodeHit;
-use super::trace::RayHit;
 
 /// A node reference: a node id for [`Dag`], a byte address within the level for
 /// [`EncodedDag`]; [`LEAF`] for the implicit leaf voxels.
@@ -628,106 +625,6 @@ impl DagGeometry for EncodedDag {
     }
 }
 
-/// [`Dag::query`] on any geometry: the node at (x, y, z) of `level`, if it exists.
-pub fn query_generic<G: DagGeometry + ?Sized>(g: &G, x: u32, y: u32, z: u32, level: u32) -> Option<NodeHit> {
-    if level > g.levels() || [x, y, z].iter().any(|&c| (c as u64) >= 1u64 << level) {
-        return None;
-    }
-    let (mut node, mut index) = (g.root(), 0u64);
-    for d in 0..level {
-        let b = level - 1 - d;
-        let k = (x >> b & 1) | (y >> b & 1) << 1 | (z >> b & 1) << 2;
-        let (child, off) = g.child(d, node, k)?;
-        node = child;
-        index += off;
-    }
-    Some(NodeHit { level, node, index })
-}
-
-fn slab(o: Vec3, inv: Vec3, lo: Vec3, hi: Vec3) -> (f32, f32) {
-    let t0 = (lo - o) * inv;
-    let t1 = (hi - o) * inv;
-    (t0.min(t1).max_element(), t0.max(t1).min_element())
-}
-
-/// [`Dag::trace`] on any geometry, with the same rules and f32 arithmetic (see `trace.rs`).
-pub fn trace_generic<G: DagGeometry + ?Sized>(
-    g: &G,
-    origin: Vec3,
-    dir: Vec3,
-    pixel_size: f32,
-    lod_pixels: f32,
-) -> Option<RayHit> {
-    struct Ray {
-        o: Vec3,
-        inv: Vec3,
-        octant: u32,
-        pixel_size: f32,
-        lod_pixels: f32,
-    }
-    fn visit<G: DagGeometry + ?Sized>(g: &G, r: &Ray, d: u32, hit: RayHit) -> Option<RayHit> {
-        let size = (1u64 << (g.levels() - d)) as f32;
-        if d == g.levels() || (r.lod_pixels > 0.0 && size < r.lod_pixels * r.pixel_size * hit.t) {
-            return Some(hit);
-        }
-        let half = size * 0.5;
-        for i in 0..8u32 {
-            let k = i ^ r.octant;
-            let Some((child, off)) = g.child(d, hit.node.node, k) else {
-                continue;
-            };
-            let c = [
-                hit.coords[0] * 2 + (k & 1),
-                hit.coords[1] * 2 + (k >> 1 & 1),
-                hit.coords[2] * 2 + (k >> 2 & 1),
-            ];
-            let lo = Vec3::new(c[0] as f32, c[1] as f32, c[2] as f32) * half;
-            let (t0, t1) = slab(r.o, r.inv, lo, lo + Vec3::splat(half));
-            if t0 > t1 || t1 < 0.0 {
-                continue;
-            }
-            let h = RayHit {
-                node: NodeHit {
-                    level: d + 1,
-                    node: child,
-                    index: hit.node.index + off,
-                },
-                coords: c,
-                t: t0.max(0.0),
-            };
-            if let Some(h) = visit(g, r, d + 1, h) {
-                return Some(h);
-            }
-        }
-        None
-    }
-    let safe = |d: f32| if d.abs() < 1e-20 { 1e-20f32.copysign(d) } else { d };
-    let inv = Vec3::new(1.0 / safe(dir.x), 1.0 / safe(dir.y), 1.0 / safe(dir.z));
-    let octant = (dir.x < 0.0) as u32 | ((dir.y < 0.0) as u32) << 1 | ((dir.z < 0.0) as u32) << 2;
-    let side = (1u64 << g.levels()) as f32;
-    let (t0, t1) = slab(origin, inv, Vec3::ZERO, Vec3::splat(side));
-    if t0 > t1 || t1 < 0.0 {
-        return None;
-    }
-    let r = Ray {
-        o: origin,
-        inv,
-        octant,
-        pixel_size,
-        lod_pixels,
-    };
-    let root = RayHit {
-        node: NodeHit {
-            level: 0,
-            node: g.root(),
-            index: 0,
-        },
-        coords: [0; 3],
-        t: t0.max(0.0),
-    };
-    visit(g, &r, 0, root)
-}
-
 /// Seed Table 2.3 for `dag`: (row name, bytes of the encoding).
 pub fn table_2_3(dag: &Dag) -> Result<Vec<(String, u64)>, EncodeError> {
     EncodeOptions::table_2_3_rows()
@@ -1145,8 +1042,10 @@ mod tests {
                 (0, 0, 0, 0),
             ] {
                 let want = dag.query(x, y, z, l);
-                assert_eq!(query_generic(&dag, x, y, z, l), want);
-                assert_eq!(query_generic(&e, x, y, z, l).map(|h| h.index), want.map(|h| h.index));
+                assert_eq!(
+                    crate::dag::query::query(&e, x, y, z, l).map(|h| h.index),
+                    want.map(|h| h.index)
+                );
             }
         }
     }

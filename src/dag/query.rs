@@ -1,6 +1,7 @@
 //! Point queries: (x, y, z, level) → the node there, its attribute index and attributes.
 
 use super::Dag;
+use super::encode::DagGeometry;
 
 /// A node found by a query or a ray.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -16,18 +17,7 @@ pub struct NodeHit {
 impl Dag {
     /// The node at integer coordinates (x, y, z) of `level` (each < 2^level), if it exists.
     pub fn query(&self, x: u32, y: u32, z: u32, level: u32) -> Option<NodeHit> {
-        if level > self.levels || [x, y, z].iter().any(|&c| (c as u64) >= 1u64 << level) {
-            return None;
-        }
-        let (mut node, mut index) = (0u32, 0u64);
-        for d in 0..level {
-            let b = level - 1 - d;
-            let k = (x >> b & 1) | (y >> b & 1) << 1 | (z >> b & 1) << 2;
-            let (child, off) = self.child(d, node, k)?;
-            node = child;
-            index += off;
-        }
-        Some(NodeHit { level, node, index })
+        query(self, x, y, z, level)
     }
 
     /// Color (packed sRGB8) and normal (packed octahedral) of attribute `index`.
@@ -94,4 +84,21 @@ impl Dag {
         out.sort_by_key(|(p, _)| crate::voxel::morton::encode(p[0], p[1], p[2]));
         out
     }
+}
+
+/// [`Dag::query`] on any geometry (the in-memory DAG or an encoding): the node at
+/// (x, y, z) of `level`, if it exists.
+pub fn query<G: DagGeometry + ?Sized>(g: &G, x: u32, y: u32, z: u32, level: u32) -> Option<NodeHit> {
+    if level > g.levels() || [x, y, z].iter().any(|&c| (c as u64) >= 1u64 << level) {
+        return None;
+    }
+    let (mut node, mut index) = (g.root(), 0u64);
+    for d in 0..level {
+        let b = level - 1 - d;
+        let k = (x >> b & 1) | (y >> b & 1) << 1 | (z >> b & 1) << 2;
+        let (child, off) = g.child(d, node, k)?;
+        node = child;
+        index += off;
+    }
+    Some(NodeHit { level, node, index })
 }

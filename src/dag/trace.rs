@@ -22,6 +22,7 @@ use glam::Vec3;
 
 use super::Dag;
 use super::attr::{unpack_color, unpack_normal};
+use super::encode::DagGeometry;
 use super::query::NodeHit;
 use crate::camera::Camera;
 
@@ -79,85 +80,91 @@ fn slab(o: Vec3, inv: Vec3, lo: Vec3, hi: Vec3) -> (f32, f32) {
 impl Dag {
     /// Casts one ray (grid space, `dir` unit). `pixel_size` = 2·tan(fovy/2)/H for LOD.
     pub fn trace(&self, origin: Vec3, dir: Vec3, pixel_size: f32, lod_pixels: f32) -> Option<RayHit> {
-        // Avoid inf·0 = NaN in the slab test for axis-parallel rays.
-        let safe = |d: f32| if d.abs() < 1e-20 { 1e-20f32.copysign(d) } else { d };
-        let inv = Vec3::new(1.0 / safe(dir.x), 1.0 / safe(dir.y), 1.0 / safe(dir.z));
-        let octant = (dir.x < 0.0) as u32 | ((dir.y < 0.0) as u32) << 1 | ((dir.z < 0.0) as u32) << 2;
-        let side = (1u64 << self.levels) as f32;
-        let (t0, t1) = slab(origin, inv, Vec3::ZERO, Vec3::splat(side));
-        if t0 > t1 || t1 < 0.0 {
-            return None;
-        }
-        self.visit(
-            0,
-            0,
-            [0; 3],
-            0,
-            t0.max(0.0),
-            origin,
-            inv,
-            octant,
-            pixel_size,
-            lod_pixels,
-        )
+        trace(self, origin, dir, pixel_size, lod_pixels)
     }
+}
 
-    #[allow(clippy::too_many_arguments)]
-    fn visit(
-        &self,
-        d: u32,
-        node: u32,
-        coords: [u32; 3],
-        index: u64,
-        t_hit: f32,
-        o: Vec3,
-        inv: Vec3,
-        octant: u32,
-        pixel_size: f32,
-        lod_pixels: f32,
-    ) -> Option<RayHit> {
-        let size = (1u64 << (self.levels - d)) as f32;
-        let hit = RayHit {
-            node: NodeHit { level: d, node, index },
-            coords,
-            t: t_hit,
-        };
-        if d == self.levels || (lod_pixels > 0.0 && size < lod_pixels * pixel_size * t_hit) {
-            return Some(hit);
-        }
-        let half = size * 0.5;
-        for i in 0..8u32 {
-            let k = i ^ octant;
-            let Some((child, off)) = self.child(d, node, k) else {
-                continue;
-            };
-            let c = [
-                coords[0] * 2 + (k & 1),
-                coords[1] * 2 + (k >> 1 & 1),
-                coords[2] * 2 + (k >> 2 & 1),
-            ];
-            let lo = Vec3::new(c[0] as f32, c[1] as f32, c[2] as f32) * half;
-            let (t0, t1) = slab(o, inv, lo, lo + Vec3::splat(half));
-            if t0 > t1 || t1 < 0.0 {
-                continue;
-            }
-            if let Some(h) = self.visit(
-                d + 1,
-                child,
-                c,
-                index + off,
-                t0.max(0.0),
-                o,
-                inv,
-                octant,
-                pixel_size,
-                lod_pixels,
-            ) {
-                return Some(h);
-            }
-        }
-        None
+/// One ray's constants during a traversal.
+struct Ray {
+    o: Vec3,
+    inv: Vec3,
+    octant: u32,
+    pixel_size: f32,
+    lod_pixels: f32,
+}
+
+/// [`Dag::trace`] on any geometry (the in-memory DAG or an encoding), by the rules above.
+pub fn trace<G: DagGeometry + ?Sized>(
+    g: &G,
+    origin: Vec3,
+    dir: Vec3,
+    pixel_size: f32,
+    lod_pixels: f32,
+) -> Option<RayHit> {
+    // Avoid inf·0 = NaN in the slab test for axis-parallel rays.
+    let safe = |d: f32| if d.abs() < 1e-20 { 1e-20f32.copysign(d) } else { d };
+    let inv = Vec3::new(1.0 / safe(dir.x), 1.0 / safe(dir.y), 1.0 / safe(dir.z));
+    let octant = (dir.x < 0.0) as u32 | ((dir.y < 0.0) as u32) << 1 | ((dir.z < 0.0) as u32) << 2;
+    let side = (1u64 << g.levels()) as f32;
+    let (t0, t1) = slab(origin, inv, Vec3::ZERO, Vec3::splat(side));
+    if t0 > t1 || t1 < 0.0 {
+        return None;
     }
+    let r = Ray {
+        o: origin,
+        inv,
+        octant,
+        pixel_size,
+        lod_pixels,
+    };
+    let root = RayHit {
+        node: NodeHit {
+            level: 0,
+            node: g.root(),
+            index: 0,
+        },
+        coords: [0; 3],
+        t: t0.max(0.0),
+    };
+    visit(g, &r, 0, root)
+}
+
+/// Depth-first descent below `hit` (a node at level `d`): the first hit in front-to-back order.
+fn visit<G: DagGeometry + ?Sized>(g: &G, r: &Ray, d: u32, hit: RayHit) -> Option<RayHit> {
+    let size = (1u64 << (g.levels() - d)) as f32;
+    if d == g.levels() || (r.lod_pixels > 0.0 && size < r.lod_pixels * r.pixel_size * hit.t) {
+        return Some(hit);
+    }
+    let half = size * 0.5;
+    for i in 0..8u32 {
+        let k = i ^ r.octant;
+        let Some((child, off)) = g.child(d, hit.node.node, k) else {
+            continue;
+        };
+        let c = [
+            hit.coords[0] * 2 + (k & 1),
+            hit.coords[1] * 2 + (k >> 1 & 1),
+            hit.coords[2] * 2 + (k >> 2 & 1),
+        ];
+        let lo = Vec3::new(c[0] as f32, c[1] as f32, c[2] as f32) * half;
+        let (t0, t1) = slab(r.o, r.inv, lo, lo + Vec3::splat(half));
+        if t0 > t1 || t1 < 0.0 {
+            continue;
+        }
+        let h = RayHit {
+            node: NodeHit {
+                level: d + 1,
+                node: child,
+                index: hit.node.index + off,
+            },
+            coords: c,
+            t: t0.max(0.0),
+        };
+        if let Some(h) = visit(g, r, d + 1, h) {
+            return Some(h);
+        }
+    }
+    None
 }
 
 /// Host bytes per pixel of [`render`]'s output (a caller checks them against the memory

@@ -336,7 +336,7 @@ fn device_buffer(ctx: &GpuContext, name: &str, bytes: u64, extra: vk::BufferUsag
 
 /// One dispatch of `groups` workgroups (at least one), in even rows of ≤ 65535.
 fn split(groups: u32) -> (u32, u32) {
-    super::gpu::even_rows(groups.max(1) as u64)
+    super::gpu_traverse::even_rows(groups.max(1) as u64)
 }
 
 impl GpuViewTreeBuilder {

@@ -2,7 +2,7 @@
 //! of a scene hierarchy and a view hierarchy. The CPU reference (hierarchies, dual
 //! paraboloid maps with mip levels, the pair-queue traversal, the ManyLoDs and brute-force
 //! baselines, queries and fusion) and its GPU twins: [`gpu_view_tree`] builds the view
-//! hierarchy every frame, [`gpu`] runs the traversal, the push, the fusion and the baselines.
+//! hierarchy every frame, [`gpu_traverse`] runs the traversal, the push, the fusion and the baselines.
 //! The pair decisions are in [`exact`] arithmetic, so GPU and CPU agree bit for bit.
 //! Everything is in grid units (DESIGN §2: voxel (x,y,z) covers [x,x+1]×[y,y+1]×[z,z+1]).
 //!
@@ -25,7 +25,7 @@
 
 pub mod exact;
 pub mod fusion;
-pub mod gpu;
+pub mod gpu_traverse;
 pub mod gpu_view_tree;
 pub mod map_pages;
 pub mod octree;

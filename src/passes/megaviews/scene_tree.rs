@@ -285,7 +285,7 @@ mod tests {
                 assert_eq!(n.hi[k], range.iter().map(|v| v.pos[k] + 1).max().unwrap());
             }
         }
-        let boxes = crate::passes::megaviews::gpu::pack_boxes(&t).unwrap();
+        let boxes = crate::passes::megaviews::gpu_traverse::pack_boxes(&t).unwrap();
         // The level-1 node of the first voxel: cell 0, box [3, 4) × [5, 6) × [7, 8).
         let l1 = t.nodes.iter().position(|n| n.level == 1 && n.lo == [3, 5, 7]).unwrap();
         assert_eq!(boxes[l1], [3 | 5 << 10 | 7 << 20, 1020 | 1018 << 10 | 1016 << 20]);

@@ -2,7 +2,7 @@
 //! (glsl/radiosity/{gbuffer,groups,gather,bilateral}.comp), twins of [`super::gather`].
 
 use super::gather::{GBuffer, GPixel, GROUP, GatherParams, GiImage};
-use super::gpu::{DagRef, GiScene, addr, device_buffer, params, v4};
+use super::gpu_scene::{DagRef, GiScene, addr, device_buffer, params, v4};
 use super::vpl::Light;
 use super::{GpuVpls, RadiosityError, RadiosityOptions, RadiosityPass, maps};
 use crate::camera::Camera;

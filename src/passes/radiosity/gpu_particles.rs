@@ -2,8 +2,8 @@
 //! [`super::particles::shade_cpu`]. The particles are placed on the CPU
 //! ([`super::particles::place_particles`], a few hashes each) and uploaded per frame.
 
-use super::gpu::{addr, device_buffer, v4};
 use super::gpu_gather::GpuGBuffer;
+use super::gpu_scene::{addr, device_buffer, v4};
 use super::particles::{ParticleImage, ParticleOptions, ParticleParams};
 use super::vpl::Vpl;
 use super::{RadiosityError, RadiosityPass, maps};

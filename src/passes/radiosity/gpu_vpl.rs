@@ -5,7 +5,7 @@
 //! capacity. The header (`count, total, capacity, overflow`) stays on the GPU as well.
 
 use super::RadiosityPass;
-use super::gpu::{DagRef, GiScene, Push, addr, device_buffer, params, v4};
+use super::gpu_scene::{DagRef, GiScene, Push, addr, device_buffer, params, v4};
 use super::vpl::{LightFrame, Vpl, VplOptions, light_frame};
 use crate::dag::Dag;
 use crate::gpu::{Buffer, Frame, GpuContext, GpuError, GpuResult, LoopGuard, Timing};

@@ -4,14 +4,16 @@
 //! (hemisphere · R² + j · R + i), the value = distance from the view's position to the
 //! nearest voxel center in that direction, `+inf` where empty. [`GpuMapMaker`] makes them on
 //! the GPU (the GPU view tree build, traversal and fusion of
-//! [`crate::passes::megaviews::gpu`], bit-identical to the CPU reference); [`cpu_maps`] on
+//! [`crate::passes::megaviews::gpu_traverse`], bit-identical to the CPU reference); [`cpu_maps`] on
 //! the CPU, for the CPU references and for [`upload_maps`].
 
 use super::GpuVpls;
 use super::{RadiosityError, bad};
 use crate::gpu::{Buffer, GpuContext, GpuError, GpuResult, MemoryLocation, vk};
 use crate::gpu::{Frame, Timing};
-use crate::passes::megaviews::gpu::{GpuFrame, GpuOptions, GpuSceneTree, GpuViews, MegaViewsGpu, Method, PendingFrame};
+use crate::passes::megaviews::gpu_traverse::{
+    GpuFrame, GpuOptions, GpuSceneTree, GpuViews, MegaViewsGpu, Method, PendingFrame,
+};
 use crate::passes::megaviews::gpu_view_tree::GpuViewTreeBuilder;
 use crate::passes::megaviews::{
     Fusion, SceneTree, TraversalOptions, View, ViewTree, brute_force, fuse, manylods, megaviews, view_map,

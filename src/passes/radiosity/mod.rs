@@ -74,9 +74,9 @@
 //!   particles within `radius`, plus the particles as emissive spots on the camera rays.
 
 pub mod gather;
-pub mod gpu;
 pub mod gpu_gather;
 pub mod gpu_particles;
+pub mod gpu_scene;
 pub mod gpu_vpl;
 pub mod maps;
 pub mod particles;
@@ -94,9 +94,9 @@ use crate::gpu::GpuError;
 use crate::passes::megaviews::MegaViewsError;
 
 pub use gather::{BilateralOptions, GBuffer, GPixel, GiImage, gbuffer_cpu};
-pub use gpu::{GiScene, RadiosityPass};
 pub use gpu_gather::{GpuGBuffer, render_gi_gpu};
 pub use gpu_particles::{GpuParticles, render_particles_gpu};
+pub use gpu_scene::{GiScene, RadiosityPass};
 pub use gpu_vpl::GpuVpls;
 pub use maps::{GpuMapMaker, MapMethod};
 pub use particles::{ParticleImage, ParticleOptions, ParticleSet};

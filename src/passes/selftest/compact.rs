@@ -1,127 +1,60 @@
-//! GPU work-queue compaction: (1) elements passing a predicate push their index onto a
-//! queue through an atomic counter, (2) one thread turns the counter into indirect
-//! dispatch arguments, (3) an indirect dispatch processes the queue.
+//! CPU reference of the work-queue compaction + indirect processing pass.
 
-use crate::gpu::{
-    Buffer, ComputePipeline, DescriptorSetLayout, Frame, GpuContext, GpuResult, MemoryLocation, PushBlock,
-    Specialization, Timing, shaders, vk,
-};
+use crate::hash::hash32;
 
-use super::compact_cpu::{Predicate, UNTOUCHED};
+/// What the result array holds for elements that were not queued.
+pub const UNTOUCHED: u32 = 0xFFFF_FFFF;
 
-/// Threads per workgroup (a specialization constant; a multiple of any subgroup size).
-pub const GROUP: u32 = 256;
-
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct Push {
-    n: u32,
-    modulus: u32,
-    keep_below: u32,
-    pad: u32,
-}
-crate::push_constants!(Push {
-    n,
-    modulus,
-    keep_below,
-    pad
-});
-
-/// What the GPU produced.
-pub struct CompactOutput {
-    /// Queued element indices in GPU order (order between workgroups is not defined).
-    pub queue: Vec<u32>,
-    pub result: Vec<u32>,
-    pub timings: Vec<Timing>,
+/// Parameters of the predicate: keep value v when `v % modulus < keep_below`.
+#[derive(Clone, Copy, Debug)]
+pub struct Predicate {
+    pub modulus: u32,
+    pub keep_below: u32,
 }
 
-/// The three pipelines of the pass.
-pub struct CompactPass {
-    compact: ComputePipeline,
-    args: ComputePipeline,
-    process: ComputePipeline,
-}
-
-impl CompactPass {
-    pub fn new(ctx: &GpuContext) -> GpuResult<Self> {
-        let stage = vk::ShaderStageFlags::COMPUTE;
-        let compact_layout = DescriptorSetLayout::storage_buffers(ctx, 3, stage)?;
-        let args_layout = DescriptorSetLayout::storage_buffers(ctx, 2, stage)?;
-        let process_layout = DescriptorSetLayout::storage_buffers(ctx, 4, stage)?;
-        let spec = Specialization(vec![(0, GROUP)]);
-        let compact = ComputePipeline::new(
-            ctx,
-            shaders::SELFTEST_COMPACT_COMP,
-            &[&compact_layout],
-            PushBlock::of::<Push>(),
-            &spec,
-        )?;
-        let args = ComputePipeline::new(ctx, shaders::SELFTEST_INDIRECT_ARGS_COMP, &[&args_layout], 0, &spec)?;
-        let process = ComputePipeline::new(ctx, shaders::SELFTEST_PROCESS_COMP, &[&process_layout], 0, &spec)?;
-        Ok(Self { compact, args, process })
+impl Predicate {
+    pub fn keeps(&self, v: u32) -> bool {
+        v % self.modulus < self.keep_below
     }
+}
 
-    /// Runs the pass on `values` in one submission and reads the queue and results back.
-    pub fn run(&self, ctx: &GpuContext, values: &[u32], p: Predicate) -> GpuResult<CompactOutput> {
-        if p.modulus == 0 {
-            return Err(crate::gpu::GpuError::Invalid("predicate modulus must be > 0".into()));
+/// The queue (ascending element indices) and the dense result array.
+pub fn compact_reference(values: &[u32], p: Predicate) -> (Vec<u32>, Vec<u32>) {
+    let mut queue = Vec::new();
+    let mut result = vec![UNTOUCHED; values.len()];
+    for (i, &v) in values.iter().enumerate() {
+        if p.keeps(v) {
+            queue.push(i as u32);
+            result[i] = hash32(v ^ i as u32);
         }
-        let n = values.len();
-        let bytes = (n.max(1) * 4) as u64;
-        let storage = vk::BufferUsageFlags::STORAGE_BUFFER;
-        let input = ctx.buffer_from("compact values", storage, values)?;
-        let mut counter = Buffer::new(ctx, "compact counter", 4, storage, MemoryLocation::GpuOnly)?;
-        let mut queue = Buffer::new(ctx, "compact queue", bytes, storage, MemoryLocation::GpuOnly)?;
-        let mut result = Buffer::new(ctx, "compact result", bytes, storage, MemoryLocation::GpuOnly)?;
-        let args = Buffer::new(
-            ctx,
-            "compact indirect args",
-            12,
-            storage | vk::BufferUsageFlags::INDIRECT_BUFFER,
-            MemoryLocation::GpuOnly,
-        )?;
-        let push = Push {
-            n: n as u32,
-            modulus: p.modulus,
-            keep_below: p.keep_below,
-            pad: 0,
+    }
+    (queue, result)
+}
+
+/// Deterministic test input: `n` pseudo-random values from `seed`.
+pub fn test_values(n: usize, seed: u32) -> Vec<u32> {
+    (0..n as u32)
+        .map(|i| hash32(i.wrapping_mul(0x9e37_79b9) ^ seed))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reference_keeps_exactly_the_predicate() {
+        let v = test_values(1000, 7);
+        let p = Predicate {
+            modulus: 7,
+            keep_below: 3,
         };
-        let mut f = Frame::begin(ctx)?;
-        f.fill(&counter, 0);
-        f.fill(&result, UNTOUCHED);
-        let t = f.begin_span("compact (atomic queue push)")?;
-        f.compute(&self.compact)
-            .buffer(0, &input)
-            .buffer(1, &counter)
-            .buffer(2, &queue)
-            .push(&push)
-            .dispatch_for((n as u64, 1), (GROUP, 1))?;
-        f.end_span(t);
-        let t = f.begin_span("indirect args")?;
-        f.compute(&self.args)
-            .buffer(0, &counter)
-            .buffer(1, &args)
-            .dispatch(1, 1, 1)?;
-        f.end_span(t);
-        let t = f.begin_span("process queue (indirect)")?;
-        f.compute(&self.process)
-            .buffer(0, &input)
-            .buffer(1, &counter)
-            .buffer(2, &queue)
-            .buffer(3, &result)
-            .dispatch_indirect(&args, 0)?;
-        f.end_span(t);
-        let done = f.submit()?;
-        let count = ctx.readback::<u32>(&mut counter, 0, 1)?[0] as usize;
-        if count > n {
-            return Err(crate::gpu::GpuError::Invalid(format!(
-                "GPU queue counter {count} exceeds the {n} elements"
-            )));
+        let (q, r) = compact_reference(&v, p);
+        assert!(q.windows(2).all(|w| w[0] < w[1]));
+        assert_eq!(q.len(), v.iter().filter(|&&x| x % 7 < 3).count());
+        assert!(q.len() > 300 && q.len() < 560);
+        for (i, &x) in r.iter().enumerate() {
+            assert_eq!(x == UNTOUCHED, !p.keeps(v[i]) || hash32(v[i] ^ i as u32) == UNTOUCHED);
         }
-        Ok(CompactOutput {
-            queue: ctx.readback(&mut queue, 0, count)?,
-            result: ctx.readback(&mut result, 0, n)?,
-            timings: done.timings,
-        })
     }
 }

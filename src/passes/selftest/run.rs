@@ -6,10 +6,10 @@ use crate::camera::Camera;
 use crate::gpu::{GpuContext, Timing};
 use crate::mesh::Mesh;
 
-use super::compact::CompactPass;
-use super::compact_cpu::{Predicate, compact_reference, test_values};
-use super::raster::{RasterOutput, RasterPass};
-use crate::passes::raster_cpu::rasterize;
+use super::compact::{Predicate, compact_reference, test_values};
+use super::gpu_compact::CompactPass;
+use super::gpu_raster::{RasterOutput, RasterPass};
+use crate::passes::raster::rasterize;
 
 /// Elements of the compute check (≥ 1M, deliberately not a multiple of the group size).
 pub const COMPACT_N: usize = (1 << 20) + 12_345;
@@ -30,7 +30,7 @@ pub struct SelftestReport {
     pub raster_covered: usize,
     /// The device's rounding of sqrt and division: information, not a criterion (Vulkan
     /// allows GPUs to round less exactly than the CPU).
-    pub rounding: super::rounding::RoundingReport,
+    pub rounding: super::gpu_rounding::RoundingReport,
     pub timings: Vec<Timing>,
     pub image: RasterOutput,
 }
@@ -124,7 +124,7 @@ pub fn run_selftest(ctx: &GpuContext, width: u32, height: u32) -> anyhow::Result
         .fold(0.0f32, f32::max);
     let covered = img.ids.iter().filter(|&&i| i != u32::MAX).count();
 
-    let rounding = super::rounding::probe_rounding(ctx)?;
+    let rounding = super::gpu_rounding::probe_rounding(ctx)?;
     let mut timings = gpu.timings;
     timings.extend(img.timings.iter().cloned());
     Ok(SelftestReport {

@@ -6,8 +6,8 @@ use glam::{Vec3, Vec4};
 
 use super::frame::ShaftFrame;
 use super::map::Map;
+use super::raster::CpuGBuffer;
 use super::scatter::hg_phase;
-use super::scene_raster::CpuGBuffer;
 use super::shadow_map::lit_at;
 
 /// Linear RGBA per pixel. `tint` (rgb per pixel) and `hetero` default to white and 1;

@@ -101,7 +101,7 @@ mod tests {
     use super::*;
     use crate::camera::Camera;
     use crate::mesh::Mesh;
-    use crate::passes::raster_cpu::rasterize;
+    use crate::passes::raster::rasterize;
     use crate::passes::shafts::scatter::{MinMaxMips, ray_lengths_from_depth, visibility_minmax};
 
     fn single(z: f32) -> Map {

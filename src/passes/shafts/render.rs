@@ -6,10 +6,10 @@
 
 use glam::Vec4;
 
-use super::dag_source::{DagShaftPasses, DagShaftScene};
 use super::epipolar::epipole;
 use super::epipolar_minmax::rows_in_view;
 use super::frame::ShaftFrame;
+use super::gpu_dag_source::{DagShaftPasses, DagShaftScene};
 use super::gpu_epipolar::{EpipolarFilter, EpipolarPass};
 use super::gpu_hetero::{GpuHeteroVolumes, HeteroParams, HeteroPass};
 use super::gpu_map::GpuMap;

@@ -13,7 +13,7 @@ use glam::{Mat4, Vec3, Vec4};
 use super::error::{ShaftsError, param};
 use super::map::{Map, check_size};
 use crate::mesh::Mesh;
-use crate::passes::raster_cpu::rasterize;
+use crate::passes::raster::rasterize;
 
 /// Sub-pixel precision the shadow rasterization snaps to (a common device value).
 pub const SUBPIXEL_BITS: u32 = 8;

@@ -5,7 +5,7 @@ use glam::{Mat4, Vec3, Vec4};
 
 use super::map::Map;
 use super::scene::ShaftScene;
-use crate::passes::raster_cpu::rasterize_fragments_bary;
+use crate::passes::raster::rasterize_fragments_bary;
 
 fn clip(scene: &ShaftScene, view_proj: Mat4) -> Vec<[Vec4; 3]> {
     scene

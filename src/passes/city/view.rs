@@ -3,7 +3,7 @@
 
 use glam::{Vec3, Vec4};
 
-use crate::passes::raster_cpu::{rasterize_fragments, rasterize_fragments_bary};
+use crate::passes::raster::{rasterize_fragments, rasterize_fragments_bary};
 
 use super::footprint_depth::footprint_distance;
 use super::frame::{CityView, setup};
