@@ -94,7 +94,7 @@ enum BenchCommand {
     City(cli::city_cmds::BenchCityArgs),
     /// Light-shaft stages: min-max vs naive visibility, 1D epipolar vs 2D closure,
     /// heterogeneity steps and resolution, per-stage times.
-    Shafts(cli::shafts_cmds::BenchShaftsArgs),
+    Shafts(cli::shafts_bench::BenchShaftsArgs),
     /// MegaViews vs ManyLoDs vs brute force over view counts: table, JSON, PNG plot and the
     /// per-stage breakdown.
     Views(Box<cli::views_cmds::BenchViewsArgs>),
@@ -125,7 +125,7 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::Build(a)) => cli::bench_cmds::bench_build(&a),
         Command::Bench(BenchCommand::Raycast(a)) => cli::bench_cmds::bench_raycast(&a),
         Command::Bench(BenchCommand::City(a)) => cli::city_cmds::bench_city(&a),
-        Command::Bench(BenchCommand::Shafts(a)) => cli::shafts_cmds::bench_shafts(&a),
+        Command::Bench(BenchCommand::Shafts(a)) => cli::shafts_bench::bench_shafts(&a),
         Command::Bench(BenchCommand::Views(a)) => cli::views_cmds::bench_views(&a),
         Command::Bench(BenchCommand::ViewsPlot(a)) => cli::views_cmds::views_plot(&a),
         Command::City(c) => cli::city_cmds::city_cmd(&c),
@@ -331,6 +331,6 @@ fn demo(gpu: &GpuArgs, out: &Path) -> Result<()> {
     })?;
     cli::gi_cmds::demo_gi(&gpu.device, &dag_path, out)?;
     cli::city_cmds::demo_city(&gpu.device, out)?;
-    cli::shafts_cmds::demo_shafts(&gpu.device, &dag_path, out)?;
+    cli::shafts_demo::demo_shafts(&gpu.device, &dag_path, out)?;
     Ok(())
 }

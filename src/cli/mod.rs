@@ -2,7 +2,10 @@
 pub mod bench_cmds;
 pub mod city_cmds;
 pub mod gi_cmds;
+pub mod shafts_bench;
 pub mod shafts_cmds;
+pub mod shafts_demo;
+pub mod shafts_lightmap;
 pub mod views_cmds;
 pub mod views_io;
 pub mod voxel_cmds;
