@@ -308,10 +308,6 @@ fn demo(gpu: &GpuArgs, out: &Path) -> Result<()> {
         palette: true,
     })?;
     render_cmd(&RenderArgs {
-        file: dag,
-        cpu: false,
-        gpu: true,
-        device: gpu.device.clone(),
         validation: true,
         timings: true,
         shadows: true,
@@ -319,15 +315,11 @@ fn demo(gpu: &GpuArgs, out: &Path) -> Result<()> {
         gi_samples: 8,
         eye: Some(glam::Vec3::new(8.0, 5.0, 9.0)),
         target: Some(glam::Vec3::new(0.0, 0.8, 0.0)),
-        up: glam::Vec3::Y,
-        fovy: 60.0,
         size: (480, 320),
         space: Space::World,
-        lod_pixels: 1.0,
         background: glam::Vec3::new(0.55, 0.7, 0.9),
-        output: out.join("courtyard.png"),
         aov: Some(out.join("courtyard_hits.exr")),
-        camera_path: None,
+        ..RenderArgs::new(&dag, out.join("courtyard.png"), &gpu.device)
     })?;
     cli::gi_cmds::demo_gi(&gpu.device, &dag_path, out)?;
     cli::city_cmds::demo_city(&gpu.device, out)?;

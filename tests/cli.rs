@@ -1160,6 +1160,18 @@ fn every_validated_command_fails_on_a_validation_message() {
     let (png, exr, json) = (out("o.png"), out("o.exr"), out("o.json"));
     let commands: Vec<Vec<&str>> = vec![
         vec!["render", d, "--size", "32x24", "-o", &png],
+        vec![
+            "render",
+            d,
+            "--shafts",
+            "--shadow-size",
+            "64",
+            "--size",
+            "32x24",
+            "-o",
+            &png,
+        ],
+        vec!["shafts", d, "--size", "32x24", "--shadow-size", "64", "-o", &png],
         vec!["views", d, "--views", "40", "-o", &exr],
         vec!["gi", d, "--size", "32x24", "--vpls", "32", "-o", &png],
         vec!["particles", d, "--size", "32x24", "--count", "8", "-o", &png],
@@ -1194,6 +1206,87 @@ fn every_validated_command_fails_on_a_validation_message() {
         assert!(
             t.contains("validation: [ERROR] VASTWORLD-injected") && t.contains("1 validation message(s)"),
             "{args:?}: {t}"
+        );
+    }
+}
+
+/// `render FILE.vwdag --shafts`: the ray-cast frame composed with light shafts in one
+/// submission; shaft options without --shafts, --shafts with --cpu and a bad sun are refused
+/// before anything is written.
+#[test]
+fn render_with_shafts_composes_one_frame_and_refuses_bad_input() {
+    if vastworld::gpu::testing::allow_no_gpu() && std::env::var("VK_ICD_FILENAMES").is_ok_and(|v| v.is_empty()) {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let vox = data("vox/teapot.vox");
+    let dag = dir.path().join("teapot.vwdag");
+    let o = run(&["build", vox.to_str().unwrap(), "-o", dag.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    let d = dag.to_str().unwrap();
+    let (plain, composed) = (dir.path().join("plain.png"), dir.path().join("composed.png"));
+    let base = [
+        "render",
+        d,
+        "--size",
+        "40x30",
+        "--light-dir",
+        "0.4,0.8,-0.3",
+        "--shadows",
+    ];
+    let with = |extra: &[&str], out: &Path| {
+        let mut a = base.to_vec();
+        a.extend_from_slice(extra);
+        a.extend(["-o", out.to_str().unwrap()]);
+        run(&a)
+    };
+    let o = with(&[], &plain);
+    assert!(o.status.success(), "{}", text(&o));
+    let shafts = [
+        "--shafts",
+        "--shadow-size",
+        "64",
+        "--sigma-t",
+        "0.01",
+        "--fill",
+        "2",
+        "--timings",
+    ];
+    let o = with(&shafts, &composed);
+    let t = text(&o);
+    assert!(o.status.success(), "{t}");
+    assert!(
+        t.contains("with light shafts") && t.contains("dag raycast") && t.contains("composite"),
+        "{t}"
+    );
+    let (p, c) = (
+        image::open(&plain).unwrap().to_rgb8(),
+        image::open(&composed).unwrap().to_rgb8(),
+    );
+    assert_eq!(p.dimensions(), (40, 30));
+    let brighter = p
+        .pixels()
+        .zip(c.pixels())
+        .filter(|(a, b)| b[0] as u32 + b[1] as u32 + b[2] as u32 > a[0] as u32 + a[1] as u32 + a[2] as u32 + 6)
+        .count();
+    assert!(
+        brighter > 100,
+        "the medium's in-scattering brightens {brighter} of 1200 pixels"
+    );
+    let before = std::fs::read(&composed).unwrap();
+    for (extra, msg) in [
+        (vec!["--fill", "2"], "--fill is a light-shaft option: add --shafts"),
+        (vec!["--shafts", "--cpu"], "cannot be used with"),
+        (vec!["--shafts", "--light-dir", "0,0,0"], "--light-dir 0,0,0"),
+        (vec!["--shafts", "--shadow-size", "4"], "--shadow-size 4"),
+        (vec!["--shafts", "--holes", "1,20,0.5,0.3"], "holes octaves 20"),
+    ] {
+        let o = with(&extra, &composed);
+        assert!(!o.status.success() && text(&o).contains(msg), "{extra:?}: {}", text(&o));
+        assert_eq!(
+            std::fs::read(&composed).unwrap(),
+            before,
+            "{extra:?} touched the output"
         );
     }
 }

@@ -227,7 +227,7 @@ fn shaft_stages_match_their_cpu_references() {
                 albedo: ga,
                 normal: gn,
             };
-            let cc = composite(&f, &gpu_shadow, &g, &gv, None, None, None);
+            let cc = composite(&f, &gpu_shadow, &g, &gv, Default::default());
             let bad = out
                 .color
                 .iter()
@@ -396,6 +396,7 @@ fn transfer_function_and_heterogeneity_in_the_frame() {
         for down in [1u32, 2, 4] {
             let extras = ShaftExtras {
                 lightmap: None,
+                surface: None,
                 tf: Some(&gtf),
                 hetero: Some(HeteroStage {
                     volumes: &vols,

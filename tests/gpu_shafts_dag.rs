@@ -128,3 +128,99 @@ fn a_frame_over_a_dag_scatters_like_the_cpu_reference() {
         Ok(())
     });
 }
+
+#[test]
+fn a_ray_cast_frame_composed_with_shafts_matches_its_parts() {
+    use vastworld::dag::encode::EncodeOptions;
+    use vastworld::dag::trace::TraceOptions;
+    use vastworld::passes::dag_raycast::{AttrLayout, GpuDag};
+    use vastworld::passes::shafts::composite::{CompositeExtras, composite};
+    use vastworld::passes::shafts::gpu_over_raycast::RaycastShaftsPass;
+    use vastworld::passes::shafts::raster::CpuGBuffer;
+    let dag = common::vox_dag("teapot.vox");
+    let (w, h, size) = (64u32, 48u32, 128u32);
+    let f = frame(&dag, w, h);
+    gpu_test("a_ray_cast_frame_composed_with_shafts_matches_its_parts", |ctx| {
+        let pass = RaycastShaftsPass::new(ctx)?;
+        let gdag = GpuDag::upload(ctx, &dag, EncodeOptions::all(), AttrLayout::Palette)?;
+        let scene = DagShaftScene::upload(ctx, &dag)?;
+        let trace = TraceOptions {
+            light_dir: f.light.dir,
+            shadows: true,
+            gi_samples: 2,
+            background: Vec3::new(0.5, 0.6, 0.8),
+            ..Default::default()
+        };
+        let opts = ShaftOptions {
+            shadow_size: size,
+            visibility: Visibility::Naive(64),
+            intermediates: true,
+            ..Default::default()
+        };
+        let r = pass.render(ctx, &gdag, &scene, &f, &trace, &opts, None)?;
+        // One submission: the ray caster's span, then the shafts' stages.
+        let names: Vec<&str> = r.shafts.timings.iter().map(|t| t.name.as_str()).collect();
+        anyhow::ensure!(
+            names.first() == Some(&"dag raycast") && names.last() == Some(&"composite"),
+            "{names:?}"
+        );
+        // The image is the ray caster's alone, bit for bit.
+        let alone = pass.raycast.render(ctx, &gdag, &f.camera, &trace)?;
+        anyhow::ensure!(r.image.color == alone.color && r.image.hits == alone.hits);
+        // The composite from the GPU's own inputs, with the image as the surfaces.
+        let out = &r.shafts;
+        let g = CpuGBuffer {
+            depth: out.depth.clone().unwrap(),
+            albedo: out.albedo.clone().unwrap(),
+            normal: out.normal.clone().unwrap(),
+        };
+        let (shadow, vis) = (out.shadow.as_ref().unwrap(), out.visibility.as_ref().unwrap());
+        let x = CompositeExtras {
+            surface: Some(&r.image.color),
+            ..Default::default()
+        };
+        let cc = composite(&f, shadow, &g, vis, x);
+        let bad = out
+            .color
+            .iter()
+            .zip(&cc)
+            .filter(|(p, q)| (**p - **q).abs().max_element() > 1e-3 * q.max_element().max(1.0))
+            .count();
+        anyhow::ensure!(bad * 1000 <= cc.len(), "{bad} composite pixels differ");
+        // Not the G-buffer's own shading: the surfaces are the image's (misses included).
+        let own = composite(&f, shadow, &g, vis, Default::default());
+        let differ = own
+            .iter()
+            .zip(&cc)
+            .filter(|(p, q)| (**p - **q).abs().max_element() > 1e-2)
+            .count();
+        eprintln!("{differ} of {} pixels differ from the G-buffer's shading", cc.len());
+        anyhow::ensure!(
+            differ * 4 > cc.len(),
+            "only {differ} pixels differ from the G-buffer's shading"
+        );
+        // The medium attenuates the image and adds light: no pixel is the image's own color.
+        let same = out
+            .color
+            .iter()
+            .zip(&r.image.color)
+            .filter(|&(c, &p)| {
+                let s = |k: u32| vastworld::image_io::srgb_to_linear((p >> k & 0xff) as f32 / 255.0);
+                (c.truncate() - Vec3::new(s(0), s(8), s(16))).abs().max_element() < 1e-3
+            })
+            .count();
+        eprintln!("{same} pixels untouched by the medium");
+        anyhow::ensure!(same * 100 < cc.len(), "{same} pixels untouched by the medium");
+        // A ray caster lit from elsewhere than the shafts' sun is refused.
+        let other = TraceOptions {
+            light_dir: Vec3::new(-0.3, 0.9, 0.1).normalize(),
+            ..trace.clone()
+        };
+        let e = pass
+            .render(ctx, &gdag, &scene, &f, &other, &opts, None)
+            .err()
+            .map(|e| e.to_string());
+        anyhow::ensure!(e.as_deref().is_some_and(|m| m.contains("not the shafts' sun")), "{e:?}");
+        Ok(())
+    });
+}

@@ -3,7 +3,9 @@
 // by the medium, plus single scattering (Eq. 5.2) = ρ·p(g, cos θ)·Lᵢ·(1 − e^(−σt s))·V̄
 // with V̄ from the (possibly manipulated) scattering shadow map, tinted per pixel by the
 // transfer-function color and scaled by the heterogeneity term (or, with a light map, its
-// in-scattering S times Lᵢ). CPU twin:
+// in-scattering S times Lᵢ). With a surface image (shading.w = 1: the DAG ray caster's
+// pixels of the same frame, with its shadows, reflections and color bleeding) the surface
+// radiance is that image's, decoded from sRGB8, for every pixel. CPU twin:
 // composite::composite.
 #extension GL_GOOGLE_include_directive : require
 #include "shafts_frame.glsl"
@@ -21,8 +23,14 @@ layout(std430, binding = 8) writeonly buffer OutBuf { vec4 color[]; };
 // With a light map (shading.z = 1): the in-scattering S per pixel, used instead of
 // (1 − e^(−σt s))·ρ·f·V̄ (scatter_lightmap.comp).
 layout(std430, binding = 9) readonly buffer LightMapScatterBuf { float lm_scatter[]; };
+// The surface image: 8 words per pixel, the packed sRGB8 color first (raycast.comp's output).
+layout(std430, binding = 10) readonly buffer SurfaceBuf { uint surface_px[]; };
 
 const float PI = 3.14159265358979;
+
+float srgb_to_linear(float c) {
+    return c <= 0.04045 ? c / 12.92 : pow((c + 0.055) / 1.055, 2.4);
+}
 
 float lit(vec3 t) {
     uint n = frame.size.z;
@@ -41,7 +49,11 @@ void main() {
     float s = shaft_ray_length(frame, dir, depth[o]);
     vec3 l = frame.light_dir.xyz;
     vec3 surface = frame.sky.rgb;
-    if (albedo[o].w > 0.0) {
+    if (frame.shading.w != 0.0) {
+        uint c = surface_px[8u * o];
+        surface = vec3(srgb_to_linear(float(c & 0xffu) / 255.0), srgb_to_linear(float(c >> 8 & 0xffu) / 255.0),
+                       srgb_to_linear(float(c >> 16 & 0xffu) / 255.0));
+    } else if (albedo[o].w > 0.0) {
         vec3 x = frame.eye.xyz + dir * s;
         vec3 n = normal[o].xyz;
         float ndl = abs(dot(n, l)); // two-sided: leaf cards and thin walls

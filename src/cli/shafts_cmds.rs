@@ -42,6 +42,65 @@ pub struct ShaftArgs {
     pub fovy: f32,
     #[arg(long, default_value = "960x540", value_parser = parse_size)]
     pub size: (u32, u32),
+    /// The medium, the visibility method and the stylization.
+    #[command(flatten)]
+    pub style: ShaftStyle,
+    /// Restrict hole creation to the triangles of these material indices.
+    #[arg(long, value_delimiter = ',')]
+    pub holes_materials: Vec<u32>,
+    /// Print the view-ray parameters (average visibility, linearized depth) of pixels
+    /// i,j — where a TF constraint placed "at that pixel" goes. Repeatable.
+    #[arg(long, value_parser = parse_pixel)]
+    pub probe: Vec<(u32, u32)>,
+    /// Heterogeneity painting strokes (JSON) on the noise volume's blending volumes.
+    #[arg(long)]
+    pub hetero: Option<PathBuf>,
+    /// Ray-marching steps of the heterogeneity term.
+    #[arg(long, default_value_t = 64)]
+    pub hetero_steps: u32,
+    /// Heterogeneity at 1/N resolution per axis (1, 2 or 4), depth-aware upsampled.
+    #[arg(long, default_value_t = 2)]
+    pub hetero_res: u32,
+    /// Side of the 3D Perlin noise volume (the seed's is 256); the painted blending volumes
+    /// use min(side, 128) voxels per axis (they are smooth splats, sampled trilinearly).
+    #[arg(long, default_value_t = 256)]
+    pub hetero_size: u32,
+    /// Default blending volumes: heterogeneity α, noise frequency f (mip level), intensity I.
+    #[arg(long, allow_hyphen_values = true, value_parser = parse_vec3, default_value = "0.5,1,1")]
+    pub hetero_blend: Vec3,
+    /// Light-map optimization from painted strokes (JSON: views with a camera and a PNG
+    /// mask each; see README); the optimized light map then lights the scattering.
+    #[arg(long)]
+    pub lightmap_strokes: Option<PathBuf>,
+    /// Render OUT_0000.png, … from a CSV camera path (eye, target[, fovy] per line).
+    #[arg(long)]
+    pub camera_path: Option<PathBuf>,
+    /// Animate the sun: one direction x,y,z per line (as many lines as camera frames, or
+    /// any number with a single camera).
+    #[arg(long)]
+    pub light_path: Option<PathBuf>,
+    #[arg(long, default_value = "auto")]
+    pub device: DeviceSelector,
+    #[arg(long)]
+    pub validation: bool,
+    /// Print per-stage GPU times.
+    #[arg(long)]
+    pub timings: bool,
+    /// Submit each stage on its own and print host wall times per stage (on CPU devices
+    /// like lavapipe, timestamps behind rasterization read near zero).
+    #[arg(long)]
+    pub stage_wall: bool,
+    /// Linear HDR copy of the image.
+    #[arg(long)]
+    pub exr: Option<PathBuf>,
+    #[arg(short, long)]
+    pub output: PathBuf,
+}
+
+/// The medium, the visibility method and the stylization of a light-shaft frame: the
+/// options `shafts` and `render --shafts` share.
+#[derive(Args, Clone)]
+pub struct ShaftStyle {
     /// Shadow-map resolution (square).
     #[arg(long, default_value_t = 1024)]
     pub shadow_size: u32,
@@ -92,63 +151,13 @@ pub struct ShaftArgs {
     /// Animation angle (radians) of the two-step rotated noise lookup.
     #[arg(long)]
     pub holes_angle: Option<f32>,
-    /// Restrict hole creation to the triangles of these material indices.
-    #[arg(long, value_delimiter = ',')]
-    pub holes_materials: Vec<u32>,
     /// Transfer function (JSON: layers over (visibility, linearized depth)) tinting the
     /// scattering; a key-framed TF file ({"keys": [...]}) is evaluated at --time.
     #[arg(long)]
     pub tf: Option<PathBuf>,
-    /// Print the view-ray parameters (average visibility, linearized depth) of pixels
-    /// i,j — where a TF constraint placed "at that pixel" goes. Repeatable.
-    #[arg(long, value_parser = parse_pixel)]
-    pub probe: Vec<(u32, u32)>,
     /// Time for key-framed transfer functions.
     #[arg(long, default_value_t = 0.0)]
     pub time: f32,
-    /// Heterogeneity painting strokes (JSON) on the noise volume's blending volumes.
-    #[arg(long)]
-    pub hetero: Option<PathBuf>,
-    /// Ray-marching steps of the heterogeneity term.
-    #[arg(long, default_value_t = 64)]
-    pub hetero_steps: u32,
-    /// Heterogeneity at 1/N resolution per axis (1, 2 or 4), depth-aware upsampled.
-    #[arg(long, default_value_t = 2)]
-    pub hetero_res: u32,
-    /// Side of the 3D Perlin noise volume (the seed's is 256); the painted blending volumes
-    /// use min(side, 128) voxels per axis (they are smooth splats, sampled trilinearly).
-    #[arg(long, default_value_t = 256)]
-    pub hetero_size: u32,
-    /// Default blending volumes: heterogeneity α, noise frequency f (mip level), intensity I.
-    #[arg(long, allow_hyphen_values = true, value_parser = parse_vec3, default_value = "0.5,1,1")]
-    pub hetero_blend: Vec3,
-    /// Light-map optimization from painted strokes (JSON: views with a camera and a PNG
-    /// mask each; see README); the optimized light map then lights the scattering.
-    #[arg(long)]
-    pub lightmap_strokes: Option<PathBuf>,
-    /// Render OUT_0000.png, … from a CSV camera path (eye, target[, fovy] per line).
-    #[arg(long)]
-    pub camera_path: Option<PathBuf>,
-    /// Animate the sun: one direction x,y,z per line (as many lines as camera frames, or
-    /// any number with a single camera).
-    #[arg(long)]
-    pub light_path: Option<PathBuf>,
-    #[arg(long, default_value = "auto")]
-    pub device: DeviceSelector,
-    #[arg(long)]
-    pub validation: bool,
-    /// Print per-stage GPU times.
-    #[arg(long)]
-    pub timings: bool,
-    /// Submit each stage on its own and print host wall times per stage (on CPU devices
-    /// like lavapipe, timestamps behind rasterization read near zero).
-    #[arg(long)]
-    pub stage_wall: bool,
-    /// Linear HDR copy of the image.
-    #[arg(long)]
-    pub exr: Option<PathBuf>,
-    #[arg(short, long)]
-    pub output: PathBuf,
 }
 
 pub fn load_scene(path: &std::path::Path) -> Result<ShaftScene> {
@@ -176,7 +185,27 @@ impl ShaftArgs {
 
     /// The frame of a scene with bounds `lo..hi` (its units: world, or grid for a DAG).
     pub fn frame_in(&self, lo: Vec3, hi: Vec3, cam: Camera) -> Result<ShaftFrame> {
-        let mut f = ShaftFrame::new(cam, self.light_dir, lo, hi)?;
+        self.style.frame(self.light_dir, lo, hi, cam)
+    }
+
+    pub fn options(&self) -> Result<ShaftOptions> {
+        let (w, h) = self.size;
+        // Before rendering: a failed run must leave an existing image alone.
+        if let Some(&(pi, pj)) = self.probe.iter().find(|&&(i, j)| i >= w || j >= h) {
+            bail!("--probe {pi},{pj}: outside the {w}x{h} image");
+        }
+        if !self.holes_materials.is_empty() && self.style.holes.is_none() {
+            bail!("--holes-materials needs --holes");
+        }
+        self.style.options(self.stage_wall)
+    }
+}
+
+impl ShaftStyle {
+    /// The frame toward the sun `light_dir` of a scene with bounds `lo..hi` (world units,
+    /// or grid units for a DAG), seen by `cam`.
+    pub fn frame(&self, light_dir: Vec3, lo: Vec3, hi: Vec3, cam: Camera) -> Result<ShaftFrame> {
+        let mut f = ShaftFrame::new(cam, light_dir, lo, hi)?;
         f.medium.sigma_t = self.sigma_t.unwrap_or_else(|| scene_sigma_t(lo, hi));
         f.medium.albedo = self.albedo;
         f.medium.g = self.g;
@@ -187,14 +216,10 @@ impl ShaftArgs {
         Ok(f)
     }
 
-    pub fn options(&self) -> Result<ShaftOptions> {
+    /// The frame's options, checked.
+    pub fn options(&self, stage_wall: bool) -> Result<ShaftOptions> {
         if !(16..=16384).contains(&self.shadow_size) {
             bail!("--shadow-size {}: 16..=16384", self.shadow_size);
-        }
-        let (w, h) = self.size;
-        // Before rendering: a failed run must leave an existing image alone.
-        if let Some(&(pi, pj)) = self.probe.iter().find(|&&(i, j)| i >= w || j >= h) {
-            bail!("--probe {pi},{pj}: outside the {w}x{h} image");
         }
         let holes = self
             .holes
@@ -208,9 +233,6 @@ impl ShaftArgs {
             });
         if let Some(p) = &holes {
             p.validate()?;
-        }
-        if !self.holes_materials.is_empty() && holes.is_none() {
-            bail!("--holes-materials needs --holes");
         }
         if let Some(a) = self.holes_angle
             && !a.is_finite()
@@ -239,8 +261,13 @@ impl ShaftArgs {
                 holes_angle: self.holes_angle,
             },
             intermediates: false,
-            stage_wall: self.stage_wall,
+            stage_wall,
         })
+    }
+
+    /// The transfer function, baked (`--tf` at `--time`).
+    pub fn transfer_function(&self) -> Result<Option<TfTexture>> {
+        self.tf.as_ref().map(|p| load_tf(p, self.time)).transpose()
     }
 }
 
@@ -273,7 +300,7 @@ pub fn shafts_cmd(a: &ShaftArgs) -> Result<()> {
             .map(|(e, t, fovy)| Ok(Camera::look_at(e, t, a.up, fovy, w, h)?))
             .collect::<Result<_>>()?,
     };
-    if a.sigma_t.is_none() {
+    if a.style.sigma_t.is_none() {
         let (lo, hi) = scene.bounds();
         println!(
             "σt = {:.5} per scene unit: 0.75 / the scene's diagonal {:.3} (--sigma-t sets it)",
@@ -302,7 +329,7 @@ pub fn shafts_cmd(a: &ShaftArgs) -> Result<()> {
         })
         .collect::<Result<_>>()?;
     let sequence = frames.len() > 1 || a.camera_path.is_some();
-    let tf = a.tf.as_ref().map(|p| load_tf(p, a.time)).transpose()?;
+    let tf = a.style.transfer_function()?;
     let hetero = match &a.hetero {
         Some(p) => Some(HeteroInput::load(a, p, &scene, &frames[0].camera)?),
         None => None,
@@ -327,6 +354,7 @@ pub fn shafts_cmd(a: &ShaftArgs) -> Result<()> {
     }
     for (i, f) in frames.iter().enumerate() {
         let extras = ShaftExtras {
+            surface: None,
             lightmap: lightmap.as_ref().map(|(m, steps)| (m, *steps)),
             tf: gtf.as_ref(),
             hetero: match (&hetero, &gvol) {
@@ -434,7 +462,7 @@ fn shafts_dag_cmd(a: &ShaftArgs) -> Result<()> {
     };
     let cam = Camera::look_at(eye, target, a.up, a.fovy, w, h)?;
     let (lo, hi) = dag_bounds(&dag);
-    if a.sigma_t.is_none() {
+    if a.style.sigma_t.is_none() {
         println!(
             "σt = {:.6} per voxel: 0.75 / the occupied box's diagonal {:.1} voxels (--sigma-t sets it, per voxel)",
             scene_sigma_t(lo, hi),
@@ -442,7 +470,7 @@ fn shafts_dag_cmd(a: &ShaftArgs) -> Result<()> {
         );
     }
     let frame = a.frame_in(lo, hi, cam)?;
-    let tf = a.tf.as_ref().map(|p| load_tf(p, a.time)).transpose()?;
+    let tf = a.style.transfer_function()?;
     let ctx = context(&a.device, a.validation)?;
     let r = ShaftRenderer::new(&ctx)?;
     let passes = DagShaftPasses::new(&ctx)?;
@@ -455,6 +483,7 @@ fn shafts_dag_cmd(a: &ShaftArgs) -> Result<()> {
         dag.voxel_count()
     );
     let extras = ShaftExtras {
+        surface: None,
         lightmap: None,
         tf: gtf.as_ref(),
         hetero: None,

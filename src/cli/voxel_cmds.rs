@@ -16,6 +16,8 @@ use vastworld::image_io;
 use vastworld::scene::{self, SceneData};
 use vastworld::voxel::{GridTransform, LeafSource, MeshSource, VoxSource};
 
+use super::shafts_cmds::ShaftStyle;
+
 #[derive(Args)]
 pub struct BuildArgs {
     /// Scene file: .gltf, .glb, .obj or .vox.
@@ -499,6 +501,39 @@ pub struct RenderArgs {
     /// eye_x,eye_y,eye_z,target_x,target_y,target_z[,fovy] per line.
     #[arg(long)]
     pub camera_path: Option<PathBuf>,
+    /// Direction toward the sun, in both the ray caster and the light shafts (default
+    /// 0.4,0.8,0.3).
+    #[arg(long, allow_hyphen_values = true, value_parser = parse_vec3)]
+    pub light_dir: Option<Vec3>,
+    /// Light shafts over the ray-cast image, in the same submission: the scattering shadow
+    /// map ray cast from the sun, then the shafts' stages with the options below; the PNG is
+    /// the composed frame. σt is per voxel (the frame is in grid units).
+    #[arg(long, conflicts_with = "cpu")]
+    pub shafts: bool,
+    #[command(flatten, next_help_heading = "Light shafts (with --shafts)")]
+    pub shaft: ShaftStyle,
+}
+
+impl RenderArgs {
+    /// The defaults of `vastworld render FILE -o OUTPUT --device DEVICE`.
+    pub fn new(file: &Path, output: PathBuf, device: &vastworld::gpu::DeviceSelector) -> Self {
+        use clap::Parser;
+        #[derive(Parser)]
+        struct Cmd {
+            #[command(flatten)]
+            a: RenderArgs,
+        }
+        let args = [
+            std::ffi::OsStr::new("render"),
+            "-o".as_ref(),
+            output.as_os_str(),
+            "--".as_ref(),
+            file.as_os_str(),
+        ];
+        let mut a = Cmd::try_parse_from(args).expect("render's defaults parse").a;
+        a.device = device.clone();
+        a
+    }
 }
 
 pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
@@ -568,52 +603,90 @@ pub fn render_cmd(a: &RenderArgs) -> Result<()> {
     if a.gi_samples > 4096 {
         bail!("--gi-samples {}: at most 4096", a.gi_samples);
     }
+    let light_dir = match a.light_dir {
+        Some(l) if !(l.is_finite() && l.length() > 1e-6) => {
+            bail!("--light-dir {},{},{}: a finite, non-zero direction", l.x, l.y, l.z)
+        }
+        Some(l) => l.normalize(),
+        None => TraceOptions::default().light_dir,
+    };
+    // Before anything is rendered: shaft options without --shafts would be ignored.
+    let st = &a.shaft;
+    if !a.shafts {
+        let given = [
+            (st.fill.is_some(), "--fill"),
+            (st.epipolar_dilate.is_some(), "--epipolar-dilate"),
+            (st.epipolar_close.is_some(), "--epipolar-close"),
+            (st.holes.is_some(), "--holes"),
+            (st.tf.is_some(), "--tf"),
+            (st.naive.is_some(), "--naive"),
+            (st.minmax_2d, "--minmax-2d"),
+            (st.sigma_t.is_some(), "--sigma-t"),
+            (st.epipolar_slices.is_some(), "--epipolar-slices"),
+        ];
+        if let Some((_, what)) = given.iter().find(|(g, _)| *g) {
+            bail!("{what} is a light-shaft option: add --shafts");
+        }
+    }
+    let shaft_opts = if a.shafts {
+        Some((st.options(false)?, st.transfer_function()?))
+    } else {
+        None
+    };
     let opts = TraceOptions {
         lod_pixels: a.lod_pixels,
         background: a.background,
         shadows: a.shadows,
         reflections: a.reflections,
         gi_samples: a.gi_samples,
+        light_dir,
         ..Default::default()
     };
-    let write = |img: &GpuImage, out: &Path, aov: &Option<PathBuf>, secs: f64| -> Result<()> {
-        let hits = img.hits.iter().filter(|h| h.is_some()).count();
-        let rgba: Vec<u8> = img.color.iter().flat_map(|c| c.to_le_bytes()).collect();
-        let mut outputs: Vec<super::Output> = vec![(
-            out.to_path_buf(),
-            Box::new(|p: &Path| Ok(image_io::write_png_rgba8(p, img.width, img.height, &rgba)?)),
-        )];
-        if let Some(aov) = aov {
-            let scale = dag.grid.scale as f32;
-            outputs.push((aov.clone(), Box::new(move |p: &Path| write_aov(p, img, scale))));
-        }
-        super::write_together(outputs)?;
-        let gpu_ms: f64 = img.timings.iter().map(|t| t.ms).sum();
-        println!(
-            "rendered {}x{} on the {} in {:.3} s{} ({} of {} pixels hit) -> {}",
-            img.width,
-            img.height,
-            if a.cpu { "CPU" } else { "GPU" },
-            secs,
-            if a.cpu {
-                String::new()
-            } else {
-                format!(", GPU time {gpu_ms:.3} ms")
-            },
-            hits,
-            img.hits.len(),
-            out.display()
-        );
-        if a.timings {
-            for t in &img.timings {
-                println!("  {:<24} {:>9.3} ms", t.name, t.ms);
+    // The ray-cast image, or the frame composed with light shafts (linear RGBA).
+    let write =
+        |img: &GpuImage, composed: Option<&[[f32; 4]]>, out: &Path, aov: &Option<PathBuf>, secs: f64| -> Result<()> {
+            let hits = img.hits.iter().filter(|h| h.is_some()).count();
+            let rgba: Vec<u8> = img.color.iter().flat_map(|c| c.to_le_bytes()).collect();
+            let (w, h) = (img.width, img.height);
+            let mut outputs: Vec<super::Output> = vec![(
+                out.to_path_buf(),
+                Box::new(move |p: &Path| match composed {
+                    Some(c) => Ok(image_io::write_png_linear(p, w, h, c)?),
+                    None => Ok(image_io::write_png_rgba8(p, w, h, &rgba)?),
+                }),
+            )];
+            if let Some(aov) = aov {
+                let scale = dag.grid.scale as f32;
+                outputs.push((aov.clone(), Box::new(move |p: &Path| write_aov(p, img, scale))));
             }
-        }
-        if let Some(aov) = aov {
-            println!("hit AOV -> {}", aov.display());
-        }
-        Ok(())
-    };
+            super::write_together(outputs)?;
+            let gpu_ms: f64 = img.timings.iter().map(|t| t.ms).sum();
+            println!(
+                "rendered {}x{}{} on the {} in {:.3} s{} ({} of {} pixels hit) -> {}",
+                img.width,
+                img.height,
+                if composed.is_some() { " with light shafts" } else { "" },
+                if a.cpu { "CPU" } else { "GPU" },
+                secs,
+                if a.cpu {
+                    String::new()
+                } else {
+                    format!(", GPU time {gpu_ms:.3} ms")
+                },
+                hits,
+                img.hits.len(),
+                out.display()
+            );
+            if a.timings {
+                for t in &img.timings {
+                    println!("  {:<24} {:>9.3} ms", t.name, t.ms);
+                }
+            }
+            if let Some(aov) = aov {
+                println!("hit AOV -> {}", aov.display());
+            }
+            Ok(())
+        };
     if a.cpu {
         // The trace, the image as the GPU's, the PNG's bytes and the AOV's channels.
         let per_pixel = vastworld::dag::trace::RENDER_BYTES_PER_PIXEL
@@ -628,7 +701,7 @@ pub fn render_cmd(a: &RenderArgs) -> Result<()> {
         for (cam, out, aov) in &frames {
             let t0 = std::time::Instant::now();
             let img = raycast::reference(&dag, cam, &opts);
-            write(&img, out, aov, t0.elapsed().as_secs_f64())?;
+            write(&img, None, out, aov, t0.elapsed().as_secs_f64())?;
         }
         return Ok(());
     }
@@ -643,11 +716,36 @@ pub fn render_cmd(a: &RenderArgs) -> Result<()> {
     // The file's compressed sections go up as loaded (no second encoding or compression).
     let gdag = GpuDag::upload_with(&ctx, &dag, geometry, layout, &compressed)?;
     println!("GPU: {} ({} MiB of scene data)", ctx.info().name, gdag.bytes >> 20);
+    if let Some((sopts, tf)) = &shaft_opts {
+        use vastworld::passes::shafts::dag_source::dag_bounds;
+        use vastworld::passes::shafts::gpu_dag_source::DagShaftScene;
+        use vastworld::passes::shafts::gpu_over_raycast::RaycastShaftsPass;
+        use vastworld::passes::shafts::gpu_tf::GpuTf;
+        let (lo, hi) = dag_bounds(&dag);
+        if st.sigma_t.is_none() {
+            println!(
+                "σt = {:.6} per voxel: 0.75 / the occupied box's diagonal {:.1} voxels (--sigma-t sets it, per voxel)",
+                super::shafts_cmds::scene_sigma_t(lo, hi),
+                (hi - lo).length()
+            );
+        }
+        let pass = RaycastShaftsPass::new(&ctx)?;
+        let scene = DagShaftScene::upload(&ctx, &dag)?;
+        let gtf = tf.as_ref().map(|t| GpuTf::upload(&ctx, t)).transpose()?;
+        for (cam, out, aov) in &frames {
+            let frame = st.frame(light_dir, lo, hi, *cam)?;
+            let t0 = std::time::Instant::now();
+            let r = pass.render(&ctx, &gdag, &scene, &frame, &opts, sopts, gtf.as_ref())?;
+            let color: Vec<[f32; 4]> = r.shafts.color.iter().map(|c| c.to_array()).collect();
+            write(&r.image, Some(&color), out, aov, t0.elapsed().as_secs_f64())?;
+        }
+        return Ok(());
+    }
     let pass = DagRaycastPass::new(&ctx)?;
     for (cam, out, aov) in &frames {
         let t0 = std::time::Instant::now();
         let img = pass.render(&ctx, &gdag, cam, &opts)?;
-        write(&img, out, aov, t0.elapsed().as_secs_f64())?;
+        write(&img, None, out, aov, t0.elapsed().as_secs_f64())?;
     }
     // The validation messages (teardown included) are read by the shared exit path.
     Ok(())

@@ -761,6 +761,11 @@ impl RaycastFrame {
         (self.out.raw, self.width as u64 * self.height as u64 * 32)
     }
 
+    /// The output buffer, for a pass of the same frame that reads it (layout: [`Self::output`]).
+    pub fn output_buffer(&self) -> &Buffer {
+        &self.out
+    }
+
     /// The image, once the recorded work has completed (the loop guard checked), with the
     /// frame's `timings`.
     pub fn read(&mut self, ctx: &GpuContext, timings: Vec<Timing>) -> GpuResult<GpuImage> {

@@ -9,19 +9,29 @@ use super::map::Map;
 use super::raster::CpuGBuffer;
 use super::scatter::hg_phase;
 use super::shadow_map::lit_at;
+use crate::image_io::srgb_to_linear;
 
-/// Linear RGBA per pixel. `tint` (rgb per pixel) and `hetero` default to white and 1;
-/// `lm_scatter` (the light-map in-scattering S per pixel) replaces the homogeneous
-/// in-scattering by Lᵢ·S.
-pub fn composite(
-    f: &ShaftFrame,
-    surface_shadow: &Map,
-    g: &CpuGBuffer,
-    vis: &Map,
-    tint: Option<&[Vec4]>,
-    hetero: Option<&Map>,
-    lm_scatter: Option<&Map>,
-) -> Vec<Vec4> {
+/// The per-pixel inputs of the color stages beside visibility; `None` is neutral.
+#[derive(Clone, Copy, Default)]
+pub struct CompositeExtras<'a> {
+    /// The TF tint (rgb per pixel; default white).
+    pub tint: Option<&'a [Vec4]>,
+    /// The heterogeneity term (default 1).
+    pub hetero: Option<&'a Map>,
+    /// The light-map in-scattering S per pixel: replaces the homogeneous in-scattering by Lᵢ·S.
+    pub lm_scatter: Option<&'a Map>,
+    /// Packed sRGB8 surface colors (the ray caster's) instead of shading the G-buffer.
+    pub surface: Option<&'a [u32]>,
+}
+
+/// Linear RGBA per pixel.
+pub fn composite(f: &ShaftFrame, surface_shadow: &Map, g: &CpuGBuffer, vis: &Map, x: CompositeExtras<'_>) -> Vec<Vec4> {
+    let CompositeExtras {
+        tint,
+        hetero,
+        lm_scatter,
+        surface: surface_image,
+    } = x;
     let cam = &f.camera;
     let l = f.light.dir;
     let mut out = Vec::with_capacity(g.albedo.len());
@@ -31,7 +41,10 @@ pub fn composite(
             let dir = cam.ray_dir(i, j);
             let s = f.ray_length(i, j, g.depth.data[o]);
             let mut surface = f.sky;
-            if g.albedo[o].w > 0.0 {
+            if let Some(px) = surface_image {
+                let c = |s: u32| srgb_to_linear((px[o] >> s & 0xff) as f32 / 255.0);
+                surface = Vec3::new(c(0), c(8), c(16));
+            } else if g.albedo[o].w > 0.0 {
                 let x = cam.eye + dir * s;
                 let ndl = g.normal[o].truncate().dot(l).abs();
                 let t = f.light.to_texel(x, surface_shadow.width, surface_shadow.height);

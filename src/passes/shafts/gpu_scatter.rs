@@ -77,7 +77,7 @@ impl ScatterPasses {
             seed: k(shaders::SHAFTS_MINMAX_SEED_COMP, 2, PushBlock::of::<u32>())?,
             build: k(shaders::SHAFTS_MINMAX_BUILD_COMP, 1, PushBlock::of::<BuildPush>())?,
             minmax: k(shaders::SHAFTS_VISIBILITY_MINMAX_COMP, 5, PushBlock::none())?,
-            composite: k(shaders::SHAFTS_COMPOSITE_COMP, 10, PushBlock::none())?,
+            composite: k(shaders::SHAFTS_COMPOSITE_COMP, 11, PushBlock::none())?,
             lightmap: k(shaders::SHAFTS_SCATTER_LIGHTMAP_COMP, 5, PushBlock::of::<[u32; 3]>())?,
         })
     }
@@ -172,6 +172,7 @@ impl ScatterPasses {
             .buffer(7, &inputs.hetero.buffer)
             .buffer(8, out)
             .buffer(9, &inputs.lm_scatter.buffer)
+            .buffer(10, inputs.surface)
             .dispatch_for((g.width as u64, g.height as u64), (8, 8))?;
         f.end_span(t);
         Ok(())
@@ -222,6 +223,9 @@ pub struct CompositeInputs<'a> {
     pub tint: &'a Buffer,
     pub hetero: &'a GpuMap,
     pub lm_scatter: &'a GpuMap,
+    /// Ray-cast pixels (8 words each, packed sRGB8 color first) lighting the surfaces
+    /// when the frame says so (`shading.w`); else a placeholder.
+    pub surface: &'a Buffer,
 }
 
 /// The rectified shadow map with its rows' 1D min–max trees on the GPU.

@@ -19,6 +19,7 @@ pub mod gpu_map;
 pub mod gpu_morph;
 pub mod gpu_noise;
 pub mod gpu_occluders;
+pub mod gpu_over_raycast;
 pub mod gpu_raster;
 pub mod gpu_scatter;
 pub mod gpu_tf;

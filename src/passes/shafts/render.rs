@@ -9,7 +9,7 @@ use glam::Vec4;
 use super::epipolar::epipole;
 use super::epipolar_minmax::rows_in_view;
 use super::frame::ShaftFrame;
-use super::gpu_dag_source::{DagShaftPasses, DagShaftScene};
+use super::gpu_dag_source::{DagShaftPasses, DagShaftScene, DagStages};
 use super::gpu_epipolar::{EpipolarFilter, EpipolarPass};
 use super::gpu_hetero::{GpuHeteroVolumes, HeteroParams, HeteroPass};
 use super::gpu_map::GpuMap;
@@ -112,10 +112,26 @@ pub struct ShaftOutput {
     pub wall: Vec<Timing>,
 }
 
+/// Bytes per pixel of a [`SurfaceImage`]: the DAG ray caster's output (8 words per pixel,
+/// the packed sRGB8 color first; [`crate::passes::dag_raycast::RaycastFrame`]).
+pub const SURFACE_STRIDE_BYTES: u64 = 32;
+
+/// A surface image rendered in the same frame (the DAG ray caster's, with its shadows,
+/// reflections and color bleeding) that the composite attenuates and adds the scattering
+/// to, instead of shading the G-buffer itself.
+#[derive(Clone, Copy)]
+pub struct SurfaceImage<'a> {
+    pub buffer: &'a Buffer,
+    pub width: u32,
+    pub height: u32,
+}
+
 /// The color stages of a frame: a baked transfer function (tint of the scattering by
 /// (V̄, linearized depth)) and the heterogeneity term.
 #[derive(Default)]
 pub struct ShaftExtras<'a> {
+    /// The surfaces' radiance from another pass of the frame (see [`SurfaceImage`]).
+    pub surface: Option<SurfaceImage<'a>>,
     pub tf: Option<&'a GpuTf>,
     pub hetero: Option<HeteroStage<'a>>,
     /// A light map (e.g. optimized from painted strokes) scaling the light per texel of the
@@ -158,6 +174,65 @@ pub enum ShaftSource<'s> {
         passes: &'s DagShaftPasses,
         scene: &'s DagShaftScene,
     },
+}
+
+impl<'s> ShaftSource<'s> {
+    /// The (chosen objects, the rest) of restricted hole creation.
+    fn split(self) -> Option<&'s (GpuShaftScene, GpuShaftScene)> {
+        match self {
+            ShaftSource::Mesh(scene) => scene.split.as_ref(),
+            ShaftSource::Dag { .. } => None,
+        }
+    }
+}
+
+/// Which of a frame's scratch maps ends up holding the scattering shadow map (None: the
+/// shadow map itself), following [`ShaftRenderer::record`]'s stages.
+fn scatter_map_index(occ: &Occluders) -> Option<usize> {
+    let mut cur = None;
+    if occ.fill.is_some() {
+        cur = Some(1);
+    }
+    if occ.epipolar.is_some() {
+        cur = Some(if cur == Some(1) { 3 } else { 1 });
+    }
+    if occ.holes.is_some() {
+        cur = Some(5);
+    }
+    cur
+}
+
+/// One frame's resources and parameters ([`ShaftRenderer::prepare`]), recorded by
+/// [`ShaftRenderer::record`] and read by [`ShaftRenderer::finish`].
+pub struct ShaftWork {
+    visibility: Visibility,
+    occluders: Occluders,
+    intermediates: bool,
+    lightmap: bool,
+    scatter_index: Option<usize>,
+    pixels: usize,
+    frame_buf: Buffer,
+    no_surface: Option<Buffer>,
+    shadow: ShadowTarget,
+    g: GBuffer,
+    vis: GpuMap,
+    mips: Option<MinMaxTarget>,
+    epi: Option<EpipolarTarget>,
+    epipolar_rows: Option<(u32, u32)>,
+    tint: GpuRgbaMap,
+    hetero: GpuMap,
+    ray_len: GpuMap,
+    lm_scatter: GpuMap,
+    lin_depth: GpuMap,
+    low: Option<(HeteroParams, GpuMap, GpuMap, GpuMap)>,
+    out: Buffer,
+    maps: Vec<GpuMap>,
+    split_shadows: Option<(ShadowTarget, ShadowTarget)>,
+    dag_stages: Option<DagStages>,
+    tables: Option<GpuNoiseTables>,
+    light_vp: glam::Mat4,
+    view_proj: glam::Mat4,
+    epipole: glam::Vec3,
 }
 
 /// A scene on the GPU, with the chosen objects of restricted hole creation split off.
@@ -263,7 +338,9 @@ impl ShaftRenderer {
     }
 
     /// [`Self::render_with`] of a frame whose shadow map and G-buffer come from `source`:
-    /// a mesh (rasterized) or a voxel DAG (ray cast; the frame in grid units).
+    /// a mesh (rasterized) or a voxel DAG (ray cast; the frame in grid units). One
+    /// submission (or one per stage with `stage_wall`): [`Self::prepare`], [`Self::record`],
+    /// [`Self::finish`].
     pub fn render_source(
         &self,
         ctx: &GpuContext,
@@ -272,6 +349,23 @@ impl ShaftRenderer {
         opts: &ShaftOptions,
         extras: &ShaftExtras<'_>,
     ) -> GpuResult<ShaftOutput> {
+        let work = self.prepare(ctx, source, frame, opts, extras)?;
+        let mut f = Frame::begin_split(ctx, opts.stage_wall)?;
+        self.record(&mut f, &work, source, extras)?;
+        let done = f.submit()?;
+        let wall = done.wall.into_iter().map(|(name, ms)| Timing { name, ms }).collect();
+        self.finish(ctx, work, done.timings, wall)
+    }
+
+    /// A frame's resources and parameters, checked before anything is recorded.
+    pub fn prepare(
+        &self,
+        ctx: &GpuContext,
+        source: ShaftSource<'_>,
+        frame: &ShaftFrame,
+        opts: &ShaftOptions,
+        extras: &ShaftExtras<'_>,
+    ) -> GpuResult<ShaftWork> {
         frame.validate().map_err(|e| GpuError::Invalid(e.to_string()))?;
         let steps = match opts.visibility {
             Visibility::Naive(0) => return Err(GpuError::Invalid("naive ray marching needs ≥ 1 step".into())),
@@ -307,14 +401,32 @@ impl ShaftRenderer {
         let (w, h) = (cam.width, cam.height);
         let n = w as usize * h as usize;
         let size = opts.shadow_size;
+        let mut gpu_frame = frame.gpu(size, steps, extras.lightmap.is_some());
+        if let Some(s) = &extras.surface {
+            if (s.width, s.height) != (w, h) || s.buffer.size < n as u64 * SURFACE_STRIDE_BYTES {
+                return Err(GpuError::Invalid(format!(
+                    "surface image {}x{} ({} bytes) for a {w}x{h} frame (needs {} bytes)",
+                    s.width,
+                    s.height,
+                    s.buffer.size,
+                    n as u64 * SURFACE_STRIDE_BYTES
+                )));
+            }
+            gpu_frame.shading[3] = 1.0;
+        }
         let frame_buf = ctx.buffer_from(
             "shaft frame",
             vk::BufferUsageFlags::STORAGE_BUFFER,
-            std::slice::from_ref(&frame.gpu(size, steps, extras.lightmap.is_some())),
+            std::slice::from_ref(&gpu_frame),
         )?;
+        // Bound but never read without a surface image.
+        let no_surface = match extras.surface {
+            Some(_) => None,
+            None => Some(ctx.buffer_from("no surface image", vk::BufferUsageFlags::STORAGE_BUFFER, &[0u32; 8])?),
+        };
         let shadow = ShadowTarget::new(ctx, size)?;
         let g = GBuffer::new(ctx, w, h)?;
-        let mut vis = GpuMap::new(ctx, "average visibility", w, h)?;
+        let vis = GpuMap::new(ctx, "average visibility", w, h)?;
         let mips = match opts.visibility {
             Visibility::MinMax => Some(MinMaxTarget::new(ctx, size)?),
             Visibility::Naive(_) | Visibility::Epipolar(_) => None,
@@ -360,7 +472,7 @@ impl ShaftRenderer {
             }
             None => None,
         };
-        let mut out = Buffer::new(
+        let out = Buffer::new(
             ctx,
             "shaft color",
             n as u64 * 16,
@@ -373,15 +485,11 @@ impl ShaftRenderer {
         let maps: Vec<GpuMap> = (0..if manipulated { 6 } else { 0 })
             .map(|k| GpuMap::new(ctx, &format!("scatter shadow map {k}"), size, size))
             .collect::<GpuResult<_>>()?;
-        let split = match source {
-            ShaftSource::Mesh(scene) => scene.split.as_ref(),
-            ShaftSource::Dag { .. } => None,
-        };
-        let split_shadows = match split {
+        let split_shadows = match source.split() {
             Some(_) if occ.holes.is_some() => Some((ShadowTarget::new(ctx, size)?, ShadowTarget::new(ctx, size)?)),
             _ => None,
         };
-        let mut dag_stages = match source {
+        let dag_stages = match source {
             ShaftSource::Dag { passes, scene } => Some(passes.prepare(ctx, scene, frame, size)?),
             ShaftSource::Mesh(_) => None,
         };
@@ -400,29 +508,99 @@ impl ShaftRenderer {
             },
         };
         let epipole = epipole(&empty_map(size), cam.eye);
-        let mut f = Frame::begin_split(ctx, opts.stage_wall)?;
+        let epipolar_rows = epi.as_ref().map(|e| rows_in_view(&empty_map(size), cam, e.slices));
+        Ok(ShaftWork {
+            visibility: opts.visibility,
+            scatter_index: scatter_map_index(occ),
+            lightmap: extras.lightmap.is_some(),
+            occluders: opts.occluders.clone(),
+            intermediates: opts.intermediates,
+            pixels: n,
+            frame_buf,
+            no_surface,
+            shadow,
+            g,
+            vis,
+            mips,
+            epi,
+            epipolar_rows,
+            tint,
+            hetero,
+            ray_len,
+            lm_scatter,
+            lin_depth,
+            low,
+            out,
+            maps,
+            split_shadows,
+            dag_stages,
+            tables,
+            light_vp,
+            view_proj,
+            epipole,
+        })
+    }
+
+    /// Records the frame prepared as `w` into `f` (of the same `source` and `extras`).
+    pub fn record<'a>(
+        &'a self,
+        f: &mut Frame<'a>,
+        w: &'a ShaftWork,
+        source: ShaftSource<'a>,
+        extras: &ShaftExtras<'a>,
+    ) -> GpuResult<()> {
+        let ShaftWork {
+            frame_buf,
+            shadow,
+            g,
+            vis,
+            mips,
+            epi,
+            tint,
+            hetero,
+            ray_len,
+            lm_scatter,
+            lin_depth,
+            low,
+            out,
+            maps,
+            split_shadows,
+            dag_stages,
+            tables,
+            light_vp,
+            view_proj,
+            epipole,
+            ..
+        } = w;
+        let (light_vp, view_proj, epipole) = (*light_vp, *view_proj, *epipole);
+        let occ = &w.occluders;
+        let split = source.split();
         f.fill(&tint.buffer, 1.0f32.to_bits());
         f.fill(&hetero.buffer, 1.0f32.to_bits());
-        match (source, &dag_stages) {
+        match (source, dag_stages) {
             (ShaftSource::Dag { passes, scene }, Some(st)) => {
-                passes.record_shadow(&mut f, scene, st, &shadow.depth)?;
+                passes.record_shadow(f, scene, st, &shadow.depth)?;
                 f.cut("shadow map")?;
-                passes.record_gbuffer(&mut f, scene, st, &frame_buf, &g)?;
+                passes.record_gbuffer(f, scene, st, frame_buf, &g)?;
                 f.cut("G-buffer")?;
             }
             (ShaftSource::Mesh(scene), _) => {
-                self.raster.record_shadow(&mut f, &scene.all, light_vp, &shadow)?;
+                self.raster.record_shadow(f, &scene.all, light_vp, &shadow)?;
                 f.cut("shadow map")?;
-                self.raster.record_gbuffer(&mut f, &scene.all, view_proj, &g)?;
+                self.raster.record_gbuffer(f, &scene.all, view_proj, &g)?;
                 f.cut("G-buffer")?;
             }
-            (ShaftSource::Dag { .. }, None) => unreachable!("prepared above"),
+            (ShaftSource::Dag { .. }, None) => {
+                return Err(GpuError::Invalid(
+                    "a DAG frame recorded from a mesh frame's preparation".into(),
+                ));
+            }
         }
         // Hole creation restricted to chosen objects starts from their own shadow maps.
-        let restricted = match (split, &split_shadows) {
+        let restricted = match (split, split_shadows) {
             (Some((objects, rest)), Some((so, sr))) => {
-                self.raster.record_shadow(&mut f, objects, light_vp, so)?;
-                self.raster.record_shadow(&mut f, rest, light_vp, sr)?;
+                self.raster.record_shadow(f, objects, light_vp, so)?;
+                self.raster.record_shadow(f, rest, light_vp, sr)?;
                 f.cut("object shadow maps")?;
                 Some((so, sr))
             }
@@ -434,7 +612,7 @@ impl ShaftRenderer {
         let base = restricted.map_or(&shadow.depth, |(_, sr)| &sr.depth);
         let input = |cur: Option<usize>| cur.map_or(base, |k| &maps[k]);
         if let Some(r) = occ.fill {
-            self.morph.record_closing(&mut f, input(cur), &maps[0], &maps[1], r)?;
+            self.morph.record_closing(f, input(cur), &maps[0], &maps[1], r)?;
             cur = Some(1);
             f.cut("hole filling (2D closing)")?;
         }
@@ -443,96 +621,127 @@ impl ShaftRenderer {
             match e {
                 Epipolar::Dilate(k) => {
                     let io = (input(cur), &maps[out]);
-                    self.epipolar
-                        .record_filter(&mut f, io, EpipolarFilter::Dilate, epipole, k)?
+                    self.epipolar.record_filter(f, io, EpipolarFilter::Dilate, epipole, k)?
                 }
                 Epipolar::Close(k) => {
                     let io = (input(cur), &maps[2], &maps[out]);
-                    self.epipolar.record_closing(&mut f, io, epipole, k)?
+                    self.epipolar.record_closing(f, io, epipole, k)?
                 }
             }
             cur = Some(out);
             f.cut("epipolar enhancement")?;
         }
-        if let (Some(p), Some(t)) = (&occ.holes, &tables) {
+        if let (Some(p), Some(t)) = (&occ.holes, tables) {
             match restricted {
                 Some((so, _)) => self.holes.record_holes_on_objects(
-                    &mut f,
+                    f,
                     (t, p),
                     occ.holes_angle,
                     (&so.depth, input(cur)),
                     (&maps[4], &maps[2], &maps[5]),
                 )?,
                 None => {
+                    self.holes.record_hole_map(f, (t, p), occ.holes_angle, &maps[4], None)?;
                     self.holes
-                        .record_hole_map(&mut f, (t, p), occ.holes_angle, &maps[4], None)?;
-                    self.holes
-                        .record_compose(&mut f, (input(cur), &maps[4], &maps[5]), Compose::Max)?;
+                        .record_compose(f, (input(cur), &maps[4], &maps[5]), Compose::Max)?;
                 }
             }
             cur = Some(5);
             f.cut("hole creation")?;
         }
-        self.record_ray_params(&mut f, &frame_buf, &g.depth, (&ray_len, &lin_depth))?;
+        self.record_ray_params(f, frame_buf, &g.depth, (ray_len, lin_depth))?;
         f.cut("ray parameters")?;
-        if let (Some(hs), Some((params, low_len, low_lin, low_h))) = (&extras.hetero, &low) {
+        if let (Some(hs), Some((params, low_len, low_lin, low_h))) = (&extras.hetero, low) {
             if hs.downsample == 1 {
-                self.hetero.record(&mut f, hs.volumes, (&ray_len, &hetero), params)?;
+                self.hetero.record(f, hs.volumes, (&ray_len, &hetero), params)?;
             } else {
-                self.record_ray_params(&mut f, &frame_buf, &g.depth, (low_len, low_lin))?;
-                self.hetero.record(&mut f, hs.volumes, (low_len, low_h), params)?;
+                self.record_ray_params(f, frame_buf, &g.depth, (low_len, low_lin))?;
+                self.hetero.record(f, hs.volumes, (low_len, low_h), params)?;
                 self.upsample
-                    .record(&mut f, (low_h, low_lin), &lin_depth, &hetero, hs.sigma)?;
+                    .record(f, (low_h, low_lin), &lin_depth, &hetero, hs.sigma)?;
             }
             f.cut("heterogeneity")?;
         }
-        let scatter_index = cur;
+        debug_assert_eq!(cur, w.scatter_index, "scatter_map_index follows the stages");
         let scatter_map = input(cur);
         let s = &self.scatter;
-        match (&mips, &epi) {
+        match (mips, epi) {
             (Some(m), _) => {
-                s.record_minmax_build(&mut f, scatter_map, m)?;
-                s.record_minmax(&mut f, &frame_buf, (m, &g.depth), &vis)?;
+                s.record_minmax_build(f, scatter_map, m)?;
+                s.record_minmax(f, frame_buf, (m, &g.depth), &vis)?;
             }
             (None, Some(e)) => {
                 let ep = glam::Vec2::new(epipole.x, epipole.y);
-                let rows = rows_in_view(&empty_map(size), cam, e.slices);
-                self.epipolar_vis.record_build(&mut f, scatter_map, ep, rows, e)?;
+                let rows = w.epipolar_rows.unwrap_or((0, e.slices));
+                self.epipolar_vis.record_build(f, scatter_map, ep, rows, e)?;
                 f.cut("epipolar rectification")?;
                 self.epipolar_vis
-                    .record_visibility(&mut f, &frame_buf, e, (scatter_map, &g.depth), &vis)?;
+                    .record_visibility(f, frame_buf, e, (scatter_map, &g.depth), &vis)?;
             }
-            (None, None) => s.record_naive(&mut f, &frame_buf, (scatter_map, &g.depth), &vis)?,
+            (None, None) => s.record_naive(f, frame_buf, (scatter_map, &g.depth), &vis)?,
         }
-        f.cut(match opts.visibility {
+        f.cut(match w.visibility {
             Visibility::MinMax => "visibility (min-max mipmaps)",
             Visibility::Naive(_) => "visibility (naive)",
             Visibility::Epipolar(_) => "visibility (epipolar 1D min-max)",
         })?;
         if let Some((x, lm_steps)) = extras.lightmap {
-            s.record_lightmap_scatter(&mut f, &frame_buf, (scatter_map, &g.depth, x), lm_steps, &lm_scatter)?;
+            s.record_lightmap_scatter(f, frame_buf, (scatter_map, &g.depth, x), lm_steps, &lm_scatter)?;
             f.cut("scattering with the light map")?;
         }
         if let Some(tf) = extras.tf {
-            self.tf.record(&mut f, (&vis, &lin_depth), tf, &tint)?;
+            self.tf.record(f, (&vis, &lin_depth), tf, &tint)?;
             f.cut("TF lookup")?;
         }
+        let surface = match (extras.surface, &w.no_surface) {
+            (Some(s), None) => s.buffer,
+            (None, Some(none)) => none,
+            _ => {
+                return Err(GpuError::Invalid(
+                    "a frame recorded with other extras than it was prepared with (surface image)".into(),
+                ));
+            }
+        };
         let inputs = CompositeInputs {
             surface_shadow: &shadow.depth,
             g: &g,
             vis: &vis,
             tint: &tint.buffer,
             hetero: &hetero,
-            lm_scatter: &lm_scatter,
+            lm_scatter,
+            surface,
         };
-        s.record_composite(&mut f, &frame_buf, inputs, &out)?;
+        s.record_composite(f, frame_buf, inputs, out)?;
         f.cut("composite")?;
-        let done = f.submit()?;
+        Ok(())
+    }
+
+    /// The frame's output, once the work recorded from `w` has completed: its `timings`
+    /// and host-timed stages `wall`.
+    pub fn finish(
+        &self,
+        ctx: &GpuContext,
+        w: ShaftWork,
+        timings: Vec<Timing>,
+        wall: Vec<Timing>,
+    ) -> GpuResult<ShaftOutput> {
+        let ShaftWork {
+            mut dag_stages,
+            mut out,
+            shadow,
+            g,
+            mut vis,
+            hetero,
+            tint,
+            lm_scatter,
+            maps,
+            pixels: n,
+            ..
+        } = w;
+        let scatter_index = w.scatter_index;
         if let Some(st) = &mut dag_stages {
             st.check(ctx)?;
         }
-        let wall: Vec<Timing> = done.wall.into_iter().map(|(name, ms)| Timing { name, ms }).collect();
-        let timings = done.timings;
         let color: Vec<[f32; 4]> = ctx.readback(&mut out, 0, n)?;
         let color = color.into_iter().map(Vec4::from).collect();
         let mut result = ShaftOutput {
@@ -549,7 +758,7 @@ impl ShaftRenderer {
             timings,
             wall,
         };
-        if opts.intermediates {
+        if w.intermediates {
             let mut shadow = shadow;
             let mut g = g;
             let mut maps = maps;
@@ -567,7 +776,7 @@ impl ShaftRenderer {
             result.visibility = Some(vis.download(ctx)?);
             let (mut hetero, mut tint) = (hetero, tint);
             result.hetero = Some(hetero.download(ctx)?);
-            if extras.lightmap.is_some() {
+            if w.lightmap {
                 let mut lm_scatter = lm_scatter;
                 result.lm_scatter = Some(lm_scatter.download(ctx)?);
             }
