@@ -1277,7 +1277,6 @@ fn render_with_shafts_composes_one_frame_and_refuses_bad_input() {
     for (extra, msg) in [
         (vec!["--fill", "2"], "--fill is a light-shaft option: add --shafts"),
         (vec!["--shafts", "--cpu"], "cannot be used with"),
-        (vec!["--shafts", "--light-dir", "0,0,0"], "--light-dir 0,0,0"),
         (vec!["--shafts", "--shadow-size", "4"], "--shadow-size 4"),
         (vec!["--shafts", "--holes", "1,20,0.5,0.3"], "holes octaves 20"),
     ] {
@@ -1289,4 +1288,24 @@ fn render_with_shafts_composes_one_frame_and_refuses_bad_input() {
             "{extra:?} touched the output"
         );
     }
+    // A sun that points nowhere (the base arguments already name a good one).
+    let o = run(&[
+        "render",
+        d,
+        "--shafts",
+        "--light-dir",
+        "0,0,0",
+        "-o",
+        composed.to_str().unwrap(),
+    ]);
+    assert!(
+        !o.status.success() && text(&o).contains("--light-dir 0,0,0"),
+        "{}",
+        text(&o)
+    );
+    assert_eq!(
+        std::fs::read(&composed).unwrap(),
+        before,
+        "--light-dir 0,0,0 touched the output"
+    );
 }

@@ -581,13 +581,13 @@ impl ShaftRenderer {
             (ShaftSource::Dag { passes, scene }, Some(st)) => {
                 passes.record_shadow(f, scene, st, &shadow.depth)?;
                 f.cut("shadow map")?;
-                passes.record_gbuffer(f, scene, st, frame_buf, &g)?;
+                passes.record_gbuffer(f, scene, st, frame_buf, g)?;
                 f.cut("G-buffer")?;
             }
             (ShaftSource::Mesh(scene), _) => {
-                self.raster.record_shadow(f, &scene.all, light_vp, &shadow)?;
+                self.raster.record_shadow(f, &scene.all, light_vp, shadow)?;
                 f.cut("shadow map")?;
-                self.raster.record_gbuffer(f, &scene.all, view_proj, &g)?;
+                self.raster.record_gbuffer(f, &scene.all, view_proj, g)?;
                 f.cut("G-buffer")?;
             }
             (ShaftSource::Dag { .. }, None) => {
@@ -653,12 +653,11 @@ impl ShaftRenderer {
         f.cut("ray parameters")?;
         if let (Some(hs), Some((params, low_len, low_lin, low_h))) = (&extras.hetero, low) {
             if hs.downsample == 1 {
-                self.hetero.record(f, hs.volumes, (&ray_len, &hetero), params)?;
+                self.hetero.record(f, hs.volumes, (ray_len, hetero), params)?;
             } else {
                 self.record_ray_params(f, frame_buf, &g.depth, (low_len, low_lin))?;
                 self.hetero.record(f, hs.volumes, (low_len, low_h), params)?;
-                self.upsample
-                    .record(f, (low_h, low_lin), &lin_depth, &hetero, hs.sigma)?;
+                self.upsample.record(f, (low_h, low_lin), lin_depth, hetero, hs.sigma)?;
             }
             f.cut("heterogeneity")?;
         }
@@ -668,7 +667,7 @@ impl ShaftRenderer {
         match (mips, epi) {
             (Some(m), _) => {
                 s.record_minmax_build(f, scatter_map, m)?;
-                s.record_minmax(f, frame_buf, (m, &g.depth), &vis)?;
+                s.record_minmax(f, frame_buf, (m, &g.depth), vis)?;
             }
             (None, Some(e)) => {
                 let ep = glam::Vec2::new(epipole.x, epipole.y);
@@ -676,9 +675,9 @@ impl ShaftRenderer {
                 self.epipolar_vis.record_build(f, scatter_map, ep, rows, e)?;
                 f.cut("epipolar rectification")?;
                 self.epipolar_vis
-                    .record_visibility(f, frame_buf, e, (scatter_map, &g.depth), &vis)?;
+                    .record_visibility(f, frame_buf, e, (scatter_map, &g.depth), vis)?;
             }
-            (None, None) => s.record_naive(f, frame_buf, (scatter_map, &g.depth), &vis)?,
+            (None, None) => s.record_naive(f, frame_buf, (scatter_map, &g.depth), vis)?,
         }
         f.cut(match w.visibility {
             Visibility::MinMax => "visibility (min-max mipmaps)",
@@ -686,11 +685,11 @@ impl ShaftRenderer {
             Visibility::Epipolar(_) => "visibility (epipolar 1D min-max)",
         })?;
         if let Some((x, lm_steps)) = extras.lightmap {
-            s.record_lightmap_scatter(f, frame_buf, (scatter_map, &g.depth, x), lm_steps, &lm_scatter)?;
+            s.record_lightmap_scatter(f, frame_buf, (scatter_map, &g.depth, x), lm_steps, lm_scatter)?;
             f.cut("scattering with the light map")?;
         }
         if let Some(tf) = extras.tf {
-            self.tf.record(f, (&vis, &lin_depth), tf, &tint)?;
+            self.tf.record(f, (vis, lin_depth), tf, tint)?;
             f.cut("TF lookup")?;
         }
         let surface = match (extras.surface, &w.no_surface) {
@@ -704,10 +703,10 @@ impl ShaftRenderer {
         };
         let inputs = CompositeInputs {
             surface_shadow: &shadow.depth,
-            g: &g,
-            vis: &vis,
+            g,
+            vis,
             tint: &tint.buffer,
-            hetero: &hetero,
+            hetero,
             lm_scatter,
             surface,
         };
