@@ -47,8 +47,11 @@ enum Command {
         #[command(flatten)]
         gpu: GpuArgs,
     },
-    /// Voxelize a scene (.gltf/.glb/.obj/.vox) into a .vwdag file.
+    /// Voxelize a scene (.gltf/.glb/.obj/.vox) into a .vwdag file (or, with --shard i/N,
+    /// into one part of a sharded build).
     Build(cli::voxel_cmds::BuildArgs),
+    /// Merge the parts of a sharded build into the .vwdag the one-machine build writes.
+    Merge(cli::shard_cmds::MergeArgs),
     /// Levels, node counts, Λ, λ, the world→grid transform and section sizes of a .vwdag.
     Stats(cli::voxel_cmds::StatsArgs),
     /// Re-voxelize the input and check every voxel and attribute through the DAG.
@@ -118,6 +121,7 @@ fn main() -> ExitCode {
         Command::Selftest { gpu } => selftest(&gpu).map(|_| ()),
         Command::Demo { gpu, out } => demo(&gpu, &out),
         Command::Build(a) => cli::voxel_cmds::build_cmd(&a),
+        Command::Merge(a) => cli::shard_cmds::merge_cmd(&a),
         Command::Stats(a) => cli::voxel_cmds::stats_cmd(&a),
         Command::Verify(a) => cli::voxel_cmds::verify_cmd(&a),
         Command::Render(a) => cli::voxel_cmds::render_cmd(&a),
@@ -306,6 +310,10 @@ fn demo(gpu: &GpuArgs, out: &Path) -> Result<()> {
         normal_bits: 12,
         geometry: "all".into(),
         palette: true,
+        shard: None,
+        max_memory_gb: None,
+        max_disk_gb: None,
+        summary: None,
     })?;
     render_cmd(&RenderArgs {
         validation: true,

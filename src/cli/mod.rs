@@ -6,6 +6,7 @@ pub mod shafts_bench;
 pub mod shafts_cmds;
 pub mod shafts_demo;
 pub mod shafts_lightmap;
+pub mod shard_cmds;
 pub mod views_cmds;
 pub mod views_io;
 pub mod voxel_cmds;

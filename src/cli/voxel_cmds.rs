@@ -7,7 +7,8 @@ use clap::{Args, ValueEnum};
 use glam::Vec3;
 
 use vastworld::camera::{Camera, parse_vec3};
-use vastworld::dag::build::{AttrKind, BuildOptions, build_parts};
+use vastworld::dag::build::{AttrKind, BuildOptions, build_parts_of};
+use vastworld::dag::shard;
 use vastworld::dag::format;
 use vastworld::dag::trace::TraceOptions;
 use vastworld::dag::verify::verify_mapped;
@@ -49,6 +50,20 @@ pub struct BuildArgs {
     /// array in memory once while the file is written (4 bytes per SVO node).
     #[arg(long)]
     pub palette: bool,
+    /// Build only shard i of N (`i/N`): the contiguous Morton range of sub-cubes it owns,
+    /// written as a part (-o part_i.vwpart) for `vastworld merge`.
+    #[arg(long)]
+    pub shard: Option<vastworld::dag::shard::ShardSpec>,
+    /// Memory limit in GB (default: the memory available now). Refused before the build
+    /// when the estimate exceeds it; the build stops if it is crossed.
+    #[arg(long)]
+    pub max_memory_gb: Option<f64>,
+    /// Scratch disk limit in GB, in the output's directory (default: its free space).
+    #[arg(long)]
+    pub max_disk_gb: Option<f64>,
+    /// Write a JSON summary (voxels, nodes, seconds, peak RSS, disk) to this file.
+    #[arg(long)]
+    pub summary: Option<PathBuf>,
 }
 
 /// `--geometry` → None (NODES section) or the encode options.
@@ -154,20 +169,14 @@ pub fn build_cmd(a: &BuildArgs) -> Result<()> {
     quantize::check_normal_bits(a.normal_bits).map_err(anyhow::Error::msg)?;
     // Parsed before the build, so a typo costs nothing.
     let geometry = parse_geometry(&a.geometry)?;
-    // Attribute chunks spill next to the output, so memory holds only the DAG levels.
-    let spill = match a.output.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    if !spill.is_dir() {
-        bail!(
-            "-o {}: the output directory {} does not exist",
-            a.output.display(),
-            spill.display()
-        );
+    if a.shard.is_some() && (a.palette || a.geometry != "all") {
+        bail!("--palette and --geometry are applied when the parts are merged: give them to `vastworld merge`");
     }
+    // Attribute chunks spill next to the output, so memory holds only the DAG levels.
+    let spill = output_dir(&a.output)?;
+    let limits = super::shard_cmds::limits(a.max_memory_gb, a.max_disk_gb, &spill)?;
     let p = prepare(&a.input, a.levels)?;
-    let mut info = serde_json::json!({
+    let info = serde_json::json!({
         "input": input_name(&a.input),
         "input_sha256": input_sha256(&a.input)?,
         "levels": p.levels,
@@ -176,37 +185,124 @@ pub fn build_cmd(a: &BuildArgs) -> Result<()> {
         "normal_bits": a.normal_bits,
         "vastworld": env!("CARGO_PKG_VERSION"),
     });
-    let built = with_source(&p, |src, grid| {
-        build_parts(
-            src,
-            grid,
-            &BuildOptions {
-                sub_levels: a.sub_levels,
-                progress: true,
-                spill_dir: Some(spill),
-                ..Default::default()
-            },
-        )
-        .map_err(anyhow::Error::from)
-    })?;
+    let opts = BuildOptions {
+        sub_levels: a.sub_levels,
+        progress: true,
+        spill_dir: Some(spill),
+        info: info.to_string(),
+        limits,
+        ..Default::default()
+    };
+    with_source(&p, |src, grid| {
+        let cubes = src.cubes(a.sub_levels.clamp(1, src.levels()));
+        let range = match a.shard {
+            Some(sh) => shard::shard_ranges(&cubes, sh.count)[sh.index as usize].clone(),
+            None => 0..cubes.len(),
+        };
+        let est = shard::estimate(src, &opts, shard::share(&cubes, range));
+        super::shard_cmds::check_estimate("build", &est, &limits, a.max_memory_gb, a.max_disk_gb)?;
+        if let Some(sh) = a.shard {
+            let h = shard::build_shard(src, grid, &opts, sh, &cubes, &a.output)?;
+            let lambda: u64 = h.svo_counts.iter().sum();
+            return super::shard_cmds::report(
+                &format!(
+                    "shard {}/{} of {}: sub-cubes {}..{} of {}, {} voxels, {lambda} SVO nodes",
+                    sh.index,
+                    sh.count,
+                    a.input.display(),
+                    h.first_cube,
+                    h.end_cube,
+                    h.cubes,
+                    h.voxels
+                ),
+                &a.output,
+                t0,
+                serde_json::json!({"shard": sh.index, "shards": sh.count, "voxels": h.voxels,
+                                   "svo_nodes_below_roots": lambda, "estimate": est}),
+                a.summary.as_deref(),
+            );
+        }
+        let built = build_parts_of(src, &cubes, grid, &opts)?;
+        let encoding = format::FileEncoding {
+            geometry,
+            palette: a.palette,
+        };
+        let (levels, voxels, lambda, dag_nodes) = write_dag(built, info, a.color_bits, a.normal_bits, encoding, &a.output)?;
+        let secs = t0.elapsed().as_secs_f64();
+        println!(
+            "built {}: L = {levels}, {voxels} voxels, {lambda} SVO nodes (Λ), {dag_nodes} DAG nodes",
+            a.output.display(),
+        );
+        println!(
+            "  {:.2} s, {:.2} M voxels/s, {:.2} M SVO nodes/s",
+            secs,
+            voxels as f64 / secs / 1e6,
+            lambda as f64 / secs / 1e6
+        );
+        let rss = super::bench_cmds::peak_rss();
+        if let Some(r) = rss {
+            println!("  peak RSS {} MiB", r >> 20);
+        }
+        let j = serde_json::json!({
+            "input": a.input.display().to_string(), "levels": levels, "voxels": voxels,
+            "svo_nodes": lambda, "dag_nodes": dag_nodes, "seconds": secs,
+            "peak_rss": rss, "threads": rayon::current_num_threads(),
+            "file_bytes": std::fs::metadata(&a.output).map(|m| m.len()).ok(), "estimate": est,
+        });
+        if a.summary_json {
+            println!("{j}");
+        }
+        if let Some(path) = &a.summary {
+            super::shard_cmds::write_json(path, &j)?;
+        }
+        Ok(())
+    })
+}
+
+/// The directory an output goes to (its spill and temporary file live there); it must
+/// exist.
+pub fn output_dir(output: &Path) -> Result<PathBuf> {
+    let dir = match output.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    if !dir.is_dir() {
+        bail!(
+            "-o {}: the output directory {} does not exist",
+            output.display(),
+            dir.display()
+        );
+    }
+    Ok(dir)
+}
+
+/// Quantizes the attributes of `built` (the color histogram clustered into 2^color_bits
+/// CIELAB centers, normals to `normal_bits`), records the error exactly in the build
+/// section (per distinct color × count; normals per entry), and writes the file. Shared by
+/// `build` and `merge`, so both write the same bytes. Returns (L, voxels, Λ, DAG nodes).
+pub fn write_dag(
+    mut built: vastworld::dag::build::Built,
+    mut info: serde_json::Value,
+    color_bits: u32,
+    normal_bits: u32,
+    encoding: format::FileEncoding,
+    output: &Path,
+) -> Result<(u32, u64, u64, u64)> {
     let (levels, voxels, lambda) = (
         built.levels,
         *built.svo_counts.last().unwrap_or(&0),
         built.nodes[0].sizes[0],
     );
     let dag_nodes: u64 = built.nodes.iter().map(|l| l.len() as u64).sum();
-    let mut built = built;
-    // Quantization: cluster the color histogram, measure the error exactly (per distinct
-    // color × count; normals per entry), record it in the build section, then write.
     let mut hist = rustc_hash::FxHashMap::default();
     built.preorder(AttrKind::Color, &mut |w| {
         for &c in w {
             *hist.entry(c | 0xff00_0000).or_default() += 1u64;
         }
     })?;
-    let quant = quantize::ColorQuantizer::from_histogram(&hist, a.color_bits).map_err(anyhow::Error::msg)?;
+    let quant = quantize::ColorQuantizer::from_histogram(&hist, color_bits).map_err(anyhow::Error::msg)?;
     let mut quality = quantize::color_quality(&hist, &quant);
-    let nb = a.normal_bits;
+    let nb = normal_bits;
     // Normals repeat (flat walls share one): quantize each distinct normal once, and keep
     // the map for writing (bounded; beyond it values are quantized on the fly).
     let mut nmap: rustc_hash::FxHashMap<u32, (u32, f64)> = Default::default();
@@ -246,40 +342,13 @@ pub fn build_cmd(a: &BuildArgs) -> Result<()> {
     info["color_clusters"] = quant.clusters.into();
     info["color_centers_lab"] = serde_json::to_value(&quant.centers)?;
     built.info = info.to_string();
-    let encoding = format::FileEncoding {
-        geometry,
-        palette: a.palette,
-    };
     built.save_mapped(
-        &a.output,
+        output,
         &|c| quant.apply(c),
         &|n| quantize::quantize_normal(n, nb),
         encoding,
     )?;
-    let secs = t0.elapsed().as_secs_f64();
-    println!(
-        "built {}: L = {levels}, {voxels} voxels, {lambda} SVO nodes (Λ), {dag_nodes} DAG nodes",
-        a.output.display(),
-    );
-    println!(
-        "  {:.2} s, {:.2} M voxels/s, {:.2} M SVO nodes/s",
-        secs,
-        voxels as f64 / secs / 1e6,
-        lambda as f64 / secs / 1e6
-    );
-    let rss = super::bench_cmds::peak_rss();
-    if let Some(r) = rss {
-        println!("  peak RSS {} MiB", r >> 20);
-    }
-    if a.summary_json {
-        let j = serde_json::json!({
-            "input": a.input.display().to_string(), "levels": levels, "voxels": voxels,
-            "svo_nodes": lambda, "dag_nodes": dag_nodes, "seconds": secs,
-            "peak_rss": rss, "threads": rayon::current_num_threads(),
-        });
-        println!("{j}");
-    }
-    Ok(())
+    Ok((levels, voxels, lambda, dag_nodes))
 }
 
 #[derive(Args)]

@@ -31,6 +31,8 @@ pub struct BuildOptions {
     /// Spill the per-sub-cube attribute chunks to temporary files in this directory
     /// instead of memory (bounded-memory builds; see [`Built::save`]).
     pub spill_dir: Option<std::path::PathBuf>,
+    /// Disk and memory limits, checked after every batch of sub-cubes.
+    pub limits: Limits,
 }
 
 impl Default for BuildOptions {
@@ -41,6 +43,7 @@ impl Default for BuildOptions {
             progress: false,
             info: "{}".into(),
             spill_dir: None,
+            limits: Limits::default(),
         }
     }
 }
@@ -55,17 +58,69 @@ pub enum BuildError {
     Spill(#[from] std::io::Error),
     #[error(transparent)]
     Format(#[from] super::format::FormatError),
+    #[error("{0}")]
+    Limit(String),
 }
 
-/// A sequential stream of u32 words: in memory, or spilled to an unnamed temporary file.
-enum Stream {
+/// How a stream stores one word on disk: `bytes` low bytes, the rest restored as `fill`
+/// (colors are sRGB8 with an opaque alpha: 3 bytes; reflectance 1 byte). Memory holds
+/// whole words.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Packing {
+    pub bytes: usize,
+    pub fill: u32,
+}
+
+impl Packing {
+    pub const WORD: Self = Self { bytes: 4, fill: 0 };
+    pub const COLOR: Self = Self {
+        bytes: 3,
+        fill: 0xff00_0000,
+    };
+    pub const BYTE: Self = Self { bytes: 1, fill: 0 };
+    /// The packing of an attribute array in spill and part files.
+    pub fn of(kind: AttrKind) -> Self {
+        match kind {
+            AttrKind::Color => Self::COLOR,
+            AttrKind::Normal => Self::WORD,
+            AttrKind::Reflectance => Self::BYTE,
+        }
+    }
+    fn encode(self, words: &[u32], out: &mut Vec<u8>) {
+        out.clear();
+        for w in words {
+            out.extend_from_slice(&w.to_le_bytes()[..self.bytes]);
+        }
+    }
+    fn decode(self, bytes: &[u8], out: &mut Vec<u32>) {
+        out.clear();
+        out.extend(bytes.chunks_exact(self.bytes).map(|c| {
+            let mut w = [0u8; 4];
+            w[..self.bytes].copy_from_slice(c);
+            u32::from_le_bytes(w) | self.fill
+        }));
+    }
+}
+
+/// A sequential stream of u32 words: in memory, spilled to an unnamed temporary file, a
+/// range of a file (a shard's part), or several of these one after the other (a merge).
+pub(crate) enum Stream {
     Mem(Vec<u32>, usize),
-    File(std::io::BufWriter<std::fs::File>),
-    Reading(std::io::BufReader<std::fs::File>),
+    File(std::io::BufWriter<std::fs::File>, Packing, u64),
+    Reading {
+        r: std::io::BufReader<std::fs::File>,
+        base: u64,
+        packing: Packing,
+    },
+    /// Members in order; `first_chunk[i]`: the first attribute chunk member i holds.
+    Chain {
+        parts: Vec<Stream>,
+        first_chunk: Vec<usize>,
+    },
 }
 
 impl Stream {
-    fn new(spill: Option<&std::path::Path>) -> std::io::Result<Self> {
+    pub(crate) fn new(spill: Option<&std::path::Path>, packing: Packing) -> std::io::Result<Self> {
         Ok(match spill {
             None => Self::Mem(Vec::new(), 0),
             Some(dir) => {
@@ -75,16 +130,55 @@ impl Stream {
                         format!("cannot create a temporary file in {}: {e}", dir.display()),
                     )
                 })?;
-                Self::File(std::io::BufWriter::with_capacity(1 << 20, f))
+                Self::File(std::io::BufWriter::with_capacity(1 << 20, f), packing, 0)
             }
         })
+    }
+    /// Words stored at `base` of `file`, read from the start.
+    pub(crate) fn in_file(file: std::fs::File, base: u64, packing: Packing) -> std::io::Result<Self> {
+        use std::io::Seek;
+        let mut r = std::io::BufReader::with_capacity(1 << 20, file);
+        r.seek(std::io::SeekFrom::Start(base))?;
+        Ok(Self::Reading { r, base, packing })
     }
     fn push(&mut self, words: &[u32]) -> std::io::Result<()> {
         use std::io::Write;
         match self {
             Self::Mem(v, _) => v.extend_from_slice(words),
-            Self::File(w) => w.write_all(bytemuck::cast_slice(words))?,
-            Self::Reading(_) => return Err(std::io::Error::other("stream is being read")),
+            Self::File(w, p, n) => {
+                let mut b = Vec::with_capacity(words.len() * p.bytes);
+                p.encode(words, &mut b);
+                w.write_all(&b)?;
+                *n += b.len() as u64;
+            }
+            _ => return Err(std::io::Error::other("stream is being read")),
+        }
+        Ok(())
+    }
+    /// Bytes this stream holds on disk (0 in memory).
+    pub(crate) fn disk_bytes(&self) -> u64 {
+        match self {
+            Self::File(_, _, n) => *n,
+            _ => 0,
+        }
+    }
+    /// Copies every word, in order, to `sink` in `packing` (writing a part file; a spilled
+    /// stream is already packed so).
+    pub(crate) fn copy_to(&mut self, packing: Packing, sink: &mut dyn std::io::Write) -> std::io::Result<()> {
+        use std::io::Read;
+        self.rewind()?;
+        match self {
+            Self::Mem(v, _) => {
+                let mut b = Vec::new();
+                for w in v.chunks(1 << 16) {
+                    packing.encode(w, &mut b);
+                    sink.write_all(&b)?;
+                }
+            }
+            Self::Reading { r, .. } => {
+                std::io::copy(&mut r.by_ref(), sink)?;
+            }
+            _ => return Err(std::io::Error::other("only a spilled or in-memory stream is copied")),
         }
         Ok(())
     }
@@ -93,21 +187,32 @@ impl Stream {
         use std::io::Seek;
         match std::mem::replace(self, Self::Mem(Vec::new(), 0)) {
             Self::Mem(v, _) => *self = Self::Mem(v, 0),
-            Self::File(w) => {
+            Self::File(w, packing, _) => {
                 let mut f = w.into_inner().map_err(|e| e.into_error())?;
                 f.seek(std::io::SeekFrom::Start(0))?;
-                *self = Self::Reading(std::io::BufReader::with_capacity(1 << 20, f));
+                *self = Self::Reading {
+                    r: std::io::BufReader::with_capacity(1 << 20, f),
+                    base: 0,
+                    packing,
+                };
             }
-            Self::Reading(r) => {
-                let mut f = r.into_inner();
-                f.seek(std::io::SeekFrom::Start(0))?;
-                *self = Self::Reading(std::io::BufReader::with_capacity(1 << 20, f));
+            Self::Reading { mut r, base, packing } => {
+                r.seek(std::io::SeekFrom::Start(base))?;
+                *self = Self::Reading { r, base, packing };
+            }
+            Self::Chain { mut parts, first_chunk } => {
+                for p in &mut parts {
+                    p.rewind()?;
+                }
+                *self = Self::Chain { parts, first_chunk };
             }
         }
         Ok(())
     }
-    /// Reads the next `n` words, passing them to `sink` in pieces.
-    fn read(&mut self, n: u64, sink: &mut dyn FnMut(&[u32])) -> std::io::Result<()> {
+    /// Reads the next `n` words (attribute chunk `chunk`), passing them to `sink` in
+    /// pieces. A chain reads them from the member that holds the chunk (a chunk never
+    /// straddles two parts).
+    fn read(&mut self, chunk: usize, n: u64, sink: &mut dyn FnMut(&[u32])) -> std::io::Result<()> {
         use std::io::Read;
         match self {
             Self::Mem(v, at) => {
@@ -115,17 +220,26 @@ impl Stream {
                 sink(&v[*at..end]);
                 *at = end;
             }
-            Self::Reading(r) => {
+            Self::Reading { r, packing, .. } => {
                 let mut left = n;
-                let mut buf = vec![0u32; 1 << 16];
+                let mut buf = vec![0u8; packing.bytes << 16];
+                let mut words = Vec::with_capacity(1 << 16);
                 while left > 0 {
-                    let k = left.min(buf.len() as u64) as usize;
-                    r.read_exact(bytemuck::cast_slice_mut(&mut buf[..k]))?;
-                    sink(&buf[..k]);
+                    let k = left.min(1 << 16) as usize;
+                    r.read_exact(&mut buf[..k * packing.bytes])?;
+                    packing.decode(&buf[..k * packing.bytes], &mut words);
+                    sink(&words);
                     left -= k as u64;
                 }
             }
-            Self::File(_) => return Err(std::io::Error::other("stream not rewound")),
+            Self::Chain { parts, first_chunk } => {
+                let i = first_chunk.partition_point(|&f| f <= chunk);
+                match i.checked_sub(1).and_then(|i| parts.get_mut(i)) {
+                    Some(p) => p.read(chunk, n, sink)?,
+                    None => return Err(std::io::Error::other(format!("no part holds attribute chunk {chunk}"))),
+                }
+            }
+            Self::File(..) => return Err(std::io::Error::other("stream not rewound")),
         }
         Ok(())
     }
@@ -140,9 +254,9 @@ pub struct Built {
     pub svo_counts: Vec<u64>,
     pub info: String,
     upper: Vec<Vec<UpperNode>>,
-    colors: Stream,
-    normals: Stream,
-    reflectance: Stream,
+    pub(crate) colors: Stream,
+    pub(crate) normals: Stream,
+    pub(crate) reflectance: Stream,
     /// Some voxel has a reflectance > 0 (the attribute is stored only then).
     pub has_reflectance: bool,
     chunk_lens: Vec<u64>,
@@ -184,7 +298,7 @@ impl Built {
         ) -> std::io::Result<()> {
             let n = upper[u][i];
             if u + 1 == upper.len() {
-                return stream.read(lens[n.chunk], sink);
+                return stream.read(n.chunk, lens[n.chunk], sink);
             }
             sink(&[pack(kind, &n.attr)]);
             for j in n.first as usize..n.first as usize + n.mask.count_ones() as usize {
@@ -286,15 +400,15 @@ impl Built {
 
 /// Per-level hash-consing table of DAG nodes.
 #[derive(Default)]
-struct Table {
-    level: DagLevel,
+pub(crate) struct Table {
+    pub(crate) level: DagLevel,
     map: FxHashMap<(u8, [u32; 8]), u32>,
 }
 
 impl Table {
     /// Returns the id of the node with `mask` and `children` (ids at the next level, whose
     /// subtree sizes are `child_sizes`), inserting it if new.
-    fn intern(&mut self, mask: u8, children: &[u32], child_sizes: impl Fn(u32) -> u64, leaf_level: bool) -> u32 {
+    pub(crate) fn intern(&mut self, mask: u8, children: &[u32], child_sizes: impl Fn(u32) -> u64, leaf_level: bool) -> u32 {
         let mut key = [0u32; 8];
         key[..children.len()].copy_from_slice(children);
         if let Some(&id) = self.map.get(&(mask, key)) {
@@ -322,11 +436,11 @@ impl Table {
 }
 
 /// Attributes during the build: linear color and (unnormalized) normal.
-#[derive(Clone, Copy)]
-struct Attr {
-    color: Vec3,
-    normal: Vec3,
-    reflectance: f32,
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct Attr {
+    pub(crate) color: Vec3,
+    pub(crate) normal: Vec3,
+    pub(crate) reflectance: f32,
 }
 
 impl From<LeafAttr> for Attr {
@@ -413,14 +527,14 @@ fn emit_preorder(svo: &LocalSvo, d: usize, i: usize, out: &mut Attributes) {
 
 /// A node above the sub-cubes (or a sub-cube root), for the final pre-order pass.
 #[derive(Clone, Copy)]
-struct UpperNode {
-    code: u64,
-    mask: u8,
-    first: u32,
-    id: u32,
-    attr: Attr,
+pub(crate) struct UpperNode {
+    pub(crate) code: u64,
+    pub(crate) mask: u8,
+    pub(crate) first: u32,
+    pub(crate) id: u32,
+    pub(crate) attr: Attr,
     /// For sub-cube roots: index of its attribute chunk.
-    chunk: usize,
+    pub(crate) chunk: usize,
 }
 
 /// Builds the DAG of everything `source` yields.
@@ -439,6 +553,46 @@ pub fn build_parts(
     grid: crate::voxel::GridTransform,
     opts: &BuildOptions,
 ) -> Result<Built, BuildError> {
+    let s = opts.sub_levels.clamp(1, source.levels());
+    build_parts_of(source, &source.cubes(s), grid, opts)
+}
+
+/// [`build_parts`] over `cubes`, the sub-cubes `source.cubes` lists (computed once by a
+/// caller that also estimates from them).
+pub fn build_parts_of(
+    source: &dyn LeafSource,
+    cubes: &[(u64, Vec<usize>)],
+    grid: crate::voxel::GridTransform,
+    opts: &BuildOptions,
+) -> Result<Built, BuildError> {
+    let swept = sweep(source, cubes, opts)?;
+    if swept.roots.is_empty() {
+        return Err(BuildError::Empty);
+    }
+    Ok(swept.finish(grid, opts.info.clone()))
+}
+
+/// What the sub-cube pass leaves: the tables of the levels at and below the sub-cube
+/// roots, the roots in Morton order, and their attribute chunks. A one-machine build sweeps
+/// every sub-cube; a shard sweeps a contiguous range of them (see [`super::shard`]).
+pub(crate) struct Swept {
+    pub(crate) levels: u32,
+    /// Global level of the sub-cube roots.
+    pub(crate) g0: usize,
+    pub(crate) tables: Vec<Table>,
+    pub(crate) svo_counts: Vec<u64>,
+    pub(crate) voxels: u64,
+    pub(crate) roots: Vec<UpperNode>,
+    pub(crate) colors: Stream,
+    pub(crate) normals: Stream,
+    pub(crate) reflectance: Stream,
+    pub(crate) has_reflectance: bool,
+    pub(crate) chunk_lens: Vec<u64>,
+}
+
+/// Voxelizes `cubes` (ascending Morton codes of sub-cubes, as `source.cubes` lists them)
+/// and merges them, in order, into fresh tables.
+pub(crate) fn sweep(source: &dyn LeafSource, cubes: &[(u64, Vec<usize>)], opts: &BuildOptions) -> Result<Swept, BuildError> {
     use rayon::prelude::*;
 
     let levels = source.levels();
@@ -446,15 +600,14 @@ pub fn build_parts(
     let g0 = (levels - s) as usize; // global level of sub-cube roots
     let mut tables: Vec<Table> = (0..levels).map(|_| Table::default()).collect();
     let mut svo_counts = vec![0u64; levels as usize + 1];
-    let cubes = source.cubes(s);
-    let bar = progress_bar(opts.progress, cubes.len() as u64);
-    let started = std::time::Instant::now();
+    let mut progress = Progress::new(opts.progress, cubes.len() as u64);
     let mut voxels = 0u64;
 
     let mut roots: Vec<UpperNode> = Vec::new();
-    let mut colors = Stream::new(opts.spill_dir.as_deref())?;
-    let mut normals = Stream::new(opts.spill_dir.as_deref())?;
-    let mut reflectance = Stream::new(opts.spill_dir.as_deref())?;
+    let spill = opts.spill_dir.as_deref();
+    let mut colors = Stream::new(spill, Packing::of(AttrKind::Color))?;
+    let mut normals = Stream::new(spill, Packing::of(AttrKind::Normal))?;
+    let mut reflectance = Stream::new(spill, Packing::of(AttrKind::Reflectance))?;
     let mut has_reflectance = false;
     let mut chunk_lens: Vec<u64> = Vec::new();
     let batch_size = if opts.batch == 0 {
@@ -509,69 +662,170 @@ pub fn build_parts(
             let words: Vec<u32> = chunk.reflectance.iter().map(|&r| r as u32).collect();
             reflectance.push(&words)?;
         }
-        if let Some(b) = &bar {
-            b.inc(batch.len() as u64);
-            let secs = started.elapsed().as_secs_f64().max(1e-9);
-            b.set_message(format!(
-                "{:.2} M voxels, {:.2} M voxels/s",
-                voxels as f64 / 1e6,
-                voxels as f64 / secs / 1e6
-            ));
-        }
+        progress.step(batch.len() as u64, voxels);
+        let disk = colors.disk_bytes() + normals.disk_bytes() + reflectance.disk_bytes();
+        opts.limits.check(disk)?;
     }
-    if roots.is_empty() {
-        return Err(BuildError::Empty);
-    }
-
-    // Levels above the sub-cubes: group by parent code, merge into the tables.
-    let mut upper: Vec<Vec<UpperNode>> = vec![Vec::new(); g0 + 1];
-    upper[g0] = roots;
-    for u in (0..g0).rev() {
-        let low = &upper[u + 1];
-        let mut up: Vec<UpperNode> = Vec::new();
-        let mut i = 0;
-        while i < low.len() {
-            let parent = low[i].code >> 3;
-            let start = i;
-            let mut mask = 0u8;
-            while i < low.len() && low[i].code >> 3 == parent {
-                mask |= 1 << (low[i].code & 7);
-                i += 1;
-            }
-            let children: Vec<u32> = low[start..i].iter().map(|n| n.id).collect();
-            let attrs: Vec<Attr> = low[start..i].iter().map(|n| n.attr).collect();
-            let (lower_tables, this) = tables.split_at_mut(u + 1);
-            let next_sizes = &this[0].level.sizes;
-            let id = lower_tables[u].intern(mask, &children, |c| next_sizes[c as usize], false);
-            up.push(UpperNode {
-                code: parent,
-                mask,
-                first: start as u32,
-                id,
-                attr: average(&attrs),
-                chunk: usize::MAX,
-            });
-        }
-        svo_counts[u] += up.len() as u64;
-        upper[u] = up;
-    }
-
-    if let Some(b) = bar {
-        b.finish_and_clear();
-    }
-    Ok(Built {
+    progress.finish();
+    Ok(Swept {
         levels,
-        grid,
-        nodes: tables.into_iter().map(|t| t.level).collect(),
+        g0,
+        tables,
         svo_counts,
-        info: opts.info.clone(),
-        upper,
+        voxels,
+        roots,
         colors,
         normals,
         reflectance,
         has_reflectance,
         chunk_lens,
     })
+}
+
+impl Swept {
+    /// Builds the levels above the sub-cubes from the roots (grouped by parent code, merged
+    /// into the tables) and hands everything over for the pre-order layout.
+    pub(crate) fn finish(mut self, grid: crate::voxel::GridTransform, info: String) -> Built {
+        let g0 = self.g0;
+        let mut upper: Vec<Vec<UpperNode>> = vec![Vec::new(); g0 + 1];
+        upper[g0] = std::mem::take(&mut self.roots);
+        for u in (0..g0).rev() {
+            let low = &upper[u + 1];
+            let mut up: Vec<UpperNode> = Vec::new();
+            let mut i = 0;
+            while i < low.len() {
+                let parent = low[i].code >> 3;
+                let start = i;
+                let mut mask = 0u8;
+                while i < low.len() && low[i].code >> 3 == parent {
+                    mask |= 1 << (low[i].code & 7);
+                    i += 1;
+                }
+                let children: Vec<u32> = low[start..i].iter().map(|n| n.id).collect();
+                let attrs: Vec<Attr> = low[start..i].iter().map(|n| n.attr).collect();
+                let (lower_tables, this) = self.tables.split_at_mut(u + 1);
+                let next_sizes = &this[0].level.sizes;
+                let id = lower_tables[u].intern(mask, &children, |c| next_sizes[c as usize], false);
+                up.push(UpperNode {
+                    code: parent,
+                    mask,
+                    first: start as u32,
+                    id,
+                    attr: average(&attrs),
+                    chunk: usize::MAX,
+                });
+            }
+            self.svo_counts[u] += up.len() as u64;
+            upper[u] = up;
+        }
+        Built {
+            levels: self.levels,
+            grid,
+            nodes: self.tables.into_iter().map(|t| t.level).collect(),
+            svo_counts: self.svo_counts,
+            info,
+            upper,
+            colors: self.colors,
+            normals: self.normals,
+            reflectance: self.reflectance,
+            has_reflectance: self.has_reflectance,
+            chunk_lens: self.chunk_lens,
+        }
+    }
+}
+
+/// Resource limits of a build, checked while it runs (the estimate before it starts is
+/// the command's: [`super::shard::estimate`]).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Limits {
+    /// Bytes of scratch disk (the attribute spill) the build may use.
+    pub max_disk: Option<u64>,
+    /// Bytes of resident memory the process may reach.
+    pub max_memory: Option<u64>,
+}
+
+impl Limits {
+    pub(crate) fn check(&self, spill_bytes: u64) -> Result<(), BuildError> {
+        let gb = |b: u64| b as f64 / 1e9;
+        if let Some(max) = self.max_disk
+            && spill_bytes > max
+        {
+            return Err(BuildError::Limit(format!(
+                "the attribute spill reached {:.2} GB, over --max-disk-gb {:.2}",
+                gb(spill_bytes),
+                gb(max)
+            )));
+        }
+        if let (Some(max), Some(rss)) = (self.max_memory, current_rss())
+            && rss > max
+        {
+            return Err(BuildError::Limit(format!(
+                "resident memory reached {:.2} GB, over --max-memory-gb {:.2}",
+                gb(rss),
+                gb(max)
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// The process's resident set size now (Linux; None elsewhere).
+pub fn current_rss() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/self/statm").ok()?;
+    let pages: u64 = s.split_whitespace().nth(1)?.parse().ok()?;
+    Some(pages * 4096)
+}
+
+/// Progress of the sub-cube pass: a bar on a terminal, a plain line every 10 % otherwise
+/// (a Slurm job's log).
+struct Progress {
+    bar: Option<indicatif::ProgressBar>,
+    plain: bool,
+    total: u64,
+    done: u64,
+    next_line: u64,
+    started: std::time::Instant,
+}
+
+impl Progress {
+    fn new(on: bool, total: u64) -> Self {
+        use std::io::IsTerminal;
+        let plain = on && !std::io::stderr().is_terminal();
+        Self {
+            bar: if on && !plain { progress_bar(true, total) } else { None },
+            plain,
+            total,
+            done: 0,
+            next_line: 0,
+            started: std::time::Instant::now(),
+        }
+    }
+    fn step(&mut self, n: u64, voxels: u64) {
+        self.done += n;
+        let secs = self.started.elapsed().as_secs_f64().max(1e-9);
+        let msg = format!(
+            "{:.2} M voxels, {:.2} M voxels/s",
+            voxels as f64 / 1e6,
+            voxels as f64 / secs / 1e6
+        );
+        if let Some(b) = &self.bar {
+            b.inc(n);
+            b.set_message(msg);
+        } else if self.plain && self.done >= self.next_line {
+            eprintln!(
+                "voxelize + merge: {}/{} sub-cubes ({:.0} %), {msg}, {secs:.1} s",
+                self.done,
+                self.total,
+                100.0 * self.done as f64 / self.total.max(1) as f64
+            );
+            self.next_line = self.done + self.total.div_ceil(10).max(1);
+        }
+    }
+    fn finish(self) {
+        if let Some(b) = self.bar {
+            b.finish_and_clear();
+        }
+    }
 }
 
 fn progress_bar(on: bool, cubes: u64) -> Option<indicatif::ProgressBar> {

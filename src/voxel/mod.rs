@@ -41,4 +41,7 @@ pub trait LeafSource: Sync {
     fn cubes(&self, sub_levels: u32) -> Vec<(u64, Vec<usize>)>;
     /// The leaves of sub-cube `cube` (codes relative to the sub-cube).
     fn leaves(&self, cube: u64, sub_levels: u32, items: &[usize]) -> Leaves;
+    /// An upper estimate of the leaf count, computed without voxelizing (a build's
+    /// resource estimate before it starts).
+    fn estimated_voxels(&self) -> u64;
 }

@@ -92,6 +92,11 @@ impl LeafSource for VoxSource {
         self.levels
     }
 
+    fn estimated_voxels(&self) -> u64 {
+        // Exact: each input voxel becomes a solid block of 8^scale leaves.
+        (self.voxels.len() as u64).saturating_mul(1u64 << (3 * self.scale).min(63))
+    }
+
     fn cubes(&self, sub_levels: u32) -> Vec<(u64, Vec<usize>)> {
         // A base voxel at code m covers leaf codes [m << 3s, (m + 1) << 3s).
         let mut out: Vec<(u64, Vec<usize>)> = Vec::new();

@@ -163,6 +163,23 @@ impl LeafSource for MeshSource<'_> {
         self.grid.levels
     }
 
+    fn estimated_voxels(&self) -> u64 {
+        // A plane with unit normal n crosses about |n_x| + |n_y| + |n_z| voxels per unit of
+        // area (grid units); a triangle touches at least one. Voxels shared by triangles
+        // are counted once per triangle, so this over-estimates.
+        let v: f64 = self
+            .tris
+            .iter()
+            .map(|(_, p)| {
+                let c = (p[1] - p[0]).cross(p[2] - p[0]);
+                let area2 = c.length();
+                let l1 = if area2 > 0.0 { (c.x.abs() + c.y.abs() + c.z.abs()) / area2 } else { 0.0 };
+                0.5 * area2 * l1 + 1.0
+            })
+            .sum();
+        v.min(8f64.powi(self.grid.levels as i32)) as u64
+    }
+
     fn cubes(&self, sub_levels: u32) -> Vec<(u64, Vec<usize>)> {
         let side = 1u32 << sub_levels;
         let max = (1u64 << self.grid.levels) as f64;

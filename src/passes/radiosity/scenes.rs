@@ -67,6 +67,10 @@ impl LeafSource for VoxelList {
         self.levels
     }
 
+    fn estimated_voxels(&self) -> u64 {
+        self.voxels.len() as u64
+    }
+
     fn cubes(&self, sub_levels: u32) -> Vec<(u64, Vec<usize>)> {
         let mut out: Vec<(u64, Vec<usize>)> = Vec::new();
         for (k, &(m, _)) in self.voxels.iter().enumerate() {
