@@ -101,9 +101,8 @@ pub fn limits(max_memory_gb: Option<f64>, max_disk_gb: Option<f64>, dir: &Path) 
         }
     };
     Ok(Limits {
-        max_memory: gb(max_memory_gb, "max-memory-gb")?.or_else(|| {
-            available_memory().map(|free| free + vastworld::dag::build::current_rss().unwrap_or(0))
-        }),
+        max_memory: gb(max_memory_gb, "max-memory-gb")?
+            .or_else(|| available_memory().map(|free| free + vastworld::dag::build::current_rss().unwrap_or(0))),
         max_disk: gb(max_disk_gb, "max-disk-gb")?.or_else(|| free_disk(dir)),
     })
 }
@@ -118,10 +117,7 @@ pub fn check_estimate(
 ) -> Result<()> {
     let gb = |b: u64| b as f64 / 1e9;
     let rss = vastworld::dag::build::current_rss().unwrap_or(0);
-    let basis = format!(
-        "estimate for {} voxels, {} SVO nodes",
-        est.voxels, est.svo_nodes
-    );
+    let basis = format!("estimate for {} voxels, {} SVO nodes", est.voxels, est.svo_nodes);
     if let Some(max) = limits.max_disk
         && est.disk_bytes > max
     {
@@ -181,10 +177,11 @@ pub fn report(
 /// Writes `j` to `path` through a temporary file and a rename.
 pub fn write_json(path: &Path, j: &serde_json::Value) -> Result<()> {
     use std::io::Write;
-    let dir = super::voxel_cmds::output_dir(path)?;
-    let mut tmp = tempfile::NamedTempFile::new_in(dir)?;
+    super::voxel_cmds::output_dir(path)?;
+    let mut tmp = vastworld::image_io::temp_beside(path)?;
     writeln!(tmp, "{}", serde_json::to_string_pretty(j)?)?;
-    tmp.persist(path).map_err(|e| anyhow::anyhow!("writing {}: {}", path.display(), e.error))?;
+    tmp.persist(path)
+        .map_err(|e| anyhow::anyhow!("writing {}: {}", path.display(), e.error))?;
     Ok(())
 }
 

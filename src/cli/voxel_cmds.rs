@@ -8,8 +8,8 @@ use glam::Vec3;
 
 use vastworld::camera::{Camera, parse_vec3};
 use vastworld::dag::build::{AttrKind, BuildOptions, build_parts_of};
-use vastworld::dag::shard;
 use vastworld::dag::format;
+use vastworld::dag::shard;
 use vastworld::dag::trace::TraceOptions;
 use vastworld::dag::verify::verify_mapped;
 use vastworld::dag::{attr, quantize};
@@ -227,7 +227,8 @@ pub fn build_cmd(a: &BuildArgs) -> Result<()> {
             geometry,
             palette: a.palette,
         };
-        let (levels, voxels, lambda, dag_nodes) = write_dag(built, info, a.color_bits, a.normal_bits, encoding, &a.output)?;
+        let (levels, voxels, lambda, dag_nodes) =
+            write_dag(built, info, a.color_bits, a.normal_bits, encoding, &a.output)?;
         let secs = t0.elapsed().as_secs_f64();
         println!(
             "built {}: L = {levels}, {voxels} voxels, {lambda} SVO nodes (Λ), {dag_nodes} DAG nodes",

@@ -408,7 +408,13 @@ pub(crate) struct Table {
 impl Table {
     /// Returns the id of the node with `mask` and `children` (ids at the next level, whose
     /// subtree sizes are `child_sizes`), inserting it if new.
-    pub(crate) fn intern(&mut self, mask: u8, children: &[u32], child_sizes: impl Fn(u32) -> u64, leaf_level: bool) -> u32 {
+    pub(crate) fn intern(
+        &mut self,
+        mask: u8,
+        children: &[u32],
+        child_sizes: impl Fn(u32) -> u64,
+        leaf_level: bool,
+    ) -> u32 {
         let mut key = [0u32; 8];
         key[..children.len()].copy_from_slice(children);
         if let Some(&id) = self.map.get(&(mask, key)) {
@@ -592,7 +598,11 @@ pub(crate) struct Swept {
 
 /// Voxelizes `cubes` (ascending Morton codes of sub-cubes, as `source.cubes` lists them)
 /// and merges them, in order, into fresh tables.
-pub(crate) fn sweep(source: &dyn LeafSource, cubes: &[(u64, Vec<usize>)], opts: &BuildOptions) -> Result<Swept, BuildError> {
+pub(crate) fn sweep(
+    source: &dyn LeafSource,
+    cubes: &[(u64, Vec<usize>)],
+    opts: &BuildOptions,
+) -> Result<Swept, BuildError> {
     use rayon::prelude::*;
 
     let levels = source.levels();

@@ -79,11 +79,7 @@ impl Write for Crc<'_> {
 impl PartWriter {
     /// Starts a part next to `path` (a temporary file, renamed by [`PartWriter::finish`]).
     pub fn create(path: &Path) -> std::io::Result<Self> {
-        let dir = match path.parent() {
-            Some(d) if !d.as_os_str().is_empty() => d,
-            _ => Path::new("."),
-        };
-        let tmp = tempfile::Builder::new().prefix(".vwpart-").tempfile_in(dir)?;
+        let tmp = crate::image_io::temp_beside(path)?;
         let mut w = std::io::BufWriter::with_capacity(1 << 20, tmp.reopen()?);
         w.write_all(MAGIC)?;
         Ok(Self {
@@ -156,7 +152,10 @@ impl Part {
         f.seek(SeekFrom::Start(len - 16)).map_err(|e| bad(path, e))?;
         f.read_exact(&mut tail).map_err(|e| bad(path, e))?;
         if &tail[8..] != MAGIC {
-            return Err(bad(path, "truncated: the part's trailer is missing (was its shard killed?)"));
+            return Err(bad(
+                path,
+                "truncated: the part's trailer is missing (was its shard killed?)",
+            ));
         }
         let hlen = u64::from_le_bytes(tail[..8].try_into().unwrap_or_default());
         if hlen > len - 24 || hlen > 1 << 30 {
@@ -165,8 +164,7 @@ impl Part {
         let mut h = vec![0u8; hlen as usize];
         f.seek(SeekFrom::Start(len - 16 - hlen)).map_err(|e| bad(path, e))?;
         f.read_exact(&mut h).map_err(|e| bad(path, e))?;
-        let header: PartHeader =
-            serde_json::from_slice(&h).map_err(|e| bad(path, format!("corrupt header: {e}")))?;
+        let header: PartHeader = serde_json::from_slice(&h).map_err(|e| bad(path, format!("corrupt header: {e}")))?;
         let body_end = len - 16 - hlen;
         for s in &header.sections {
             if s.offset.checked_add(s.bytes).is_none_or(|e| e > body_end) || s.offset < 8 {
@@ -229,9 +227,7 @@ impl Part {
             return Err(bad(&self.path, format!("corrupt: section {name} of {} bytes", s.bytes)));
         }
         let mut v = Vec::with_capacity(s.bytes as usize);
-        self.reader(name)?
-            .read_to_end(&mut v)
-            .map_err(|e| bad(&self.path, e))?;
+        self.reader(name)?.read_to_end(&mut v).map_err(|e| bad(&self.path, e))?;
         Ok(v)
     }
 }

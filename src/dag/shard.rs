@@ -16,9 +16,7 @@ use std::path::PathBuf;
 
 use glam::Vec3;
 
-use super::build::{
-    AttrKind, BuildError, BuildOptions, Built, Packing, Stream, Swept, Table, UpperNode, sweep,
-};
+use super::build::{AttrKind, BuildError, BuildOptions, Built, Packing, Stream, Swept, Table, UpperNode, sweep};
 use super::part::{Part, PartHeader, PartWriter};
 use crate::voxel::{GridTransform, LeafSource};
 
@@ -36,14 +34,21 @@ impl std::str::FromStr for ShardSpec {
             .split_once('/')
             .ok_or_else(|| format!("--shard {s}: expected i/N (e.g. 0/8)"))?;
         let (index, count): (u32, u32) = (
-            i.trim().parse().map_err(|_| format!("--shard {s}: `{i}` is not a shard index"))?,
-            n.trim().parse().map_err(|_| format!("--shard {s}: `{n}` is not a shard count"))?,
+            i.trim()
+                .parse()
+                .map_err(|_| format!("--shard {s}: `{i}` is not a shard index"))?,
+            n.trim()
+                .parse()
+                .map_err(|_| format!("--shard {s}: `{n}` is not a shard count"))?,
         );
         if count == 0 || count > 1 << 16 {
             return Err(format!("--shard {s}: the shard count must be 1..=65536"));
         }
         if index >= count {
-            return Err(format!("--shard {s}: shards are numbered 0..{count} (0/{count} … {}/{count})", count - 1));
+            return Err(format!(
+                "--shard {s}: shards are numbered 0..{count} (0/{count} … {}/{count})",
+                count - 1
+            ));
         }
         Ok(Self { index, count })
     }
@@ -117,7 +122,13 @@ pub fn build_shard(
             o.write_all(&r.code.to_le_bytes())?;
             o.write_all(&r.id.to_le_bytes())?;
             let a = &r.attr;
-            for v in a.color.to_array().into_iter().chain(a.normal.to_array()).chain([a.reflectance]) {
+            for v in a
+                .color
+                .to_array()
+                .into_iter()
+                .chain(a.normal.to_array())
+                .chain([a.reflectance])
+            {
                 o.write_all(&v.to_bits().to_le_bytes())?;
             }
         }
@@ -189,7 +200,13 @@ impl PartSet {
                 return Err(differ("shard count", h0.shards.to_string(), h.shards.to_string()));
             }
             if (h.cubes, h.levels, h.sub_levels, h.grid_origin_bits, h.grid_scale_bits)
-                != (h0.cubes, h0.levels, h0.sub_levels, h0.grid_origin_bits, h0.grid_scale_bits)
+                != (
+                    h0.cubes,
+                    h0.levels,
+                    h0.sub_levels,
+                    h0.grid_origin_bits,
+                    h0.grid_scale_bits,
+                )
             {
                 return Err(differ(
                     "sub-cube grid",
@@ -283,13 +300,19 @@ impl PartSet {
             let mut new_maps = Vec::with_capacity(self.parts.len());
             for (k, p) in self.parts.iter().enumerate() {
                 let b = p.read_section(&format!("level{g}"))?;
-                let word = |i: usize| b.get(i..i + 8).map(|w| u64::from_le_bytes(w.try_into().unwrap_or_default()));
+                let word = |i: usize| {
+                    b.get(i..i + 8)
+                        .map(|w| u64::from_le_bytes(w.try_into().unwrap_or_default()))
+                };
                 let (Some(n), Some(nc)) = (word(0), word(8)) else {
                     return Err(corrupt(p, format!("level {g} is too short")));
                 };
                 let (n, nc) = (n as usize, nc as usize);
                 if n.checked_add(nc.saturating_mul(4)).and_then(|v| v.checked_add(16)) != Some(b.len()) {
-                    return Err(corrupt(p, format!("level {g}: {n} nodes, {nc} children in {} bytes", b.len())));
+                    return Err(corrupt(
+                        p,
+                        format!("level {g}: {n} nodes, {nc} children in {} bytes", b.len()),
+                    ));
                 }
                 let masks = &b[16..16 + n];
                 let children: Vec<u32> = b[16 + n..]
@@ -314,7 +337,10 @@ impl PartSet {
                     map.push(table.intern(mask, &ch[..c], sizes, leaf_level));
                 }
                 if at != children.len() {
-                    return Err(corrupt(p, format!("level {g}: {} children left over", children.len() - at)));
+                    return Err(corrupt(
+                        p,
+                        format!("level {g}: {} children left over", children.len() - at),
+                    ));
                 }
                 new_maps.push(map);
                 if let Some(b) = &bar {
@@ -344,10 +370,17 @@ impl PartSet {
             has_reflectance |= h.has_reflectance;
             let b = p.read_section("roots")?;
             if b.len() % ROOT_BYTES != 0 || (b.len() / ROOT_BYTES) as u64 != h.chunks {
-                return Err(corrupt(p, format!("{} bytes of roots for {} chunks", b.len(), h.chunks)));
+                return Err(corrupt(
+                    p,
+                    format!("{} bytes of roots for {} chunks", b.len(), h.chunks),
+                ));
             }
             for r in b.chunks_exact(ROOT_BYTES) {
-                let f = |i: usize| f32::from_bits(u32::from_le_bytes(r[12 + 4 * i..16 + 4 * i].try_into().unwrap_or_default()));
+                let f = |i: usize| {
+                    f32::from_bits(u32::from_le_bytes(
+                        r[12 + 4 * i..16 + 4 * i].try_into().unwrap_or_default(),
+                    ))
+                };
                 let local = u32::from_le_bytes(r[8..12].try_into().unwrap_or_default());
                 roots.push(UpperNode {
                     code: u64::from_le_bytes(r[..8].try_into().unwrap_or_default()),

@@ -173,7 +173,11 @@ impl LeafSource for MeshSource<'_> {
             .map(|(_, p)| {
                 let c = (p[1] - p[0]).cross(p[2] - p[0]);
                 let area2 = c.length();
-                let l1 = if area2 > 0.0 { (c.x.abs() + c.y.abs() + c.z.abs()) / area2 } else { 0.0 };
+                let l1 = if area2 > 0.0 {
+                    (c.x.abs() + c.y.abs() + c.z.abs()) / area2
+                } else {
+                    0.0
+                };
                 0.5 * area2 * l1 + 1.0
             })
             .sum();
