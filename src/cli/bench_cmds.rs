@@ -18,6 +18,13 @@ pub struct BenchBuildArgs {
     /// JSON output.
     #[arg(long, default_value = "out/bench_build.json")]
     pub json: PathBuf,
+    /// Also build each scene as N shards + merge for each N given (e.g. 1,4,16), checked
+    /// byte for byte against the one-machine build.
+    #[arg(long, value_delimiter = ',')]
+    pub shards: Vec<u32>,
+    /// Shards run at a time (each with cores / parallel threads), standing in for nodes.
+    #[arg(long, default_value_t = 2)]
+    pub parallel: usize,
 }
 
 /// Peak resident set size of this process in bytes (Linux VmHWM), if known.
@@ -72,6 +79,21 @@ pub fn bench_build(a: &BenchBuildArgs) -> Result<()> {
                 voxels as f64 / secs.max(1e-9) / 1e6,
                 j["peak_rss"].as_u64().unwrap_or(0) >> 20
             );
+            if !a.shards.is_empty() {
+                let whole = std::fs::read(&out)?;
+                for &n in &a.shards {
+                    rows.push(bench_shards(
+                        &exe,
+                        input,
+                        l,
+                        n,
+                        a.parallel.max(1),
+                        secs,
+                        &whole,
+                        tmp.path(),
+                    )?);
+                }
+            }
             rows.push(j);
         }
     }
@@ -240,4 +262,118 @@ pub fn bench_raycast(a: &BenchRaycastArgs) -> Result<()> {
     tmpf.persist(&a.json)?;
     println!("wrote {}", a.json.display());
     Ok(())
+}
+
+/// One sharded build of `input` at L = `levels`: `n` shards, `parallel` at a time, then the
+/// merge; checked against `whole` (the one-machine file, built in `whole_secs`).
+#[allow(clippy::too_many_arguments)]
+fn bench_shards(
+    exe: &std::path::Path,
+    input: &std::path::Path,
+    levels: u32,
+    n: u32,
+    parallel: usize,
+    whole_secs: f64,
+    whole: &[u8],
+    tmp: &std::path::Path,
+) -> Result<serde_json::Value> {
+    if n == 0 {
+        bail!("--shards: a shard count is ≥ 1");
+    }
+    let dir = tmp.join(format!("shards{n}"));
+    std::fs::create_dir_all(&dir)?;
+    let threads = (std::thread::available_parallelism().map_or(1, |c| c.get()) / parallel).max(1);
+    let read = |p: &std::path::Path| -> Result<serde_json::Value> {
+        Ok(serde_json::from_slice(
+            &std::fs::read(p).with_context(|| format!("no summary {}", p.display()))?,
+        )?)
+    };
+    let started = std::time::Instant::now();
+    let mut shards = Vec::new();
+    for batch in (0..n).collect::<Vec<_>>().chunks(parallel) {
+        let mut running = Vec::new();
+        for &i in batch {
+            let child = Command::new(exe)
+                .arg("build")
+                .arg(input)
+                .args(["--levels", &levels.to_string(), "--shard", &format!("{i}/{n}"), "-o"])
+                .arg(dir.join(format!("part_{i}.vwpart")))
+                .arg("--summary")
+                .arg(dir.join(format!("part_{i}.json")))
+                .env("RAYON_NUM_THREADS", threads.to_string())
+                .stdout(std::process::Stdio::null())
+                .stderr(std::process::Stdio::piped())
+                .spawn()?;
+            running.push((i, child));
+        }
+        for (i, child) in running {
+            let o = child.wait_with_output()?;
+            if !o.status.success() {
+                bail!("shard {i}/{n} failed:\n{}", String::from_utf8_lossy(&o.stderr));
+            }
+            shards.push(read(&dir.join(format!("part_{i}.json")))?);
+        }
+    }
+    let shard_wall = started.elapsed().as_secs_f64();
+    let merged = dir.join("merged.vwdag");
+    let mut cmd = Command::new(exe);
+    cmd.arg("merge")
+        .arg("-o")
+        .arg(&merged)
+        .arg("--summary")
+        .arg(dir.join("merge.json"));
+    for i in 0..n {
+        cmd.arg(dir.join(format!("part_{i}.vwpart")));
+    }
+    let o = cmd.output()?;
+    if !o.status.success() {
+        bail!("merge of {n} shards failed:\n{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let m = read(&dir.join("merge.json"))?;
+    let identical = std::fs::read(&merged)? == whole;
+    let f = |j: &serde_json::Value, k: &str| j[k].as_f64().unwrap_or(0.0);
+    let shard_secs: f64 = shards.iter().map(|j| f(j, "seconds")).sum();
+    let merge_secs = f(&m, "seconds");
+    let max_rss = shards
+        .iter()
+        .map(|j| j["peak_rss"].as_u64().unwrap_or(0))
+        .max()
+        .unwrap_or(0);
+    let max_disk = shards
+        .iter()
+        .map(|j| j["file_bytes"].as_u64().unwrap_or(0))
+        .max()
+        .unwrap_or(0);
+    println!(
+        "  {n:>3} shards ({parallel} at a time, {threads} threads each): shards {shard_secs:.2} s total, \
+         {shard_wall:.2} s wall; merge {merge_secs:.2} s = {:.1} % of shards + merge, {:.1} % of the \
+         one-machine {whole_secs:.2} s; per shard ≤ {} MiB peak RSS, ≤ {} MiB part (scratch); \
+         merge peak RSS {} MiB; {}",
+        100.0 * merge_secs / (shard_secs + merge_secs).max(1e-9),
+        100.0 * merge_secs / whole_secs.max(1e-9),
+        max_rss >> 20,
+        max_disk >> 20,
+        m["peak_rss"].as_u64().unwrap_or(0) >> 20,
+        if identical {
+            "byte-identical to the one-machine file"
+        } else {
+            "DIFFERS from the one-machine file"
+        }
+    );
+    if !identical {
+        bail!(
+            "{} at L = {levels}: the merge of {n} shards differs from the one-machine build",
+            input.display()
+        );
+    }
+    std::fs::remove_dir_all(&dir)?;
+    Ok(serde_json::json!({
+        "input": input.display().to_string(), "levels": levels, "shards": n, "parallel": parallel,
+        "threads_per_shard": threads, "shard_seconds_total": shard_secs, "shard_wall_seconds": shard_wall,
+        "merge_seconds": merge_secs, "one_machine_seconds": whole_secs,
+        "merge_share_of_total": merge_secs / (shard_secs + merge_secs).max(1e-9),
+        "merge_over_one_machine": merge_secs / whole_secs.max(1e-9),
+        "max_shard_peak_rss": max_rss, "max_part_bytes": max_disk, "merge_peak_rss": m["peak_rss"],
+        "shards_detail": shards, "merge": m,
+    }))
 }

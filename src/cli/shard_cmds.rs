@@ -41,7 +41,8 @@ pub fn merge_cmd(a: &MergeArgs) -> Result<()> {
     let geometry = super::voxel_cmds::parse_geometry(&a.geometry)?;
     let dir = super::voxel_cmds::output_dir(&a.output)?;
     let limits = limits(a.max_memory_gb, a.max_disk_gb, &dir)?;
-    let set = PartSet::open(&a.parts, true).map_err(anyhow::Error::msg)?;
+    // Attribute sections are CRC-checked as they are merged (one read instead of two).
+    let set = PartSet::open(&a.parts, false).map_err(anyhow::Error::msg)?;
     let h = set.header().clone();
     let info: serde_json::Value = serde_json::from_str(&h.info)
         .map_err(|e| anyhow::anyhow!("{}: corrupt build section: {e}", set.parts[0].path.display()))?;

@@ -9,10 +9,10 @@ use glam::Vec3;
 use vastworld::camera::{Camera, parse_vec3};
 use vastworld::dag::build::{AttrKind, BuildOptions, build_parts_of};
 use vastworld::dag::format;
+use vastworld::dag::quantize;
 use vastworld::dag::shard;
 use vastworld::dag::trace::TraceOptions;
 use vastworld::dag::verify::verify_mapped;
-use vastworld::dag::{attr, quantize};
 use vastworld::image_io;
 use vastworld::scene::{self, SceneData};
 use vastworld::voxel::{GridTransform, LeafSource, MeshSource, VoxSource};
@@ -191,6 +191,7 @@ pub fn build_cmd(a: &BuildArgs) -> Result<()> {
         spill_dir: Some(spill),
         info: info.to_string(),
         limits,
+        stats: Some(a.normal_bits),
         ..Default::default()
     };
     with_source(&p, |src, grid| {
@@ -279,7 +280,8 @@ pub fn output_dir(output: &Path) -> Result<PathBuf> {
 
 /// Quantizes the attributes of `built` (the color histogram clustered into 2^color_bits
 /// CIELAB centers, normals to `normal_bits`), records the error exactly in the build
-/// section (per distinct color × count; normals per entry), and writes the file. Shared by
+/// section (per distinct color × count; normals per entry, summed in fixed point), and
+/// writes the file. Shared by
 /// `build` and `merge`, so both write the same bytes. Returns (L, voxels, Λ, DAG nodes).
 pub fn write_dag(
     mut built: vastworld::dag::build::Built,
@@ -295,60 +297,28 @@ pub fn write_dag(
         built.nodes[0].sizes[0],
     );
     let dag_nodes: u64 = built.nodes.iter().map(|l| l.len() as u64).sum();
-    let mut hist = rustc_hash::FxHashMap::default();
-    built.preorder(AttrKind::Color, &mut |w| {
-        for &c in w {
-            *hist.entry(c | 0xff00_0000).or_default() += 1u64;
+    // Gathered during the build (or the shards); otherwise two passes over the arrays.
+    let stats = match built.stats.take() {
+        Some(st) if st.normal_bits == normal_bits => st,
+        _ => {
+            let mut st = quantize::AttrStats::new(normal_bits);
+            built.preorder(AttrKind::Color, &mut |w| st.add(w, &[]))?;
+            built.preorder(AttrKind::Normal, &mut |w| st.add(&[], w))?;
+            st
         }
-    })?;
-    let quant = quantize::ColorQuantizer::from_histogram(&hist, color_bits).map_err(anyhow::Error::msg)?;
-    let mut quality = quantize::color_quality(&hist, &quant);
+    };
     let nb = normal_bits;
-    // Normals repeat (flat walls share one): quantize each distinct normal once, and keep
-    // the map for writing (bounded; beyond it values are quantized on the fly).
-    let mut nmap: rustc_hash::FxHashMap<u32, (u32, f64)> = Default::default();
-    const NMAP_LIMIT: usize = 1 << 22;
+    let quant = quantize::ColorQuantizer::from_histogram(&stats.colors, color_bits).map_err(anyhow::Error::msg)?;
+    let mut quality = quantize::color_quality(&stats.colors, &quant);
     if nb < 32 {
-        let (mut sum, mut max) = (0.0f64, 0.0f64);
-        let angle = |n: u32, q: u32| {
-            attr::unpack_normal(n)
-                .dot(attr::unpack_normal(q))
-                .clamp(-1.0, 1.0)
-                .acos()
-                .to_degrees() as f64
-        };
-        built.preorder(AttrKind::Normal, &mut |w| {
-            for &n in w {
-                let (q, d) = match nmap.get(&n) {
-                    Some(&e) => e,
-                    None => {
-                        let q = quantize::quantize_normal(n, nb);
-                        let e = (q, if q != n { angle(n, q) } else { 0.0 });
-                        if nmap.len() < NMAP_LIMIT {
-                            nmap.insert(n, e);
-                        }
-                        e
-                    }
-                };
-                if q != n {
-                    sum += d;
-                    max = max.max(d);
-                }
-            }
-        })?;
-        quality.normal_deg_mean = sum / lambda.max(1) as f64;
-        quality.normal_deg_max = max;
+        quality.normal_deg_mean = stats.normal_deg_mean(lambda);
+        quality.normal_deg_max = stats.normal_err_max;
     }
     info["quality"] = serde_json::to_value(&quality)?;
     info["color_clusters"] = quant.clusters.into();
     info["color_centers_lab"] = serde_json::to_value(&quant.centers)?;
     built.info = info.to_string();
-    built.save_mapped(
-        output,
-        &|c| quant.apply(c),
-        &|n| quantize::quantize_normal(n, nb),
-        encoding,
-    )?;
+    built.save_mapped(output, &|c| quant.apply(c), &|n| stats.quantized_normal(n), encoding)?;
     Ok((levels, voxels, lambda, dag_nodes))
 }
 

@@ -13,6 +13,7 @@ use glam::Vec3;
 use rustc_hash::FxHashMap;
 
 use super::attr::{pack_color, pack_normal};
+use super::quantize::AttrStats;
 use super::{Attributes, Dag, DagLevel};
 use crate::voxel::{LeafAttr, LeafSource, Leaves};
 
@@ -33,6 +34,9 @@ pub struct BuildOptions {
     pub spill_dir: Option<std::path::PathBuf>,
     /// Disk and memory limits, checked after every batch of sub-cubes.
     pub limits: Limits,
+    /// Gather the quantizer's statistics (normals quantized to these bits) while the
+    /// attributes stream by, instead of in passes over the finished arrays.
+    pub stats: Option<u32>,
 }
 
 impl Default for BuildOptions {
@@ -44,6 +48,7 @@ impl Default for BuildOptions {
             info: "{}".into(),
             spill_dir: None,
             limits: Limits::default(),
+            stats: None,
         }
     }
 }
@@ -111,6 +116,7 @@ pub(crate) enum Stream {
         r: std::io::BufReader<std::fs::File>,
         base: u64,
         packing: Packing,
+        check: Option<CrcCheck>,
     },
     /// Members in order; `first_chunk[i]`: the first attribute chunk member i holds.
     Chain {
@@ -134,12 +140,23 @@ impl Stream {
             }
         })
     }
-    /// Words stored at `base` of `file`, read from the start.
-    pub(crate) fn in_file(file: std::fs::File, base: u64, packing: Packing) -> std::io::Result<Self> {
+    /// Words stored at `base` of `file`, read from the start; `check` verifies their
+    /// CRC as the last byte is read.
+    pub(crate) fn in_file(
+        file: std::fs::File,
+        base: u64,
+        packing: Packing,
+        check: Option<CrcCheck>,
+    ) -> std::io::Result<Self> {
         use std::io::Seek;
         let mut r = std::io::BufReader::with_capacity(1 << 20, file);
         r.seek(std::io::SeekFrom::Start(base))?;
-        Ok(Self::Reading { r, base, packing })
+        Ok(Self::Reading {
+            r,
+            base,
+            packing,
+            check,
+        })
     }
     fn push(&mut self, words: &[u32]) -> std::io::Result<()> {
         use std::io::Write;
@@ -194,11 +211,25 @@ impl Stream {
                     r: std::io::BufReader::with_capacity(1 << 20, f),
                     base: 0,
                     packing,
+                    check: None,
                 };
             }
-            Self::Reading { mut r, base, packing } => {
+            Self::Reading {
+                mut r,
+                base,
+                packing,
+                mut check,
+            } => {
                 r.seek(std::io::SeekFrom::Start(base))?;
-                *self = Self::Reading { r, base, packing };
+                if let Some(c) = &mut check {
+                    c.restart();
+                }
+                *self = Self::Reading {
+                    r,
+                    base,
+                    packing,
+                    check,
+                };
             }
             Self::Chain { mut parts, first_chunk } => {
                 for p in &mut parts {
@@ -220,13 +251,16 @@ impl Stream {
                 sink(&v[*at..end]);
                 *at = end;
             }
-            Self::Reading { r, packing, .. } => {
+            Self::Reading { r, packing, check, .. } => {
                 let mut left = n;
                 let mut buf = vec![0u8; packing.bytes << 16];
                 let mut words = Vec::with_capacity(1 << 16);
                 while left > 0 {
                     let k = left.min(1 << 16) as usize;
                     r.read_exact(&mut buf[..k * packing.bytes])?;
+                    if let Some(c) = check {
+                        c.update(&buf[..k * packing.bytes])?;
+                    }
                     packing.decode(&buf[..k * packing.bytes], &mut words);
                     sink(&words);
                     left -= k as u64;
@@ -240,6 +274,46 @@ impl Stream {
                 }
             }
             Self::File(..) => return Err(std::io::Error::other("stream not rewound")),
+        }
+        Ok(())
+    }
+}
+
+/// The CRC of a stream's bytes, checked when the last of `bytes` has been read (a part's
+/// attribute section is verified while it is merged, not in a pass of its own).
+pub(crate) struct CrcCheck {
+    pub(crate) what: String,
+    pub(crate) bytes: u64,
+    pub(crate) want: u32,
+    read: u64,
+    crc: crc32fast::Hasher,
+}
+
+impl CrcCheck {
+    pub(crate) fn new(what: String, bytes: u64, want: u32) -> Self {
+        Self {
+            what,
+            bytes,
+            want,
+            read: 0,
+            crc: crc32fast::Hasher::new(),
+        }
+    }
+    fn restart(&mut self) {
+        self.read = 0;
+        self.crc = crc32fast::Hasher::new();
+    }
+    fn update(&mut self, b: &[u8]) -> std::io::Result<()> {
+        self.crc.update(b);
+        self.read += b.len() as u64;
+        if self.read == self.bytes {
+            let got = std::mem::take(&mut self.crc).finalize();
+            if got != self.want {
+                return Err(std::io::Error::new(
+                    std::io::ErrorKind::InvalidData,
+                    format!("{} fails its CRC", self.what),
+                ));
+            }
         }
         Ok(())
     }
@@ -260,6 +334,8 @@ pub struct Built {
     /// Some voxel has a reflectance > 0 (the attribute is stored only then).
     pub has_reflectance: bool,
     chunk_lens: Vec<u64>,
+    /// The quantizer's statistics, when gathered during the build ([`BuildOptions::stats`]).
+    pub stats: Option<AttrStats>,
 }
 
 /// One of the attribute arrays.
@@ -389,8 +465,12 @@ impl Built {
                 _ => (AttrKind::Color, color),
             };
             self.preorder(kind, &mut |w| {
-                mapped.clear();
-                mapped.extend(w.iter().map(|&v| f(v)));
+                // The map (quantization) is the costly part of writing: on every core.
+                use rayon::prelude::*;
+                w.par_iter()
+                    .with_min_len(4096)
+                    .map(|&v| f(v))
+                    .collect_into_vec(&mut mapped);
                 sink(&mapped);
             })
         })?;
@@ -594,6 +674,7 @@ pub(crate) struct Swept {
     pub(crate) reflectance: Stream,
     pub(crate) has_reflectance: bool,
     pub(crate) chunk_lens: Vec<u64>,
+    pub(crate) stats: Option<AttrStats>,
 }
 
 /// Voxelizes `cubes` (ascending Morton codes of sub-cubes, as `source.cubes` lists them)
@@ -620,6 +701,7 @@ pub(crate) fn sweep(
     let mut reflectance = Stream::new(spill, Packing::of(AttrKind::Reflectance))?;
     let mut has_reflectance = false;
     let mut chunk_lens: Vec<u64> = Vec::new();
+    let mut stats = opts.stats.map(AttrStats::new);
     let batch_size = if opts.batch == 0 {
         rayon::current_num_threads()
     } else {
@@ -657,6 +739,9 @@ pub(crate) fn sweep(
             voxels += svo.levels[s as usize].codes.len() as u64;
             let mut chunk = Attributes::default();
             emit_preorder(&svo, 0, 0, &mut chunk);
+            if let Some(st) = &mut stats {
+                st.add(&chunk.colors, &chunk.normals);
+            }
             roots.push(UpperNode {
                 code: *cube,
                 mask: 0,
@@ -689,6 +774,7 @@ pub(crate) fn sweep(
         reflectance,
         has_reflectance,
         chunk_lens,
+        stats,
     })
 }
 
@@ -726,6 +812,11 @@ impl Swept {
                 });
             }
             self.svo_counts[u] += up.len() as u64;
+            if let Some(st) = &mut self.stats {
+                for n in &up {
+                    st.add(&[pack_color(n.attr.color)], &[pack_normal(n.attr.normal)]);
+                }
+            }
             upper[u] = up;
         }
         Built {
@@ -740,6 +831,7 @@ impl Swept {
             reflectance: self.reflectance,
             has_reflectance: self.has_reflectance,
             chunk_lens: self.chunk_lens,
+            stats: self.stats,
         }
     }
 }

@@ -140,7 +140,8 @@ fn bad(path: &Path, what: impl std::fmt::Display) -> String {
 
 impl Part {
     /// Reads the header; checks the magic, that every section lies inside the file, and
-    /// (with `check_crc`) every section's CRC.
+    /// the CRC of every section (with `check_crc`) or of the small ones (the attribute
+    /// arrays are then checked as the merge reads them).
     pub fn open(path: &Path, check_crc: bool) -> Result<Self, String> {
         let mut f = std::fs::File::open(path).map_err(|e| bad(path, format!("cannot open: {e}")))?;
         let len = f.metadata().map_err(|e| bad(path, e))?.len();
@@ -184,8 +185,14 @@ impl Part {
             path: path.to_path_buf(),
             header,
         };
-        if check_crc {
-            for s in &part.header.sections {
+        {
+            let attrs = ["colors", "normals", "reflectance"];
+            for s in part
+                .header
+                .sections
+                .iter()
+                .filter(|s| check_crc || !attrs.contains(&s.name.as_str()))
+            {
                 let mut crc = crc32fast::Hasher::new();
                 let mut r = part.reader(&s.name)?;
                 let mut buf = vec![0u8; 1 << 20];

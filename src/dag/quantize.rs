@@ -163,7 +163,11 @@ pub fn histogram(colors: &[u32]) -> FxHashMap<u32, u64> {
 pub fn color_quality(counts: &FxHashMap<u32, u64>, q: &ColorQuantizer) -> Quality {
     let mut out = Quality::default();
     let (mut de, mut sums) = (0.0f64, [0f64; 3]);
-    for (&c, &n) in counts {
+    // Sorted: the float sums then do not depend on the map's history (a merged histogram
+    // of shards gives the one-machine build's figures).
+    let mut sorted: Vec<(u32, u64)> = counts.iter().map(|(&c, &n)| (c, n)).collect();
+    sorted.sort_unstable();
+    for (c, n) in sorted {
         let m = q.apply(c);
         let (x, y) = (color_bytes(c), color_bytes(m));
         for k in 0..3 {
@@ -401,5 +405,150 @@ mod tests {
         assert!(e12 < 4.0, "{e12}");
         assert_eq!(err(32), 0.0);
         assert!(check_normal_bits(7).is_err() && check_normal_bits(0).is_err() && check_normal_bits(12).is_ok());
+    }
+}
+
+/// What the quantizer and its error report need from the attribute arrays, gathered while
+/// they stream by: the color histogram and the normal quantization error. Exact under any
+/// split of the stream (integer counts, a fixed-point sum), so shards gather their own and
+/// the merge adds them up to the one-machine build's figures.
+#[derive(Clone, Debug, Default)]
+pub struct AttrStats {
+    pub normal_bits: u32,
+    /// Packed color (alpha set) → SVO nodes with it.
+    pub colors: FxHashMap<u32, u64>,
+    /// Σ over normals of the angle to their quantized normal, in 2^-32 degrees.
+    pub normal_err_fx: u128,
+    pub normal_err_max: f64,
+    /// Quantized normal and angle per distinct normal (bounded; beyond it they are
+    /// computed again).
+    cache: FxHashMap<u32, (u32, f64)>,
+}
+
+/// Distinct normals whose angle error is kept.
+const NORMAL_CACHE: usize = 1 << 22;
+
+impl AttrStats {
+    pub fn new(normal_bits: u32) -> Self {
+        Self {
+            normal_bits,
+            ..Default::default()
+        }
+    }
+
+    /// Adds entries: colors and normals (either may be empty when streamed apart).
+    pub fn add(&mut self, colors: &[u32], normals: &[u32]) {
+        for &c in colors {
+            *self.colors.entry(c | 0xff00_0000).or_default() += 1;
+        }
+        if self.normal_bits >= 32 {
+            return;
+        }
+        for &n in normals {
+            let d = match self.cache.get(&n) {
+                Some(&(_, d)) => d,
+                None => {
+                    let q = quantize_normal(n, self.normal_bits);
+                    let d = if q != n {
+                        unpack_normal(n)
+                            .dot(unpack_normal(q))
+                            .clamp(-1.0, 1.0)
+                            .acos()
+                            .to_degrees() as f64
+                    } else {
+                        0.0
+                    };
+                    if self.cache.len() < NORMAL_CACHE {
+                        self.cache.insert(n, (q, d));
+                    }
+                    d
+                }
+            };
+            self.normal_err_fx += (d * 4294967296.0).round() as u128;
+            self.normal_err_max = self.normal_err_max.max(d);
+        }
+    }
+
+    /// `quantize_normal(n, normal_bits)`, from the cache where the normal was seen.
+    pub fn quantized_normal(&self, n: u32) -> u32 {
+        match self.cache.get(&n) {
+            Some(&(q, _)) => q,
+            None => quantize_normal(n, self.normal_bits),
+        }
+    }
+
+    /// Adds another part's statistics.
+    pub fn merge(&mut self, other: &AttrStats) {
+        for (&c, &n) in &other.colors {
+            *self.colors.entry(c).or_default() += n;
+        }
+        self.normal_err_fx += other.normal_err_fx;
+        self.normal_err_max = self.normal_err_max.max(other.normal_err_max);
+    }
+
+    /// Mean normal error in degrees over `entries` attribute entries.
+    pub fn normal_deg_mean(&self, entries: u64) -> f64 {
+        self.normal_err_fx as f64 / 4294967296.0 / entries.max(1) as f64
+    }
+
+    /// Serialized for a part: normal bits, error sum and max, then (color, count) sorted.
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let mut v = Vec::with_capacity(32 + 12 * self.colors.len());
+        v.extend_from_slice(&self.normal_bits.to_le_bytes());
+        v.extend_from_slice(&self.normal_err_fx.to_le_bytes());
+        v.extend_from_slice(&self.normal_err_max.to_bits().to_le_bytes());
+        let mut sorted: Vec<(u32, u64)> = self.colors.iter().map(|(&c, &n)| (c, n)).collect();
+        sorted.sort_unstable();
+        for (c, n) in sorted {
+            v.extend_from_slice(&c.to_le_bytes());
+            v.extend_from_slice(&n.to_le_bytes());
+        }
+        v
+    }
+
+    pub fn from_bytes(b: &[u8]) -> Result<Self, String> {
+        if b.len() < 28 || (b.len() - 28) % 12 != 0 {
+            return Err(format!("attribute statistics of {} bytes", b.len()));
+        }
+        let mut s = Self::new(u32::from_le_bytes(b[..4].try_into().unwrap_or_default()));
+        s.normal_err_fx = u128::from_le_bytes(b[4..20].try_into().unwrap_or_default());
+        s.normal_err_max = f64::from_bits(u64::from_le_bytes(b[20..28].try_into().unwrap_or_default()));
+        for e in b[28..].chunks_exact(12) {
+            let c = u32::from_le_bytes(e[..4].try_into().unwrap_or_default());
+            let n = u64::from_le_bytes(e[4..].try_into().unwrap_or_default());
+            s.colors.insert(c, n);
+        }
+        Ok(s)
+    }
+}
+
+#[cfg(test)]
+mod stats_tests {
+    use super::*;
+
+    /// Statistics gathered in pieces and merged equal those of the whole stream, bit for bit.
+    #[test]
+    fn split_statistics_merge_to_the_whole() {
+        let colors: Vec<u32> = (0..5000u32).map(|i| (i * 2654435761) >> 12).collect();
+        let normals: Vec<u32> = (0..5000u32).map(|i| i.wrapping_mul(0x9e37_79b9)).collect();
+        let mut whole = AttrStats::new(12);
+        whole.add(&colors, &normals);
+        for cut in [0, 1, 777, 4999] {
+            let (mut a, mut b) = (AttrStats::new(12), AttrStats::new(12));
+            a.add(&colors[cut..], &normals[cut..]);
+            b.add(&colors[..cut], &[]);
+            b.add(&[], &normals[..cut]);
+            a.merge(&b);
+            assert_eq!(a.colors, whole.colors);
+            assert_eq!(a.normal_err_fx, whole.normal_err_fx);
+            assert_eq!(a.normal_err_max.to_bits(), whole.normal_err_max.to_bits());
+            let back = AttrStats::from_bytes(&a.to_bytes()).unwrap();
+            assert_eq!(
+                (back.colors, back.normal_err_fx),
+                (whole.colors.clone(), whole.normal_err_fx)
+            );
+        }
+        assert!(whole.normal_deg_mean(5000) > 0.0);
+        assert!(AttrStats::from_bytes(&[0; 27]).is_err());
     }
 }

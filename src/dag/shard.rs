@@ -16,8 +16,11 @@ use std::path::PathBuf;
 
 use glam::Vec3;
 
-use super::build::{AttrKind, BuildError, BuildOptions, Built, Packing, Stream, Swept, Table, UpperNode, sweep};
+use super::build::{
+    AttrKind, BuildError, BuildOptions, Built, CrcCheck, Packing, Stream, Swept, Table, UpperNode, sweep,
+};
 use super::part::{Part, PartHeader, PartWriter};
+use super::quantize::AttrStats;
 use crate::voxel::{GridTransform, LeafSource};
 
 /// `i/N` as given on the command line.
@@ -135,6 +138,9 @@ pub fn build_shard(
         Ok(())
     })?;
     w.section("chunks", &mut |o| o.write_all(bytemuck::cast_slice(&swept.chunk_lens)))?;
+    if let Some(st) = &swept.stats {
+        w.section("stats", &mut |o| o.write_all(&st.to_bytes()))?;
+    }
     let Swept {
         colors,
         normals,
@@ -358,6 +364,12 @@ impl PartSet {
         let (mut voxels, mut has_reflectance) = (0u64, false);
         let mut streams: [Vec<Stream>; 3] = Default::default();
         let mut first_chunk = Vec::new();
+        // Statistics only when every part gathered them (the same way: checked by `info`).
+        let mut stats = self
+            .parts
+            .iter()
+            .all(|p| p.section("stats").is_ok())
+            .then(|| AttrStats::new(0));
         for (k, p) in self.parts.iter().enumerate() {
             let h = &p.header;
             if h.svo_counts.len() != svo_counts.len() {
@@ -368,6 +380,15 @@ impl PartSet {
             }
             voxels += h.voxels;
             has_reflectance |= h.has_reflectance;
+            if let Some(st) = &mut stats {
+                let part = AttrStats::from_bytes(&p.read_section("stats")?).map_err(|e| corrupt(p, e))?;
+                if k == 0 {
+                    st.normal_bits = part.normal_bits;
+                } else if part.normal_bits != st.normal_bits {
+                    return Err(corrupt(p, format!("statistics for {}-bit normals", part.normal_bits)));
+                }
+                st.merge(&part);
+            }
             let b = p.read_section("roots")?;
             if b.len() % ROOT_BYTES != 0 || (b.len() / ROOT_BYTES) as u64 != h.chunks {
                 return Err(corrupt(
@@ -423,7 +444,12 @@ impl PartSet {
                     return Err(corrupt(p, format!("{name}: {} bytes for {words} SVO nodes", sec.bytes)));
                 }
                 let f = std::fs::File::open(&p.path).map_err(|e| format!("{}: {e}", p.path.display()))?;
-                streams[i].push(Stream::in_file(f, sec.offset, packing).map_err(|e| e.to_string())?);
+                let check = CrcCheck::new(
+                    format!("{}: corrupt: section {name}", p.path.display()),
+                    sec.bytes,
+                    sec.crc32,
+                );
+                streams[i].push(Stream::in_file(f, sec.offset, packing, Some(check)).map_err(|e| e.to_string())?);
             }
         }
         if roots.is_empty() {
@@ -445,6 +471,7 @@ impl PartSet {
             reflectance,
             has_reflectance,
             chunk_lens,
+            stats,
         };
         Ok(swept.finish(self.grid(), h0.info.clone()))
     }
