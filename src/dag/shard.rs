@@ -91,7 +91,7 @@ pub fn build_shard(
     output: &std::path::Path,
 ) -> Result<PartHeader, BuildError> {
     let s = opts.sub_levels.clamp(1, source.levels());
-    let range = shard_ranges(&cubes, spec.count)[spec.index as usize].clone();
+    let range = shard_ranges(cubes, spec.count)[spec.index as usize].clone();
     let mut swept = sweep(source, &cubes[range.clone()], opts)?;
     let header = PartHeader {
         shard: spec.index,
