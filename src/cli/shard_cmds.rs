@@ -44,6 +44,15 @@ pub fn merge_cmd(a: &MergeArgs) -> Result<()> {
     // Attribute sections are CRC-checked as they are merged (one read instead of two).
     let set = PartSet::open(&a.parts, false).map_err(anyhow::Error::msg)?;
     let h = set.header().clone();
+    stage(
+        t0,
+        &format!(
+            "{} parts of one build checked (shards 0..{}, {} sub-cubes)",
+            set.parts.len(),
+            h.shards,
+            h.cubes
+        ),
+    );
     let info: serde_json::Value = serde_json::from_str(&h.info)
         .map_err(|e| anyhow::anyhow!("{}: corrupt build section: {e}", set.parts[0].path.display()))?;
     let bits = |k: &str| {
@@ -73,6 +82,7 @@ pub fn merge_cmd(a: &MergeArgs) -> Result<()> {
     };
     check_estimate("merge", &est, &limits, a.max_memory_gb, a.max_disk_gb)?;
     let built = set.merge(true).map_err(anyhow::Error::msg)?;
+    stage(t0, "tables merged; quantizing and writing the attributes");
     let encoding = format::FileEncoding {
         geometry,
         palette: a.palette,
@@ -90,6 +100,11 @@ pub fn merge_cmd(a: &MergeArgs) -> Result<()> {
                            "svo_nodes": lambda, "dag_nodes": dag_nodes, "estimate": est}),
         a.summary.as_deref(),
     )
+}
+
+/// A line per merge stage with the time since the start (a Slurm log shows where it is).
+fn stage(t0: std::time::Instant, what: &str) {
+    eprintln!("merge: {what} ({:.1} s)", t0.elapsed().as_secs_f64());
 }
 
 /// The limits a build or merge runs under: the given ones, or what is free now.

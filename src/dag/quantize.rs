@@ -529,7 +529,7 @@ mod stats_tests {
     /// Statistics gathered in pieces and merged equal those of the whole stream, bit for bit.
     #[test]
     fn split_statistics_merge_to_the_whole() {
-        let colors: Vec<u32> = (0..5000u32).map(|i| (i * 2654435761) >> 12).collect();
+        let colors: Vec<u32> = (0..5000u32).map(|i| i.wrapping_mul(2654435761) >> 12).collect();
         let normals: Vec<u32> = (0..5000u32).map(|i| i.wrapping_mul(0x9e37_79b9)).collect();
         let mut whole = AttrStats::new(12);
         whole.add(&colors, &normals);
