@@ -56,7 +56,7 @@ fn check_sharded_equals_whole(source: &dyn LeafSource, grid: GridTransform, sub_
         }
         let set = PartSet::open(&parts, true).unwrap();
         let merged = dir.path().join(format!("m{count}.vwdag"));
-        set.merge(false).unwrap().save(&merged).unwrap();
+        set.merge(false, &Default::default()).unwrap().save(&merged).unwrap();
         assert!(
             std::fs::read(&merged).unwrap() == want,
             "{count} shards: the merged file differs from the one-machine build"

@@ -341,13 +341,13 @@ fn bench_shards(
         .unwrap_or(0);
     let max_disk = shards
         .iter()
-        .map(|j| j["file_bytes"].as_u64().unwrap_or(0))
+        .map(|j| j["file_bytes"].as_u64().unwrap_or(0) + j["spill_bytes"].as_u64().unwrap_or(0))
         .max()
         .unwrap_or(0);
     println!(
         "  {n:>3} shards ({parallel} at a time, {threads} threads each): shards {shard_secs:.2} s total, \
          {shard_wall:.2} s wall; merge {merge_secs:.2} s = {:.1} % of shards + merge, {:.1} % of the \
-         one-machine {whole_secs:.2} s; per shard ≤ {} MiB peak RSS, ≤ {} MiB part (scratch); \
+         one-machine {whole_secs:.2} s; per shard ≤ {} MiB peak RSS, ≤ {} MiB scratch (spill + part); \
          merge peak RSS {} MiB; {}",
         100.0 * merge_secs / (shard_secs + merge_secs).max(1e-9),
         100.0 * merge_secs / whole_secs.max(1e-9),
@@ -373,7 +373,7 @@ fn bench_shards(
         "merge_seconds": merge_secs, "one_machine_seconds": whole_secs,
         "merge_share_of_total": merge_secs / (shard_secs + merge_secs).max(1e-9),
         "merge_over_one_machine": merge_secs / whole_secs.max(1e-9),
-        "max_shard_peak_rss": max_rss, "max_part_bytes": max_disk, "merge_peak_rss": m["peak_rss"],
+        "max_shard_peak_rss": max_rss, "max_scratch_bytes": max_disk, "merge_peak_rss": m["peak_rss"],
         "shards_detail": shards, "merge": m,
     }))
 }

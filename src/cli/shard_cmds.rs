@@ -81,7 +81,7 @@ pub fn merge_cmd(a: &MergeArgs) -> Result<()> {
         memory_bytes: table_bytes.saturating_mul(4) + if a.palette { 4 * lambda } else { 0 },
     };
     check_estimate("merge", &est, &limits, a.max_memory_gb, a.max_disk_gb)?;
-    let built = set.merge(true).map_err(anyhow::Error::msg)?;
+    let built = set.merge(true, &limits).map_err(anyhow::Error::msg)?;
     stage(t0, "tables merged; quantizing and writing the attributes");
     let encoding = format::FileEncoding {
         geometry,

@@ -219,11 +219,13 @@ pub fn build_cmd(a: &BuildArgs) -> Result<()> {
                 &a.output,
                 t0,
                 serde_json::json!({"shard": sh.index, "shards": sh.count, "voxels": h.voxels,
-                                   "svo_nodes_below_roots": lambda, "estimate": est}),
+                                   "svo_nodes_below_roots": lambda, "spill_bytes": h.spill_bytes,
+                                   "estimate": est}),
                 a.summary.as_deref(),
             );
         }
         let built = build_parts_of(src, &cubes, grid, &opts)?;
+        let spill_bytes = built.spill_bytes();
         let encoding = format::FileEncoding {
             geometry,
             palette: a.palette,
@@ -243,13 +245,14 @@ pub fn build_cmd(a: &BuildArgs) -> Result<()> {
         );
         let rss = super::bench_cmds::peak_rss();
         if let Some(r) = rss {
-            println!("  peak RSS {} MiB", r >> 20);
+            println!("  peak RSS {} MiB, attribute spill {} MiB", r >> 20, spill_bytes >> 20);
         }
         let j = serde_json::json!({
             "input": a.input.display().to_string(), "levels": levels, "voxels": voxels,
             "svo_nodes": lambda, "dag_nodes": dag_nodes, "seconds": secs,
             "peak_rss": rss, "threads": rayon::current_num_threads(),
             "file_bytes": std::fs::metadata(&a.output).map(|m| m.len()).ok(), "estimate": est,
+            "spill_bytes": spill_bytes,
         });
         if a.summary_json {
             println!("{j}");

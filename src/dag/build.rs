@@ -391,6 +391,11 @@ impl Built {
         walk(&self.upper, &self.chunk_lens, stream, kind, 0, 0, sink)
     }
 
+    /// Bytes of the attribute spill on disk (0 for an in-memory build).
+    pub fn spill_bytes(&self) -> u64 {
+        self.colors.disk_bytes() + self.normals.disk_bytes() + self.reflectance.disk_bytes()
+    }
+
     fn lambda(&self) -> u64 {
         self.nodes[0].sizes[0]
     }

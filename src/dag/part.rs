@@ -37,6 +37,8 @@ pub struct PartHeader {
     pub has_reflectance: bool,
     /// Attribute chunks (sub-cubes with voxels) in the shard.
     pub chunks: u64,
+    /// Bytes the shard's attribute spill reached (its scratch disk besides the part).
+    pub spill_bytes: u64,
     pub sections: Vec<SectionEntry>,
 }
 

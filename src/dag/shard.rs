@@ -17,7 +17,7 @@ use std::path::PathBuf;
 use glam::Vec3;
 
 use super::build::{
-    AttrKind, BuildError, BuildOptions, Built, CrcCheck, Packing, Stream, Swept, Table, UpperNode, sweep,
+    AttrKind, BuildError, BuildOptions, Built, CrcCheck, Limits, Packing, Stream, Swept, Table, UpperNode, sweep,
 };
 use super::part::{Part, PartHeader, PartWriter};
 use super::quantize::AttrStats;
@@ -108,6 +108,7 @@ pub fn build_shard(
         voxels: swept.voxels,
         has_reflectance: swept.has_reflectance,
         chunks: swept.chunk_lens.len() as u64,
+        spill_bytes: swept.colors.disk_bytes() + swept.normals.disk_bytes() + swept.reflectance.disk_bytes(),
         sections: Vec::new(),
     };
     let mut w = PartWriter::create(output)?;
@@ -279,8 +280,9 @@ impl PartSet {
     }
 
     /// The merged build, ready for the same quantization and layout as a one-machine
-    /// build's [`Built`]; its attributes are read from the parts in place.
-    pub fn merge(&self, progress: bool) -> Result<Built, String> {
+    /// build's [`Built`]; its attributes are read from the parts in place. The memory
+    /// limit is checked after every level's tables.
+    pub fn merge(&self, progress: bool, limits: &Limits) -> Result<Built, String> {
         let h0 = self.header();
         let levels = h0.levels;
         let s = h0.sub_levels.clamp(1, levels);
@@ -354,6 +356,7 @@ impl PartSet {
                 }
             }
             maps = new_maps;
+            limits.check(0).map_err(|e| e.to_string())?;
         }
         if let Some(b) = bar {
             b.finish_and_clear();
