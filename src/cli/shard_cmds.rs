@@ -78,6 +78,7 @@ pub fn merge_cmd(a: &MergeArgs) -> Result<()> {
         voxels: set.parts.iter().map(|p| p.header.voxels).sum(),
         svo_nodes: lambda,
         disk_bytes: attr_bytes + table_bytes,
+        spill_bytes: 0,
         memory_bytes: table_bytes.saturating_mul(4) + if a.palette { 4 * lambda } else { 0 },
     };
     check_estimate("merge", &est, &limits, a.max_memory_gb, a.max_disk_gb)?;
@@ -142,8 +143,9 @@ pub fn check_estimate(
             None => format!("the {:.2} GB free in the output's directory", gb(max)),
         };
         bail!(
-            "the {what} needs about {:.2} GB of scratch disk ({basis}), more than {given}",
-            gb(est.disk_bytes)
+            "the {what} needs about {:.2} GB of disk ({:.2} GB of scratch spill + the output; {basis}), more than {given}",
+            gb(est.disk_bytes),
+            gb(est.spill_bytes)
         );
     }
     if let Some(max) = limits.max_memory

@@ -58,7 +58,8 @@ pub struct BuildArgs {
     /// when the estimate exceeds it; the build stops if it is crossed.
     #[arg(long)]
     pub max_memory_gb: Option<f64>,
-    /// Scratch disk limit in GB, in the output's directory (default: its free space).
+    /// Disk limit in GB in the output's directory, for the attribute spill and the
+    /// output together (default: its free space).
     #[arg(long)]
     pub max_disk_gb: Option<f64>,
     /// Write a JSON summary (voxels, nodes, seconds, peak RSS, disk) to this file.

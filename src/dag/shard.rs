@@ -485,8 +485,10 @@ impl PartSet {
 pub struct Estimate {
     pub voxels: u64,
     pub svo_nodes: u64,
-    /// Scratch disk: the attribute spill, plus the output written beside it.
+    /// Disk in the output's directory: the attribute spill (scratch) plus the output.
     pub disk_bytes: u64,
+    /// Of which the spill.
+    pub spill_bytes: u64,
     /// Resident memory on top of what the process holds already (the loaded scene).
     pub memory_bytes: u64,
 }
@@ -497,8 +499,10 @@ pub const SPILL_BYTES_PER_NODE: u64 = 8;
 /// Estimates the needs of sweeping `share` (0–1, the shard's fraction of the sub-cube
 /// work) of `source`. A heuristic, stated so it can be checked: leaves from
 /// [`LeafSource::estimated_voxels`] (an over-estimate for meshes, exact for .vox); SVO
-/// nodes 4/3 of the leaves (a surface quarters per level); DAG nodes at most 1/16 of the
-/// SVO nodes (measured: 1/300 on the courtyard at L = 10) at ~112 bytes each in the
+/// nodes 4/3 of the leaves (a surface quarters per level); DAG nodes 1/64 of the SVO
+/// nodes (measured: 1/300 on the courtyard at L = 10, 1/446 on Sponza at L = 12; a scene
+/// without repetition shares less, which the limit checks while running catch) at ~112
+/// bytes each in the
 /// tables and their hash maps; `batch` sub-cube SVOs in flight at ~40 bytes per voxel;
 /// disk: the spill, the output's attribute arrays (plain, 8 bytes per node) and its nodes.
 pub fn estimate(source: &dyn LeafSource, opts: &BuildOptions, share: f64) -> Estimate {
@@ -506,7 +510,7 @@ pub fn estimate(source: &dyn LeafSource, opts: &BuildOptions, share: f64) -> Est
     let s = opts.sub_levels.clamp(1, levels);
     let voxels = (source.estimated_voxels() as f64 * share.clamp(0.0, 1.0)).ceil() as u64;
     let svo_nodes = voxels.saturating_add(voxels / 3);
-    let dag_nodes = svo_nodes / 16;
+    let dag_nodes = svo_nodes / 64;
     let batch = if opts.batch == 0 {
         rayon::current_num_threads()
     } else {
@@ -520,6 +524,7 @@ pub fn estimate(source: &dyn LeafSource, opts: &BuildOptions, share: f64) -> Est
         disk_bytes: svo_nodes
             .saturating_mul(2 * SPILL_BYTES_PER_NODE)
             .saturating_add(dag_nodes.saturating_mul(24)),
+        spill_bytes: svo_nodes.saturating_mul(SPILL_BYTES_PER_NODE),
         memory_bytes: dag_nodes
             .saturating_mul(112)
             .saturating_add(batch.saturating_mul(per_cube).saturating_mul(40)),
