@@ -201,7 +201,11 @@ pub fn build_cmd(a: &BuildArgs) -> Result<()> {
             Some(sh) => shard::shard_ranges(&cubes, sh.count)[sh.index as usize].clone(),
             None => 0..cubes.len(),
         };
-        let est = shard::estimate(src, &opts, shard::share(&cubes, range));
+        let mut est = shard::estimate(src, &opts, shard::share(&cubes, range));
+        if a.palette {
+            // One attribute array in memory while it is palette-compressed.
+            est.memory_bytes = est.memory_bytes.saturating_add(est.svo_nodes.saturating_mul(4));
+        }
         super::shard_cmds::check_estimate("build", &est, &limits, a.max_memory_gb, a.max_disk_gb)?;
         if let Some(sh) = a.shard {
             let h = shard::build_shard(src, grid, &opts, sh, &cubes, &a.output)?;
