@@ -305,7 +305,9 @@ pub fn write_dag(
         built.nodes[0].sizes[0],
     );
     let dag_nodes: u64 = built.nodes.iter().map(|l| l.len() as u64).sum();
-    // Gathered during the build (or the shards); otherwise two passes over the arrays.
+    // Gathered during the build (or the shards), which then stored the normals quantized;
+    // otherwise two passes over the arrays and the normals quantized as they are written.
+    let normals_done = built.normals_quantized == Some(normal_bits);
     let stats = match built.stats.take() {
         Some(st) if st.normal_bits == normal_bits => st,
         _ => {
@@ -326,7 +328,12 @@ pub fn write_dag(
     info["color_clusters"] = quant.clusters.into();
     info["color_centers_lab"] = serde_json::to_value(&quant.centers)?;
     built.info = info.to_string();
-    built.save_mapped(output, &|c| quant.apply(c), &|n| stats.quantized_normal(n), encoding)?;
+    built.save_mapped(
+        output,
+        &|c| quant.apply(c),
+        &|n| if normals_done { n } else { stats.quantized_normal(n) },
+        encoding,
+    )?;
     Ok((levels, voxels, lambda, dag_nodes))
 }
 

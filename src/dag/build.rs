@@ -35,7 +35,9 @@ pub struct BuildOptions {
     /// Disk and memory limits, checked after every batch of sub-cubes.
     pub limits: Limits,
     /// Gather the quantizer's statistics (normals quantized to these bits) while the
-    /// attributes stream by, instead of in passes over the finished arrays.
+    /// attributes stream by, instead of in passes over the finished arrays; the normals
+    /// are then stored quantized (a normal's quantization needs nothing global), so the
+    /// write pass maps only the colors ([`Built::normals_quantized`]).
     pub stats: Option<u32>,
 }
 
@@ -336,6 +338,9 @@ pub struct Built {
     chunk_lens: Vec<u64>,
     /// The quantizer's statistics, when gathered during the build ([`BuildOptions::stats`]).
     pub stats: Option<AttrStats>,
+    /// The normal arrays are already quantized to these bits (the pre-order walk quantizes
+    /// the nodes above the sub-cubes likewise).
+    pub normals_quantized: Option<u32>,
 }
 
 /// One of the attribute arrays.
@@ -363,11 +368,13 @@ impl Built {
     /// Streams the pre-order array of one attribute: upper nodes interleaved with the
     /// sub-cube chunks, which the walk meets in the order they were written.
     pub fn preorder(&mut self, kind: AttrKind, sink: &mut dyn FnMut(&[u32])) -> std::io::Result<()> {
+        #[allow(clippy::too_many_arguments)]
         fn walk(
             upper: &[Vec<UpperNode>],
             lens: &[u64],
             stream: &mut Stream,
             kind: AttrKind,
+            nq: Option<u32>,
             u: usize,
             i: usize,
             sink: &mut dyn FnMut(&[u32]),
@@ -376,9 +383,13 @@ impl Built {
             if u + 1 == upper.len() {
                 return stream.read(n.chunk, lens[n.chunk], sink);
             }
-            sink(&[pack(kind, &n.attr)]);
+            let word = match (kind, nq) {
+                (AttrKind::Normal, Some(bits)) => super::quantize::quantize_normal(pack(kind, &n.attr), bits),
+                _ => pack(kind, &n.attr),
+            };
+            sink(&[word]);
             for j in n.first as usize..n.first as usize + n.mask.count_ones() as usize {
-                walk(upper, lens, stream, kind, u + 1, j, sink)?;
+                walk(upper, lens, stream, kind, nq, u + 1, j, sink)?;
             }
             Ok(())
         }
@@ -388,7 +399,8 @@ impl Built {
             AttrKind::Reflectance => &mut self.reflectance,
         };
         stream.rewind()?;
-        walk(&self.upper, &self.chunk_lens, stream, kind, 0, 0, sink)
+        let nq = self.normals_quantized;
+        walk(&self.upper, &self.chunk_lens, stream, kind, nq, 0, 0, sink)
     }
 
     /// Bytes of the attribute spill on disk (0 for an in-memory build).
@@ -746,6 +758,9 @@ pub(crate) fn sweep(
             emit_preorder(&svo, 0, 0, &mut chunk);
             if let Some(st) = &mut stats {
                 st.add(&chunk.colors, &chunk.normals);
+                for n in &mut chunk.normals {
+                    *n = st.quantized_normal(*n);
+                }
             }
             roots.push(UpperNode {
                 code: *cube,
@@ -836,6 +851,7 @@ impl Swept {
             reflectance: self.reflectance,
             has_reflectance: self.has_reflectance,
             chunk_lens: self.chunk_lens,
+            normals_quantized: self.stats.as_ref().map(|s| s.normal_bits),
             stats: self.stats,
         }
     }

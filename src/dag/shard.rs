@@ -367,12 +367,16 @@ impl PartSet {
         let (mut voxels, mut has_reflectance) = (0u64, false);
         let mut streams: [Vec<Stream>; 3] = Default::default();
         let mut first_chunk = Vec::new();
-        // Statistics only when every part gathered them (the same way: checked by `info`).
-        let mut stats = self
-            .parts
-            .iter()
-            .all(|p| p.section("stats").is_ok())
-            .then(|| AttrStats::new(0));
+        // Statistics (and with them quantized normals) in every part or in none.
+        let with_stats = self.parts.iter().filter(|p| p.section("stats").is_ok()).count();
+        if with_stats != 0 && with_stats != self.parts.len() {
+            return Err(format!(
+                "{} of {} parts carry attribute statistics (quantized normals): they are not from one build",
+                with_stats,
+                self.parts.len()
+            ));
+        }
+        let mut stats = (with_stats != 0).then(|| AttrStats::new(0));
         for (k, p) in self.parts.iter().enumerate() {
             let h = &p.header;
             if h.svo_counts.len() != svo_counts.len() {
