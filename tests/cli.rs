@@ -264,6 +264,7 @@ fn camera_paths_render_numbered_frames_and_bad_paths_are_errors() {
 #[test]
 fn city_prep_and_render_and_bad_city_input() {
     if vastworld::gpu::testing::allow_no_gpu() && std::env::var("VK_ICD_FILENAMES").is_ok_and(|v| v.is_empty()) {
+        eprintln!("SKIPPED: no Vulkan driver (VK_ICD_FILENAMES empty) and VASTWORLD_ALLOW_NO_GPU=1");
         return;
     }
     let dir = tempfile::tempdir().unwrap();
@@ -1139,6 +1140,7 @@ fn shafts_frame_the_scene_and_scale_sigma_t() {
 #[test]
 fn every_validated_command_fails_on_a_validation_message() {
     if vastworld::gpu::testing::allow_no_gpu() && std::env::var("VK_ICD_FILENAMES").is_ok_and(|v| v.is_empty()) {
+        eprintln!("SKIPPED: no Vulkan driver (VK_ICD_FILENAMES empty) and VASTWORLD_ALLOW_NO_GPU=1");
         return;
     }
     let dir = tempfile::tempdir().unwrap();
@@ -1216,6 +1218,7 @@ fn every_validated_command_fails_on_a_validation_message() {
 #[test]
 fn render_with_shafts_composes_one_frame_and_refuses_bad_input() {
     if vastworld::gpu::testing::allow_no_gpu() && std::env::var("VK_ICD_FILENAMES").is_ok_and(|v| v.is_empty()) {
+        eprintln!("SKIPPED: no Vulkan driver (VK_ICD_FILENAMES empty) and VASTWORLD_ALLOW_NO_GPU=1");
         return;
     }
     let dir = tempfile::tempdir().unwrap();
