@@ -19,6 +19,15 @@ fn text(o: &Output) -> String {
     String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr)
 }
 
+/// A GPU command test with no Vulkan driver and `VASTWORLD_ALLOW_NO_GPU=1`: skipped, loudly.
+fn skip_without_gpu() -> bool {
+    let skip = vastworld::gpu::testing::allow_no_gpu() && std::env::var("VK_ICD_FILENAMES").is_ok_and(|v| v.is_empty());
+    if skip {
+        eprintln!("SKIPPED: no Vulkan driver (VK_ICD_FILENAMES empty) and VASTWORLD_ALLOW_NO_GPU=1");
+    }
+    skip
+}
+
 #[test]
 fn build_stats_verify_render_a_vox_scene() {
     let dir = tempfile::tempdir().unwrap();
@@ -263,8 +272,7 @@ fn camera_paths_render_numbered_frames_and_bad_paths_are_errors() {
 /// `city prep` + `city render` end to end on Delft (small image, lavapipe), and bad input.
 #[test]
 fn city_prep_and_render_and_bad_city_input() {
-    if vastworld::gpu::testing::allow_no_gpu() && std::env::var("VK_ICD_FILENAMES").is_ok_and(|v| v.is_empty()) {
-        eprintln!("SKIPPED: no Vulkan driver (VK_ICD_FILENAMES empty) and VASTWORLD_ALLOW_NO_GPU=1");
+    if skip_without_gpu() {
         return;
     }
     let dir = tempfile::tempdir().unwrap();
@@ -1139,8 +1147,7 @@ fn shafts_frame_the_scene_and_scale_sigma_t() {
 /// context creation) is printed and fails the run, through the one exit path in main.
 #[test]
 fn every_validated_command_fails_on_a_validation_message() {
-    if vastworld::gpu::testing::allow_no_gpu() && std::env::var("VK_ICD_FILENAMES").is_ok_and(|v| v.is_empty()) {
-        eprintln!("SKIPPED: no Vulkan driver (VK_ICD_FILENAMES empty) and VASTWORLD_ALLOW_NO_GPU=1");
+    if skip_without_gpu() {
         return;
     }
     let dir = tempfile::tempdir().unwrap();
@@ -1217,8 +1224,7 @@ fn every_validated_command_fails_on_a_validation_message() {
 /// before anything is written.
 #[test]
 fn render_with_shafts_composes_one_frame_and_refuses_bad_input() {
-    if vastworld::gpu::testing::allow_no_gpu() && std::env::var("VK_ICD_FILENAMES").is_ok_and(|v| v.is_empty()) {
-        eprintln!("SKIPPED: no Vulkan driver (VK_ICD_FILENAMES empty) and VASTWORLD_ALLOW_NO_GPU=1");
+    if skip_without_gpu() {
         return;
     }
     let dir = tempfile::tempdir().unwrap();

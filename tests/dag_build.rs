@@ -5,30 +5,15 @@ mod common;
 
 use std::collections::{BTreeMap, HashMap};
 
-use glam::{Vec2, Vec3, Vec4};
+use glam::Vec3;
 use proptest::prelude::*;
 use vastworld::dag::attr::{pack_color, pack_normal};
 use vastworld::dag::build::{BuildOptions, build};
 use vastworld::dag::format::{from_bytes, to_bytes};
 use vastworld::dag::verify::verify;
 use vastworld::dag::{Dag, attr};
-use vastworld::scene::{Material, TriangleScene, VoxelScene};
+use vastworld::scene::{Material, VoxelScene};
 use vastworld::voxel::{GridTransform, LeafSource, MeshSource, VoxSource, morton};
-
-fn voxel_scene(levels: u32, points: &[(u32, u32, u32, u8)]) -> VoxelScene {
-    let side = 1u32 << levels;
-    let mut map = BTreeMap::new();
-    for &(x, y, z, c) in points {
-        let color = Vec3::new(c as f32 / 255.0, (255 - c) as f32 / 255.0, (c / 2) as f32 / 255.0);
-        map.insert([x % side, y % side, z % side], color);
-    }
-    // Pin the extent so min_levels = levels.
-    map.entry([side - 1, 0, 0]).or_insert(Vec3::ONE);
-    VoxelScene {
-        size: [side; 3],
-        voxels: map.into_iter().collect(),
-    }
-}
 
 fn build_with(source: &dyn LeafSource, grid: GridTransform, sub_levels: u32) -> Dag {
     build(
@@ -149,25 +134,14 @@ proptest! {
 
     #[test]
     fn random_sparse_grids(levels in 2u32..6, points in prop::collection::vec((0u32..64, 0u32..64, 0u32..64, any::<u8>()), 1..300)) {
-        let scene = voxel_scene(levels, &points);
+        let scene = common::random_scenes::voxel_scene(levels, &points);
         let source = VoxSource::new(&scene, None).unwrap();
         check_against_references(&source, GridTransform::identity(levels), levels);
     }
 
     #[test]
     fn random_triangle_soups(levels in 3u32..6, tris in prop::collection::vec(prop::array::uniform9(-1.0f32..1.0), 1..12)) {
-        let mut s = TriangleScene::default();
-        for (t, c) in tris.iter().enumerate() {
-            for k in 0..3 {
-                s.positions.push(Vec3::new(c[3 * k], c[3 * k + 1], c[3 * k + 2]));
-                s.normals.push(Vec3::new(c[k], 1.0, c[3 + k]).normalize());
-                s.uvs.push(Vec2::ZERO);
-                s.colors.push(Vec4::new(0.2 + 0.1 * k as f32, (t % 5) as f32 / 5.0, 0.7, 1.0));
-            }
-            s.triangles.push([3 * t as u32, 3 * t as u32 + 1, 3 * t as u32 + 2]);
-            s.triangle_material.push(0);
-        }
-        s.materials.push(Material::default());
+        let s = common::random_scenes::triangle_soup(&tris);
         if let Ok(source) = MeshSource::new(&s, levels) {
             let grid = source.grid;
             check_against_references(&source, grid, levels);
@@ -180,7 +154,7 @@ fn build_is_identical_for_any_thread_count() {
     let pts: Vec<_> = (0..2000u32)
         .map(|i| (i * 7 % 61, i * 13 % 59, i * 29 % 63, (i % 251) as u8))
         .collect();
-    let scene = voxel_scene(6, &pts);
+    let scene = common::random_scenes::voxel_scene(6, &pts);
     let source = VoxSource::new(&scene, None).unwrap();
     let run = |threads| {
         rayon::ThreadPoolBuilder::new()
@@ -216,7 +190,7 @@ fn sample_dag() -> Dag {
     let pts: Vec<_> = (0..400u32)
         .map(|i| (i * 7 % 31, i * 13 % 29, i * 3 % 30, (i % 251) as u8))
         .collect();
-    let scene = voxel_scene(5, &pts);
+    let scene = common::random_scenes::voxel_scene(5, &pts);
     build_with(&VoxSource::new(&scene, None).unwrap(), GridTransform::identity(5), 3)
 }
 
@@ -356,7 +330,7 @@ fn spilled_streaming_save_is_byte_identical_to_the_in_memory_file() {
     let pts: Vec<_> = (0..3000u32)
         .map(|i| (i * 7 % 61, i * 13 % 59, i * 29 % 63, (i % 251) as u8))
         .collect();
-    let scene = voxel_scene(6, &pts);
+    let scene = common::random_scenes::voxel_scene(6, &pts);
     let source = VoxSource::new(&scene, None).unwrap();
     let mem = to_bytes(&build_with(&source, GridTransform::identity(6), 3));
     let dir = tempfile::tempdir().unwrap();

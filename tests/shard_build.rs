@@ -7,11 +7,9 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use glam::{Vec2, Vec3, Vec4};
 use proptest::prelude::*;
 use vastworld::dag::build::{BuildOptions, build_parts};
 use vastworld::dag::shard::{PartSet, ShardSpec, build_shard, shard_ranges};
-use vastworld::scene::{Material, TriangleScene, VoxelScene};
 use vastworld::voxel::{GridTransform, LeafSource, MeshSource, VoxSource};
 
 const COUNTS: [u32; 4] = [1, 2, 7, 64];
@@ -64,44 +62,19 @@ fn check_sharded_equals_whole(source: &dyn LeafSource, grid: GridTransform, sub_
     }
 }
 
-fn voxel_scene(levels: u32, points: &[(u32, u32, u32, u8)]) -> VoxelScene {
-    let side = 1u32 << levels;
-    let mut map = std::collections::BTreeMap::new();
-    for &(x, y, z, c) in points {
-        let color = Vec3::new(c as f32 / 255.0, (255 - c) as f32 / 255.0, (c / 2) as f32 / 255.0);
-        map.insert([x % side, y % side, z % side], color);
-    }
-    map.entry([side - 1, 0, 0]).or_insert(Vec3::ONE);
-    VoxelScene {
-        size: [side; 3],
-        voxels: map.into_iter().collect(),
-    }
-}
-
 proptest! {
     #![proptest_config(ProptestConfig { cases: 12, .. ProptestConfig::default() })]
 
     #[test]
     fn random_sparse_grids(levels in 3u32..7, sub in 1u32..4, points in prop::collection::vec((0u32..64, 0u32..64, 0u32..64, any::<u8>()), 1..400)) {
-        let scene = voxel_scene(levels, &points);
+        let scene = common::random_scenes::voxel_scene(levels, &points);
         let source = VoxSource::new(&scene, None).unwrap();
         check_sharded_equals_whole(&source, GridTransform::identity(levels), sub);
     }
 
     #[test]
     fn random_triangle_soups(levels in 4u32..7, sub in 1u32..4, tris in prop::collection::vec(prop::array::uniform9(-1.0f32..1.0), 1..12)) {
-        let mut s = TriangleScene::default();
-        for (t, c) in tris.iter().enumerate() {
-            for k in 0..3 {
-                s.positions.push(Vec3::new(c[3 * k], c[3 * k + 1], c[3 * k + 2]));
-                s.normals.push(Vec3::new(c[k], 1.0, c[3 + k]).normalize());
-                s.uvs.push(Vec2::ZERO);
-                s.colors.push(Vec4::new(0.2 + 0.1 * k as f32, (t % 5) as f32 / 5.0, 0.7, 1.0));
-            }
-            s.triangles.push([3 * t as u32, 3 * t as u32 + 1, 3 * t as u32 + 2]);
-            s.triangle_material.push(0);
-        }
-        s.materials.push(Material::default());
+        let s = common::random_scenes::triangle_soup(&tris);
         if let Ok(source) = MeshSource::new(&s, levels) {
             let grid = source.grid;
             check_sharded_equals_whole(&source, grid, sub);

@@ -405,7 +405,7 @@ impl Built {
 
     /// Bytes of the attribute spill on disk (0 for an in-memory build).
     pub fn spill_bytes(&self) -> u64 {
-        self.colors.disk_bytes() + self.normals.disk_bytes() + self.reflectance.disk_bytes()
+        spill_bytes(&self.colors, &self.normals, &self.reflectance)
     }
 
     fn lambda(&self) -> u64 {
@@ -778,8 +778,7 @@ pub(crate) fn sweep(
             reflectance.push(&words)?;
         }
         progress.step(batch.len() as u64, voxels);
-        let disk = colors.disk_bytes() + normals.disk_bytes() + reflectance.disk_bytes();
-        opts.limits.check(disk)?;
+        opts.limits.check(spill_bytes(&colors, &normals, &reflectance))?;
     }
     progress.finish();
     Ok(Swept {
@@ -796,6 +795,11 @@ pub(crate) fn sweep(
         chunk_lens,
         stats,
     })
+}
+
+/// Bytes the three attribute streams hold on disk.
+pub(crate) fn spill_bytes(colors: &Stream, normals: &Stream, reflectance: &Stream) -> u64 {
+    colors.disk_bytes() + normals.disk_bytes() + reflectance.disk_bytes()
 }
 
 impl Swept {

@@ -108,7 +108,7 @@ pub fn build_shard(
         voxels: swept.voxels,
         has_reflectance: swept.has_reflectance,
         chunks: swept.chunk_lens.len() as u64,
-        spill_bytes: swept.colors.disk_bytes() + swept.normals.disk_bytes() + swept.reflectance.disk_bytes(),
+        spill_bytes: super::build::spill_bytes(&swept.colors, &swept.normals, &swept.reflectance),
         sections: Vec::new(),
     };
     let mut w = PartWriter::create(output)?;
