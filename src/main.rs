@@ -311,9 +311,7 @@ fn demo(gpu: &GpuArgs, out: &Path) -> Result<()> {
         geometry: "all".into(),
         palette: true,
         shard: None,
-        max_memory_gb: None,
-        max_disk_gb: None,
-        summary: None,
+        resources: Default::default(),
     })?;
     render_cmd(&RenderArgs {
         validation: true,

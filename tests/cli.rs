@@ -3,7 +3,7 @@
 
 mod common;
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use common::data;
@@ -17,6 +17,19 @@ fn run(args: &[&str]) -> Output {
 
 fn text(o: &Output) -> String {
     String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr)
+}
+
+/// The generated teapot built into `dir`/teapot.vwdag with the default options.
+fn built_teapot(dir: &Path) -> PathBuf {
+    let dag = dir.join("teapot.vwdag");
+    let o = run(&[
+        "build",
+        data("vox/teapot.vox").to_str().unwrap(),
+        "-o",
+        dag.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    dag
 }
 
 /// A GPU command test with no Vulkan driver and `VASTWORLD_ALLOW_NO_GPU=1`: skipped, loudly.
@@ -518,10 +531,7 @@ fn shafts_stylized_and_lightmap_and_bad_input() {
 #[test]
 fn views_bench_gi_particles_and_bad_input() {
     let dir = tempfile::tempdir().unwrap();
-    let vox = data("vox/teapot.vox");
-    let dag = dir.path().join("teapot.vwdag");
-    let o = run(&["build", vox.to_str().unwrap(), "-o", dag.to_str().unwrap()]);
-    assert!(o.status.success(), "{}", text(&o));
+    let dag = built_teapot(dir.path());
     let d = dag.to_str().unwrap();
     let exr = dir.path().join("maps.exr");
     for (method, dist) in [
@@ -1151,10 +1161,7 @@ fn every_validated_command_fails_on_a_validation_message() {
         return;
     }
     let dir = tempfile::tempdir().unwrap();
-    let vox = data("vox/teapot.vox");
-    let dag = dir.path().join("teapot.vwdag");
-    let o = run(&["build", vox.to_str().unwrap(), "-o", dag.to_str().unwrap()]);
-    assert!(o.status.success(), "{}", text(&o));
+    let dag = built_teapot(dir.path());
     let city = dir.path().join("delft.vwcity");
     let o = run(&[
         "city",
@@ -1228,10 +1235,7 @@ fn render_with_shafts_composes_one_frame_and_refuses_bad_input() {
         return;
     }
     let dir = tempfile::tempdir().unwrap();
-    let vox = data("vox/teapot.vox");
-    let dag = dir.path().join("teapot.vwdag");
-    let o = run(&["build", vox.to_str().unwrap(), "-o", dag.to_str().unwrap()]);
-    assert!(o.status.success(), "{}", text(&o));
+    let dag = built_teapot(dir.path());
     let d = dag.to_str().unwrap();
     let (plain, composed) = (dir.path().join("plain.png"), dir.path().join("composed.png"));
     let base = [

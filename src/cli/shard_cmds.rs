@@ -25,10 +25,19 @@ pub struct MergeArgs {
     /// Palette-compress the attribute arrays, as for `build`.
     #[arg(long)]
     pub palette: bool,
-    /// Memory limit in GB (default: the memory available now).
+    #[command(flatten)]
+    pub resources: ResourceArgs,
+}
+
+/// What `build` and `merge` may use, and where they report it.
+#[derive(Args, Clone, Debug, Default)]
+pub struct ResourceArgs {
+    /// Memory limit in GB (default: the memory available now). Refused before the work
+    /// starts when the estimate exceeds it; the work stops if it is crossed.
     #[arg(long)]
     pub max_memory_gb: Option<f64>,
-    /// Disk limit in GB in the output's directory (default: its free space).
+    /// Disk limit in GB in the output's directory, for the attribute spill and the
+    /// output together (default: its free space).
     #[arg(long)]
     pub max_disk_gb: Option<f64>,
     /// Write a JSON summary (voxels, nodes, seconds, peak RSS, disk) to this file.
@@ -40,7 +49,7 @@ pub fn merge_cmd(a: &MergeArgs) -> Result<()> {
     let t0 = std::time::Instant::now();
     let geometry = super::voxel_cmds::parse_geometry(&a.geometry)?;
     let dir = super::voxel_cmds::output_dir(&a.output)?;
-    let limits = limits(a.max_memory_gb, a.max_disk_gb, &dir)?;
+    let limits = limits(&a.resources, &dir)?;
     // Attribute sections are CRC-checked as they are merged (one read instead of two).
     let set = PartSet::open(&a.parts, false).map_err(anyhow::Error::msg)?;
     let h = set.header().clone();
@@ -81,7 +90,7 @@ pub fn merge_cmd(a: &MergeArgs) -> Result<()> {
         spill_bytes: 0,
         memory_bytes: table_bytes.saturating_mul(4) + if a.palette { 4 * lambda } else { 0 },
     };
-    check_estimate("merge", &est, &limits, a.max_memory_gb, a.max_disk_gb)?;
+    check_estimate("merge", &est, &limits, &a.resources)?;
     let built = set.merge(true, &limits).map_err(anyhow::Error::msg)?;
     stage(t0, "tables merged; quantizing and writing the attributes");
     let encoding = format::FileEncoding {
@@ -99,7 +108,7 @@ pub fn merge_cmd(a: &MergeArgs) -> Result<()> {
         t0,
         serde_json::json!({"parts": set.parts.len(), "levels": levels, "voxels": voxels,
                            "svo_nodes": lambda, "dag_nodes": dag_nodes, "estimate": est}),
-        a.summary.as_deref(),
+        a.resources.summary.as_deref(),
     )
 }
 
@@ -109,7 +118,7 @@ fn stage(t0: std::time::Instant, what: &str) {
 }
 
 /// The limits a build or merge runs under: the given ones, or what is free now.
-pub fn limits(max_memory_gb: Option<f64>, max_disk_gb: Option<f64>, dir: &Path) -> Result<Limits> {
+pub fn limits(r: &ResourceArgs, dir: &Path) -> Result<Limits> {
     let gb = |v: Option<f64>, flag: &str| -> Result<Option<u64>> {
         match v {
             None => Ok(None),
@@ -118,27 +127,21 @@ pub fn limits(max_memory_gb: Option<f64>, max_disk_gb: Option<f64>, dir: &Path) 
         }
     };
     Ok(Limits {
-        max_memory: gb(max_memory_gb, "max-memory-gb")?
+        max_memory: gb(r.max_memory_gb, "max-memory-gb")?
             .or_else(|| available_memory().map(|free| free + vastworld::dag::build::current_rss().unwrap_or(0))),
-        max_disk: gb(max_disk_gb, "max-disk-gb")?.or_else(|| free_disk(dir)),
+        max_disk: gb(r.max_disk_gb, "max-disk-gb")?.or_else(|| free_disk(dir)),
     })
 }
 
 /// Refuses, before anything starts, an estimate that does not fit the limits.
-pub fn check_estimate(
-    what: &str,
-    est: &Estimate,
-    limits: &Limits,
-    max_memory_gb: Option<f64>,
-    max_disk_gb: Option<f64>,
-) -> Result<()> {
+pub fn check_estimate(what: &str, est: &Estimate, limits: &Limits, r: &ResourceArgs) -> Result<()> {
     let gb = |b: u64| b as f64 / 1e9;
     let rss = vastworld::dag::build::current_rss().unwrap_or(0);
     let basis = format!("estimate for {} voxels, {} SVO nodes", est.voxels, est.svo_nodes);
     if let Some(max) = limits.max_disk
         && est.disk_bytes > max
     {
-        let given = match max_disk_gb {
+        let given = match r.max_disk_gb {
             Some(g) => format!("--max-disk-gb {g}"),
             None => format!("the {:.2} GB free in the output's directory", gb(max)),
         };
@@ -151,7 +154,7 @@ pub fn check_estimate(
     if let Some(max) = limits.max_memory
         && est.memory_bytes + rss > max
     {
-        let given = match max_memory_gb {
+        let given = match r.max_memory_gb {
             Some(g) => format!("--max-memory-gb {g}"),
             None => format!("the {:.2} GB of memory available", gb(max)),
         };

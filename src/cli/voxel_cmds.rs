@@ -54,17 +54,8 @@ pub struct BuildArgs {
     /// written as a part (-o part_i.vwpart) for `vastworld merge`.
     #[arg(long)]
     pub shard: Option<vastworld::dag::shard::ShardSpec>,
-    /// Memory limit in GB (default: the memory available now). Refused before the build
-    /// when the estimate exceeds it; the build stops if it is crossed.
-    #[arg(long)]
-    pub max_memory_gb: Option<f64>,
-    /// Disk limit in GB in the output's directory, for the attribute spill and the
-    /// output together (default: its free space).
-    #[arg(long)]
-    pub max_disk_gb: Option<f64>,
-    /// Write a JSON summary (voxels, nodes, seconds, peak RSS, disk) to this file.
-    #[arg(long)]
-    pub summary: Option<PathBuf>,
+    #[command(flatten)]
+    pub resources: super::shard_cmds::ResourceArgs,
 }
 
 /// `--geometry` → None (NODES section) or the encode options.
@@ -175,7 +166,7 @@ pub fn build_cmd(a: &BuildArgs) -> Result<()> {
     }
     // Attribute chunks spill next to the output, so memory holds only the DAG levels.
     let spill = output_dir(&a.output)?;
-    let limits = super::shard_cmds::limits(a.max_memory_gb, a.max_disk_gb, &spill)?;
+    let limits = super::shard_cmds::limits(&a.resources, &spill)?;
     let p = prepare(&a.input, a.levels)?;
     let info = serde_json::json!({
         "input": input_name(&a.input),
@@ -206,7 +197,7 @@ pub fn build_cmd(a: &BuildArgs) -> Result<()> {
             // One attribute array in memory while it is palette-compressed.
             est.memory_bytes = est.memory_bytes.saturating_add(est.svo_nodes.saturating_mul(4));
         }
-        super::shard_cmds::check_estimate("build", &est, &limits, a.max_memory_gb, a.max_disk_gb)?;
+        super::shard_cmds::check_estimate("build", &est, &limits, &a.resources)?;
         if let Some(sh) = a.shard {
             let h = shard::build_shard(src, grid, &opts, sh, &cubes, &a.output)?;
             let lambda: u64 = h.svo_counts.iter().sum();
@@ -226,7 +217,7 @@ pub fn build_cmd(a: &BuildArgs) -> Result<()> {
                 serde_json::json!({"shard": sh.index, "shards": sh.count, "voxels": h.voxels,
                                    "svo_nodes_below_roots": lambda, "spill_bytes": h.spill_bytes,
                                    "estimate": est}),
-                a.summary.as_deref(),
+                a.resources.summary.as_deref(),
             );
         }
         let built = build_parts_of(src, &cubes, grid, &opts)?;
@@ -262,7 +253,7 @@ pub fn build_cmd(a: &BuildArgs) -> Result<()> {
         if a.summary_json {
             println!("{j}");
         }
-        if let Some(path) = &a.summary {
+        if let Some(path) = &a.resources.summary {
             super::shard_cmds::write_json(path, &j)?;
         }
         Ok(())
