@@ -27,18 +27,22 @@ pub mod exact;
 pub mod fusion;
 pub mod gpu_traverse;
 pub mod gpu_view_tree;
+pub mod hierarchy;
 pub mod map_pages;
 pub mod octree;
 pub mod paraboloid;
+pub mod scene_dag;
 pub mod scene_tree;
 pub mod traverse;
 pub mod view_tree;
 
 #[cfg(test)]
-mod tests;
+pub(crate) mod tests;
 
 pub use fusion::{FusedMap, Fusion, fuse, query, texel_in_frustum, view_map};
+pub use hierarchy::SceneHierarchy;
 pub use paraboloid::{DualParaboloidMap, EMPTY};
+pub use scene_dag::{DagEntry, DagScene};
 pub use scene_tree::{SceneNode, SceneTree, Voxel};
 pub use traverse::{IterationCounts, TraversalOptions, TraversalResult, brute_force, manylods, megaviews};
 pub use view_tree::{View, ViewNode, ViewTree};
@@ -62,6 +66,10 @@ pub enum MegaViewsError {
     ViewOutside { index: usize, pos: [f32; 3], levels: u32 },
     #[error("scene levels {0} outside 1..=11 (the scene hierarchy is expanded in memory)")]
     BadLevels(u32),
+    #[error("DAG scene of {0} levels: the DAG scene hierarchy takes 1..=17 levels")]
+    BadDagLevels(u32),
+    #[error("DAG level {level} node {node}: no children or a child outside the level below")]
+    BadDag { level: u32, node: u32 },
     #[error("voxel {index} at {pos:?} outside the 2^{levels} grid")]
     VoxelOutside { index: usize, pos: [u32; 3], levels: u32 },
     #[error("empty scene: no voxels")]

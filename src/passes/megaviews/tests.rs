@@ -396,3 +396,158 @@ fn bad_input_is_a_clear_error() {
         Err(MegaViewsError::QueueOverflow { .. })
     ));
 }
+
+/// `n` random voxels of a 2^levels grid (positions deduplicated, colors by position).
+pub(crate) fn scattered(levels: u32, n: usize, seed: u64) -> Vec<([u32; 3], Vec3)> {
+    let mut rng = Rng(seed);
+    let size = (1u32 << levels) as f32;
+    let cells: std::collections::BTreeMap<[u32; 3], Vec3> = (0..n)
+        .map(|i| {
+            let p = rng.v3(0.0, size - 0.001);
+            ([p.x as u32, p.y as u32, p.z as u32], Vec3::splat((i % 7) as f32 / 7.0))
+        })
+        .collect();
+    cells.into_iter().collect()
+}
+
+/// The DAG of voxels in a 2^levels grid (with attributes).
+pub(crate) fn dag_of(levels: u32, voxels: &[([u32; 3], Vec3)]) -> crate::dag::Dag {
+    use crate::scene::VoxelScene;
+    use crate::voxel::{GridTransform, VoxSource};
+    let size = 1u32 << levels;
+    let src = VoxSource::new(
+        &VoxelScene {
+            size: [size; 3],
+            voxels: voxels.to_vec(),
+        },
+        None,
+    )
+    .unwrap();
+    crate::dag::build::build(&src, GridTransform::identity(levels), &Default::default()).unwrap()
+}
+
+/// A Menger sponge of 3^3 = 27 cells per side inside a 2^5 grid: much sharing.
+pub(crate) fn menger(levels: u32) -> Vec<([u32; 3], Vec3)> {
+    let size = 1u32 << levels;
+    let mut v = Vec::new();
+    for x in 0..size.min(27) {
+        for y in 0..size.min(27) {
+            for z in 0..size.min(27) {
+                let hole = (0..3).any(|d| {
+                    let p = 3u32.pow(d);
+                    [x, y, z].iter().filter(|&&c| c / p % 3 == 1).count() >= 2
+                });
+                if !hole {
+                    v.push(([x, y, z], Vec3::new(x as f32 / 27.0, 0.5, 0.5)));
+                }
+            }
+        }
+    }
+    v
+}
+
+/// One motif repeated in every cell of side 4: the DAG has one node per level above it.
+pub(crate) fn instanced(levels: u32) -> Vec<([u32; 3], Vec3)> {
+    let size = 1u32 << levels;
+    let motif = [[0, 0, 0], [1, 2, 3], [3, 3, 0], [2, 1, 1]];
+    let mut v = Vec::new();
+    for x in (0..size).step_by(4) {
+        for y in (0..size).step_by(4) {
+            for z in (0..size).step_by(4) {
+                v.extend(motif.iter().map(|m| ([x + m[0], y + m[1], z + m[2]], Vec3::ONE)));
+            }
+        }
+    }
+    v
+}
+
+/// Maps of the expanded and the DAG traversal: the same depth bits per view node and texel,
+/// the same pair counts, and the same rendered (cell, view node) pairs.
+fn assert_dag_traversal_equals_expanded(dag: &crate::dag::Dag, views: &[View], opts: &TraversalOptions) {
+    let tree_s = SceneTree::from_dag(dag).unwrap();
+    let dag_s = DagScene::new(dag).unwrap();
+    let vt = ViewTree::new(views, dag.levels).unwrap();
+    let a = megaviews(&tree_s, &vt, opts).unwrap();
+    let b = megaviews(&dag_s, &vt, opts).unwrap();
+    assert_eq!(a.iterations, b.iterations);
+    assert!(a.iterations.iter().map(|c| c.rendered).sum::<u64>() > 0);
+    let texels = |m: &DualParaboloidMap| {
+        (0..paraboloid::map_texels(m.res))
+            .map(|t| m.texel(t).to_bits())
+            .collect::<Vec<u32>>()
+    };
+    assert_eq!(a.maps.keys().collect::<Vec<_>>(), b.maps.keys().collect::<Vec<_>>());
+    for (k, m) in &a.maps {
+        assert_eq!(texels(m), texels(&b.maps[k]), "view node {k}");
+    }
+    // Sources name the same cells: expanded node → (level, cell); attribute index → (level,
+    // cell) by the DAG's pre-order.
+    let mut by_attr = std::collections::HashMap::new();
+    let mut stack = vec![dag_s.root()];
+    let mut kids = Vec::new();
+    while let Some(e) = stack.pop() {
+        by_attr.insert(e.attr as u32, (e.level, e.cell));
+        kids.clear();
+        dag_s.children(&e, &dag_s.node(&e), &mut kids);
+        stack.extend_from_slice(&kids);
+    }
+    let cell_a: HashSet<_> = a
+        .rendered
+        .iter()
+        .map(|&(s, v)| ((tree_s.nodes[s as usize].level, tree_s.nodes[s as usize].cell()), v))
+        .collect();
+    let cell_b: HashSet<_> = b.rendered.iter().map(|&(s, v)| (by_attr[&s], v)).collect();
+    assert_eq!(a.rendered.len(), b.rendered.len());
+    assert_eq!(cell_a, cell_b);
+    // The baselines likewise.
+    let (ma, ca) = manylods(&tree_s, views, opts).unwrap();
+    let (mb, cb) = manylods(&dag_s, views, opts).unwrap();
+    assert_eq!(ca, cb);
+    let (ba, bb) = (
+        brute_force(&tree_s, views, opts.res).unwrap(),
+        brute_force(&dag_s, views, opts.res).unwrap(),
+    );
+    for i in 0..views.len() {
+        assert_eq!(texels(&ma[i]), texels(&mb[i]), "manylods view {i}");
+        assert_eq!(texels(&ba[i]), texels(&bb[i]), "brute force view {i}");
+    }
+}
+
+#[test]
+fn the_dag_traversal_equals_the_expanded_one_with_little_and_much_sharing() {
+    let mut rng = Rng(5);
+    let opts = TraversalOptions::default();
+    let room: Vec<_> = random_scene(&mut rng).leaves.iter().map(|v| (v.pos, v.color)).collect();
+    for (levels, voxels) in [(5, scattered(5, 400, 3)), (5, menger(5)), (4, room)] {
+        let dag = dag_of(levels, &voxels);
+        let size = (1u32 << levels) as f32;
+        let views = random_views(&mut rng, 48, 0.5, size - 0.5);
+        assert_dag_traversal_equals_expanded(&dag, &views, &opts);
+        // VPL-like hemispheres on the floor, and a coarser pixel threshold.
+        let vpls: Vec<View> = (0..32)
+            .map(|_| {
+                let p = rng.v3(0.5, size - 0.5);
+                View {
+                    pos: Vec3::new(p.x, 1.5, p.z),
+                    dir: Vec3::Y,
+                    phi: std::f32::consts::FRAC_PI_2,
+                }
+            })
+            .collect();
+        assert_dag_traversal_equals_expanded(&dag, &vpls, &TraversalOptions { pixel: 2.0, ..opts });
+    }
+}
+
+#[test]
+fn an_instanced_scene_gives_its_expanded_twins_maps() {
+    let dag = dag_of(5, &instanced(5));
+    // One DAG node per level above the motif's: the sharing is total.
+    assert!(
+        dag.nodes.iter().take(3).all(|l| l.len() == 1),
+        "{:?}",
+        dag.nodes.iter().map(|l| l.len()).collect::<Vec<_>>()
+    );
+    let mut rng = Rng(9);
+    let views = random_views(&mut rng, 40, 0.5, 31.5);
+    assert_dag_traversal_equals_expanded(&dag, &views, &TraversalOptions::default());
+}

@@ -9,8 +9,9 @@ use glam::Vec3;
 
 use super::MegaViewsError;
 use super::exact;
+use super::hierarchy::SceneHierarchy;
 use super::paraboloid::DualParaboloidMap;
-use super::scene_tree::{SceneNode, SceneTree};
+use super::scene_tree::SceneNode;
 use super::view_tree::{View, ViewNode, ViewTree, check_views};
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -129,11 +130,21 @@ fn subdivide_scene(s: &SceneNode, v: &ViewNode) -> bool {
 }
 
 /// MegaViews: the concurrent traversal from (scene root, view root), one iteration per level
-/// of the double hierarchy, ping-ponging two queues.
-pub fn megaviews(
-    scene: &SceneTree,
+/// of the double hierarchy, ping-ponging two queues. The scene is the expanded
+/// [`super::SceneTree`] or the DAG itself ([`super::scene_dag::DagScene`]).
+pub fn megaviews<S: SceneHierarchy>(
+    scene: &S,
     views: &ViewTree,
     opts: &TraversalOptions,
+) -> Result<TraversalResult, MegaViewsError> {
+    megaviews_from(scene, views, opts, vec![(scene.root(), 0)])
+}
+
+fn megaviews_from<S: SceneHierarchy>(
+    scene: &S,
+    views: &ViewTree,
+    opts: &TraversalOptions,
+    seeds: Vec<(S::Entry, u32)>,
 ) -> Result<TraversalResult, MegaViewsError> {
     DualParaboloidMap::new(opts.res)?;
     let mut out = TraversalResult {
@@ -142,8 +153,9 @@ pub fn megaviews(
         rendered: Vec::new(),
         res: opts.res,
     };
-    let mut queue: Vec<(u32, u32)> = vec![(0, 0)];
+    let mut queue = seeds;
     let mut next = Vec::new();
+    let mut kids = Vec::with_capacity(8);
     while !queue.is_empty() {
         if queue.len() > opts.max_pairs {
             return Err(MegaViewsError::QueueOverflow {
@@ -155,8 +167,8 @@ pub fn megaviews(
             pairs: queue.len() as u64,
             ..Default::default()
         };
-        for &(si, vi) in &queue {
-            let (s, v) = (&scene.nodes[si as usize], &views.nodes[vi as usize]);
+        for &(se, vi) in &queue {
+            let (s, v) = (&scene.node(&se), &views.nodes[vi as usize]);
             if opts.cull && cull(s, v) {
                 c.culled += 1;
                 continue;
@@ -165,6 +177,7 @@ pub fn megaviews(
             if render {
                 let vs = exact::sub3(s.center, v.center);
                 let level = render_level(s, v, opts.res);
+                let si = scene.id(&se);
                 let map = out
                     .maps
                     .entry(vi)
@@ -176,9 +189,11 @@ pub fn megaviews(
             } else {
                 c.subdivided += 1;
                 if subdivide_scene(s, v) {
-                    next.extend(s.children().map(|ch| (ch, vi)));
+                    kids.clear();
+                    scene.children(&se, s, &mut kids);
+                    next.extend(kids.iter().map(|&ch| (ch, vi)));
                 } else {
-                    next.extend(v.children().map(|ch| (si, ch)));
+                    next.extend(v.children().map(|ch| (se, ch)));
                 }
             }
         }
@@ -192,8 +207,8 @@ pub fn megaviews(
 /// ManyLoDs [HREB11]: for each view separately, the traversal of the scene hierarchy
 /// against that single view (a one-node view tree: radius 0, centered on the view).
 /// Returns one map per view (caller order) and the pair counts summed per iteration.
-pub fn manylods(
-    scene: &SceneTree,
+pub fn manylods<S: SceneHierarchy>(
+    scene: &S,
     views: &[View],
     opts: &TraversalOptions,
 ) -> Result<(Vec<DualParaboloidMap>, Vec<IterationCounts>), MegaViewsError> {
@@ -202,7 +217,7 @@ pub fn manylods(
     let mut total: Vec<IterationCounts> = Vec::new();
     for v in views {
         let tree = ViewTree::single(v)?;
-        let mut r = megaviews(scene, &tree, opts)?;
+        let mut r = megaviews_from(scene, &tree, opts, vec![(scene.root(), 0)])?;
         for (i, c) in r.iterations.iter().enumerate() {
             if total.len() <= i {
                 total.push(IterationCounts::default());
@@ -228,13 +243,18 @@ pub fn in_frustum(v: &View, vs: Vec3) -> bool {
 /// splatted (center direction, distance) into that view's map, at the mip level its size
 /// needs (the leaf × leaf rule of MegaViews with a view of radius 0). Caller order; the
 /// map's source is the leaf's scene node. Views are normalized as the hierarchy does.
-pub fn brute_force(scene: &SceneTree, views: &[View], res: u32) -> Result<Vec<DualParaboloidMap>, MegaViewsError> {
+pub fn brute_force<S: SceneHierarchy>(
+    scene: &S,
+    views: &[View],
+    res: u32,
+) -> Result<Vec<DualParaboloidMap>, MegaViewsError> {
     let views = check_views(views)?;
+    let leaves = scene.leaves();
     let mut maps = Vec::with_capacity(views.len());
     for v in &views {
         let mut m = DualParaboloidMap::new(res)?;
-        for &ln in &scene.leaf_nodes {
-            let s = &scene.nodes[ln as usize];
+        for (ln, s) in &leaves {
+            let ln = *ln;
             let vs = exact::sub3(s.center, v.pos);
             if exact::in_frustum(v.dir, v.cos_phi(), v.phi >= PI, vs) {
                 let level = exact::leaf_splat_level(s.center, s.side, v.pos, 0.0, res);
