@@ -6,7 +6,7 @@
 
 use glam::Vec3;
 use vastworld::gpu::testing::gpu_test;
-use vastworld::passes::megaviews::gpu_traverse::{GpuOptions, GpuSceneTree, GpuViews, MegaViewsGpu, Method};
+use vastworld::passes::megaviews::gpu_traverse::{GpuOptions, GpuScene, GpuSceneTree, GpuViews, MegaViewsGpu, Method};
 use vastworld::passes::megaviews::gpu_view_tree::GpuViewTreeBuilder;
 use vastworld::passes::megaviews::paraboloid::map_texels;
 use vastworld::passes::megaviews::{
@@ -192,7 +192,7 @@ fn gpu_traversal_equals_cpu_traversal() {
                     pairs(&loose)
                 );
             }
-            let mut gs = GpuSceneTree::upload(ctx, &s)?;
+            let mut gs: GpuScene = GpuSceneTree::upload(ctx, &s)?.into();
             // The whole frame on the GPU: the view hierarchy is built there too.
             let mut gv = GpuViews::build(ctx, &builder, &vs, levels).map_err(|e| anyhow::anyhow!("{e}"))?;
             assert!(gs.reads_texels() && gv.reads_texels());
@@ -278,7 +278,7 @@ fn gpu_baselines_equal_cpu_baselines() {
         let levels = 5;
         let s = scene(&mut rng, levels);
         let vs = views(&mut rng, 200, levels);
-        let gs = GpuSceneTree::upload(ctx, &s)?;
+        let gs: GpuScene = GpuSceneTree::upload(ctx, &s)?.into();
         let flat = GpuViews::flat(ctx, &vs)?;
         let opts = GpuOptions::default();
         let exact = exact(ctx);
@@ -325,7 +325,7 @@ fn small_queue_runs_levels_in_chunks_with_the_same_maps() {
         let s = scene(&mut rng, levels);
         let vs = views(&mut rng, 400, levels);
         let t = tree(&vs, levels);
-        let gs = GpuSceneTree::upload(ctx, &s)?;
+        let gs: GpuScene = GpuSceneTree::upload(ctx, &s)?.into();
         let gv = GpuViews::upload(ctx, &t)?;
         let big = GpuOptions::default();
         let submissions = || ctx.submissions.load(std::sync::atomic::Ordering::Relaxed);
@@ -398,7 +398,7 @@ fn map_pages_give_the_same_maps() {
         let s = scene(&mut rng, levels);
         let vs = views(&mut rng, 300, levels);
         let t = tree(&vs, levels);
-        let gs = GpuSceneTree::upload(ctx, &s)?;
+        let gs: GpuScene = GpuSceneTree::upload(ctx, &s)?.into();
         let gv = GpuViews::upload(ctx, &t)?;
         let flat = GpuViews::flat(ctx, &vs)?;
         let one = GpuOptions::default();
@@ -478,7 +478,7 @@ fn gpu_bad_options_are_errors() {
         let mut rng = Rng(5);
         let s = scene(&mut rng, 4);
         let vs = views(&mut rng, 10, 4);
-        let gs = GpuSceneTree::upload(ctx, &s)?;
+        let gs: GpuScene = GpuSceneTree::upload(ctx, &s)?.into();
         let gv = GpuViews::upload(ctx, &tree(&vs, 4))?;
         for (opts, what) in [
             (

@@ -7,9 +7,12 @@
 #extension GL_EXT_buffer_reference : require
 #extension GL_EXT_shader_explicit_arithmetic_types_int64 : require
 
+// (A shader that declares its own, writable, VwWords and VwPairs defines VW_WORDS_DECLARED.)
+#ifndef VW_WORDS_DECLARED
 layout(buffer_reference, std430, buffer_reference_align = 4) readonly buffer VwWords { uint w[]; };
 // The same words as aligned pairs (the buffer starts 8-byte aligned).
 layout(buffer_reference, std430, buffer_reference_align = 8) readonly buffer VwPairs { uint64_t p[]; };
+#endif
 
 // Reads of the words: buffer references unless the including shader maps them to texel
 // buffers (VW_WORD: a u32 at word index i; VW_PAIR: the two words at 2i, 2i + 1), which CPU

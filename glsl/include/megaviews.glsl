@@ -29,6 +29,12 @@ layout(buffer_reference, std430, buffer_reference_align = 8) buffer VwPairs { ui
 // one 64-bit word (as VwPairs).
 layout(buffer_reference, std430, buffer_reference_align = 16) buffer VwRenders { u64vec2 r[]; };
 layout(buffer_reference, std430, buffer_reference_align = 4) buffer VwWords { uint w[]; };
+// Both as glsl/include/dag_geometry.glsl reads them (the DAG scene's words).
+#define VW_WORDS_DECLARED
+// A DAG scene entry and its view node in 128 bits (traverse.comp with SCENE_DAG): x = the DAG
+// node's byte address in its level (VW_DAG_LEAF for a leaf voxel), y = the view node, z = cell
+// x | cell z bits 0..14 << 17, w = cell y | cell z bits 15..16 << 17 | level << 19.
+layout(buffer_reference, std430, buffer_reference_align = 16) buffer VwQuads { u64vec2 q[]; };
 
 // The view nodes' maps in pages (src/passes/megaviews/map_pages.rs): slot s lives in page
 // s / per_page at word (s mod per_page) · texels; the table holds each page's address.
@@ -80,18 +86,22 @@ layout(buffer_reference, std430, buffer_reference_align = 16) buffer VwArgs { uv
 
 const float VW_HALF_SQRT3 = 0.8660254;
 
+// Grid-space sphere of a cell of side 2^(levels − level) (the CPU's SceneNode center, radius).
+void vw_cell_sphere(uvec3 cell, uint levels, uint level, out vec3 center, out float radius, out float side) {
+    precise float s = float(1u << (levels - level));
+    precise vec3 c = vec3((float(cell.x) + 0.5) * s, (float(cell.y) + 0.5) * s, (float(cell.z) + 0.5) * s);
+    center = c;
+    side = s;
+    precise float r = s * VW_HALF_SQRT3;
+    radius = r;
+}
+
 // Grid-space sphere of a scene node.
 void vw_scene_node(uvec4 n, uint levels, out vec3 center, out float radius, out float side, out uint level,
                    out uint mask) {
     level = (n.y >> 16) & 0xFFu;
     mask = n.y >> 24;
-    precise float s = float(1u << (levels - level));
-    precise vec3 cell = vec3(float(n.x & 0xFFFFu), float(n.x >> 16), float(n.y & 0xFFFFu));
-    precise vec3 c = vec3((cell.x + 0.5) * s, (cell.y + 0.5) * s, (cell.z + 0.5) * s);
-    center = c;
-    side = s;
-    precise float r = s * VW_HALF_SQRT3;
-    radius = r;
+    vw_cell_sphere(uvec3(n.x & 0xFFFFu, n.x >> 16, n.y & 0xFFFFu), levels, level, center, radius, side);
 }
 
 float vw_dot3(vec3 a, vec3 b) {
@@ -180,16 +190,20 @@ bool vw_mv_leaf_center_culled(vec3 sc, vec3 vc, float vr, vec3 n, float cos_thet
     return vw_mv_outside_cone(vs, n, s_psi, c_psi, vr);
 }
 
-// The leaves' box of a scene node (pack_boxes): per axis 10-bit offsets of lo from the cell's
-// low corner (x) and of hi from its high corner (y).
-void vw_scene_box(uvec4 n, uvec2 b, float side, out vec3 lo, out vec3 hi) {
-    uvec3 cell = uvec3(n.x & 0xFFFFu, n.x >> 16, n.y & 0xFFFFu);
+// The leaves' box of a scene node at `cell` (pack_boxes, scene_dag::pack_box): per axis
+// 10-bit offsets of lo from the cell's low corner (x) and of hi from its high corner (y).
+void vw_cell_box(uvec3 cell, uvec2 b, float side, out vec3 lo, out vec3 hi) {
     uvec3 s = uvec3(uint(side));
     uvec3 l = cell * s + uvec3(b.x & 0x3FFu, (b.x >> 10) & 0x3FFu, b.x >> 20);
     uvec3 h = (cell + 1u) * s - uvec3(b.y & 0x3FFu, (b.y >> 10) & 0x3FFu, b.y >> 20);
     lo = vec3(l);
     hi = vec3(h);
 }
+
+void vw_scene_box(uvec4 n, uvec2 b, float side, out vec3 lo, out vec3 hi) {
+    vw_cell_box(uvec3(n.x & 0xFFFFu, n.x >> 16, n.y & 0xFFFFu), b, side, lo, hi);
+}
+
 
 // exact::projected_size
 float vw_mv_size(vec3 sc, float sr, vec3 vc, float vr, uint res) {

@@ -165,11 +165,16 @@ layout(push_constant) uniform VwBuildPush {
     uint64_t count;      // u32: the view count, written by the GPU (0: n is the count)
     uint n;              // the view count, or its upper bound when `count` is set
     uint npad;
-    uint levels;
+    uint levels;         // the tree's depth | (grid levels − depth) << 8 (vw_depth, vw_shift)
     uint level;
     uint j;              // bitonic sort: compare distance
     uint k;              // bitonic sort: block size (0 = sort each 512-key block)
 } pc;
+
+// The tree's depth (at most 11) and the shift from grid units to its leaf cells (grids of
+// more than 11 levels have leaf cells of 2^shift units).
+uint vw_depth() { return pc.levels & 0xFFu; }
+uint vw_shift() { return pc.levels >> 8u; }
 
 // The view count of this frame.
 uint vw_n() {
@@ -191,7 +196,7 @@ bool vw_starts_node(uint i, uint level) {
     if (i == 0u) {
         return true;
     }
-    uint shift = 3u * (pc.levels - level);
+    uint shift = 3u * (vw_depth() - level);
     return (vw_code(i) >> shift) != (vw_code(i - 1u) >> shift);
 }
 

@@ -15,8 +15,12 @@ layout(local_size_x = 64) in;
 // bit 1: view nodes (GpuViews::node_texels), which CPU devices fetch as vector gathers; else
 // through the push constants' addresses (CPU devices run those loads lane by lane).
 layout(constant_id = 0) const uint TEXEL = 0u;
-layout(set = 0, binding = 0) uniform usamplerBuffer scene_nodes;  // RGBA32UI
-layout(set = 0, binding = 1) uniform usamplerBuffer scene_boxes;  // RG32UI
+// 1: the scene is the DAG itself (gpu_traverse/scene_dag.rs): pairs are 128-bit VwQuads
+// entries, the nodes are read from the encoded geometry words, the boxes through the rank
+// table of the bounds; 0: the expanded scene hierarchy, 64-bit pairs.
+layout(constant_id = 1) const uint SCENE_DAG = 0u;
+layout(set = 0, binding = 0) uniform usamplerBuffer scene_nodes;  // RGBA32UI (DAG: the words, R32UI)
+layout(set = 0, binding = 1) uniform usamplerBuffer scene_boxes;  // RG32UI (DAG: the bounds)
 layout(set = 0, binding = 2) uniform usamplerBuffer view_nodes;   // RGBA32UI, 4 per node
 // This dispatch's chunk (VwStep): uniform reads, vectorized on CPU devices.
 layout(set = 0, binding = 3) uniform Step {
@@ -25,6 +29,15 @@ layout(set = 0, binding = 3) uniform Step {
     uint count;
     uint out_base;
 } S;
+// The DAG scene's levels: (data base, field widths, entropy table base, first rank entry).
+layout(set = 0, binding = 4) uniform DagLevels {
+    uvec4 lv[18];
+} D;
+
+// The DAG's words through the texel view when TEXEL bit 0 is set (glsl/include/dag_geometry.glsl).
+#define VW_WORD(words, i) (((TEXEL & 1u) != 0u) ? texelFetch(scene_nodes, int(i)).x : (words).w[i])
+#define VW_TEXEL_WORDS ((TEXEL & 1u) != 0u)
+#include "dag_geometry.glsl"
 
 
 layout(push_constant) uniform Push {
@@ -45,7 +58,27 @@ layout(push_constant) uniform Push {
     uint capacity;     // pairs per stack
     uint map_capacity; // slots
     uint per_page;     // slots per map page
+    uint dag_opts;     // the DAG scene's EncodeOptions::bits
 } P;
+
+// A DAG entry's cell and level (VwQuads).
+uvec3 vw_dag_cell(uvec4 e) {
+    return uvec3(e.z & 0x1FFFFu, e.w & 0x1FFFFu, (e.z >> 17) | (((e.w >> 17) & 3u) << 15));
+}
+uvec2 vw_dag_pack(uvec3 c, uint level) {
+    return uvec2(c.x | ((c.z & 0x7FFFu) << 17), c.y | ((c.z >> 15) << 17) | (level << 19));
+}
+
+// The bounds entry i (RG32UI texels or by address).
+uvec2 vw_bounds(uint i) {
+    return (TEXEL & 1u) != 0u ? texelFetch(scene_boxes, int(i)).xy : P.boxes.b[i];
+}
+
+// The packed leaf box of the DAG node at byte address `node` of a level (rank base `rank`).
+uvec2 vw_dag_box(uint rank, uint node) {
+    uvec2 r = vw_bounds(rank + (node >> 5u));
+    return vw_bounds(r.y + bitCount(r.x & ((1u << (node & 31u)) - 1u)));
+}
 
 // The fields of view node i the traversal reads.
 VwViewNode view_node(uint i) {
@@ -77,20 +110,32 @@ void main() {
     // Decision of this thread's pair: 0 none, 1 culled, 2 rendered, 3 subdivided.
     uint what = 0u;
     uvec2 pair = uvec2(0u);
+    uvec4 entry = uvec4(0u); // the DAG scene's pair (SCENE_DAG)
     uvec4 render = uvec4(0u);
     bool multi = false;
     bool deferred = false; // a rendering for the render list (its map is claimed in this step)
     uint child_n = 0u;
     uint first = 0u;
+    uint smask_out = 0u; // the scene node's child mask (the DAG scene's children)
     bool scene_first = false;
     if (live) {
         VwPairs queue_in = S.level == 0u ? P.seeds : P.stack[S.level & 1u];
-        pair = unpackUint2x32(queue_in.p[S.first + k]);
         vec3 sc;
         float sr, sside;
         uint slevel, smask;
-        uvec4 sn = (TEXEL & 1u) != 0u ? texelFetch(scene_nodes, int(pair.x)) : P.scene.n[pair.x];
-        vw_scene_node(sn, P.levels, sc, sr, sside, slevel, smask);
+        uvec4 sn = uvec4(0u);
+        if (SCENE_DAG != 0u) {
+            entry = uvec4(unpackUint2x32(VwQuads(uint64_t(queue_in)).q[S.first + k].x),
+                          unpackUint2x32(VwQuads(uint64_t(queue_in)).q[S.first + k].y));
+            pair = entry.xy;
+            slevel = (entry.w >> 19) & 31u;
+            vw_cell_sphere(vw_dag_cell(entry), P.levels, slevel, sc, sr, sside);
+            smask = slevel == P.levels ? 0u : vw_mask(VwWords(uint64_t(P.scene)), D.lv[slevel].x, P.dag_opts, entry.x);
+        } else {
+            pair = unpackUint2x32(queue_in.p[S.first + k]);
+            sn = (TEXEL & 1u) != 0u ? texelFetch(scene_nodes, int(pair.x)) : P.scene.n[pair.x];
+            vw_scene_node(sn, P.levels, sc, sr, sside, slevel, smask);
+        }
         VwViewNode v = view_node(pair.y);
         vec3 vc = v.center_radius.xyz;
         float vr = v.center_radius.w;
@@ -104,8 +149,14 @@ void main() {
             culled = vw_mv_cull(sc, sr, vc, vr, n, ct, v.cos_phi);
             if (!culled) {
                 vec3 lo, hi;
-                uvec2 b = (TEXEL & 1u) != 0u ? texelFetch(scene_boxes, int(pair.x)).xy : P.boxes.b[pair.x];
-                vw_scene_box(sn, b, sside, lo, hi);
+                if (SCENE_DAG != 0u) {
+                    // A leaf voxel's box is its cell.
+                    uvec2 b = slevel == P.levels ? uvec2(0u) : vw_dag_box(D.lv[slevel].w, entry.x);
+                    vw_cell_box(vw_dag_cell(entry), b, sside, lo, hi);
+                } else {
+                    uvec2 b = vw_bounds(pair.x);
+                    vw_scene_box(sn, b, sside, lo, hi);
+                }
                 culled = vw_mv_cull_box(lo, hi, vc, vr, n, ct, v.cos_phi);
             }
             if (!culled && smask == 0u && vpoint) culled = vw_mv_leaf_center_culled(sc, vc, vr, n, ct, v.cos_phi);
@@ -156,6 +207,7 @@ void main() {
                 what = 3u;
                 scene_first = smask != 0u && (vpoint || sside * 0.5 >= v.side);
                 uint mask = scene_first ? smask : vmask;
+                smask_out = smask;
                 first = scene_first ? sn.z : v.first_child;
                 child_n = bitCount(mask);
             }
@@ -196,8 +248,33 @@ void main() {
             atomicExchange(c.stuck, VW_STUCK_SPILL);
         } else {
             VwPairs queue_out = P.stack[(S.level + 1u) & 1u];
-            for (uint r = 0u; r < child_n; r++) {
-                queue_out.p[base + r] = packUint2x32(scene_first ? uvec2(first + r, pair.y) : uvec2(pair.x, first + r));
+            if (SCENE_DAG != 0u) {
+                VwQuads out_q = VwQuads(uint64_t(queue_out));
+                if (scene_first) {
+                    // The children of the DAG node: their byte addresses (none below the leaf
+                    // parents: leaf voxels) and cells, in child order.
+                    uint slevel = (entry.w >> 19) & 31u;
+                    uvec4 lv = D.lv[slevel];
+                    bool leaf_parent = slevel + 1u == P.levels;
+                    uvec3 cell = vw_dag_cell(entry) * 2u;
+                    uint todo = smask_out;
+                    for (uint r = 0u; r < child_n; r++) {
+                        uint kk = uint(findLSB(todo));
+                        todo &= todo - 1u;
+                        uint child = leaf_parent ? VW_LEAF
+                            : vw_child_pointer(VwWords(uint64_t(P.scene)), lv.z, lv.x, lv.y, P.dag_opts, entry.x, smask_out, r);
+                        uvec2 zw = vw_dag_pack(cell + uvec3(kk & 1u, (kk >> 1u) & 1u, (kk >> 2u) & 1u), slevel + 1u);
+                        out_q.q[base + r] = u64vec2(packUint2x32(uvec2(child, pair.y)), packUint2x32(zw));
+                    }
+                } else {
+                    for (uint r = 0u; r < child_n; r++) {
+                        out_q.q[base + r] = u64vec2(packUint2x32(uvec2(entry.x, first + r)), packUint2x32(entry.zw));
+                    }
+                }
+            } else {
+                for (uint r = 0u; r < child_n; r++) {
+                    queue_out.p[base + r] = packUint2x32(scene_first ? uvec2(first + r, pair.y) : uvec2(pair.x, first + r));
+                }
             }
         }
     }

@@ -86,7 +86,7 @@ void main() {
     uint chunks = (n + CHUNK - 1u) / CHUNK;
     uint g = vw_group() * 256u + gl_LocalInvocationID.x;
     uint level = g / max(chunks, 1u);
-    if (n == 0u || level > pc.levels) {
+    if (n == 0u || level > vw_depth()) {
         return;
     }
     uint first = (g - level * chunks) * CHUNK;
@@ -95,7 +95,7 @@ void main() {
     VwU32 base = VwU32(pc.level_base);
     VwViews sorted = VwViews(pc.sorted);
     uint k = VwU32(pc.leaf_of).v[first];
-    for (uint l = pc.levels; l > level; --l) {
+    for (uint l = vw_depth(); l > level; --l) {
         k = nodes.v[k * VW_NODE_WORDS + VW_N_PARENT];
     }
     uint begin = nodes.v[k * VW_NODE_WORDS + VW_N_OFFSET];

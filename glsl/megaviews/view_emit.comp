@@ -22,7 +22,7 @@ void main() {
     uint incl = scan.v[i] + VwU32(pc.sums).v[i / 1024u];
     scan.v[i] = incl;
     uint node = base.v[level] + incl - 1u;
-    if (level == pc.levels) {
+    if (level == vw_depth()) {
         VwU32(pc.leaf_of).v[i] = node;
     }
     if (!vw_starts_node(i, level)) {
@@ -31,7 +31,7 @@ void main() {
     uint parent = VW_NO_PARENT;
     if (level > 0u) {
         parent = base.v[level - 1u] + VwU32(pc.scan_prev).v[i] - 1u;
-        uint digit = uint(vw_code(i) >> (3u * (pc.levels - level))) & 7u;
+        uint digit = uint(vw_code(i) >> (3u * (vw_depth() - level))) & 7u;
         atomicOr(nodes.v[parent * VW_NODE_WORDS + VW_N_MASK_LEVEL], 1u << digit);
         if (vw_starts_node(i, level - 1u)) {
             nodes.v[parent * VW_NODE_WORDS + VW_N_FIRST_CHILD] = node;
@@ -44,7 +44,7 @@ void main() {
     // Bound slots: max of squared distances (bits, from +0), min keys of cos θ and cos φ.
     nodes.v[w + VW_N_COS_THETA] = 0xffffffffu;
     nodes.v[w + VW_N_COS_PHI] = 0xffffffffu;
-    nodes.v[w + VW_N_SIDE] = floatBitsToUint(float(1u << (pc.levels - level)));
+    nodes.v[w + VW_N_SIDE] = floatBitsToUint(float(1u << (vw_depth() + vw_shift() - level)));
     nodes.v[w + VW_N_OFFSET] = i;
     nodes.v[w + VW_N_MASK_LEVEL] = level << 8;
     nodes.v[w + VW_N_PARENT] = parent;

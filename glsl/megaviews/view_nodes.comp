@@ -18,7 +18,7 @@ layout(constant_id = 0) const uint PASS = 0u;
 void main() {
     uint k = vw_group() * 256u + gl_LocalInvocationID.x;
     VwU32 base = VwU32(pc.level_base);
-    if (k >= base.v[pc.levels + 1u]) {
+    if (k >= base.v[vw_depth() + 1u]) {
         return;
     }
     VwU32 nodes = VwU32(pc.nodes);

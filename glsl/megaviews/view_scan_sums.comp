@@ -51,7 +51,7 @@ void main() {
         }
         uint end = start + carry;
         base.v[pc.level + 1u] = end;
-        if (pc.level == pc.levels) {
+        if (pc.level == vw_depth()) {
             uint groups = (end + 255u) / 256u;
             // The fewest rows of ≤ 65535 groups, as even as possible (no views: no groups).
             uint gy = max((groups + 65534u) / 65535u, 1u);

@@ -20,7 +20,7 @@ use vastworld::passes::radiosity::particles::ParticleOptions;
 use vastworld::passes::radiosity::vpl::{Light, VplOptions};
 use vastworld::passes::radiosity::{GiScene, RadiosityOptions, RadiosityPass};
 
-use super::views_cmds::{load_dag, scene_tree};
+use super::views_cmds::load_dag;
 use super::voxel_cmds::{Space, parse_size};
 
 pub fn parse_vec3(s: &str) -> Result<Vec3, String> {
@@ -99,7 +99,8 @@ impl LightArgs {
 /// Camera and scene arguments shared by `gi` and `particles`.
 #[derive(Args, Clone)]
 pub struct ShotArgs {
-    /// A .vwdag, or a mesh/.vox voxelized at --levels (≤ 11: the scene hierarchy is expanded).
+    /// A .vwdag (up to 17 levels: the DAG is the MegaViews scene hierarchy), or a mesh/.vox
+    /// voxelized at --levels.
     pub scene: PathBuf,
     /// Levels when voxelizing; default: a .vox's smallest level count that holds it, as
     /// `build` uses, and 9 for a mesh.
@@ -205,7 +206,6 @@ struct Shot {
 
 fn prepare(s: &ShotArgs) -> Result<Shot> {
     let dag = load_dag(&s.scene, s.levels, 9)?;
-    let tree = scene_tree(&dag)?;
     let to_grid = |v: Vec3| match s.space {
         Space::World => dag.grid.to_grid(v.as_dvec3()).as_vec3(),
         Space::Grid => v,
@@ -219,7 +219,7 @@ fn prepare(s: &ShotArgs) -> Result<Shot> {
     let ctx = super::gpu_context(&s.device, s.validation)?;
     let pass = RadiosityPass::new(&ctx)?;
     let scene = GiScene::upload(&ctx, &dag, EncodeOptions::all())?;
-    let maker = GpuMapMaker::new(&ctx, &tree)?;
+    let maker = GpuMapMaker::from_dag(&ctx, &dag, EncodeOptions::all(), false)?;
     Ok(Shot {
         dag,
         ctx,
@@ -359,7 +359,7 @@ pub fn vpl_views(ctx: &GpuContext, dag: &Dag, count: u32, bounces: u32, light: L
 pub fn demo_gi(device: &DeviceSelector, dag: &std::path::Path, out: &std::path::Path) -> Result<()> {
     let shot = |output: &str| ShotArgs {
         scene: dag.to_path_buf(),
-        levels: Some(10),
+        levels: None,
         eye: Some(Vec3::new(8.0, 5.0, 9.0)),
         target: Some(Vec3::new(0.0, 0.8, 0.0)),
         space: Space::World,

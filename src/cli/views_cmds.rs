@@ -9,10 +9,13 @@ use clap::{Args, ValueEnum};
 use glam::Vec3;
 
 use vastworld::dag::Dag;
+use vastworld::dag::encode::EncodeOptions;
 use vastworld::gpu::{DeviceSelector, GpuContext};
-use vastworld::passes::megaviews::gpu_traverse::{GpuFrame, GpuOptions, GpuSceneTree, GpuViews, MegaViewsGpu, Method};
+use vastworld::passes::megaviews::gpu_traverse::{
+    GpuFrame, GpuOptions, GpuScene, GpuSceneDag, GpuSceneTree, GpuViews, MegaViewsGpu, Method,
+};
 use vastworld::passes::megaviews::gpu_view_tree::GpuViewTreeBuilder;
-use vastworld::passes::megaviews::{SceneTree, View, ViewTree};
+use vastworld::passes::megaviews::{DagScene, SceneTree, View, ViewTree};
 use vastworld::passes::radiosity::vpl::Light;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -23,6 +26,17 @@ pub enum Distribution {
     Vpl1,
     /// VPLs of up to 4 bounces.
     Vpl4,
+}
+
+/// The scene hierarchy the traversal runs over.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum HierarchyArg {
+    /// The DAG itself: DAG nodes at positions, no expanded copy (any level up to 17).
+    Dag,
+    /// The SVO expanded from the DAG, a node per position (≤ 11 levels; the earlier path).
+    Expanded,
+    /// `bench views` only: MegaViews over both, side by side (the baselines over the DAG).
+    Both,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -45,12 +59,15 @@ impl MethodArg {
 /// Scene and view options shared by `views` and `bench views`.
 #[derive(Args, Clone)]
 pub struct SceneArgs {
-    /// A .vwdag, or a mesh/.vox voxelized at --levels.
+    /// A .vwdag (any level up to 17), or a mesh/.vox voxelized at --levels.
     pub scene: PathBuf,
-    /// Levels when voxelizing (≤ 11: the scene hierarchy is expanded in memory); default:
-    /// a .vox's smallest level count that holds it, as `build` uses, and 10 for a mesh.
+    /// Levels when voxelizing a mesh or .vox (a .vwdag keeps its own); default: a .vox's
+    /// smallest level count that holds it, as `build` uses, and 10 for a mesh.
     #[arg(long)]
     pub levels: Option<u32>,
+    /// The scene hierarchy: the DAG itself, or its expanded SVO (≤ 11 levels).
+    #[arg(long, value_enum, default_value = "dag")]
+    pub hierarchy: HierarchyArg,
     /// Map resolution per hemisphere (power of two).
     #[arg(long, default_value_t = 16)]
     pub view_res: u32,
@@ -110,6 +127,12 @@ pub struct ViewsArgs {
 /// level count that holds it (as `build` does) and a mesh at `mesh_levels`.
 pub fn load_dag(path: &Path, levels: Option<u32>, mesh_levels: u32) -> Result<Dag> {
     if path.extension().is_some_and(|e| e == "vwdag") {
+        if let Some(l) = levels {
+            bail!(
+                "--levels {l}: {} is a built DAG (its levels are its own); --levels only voxelizes meshes and .vox files",
+                path.display()
+            );
+        }
         return vastworld::dag::format::load(path).with_context(|| format!("loading {}", path.display()));
     }
     let p = super::voxel_cmds::prepare_or(path, levels, Some(mesh_levels))?;
@@ -118,9 +141,22 @@ pub fn load_dag(path: &Path, levels: Option<u32>, mesh_levels: u32) -> Result<Da
     })
 }
 
-/// The scene hierarchy of a DAG (levels ≤ 11).
+/// The expanded scene hierarchy of a DAG (levels ≤ 11).
 pub fn scene_tree(dag: &Dag) -> Result<SceneTree> {
     SceneTree::from_dag(dag).map_err(|e| anyhow::anyhow!("scene hierarchy: {e}"))
+}
+
+/// The DAG as its own scene hierarchy (levels ≤ 17).
+pub fn dag_scene(dag: &Dag) -> Result<DagScene<'_>> {
+    DagScene::new(dag).map_err(|e| anyhow::anyhow!("DAG scene hierarchy: {e}"))
+}
+
+/// The scene hierarchy on the GPU as `h` says (brute force needs the DAG's leaf list).
+pub fn upload_scene(ctx: &GpuContext, dag: &Dag, h: HierarchyArg, brute_force: bool) -> Result<GpuScene> {
+    Ok(match h {
+        HierarchyArg::Expanded => GpuSceneTree::upload(ctx, &scene_tree(dag)?)?.into(),
+        _ => GpuSceneDag::upload(ctx, dag, EncodeOptions::all(), brute_force)?.into(),
+    })
 }
 
 /// Deterministic xorshift for view placement.
@@ -142,7 +178,7 @@ impl Rng {
 pub fn make_views(
     ctx: &GpuContext,
     dag: &Dag,
-    scene: &SceneTree,
+    scene: &DagScene,
     dist: Distribution,
     count: u32,
     seed: u64,
@@ -214,15 +250,13 @@ fn vpl_count_views(
     Ok(views)
 }
 
-/// Omnidirectional views at cell centers of the leaves' bounding box that hold no voxel.
-pub fn random_views(scene: &SceneTree, count: u32, seed: u64) -> Vec<View> {
-    let occupied: std::collections::HashSet<[u32; 3]> = scene.leaves.iter().map(|v| v.pos).collect();
-    let lo = scene.leaves.iter().fold([u32::MAX; 3], |a, v| {
-        [a[0].min(v.pos[0]), a[1].min(v.pos[1]), a[2].min(v.pos[2])]
-    });
-    let hi = scene.leaves.iter().fold([0; 3], |a, v| {
-        [a[0].max(v.pos[0]), a[1].max(v.pos[1]), a[2].max(v.pos[2])]
-    });
+/// Omnidirectional views at cell centers of the leaves' bounding box that hold no voxel
+/// (occupancy is a DAG query: nothing is expanded).
+pub fn random_views(scene: &DagScene, count: u32, seed: u64) -> Vec<View> {
+    let levels = scene.dag.levels;
+    let occupied = |c: &[u32; 3]| scene.dag.query(c[0], c[1], c[2], levels).is_some();
+    let (lo, hi_excl) = scene.root_box;
+    let hi: [u32; 3] = std::array::from_fn(|k| hi_excl[k] - 1);
     let mut rng = Rng(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1);
     let mut out = Vec::with_capacity(count as usize);
     let mut tries = 0u64;
@@ -231,7 +265,7 @@ pub fn random_views(scene: &SceneTree, count: u32, seed: u64) -> Vec<View> {
             std::array::from_fn(|k| lo[k] + ((rng.f() * (hi[k] - lo[k] + 1) as f32) as u32).min(hi[k] - lo[k]));
         tries += 1;
         // Empty cells first; a scene with almost none falls back to any cell.
-        if occupied.contains(&c) && tries < 64 * count as u64 {
+        if occupied(&c) && tries < 64 * count as u64 {
             continue;
         }
         out.push(View::omni(Vec3::new(
@@ -249,7 +283,7 @@ pub fn run_method(
     ctx: &GpuContext,
     pass: &MegaViewsGpu,
     builder: &GpuViewTreeBuilder,
-    scene: &GpuSceneTree,
+    scene: &GpuScene,
     views: &[View],
     opts: &GpuOptions,
     method: Method,
@@ -257,7 +291,7 @@ pub fn run_method(
     let t = Instant::now();
     let gv = match method {
         Method::MegaViews => {
-            GpuViews::build(ctx, builder, views, scene.levels).map_err(|e| anyhow::anyhow!("views: {e}"))?
+            GpuViews::build(ctx, builder, views, scene.levels()).map_err(|e| anyhow::anyhow!("views: {e}"))?
         }
         _ => GpuViews::flat(ctx, views)?,
     };
@@ -285,8 +319,11 @@ fn mib(b: u64) -> String {
 
 pub fn views_cmd(a: &ViewsArgs) -> Result<()> {
     let c = &a.common;
+    if c.hierarchy == HierarchyArg::Both {
+        bail!("--hierarchy both is for `bench views`; `views` renders over one hierarchy (dag or expanded)");
+    }
     let dag = load_dag(&c.scene, c.levels, 10)?;
-    let scene = scene_tree(&dag)?;
+    let scene = dag_scene(&dag)?;
     let ctx = super::gpu_context(&c.device, c.validation)?;
     let views = match &a.views_in {
         Some(p) => {
@@ -306,17 +343,18 @@ pub fn views_cmd(a: &ViewsArgs) -> Result<()> {
     };
     let pass = MegaViewsGpu::new(&ctx)?;
     let builder = GpuViewTreeBuilder::new(&ctx)?;
-    let gs = GpuSceneTree::upload(&ctx, &scene)?;
+    let gs = upload_scene(&ctx, &dag, c.hierarchy, a.method == MethodArg::Brute)?;
     let opts = gpu_options(c);
     let mut frame = run_method(&ctx, &pass, &builder, &gs, &views, &opts, a.method.method())?;
     let total: f64 = frame.stages.iter().map(|s| s.1).sum();
     println!(
-        "{} views, L = {}, {} scene nodes ({} leaves), {}: {total:.1} ms, {} pairs, {} traversal steps, {} maps",
+        "{} views, L = {}, {} DAG nodes ({} leaves), {} over the {}: {total:.1} ms, {} pairs, {} traversal steps, {} maps",
         views.len(),
         dag.levels,
-        scene.nodes.len(),
-        scene.leaves.len(),
+        dag.dag_node_count(),
+        dag.voxel_count(),
         a.method.method().name(),
+        if gs.is_dag() { "DAG" } else { "expanded SVO" },
         frame.iterations.iter().map(|k| k.pairs).sum::<u64>(),
         frame.steps,
         frame.maps_used
@@ -337,9 +375,14 @@ pub fn views_cmd(a: &ViewsArgs) -> Result<()> {
         }
         let m = frame.memory;
         println!(
-            "  memory: pair queue {}, maps {}, scene hierarchy {}, view hierarchy {}, fused maps {}",
+            "  memory: pair queue {}, maps {}, scene ({}) {}, view hierarchy {}, fused maps {}",
             mib(m.pair_queue),
             mib(m.maps),
+            if gs.is_dag() {
+                "DAG words + bounds"
+            } else {
+                "expanded hierarchy"
+            },
             mib(m.scene),
             mib(m.views),
             mib(m.fused)
@@ -452,17 +495,18 @@ pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
     let c = &a.common;
     let counts: Vec<u32> = a.counts.iter().map(|s| parse_count(s)).collect::<Result<_>>()?;
     let dag = load_dag(&c.scene, c.levels, 10)?;
-    let scene = scene_tree(&dag)?;
+    let scene = dag_scene(&dag)?;
     let ctx = super::gpu_context(&c.device, c.validation)?;
     println!(
-        "device {} ({}), LP_NUM_THREADS={}; scene {} at L = {}: {} nodes, {} leaves; views {:?}{}",
+        "device {} ({}), LP_NUM_THREADS={}; scene {} at L = {}: {} DAG nodes, {} SVO nodes, {} leaves; views {:?}{}",
         ctx.info().name,
         ctx.info().type_name(),
         std::env::var("LP_NUM_THREADS").unwrap_or_else(|_| "unset".into()),
         c.scene.display(),
-        scene.levels,
-        scene.nodes.len(),
-        scene.leaves.len(),
+        dag.levels,
+        dag.dag_node_count(),
+        dag.svo_node_count(),
+        dag.voxel_count(),
         c.distribution,
         match c.distribution {
             Distribution::Random => String::new(),
@@ -471,7 +515,26 @@ pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
     );
     let pass = MegaViewsGpu::new(&ctx)?;
     let builder = GpuViewTreeBuilder::new(&ctx)?;
-    let gs = GpuSceneTree::upload(&ctx, &scene)?;
+    let primary = if c.hierarchy == HierarchyArg::Expanded {
+        HierarchyArg::Expanded
+    } else {
+        HierarchyArg::Dag
+    };
+    let gs = upload_scene(&ctx, &dag, primary, true)?;
+    // --hierarchy both: MegaViews over the expanded SVO too, in the same run.
+    let expanded = match c.hierarchy {
+        HierarchyArg::Both => Some(upload_scene(&ctx, &dag, HierarchyArg::Expanded, false)?),
+        _ => None,
+    };
+    println!(
+        "scene hierarchy: {} ({}){}",
+        if gs.is_dag() { "the DAG" } else { "the expanded SVO" },
+        mib(gs.bytes()),
+        expanded.as_ref().map_or(String::new(), |e| format!(
+            "; also MegaViews over the expanded SVO ({})",
+            mib(e.bytes())
+        ))
+    );
     let opts = gpu_options(c);
     let methods = [Method::MegaViews, Method::ManyLods, Method::BruteForce];
     let mut series: Vec<Vec<Point>> = vec![Vec::new(), Vec::new(), Vec::new()];
@@ -492,8 +555,11 @@ pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
         let json = serde_json::json!({
             "device": ctx.info().name,
             "scene": c.scene.display().to_string(),
-            "levels": scene.levels,
-            "leaves": scene.leaves.len(),
+            "levels": dag.levels,
+            "leaves": dag.voxel_count(),
+            "hierarchy": if gs.is_dag() { "dag" } else { "expanded" },
+            "scene_bytes": gs.bytes(),
+            "expanded_scene_bytes": expanded.as_ref().map(|e| e.bytes()),
             "view_res": c.view_res,
             "distribution": format!("{:?}", c.distribution),
             "light_dir": c.light.light_dir.to_array(),
@@ -563,6 +629,31 @@ pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
                 extrapolated: extrapolated[k],
             });
         }
+        // MegaViews over the expanded SVO (--hierarchy both): its median run and details.
+        let mut exp = serde_json::Value::Null;
+        if let (Some(e), None) = (&expanded, &failed) {
+            let mut done = Vec::new();
+            for _ in 0..a.repeat {
+                match run_method(&ctx, &pass, &builder, e, &views, &opts, Method::MegaViews) {
+                    Ok(f) => done.push((f.stages.iter().map(|s| s.1).sum::<f64>(), frame_detail(&f))),
+                    Err(err) => {
+                        failed = Some(format!("megaviews over the expanded SVO at {n} views: {err:#}"));
+                        break;
+                    }
+                }
+            }
+            if failed.is_none() {
+                done.sort_by(|x, y| x.0.total_cmp(&y.0));
+                let (total, d) = done.swap_remove(done.len() / 2);
+                println!(
+                    "{:>8} expanded SVO: MegaViews {total:.1} ms (expanded/DAG {:.2}×), pairs {}",
+                    n,
+                    total / ms[0],
+                    d["pairs"]
+                );
+                exp = serde_json::json!({ "ms": total, "detail": d });
+            }
+        }
         if let Some(why) = failed {
             // Keep what was measured: the table so far, the JSON and the plot.
             for s in series.iter_mut() {
@@ -593,6 +684,7 @@ pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
             "megaviews_ms": ms[0], "manylods_ms": ms[1], "brute_ms": ms[2],
             "manylods_extrapolated": extrapolated[1], "brute_extrapolated": extrapolated[2],
             "megaviews": detail, "megaviews_runs_ms": mv_runs,
+            "megaviews_expanded": exp,
         }));
         save(&rows, &series)?;
     }

@@ -30,7 +30,7 @@
 use glam::Vec3;
 
 use super::MegaViewsError;
-use super::view_tree::{MAX_LEVELS, View, ViewNode, ViewTree};
+use super::view_tree::{MAX_GRID_LEVELS, View, ViewNode, ViewTree, depth_and_shift};
 use crate::gpu::{
     Buffer, ComputePipeline, Frame, GpuContext, GpuError, GpuResult, MemoryLocation, PushBlock, Specialization,
     shaders, vk,
@@ -176,7 +176,10 @@ pub struct GpuViewTree {
     /// `u32[levels + 2]`: first node of each level; the last entry is the node count.
     pub level_base: Buffer,
     pub max_nodes: u32,
+    /// The tree's depth (at most [`super::view_tree::MAX_LEVELS`]).
     pub levels: u32,
+    /// The grid it spans, [0, 2^grid)³ ([`super::view_tree::depth_and_shift`]).
+    pub grid: u32,
     pub capacity: u32,
     keys: Buffer,
     scratch: Buffer,
@@ -371,11 +374,13 @@ impl GpuViewTreeBuilder {
         })
     }
 
-    /// The buffers of a tree of up to `capacity` views at `levels` (1..=11).
-    pub fn alloc(&self, ctx: &GpuContext, capacity: u32, levels: u32) -> GpuResult<GpuViewTree> {
-        if !(1..=MAX_LEVELS).contains(&levels) {
-            return Err(GpuError::Invalid(MegaViewsError::BadViewLevels(levels).to_string()));
+    /// The buffers of a tree of up to `capacity` views over the grid of `grid` levels
+    /// (1..=17; the tree is at most 11 deep).
+    pub fn alloc(&self, ctx: &GpuContext, capacity: u32, grid: u32) -> GpuResult<GpuViewTree> {
+        if !(1..=MAX_GRID_LEVELS).contains(&grid) {
+            return Err(GpuError::Invalid(MegaViewsError::BadViewLevels(grid).to_string()));
         }
+        let (levels, _) = depth_and_shift(grid);
         if !(1..=MAX_CAPACITY).contains(&capacity) {
             return Err(GpuError::Invalid(format!(
                 "view tree capacity {capacity} outside 1..={MAX_CAPACITY}"
@@ -402,6 +407,7 @@ impl GpuViewTreeBuilder {
             level_base: device_buffer(ctx, "view tree level_base", (levels as u64 + 2) * 4, none)?,
             max_nodes,
             levels,
+            grid,
             capacity,
             keys: device_buffer(ctx, "view tree keys", npad as u64 * 8, none)?,
             scratch: device_buffer(ctx, "view tree bound scratch", nodes * 48, none)?,
@@ -469,7 +475,7 @@ impl GpuViewTreeBuilder {
             count,
             n,
             npad: tree.npad,
-            levels: tree.levels,
+            levels: tree.levels | (tree.grid - tree.levels) << 8,
             ..Default::default()
         };
         let made_from = made_from.to_vec();
@@ -582,7 +588,7 @@ impl GpuViewTreeBuilder {
     /// Records and submits the build of `views` (checked here) and waits: for tests and tools.
     /// Returns the uploaded views buffer.
     pub fn build(&self, ctx: &GpuContext, tree: &GpuViewTree, views: &[View]) -> Result<Buffer, ViewUploadError> {
-        let buf = upload_views(ctx, views, tree.levels)?;
+        let buf = upload_views(ctx, views, tree.grid)?;
         let n = u32::try_from(views.len()).map_err(|_| GpuError::Invalid("too many views".into()))?;
         Frame::run(ctx, |f| self.record(f, tree, &buf, ViewCount::Host(n), &[]))?;
         Ok(buf)
@@ -590,7 +596,7 @@ impl GpuViewTreeBuilder {
 }
 
 fn check_made(input: &GpuMadeViews, levels: u32) -> GpuResult<()> {
-    if !(1..=MAX_LEVELS).contains(&levels) {
+    if !(1..=MAX_GRID_LEVELS).contains(&levels) {
         return Err(GpuError::Invalid(MegaViewsError::BadViewLevels(levels).to_string()));
     }
     if !(input.phi > 0.0 && input.phi <= std::f32::consts::PI) {

@@ -60,7 +60,7 @@ pub enum MegaViewsError {
     BadFov { index: usize, phi: f32 },
     #[error("view {index}: half field of view {phi}, but these views must all have {expected}")]
     MixedFov { index: usize, phi: f32, expected: f32 },
-    #[error("view tree levels {0} outside 1..=11 (the view octree spans the scene grid [0, 2^levels)³)")]
+    #[error("view tree levels {0} outside 1..=17 (the view octree spans the scene grid [0, 2^levels)³)")]
     BadViewLevels(u32),
     #[error("view {index} at {pos:?} outside the scene grid [0, 2^{levels})³ (grid units)")]
     ViewOutside { index: usize, pos: [f32; 3], levels: u32 },

@@ -54,6 +54,8 @@ pub struct DagScene<'a> {
     /// `boxes[d][i]`: the leaf box of node i of level d ([`pack_box`]), [0, 0] (the cell)
     /// where the cell side exceeds [`MAX_BOX_SIDE`].
     pub boxes: Vec<Vec<[u32; 2]>>,
+    /// The box of every voxel, grid units: lo, hi (exclusive).
+    pub root_box: ([u32; 3], [u32; 3]),
 }
 
 impl<'a> DagScene<'a> {
@@ -112,7 +114,12 @@ impl<'a> DagScene<'a> {
             };
             below = local;
         }
-        Ok(DagScene { dag, boxes })
+        let b = below[0];
+        Ok(DagScene {
+            dag,
+            boxes,
+            root_box: ([b[0], b[1], b[2]], [b[3], b[4], b[5]]),
+        })
     }
 
     /// Bytes of the per-node boxes (what the DAG scene adds to the DAG).

@@ -1,7 +1,10 @@
 //! The view hierarchy (seed §3.3.1, Fig. 3.3): an octree over view positions on the scene
 //! grid [0, 2^levels)³ (grid units), refined to the scene's voxel: every leaf cell is one grid
 //! unit and every leaf is at depth `levels` (fixed, not data dependent), so a view node of
-//! level l has the side 2^(levels − l) of a scene node of the same level. Views are sorted by
+//! level l has the side 2^(levels − l) of a scene node of the same level. Grids of more than
+//! [`MAX_LEVELS`] levels (DAG scenes up to 17) stop the tree at depth [`MAX_LEVELS`]: its
+//! leaf cells are 2^(levels − 11) grid units, and a leaf holding views at several positions
+//! is a view node of nonzero radius (its renderings are shared and corrected by the fusion). Views are sorted by
 //! (Morton code of their leaf cell `floor(pos)`, caller index), so every node owns a contiguous
 //! range `offset..offset + count`; nodes are the distinct code prefixes of each level,
 //! breadth first, children contiguous ([`group_sorted`]).
@@ -30,9 +33,19 @@ use super::MegaViewsError;
 use super::octree::group_sorted;
 use crate::voxel::morton;
 
-/// Largest `levels` of a view tree: the Morton code of a leaf cell (3·levels bits) and the
+/// Largest depth of a view tree: the Morton code of a leaf cell (3·depth bits) and the
 /// caller index (31 bits) share the GPU build's 64-bit sort key.
 pub const MAX_LEVELS: u32 = 11;
+
+/// Largest grid of a view tree (the DAG scene's largest, 128K³).
+pub const MAX_GRID_LEVELS: u32 = 17;
+
+/// The depth of a view tree over a 2^levels grid, and the shift from grid units to its leaf
+/// cells.
+pub fn depth_and_shift(levels: u32) -> (u32, u32) {
+    let depth = levels.min(MAX_LEVELS);
+    (depth, levels - depth)
+}
 
 /// Position and direction components of smaller magnitude (2^−20 grid units) are snapped to
 /// +0 by [`check_views`] (see the module doc).
@@ -112,7 +125,7 @@ pub struct ViewTree {
     pub rank: Vec<u32>,
     /// Leaf node of each sorted view.
     pub leaf_of: Vec<u32>,
-    /// Depth of every leaf (= `levels`; 0 for [`ViewTree::single`]).
+    /// Depth of every leaf (= `levels` up to [`MAX_LEVELS`]; 0 for [`ViewTree::single`]).
     pub depth: u32,
 }
 
@@ -158,8 +171,8 @@ pub fn check_views(views: &[View]) -> Result<Vec<View>, MegaViewsError> {
 }
 
 /// Morton code of the leaf cell `floor(pos)` of a checked view inside the grid.
-pub fn leaf_code(pos: Vec3) -> u64 {
-    let c = |x: f32| x.floor() as u32;
+pub fn leaf_code(pos: Vec3, shift: u32) -> u64 {
+    let c = |x: f32| (x.floor() as u32) >> shift;
     morton::encode(c(pos.x), c(pos.y), c(pos.z))
 }
 
@@ -219,10 +232,10 @@ fn dot(n: Vec3, d: Vec3) -> f32 {
 
 impl ViewTree {
     /// The input checks of [`ViewTree::new`] (also run by the GPU upload): `levels` in
-    /// 1..=[`MAX_LEVELS`], [`check_views`], every position inside [0, 2^levels)³. Returns the
-    /// checked views.
+    /// 1..=[`MAX_GRID_LEVELS`], [`check_views`], every position inside [0, 2^levels)³.
+    /// Returns the checked views.
     pub fn check(views: &[View], levels: u32) -> Result<Vec<View>, MegaViewsError> {
-        if !(1..=MAX_LEVELS).contains(&levels) {
+        if !(1..=MAX_GRID_LEVELS).contains(&levels) {
             return Err(MegaViewsError::BadViewLevels(levels));
         }
         let clean = check_views(views)?;
@@ -240,20 +253,21 @@ impl ViewTree {
     }
 
     /// Checks the views and builds the octree over the scene grid [0, 2^levels)³ with leaf
-    /// cells of one grid unit at depth `levels`.
+    /// cells of one grid unit at depth `levels` (of 2^(levels − 11) at depth 11 beyond).
     pub fn new(views: &[View], levels: u32) -> Result<ViewTree, MegaViewsError> {
         let clean = Self::check(views, levels)?;
+        let (depth, shift) = depth_and_shift(levels);
         let mut keyed: Vec<(u64, u32)> = clean
             .iter()
             .enumerate()
-            .map(|(i, v)| (leaf_code(v.pos), i as u32))
+            .map(|(i, v)| (leaf_code(v.pos, shift), i as u32))
             .collect();
         keyed.sort_unstable();
         let codes: Vec<u64> = keyed.iter().map(|k| k.0).collect();
         let order: Vec<u32> = keyed.iter().map(|k| k.1).collect();
         let sorted: Vec<View> = order.iter().map(|&i| clean[i as usize]).collect();
 
-        let groups = group_sorted(&codes, levels);
+        let groups = group_sorted(&codes, depth);
         let mut leaf_of = vec![0u32; sorted.len()];
         let nodes = groups
             .iter()
@@ -292,7 +306,7 @@ impl ViewTree {
             order,
             rank,
             leaf_of,
-            depth: levels,
+            depth,
         })
     }
 
@@ -428,7 +442,7 @@ pub(crate) mod tests {
                 t.order
                     .windows(2)
                     .zip(t.views.windows(2))
-                    .all(|(o, v)| { (leaf_code(v[0].pos), o[0]) < (leaf_code(v[1].pos), o[1]) })
+                    .all(|(o, v)| { (leaf_code(v[0].pos, 0), o[0]) < (leaf_code(v[1].pos, 0), o[1]) })
             );
             check_bounds(&t, levels);
         }
@@ -491,6 +505,29 @@ pub(crate) mod tests {
         assert!((c.dir.length() - 1.0).abs() < 1e-6);
     }
 
+    /// Past 11 levels the tree stops at depth 11 with leaf cells of 2^(levels − 11) units.
+    #[test]
+    fn grids_past_eleven_levels_have_coarser_leaves() {
+        let mut rng = Rng(3);
+        let views = random_views(&mut rng, 500, 0.0, 8191.0);
+        let t = ViewTree::new(&views, 13).unwrap();
+        assert_eq!(t.depth, 11);
+        for n in &t.nodes {
+            assert_eq!(n.side, (1u32 << (13 - n.level)) as f32);
+            let lo = (n.center / n.side).floor() * n.side;
+            for v in &t.views[n.offset as usize..(n.offset + n.count) as usize] {
+                assert!((v.pos - n.center).length() <= n.radius * (1.0 + 1e-6) + 1e-3);
+                assert!(v.pos.cmpge(lo).all() && v.pos.cmplt(lo + n.side).all() || n.level == 0);
+            }
+        }
+        assert!(
+            t.nodes
+                .iter()
+                .filter(|n| n.is_leaf())
+                .all(|n| n.level == 11 && n.side == 4.0)
+        );
+    }
+
     #[test]
     fn bad_views_are_clear_errors() {
         assert_eq!(ViewTree::new(&[], 4), Err(MegaViewsError::NoViews));
@@ -520,7 +557,7 @@ pub(crate) mod tests {
             ),
             Err(MegaViewsError::BadFov { .. })
         ));
-        for levels in [0, 12] {
+        for levels in [0, 18] {
             assert_eq!(
                 ViewTree::new(&[View::omni(Vec3::ZERO)], levels),
                 Err(MegaViewsError::BadViewLevels(levels))

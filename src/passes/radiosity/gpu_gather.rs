@@ -570,7 +570,7 @@ fn render_gi_readback_maps(
     let uploaded = match maker {
         _ if views.is_empty() => maps::upload_maps(ctx, &[])?,
         None => {
-            let tree = crate::passes::megaviews::SceneTree::from_dag(dag).map_err(RadiosityError::from)?;
+            let tree = crate::passes::megaviews::DagScene::new(dag).map_err(RadiosityError::from)?;
             maps::upload_maps(ctx, &maps::cpu_maps(&tree, &views, opts.map_res, opts.maps)?)?
         }
         Some(m) => {

@@ -201,7 +201,7 @@ pub fn render_particles_gpu(
         }
         _ => {
             let cpu_maps = if opts.shadows && !views.is_empty() {
-                let tree = crate::passes::megaviews::SceneTree::from_dag(dag).map_err(RadiosityError::from)?;
+                let tree = crate::passes::megaviews::DagScene::new(dag).map_err(RadiosityError::from)?;
                 maps::cpu_maps(&tree, &views, opts.map_res, opts.maps)?
             } else {
                 Vec::new()

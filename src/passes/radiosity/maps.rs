@@ -12,11 +12,12 @@ use super::{RadiosityError, bad};
 use crate::gpu::{Buffer, GpuContext, GpuError, GpuResult, MemoryLocation, vk};
 use crate::gpu::{Frame, Timing};
 use crate::passes::megaviews::gpu_traverse::{
-    GpuFrame, GpuOptions, GpuSceneTree, GpuViews, MegaViewsGpu, Method, PendingFrame,
+    GpuFrame, GpuOptions, GpuScene, GpuSceneDag, GpuSceneTree, GpuViews, MegaViewsGpu, Method, PendingFrame,
 };
 use crate::passes::megaviews::gpu_view_tree::GpuViewTreeBuilder;
 use crate::passes::megaviews::{
-    Fusion, SceneTree, TraversalOptions, View, ViewTree, brute_force, fuse, manylods, megaviews, view_map,
+    Fusion, SceneHierarchy, SceneTree, TraversalOptions, View, ViewTree, brute_force, fuse, manylods, megaviews,
+    view_map,
 };
 
 /// How the maps are made (on the CPU by [`cpu_maps`], on the GPU by
@@ -64,14 +65,21 @@ pub fn check_maps(len: u64, views: u64, res: u32) -> Result<(), RadiosityError> 
 
 /// The fused maps of `views` over `scene` on the CPU (the view octree spans the scene grid,
 /// so every view must lie in [0, 2^levels)³; VPLs and particles do).
-pub fn cpu_maps(scene: &SceneTree, views: &[View], res: u32, method: MapMethod) -> Result<Vec<f32>, RadiosityError> {
+/// The scene is the DAG itself ([`crate::passes::megaviews::DagScene`]) or its expanded SVO:
+/// the maps are the same.
+pub fn cpu_maps<S: SceneHierarchy>(
+    scene: &S,
+    views: &[View],
+    res: u32,
+    method: MapMethod,
+) -> Result<Vec<f32>, RadiosityError> {
     check_res(res)?;
     if views.is_empty() {
         return Ok(Vec::new());
     }
     let per_view: Vec<Vec<f32>> = match method {
         MapMethod::MegaViews => {
-            let tree = ViewTree::new(views, scene.levels)?;
+            let tree = ViewTree::new(views, scene.levels())?;
             let opts = TraversalOptions {
                 res,
                 ..Default::default()
@@ -119,11 +127,12 @@ pub fn upload_maps(ctx: &GpuContext, maps: &[f32]) -> GpuResult<Buffer> {
     Ok(b)
 }
 
-/// The fused maps on the GPU: MegaViews over the scene hierarchy of one DAG.
+/// The fused maps on the GPU: MegaViews over one DAG, as its own scene hierarchy
+/// ([`GpuMapMaker::from_dag`]) or expanded ([`GpuMapMaker::new`]).
 pub struct GpuMapMaker {
     pass: MegaViewsGpu,
     builder: GpuViewTreeBuilder,
-    scene: GpuSceneTree,
+    scene: GpuScene,
     pub levels: u32,
     /// Pair queue memory of each frame (the seed's memory bound; more passes when a frame
     /// needs more).
@@ -136,10 +145,32 @@ impl GpuMapMaker {
         Ok(Self {
             pass: MegaViewsGpu::new(ctx)?,
             builder: GpuViewTreeBuilder::new(ctx)?,
-            scene: GpuSceneTree::upload(ctx, scene)?,
+            scene: GpuSceneTree::upload(ctx, scene)?.into(),
             levels: scene.levels,
             max_queue_bytes: GpuOptions::default().max_queue_bytes,
         })
+    }
+
+    /// Uploads the DAG as the scene hierarchy (any level up to 17; its geometry in
+    /// `options`' encoding, with the leaf list when brute force will be asked for).
+    pub fn from_dag(
+        ctx: &GpuContext,
+        dag: &crate::dag::Dag,
+        options: crate::dag::encode::EncodeOptions,
+        brute_force: bool,
+    ) -> GpuResult<Self> {
+        Ok(Self {
+            pass: MegaViewsGpu::new(ctx)?,
+            builder: GpuViewTreeBuilder::new(ctx)?,
+            scene: GpuSceneDag::upload(ctx, dag, options, brute_force)?.into(),
+            levels: dag.levels,
+            max_queue_bytes: GpuOptions::default().max_queue_bytes,
+        })
+    }
+
+    /// The scene component's bytes on the GPU.
+    pub fn scene_bytes(&self) -> u64 {
+        self.scene.bytes()
     }
 
     /// Builds the view tree of `views` on the GPU, traverses and fuses at resolution `res`

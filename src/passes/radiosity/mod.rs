@@ -272,7 +272,7 @@ impl RadiosityOptions {
 
 /// The CPU end-to-end reference of one instant-radiosity frame: VPLs on the CPU, the CPU
 /// MegaViews maps (or brute force, `opts.maps`), gathering, the bilateral filter and the
-/// composite. Scenes up to 11 levels (the MegaViews scene hierarchy is expanded in memory).
+/// composite. The DAG is the MegaViews scene hierarchy (up to 17 levels).
 pub fn render_gi_cpu(dag: &Dag, camera: &Camera, opts: &RadiosityOptions) -> Result<GiImage, RadiosityError> {
     opts.check()?;
     let set = vpl::generate_vpls_cpu(dag, &opts.vpl_options())?;
@@ -280,7 +280,7 @@ pub fn render_gi_cpu(dag: &Dag, camera: &Camera, opts: &RadiosityOptions) -> Res
     let maps = if views.is_empty() {
         Vec::new()
     } else {
-        let scene = crate::passes::megaviews::SceneTree::from_dag(dag)?;
+        let scene = crate::passes::megaviews::DagScene::new(dag)?;
         maps::cpu_maps(&scene, &views, opts.map_res, opts.maps)?
     };
     let gb = gbuffer_cpu(dag, camera, &opts.light);
@@ -299,7 +299,7 @@ pub fn render_particles_cpu(
     let maps = if !opts.shadows || views.is_empty() {
         Vec::new()
     } else {
-        let scene = crate::passes::megaviews::SceneTree::from_dag(dag)?;
+        let scene = crate::passes::megaviews::DagScene::new(dag)?;
         maps::cpu_maps(&scene, &views, opts.map_res, opts.maps)?
     };
     let light = opts.light.unwrap_or(Light {

@@ -36,8 +36,99 @@ use super::traverse::IterationCounts;
 use super::view_tree::{View, ViewTree};
 
 mod scene;
+mod scene_dag;
 mod views;
 pub use scene::{GpuSceneTree, pack_boxes, pack_scene};
+pub use scene_dag::{GpuSceneDag, pack_bounds};
+
+/// The scene hierarchy a traversal reads: the expanded SVO or the DAG itself.
+pub enum GpuScene {
+    Tree(GpuSceneTree),
+    Dag(GpuSceneDag),
+}
+
+impl From<GpuSceneTree> for GpuScene {
+    fn from(t: GpuSceneTree) -> Self {
+        GpuScene::Tree(t)
+    }
+}
+impl From<GpuSceneDag> for GpuScene {
+    fn from(d: GpuSceneDag) -> Self {
+        GpuScene::Dag(d)
+    }
+}
+
+impl GpuScene {
+    pub fn levels(&self) -> u32 {
+        match self {
+            GpuScene::Tree(t) => t.levels,
+            GpuScene::Dag(d) => d.levels,
+        }
+    }
+    /// Bytes of the scene component on the GPU (seed Fig. 3.14).
+    pub fn bytes(&self) -> u64 {
+        match self {
+            GpuScene::Tree(t) => t.bytes,
+            GpuScene::Dag(d) => d.geometry_bytes + d.bounds_bytes,
+        }
+    }
+    pub fn is_dag(&self) -> bool {
+        matches!(self, GpuScene::Dag(_))
+    }
+    /// Bytes of one queue entry: (scene node, view node) in 64 bits, or a DAG entry in 128.
+    pub fn pair_bytes(&self) -> u64 {
+        if self.is_dag() { 16 } else { 8 }
+    }
+    /// Queue memory per pair of capacity: two pair stacks and the 16-byte render list.
+    pub fn bytes_per_pair(&self) -> u64 {
+        2 * self.pair_bytes() + 16
+    }
+    /// Whether the traversal reads the scene through texel views.
+    pub fn reads_texels(&self) -> bool {
+        match self {
+            GpuScene::Tree(t) => t.texels.is_some(),
+            GpuScene::Dag(d) => d.texels.is_some(),
+        }
+    }
+    /// Drops the texel views (tests compare both paths).
+    pub fn read_by_reference(&mut self) {
+        match self {
+            GpuScene::Tree(t) => t.texels = None,
+            GpuScene::Dag(d) => d.texels = None,
+        }
+    }
+    /// The traversal's scene and box addresses (the DAG's words and bounds).
+    fn addresses(&self) -> (u64, u64) {
+        match self {
+            GpuScene::Tree(t) => (addr(&t.nodes), addr(&t.boxes)),
+            GpuScene::Dag(d) => (addr(&d.words), addr(&d.bounds)),
+        }
+    }
+    fn texels(&self) -> Option<(&TexelView, &TexelView)> {
+        match self {
+            GpuScene::Tree(t) => t.texels.as_ref().map(|(a, b)| (a, b)),
+            GpuScene::Dag(d) => d.texels.as_ref().map(|(a, b)| (a, b)),
+        }
+    }
+    fn buffers(&self) -> Vec<&Buffer> {
+        match self {
+            GpuScene::Tree(t) => vec![&t.nodes, &t.boxes],
+            GpuScene::Dag(d) => [&d.words, &d.bounds, &d.level_table]
+                .into_iter()
+                .chain(&d.leaves)
+                .collect(),
+        }
+    }
+    /// Brute force's leaves: (16-byte scene nodes, first leaf, leaf count).
+    fn leaves(&self) -> GpuResult<(&Buffer, u32, u32)> {
+        match self {
+            GpuScene::Tree(t) => Ok((&t.nodes, t.first_leaf, t.leaf_count)),
+            GpuScene::Dag(d) => d.leaves.as_ref().map(|b| (b, 0, d.leaf_count)).ok_or_else(|| {
+                GpuError::Invalid("brute force over a DAG scene needs it uploaded with its leaves".into())
+            }),
+        }
+    }
+}
 pub use views::GpuViews;
 
 /// Iterations the counters have room for (`VW_MAX_ITERS` in glsl/include/megaviews.glsl).
@@ -76,9 +167,6 @@ fn first_extra_steps(views: u32, hierarchy: bool) -> u32 {
     };
     margin.clamp(16, 4096)
 }
-/// Bytes of queue memory per pair of capacity: two pair stacks (8 B each) and the render
-/// list (16 B).
-pub const BYTES_PER_PAIR: u64 = 32;
 const GROUP: u32 = 64;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -231,7 +319,8 @@ struct TraversePush {
     capacity: u32,
     map_capacity: u32,
     per_page: u32,
-    pad: u32,
+    /// The DAG scene's encoding (EncodeOptions::bits).
+    dag_opts: u32,
 }
 crate::push_constants!(TraversePush {
     scene,
@@ -251,7 +340,7 @@ crate::push_constants!(TraversePush {
     capacity,
     map_capacity,
     per_page,
-    pad
+    dag_opts
 });
 
 #[repr(C)]
@@ -422,8 +511,13 @@ fn storage(ctx: &GpuContext, name: &str, bytes: u64) -> GpuResult<Buffer> {
 pub struct MegaViewsGpu {
     args: ComputePipeline,
     /// The traversal reading scene nodes and boxes (TEXEL bit 0) and view nodes (bit 1) as
-    /// texels or by address.
+    /// texels or by address, over the expanded hierarchy; over the DAG scene (SCENE_DAG),
+    /// compiled on first use.
     traverse: [ComputePipeline; 4],
+    traverse_dag: [std::sync::OnceLock<ComputePipeline>; 4],
+    scene_layout: DescriptorSetLayout,
+    /// Bound as the DAG level table of an expanded scene.
+    no_levels: Buffer,
     /// An R32UI stand-in for the fusion's unused map pages (declared before `no_texels`,
     /// whose buffer it views).
     no_words: TexelView,
@@ -506,7 +600,7 @@ pub struct PendingFrame {
     seed_count: u32,
     /// The seeds when small enough to be written in the command buffer (else uploaded by
     /// `prepare`).
-    inline_seeds: Vec<[u32; 2]>,
+    inline_seeds: Vec<u32>,
     /// Levels a traversal can reach (the steps a frame records at first are more: see
     /// `first_extra_steps`).
     iterations_max: u32,
@@ -550,18 +644,11 @@ impl MegaViewsGpu {
                 (1, vk::DescriptorType::UNIFORM_TEXEL_BUFFER),
                 (2, vk::DescriptorType::UNIFORM_TEXEL_BUFFER),
                 (3, vk::DescriptorType::UNIFORM_BUFFER),
+                (4, vk::DescriptorType::UNIFORM_BUFFER),
             ],
             vk::ShaderStageFlags::COMPUTE,
         )?;
-        let traverse = |texel: u32| {
-            ComputePipeline::new(
-                ctx,
-                shaders::MEGAVIEWS_TRAVERSE_COMP,
-                &[&scene_layout],
-                std::mem::size_of::<TraversePush>() as u32,
-                &Specialization(vec![(0, texel)]),
-            )
-        };
+        let traverse = |texel: u32| traverse_pipeline(ctx, &scene_layout, texel, false);
         let traverse = [traverse(0)?, traverse(1)?, traverse(2)?, traverse(3)?];
         let usage = vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::UNIFORM_TEXEL_BUFFER;
         let none = ctx.buffer_from("megaviews no scene texels", usage, &[0u32; 4])?;
@@ -582,12 +669,34 @@ impl MegaViewsGpu {
             fuse_texels: Default::default(),
             args: k(shaders::MEGAVIEWS_ARGS_COMP, std::mem::size_of::<ArgsPush>())?,
             traverse,
+            traverse_dag: Default::default(),
+            scene_layout,
+            no_levels: Buffer::new(
+                ctx,
+                "megaviews no dag levels",
+                16 * crate::passes::dag_raycast::gpu_raycast::LEVEL_TABLE as u64,
+                vk::BufferUsageFlags::UNIFORM_BUFFER,
+                MemoryLocation::GpuOnly,
+            )?,
             no_texels: (no_texels.0, no_texels.1, none),
             splat: k(shaders::MEGAVIEWS_SPLAT_COMP, std::mem::size_of::<SplatPush>())?,
             push: k(shaders::MEGAVIEWS_PUSH_COMP, std::mem::size_of::<PushPush>())?,
             fuse: k(shaders::MEGAVIEWS_FUSE_COMP, std::mem::size_of::<FusePush>())?,
             brute: k(shaders::MEGAVIEWS_BRUTE_COMP, std::mem::size_of::<BrutePush>())?,
         })
+    }
+
+    /// The traversal pipeline for a frame's TEXEL bits over its kind of scene.
+    fn traverse_for(&self, ctx: &GpuContext, texels: u32, dag: bool) -> GpuResult<&ComputePipeline> {
+        if !dag {
+            return Ok(&self.traverse[texels as usize]);
+        }
+        let slot = &self.traverse_dag[texels as usize];
+        if slot.get().is_none() {
+            // Another thread may have set it meanwhile: either pipeline is the same.
+            let _ = slot.set(traverse_pipeline(ctx, &self.scene_layout, texels, true)?);
+        }
+        Ok(slot.get().expect("set above"))
     }
 
     /// Records `p` with `push`, as `how` says, declaring what every MegaViews dispatch may
@@ -664,7 +773,7 @@ impl MegaViewsGpu {
     pub fn traverse_and_fuse(
         &self,
         ctx: &GpuContext,
-        scene: &GpuSceneTree,
+        scene: &GpuScene,
         views: &GpuViews,
         opts: &GpuOptions,
         method: Method,
@@ -679,7 +788,7 @@ impl MegaViewsGpu {
     pub fn prepare(
         &self,
         ctx: &GpuContext,
-        scene: &GpuSceneTree,
+        scene: &GpuScene,
         views: &GpuViews,
         opts: &GpuOptions,
         method: Method,
@@ -687,12 +796,13 @@ impl MegaViewsGpu {
         check_options(ctx, opts)?;
         let res = opts.res;
         let texels = map_texels(res) as u64;
-        let capacity = (opts.max_queue_bytes / BYTES_PER_PAIR).min(u32::MAX as u64 / 2) as u32;
+        let per_pair = scene.bytes_per_pair();
+        let capacity = (opts.max_queue_bytes / per_pair).min(u32::MAX as u64 / 2) as u32;
         if capacity < 64 {
             return Err(GpuError::Invalid(format!(
                 "a pair queue of {} bytes holds {capacity} pairs; at least 64 are needed ({} bytes)",
                 opts.max_queue_bytes,
-                64 * BYTES_PER_PAIR
+                64 * per_pair
             )));
         }
         // The maps are paged: --max-map-mb bounds them, each page the largest allocation.
@@ -701,14 +811,15 @@ impl MegaViewsGpu {
             // Slots stay below the traversal's VW_FRESH bit.
             .min((opts.max_map_bytes / (4 * texels)).min(0x7FFF_FFFF) as u32)
             .max(1);
-        let iterations_max = scene.levels + views.depth + 2;
+        let iterations_max = scene.levels() + views.depth + 2;
         if iterations_max > MAX_ITERS {
             return Err(GpuError::Invalid(format!(
                 "{iterations_max} traversal iterations exceed {MAX_ITERS}"
             )));
         }
-        // Seeds (level 0): (root, root) for MegaViews, (root, view i) for ManyLoDs.
-        let seeds: Vec<[u32; 2]> = match method {
+        // Seeds (level 0): (root, root) for MegaViews, (root, view i) for ManyLoDs; a DAG
+        // entry adds the root's cell and level (0).
+        let pairs: Vec<[u32; 2]> = match method {
             Method::MegaViews => vec![[0, 0]],
             Method::ManyLods => {
                 if views.count != 0 {
@@ -720,11 +831,17 @@ impl MegaViewsGpu {
             }
             Method::BruteForce => return Err(GpuError::Invalid("brute force has its own entry point".into())),
         };
+        let seed_count = pairs.len() as u32;
+        let seeds: Vec<u32> = pairs
+            .iter()
+            .flat_map(|p| [p[0], p[1], 0, 0].into_iter().take(scene.pair_bytes() as usize / 4))
+            .collect();
+        let pb = scene.pair_bytes();
         let mut q = Queues {
-            seeds: storage(ctx, "megaviews seeds", 8 * seeds.len() as u64)?,
+            seeds: storage(ctx, "megaviews seeds", 4 * seeds.len() as u64)?,
             stacks: [
-                storage(ctx, "megaviews pair stack 0", 8 * capacity as u64)?,
-                storage(ctx, "megaviews pair stack 1", 8 * capacity as u64)?,
+                storage(ctx, "megaviews pair stack 0", pb * capacity as u64)?,
+                storage(ctx, "megaviews pair stack 1", pb * capacity as u64)?,
             ],
             renders: storage(ctx, "megaviews render list", 16 * capacity as u64)?,
             counters: storage(ctx, "megaviews counters", COUNTERS_BYTES)?,
@@ -772,7 +889,7 @@ impl MegaViewsGpu {
         let level0 = 2 * (res * res) as u64;
         let fused = fused_buffer(ctx, "megaviews fused maps", level0, views.views)?;
         // Larger seeds than a command's inline update go through an upload before the frame.
-        let inline = seeds.len() * 8 <= 65536;
+        let inline = seeds.len() * 4 <= 65536;
         if !inline {
             ctx.upload(&mut q.seeds, 0, &seeds)?;
         }
@@ -781,10 +898,11 @@ impl MegaViewsGpu {
             _ if opts.min_depth_fusion => 1,
             _ => 0,
         };
+        let (scene_address, boxes_address) = scene.addresses();
         Ok(PendingFrame {
             traverse: TraversePush {
-                scene: addr(&scene.nodes),
-                boxes: addr(&scene.boxes),
+                scene: scene_address,
+                boxes: boxes_address,
                 views: views.nodes,
                 seeds: addr(&q.seeds),
                 stacks: [addr(&q.stacks[0]), addr(&q.stacks[1])],
@@ -793,14 +911,17 @@ impl MegaViewsGpu {
                 map_index: addr(&map_index),
                 maps: maps.table_address(),
                 mip_flags: addr(&mip_flags),
-                levels: scene.levels,
+                levels: scene.levels(),
                 res,
                 pixel: opts.pixel,
                 cull: opts.cull as u32,
                 capacity,
                 map_capacity,
                 per_page: maps.per_page,
-                pad: 0,
+                dag_opts: match scene {
+                    GpuScene::Dag(d) => d.options.bits(),
+                    GpuScene::Tree(_) => 0,
+                },
             },
             fuse: FusePush {
                 nodes: views.nodes,
@@ -818,21 +939,21 @@ impl MegaViewsGpu {
                 map_capacity,
                 per_page: maps.per_page,
             },
-            seed_count: seeds.len() as u32,
+            seed_count,
             inline_seeds: if inline { seeds } else { Vec::new() },
             iterations_max,
             hierarchy: method == Method::MegaViews,
             recorded: std::cell::Cell::new(false),
-            scene_nodes: addr(&scene.nodes),
+            scene_nodes: scene_address,
             view_nodes: views.nodes,
             memory: MemoryReport {
-                pair_queue: capacity as u64 * BYTES_PER_PAIR,
+                pair_queue: capacity as u64 * per_pair,
                 maps: 0,
-                scene: scene.bytes,
+                scene: scene.bytes(),
                 views: views.bytes,
                 fused: 4 * level0 * views.views as u64,
             },
-            texels: scene.texels.is_some() as u32 | (views.node_texels.is_some() as u32) << 1,
+            texels: scene.reads_texels() as u32 | (views.node_texels.is_some() as u32) << 1,
             fuse_texels,
             index_texels,
             q,
@@ -849,10 +970,10 @@ impl MegaViewsGpu {
     fn touch<'a>(
         &self,
         pf: &'a PendingFrame,
-        (scene, views): (&'a GpuSceneTree, &'a GpuViews),
+        (scene, views): (&'a GpuScene, &'a GpuViews),
         made_from: &[&'a Buffer],
     ) -> GpuResult<Touch<'a>> {
-        if pf.scene_nodes != addr(&scene.nodes) || pf.view_nodes != views.nodes {
+        if pf.scene_nodes != scene.addresses().0 || pf.view_nodes != views.nodes {
             return Err(GpuError::Invalid(
                 "a MegaViews frame is recorded with the scene and views it was prepared for".into(),
             ));
@@ -871,7 +992,7 @@ impl MegaViewsGpu {
             &pf.fused,
         ];
         writes.extend(pf.maps.buffers());
-        let mut reads = vec![&scene.nodes, &scene.boxes];
+        let mut reads = scene.buffers();
         reads.extend(views.buffers());
         reads.extend_from_slice(made_from);
         Ok(Touch { writes, reads })
@@ -885,7 +1006,7 @@ impl MegaViewsGpu {
         &'a self,
         f: &mut Frame<'a>,
         pf: &'a PendingFrame,
-        sv: (&'a GpuSceneTree, &'a GpuViews),
+        sv: (&'a GpuScene, &'a GpuViews),
         made_from: &[&'a Buffer],
     ) -> GpuResult<()> {
         let touch = self.touch(pf, sv, made_from)?;
@@ -912,14 +1033,15 @@ impl MegaViewsGpu {
         f: &mut Frame<'a>,
         touch: &Touch<'a>,
         pf: &'a PendingFrame,
-        (scene, views): (&'a GpuSceneTree, &'a GpuViews),
+        (scene, views): (&'a GpuScene, &'a GpuViews),
         steps: u32,
     ) -> GpuResult<()> {
-        let traverse = &self.traverse[pf.texels as usize];
-        let (n, b) = scene
-            .texels
-            .as_ref()
-            .map_or((&self.no_texels.0, &self.no_texels.1), |(n, b)| (n, b));
+        let traverse = self.traverse_for(f.ctx(), pf.texels, scene.is_dag())?;
+        let (n, b) = scene.texels().unwrap_or((&self.no_texels.0, &self.no_texels.1));
+        let levels = match scene {
+            GpuScene::Dag(d) => &d.level_table,
+            GpuScene::Tree(_) => &self.no_levels,
+        };
         let v = views.node_texels.as_ref().unwrap_or(&self.no_texels.0);
         let splat = SplatPush {
             renders: addr(&pf.q.renders),
@@ -939,6 +1061,7 @@ impl MegaViewsGpu {
                 .texel(1, b)
                 .texel(2, v)
                 .buffer(3, &pf.q.step)
+                .buffer(4, levels)
                 .writes_all(touch.writes.iter().copied())
                 .reads_all(touch.reads.iter().copied())
                 .push(&pf.traverse)
@@ -956,7 +1079,7 @@ impl MegaViewsGpu {
         f: &mut Frame<'a>,
         touch: &Touch<'a>,
         pf: &'a PendingFrame,
-        (_, views): (&'a GpuSceneTree, &'a GpuViews),
+        (_, views): (&'a GpuScene, &'a GpuViews),
     ) -> GpuResult<()> {
         let t = f.begin_span("push")?;
         self.args(f, touch, pf, ArgsMode::Push)?;
@@ -1016,7 +1139,7 @@ impl MegaViewsGpu {
         &self,
         ctx: &GpuContext,
         mut f: PendingFrame,
-        sv: (&GpuSceneTree, &GpuViews),
+        sv: (&GpuScene, &GpuViews),
         made_from: &[&Buffer],
         spans: Vec<Timing>,
     ) -> GpuResult<GpuFrame> {
@@ -1134,11 +1257,12 @@ impl MegaViewsGpu {
     pub fn brute_force(
         &self,
         ctx: &GpuContext,
-        scene: &GpuSceneTree,
+        scene: &GpuScene,
         views: &GpuViews,
         opts: &GpuOptions,
     ) -> GpuResult<GpuFrame> {
         check_options(ctx, opts)?;
+        let (leaf_nodes, first_leaf, leaf_count) = scene.leaves()?;
         let res = opts.res;
         let texels = map_texels(res) as u64;
         let n = views.views;
@@ -1164,8 +1288,10 @@ impl MegaViewsGpu {
         let fused = fused_buffer(ctx, "brute force fused maps", level0, n)?;
         let touch = Touch {
             writes: maps.buffers().chain([&map_index, &fused]).collect(),
-            reads: [&scene.nodes, &scene.boxes]
+            reads: scene
+                .buffers()
                 .into_iter()
+                .chain([leaf_nodes])
                 .chain(views.buffers())
                 .collect(),
         };
@@ -1176,22 +1302,22 @@ impl MegaViewsGpu {
         })?;
         // Batches keep each submission short: (leaves ≤ 4M) × (views ≤ 65535) per dispatch,
         // ~2^27 pairs per submission.
-        let leaf_batch = (GROUP as u64 * 65535).min(scene.leaf_count.max(1) as u64) as u32;
+        let leaf_batch = (GROUP as u64 * 65535).min(leaf_count.max(1) as u64) as u32;
         let view_batch = ((1u64 << 27) / leaf_batch as u64).clamp(1, 65535) as u32;
         let mut v0 = 0;
         while v0 < n {
             let vc = view_batch.min(n - v0);
             Frame::run(ctx, |f| {
                 let mut l0 = 0;
-                while l0 < scene.leaf_count {
-                    let lc = leaf_batch.min(scene.leaf_count - l0);
+                while l0 < leaf_count {
+                    let lc = leaf_batch.min(leaf_count - l0);
                     let push = BrutePush {
-                        scene: addr(&scene.nodes),
+                        scene: addr(leaf_nodes),
                         views: views.sorted,
                         maps: maps.table_address(),
-                        levels: scene.levels,
+                        levels: scene.levels(),
                         res,
-                        first_leaf: scene.first_leaf + l0,
+                        first_leaf: first_leaf + l0,
                         leaf_count: lc,
                         view_begin: v0,
                         view_count: vc,
@@ -1242,7 +1368,7 @@ impl MegaViewsGpu {
             memory: MemoryReport {
                 pair_queue: 0,
                 maps: need,
-                scene: scene.bytes,
+                scene: scene.bytes(),
                 views: views.bytes,
                 fused: 4 * level0 * n as u64,
             },
@@ -1258,6 +1384,21 @@ impl MegaViewsGpu {
             res,
         })
     }
+}
+
+fn traverse_pipeline(
+    ctx: &GpuContext,
+    layout: &DescriptorSetLayout,
+    texel: u32,
+    dag: bool,
+) -> GpuResult<ComputePipeline> {
+    ComputePipeline::new(
+        ctx,
+        shaders::MEGAVIEWS_TRAVERSE_COMP,
+        &[layout],
+        std::mem::size_of::<TraversePush>() as u32,
+        &Specialization(vec![(0, texel), (1, dag as u32)]),
+    )
 }
 
 /// The largest view resolution on lavapipe, which ends every loop of a shader

@@ -155,7 +155,7 @@ impl GpuViews {
                 "only a hierarchy of GPU-made views is built in a frame".into(),
             ));
         };
-        builder.record_check(f, (&m.input, made_from), m.tree.levels, &m.checked, &m.report)?;
+        builder.record_check(f, (&m.input, made_from), m.tree.grid, &m.checked, &m.report)?;
         builder.record(f, &m.tree, &m.checked, ViewCount::Gpu(m.input.count), made_from)
     }
 
@@ -168,7 +168,7 @@ impl GpuViews {
         records_offset: u64,
     ) -> Result<(), ViewUploadError> {
         match &mut self.owned {
-            Owned::Made(m) => check_report(ctx, &mut m.report, records, records_offset, &m.input, m.tree.levels),
+            Owned::Made(m) => check_report(ctx, &mut m.report, records, records_offset, &m.input, m.tree.grid),
             _ => Ok(()),
         }
     }

@@ -1,0 +1,170 @@
+//! The DAG as the scene hierarchy on the GPU ([`super::super::scene_dag`]): the encoded
+//! geometry words the ray caster reads (any encoding), plus the per-node leaf boxes, reached
+//! from a node's byte address by a rank table. Nothing is expanded.
+//!
+//! Bounds buffer (`uvec2` entries, glsl traverse.comp `vw_dag_box`): first, per level, one
+//! rank entry per 32 bytes of the level's data — (bit b set when a node starts at byte
+//! 32·i + b, the index of the first such node's box); then the boxes ([`pack_box`]) of every
+//! level in address order. A node's box is at `prefix + popcount(bits below its byte)`.
+//! That costs 8 bytes per 32 bytes of geometry (25 %) plus 8 bytes per DAG node.
+
+use super::*;
+use crate::dag::Dag;
+use crate::dag::encode::{EncodeOptions, EncodedDag, encode_mapped};
+use crate::passes::dag_raycast::gpu_raycast::{LEVEL_TABLE, encoded_level_table, upload_dag_words};
+use crate::passes::megaviews::scene_dag::{DagScene, MAX_DAG_SCENE_LEVELS};
+
+/// The bounds buffer of an encoded DAG: rank entries, then boxes; and each level's first
+/// rank entry. `addresses[d][id]` is the byte address of node `id` of level `d`.
+pub fn pack_bounds(
+    scene: &DagScene,
+    e: &EncodedDag,
+    addresses: &[Vec<u32>],
+) -> Result<(Vec<[u32; 2]>, Vec<u32>), GpuError> {
+    let levels = scene.dag.levels as usize;
+    let blocks: Vec<usize> = (0..levels)
+        .map(|d| {
+            let last = addresses[d].iter().copied().max().unwrap_or(0) as usize;
+            last / 32 + 1
+        })
+        .collect();
+    let rank_total: usize = blocks.iter().sum();
+    let nodes_total: usize = addresses.iter().map(|a| a.len()).sum();
+    if (rank_total + nodes_total) as u64 >= u32::MAX as u64 {
+        return Err(GpuError::Invalid(format!(
+            "{rank_total} rank entries and {nodes_total} DAG nodes exceed the 32-bit bounds index"
+        )));
+    }
+    let mut out = vec![[0u32; 2]; rank_total + nodes_total];
+    let mut rank_base = Vec::with_capacity(levels);
+    let (mut r0, mut b0) = (0usize, rank_total);
+    for d in 0..levels {
+        if addresses[d].len() != e.node_count(d as u32) as usize || addresses[d].len() != scene.boxes[d].len() {
+            return Err(GpuError::Invalid(format!("DAG level {d}: node counts disagree")));
+        }
+        let mut by_addr: Vec<(u32, u32)> = addresses[d].iter().enumerate().map(|(id, &a)| (a, id as u32)).collect();
+        by_addr.sort_unstable();
+        for (ord, &(a, id)) in by_addr.iter().enumerate() {
+            let block = r0 + a as usize / 32;
+            if out[block][0] == 0 {
+                out[block][1] = (b0 + ord) as u32;
+            }
+            out[block][0] |= 1 << (a % 32);
+            out[b0 + ord] = scene.boxes[d][id as usize];
+        }
+        rank_base.push(r0 as u32);
+        r0 += blocks[d];
+        b0 += by_addr.len();
+    }
+    Ok((out, rank_base))
+}
+
+/// The DAG scene on the GPU.
+pub struct GpuSceneDag {
+    /// Texel views of the words (R32UI) and the bounds (RG32UI) when both fit
+    /// maxTexelBufferElements. Declared first: views are destroyed before their buffers.
+    pub texels: Option<(TexelView, TexelView)>,
+    pub words: Buffer,
+    pub bounds: Buffer,
+    /// Per level (data base, field widths, entropy table base, first rank entry): the
+    /// traversal's uniform block.
+    pub level_table: Buffer,
+    /// The leaf voxels as 16-byte scene nodes (brute force only; uploaded when asked for).
+    pub leaves: Option<Buffer>,
+    pub leaf_count: u32,
+    pub options: EncodeOptions,
+    pub levels: u32,
+    /// Geometry words and boxes with their rank table, bytes.
+    pub geometry_bytes: u64,
+    pub bounds_bytes: u64,
+}
+
+impl GpuSceneDag {
+    /// Encodes `dag` with `options` (the file's geometry encoding) and uploads it with its
+    /// bounds; `leaves` also uploads the leaf voxels for brute force (≤ 16 levels).
+    pub fn upload(ctx: &GpuContext, dag: &Dag, options: EncodeOptions, leaves: bool) -> GpuResult<Self> {
+        if dag.levels > MAX_DAG_SCENE_LEVELS {
+            return Err(GpuError::Invalid(format!(
+                "a DAG scene of {} levels: MegaViews takes at most {MAX_DAG_SCENE_LEVELS}",
+                dag.levels
+            )));
+        }
+        let scene = DagScene::new(dag).map_err(|e| GpuError::Invalid(format!("DAG scene: {e}")))?;
+        let (e, addresses) = encode_mapped(dag, options).map_err(|e| GpuError::Invalid(e.to_string()))?;
+        if e.words.len() as u64 >= u32::MAX as u64 / 4 {
+            return Err(GpuError::Invalid(format!(
+                "{} geometry words exceed the traversal's 32-bit byte addresses",
+                e.words.len()
+            )));
+        }
+        let (bounds, rank_base) = pack_bounds(&scene, &e, &addresses)?;
+        let mut table = encoded_level_table(&e.header);
+        for (d, r) in rank_base.iter().enumerate() {
+            table[d][3] = *r;
+        }
+        let geometry_bytes = 4 * e.words.len() as u64;
+        let bounds_bytes = 8 * bounds.len() as u64;
+        let heap = ctx.info().device_local_bytes;
+        if heap != 0 && geometry_bytes + bounds_bytes > heap {
+            return Err(GpuError::Invalid(format!(
+                "the DAG scene needs {} bytes, {} has {heap}",
+                geometry_bytes + bounds_bytes,
+                ctx.info().name
+            )));
+        }
+        let words = upload_dag_words(ctx, "megaviews dag words", &e.words)?;
+        let usage = vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::UNIFORM_TEXEL_BUFFER;
+        let bounds = ctx.buffer_from("megaviews dag bounds", usage, &bounds)?;
+        let flat: Vec<[u32; 4]> = table.to_vec();
+        let level_table = ctx.buffer_from(
+            "megaviews dag levels",
+            vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::UNIFORM_BUFFER,
+            &flat,
+        )?;
+        debug_assert_eq!(flat.len(), LEVEL_TABLE);
+        let texels = TexelView::if_fits(ctx, &words, vk::Format::R32_UINT, 4)?.zip(TexelView::if_fits(
+            ctx,
+            &bounds,
+            vk::Format::R32G32_UINT,
+            8,
+        )?);
+        let (leaves, leaf_count) = if leaves {
+            let packed = pack_leaves(dag)?;
+            let n = packed.len() as u32;
+            (
+                Some(ctx.buffer_from("megaviews dag leaves", vk::BufferUsageFlags::STORAGE_BUFFER, &packed)?),
+                n,
+            )
+        } else {
+            (None, 0)
+        };
+        Ok(Self {
+            texels,
+            words,
+            bounds,
+            level_table,
+            leaves,
+            leaf_count,
+            options,
+            levels: dag.levels,
+            geometry_bytes,
+            bounds_bytes,
+        })
+    }
+}
+
+/// The leaf voxels of `dag` as 16-byte scene nodes (`VwSceneNodes`: 16-bit cells), for brute
+/// force, which has no hierarchy.
+fn pack_leaves(dag: &Dag) -> GpuResult<Vec<[u32; 4]>> {
+    if dag.levels > 16 {
+        return Err(GpuError::Invalid(format!(
+            "brute force over a DAG of {} levels: its leaf list holds 16-bit cells (≤ 16 levels)",
+            dag.levels
+        )));
+    }
+    Ok(dag
+        .leaves()
+        .into_iter()
+        .map(|(p, _)| [p[0] | p[1] << 16, p[2] | dag.levels << 16, 0, 0])
+        .collect())
+}
