@@ -562,6 +562,42 @@ fn views_bench_gi_particles_and_bad_input() {
         assert!(text(&o).contains("memory: pair queue"), "{}", text(&o));
         assert!(std::fs::metadata(&exr).unwrap().len() > 1000);
     }
+    // The DAG (the default) and the expanded SVO as scene hierarchy: the same atlas, byte for
+    // byte; the expanded one names its scene component so.
+    let exr2 = dir.path().join("maps_expanded.exr");
+    let mut atlas = Vec::new();
+    for (h, out) in [("dag", &exr), ("expanded", &exr2)] {
+        let o = run(&[
+            "views",
+            d,
+            "--views",
+            "300",
+            "--hierarchy",
+            h,
+            "--timings",
+            "-o",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{h}: {}", text(&o));
+        let want = if h == "dag" {
+            "scene (DAG words + bounds)"
+        } else {
+            "scene (expanded hierarchy)"
+        };
+        assert!(text(&o).contains(want), "{}", text(&o));
+        atlas.push(std::fs::read(out).unwrap());
+    }
+    assert_eq!(
+        atlas[0], atlas[1],
+        "the DAG and the expanded hierarchy give the same maps"
+    );
+    // --levels only voxelizes: a built DAG keeps its own.
+    let o = run(&["views", d, "--levels", "5", "-o", exr2.to_str().unwrap()]);
+    assert!(
+        !o.status.success() && text(&o).contains("--levels only voxelizes"),
+        "{}",
+        text(&o)
+    );
     // VPLs from a spot light above the teapot.
     let spot = ["--distribution", "vpl1", "--spot", "64,110,64", "--spot-angle", "50"];
     let mut args = vec![
@@ -614,6 +650,8 @@ fn views_bench_gi_particles_and_bad_input() {
         "1000",
         "--repeat",
         "3",
+        "--hierarchy",
+        "both",
         "--json",
         json.to_str().unwrap(),
     ]);
@@ -634,6 +672,14 @@ fn views_bench_gi_particles_and_bad_input() {
     assert_eq!(j["rows"][1]["brute_extrapolated"], true);
     assert_eq!(j["rows"][1]["manylods_extrapolated"], false);
     assert!(json.with_extension("png").exists());
+    // MegaViews over the expanded SVO beside it, with the same pair counts and a larger scene.
+    let e = &j["rows"][1]["megaviews_expanded"];
+    assert!(e["ms"].as_f64().unwrap() > 0.0);
+    assert_eq!(
+        e["detail"]["pairs_per_iteration"],
+        j["rows"][1]["megaviews"]["pairs_per_iteration"]
+    );
+    assert!(j["expanded_scene_bytes"].as_u64().unwrap() > j["scene_bytes"].as_u64().unwrap());
 
     let png = dir.path().join("gi.png");
     let shot = [

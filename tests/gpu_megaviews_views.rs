@@ -190,7 +190,7 @@ fn bad_views_are_caught_before_upload() {
         let cases: Vec<(Vec<View>, u32, MegaViewsError)> = vec![
             (vec![], 4, MegaViewsError::NoViews),
             (vec![ok], 0, MegaViewsError::BadViewLevels(0)),
-            (vec![ok], 12, MegaViewsError::BadViewLevels(12)),
+            (vec![ok], 18, MegaViewsError::BadViewLevels(18)),
             (
                 vec![ok, View::omni(Vec3::new(1.0, f32::INFINITY, 1.0))],
                 4,
@@ -231,7 +231,9 @@ fn bad_views_are_caught_before_upload() {
         }
         let builder = GpuViewTreeBuilder::new(ctx)?;
         assert!(builder.alloc(ctx, 10, 0).is_err());
-        assert!(builder.alloc(ctx, 10, 12).is_err());
+        assert!(builder.alloc(ctx, 10, 18).is_err());
+        // Grids past 11 levels: a tree 11 deep.
+        assert_eq!(builder.alloc(ctx, 10, 13)?.levels, 11);
         assert!(builder.alloc(ctx, 0, 4).is_err());
         let tree: GpuViewTree = builder.alloc(ctx, 10, 4)?;
         let buf = upload_views(ctx, &[ok; 10], 4)?;
