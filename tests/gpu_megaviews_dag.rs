@@ -110,8 +110,11 @@ fn bits(v: &[f32]) -> Vec<u32> {
     v.iter().map(|x| x.to_bits()).collect()
 }
 
+/// Each view node's map bits, by view node.
+type NodeMaps = Vec<(u32, Vec<u32>)>;
+
 /// Node maps (sorted by view node) and fused maps of a frame.
-fn maps(ctx: &GpuContext, f: &mut GpuFrame, nodes: u32) -> anyhow::Result<(Vec<(u32, Vec<u32>)>, Vec<u32>)> {
+fn maps(ctx: &GpuContext, f: &mut GpuFrame, nodes: u32) -> anyhow::Result<(NodeMaps, Vec<u32>)> {
     let mut m: Vec<(u32, Vec<u32>)> = f
         .read_node_maps(ctx, nodes)?
         .into_iter()

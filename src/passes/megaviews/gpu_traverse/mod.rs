@@ -43,18 +43,18 @@ pub use scene_dag::{GpuSceneDag, pack_bounds};
 
 /// The scene hierarchy a traversal reads: the expanded SVO or the DAG itself.
 pub enum GpuScene {
-    Tree(GpuSceneTree),
-    Dag(GpuSceneDag),
+    Tree(Box<GpuSceneTree>),
+    Dag(Box<GpuSceneDag>),
 }
 
 impl From<GpuSceneTree> for GpuScene {
     fn from(t: GpuSceneTree) -> Self {
-        GpuScene::Tree(t)
+        GpuScene::Tree(Box::new(t))
     }
 }
 impl From<GpuSceneDag> for GpuScene {
     fn from(d: GpuSceneDag) -> Self {
-        GpuScene::Dag(d)
+        GpuScene::Dag(Box::new(d))
     }
 }
 
