@@ -672,6 +672,7 @@ fn views_bench_gi_particles_and_bad_input() {
     assert_eq!(j["rows"][1]["brute_extrapolated"], true);
     assert_eq!(j["rows"][1]["manylods_extrapolated"], false);
     assert!(json.with_extension("png").exists());
+    assert!(json.with_extension("memory.png").exists());
     // MegaViews over the expanded SVO beside it, with the same pair counts and a larger scene.
     let e = &j["rows"][1]["megaviews_expanded"];
     assert!(e["ms"].as_f64().unwrap() > 0.0);

@@ -2,6 +2,7 @@
 pub mod bench_cmds;
 pub mod city_cmds;
 pub mod gi_cmds;
+pub mod memory_plot;
 pub mod shafts_bench;
 pub mod shafts_cmds;
 pub mod shafts_demo;

@@ -491,6 +491,18 @@ fn frame_detail(frame: &GpuFrame) -> serde_json::Value {
     })
 }
 
+/// The memory report a [`frame_detail`] holds.
+fn memory_of(detail: &serde_json::Value) -> Option<vastworld::passes::megaviews::gpu_traverse::MemoryReport> {
+    let m = &detail["memory_bytes"];
+    Some(vastworld::passes::megaviews::gpu_traverse::MemoryReport {
+        pair_queue: m["pair_queue"].as_u64()?,
+        maps: m["maps"].as_u64()?,
+        scene: m["scene"].as_u64()?,
+        views: m["views"].as_u64()?,
+        fused: m["fused"].as_u64()?,
+    })
+}
+
 pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
     let c = &a.common;
     let counts: Vec<u32> = a.counts.iter().map(|s| parse_count(s)).collect::<Result<_>>()?;
@@ -552,6 +564,19 @@ pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
         std::fs::create_dir_all(dir)?;
     }
     let save = |rows: &[serde_json::Value], series: &[Vec<Point>]| -> Result<std::path::PathBuf> {
+        // Memory per component of every MegaViews run (seed Fig. 3.14).
+        let mut bars = Vec::new();
+        for r in rows {
+            let n = r["views"].as_u64().unwrap_or(0);
+            let label = |what: &str| format!("{n} views {what}");
+            if let Some(m) = memory_of(&r["megaviews"]) {
+                bars.push((label(if gs.is_dag() { "DAG" } else { "expanded" }), m));
+            }
+            if let Some(m) = memory_of(&r["megaviews_expanded"]["detail"]) {
+                bars.push((label("expanded"), m));
+            }
+        }
+        super::memory_plot::memory_plot(&a.json.with_extension("memory.png"), &bars)?;
         let json = serde_json::json!({
             "device": ctx.info().name,
             "scene": c.scene.display().to_string(),
@@ -694,7 +719,12 @@ pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
         println!("MegaViews time(64K)/time(4K) = {:.2}", t64 / t4);
     }
     let png = save(&rows, &series)?;
-    println!("wrote {} and {}", a.json.display(), png.display());
+    println!(
+        "wrote {}, {} and {} (memory per component)",
+        a.json.display(),
+        png.display(),
+        a.json.with_extension("memory.png").display()
+    );
     Ok(())
 }
 
