@@ -125,8 +125,8 @@ void main() {
         uint slevel, smask;
         uvec4 sn = uvec4(0u);
         if (SCENE_DAG != 0u) {
-            entry = uvec4(unpackUint2x32(VwQuads(uint64_t(queue_in)).q[S.first + k].x),
-                          unpackUint2x32(VwQuads(uint64_t(queue_in)).q[S.first + k].y));
+            u64vec2 q = VwQuads(uint64_t(queue_in)).q[S.first + k];
+            entry = uvec4(unpackUint2x32(q.x), unpackUint2x32(q.y));
             pair = entry.xy;
             slevel = (entry.w >> 19) & 31u;
             vw_cell_sphere(vw_dag_cell(entry), P.levels, slevel, sc, sr, sside);

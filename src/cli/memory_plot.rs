@@ -35,7 +35,7 @@ pub fn memory_plot(path: &Path, runs: &[(String, MemoryReport)]) -> Result<()> {
         .unwrap_or(1)
         .max(1) as f64;
     let mib = most / (1u64 << 20) as f64;
-    let span = (w as i64 - ml - 40) as f64;
+    let span = (w as i64 - ml - 140) as f64;
     let ink = [40u8, 40, 40];
     let fill = |img: &mut [u8], x0: i64, y0: i64, x1: i64, y1: i64, c: [u8; 3]| {
         for y in y0.max(0)..y1.min(h as i64) {

@@ -449,6 +449,9 @@ pub struct BenchViewsArgs {
     /// run times are in the JSON). The baselines run once per count.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=99))]
     pub repeat: u32,
+    /// Leave brute force out (its leaf list alone is 16 bytes per voxel: 10 GB at L = 13).
+    #[arg(long)]
+    pub no_brute: bool,
     /// JSON output (the plot goes next to it as .png).
     #[arg(long, default_value = "out/bench_views.json")]
     pub json: PathBuf,
@@ -532,7 +535,7 @@ pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
     } else {
         HierarchyArg::Dag
     };
-    let gs = upload_scene(&ctx, &dag, primary, true)?;
+    let gs = upload_scene(&ctx, &dag, primary, !a.no_brute)?;
     // --hierarchy both: MegaViews over the expanded SVO too, in the same run.
     let expanded = match c.hierarchy {
         HierarchyArg::Both => Some(upload_scene(&ctx, &dag, HierarchyArg::Expanded, false)?),
@@ -611,6 +614,9 @@ pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
         let mut detail = serde_json::Value::Null;
         let mut mv_runs = Vec::new();
         for (k, &m) in methods.iter().enumerate() {
+            if m == Method::BruteForce && a.no_brute {
+                continue; // 0 ms: left out of the table, the ratios and the plot
+            }
             // Predict from the largest measured count; extrapolate when over budget.
             let last = series[k].iter().rev().find(|p| !p.extrapolated);
             let predicted = last.map(|p| p.ms * n as f64 / p.views as f64);
@@ -687,7 +693,10 @@ pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
             eprintln!("stopped: {why}");
             break;
         }
-        let cell = |k: usize| format!("{:.1}{}", ms[k], if extrapolated[k] { "*" } else { "" });
+        let cell = |k: usize| match ms[k] {
+            0.0 => "-".to_string(),
+            t => format!("{t:.1}{}", if extrapolated[k] { "*" } else { "" }),
+        };
         let st = &detail["stages_ms"];
         println!(
             "{:>8} {:>12} {:>12} {:>12} {:>8.2}× {:>8.2}×  {:.1} / {:.1} / {:.1} / {:.1}, {}, {}",
@@ -706,7 +715,7 @@ pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
         );
         rows.push(serde_json::json!({
             "views": n,
-            "megaviews_ms": ms[0], "manylods_ms": ms[1], "brute_ms": ms[2],
+            "megaviews_ms": ms[0], "manylods_ms": ms[1], "brute_ms": ms[2], "brute_skipped": a.no_brute,
             "manylods_extrapolated": extrapolated[1], "brute_extrapolated": extrapolated[2],
             "megaviews": detail, "megaviews_runs_ms": mv_runs,
             "megaviews_expanded": exp,

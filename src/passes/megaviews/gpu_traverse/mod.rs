@@ -511,11 +511,9 @@ fn storage(ctx: &GpuContext, name: &str, bytes: u64) -> GpuResult<Buffer> {
 pub struct MegaViewsGpu {
     args: ComputePipeline,
     /// The traversal reading scene nodes and boxes (TEXEL bit 0) and view nodes (bit 1) as
-    /// texels or by address, over the expanded hierarchy; over the DAG scene (SCENE_DAG),
-    /// compiled on first use.
+    /// texels or by address, over the expanded hierarchy and over the DAG scene (SCENE_DAG).
     traverse: [ComputePipeline; 4],
-    traverse_dag: [std::sync::OnceLock<ComputePipeline>; 4],
-    scene_layout: DescriptorSetLayout,
+    traverse_dag: [ComputePipeline; 4],
     /// Bound as the DAG level table of an expanded scene.
     no_levels: Buffer,
     /// An R32UI stand-in for the fusion's unused map pages (declared before `no_texels`,
@@ -648,8 +646,9 @@ impl MegaViewsGpu {
             ],
             vk::ShaderStageFlags::COMPUTE,
         )?;
-        let traverse = |texel: u32| traverse_pipeline(ctx, &scene_layout, texel, false);
-        let traverse = [traverse(0)?, traverse(1)?, traverse(2)?, traverse(3)?];
+        let traverse = |texel: u32, dag: bool| traverse_pipeline(ctx, &scene_layout, texel, dag);
+        let traverse_dag = [traverse(0, true)?, traverse(1, true)?, traverse(2, true)?, traverse(3, true)?];
+        let traverse = [traverse(0, false)?, traverse(1, false)?, traverse(2, false)?, traverse(3, false)?];
         let usage = vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::UNIFORM_TEXEL_BUFFER;
         let none = ctx.buffer_from("megaviews no scene texels", usage, &[0u32; 4])?;
         let no_texels = (
@@ -669,8 +668,7 @@ impl MegaViewsGpu {
             fuse_texels: Default::default(),
             args: k(shaders::MEGAVIEWS_ARGS_COMP, std::mem::size_of::<ArgsPush>())?,
             traverse,
-            traverse_dag: Default::default(),
-            scene_layout,
+            traverse_dag,
             no_levels: Buffer::new(
                 ctx,
                 "megaviews no dag levels",
@@ -687,16 +685,11 @@ impl MegaViewsGpu {
     }
 
     /// The traversal pipeline for a frame's TEXEL bits over its kind of scene.
-    fn traverse_for(&self, ctx: &GpuContext, texels: u32, dag: bool) -> GpuResult<&ComputePipeline> {
-        if !dag {
-            return Ok(&self.traverse[texels as usize]);
+    fn traverse_for(&self, texels: u32, dag: bool) -> &ComputePipeline {
+        match dag {
+            true => &self.traverse_dag[texels as usize],
+            false => &self.traverse[texels as usize],
         }
-        let slot = &self.traverse_dag[texels as usize];
-        if slot.get().is_none() {
-            // Another thread may have set it meanwhile: either pipeline is the same.
-            let _ = slot.set(traverse_pipeline(ctx, &self.scene_layout, texels, true)?);
-        }
-        Ok(slot.get().expect("set above"))
     }
 
     /// Records `p` with `push`, as `how` says, declaring what every MegaViews dispatch may
@@ -1036,7 +1029,7 @@ impl MegaViewsGpu {
         (scene, views): (&'a GpuScene, &'a GpuViews),
         steps: u32,
     ) -> GpuResult<()> {
-        let traverse = self.traverse_for(f.ctx(), pf.texels, scene.is_dag())?;
+        let traverse = self.traverse_for(pf.texels, scene.is_dag());
         let (n, b) = scene.texels().unwrap_or((&self.no_texels.0, &self.no_texels.1));
         let levels = match scene {
             GpuScene::Dag(d) => &d.level_table,
