@@ -16,11 +16,12 @@ layout(local_size_x = 64) in;
 // through the push constants' addresses (CPU devices run those loads lane by lane).
 layout(constant_id = 0) const uint TEXEL = 0u;
 // 1: the scene is the DAG itself (gpu_traverse/scene_dag.rs): pairs are 128-bit VwQuads
-// entries, the nodes are read from the encoded geometry words, the boxes through the rank
-// table of the bounds; 0: the expanded scene hierarchy, 64-bit pairs.
+// entries naming a DAG node by its texel in the bounds (address, mask, box); children come
+// from the encoded geometry words' pointers, turned into texels by the bounds' rank table;
+// 0: the expanded scene hierarchy, 64-bit pairs.
 layout(constant_id = 1) const uint SCENE_DAG = 0u;
 layout(set = 0, binding = 0) uniform usamplerBuffer scene_nodes;  // RGBA32UI (DAG: the words, R32UI)
-layout(set = 0, binding = 1) uniform usamplerBuffer scene_boxes;  // RG32UI (DAG: the bounds)
+layout(set = 0, binding = 1) uniform usamplerBuffer scene_boxes;  // RG32UI (DAG: the bounds, RGBA32UI)
 layout(set = 0, binding = 2) uniform usamplerBuffer view_nodes;   // RGBA32UI, 4 per node
 // This dispatch's chunk (VwStep): uniform reads, vectorized on CPU devices.
 layout(set = 0, binding = 3) uniform Step {
@@ -69,15 +70,24 @@ uvec2 vw_dag_pack(uvec3 c, uint level) {
     return uvec2(c.x | ((c.z & 0x7FFFu) << 17), c.y | ((c.z >> 15) << 17) | (level << 19));
 }
 
-// The bounds entry i (RG32UI texels or by address).
+// The expanded scene's box of node i (RG32UI texels or by address).
 uvec2 vw_bounds(uint i) {
     return (TEXEL & 1u) != 0u ? texelFetch(scene_boxes, int(i)).xy : P.boxes.b[i];
 }
 
-// The packed leaf box of the DAG node at byte address `node` of a level (rank base `rank`).
-uvec2 vw_dag_box(uint rank, uint node) {
-    uvec2 r = vw_bounds(rank + (node >> 5u));
-    return vw_bounds(r.y + bitCount(r.x & ((1u << (node & 31u)) - 1u)));
+// The DAG scene's bounds texel i (RGBA32UI texels or by address): a node's (byte address,
+// child mask, packed leaf box), or two rank entries.
+uvec4 vw_dag_bounds(uint i) {
+    return (TEXEL & 1u) != 0u ? texelFetch(scene_boxes, int(i)) : VwSceneNodes(uint64_t(P.boxes)).n[i];
+}
+
+// The texel of the DAG node at byte address `node` of a level whose rank entries start at
+// `rank`.
+uint vw_dag_node(uint rank, uint node) {
+    uint e = rank + (node >> 5u);
+    uvec4 t = vw_dag_bounds(e >> 1u);
+    uvec2 r = (e & 1u) != 0u ? t.zw : t.xy;
+    return r.y + bitCount(r.x & ((1u << (node & 31u)) - 1u));
 }
 
 // The fields of view node i the traversal reads.
@@ -111,6 +121,7 @@ void main() {
     uint what = 0u;
     uvec2 pair = uvec2(0u);
     uvec4 entry = uvec4(0u); // the DAG scene's pair (SCENE_DAG)
+    uvec4 dn = uvec4(0u);    // its node's bounds texel (address, mask, box)
     uvec4 render = uvec4(0u);
     bool multi = false;
     bool deferred = false; // a rendering for the render list (its map is claimed in this step)
@@ -130,7 +141,9 @@ void main() {
             pair = entry.xy;
             slevel = (entry.w >> 19) & 31u;
             vw_cell_sphere(vw_dag_cell(entry), P.levels, slevel, sc, sr, sside);
-            smask = slevel == P.levels ? 0u : vw_mask(VwWords(uint64_t(P.scene)), D.lv[slevel].x, P.dag_opts, entry.x);
+            // A leaf voxel has no node: no children, its cell as box.
+            if (slevel < P.levels) dn = vw_dag_bounds(entry.x);
+            smask = dn.y;
         } else {
             pair = unpackUint2x32(queue_in.p[S.first + k]);
             sn = (TEXEL & 1u) != 0u ? texelFetch(scene_nodes, int(pair.x)) : P.scene.n[pair.x];
@@ -150,9 +163,7 @@ void main() {
             if (!culled) {
                 vec3 lo, hi;
                 if (SCENE_DAG != 0u) {
-                    // A leaf voxel's box is its cell.
-                    uvec2 b = slevel == P.levels ? uvec2(0u) : vw_dag_box(D.lv[slevel].w, entry.x);
-                    vw_cell_box(vw_dag_cell(entry), b, sside, lo, hi);
+                    vw_cell_box(vw_dag_cell(entry), dn.zw, sside, lo, hi);
                 } else {
                     uvec2 b = vw_bounds(pair.x);
                     vw_scene_box(sn, b, sside, lo, hi);
@@ -251,18 +262,20 @@ void main() {
             if (SCENE_DAG != 0u) {
                 VwQuads out_q = VwQuads(uint64_t(queue_out));
                 if (scene_first) {
-                    // The children of the DAG node: their byte addresses (none below the leaf
-                    // parents: leaf voxels) and cells, in child order.
+                    // The children of the DAG node: their texels (from the pointers' byte
+                    // addresses; none below the leaf parents: leaf voxels) and cells, in
+                    // child order.
                     uint slevel = (entry.w >> 19) & 31u;
                     uvec4 lv = D.lv[slevel];
                     bool leaf_parent = slevel + 1u == P.levels;
+                    uint rank = leaf_parent ? 0u : D.lv[slevel + 1u].w;
                     uvec3 cell = vw_dag_cell(entry) * 2u;
                     uint todo = smask_out;
                     for (uint r = 0u; r < child_n; r++) {
                         uint kk = uint(findLSB(todo));
                         todo &= todo - 1u;
                         uint child = leaf_parent ? VW_LEAF
-                            : vw_child_pointer(VwWords(uint64_t(P.scene)), lv.z, lv.x, lv.y, P.dag_opts, entry.x, smask_out, r);
+                            : vw_dag_node(rank, vw_child_pointer(VwWords(uint64_t(P.scene)), lv.z, lv.x, lv.y, P.dag_opts, dn.x, smask_out, r));
                         uvec2 zw = vw_dag_pack(cell + uvec3(kk & 1u, (kk >> 1u) & 1u, (kk >> 2u) & 1u), slevel + 1u);
                         out_q.q[base + r] = u64vec2(packUint2x32(uvec2(child, pair.y)), packUint2x32(zw));
                     }

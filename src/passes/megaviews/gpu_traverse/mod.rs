@@ -647,8 +647,18 @@ impl MegaViewsGpu {
             vk::ShaderStageFlags::COMPUTE,
         )?;
         let traverse = |texel: u32, dag: bool| traverse_pipeline(ctx, &scene_layout, texel, dag);
-        let traverse_dag = [traverse(0, true)?, traverse(1, true)?, traverse(2, true)?, traverse(3, true)?];
-        let traverse = [traverse(0, false)?, traverse(1, false)?, traverse(2, false)?, traverse(3, false)?];
+        let traverse_dag = [
+            traverse(0, true)?,
+            traverse(1, true)?,
+            traverse(2, true)?,
+            traverse(3, true)?,
+        ];
+        let traverse = [
+            traverse(0, false)?,
+            traverse(1, false)?,
+            traverse(2, false)?,
+            traverse(3, false)?,
+        ];
         let usage = vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::UNIFORM_TEXEL_BUFFER;
         let none = ctx.buffer_from("megaviews no scene texels", usage, &[0u32; 4])?;
         let no_texels = (
@@ -825,9 +835,13 @@ impl MegaViewsGpu {
             Method::BruteForce => return Err(GpuError::Invalid("brute force has its own entry point".into())),
         };
         let seed_count = pairs.len() as u32;
+        let root = match scene {
+            GpuScene::Dag(d) => d.root,
+            GpuScene::Tree(_) => 0,
+        };
         let seeds: Vec<u32> = pairs
             .iter()
-            .flat_map(|p| [p[0], p[1], 0, 0].into_iter().take(scene.pair_bytes() as usize / 4))
+            .flat_map(|p| [root, p[1], 0, 0].into_iter().take(scene.pair_bytes() as usize / 4))
             .collect();
         let pb = scene.pair_bytes();
         let mut q = Queues {

@@ -1,12 +1,16 @@
 //! The DAG as the scene hierarchy on the GPU ([`super::super::scene_dag`]): the encoded
-//! geometry words the ray caster reads (any encoding), plus the per-node leaf boxes, reached
-//! from a node's byte address by a rank table. Nothing is expanded.
+//! geometry words the ray caster reads (any encoding), plus a table of the DAG's nodes with
+//! their leaf boxes, reached from a node's byte address by a rank table. Nothing is expanded.
 //!
-//! Bounds buffer (`uvec2` entries, glsl traverse.comp `vw_dag_box`): first, per level, one
-//! rank entry per 32 bytes of the level's data — (bit b set when a node starts at byte
-//! 32·i + b, the index of the first such node's box); then the boxes ([`pack_box`]) of every
-//! level in address order. A node's box is at `prefix + popcount(bits below its byte)`.
-//! That costs 8 bytes per 32 bytes of geometry (25 %) plus 8 bytes per DAG node.
+//! Bounds buffer (`uvec4` texels, glsl traverse.comp `vw_dag_node`): first the rank entries,
+//! two per texel (.xy and .zw), per level one per 32 bytes of the level's data — (bit b set
+//! when a node starts at byte 32·i + b, the texel of the first such node); then one texel per
+//! DAG node, per level in address order: (byte address, child mask, leaf box
+//! ([`crate::passes::megaviews::scene_dag::pack_box`])).
+//! A traversal entry names its node by that texel, which holds all the traversal reads of a
+//! node in one fetch (the expanded hierarchy takes two); the rank table turns a child pointer
+//! (a byte address) into its texel: `prefix + popcount(bits below its byte)`. That costs 4
+//! bytes per 32 bytes of geometry plus 16 bytes per DAG node.
 
 use super::*;
 use crate::dag::Dag;
@@ -14,54 +18,57 @@ use crate::dag::encode::{EncodeOptions, EncodedDag, encode_mapped};
 use crate::passes::dag_raycast::gpu_raycast::{LEVEL_TABLE, encoded_level_table, upload_dag_words};
 use crate::passes::megaviews::scene_dag::{DagScene, MAX_DAG_SCENE_LEVELS};
 
-/// The bounds buffer of an encoded DAG: rank entries, then boxes; and each level's first
-/// rank entry. `addresses[d][id]` is the byte address of node `id` of level `d`.
+/// The bounds of an encoded DAG (the module doc's layout), each level's first rank entry,
+/// and the root's texel. `addresses[d][id]` is the byte address of node `id` of level `d`.
 pub fn pack_bounds(
     scene: &DagScene,
     e: &EncodedDag,
     addresses: &[Vec<u32>],
-) -> Result<(Vec<[u32; 2]>, Vec<u32>), GpuError> {
+) -> Result<(Vec<[u32; 4]>, Vec<u32>, u32), GpuError> {
     let levels = scene.dag.levels as usize;
     let blocks: Vec<usize> = (0..levels)
-        .map(|d| {
-            let last = addresses[d].iter().copied().max().unwrap_or(0) as usize;
-            last / 32 + 1
-        })
+        .map(|d| addresses[d].iter().copied().max().unwrap_or(0) as usize / 32 + 1)
         .collect();
-    let rank_total: usize = blocks.iter().sum();
+    let rank_entries: usize = blocks.iter().sum();
+    let rank_texels = rank_entries.div_ceil(2);
     let nodes_total: usize = addresses.iter().map(|a| a.len()).sum();
-    if (rank_total + nodes_total) as u64 >= u32::MAX as u64 {
+    if (rank_texels + nodes_total) as u64 >= u32::MAX as u64 {
         return Err(GpuError::Invalid(format!(
-            "{rank_total} rank entries and {nodes_total} DAG nodes exceed the 32-bit bounds index"
+            "{rank_entries} rank entries and {nodes_total} DAG nodes exceed the 32-bit bounds index"
         )));
     }
-    let mut out = vec![[0u32; 2]; rank_total + nodes_total];
+    let mut out = vec![[0u32; 4]; rank_texels + nodes_total];
     let mut rank_base = Vec::with_capacity(levels);
-    let (mut r0, mut b0) = (0usize, rank_total);
+    let (mut r0, mut t0) = (0usize, rank_texels);
     for d in 0..levels {
-        if addresses[d].len() != e.node_count(d as u32) as usize || addresses[d].len() != scene.boxes[d].len() {
+        let lvl = &scene.dag.nodes[d];
+        if addresses[d].len() != e.node_count(d as u32) as usize || addresses[d].len() != lvl.len() {
             return Err(GpuError::Invalid(format!("DAG level {d}: node counts disagree")));
         }
         let mut by_addr: Vec<(u32, u32)> = addresses[d].iter().enumerate().map(|(id, &a)| (a, id as u32)).collect();
         by_addr.sort_unstable();
         for (ord, &(a, id)) in by_addr.iter().enumerate() {
-            let block = r0 + a as usize / 32;
-            if out[block][0] == 0 {
-                out[block][1] = (b0 + ord) as u32;
+            let entry = r0 + a as usize / 32;
+            let half = 2 * (entry & 1);
+            let t = &mut out[entry / 2];
+            if t[half] == 0 {
+                t[half + 1] = (t0 + ord) as u32;
             }
-            out[block][0] |= 1 << (a % 32);
-            out[b0 + ord] = scene.boxes[d][id as usize];
+            t[half] |= 1 << (a % 32);
+            let b = scene.boxes[d][id as usize];
+            out[t0 + ord] = [a, lvl.masks[id as usize] as u32, b[0], b[1]];
         }
         rank_base.push(r0 as u32);
         r0 += blocks[d];
-        b0 += by_addr.len();
+        t0 += by_addr.len();
     }
-    Ok((out, rank_base))
+    // Level 0 holds the root alone, the first node texel.
+    Ok((out, rank_base, rank_texels as u32))
 }
 
 /// The DAG scene on the GPU.
 pub struct GpuSceneDag {
-    /// Texel views of the words (R32UI) and the bounds (RG32UI) when both fit
+    /// Texel views of the words (R32UI) and the bounds (RGBA32UI) when both fit
     /// maxTexelBufferElements. Declared first: views are destroyed before their buffers.
     pub texels: Option<(TexelView, TexelView)>,
     pub words: Buffer,
@@ -69,6 +76,8 @@ pub struct GpuSceneDag {
     /// Per level (data base, field widths, entropy table base, first rank entry): the
     /// traversal's uniform block.
     pub level_table: Buffer,
+    /// The root's texel in `bounds` (the entry that seeds a traversal).
+    pub root: u32,
     /// The leaf voxels as 16-byte scene nodes (brute force only; uploaded when asked for).
     pub leaves: Option<Buffer>,
     pub leaf_count: u32,
@@ -97,13 +106,13 @@ impl GpuSceneDag {
                 e.words.len()
             )));
         }
-        let (bounds, rank_base) = pack_bounds(&scene, &e, &addresses)?;
+        let (bounds, rank_base, root) = pack_bounds(&scene, &e, &addresses)?;
         let mut table = encoded_level_table(&e.header);
         for (d, r) in rank_base.iter().enumerate() {
             table[d][3] = *r;
         }
         let geometry_bytes = 4 * e.words.len() as u64;
-        let bounds_bytes = 8 * bounds.len() as u64;
+        let bounds_bytes = 16 * bounds.len() as u64;
         let heap = ctx.info().device_local_bytes;
         if heap != 0 && geometry_bytes + bounds_bytes > heap {
             return Err(GpuError::Invalid(format!(
@@ -125,8 +134,8 @@ impl GpuSceneDag {
         let texels = TexelView::if_fits(ctx, &words, vk::Format::R32_UINT, 4)?.zip(TexelView::if_fits(
             ctx,
             &bounds,
-            vk::Format::R32G32_UINT,
-            8,
+            vk::Format::R32G32B32A32_UINT,
+            16,
         )?);
         let (leaves, leaf_count) = if leaves {
             let packed = pack_leaves(dag)?;
@@ -143,6 +152,7 @@ impl GpuSceneDag {
             words,
             bounds,
             level_table,
+            root,
             leaves,
             leaf_count,
             options,
