@@ -162,7 +162,7 @@ pub struct GiArgs {
     pub indirect: Option<PathBuf>,
 }
 
-#[derive(Clone, Copy, ValueEnum)]
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum MapsArg {
     Megaviews,
     Manylods,
@@ -204,7 +204,8 @@ struct Shot {
     light: Light,
 }
 
-fn prepare(s: &ShotArgs) -> Result<Shot> {
+/// `brute_force`: the maps will be made by brute force (the DAG scene then holds its leaves).
+fn prepare(s: &ShotArgs, brute_force: bool) -> Result<Shot> {
     let dag = load_dag(&s.scene, s.levels, 9)?;
     let to_grid = |v: Vec3| match s.space {
         Space::World => dag.grid.to_grid(v.as_dvec3()).as_vec3(),
@@ -219,7 +220,7 @@ fn prepare(s: &ShotArgs) -> Result<Shot> {
     let ctx = super::gpu_context(&s.device, s.validation)?;
     let pass = RadiosityPass::new(&ctx)?;
     let scene = GiScene::upload(&ctx, &dag, EncodeOptions::all())?;
-    let maker = GpuMapMaker::from_dag(&ctx, &dag, EncodeOptions::all(), false)?;
+    let maker = GpuMapMaker::from_dag(&ctx, &dag, EncodeOptions::all(), brute_force)?;
     Ok(Shot {
         dag,
         ctx,
@@ -240,7 +241,7 @@ fn print_timings(t: &[vastworld::gpu::Timing], total_ms: f64) {
 
 pub fn gi_cmd(a: &GiArgs) -> Result<()> {
     let s = &a.shot;
-    let shot = prepare(s)?;
+    let shot = prepare(s, a.maps == MapsArg::Brute)?;
     let mut opts = RadiosityOptions {
         light: shot.light,
         bounces: a.bounces,
@@ -300,7 +301,7 @@ pub fn particles_cmd(a: &ParticlesArgs) -> Result<()> {
     if a.count == 0 {
         bail!("--count must be ≥ 1");
     }
-    let shot = prepare(s)?;
+    let shot = prepare(s, false)?;
     let opts = ParticleOptions {
         count: a.count,
         seed: a.seed,

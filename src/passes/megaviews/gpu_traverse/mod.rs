@@ -39,7 +39,7 @@ mod scene;
 mod scene_dag;
 mod views;
 pub use scene::{GpuSceneTree, pack_boxes, pack_scene};
-pub use scene_dag::{GpuSceneDag, pack_bounds};
+pub use scene_dag::{GpuSceneDag, PackedBounds, pack_bounds};
 
 /// The scene hierarchy a traversal reads: the expanded SVO or the DAG itself.
 pub enum GpuScene {

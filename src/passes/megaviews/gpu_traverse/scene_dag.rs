@@ -18,13 +18,19 @@ use crate::dag::encode::{EncodeOptions, EncodedDag, encode_mapped};
 use crate::passes::dag_raycast::gpu_raycast::{LEVEL_TABLE, encoded_level_table, upload_dag_words};
 use crate::passes::megaviews::scene_dag::{DagScene, MAX_DAG_SCENE_LEVELS};
 
-/// The bounds of an encoded DAG (the module doc's layout), each level's first rank entry,
-/// and the root's texel. `addresses[d][id]` is the byte address of node `id` of level `d`.
-pub fn pack_bounds(
-    scene: &DagScene,
-    e: &EncodedDag,
-    addresses: &[Vec<u32>],
-) -> Result<(Vec<[u32; 4]>, Vec<u32>, u32), GpuError> {
+/// The packed bounds of a DAG scene ([`pack_bounds`]).
+pub struct PackedBounds {
+    /// The texels (the module doc's layout).
+    pub texels: Vec<[u32; 4]>,
+    /// Each level's first rank entry.
+    pub rank_base: Vec<u32>,
+    /// The root's texel.
+    pub root: u32,
+}
+
+/// The bounds of an encoded DAG. `addresses[d][id]` is the byte address of node `id` of
+/// level `d`.
+pub fn pack_bounds(scene: &DagScene, e: &EncodedDag, addresses: &[Vec<u32>]) -> Result<PackedBounds, GpuError> {
     let levels = scene.dag.levels as usize;
     let blocks: Vec<usize> = (0..levels)
         .map(|d| addresses[d].iter().copied().max().unwrap_or(0) as usize / 32 + 1)
@@ -63,7 +69,11 @@ pub fn pack_bounds(
         t0 += by_addr.len();
     }
     // Level 0 holds the root alone, the first node texel.
-    Ok((out, rank_base, rank_texels as u32))
+    Ok(PackedBounds {
+        texels: out,
+        rank_base,
+        root: rank_texels as u32,
+    })
 }
 
 /// The DAG scene on the GPU.
@@ -106,7 +116,11 @@ impl GpuSceneDag {
                 e.words.len()
             )));
         }
-        let (bounds, rank_base, root) = pack_bounds(&scene, &e, &addresses)?;
+        let PackedBounds {
+            texels: bounds,
+            rank_base,
+            root,
+        } = pack_bounds(&scene, &e, &addresses)?;
         let mut table = encoded_level_table(&e.header);
         for (d, r) in rank_base.iter().enumerate() {
             table[d][3] = *r;
