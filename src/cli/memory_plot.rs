@@ -25,7 +25,7 @@ pub fn memory_plot(path: &Path, runs: &[(String, MemoryReport)]) -> Result<()> {
     if runs.is_empty() {
         return Ok(());
     }
-    let (w, bar, gap, ml, mt) = (900u32, 28u32, 14u32, 260i64, 70i64);
+    let (w, bar, gap, ml, mt) = (960u32, 28u32, 14u32, 320i64, 70i64);
     let h = mt as u32 + runs.len() as u32 * (bar + gap) + 60;
     let mut img = vec![255u8; (w * h * 4) as usize];
     let most = runs

@@ -697,15 +697,19 @@ pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
             0.0 => "-".to_string(),
             t => format!("{t:.1}{}", if extrapolated[k] { "*" } else { "" }),
         };
+        let ratio = |k: usize| match ms[k] {
+            0.0 => "-".to_string(),
+            t => format!("{:.2}×", t / ms[0]),
+        };
         let st = &detail["stages_ms"];
         println!(
-            "{:>8} {:>12} {:>12} {:>12} {:>8.2}× {:>8.2}×  {:.1} / {:.1} / {:.1} / {:.1}, {}, {}",
+            "{:>8} {:>12} {:>12} {:>12} {:>9} {:>9}  {:.1} / {:.1} / {:.1} / {:.1}, {}, {}",
             n,
             cell(0),
             cell(1),
             cell(2),
-            ms[1] / ms[0],
-            ms[2] / ms[0],
+            ratio(1),
+            ratio(2),
             st["view hierarchy"].as_f64().unwrap_or(0.0),
             st["traversal"].as_f64().unwrap_or(0.0),
             st["push"].as_f64().unwrap_or(0.0),

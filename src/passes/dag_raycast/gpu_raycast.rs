@@ -129,10 +129,10 @@ pub struct GpuDag {
 }
 
 /// One attribute array on the GPU, with texel views when it fits them.
-struct GpuAttr {
+pub(crate) struct GpuAttr {
     view: Option<TexelView>,
-    buf: Buffer,
-    desc: AttrDesc,
+    pub(crate) buf: Buffer,
+    pub(crate) desc: AttrDesc,
 }
 
 /// An R32_UINT view of `buf`, or None beyond maxTexelBufferElements (the shader then reads
@@ -217,7 +217,7 @@ pub fn upload_dag_words(ctx: &GpuContext, name: &str, words: &[u32]) -> GpuResul
 
 /// Uploads one attribute array; a palette layout uses `pre` (as loaded from a file) when
 /// given, else compresses `values`.
-fn upload_attr(
+pub(crate) fn upload_attr(
     ctx: &GpuContext,
     name: &str,
     values: &[u32],

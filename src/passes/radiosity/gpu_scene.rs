@@ -25,8 +25,8 @@ pub(crate) struct DagRef {
 }
 const _: () = assert!(std::mem::size_of::<DagRef>() == 120);
 
-/// A DAG uploaded for the radiosity shaders: an encoded geometry and plain color and normal
-/// arrays.
+/// A DAG uploaded for the radiosity shaders: an encoded geometry and color and normal
+/// arrays (plain, or palette-compressed beyond the device's largest allocation).
 pub struct GiScene {
     header: Buffer,
     words: Buffer,
@@ -67,22 +67,37 @@ impl GiScene {
         };
         let header = crate::passes::dag_raycast::upload_dag_header(ctx, "gi dag header", &e.header)?;
         let words = crate::passes::dag_raycast::upload_dag_words(ctx, "gi dag words", &e.words)?;
-        let colors = up("gi dag colors", &dag.attributes.colors)?;
-        let normals = up("gi dag normals", &dag.attributes.normals)?;
-        let attr = |b: &Buffer, len: usize| {
-            Ok::<_, GpuError>(AttrDesc {
+        // Attributes as plain arrays, or palette-compressed (which the shaders read alike)
+        // where a plain array exceeds the device's largest allocation.
+        let max = ctx.info().max_memory_allocation_size;
+        let attr = |name: &str, values: &[u32]| -> GpuResult<(Buffer, AttrDesc)> {
+            if max != 0 && 4 * values.len() as u64 > max {
+                let a = crate::passes::dag_raycast::upload_attr(
+                    ctx,
+                    name,
+                    values,
+                    crate::passes::dag_raycast::AttrLayout::Palette,
+                    None,
+                )?;
+                return Ok((a.buf, a.desc));
+            }
+            let b = up(name, values)?;
+            let d = AttrDesc {
                 addr: b.device_address()?,
-                len: len as u64,
+                len: values.len() as u64,
                 ..Default::default()
-            })
+            };
+            Ok((b, d))
         };
+        let (colors, color) = attr("gi dag colors", &dag.attributes.colors)?;
+        let (normals, normal) = attr("gi dag normals", &dag.attributes.normals)?;
         let dag_ref = DagRef {
             header: header.device_address()?,
             words: words.device_address()?,
             levels: dag.levels,
             flags: options.bits(),
-            color: attr(&colors, dag.attributes.colors.len())?,
-            normal: attr(&normals, dag.attributes.normals.len())?,
+            color,
+            normal,
         };
         let bytes = header.size + words.size + colors.size + normals.size;
         Ok(Self {
