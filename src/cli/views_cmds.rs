@@ -141,6 +141,12 @@ pub fn load_dag(path: &Path, levels: Option<u32>, mesh_levels: u32) -> Result<Da
     })
 }
 
+/// Frees the DAG's attribute arrays once the views are made: MegaViews reads only the
+/// geometry (its maps are depths), and at L = 13 they are 6.7 GB of host memory.
+fn free_attributes(dag: &mut Dag) {
+    dag.attributes = Default::default();
+}
+
 /// The expanded scene hierarchy of a DAG (levels ≤ 11).
 pub fn scene_tree(dag: &Dag) -> Result<SceneTree> {
     SceneTree::from_dag(dag).map_err(|e| anyhow::anyhow!("scene hierarchy: {e}"))
@@ -322,7 +328,7 @@ pub fn views_cmd(a: &ViewsArgs) -> Result<()> {
     if c.hierarchy == HierarchyArg::Both {
         bail!("--hierarchy both is for `bench views`; `views` renders over one hierarchy (dag or expanded)");
     }
-    let dag = load_dag(&c.scene, c.levels, 10)?;
+    let mut dag = load_dag(&c.scene, c.levels, 10)?;
     let scene = dag_scene(&dag)?;
     let ctx = super::gpu_context(&c.device, c.validation)?;
     let views = match &a.views_in {
@@ -341,6 +347,8 @@ pub fn views_cmd(a: &ViewsArgs) -> Result<()> {
         }
         None => make_views(&ctx, &dag, &scene, c.distribution, a.views, c.seed, &c.light)?,
     };
+    drop(scene);
+    free_attributes(&mut dag);
     let pass = MegaViewsGpu::new(&ctx)?;
     let builder = GpuViewTreeBuilder::new(&ctx)?;
     let gs = upload_scene(&ctx, &dag, c.hierarchy, a.method == MethodArg::Brute)?;
@@ -509,8 +517,7 @@ fn memory_of(detail: &serde_json::Value) -> Option<vastworld::passes::megaviews:
 pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
     let c = &a.common;
     let counts: Vec<u32> = a.counts.iter().map(|s| parse_count(s)).collect::<Result<_>>()?;
-    let dag = load_dag(&c.scene, c.levels, 10)?;
-    let scene = dag_scene(&dag)?;
+    let mut dag = load_dag(&c.scene, c.levels, 10)?;
     let ctx = super::gpu_context(&c.device, c.validation)?;
     println!(
         "device {} ({}), LP_NUM_THREADS={}; scene {} at L = {}: {} DAG nodes, {} SVO nodes, {} leaves; views {:?}{}",
@@ -528,6 +535,16 @@ pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
             _ => format!(" from {}", c.light.describe()),
         }
     );
+    // Every count's views first (VPLs are ray cast with the DAG's attributes), then the
+    // attributes go: the traversal reads only the geometry.
+    let all_views: Vec<Vec<View>> = {
+        let scene = dag_scene(&dag)?;
+        counts
+            .iter()
+            .map(|&n| make_views(&ctx, &dag, &scene, c.distribution, n, c.seed, &c.light))
+            .collect::<Result<_>>()?
+    };
+    free_attributes(&mut dag);
     let pass = MegaViewsGpu::new(&ctx)?;
     let builder = GpuViewTreeBuilder::new(&ctx)?;
     let primary = if c.hierarchy == HierarchyArg::Expanded {
@@ -605,8 +622,7 @@ pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
         plot(&png, series)?;
         Ok(png)
     };
-    for &n in &counts {
-        let views = make_views(&ctx, &dag, &scene, c.distribution, n, c.seed, &c.light)?;
+    for views in &all_views {
         let n = views.len() as u32;
         let mut failed = None;
         let mut ms = [0.0f64; 3];
