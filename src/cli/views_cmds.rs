@@ -649,7 +649,7 @@ pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
                 // dropped before the next run.
                 let mut done = Vec::new();
                 for _ in 0..runs {
-                    match run_method(&ctx, &pass, &builder, &gs, &views, &opts, m) {
+                    match run_method(&ctx, &pass, &builder, &gs, views, &opts, m) {
                         Ok(f) => done.push((f.stages.iter().map(|s| s.1).sum::<f64>(), frame_detail(&f))),
                         Err(e) => {
                             failed = Some(format!("{} at {n} views: {e:#}", m.name()));
@@ -681,7 +681,7 @@ pub fn bench_views(a: &BenchViewsArgs) -> Result<()> {
         if let (Some(e), None) = (&expanded, &failed) {
             let mut done = Vec::new();
             for _ in 0..a.repeat {
-                match run_method(&ctx, &pass, &builder, e, &views, &opts, Method::MegaViews) {
+                match run_method(&ctx, &pass, &builder, e, views, &opts, Method::MegaViews) {
                     Ok(f) => done.push((f.stages.iter().map(|s| s.1).sum::<f64>(), frame_detail(&f))),
                     Err(err) => {
                         failed = Some(format!("megaviews over the expanded SVO at {n} views: {err:#}"));

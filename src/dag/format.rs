@@ -573,6 +573,13 @@ pub struct Compressed {
 
 /// [`from_bytes_encoded`], also keeping the compressed sections.
 pub fn from_bytes_compressed(b: &[u8]) -> Result<(Dag, FileEncoding, Compressed), String> {
+    from_bytes_releasing(b, &|_| {})
+}
+
+/// [`from_bytes_compressed`] that calls `release` with each large section once it has read
+/// it (its checksum, then its decoding): [`load`] drops the mapped pages there, so a file's
+/// pages and the arrays decoded from them are not all resident at once.
+fn from_bytes_releasing(b: &[u8], release: &dyn Fn(&[u8])) -> Result<(Dag, FileEncoding, Compressed), String> {
     let mut compressed = Compressed::default();
     let mut h = Reader {
         b,
@@ -629,6 +636,7 @@ pub fn from_bytes_compressed(b: &[u8]) -> Result<(Dag, FileEncoding, Compressed)
         if crc32fast::hash(bytes) != crc {
             return Err(format!("section {} checksum mismatch (corrupted)", sec.name()));
         }
+        release(bytes);
         if found[kind as usize].replace(bytes).is_some() {
             return Err(format!("section {} appears twice", sec.name()));
         }
@@ -750,7 +758,9 @@ pub fn from_bytes_compressed(b: &[u8]) -> Result<(Dag, FileEncoding, Compressed)
         if b.len() as u64 != lambda.checked_mul(4).ok_or("Λ overflows")? {
             return Err(format!("{}: {} bytes for Λ = {lambda} entries", s.name(), b.len()));
         }
-        Ok(u32s(b))
+        let values = u32s(b);
+        release(b);
+        Ok(values)
     };
     let pal = |s: Section, what: &str| -> Result<(super::palette::PaletteArray, Vec<u32>), String> {
         let b = get(s)?;
@@ -758,6 +768,7 @@ pub fn from_bytes_compressed(b: &[u8]) -> Result<(Dag, FileEncoding, Compressed)
             return Err(format!("{what}: section length is not whole words"));
         }
         let (arr, values) = super::palette_io::from_words(&u32s(b), what, lambda)?;
+        release(b);
         if values.len() as u64 != lambda {
             return Err(format!("{what}: {} entries for Λ = {lambda}", values.len()));
         }
@@ -832,8 +843,21 @@ pub fn load(path: &Path) -> Result<Dag, FormatError> {
         path: path.to_path_buf(),
         source,
     })?;
-    from_bytes(&map).map_err(|msg| FormatError::Corrupt {
-        path: path.to_path_buf(),
-        msg,
-    })
+    // Each large section's pages are dropped from the map once read (they are read again
+    // from the page cache if needed): mapped pages count as resident, and at L = 13 the file
+    // is 6.7 GB beside the 6.7 GB of arrays decoded from it.
+    let release = |part: &[u8]| {
+        let offset = part.as_ptr() as usize - map.as_ptr() as usize;
+        if part.len() >= 1 << 20 {
+            // SAFETY: a read-only shared file map: MADV_DONTNEED only drops the pages, which
+            // fault in from the file again on the next read.
+            let _ = unsafe { map.unchecked_advise_range(memmap2::UncheckedAdvice::DontNeed, offset, part.len()) };
+        }
+    };
+    from_bytes_releasing(&map, &release)
+        .map(|(d, _, _)| d)
+        .map_err(|msg| FormatError::Corrupt {
+            path: path.to_path_buf(),
+            msg,
+        })
 }
