@@ -4,6 +4,9 @@
 //! device that rounds sqrt or division less exactly than the CPU (Vulkan allows it; GPUs do),
 //! GPU against CPU is within tolerances instead; GPU against GPU stays bit for bit.
 
+mod common;
+
+use common::views::{Rng, random_views};
 use glam::Vec3;
 use vastworld::gpu::testing::gpu_test;
 use vastworld::passes::megaviews::gpu_traverse::{GpuOptions, GpuScene, GpuSceneTree, GpuViews, MegaViewsGpu, Method};
@@ -12,19 +15,6 @@ use vastworld::passes::megaviews::paraboloid::map_texels;
 use vastworld::passes::megaviews::{
     Fusion, IterationCounts, SceneTree, TraversalOptions, View, ViewTree, Voxel, brute_force, fuse, manylods, megaviews,
 };
-
-struct Rng(u64);
-impl Rng {
-    fn f(&mut self) -> f32 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        (self.0 >> 40) as f32 / (1u64 << 24) as f32
-    }
-    fn v3(&mut self, lo: f32, hi: f32) -> Vec3 {
-        Vec3::new(self.f(), self.f(), self.f()) * (hi - lo) + lo
-    }
-}
 
 /// A 2^levels room: floor, two walls, random boxes.
 fn scene(rng: &mut Rng, levels: u32) -> SceneTree {
@@ -60,17 +50,6 @@ fn scene(rng: &mut Rng, levels: u32) -> SceneTree {
         });
     }
     SceneTree::from_voxels(levels, &v).unwrap()
-}
-
-fn views(rng: &mut Rng, count: usize, levels: u32) -> Vec<View> {
-    let n = (1u32 << levels) as f32;
-    (0..count)
-        .map(|i| View {
-            pos: rng.v3(1.2, n - 1.2),
-            dir: rng.v3(-1.0, 1.0) + Vec3::Y * 0.01,
-            phi: [std::f32::consts::PI, std::f32::consts::FRAC_PI_2, 0.6][i % 3],
-        })
-        .collect()
 }
 
 /// VPL-like views: hemispheres half a voxel off the floor and the far wall, facing away from
@@ -169,7 +148,7 @@ fn gpu_traversal_equals_cpu_traversal() {
             let vs = if seed == 3 {
                 surface_views(&mut rng, count, levels)
             } else {
-                views(&mut rng, count, levels)
+                random_views(&mut rng, count, levels)
             };
             let t = tree(&vs, levels);
             let cpu = megaviews(&s, &t, &TraversalOptions::default())?;
@@ -277,7 +256,7 @@ fn gpu_baselines_equal_cpu_baselines() {
         let mut rng = Rng(3);
         let levels = 5;
         let s = scene(&mut rng, levels);
-        let vs = views(&mut rng, 200, levels);
+        let vs = random_views(&mut rng, 200, levels);
         let gs: GpuScene = GpuSceneTree::upload(ctx, &s)?.into();
         let flat = GpuViews::flat(ctx, &vs)?;
         let opts = GpuOptions::default();
@@ -323,7 +302,7 @@ fn small_queue_runs_levels_in_chunks_with_the_same_maps() {
         let mut rng = Rng(4);
         let levels = 5;
         let s = scene(&mut rng, levels);
-        let vs = views(&mut rng, 400, levels);
+        let vs = random_views(&mut rng, 400, levels);
         let t = tree(&vs, levels);
         let gs: GpuScene = GpuSceneTree::upload(ctx, &s)?.into();
         let gv = GpuViews::upload(ctx, &t)?;
@@ -396,7 +375,7 @@ fn map_pages_give_the_same_maps() {
         let mut rng = Rng(6);
         let levels = 5;
         let s = scene(&mut rng, levels);
-        let vs = views(&mut rng, 300, levels);
+        let vs = random_views(&mut rng, 300, levels);
         let t = tree(&vs, levels);
         let gs: GpuScene = GpuSceneTree::upload(ctx, &s)?.into();
         let gv = GpuViews::upload(ctx, &t)?;
@@ -477,7 +456,7 @@ fn gpu_bad_options_are_errors() {
         let pass = MegaViewsGpu::new(ctx)?;
         let mut rng = Rng(5);
         let s = scene(&mut rng, 4);
-        let vs = views(&mut rng, 10, 4);
+        let vs = random_views(&mut rng, 10, 4);
         let gs: GpuScene = GpuSceneTree::upload(ctx, &s)?.into();
         let gv = GpuViews::upload(ctx, &tree(&vs, 4))?;
         for (opts, what) in [

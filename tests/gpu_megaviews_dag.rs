@@ -8,6 +8,8 @@
 
 mod common;
 
+use common::views::{Rng, random_views};
+
 use glam::Vec3;
 use vastworld::dag::Dag;
 use vastworld::dag::encode::EncodeOptions;
@@ -19,19 +21,6 @@ use vastworld::passes::megaviews::gpu_traverse::{
 use vastworld::passes::megaviews::gpu_view_tree::GpuViewTreeBuilder;
 use vastworld::passes::megaviews::{DagScene, SceneTree, TraversalOptions, View, ViewTree, megaviews};
 use vastworld::voxel::{GridTransform, VoxSource};
-
-struct Rng(u64);
-impl Rng {
-    fn f(&mut self) -> f32 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        (self.0 >> 40) as f32 / (1u64 << 24) as f32
-    }
-    fn v3(&mut self, lo: f32, hi: f32) -> Vec3 {
-        Vec3::new(self.f(), self.f(), self.f()) * (hi - lo) + lo
-    }
-}
 
 fn dag_of(levels: u32, cells: impl IntoIterator<Item = [u32; 3]>) -> Dag {
     let side = 1u32 << levels;
@@ -78,17 +67,6 @@ fn instanced(levels: u32) -> Dag {
         }
     }
     dag_of(levels, c)
-}
-
-fn random_views(rng: &mut Rng, count: usize, levels: u32) -> Vec<View> {
-    let n = (1u32 << levels) as f32;
-    (0..count)
-        .map(|i| View {
-            pos: rng.v3(1.2, n - 1.2),
-            dir: rng.v3(-1.0, 1.0) + Vec3::Y * 0.01,
-            phi: [std::f32::consts::PI, std::f32::consts::FRAC_PI_2, 0.6][i % 3],
-        })
-        .collect()
 }
 
 /// Hemispheres above the floor, facing up (VPL-like).

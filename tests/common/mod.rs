@@ -4,6 +4,7 @@
 use std::path::{Path, PathBuf};
 
 pub mod random_scenes;
+pub mod views;
 pub mod vox_fixtures;
 
 /// `rel` under tests/data, the fixtures the repository holds; `.vox` names are the generated

@@ -1295,12 +1295,8 @@ impl MegaViewsGpu {
         let fused = fused_buffer(ctx, "brute force fused maps", level0, n)?;
         let touch = Touch {
             writes: maps.buffers().chain([&map_index, &fused]).collect(),
-            reads: scene
-                .buffers()
-                .into_iter()
-                .chain([leaf_nodes])
-                .chain(views.buffers())
-                .collect(),
+            // The scene's buffers hold the leaves (the expanded nodes or the DAG's leaf list).
+            reads: scene.buffers().into_iter().chain(views.buffers()).collect(),
         };
         let t = Instant::now();
         Frame::run(ctx, |f| {
