@@ -137,8 +137,12 @@ pub fn write_png_rgba8(path: &Path, width: u32, height: u32, rgba: &[u8]) -> Res
 /// Writes linear RGBA floats as an sRGB-encoded 8-bit PNG (alpha stays linear).
 pub fn write_png_linear(path: &Path, width: u32, height: u32, rgba: &[[f32; 4]]) -> Result<(), ImageIoError> {
     check_len(path, width, height, 1, rgba.len())?;
-    let bytes: Vec<u8> = rgba
-        .iter()
+    write_png_rgba8(path, width, height, &linear_to_srgb8(rgba))
+}
+
+/// Linear f32 RGBA → sRGB-encoded RGBA8 (alpha linear), as [`write_png_linear`] stores it.
+pub fn linear_to_srgb8(rgba: &[[f32; 4]]) -> Vec<u8> {
+    rgba.iter()
         .flat_map(|p| {
             [
                 encode_srgb8(p[0]),
@@ -147,8 +151,7 @@ pub fn write_png_linear(path: &Path, width: u32, height: u32, rgba: &[[f32; 4]])
                 (p[3].clamp(0.0, 1.0) * 255.0 + 0.5) as u8,
             ]
         })
-        .collect();
-    write_png_rgba8(path, width, height, &bytes)
+        .collect()
 }
 
 /// Writes linear f32 RGBA as an EXR.

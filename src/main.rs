@@ -72,6 +72,9 @@ enum Command {
     /// Canonical-angle city views: `city prep` and `city render`.
     #[command(subcommand)]
     City(cli::city_cmds::CityCommand),
+    /// Fly through a scene in a window: DAG ray casting (LOD, shadows, reflections, GI
+    /// samples), light shafts, city views; overlay, screenshots, camera paths.
+    View(Box<cli::view::ViewArgs>),
     /// Benchmarks (see `bench build --help`).
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -137,6 +140,7 @@ fn main() -> ExitCode {
         Command::Gi(a) => cli::gi_cmds::gi_cmd(&a),
         Command::Particles(a) => cli::gi_cmds::particles_cmd(&a),
         Command::Shafts(a) => cli::shafts_cmds::shafts_cmd(&a),
+        Command::View(a) => cli::view::view_cmd(&a),
     };
     // Every command's validation messages end here: printed, and the run fails.
     let r = match (r, cli::validation_verdict()) {
@@ -236,9 +240,11 @@ fn validated_options(gpu: &GpuArgs) -> ContextOptions {
         instance: InstanceOptions {
             validation: true,
             sync_validation: true,
+            ..Default::default()
         },
         device: gpu.device.clone(),
         force_staging: gpu.force_staging,
+        ..Default::default()
     }
 }
 

@@ -8,6 +8,7 @@ pub mod shafts_cmds;
 pub mod shafts_demo;
 pub mod shafts_lightmap;
 pub mod shard_cmds;
+pub mod view;
 pub mod views_cmds;
 pub mod views_io;
 pub mod voxel_cmds;
@@ -145,9 +146,11 @@ pub fn gpu_context(
         instance: vastworld::gpu::InstanceOptions {
             validation,
             sync_validation: validation,
+            ..Default::default()
         },
         device: device.clone(),
         force_staging: false,
+        ..Default::default()
     })
 }
 

@@ -95,9 +95,11 @@ pub unsafe extern "C" fn vw_context_create(d: *const VwContextDesc, out: *mut *m
             instance: InstanceOptions {
                 validation: d.validation != 0,
                 sync_validation: d.validation != 0,
+                ..Default::default()
             },
             device: device.parse::<DeviceSelector>().unwrap_or_default(),
             force_staging: d.force_staging != 0,
+            ..Default::default()
         })?;
         unsafe { give(out, finish(ctx)?) }
     })

@@ -19,6 +19,9 @@ pub struct ContextOptions {
     /// Always use the staging path for uploads/readbacks, even where device memory is
     /// host-visible (it is on lavapipe); real GPUs need that path, so it is tested here.
     pub force_staging: bool,
+    /// Enable VK_KHR_swapchain, to present to a window (the instance then needs the
+    /// window's surface extensions in `instance.extensions`).
+    pub swapchain: bool,
 }
 
 /// The part of a context every resource keeps alive: resources free themselves on drop
@@ -100,7 +103,7 @@ impl GpuContext {
         let instance = Instance::new(&opts.instance)?;
         let devices = device::enumerate(&instance.raw, REQUIRED_FEATURES)?;
         let info = device::select(&devices, &opts.device)?;
-        let (raw, queue, family) = device::create_device(&instance.raw, &info, REQUIRED_FEATURES)?;
+        let (raw, queue, family) = device::create_device_with(&instance.raw, &info, REQUIRED_FEATURES, opts.swapchain)?;
         Self::finish(instance, raw, info, queue, family, true, opts.force_staging)
     }
 
@@ -203,6 +206,11 @@ impl GpuContext {
         })
     }
 
+    /// The context's command pool (externally synchronized: one thread records at a time),
+    /// for a renderer outside vastworld that records its own uploads.
+    pub fn command_pool(&self) -> vk::CommandPool {
+        self.pool
+    }
     pub fn device(&self) -> &ash::Device {
         &self.shared.raw
     }

@@ -354,7 +354,33 @@ pub fn create_device(
     info: &DeviceInfo,
     features: &[Feature],
 ) -> GpuResult<(ash::Device, vk::Queue, u32)> {
+    create_device_with(instance, info, features, false)
+}
+
+/// [`create_device`], with VK_KHR_swapchain enabled when `swapchain` (an error naming the
+/// device when it has none).
+pub fn create_device_with(
+    instance: &ash::Instance,
+    info: &DeviceInfo,
+    features: &[Feature],
+    swapchain: bool,
+) -> GpuResult<(ash::Device, vk::Queue, u32)> {
     check_usable(info)?;
+    let mut exts: Vec<*const std::ffi::c_char> = Vec::new();
+    if swapchain {
+        let name = ash::khr::swapchain::NAME;
+        if !extension_names(instance, info.raw)?
+            .iter()
+            .any(|e| e.as_bytes() == name.to_bytes())
+        {
+            return Err(GpuError::Invalid(format!(
+                "device {} has no {} (it cannot present to a window)",
+                info.name,
+                name.to_string_lossy()
+            )));
+        }
+        exts.push(name.as_ptr());
+    }
     let family = info.queue_family.expect("checked by check_usable");
     let prio = [1.0f32];
     let queues = [vk::DeviceQueueCreateInfo::default()
@@ -368,6 +394,7 @@ pub fn create_device(
         .push_next(&mut set.v13);
     let create = vk::DeviceCreateInfo::default()
         .queue_create_infos(&queues)
+        .enabled_extension_names(&exts)
         .push_next(&mut f2);
     let device = unsafe { instance.create_device(info.raw, &create, None) }.vk("vkCreateDevice")?;
     let queue = unsafe { device.get_device_queue(family, 0) };

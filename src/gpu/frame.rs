@@ -28,7 +28,9 @@ use super::reflect::{PushConstants, Reflection};
 use super::sync::{BufferBarrier, ImageBarrier, Tracker, Use};
 use super::timing::{GpuTimer, Timing};
 
+mod present;
 mod record;
+pub use present::RawImage;
 pub use record::{Attachment, Dispatch, Draw, RenderPass};
 
 /// Timestamp spans one frame can hold.

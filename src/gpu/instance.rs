@@ -20,6 +20,9 @@ pub struct InstanceOptions {
     pub validation: bool,
     /// Also enable synchronization validation (needs `validation`).
     pub sync_validation: bool,
+    /// More instance extensions (a window's surface extensions, for presenting); an error
+    /// names any the loader does not offer.
+    pub extensions: Vec<&'static CStr>,
 }
 
 /// One message of the validation layer.
@@ -173,11 +176,20 @@ impl Instance {
             vec![]
         };
         let use_messenger = opts.validation && has_debug_utils;
-        let exts: Vec<*const std::ffi::c_char> = if use_messenger {
+        let mut exts: Vec<*const std::ffi::c_char> = if use_messenger {
             vec![ext::debug_utils::NAME.as_ptr()]
         } else {
             vec![]
         };
+        for want in &opts.extensions {
+            if !exts_avail.iter().any(|e| e.extension_name_as_c_str() == Ok(*want)) {
+                return Err(GpuError::Invalid(format!(
+                    "the Vulkan loader offers no instance extension {} (needed to present to a window)",
+                    want.to_string_lossy()
+                )));
+            }
+            exts.push(want.as_ptr());
+        }
         let enables = [vk::ValidationFeatureEnableEXT::SYNCHRONIZATION_VALIDATION];
         let mut features = vk::ValidationFeaturesEXT::default().enabled_validation_features(&enables);
         // Chained messenger: catches messages of vkCreateInstance/vkDestroyInstance too.

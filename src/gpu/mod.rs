@@ -8,6 +8,7 @@
 //! - [`command`]: one-shot submission, synchronization2 barriers
 //! - [`frame`]: the frame recorder every pass records through (declared accesses, derived
 //!   barriers, per-frame pools, keep-alive until completion, timestamp spans, stage cuts)
+//! - [`swapchain`]: presenting to a window (surface, swapchain, frames in flight)
 //! - [`sync`]: the recorder's hazard tracking; [`reflect`]: layouts checked against SPIR-V
 //! - [`timing`]: timestamp queries
 //! - [`loop_guard`]: the error flag of shaders that could run past lavapipe's loop limit
@@ -27,6 +28,7 @@ pub mod loop_guard;
 pub mod pipeline;
 pub mod reflect;
 pub mod shaders;
+pub mod swapchain;
 pub mod sync;
 pub mod testing;
 pub mod timing;

@@ -17,12 +17,14 @@ pub fn test_options() -> ContextOptions {
         instance: InstanceOptions {
             validation: true,
             sync_validation: true,
+            ..Default::default()
         },
         device: std::env::var("VASTWORLD_DEVICE")
             .ok()
             .map(|s| s.parse().unwrap_or_default())
             .unwrap_or(DeviceSelector::Auto),
         force_staging: std::env::var("VASTWORLD_FORCE_STAGING").is_ok_and(|v| v == "1"),
+        ..Default::default()
     }
 }
 
