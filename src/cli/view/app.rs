@@ -63,6 +63,10 @@ struct App<'s> {
     screenshots: usize,
     recorded: Vec<String>,
     stats: Stats,
+    /// Sums of frame, render-call and GPU milliseconds over `timed` frames (the first,
+    /// which compiles pipelines, left out).
+    sums: (f64, f64, f64),
+    timed: usize,
     error: Option<anyhow::Error>,
 }
 
@@ -125,6 +129,8 @@ pub fn run(a: &ViewArgs, settings: Settings, path: Option<Vec<(Vec3, Vec3, f32)>
         screenshots: 0,
         recorded: Vec::new(),
         stats: Stats::default(),
+        sums: (0.0, 0.0, 0.0),
+        timed: 0,
         error: None,
     };
     event_loop.set_control_flow(ControlFlow::Poll);
@@ -143,7 +149,14 @@ pub fn run(a: &ViewArgs, settings: Settings, path: Option<Vec<(Vec3, Vec3, f32)>
     if let Some(e) = error {
         return Err(e);
     }
-    println!("{} frame(s) shown", app.frame);
+    let n = app.timed.max(1) as f64;
+    println!(
+        "{} frame(s) shown; mean of the frames after the first: frame {:.1} ms, render call {:.1} ms, GPU {:.1} ms",
+        app.frame,
+        app.sums.0 / n,
+        app.sums.1 / n,
+        app.sums.2 / n
+    );
     Ok(())
 }
 
@@ -294,6 +307,12 @@ impl App<'_> {
             self.stale = true;
         }
         self.stats.frame_ms = t0.elapsed().as_secs_f64() * 1e3;
+        if self.frame > 0 {
+            self.sums.0 += self.stats.frame_ms;
+            self.sums.1 += render_ms;
+            self.sums.2 += rendered.gpu_ms;
+            self.timed += 1;
+        }
         self.frame += 1;
         if self.a.frames.is_some_and(|n| self.frame >= n) {
             el.exit();

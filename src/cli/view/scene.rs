@@ -196,7 +196,7 @@ impl Scene {
     pub fn gpu_bytes(&self) -> u64 {
         match self {
             Scene::Dag(d) => d.gpu_bytes(),
-            Scene::City(_) => 0,
+            Scene::City(c) => c.gcity.bytes(),
         }
     }
 

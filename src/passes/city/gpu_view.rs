@@ -30,6 +30,20 @@ impl GpuCity {
         Self::upload_packed(ctx, geometry)
     }
 
+    /// Bytes of device memory the city's buffers hold.
+    pub fn bytes(&self) -> u64 {
+        [
+            &self.vertices,
+            &self.vertex_building,
+            &self.indices,
+            &self.buildings,
+            &self.edges,
+        ]
+        .iter()
+        .map(|b| b.size)
+        .sum()
+    }
+
     pub fn upload_packed(ctx: &GpuContext, geometry: CityGeometry) -> GpuResult<Self> {
         let bytes = (geometry.vertices.len() * (std::mem::size_of::<Vertex>() + 4)
             + geometry.indices.len() * 4
