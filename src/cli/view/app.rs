@@ -150,12 +150,17 @@ pub fn run(a: &ViewArgs, settings: Settings, path: Option<Vec<(Vec3, Vec3, f32)>
         return Err(e);
     }
     let n = app.timed.max(1) as f64;
+    // On a CPU device the timestamps behind the overlay's raster work are not the passes'.
+    let gpu = if ctx.info().device_type == vk::PhysicalDeviceType::CPU && !a.no_overlay {
+        "GPU n/a on a CPU device with the overlay".to_string()
+    } else {
+        format!("GPU {:.1} ms", app.sums.2 / n)
+    };
     println!(
-        "{} frame(s) shown; mean of the frames after the first: frame {:.1} ms, render call {:.1} ms, GPU {:.1} ms",
+        "{} frame(s) shown; mean of the frames after the first: frame {:.1} ms, render call {:.1} ms, {gpu}",
         app.frame,
         app.sums.0 / n,
         app.sums.1 / n,
-        app.sums.2 / n
     );
     Ok(())
 }

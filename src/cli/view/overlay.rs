@@ -164,9 +164,16 @@ fn panel(ui: &mut egui::Ui, scene: &Scene, stats: &Stats, ctx: &GpuContext, inpu
             } else {
                 0.0
             };
+            // lavapipe resolves timestamps behind the overlay's raster work late: on a CPU
+            // device the render call's host time is the passes' time.
+            let gpu = if ctx.info().device_type == vk::PhysicalDeviceType::CPU {
+                "GPU n/a (CPU device)".to_string()
+            } else {
+                format!("GPU {:.1} ms", stats.gpu_ms)
+            };
             ui.label(format!(
-                "frame {:.1} ms ({fps:.1} fps): GPU {:.1} ms, render call {:.1} ms",
-                stats.frame_ms, stats.gpu_ms, stats.render_ms
+                "frame {:.1} ms ({fps:.1} fps): render call {:.1} ms, {gpu}",
+                stats.frame_ms, stats.render_ms
             ));
             ui.label(format!(
                 "{}x{} rendered, window {}x{}",
