@@ -331,7 +331,8 @@ fn wait_for<T>(what: &str, child: &mut Child, mut f: impl FnMut() -> Option<T>) 
 }
 
 /// With the overlay on, the window is resized from outside mid-run (the swapchain is
-/// recreated: later frames have the new size), then closed as a window manager closes it
+/// recreated: later frames have the new size), minimized (unmapped) and shown again, then
+/// closed as a window manager closes it
 /// (WM_DELETE_WINDOW): the viewer exits cleanly, without a validation message.
 #[test]
 fn resize_mid_run_then_close_the_window() {
@@ -366,10 +367,19 @@ fn resize_mid_run_then_close_the_window() {
     conn.configure_window(win, &ConfigureWindowAux::new().width(180).height(100))
         .unwrap();
     conn.flush().unwrap();
-    let (_, resized) = wait_for("a frame at the new size", &mut child, || {
+    let (at, resized) = wait_for("a frame at the new size", &mut child, || {
         shot_size(&shots, first).filter(|(_, d)| *d == (180, 100))
     });
     assert_eq!(resized, (180, 100));
+    // Minimized (unmapped) for a while, then shown again: the viewer goes on drawing.
+    conn.unmap_window(win).unwrap();
+    conn.flush().unwrap();
+    std::thread::sleep(Duration::from_millis(700));
+    assert!(child.try_wait().unwrap().is_none(), "the viewer exited while minimized");
+    conn.map_window(win).unwrap();
+    conn.flush().unwrap();
+    let hidden = shot_size(&shots, at).map_or(at, |(i, _)| i);
+    wait_for("a frame after being shown again", &mut child, || shot_size(&shots, hidden + 2));
     let atom = |name: &[u8]| conn.intern_atom(false, name).unwrap().reply().unwrap().atom;
     let (protocols, delete) = (atom(b"WM_PROTOCOLS"), atom(b"WM_DELETE_WINDOW"));
     let ev = ClientMessageEvent::new(32, win, protocols, [delete, 0, 0, 0, 0]);

@@ -31,7 +31,9 @@ pub struct DeviceShared {
     pub raw: ash::Device,
     pub physical: vk::PhysicalDevice,
     pub info: DeviceInfo,
-    allocator: ManuallyDrop<Mutex<Allocator>>,
+    /// Shared with renderers outside vastworld that allocate from it (the viewer's overlay);
+    /// they must be gone before the device is (checked at drop).
+    allocator: ManuallyDrop<Arc<Mutex<Allocator>>>,
     /// False when adopted: the host destroys its device.
     owned: bool,
     /// The queue the library submits to; an adopted device waits only for it, never for the
@@ -42,6 +44,12 @@ pub struct DeviceShared {
 impl DeviceShared {
     pub(crate) fn allocator(&self) -> MutexGuard<'_, Allocator> {
         self.allocator.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// The allocator, for a renderer outside vastworld that allocates device memory through
+    /// it. Drop every clone before the last resource of the context.
+    pub fn shared_allocator(&self) -> Arc<Mutex<Allocator>> {
+        Arc::clone(&self.allocator)
     }
 
     /// Waits until the library's work is done: the whole device when it is ours, only our
@@ -61,8 +69,14 @@ impl Drop for DeviceShared {
     fn drop(&mut self) {
         self.wait_idle();
         unsafe {
-            // The allocator frees its memory blocks, so it must go before the device.
-            ManuallyDrop::drop(&mut self.allocator);
+            // The allocator frees its memory blocks, so it must go before the device. A
+            // clone still held elsewhere would outlive the device: leak it rather than free
+            // blocks of a destroyed device later.
+            let a = ManuallyDrop::take(&mut self.allocator);
+            if let Err(a) = Arc::try_unwrap(a) {
+                eprintln!("vastworld: the device's allocator is still shared at teardown; leaking it");
+                std::mem::forget(a);
+            }
             if self.owned {
                 self.raw.destroy_device(None);
             }
@@ -187,7 +201,7 @@ impl GpuContext {
             physical: info.raw,
             info,
             raw,
-            allocator: ManuallyDrop::new(Mutex::new(allocator)),
+            allocator: ManuallyDrop::new(Arc::new(Mutex::new(allocator))),
             owned,
             queue,
         });

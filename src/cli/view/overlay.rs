@@ -44,7 +44,7 @@ pub struct OverlayInput<'a> {
 pub struct Overlay {
     egui: egui::Context,
     state: egui_winit::State,
-    renderer: Renderer<egui_ash_renderer::allocator::DefaultAllocator>,
+    renderer: Renderer<egui_ash_renderer::allocator::GpuAllocator>,
     /// The frame's triangles, recorded by [`Overlay::draw`].
     primitives: Vec<egui::ClippedPrimitive>,
     pixels_per_point: f32,
@@ -66,9 +66,10 @@ impl Overlay {
             Some(ctx.limits().max_image_dimension2_d as usize),
         );
         let srgb = matches!(format, vk::Format::B8G8R8A8_SRGB | vk::Format::R8G8B8A8_SRGB);
-        let renderer = Renderer::with_default_allocator(
-            &ctx.shared.instance.raw,
-            ctx.shared.physical,
+        // On the context's own allocator: the overlay's buffers and font texture come out of
+        // the same device-memory blocks as the passes'.
+        let renderer = Renderer::with_gpu_allocator(
+            ctx.shared.shared_allocator(),
             ctx.device().clone(),
             RenderMode::DynamicRendering(DynamicRendering {
                 color_attachment_format: format,
