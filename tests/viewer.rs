@@ -379,7 +379,9 @@ fn resize_mid_run_then_close_the_window() {
     conn.map_window(win).unwrap();
     conn.flush().unwrap();
     let hidden = shot_size(&shots, at).map_or(at, |(i, _)| i);
-    wait_for("a frame after being shown again", &mut child, || shot_size(&shots, hidden + 2));
+    wait_for("a frame after being shown again", &mut child, || {
+        shot_size(&shots, hidden + 2)
+    });
     let atom = |name: &[u8]| conn.intern_atom(false, name).unwrap().reply().unwrap().atom;
     let (protocols, delete) = (atom(b"WM_PROTOCOLS"), atom(b"WM_DELETE_WINDOW"));
     let ev = ClientMessageEvent::new(32, win, protocols, [delete, 0, 0, 0, 0]);
@@ -429,4 +431,118 @@ fn bad_scene_and_no_display_are_clear_errors() {
         assert!(t.contains(&scene.display().to_string()), "{t}");
         assert!(!t.contains("panicked") && !t.contains("frame(s) shown"), "{t}");
     }
+}
+
+/// The keycode the server maps to `keysym` (first column).
+fn keycode(conn: &impl Connection, keysym: u32) -> u8 {
+    let setup = conn.setup();
+    let (min, max) = (setup.min_keycode, setup.max_keycode);
+    let map = conn.get_keyboard_mapping(min, max - min + 1).unwrap().reply().unwrap();
+    let per = map.keysyms_per_keycode as usize;
+    let i = map
+        .keysyms
+        .chunks(per)
+        .position(|k| k.first() == Some(&keysym))
+        .unwrap_or_else(|| panic!("no keycode for keysym {keysym:#x}"));
+    min + i as u8
+}
+
+/// A key pressed and released through XTEST, as a keyboard would.
+fn tap(conn: &impl Connection, root: Window, code: u8, hold: Duration) {
+    use x11rb::protocol::xtest::ConnectionExt as _;
+    conn.xtest_fake_input(2, code, 0, root, 0, 0, 0).unwrap(); // KeyPress
+    conn.flush().unwrap();
+    std::thread::sleep(hold);
+    conn.xtest_fake_input(3, code, 0, root, 0, 0, 0).unwrap(); // KeyRelease
+    conn.flush().unwrap();
+}
+
+fn parse_line(l: &str) -> Vec<f32> {
+    l.split(',').map(|x| x.trim().parse().unwrap()).collect()
+}
+
+/// Keys drive the viewer: W flies forward, C saves the camera as a --camera-path line,
+/// P takes a screenshot, G and L toggle color bleeding and shafts, Esc quits; --record
+/// has every frame's camera.
+#[test]
+fn keys_fly_save_the_camera_take_a_screenshot_and_quit() {
+    let Some(x) = xvfb() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let dag = courtyard(dir.path());
+    let (shots, cams, rec) = (
+        dir.path().join("shots"),
+        dir.path().join("cams.csv"),
+        dir.path().join("rec.csv"),
+    );
+    std::fs::create_dir(&shots).unwrap();
+    let mut child = vastworld()
+        .env("DISPLAY", &x.display)
+        .arg("view")
+        .arg(&dag)
+        .args([
+            "--validation",
+            "--size",
+            "160x120",
+            "--eye",
+            "8,5,9",
+            "--target",
+            "0,0.8,0",
+        ])
+        .args(["--speed", "4", "--gi-samples", "2", "--shadow-size", "64"])
+        .arg("--screenshot-dir")
+        .arg(&shots)
+        .arg("--save-camera")
+        .arg(&cams)
+        .arg("--record")
+        .arg(&rec)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let (conn, screen) = x11rb::connect(Some(&x.display)).unwrap();
+    let root = conn.setup().roots[screen].root;
+    let win = wait_for("the window", &mut child, || find_window(&conn, root));
+    // Keys go to the focused window; the pointer is moved off the overlay's panel.
+    conn.set_input_focus(x11rb::protocol::xproto::InputFocus::POINTER_ROOT, win, 0u32)
+        .unwrap();
+    conn.warp_pointer(x11rb::NONE, win, 0, 0, 0, 0, 150, 110).unwrap();
+    conn.flush().unwrap();
+    std::thread::sleep(Duration::from_millis(500));
+    let key = |sym: u32| keycode(&conn, sym);
+    tap(&conn, root, key(0x77), Duration::from_millis(800)); // w
+    tap(&conn, root, key(0x63), Duration::from_millis(50)); // c
+    wait_for("the saved camera", &mut child, || std::fs::read_to_string(&cams).ok());
+    tap(&conn, root, key(0x70), Duration::from_millis(50)); // p
+    wait_for("the screenshot", &mut child, || {
+        image::image_dimensions(shots.join("view_0000.png")).ok()
+    });
+    tap(&conn, root, key(0x67), Duration::from_millis(50)); // g
+    tap(&conn, root, key(0x6c), Duration::from_millis(50)); // l
+    std::thread::sleep(Duration::from_millis(600));
+    tap(&conn, root, key(0xff1b), Duration::from_millis(50)); // Escape
+    let t0 = Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        assert!(t0.elapsed() < Duration::from_secs(120), "Escape did not quit");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let o = child.wait_with_output().unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(!text(&o).contains("validation"), "{}", text(&o));
+
+    let saved = std::fs::read_to_string(&cams).unwrap();
+    let saved: Vec<Vec<f32>> = saved.lines().map(parse_line).collect();
+    assert_eq!(saved.len(), 1, "{saved:?}");
+    let (start, target) = (glam::Vec3::new(8.0, 5.0, 9.0), glam::Vec3::new(0.0, 0.8, 0.0));
+    let eye = glam::Vec3::new(saved[0][0], saved[0][1], saved[0][2]);
+    let moved = eye - start;
+    let forward = (target - start).normalize();
+    assert!(moved.length() > 0.5, "W moved the eye by {moved:?}");
+    assert!(moved.normalize().dot(forward) > 0.999, "along the view: {moved:?}");
+    let rec: Vec<Vec<f32>> = std::fs::read_to_string(&rec).unwrap().lines().map(parse_line).collect();
+    assert_eq!(rec[0], vec![8.0, 5.0, 9.0, 0.0, 0.8, 0.0, 60.0]);
+    assert!(rec.contains(&saved[0]), "the saved camera is one the recording shows");
+    assert_eq!(
+        image::image_dimensions(shots.join("view_0000.png")).unwrap(),
+        (160, 120)
+    );
 }
