@@ -4,7 +4,9 @@ OUT ?= out
 # lavapipe: pin its thread count so timings are comparable between runs.
 export LP_NUM_THREADS ?= 2
 
-.PHONY: deps demo test lint bench clean
+PREFIX ?= /usr/local
+
+.PHONY: deps demo test lint bench clean install
 
 deps:
 	bash scripts/install-deps
@@ -27,6 +29,11 @@ test: deps
 	./target/release/vastworld devices
 	./target/release/vastworld selftest
 	bash scripts/cpp-example
+
+# The C ABI as a package: header, shared and static library, CMake config, pkg-config.
+install: deps
+	$(CARGO) build --release
+	bash scripts/install-lib $(PREFIX)
 
 bench: deps
 	$(CARGO) bench

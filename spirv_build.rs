@@ -18,6 +18,11 @@ fn main() {
     let include = glsl.join("include");
     let out_dir = PathBuf::from(std::env::var("OUT_DIR").expect("OUT_DIR"));
     println!("cargo:rerun-if-changed=spirv_build.rs");
+    // The shared library names itself, so programs linked against an installed copy
+    // (scripts/install-lib) look for it by name on their library path, not by build path.
+    if std::env::var("CARGO_CFG_TARGET_OS").as_deref() == Ok("linux") {
+        println!("cargo:rustc-cdylib-link-arg=-Wl,-soname,libvastworld.so");
+    }
     println!("cargo:rerun-if-changed=glsl");
 
     let mut files = Vec::new();
