@@ -19,6 +19,15 @@ pub struct RawImage {
 }
 
 impl RawImage {
+    /// The aspect its copies and barriers name: depth for a depth format, else color.
+    pub fn aspect(&self) -> vk::ImageAspectFlags {
+        if crate::gpu::image::is_depth(self.format) {
+            vk::ImageAspectFlags::DEPTH
+        } else {
+            vk::ImageAspectFlags::COLOR
+        }
+    }
+
     fn bytes(&self) -> GpuResult<u64> {
         let texel = crate::gpu::image::texel_size(self.format)
             .ok_or_else(|| GpuError::Invalid(format!("copying an image of format {:?}", self.format)))?;
@@ -29,7 +38,7 @@ impl RawImage {
         vk::BufferImageCopy::default()
             .image_subresource(
                 vk::ImageSubresourceLayers::default()
-                    .aspect_mask(vk::ImageAspectFlags::COLOR)
+                    .aspect_mask(self.aspect())
                     .layer_count(1),
             )
             .image_extent(vk::Extent3D {
@@ -45,14 +54,13 @@ const BLIT_READ: Scope = Scope::new(vk::PipelineStageFlags2::BLIT, vk::AccessFla
 const BLIT_WRITE: Scope = Scope::new(vk::PipelineStageFlags2::BLIT, vk::AccessFlags2::TRANSFER_WRITE);
 
 impl<'a> Frame<'a> {
-    fn use_raw(&mut self, image: vk::Image, layout: vk::ImageLayout, u: Use) {
-        let b = self
-            .tracker
-            .image(image, vk::ImageAspectFlags::COLOR, (0, 1), layout, u);
+    fn use_raw(&mut self, image: &RawImage, layout: vk::ImageLayout, u: Use) {
+        let b = self.tracker.image(image.image, image.aspect(), (0, 1), layout, u);
         self.pending_images.extend(b);
     }
 
-    /// Copies `src` (texels tightly packed, from offset 0) into all of color image `dst`.
+    /// Copies `src` (texels tightly packed, from offset 0) into `dst` from its corner, over
+    /// `dst.extent` (a color or depth image).
     pub fn copy_buffer_to_image(&mut self, src: impl Into<Buf<'a>>, dst: &RawImage) -> GpuResult<()> {
         let (raw, size) = self.raw(src.into());
         let need = dst.bytes()?;
@@ -63,7 +71,7 @@ impl<'a> Frame<'a> {
             )));
         }
         self.use_buffer(raw, 0, need, transfer_read());
-        self.use_raw(dst.image, vk::ImageLayout::TRANSFER_DST_OPTIMAL, transfer_write());
+        self.use_raw(dst, vk::ImageLayout::TRANSFER_DST_OPTIMAL, transfer_write());
         self.flush();
         unsafe {
             self.ctx.device().cmd_copy_buffer_to_image(
@@ -87,7 +95,7 @@ impl<'a> Frame<'a> {
                 src.extent.width, src.extent.height
             )));
         }
-        self.use_raw(src.image, vk::ImageLayout::TRANSFER_SRC_OPTIMAL, transfer_read());
+        self.use_raw(src, vk::ImageLayout::TRANSFER_SRC_OPTIMAL, transfer_read());
         self.use_buffer(raw, 0, need, transfer_write());
         self.flush();
         unsafe {
@@ -115,8 +123,8 @@ impl<'a> Frame<'a> {
             reads: false,
             writes: true,
         };
-        self.use_raw(src.image, vk::ImageLayout::TRANSFER_SRC_OPTIMAL, read);
-        self.use_raw(dst.image, vk::ImageLayout::TRANSFER_DST_OPTIMAL, write);
+        self.use_raw(src, vk::ImageLayout::TRANSFER_SRC_OPTIMAL, read);
+        self.use_raw(dst, vk::ImageLayout::TRANSFER_DST_OPTIMAL, write);
         self.flush();
         let corner = |e: vk::Extent2D| vk::Offset3D {
             x: e.width as i32,
@@ -156,7 +164,7 @@ impl<'a> Frame<'a> {
             reads: true,
             writes: true,
         };
-        self.use_raw(target.image, vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL, u);
+        self.use_raw(target, vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL, u);
         self.flush();
         let attachments = [vk::RenderingAttachmentInfo::default()
             .image_view(target.view)
