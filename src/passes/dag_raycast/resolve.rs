@@ -24,7 +24,7 @@ impl DepthConvention {
         if !(near.is_finite() && near > 0.0) {
             return Err(format!("depth: near {near} must be finite and > 0"));
         }
-        if !(far > near) {
+        if far.is_nan() || far <= near {
             return Err(format!("depth: far {far} must exceed near {near}"));
         }
         let (p22, p32) = match (reversed, far.is_finite()) {
