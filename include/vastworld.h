@@ -31,7 +31,7 @@
 extern "C" {
 #endif
 
-#define VW_ABI_VERSION 1u
+#define VW_ABI_VERSION 2u
 
 typedef enum VwStatus {
     VW_OK = 0,
@@ -144,11 +144,13 @@ void vw_trace_options_default(VwTraceOptions* out);
 VwStatus vw_render(const VwScene* scene, const VwCamera* camera, const VwTraceOptions* options,
                    uint32_t* rgba, float* depth, size_t pixels);
 
-/* A frame to record into the host's command buffer: create, record once, submit (host),
- * wait (host), then read or use the output buffer on the GPU, then destroy. */
+/* A frame to record into the host's command buffer: create, record, submit (host), report
+ * completion (vw_frame_read, vw_frame_completed or vw_frame_completed_timeline), then read,
+ * use the output buffer or the host images, record again, or destroy. Recording or
+ * reading a frame whose command buffer has not completed is an error, never a wait. */
 VwStatus vw_frame_create(const VwScene* scene, const VwCamera* camera, const VwTraceOptions* options,
                          VwFrame** out);
-/* Records once (the host submits it once). Ends with a barrier from compute-shader writes
+/* Records into `cmd` (the host submits it once). Ends with a barrier from compute-shader writes
  * to transfer and host reads; a host that reads the output in its own shaders adds its
  * barrier after it. Leaves the frame's compute pipeline, set 0 and push constants bound. */
 VwStatus vw_frame_record(VwFrame* frame, VkCommandBuffer cmd);
@@ -158,6 +160,73 @@ VwStatus vw_frame_output(const VwFrame* frame, VkBuffer* buffer, VkDeviceSize* s
 /* After the host's submission has finished (before that: VW_ERROR_INVALID_ARGUMENT). */
 VwStatus vw_frame_read(VwFrame* frame, uint32_t* rgba, float* depth, size_t pixels);
 void vw_frame_destroy(VwFrame* frame);
+
+/* ---- frames into the host's images ------------------------------------------------- */
+
+/*
+ * A camera as the host holds it: column-major view (world -> view, rigid, right-handed,
+ * looking down -Z) and projection (a symmetric perspective in Vulkan clip space, depth
+ * [0, 1], w = -z_view; square pixels for width x height). proj[5] < 0 (the Vulkan
+ * convention) puts view-space up at the top row; proj[5] > 0 flips the image to match.
+ */
+typedef struct VwMatrixCamera {
+    uint32_t struct_size; /* sizeof(VwMatrixCamera) */
+    uint32_t grid_space;  /* 0: the view maps world space; 1: grid space (voxels) */
+    float view[16];
+    float proj[16];
+    uint32_t width;
+    uint32_t height;
+} VwMatrixCamera;
+
+/* The depth convention of a frame from vw_frame_create: depth = p32 / d - p22 of the
+ * perspective with these planes (d: view distance), clamped to [0, 1]; misses get the far
+ * plane's value (1, or 0 reversed). far_plane may be INFINITY. */
+typedef struct VwDepthRange {
+    uint32_t struct_size; /* sizeof(VwDepthRange) */
+    float near_plane;     /* > 0 */
+    float far_plane;      /* > near_plane, or INFINITY */
+    uint32_t reversed_z;  /* 0: near 0, far 1; 1: near 1, far 0 */
+} VwDepthRange;
+
+/*
+ * A host image the frame writes, as the host created it and where it stands: color
+ * VK_FORMAT_R8G8B8A8_* or B8G8R8A8_* (UNORM or SRGB: the sRGB-encoded bytes are stored as
+ * they are), depth VK_FORMAT_D32_SFLOAT; usage must include TRANSFER_DST; the extent at
+ * least the camera's (its top-left corner is written). `layout`, `stage`, `access`: its
+ * layout and the host's last access before the frame (UNDEFINED: contents discarded);
+ * `final_*`: the layout it is left in and the host's next access, made visible to.
+ */
+typedef struct VwImageTarget {
+    uint32_t struct_size; /* sizeof(VwImageTarget) */
+    VkImage image;
+    VkFormat format;
+    uint32_t width;
+    uint32_t height;
+    VkImageUsageFlags usage;
+    VkImageLayout layout;
+    VkPipelineStageFlags2 stage;
+    VkAccessFlags2 access;
+    VkImageLayout final_layout;
+    VkPipelineStageFlags2 final_stage;
+    VkAccessFlags2 final_access;
+} VwImageTarget;
+
+/* A frame seen through the host's matrices; its depth follows the projection. */
+VwStatus vw_frame_create_from_matrices(const VwScene* scene, const VwMatrixCamera* camera,
+                                       const VwTraceOptions* options, VwFrame** out);
+/*
+ * Records the frame into `cmd`: its color into `color`, and unless NULL its depth into
+ * `depth`, then both handed back as their targets ask. `range`: the depth convention of a
+ * frame from vw_frame_create (required with a depth image), NULL for one from matrices.
+ * Every image is checked (format, usage, extent, layouts) before anything is recorded.
+ */
+VwStatus vw_frame_record_images(VwFrame* frame, VkCommandBuffer cmd, const VwImageTarget* color,
+                                const VwImageTarget* depth, const VwDepthRange* range);
+/* The host reports that the frame's command buffer has finished executing. */
+VwStatus vw_frame_completed(VwFrame* frame);
+/* The same, once the host's timeline semaphore has reached `value`; never waits: a
+ * timeline short of it is VW_ERROR_INVALID_ARGUMENT. */
+VwStatus vw_frame_completed_timeline(VwFrame* frame, VkSemaphore semaphore, uint64_t value);
 
 #ifdef __cplusplus
 }

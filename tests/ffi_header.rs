@@ -13,7 +13,7 @@ use vastworld::ffi::{VW_ABI_VERSION, VW_FEATURE_GEOMETRY_SHADER};
 fn header_matches_the_exported_abi() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let header = std::fs::read_to_string(root.join("include/vastworld.h")).unwrap();
-    let rust: String = ["mod.rs", "context.rs", "scene.rs", "render.rs"]
+    let rust: String = ["mod.rs", "context.rs", "scene.rs", "render.rs", "images.rs"]
         .iter()
         .map(|f| std::fs::read_to_string(root.join("src/ffi").join(f)).unwrap())
         .collect();
@@ -42,6 +42,9 @@ fn header_matches_the_exported_abi() {
         "VwSceneInfo",
         "VwCamera",
         "VwTraceOptions",
+        "VwMatrixCamera",
+        "VwDepthRange",
+        "VwImageTarget",
     ] {
         let c = &header[header.find(&format!("typedef struct {s} {{")).unwrap()..];
         let c = &c[..c.find('}').unwrap()];

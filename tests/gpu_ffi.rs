@@ -291,7 +291,7 @@ fn gpu_ffi_adopts_a_host_device_and_records_into_its_command_buffer() {
             .unwrap();
         assert_eq!(vw_frame_record(frame, cmd), VwStatus::Ok, "{}", last_error());
         assert_eq!(vw_frame_record(frame, cmd), VwStatus::InvalidArgument);
-        assert!(last_error().contains("already recorded"), "{}", last_error());
+        assert!(last_error().contains("has not completed"), "{}", last_error());
         // Recorded, not yet submitted: an error, not a wait for timestamps never written.
         assert_eq!(
             vw_frame_read(frame, rgba.as_mut_ptr(), null_mut(), n),
@@ -332,7 +332,7 @@ fn gpu_ffi_adopts_a_host_device_and_records_into_its_command_buffer() {
 /// Bad arguments are named errors, never a crash; NULL handles are ignored by destroy.
 #[test]
 fn gpu_ffi_bad_input_is_an_error_not_a_crash() {
-    assert_eq!(vw_abi_version(), 1);
+    assert_eq!(vw_abi_version(), 2);
     let v = unsafe { CStr::from_ptr(vw_version()) }.to_str().unwrap();
     assert_eq!(v, env!("CARGO_PKG_VERSION"));
     unsafe {
@@ -532,4 +532,449 @@ fn gpu_ffi_bad_input_is_an_error_not_a_crash() {
     let messages = unsafe { vw_context_validation_messages(ctx) };
     unsafe { vw_context_destroy(ctx) };
     assert_eq!(messages, 0);
+}
+
+/// A host's image with its own memory (device-local where it can).
+struct HostImg {
+    image: vk::Image,
+    memory: vk::DeviceMemory,
+}
+
+fn host_image(h: &common::Host, format: vk::Format, w: u32, h_: u32, usage: vk::ImageUsageFlags) -> HostImg {
+    let dev = &h.device;
+    let info = vk::ImageCreateInfo::default()
+        .image_type(vk::ImageType::TYPE_2D)
+        .format(format)
+        .extent(vk::Extent3D {
+            width: w,
+            height: h_,
+            depth: 1,
+        })
+        .mip_levels(1)
+        .array_layers(1)
+        .samples(vk::SampleCountFlags::TYPE_1)
+        .tiling(vk::ImageTiling::OPTIMAL)
+        .usage(usage);
+    unsafe {
+        let image = dev.create_image(&info, None).unwrap();
+        let req = dev.get_image_memory_requirements(image);
+        let memory = dev
+            .allocate_memory(
+                &vk::MemoryAllocateInfo::default()
+                    .allocation_size(req.size)
+                    .memory_type_index(req.memory_type_bits.trailing_zeros()),
+                None,
+            )
+            .unwrap();
+        dev.bind_image_memory(image, memory, 0).unwrap();
+        HostImg { image, memory }
+    }
+}
+
+/// A host-visible buffer the host reads its images back through.
+fn host_buffer(h: &common::Host, bytes: u64) -> (vk::Buffer, vk::DeviceMemory) {
+    let dev = &h.device;
+    unsafe {
+        let buffer = dev
+            .create_buffer(
+                &vk::BufferCreateInfo::default()
+                    .size(bytes)
+                    .usage(vk::BufferUsageFlags::TRANSFER_DST),
+                None,
+            )
+            .unwrap();
+        let req = dev.get_buffer_memory_requirements(buffer);
+        let props = h.instance.get_physical_device_memory_properties(h.info.raw);
+        let want = vk::MemoryPropertyFlags::HOST_VISIBLE | vk::MemoryPropertyFlags::HOST_COHERENT;
+        let index = (0..props.memory_type_count)
+            .find(|&i| {
+                req.memory_type_bits & (1 << i) != 0 && props.memory_types[i as usize].property_flags.contains(want)
+            })
+            .expect("host-visible memory");
+        let memory = dev
+            .allocate_memory(
+                &vk::MemoryAllocateInfo::default()
+                    .allocation_size(req.size)
+                    .memory_type_index(index),
+                None,
+            )
+            .unwrap();
+        dev.bind_buffer_memory(buffer, memory, 0).unwrap();
+        (buffer, memory)
+    }
+}
+
+/// The grid-space camera of [`camera`] as a host holds it: glam's look-at and a Vulkan
+/// perspective (y flipped) with planes `near`..`far`.
+fn matrices(w: u32, h: u32, near: f32, far: f32) -> VwMatrixCamera {
+    let c = camera(w, h);
+    let view = glam::Mat4::look_at_rh(Vec3::from(c.eye), Vec3::from(c.target), Vec3::from(c.up));
+    let mut proj = glam::Mat4::perspective_rh(c.fovy_degrees.to_radians(), w as f32 / h as f32, near, far);
+    proj.y_axis.y = -proj.y_axis.y;
+    VwMatrixCamera {
+        struct_size: size_of::<VwMatrixCamera>() as u32,
+        grid_space: 1,
+        view: view.to_cols_array(),
+        proj: proj.to_cols_array(),
+        width: w,
+        height: h,
+    }
+}
+
+/// A frame from the host's matrices recorded into the host's own color and depth images on
+/// its adopted device (validation with synchronization validation), completion reported by
+/// the host's timeline semaphore: the images hold what the Rust API computes (camera from
+/// the same matrices, ray caster, resolve reference), bit for bit. Misuse of a frame in
+/// flight and wrong images are named errors.
+#[test]
+fn gpu_ffi_records_into_the_hosts_images() {
+    use vastworld::passes::dag_raycast::resolve::{ResolvePush, reference};
+    let dir = tempfile::tempdir().unwrap();
+    let (path, dag) = scene_file(dir.path());
+    let Some(host) = common::host("gpu_ffi_records_into_the_hosts_images") else {
+        return;
+    };
+    let dev = host.device.clone();
+    let desc = VwAdoptDesc {
+        struct_size: size_of::<VwAdoptDesc>() as u32,
+        get_instance_proc_addr: Some(host.entry.static_fn().get_instance_proc_addr),
+        instance: host.instance.handle(),
+        physical_device: host.info.raw,
+        device: dev.handle(),
+        queue_family: host.family,
+        queue: host.queue,
+        attach_messenger: 1,
+        optional_features: 0,
+        force_staging: 0,
+    };
+    let mut ctx = null_mut();
+    assert_eq!(
+        unsafe { vw_context_adopt(&desc, &mut ctx) },
+        VwStatus::Ok,
+        "{}",
+        last_error()
+    );
+    let scene = load(ctx, &path);
+    let (w, h) = (48u32, 40u32);
+    let n = (w * h) as usize;
+    let (near, far) = (2.0f32, 400.0f32);
+    let m = matrices(w, h, near, far);
+    let opts = options();
+
+    // Wrong matrices are refused.
+    let mut frame = null_mut();
+    let mut bad = m;
+    bad.view[5] = f32::NAN;
+    assert_eq!(
+        unsafe { vw_frame_create_from_matrices(scene, &bad, &opts, &mut frame) },
+        VwStatus::InvalidArgument
+    );
+    assert!(last_error().contains("finite"), "{}", last_error());
+    let mut bad = m;
+    bad.view[0] *= 2.0;
+    assert_eq!(
+        unsafe { vw_frame_create_from_matrices(scene, &bad, &opts, &mut frame) },
+        VwStatus::InvalidArgument
+    );
+    assert!(last_error().contains("rigid"), "{}", last_error());
+    let mut bad = m;
+    bad.proj[8] = 0.1; // off-center
+    assert_eq!(
+        unsafe { vw_frame_create_from_matrices(scene, &bad, &opts, &mut frame) },
+        VwStatus::InvalidArgument
+    );
+    assert!(last_error().contains("symmetric"), "{}", last_error());
+    let bad = VwMatrixCamera { width: 2 * w, ..m };
+    assert_eq!(
+        unsafe { vw_frame_create_from_matrices(scene, &bad, &opts, &mut frame) },
+        VwStatus::InvalidArgument
+    );
+    assert!(last_error().contains("aspect"), "{}", last_error());
+    let bad = VwMatrixCamera { struct_size: 8, ..m };
+    assert_eq!(
+        unsafe { vw_frame_create_from_matrices(scene, &bad, &opts, &mut frame) },
+        VwStatus::InvalidArgument
+    );
+    assert!(last_error().contains("struct_size"), "{}", last_error());
+    assert!(frame.is_null());
+    assert_eq!(
+        unsafe { vw_frame_create_from_matrices(scene, &m, &opts, &mut frame) },
+        VwStatus::Ok,
+        "{}",
+        last_error()
+    );
+
+    let usage = vk::ImageUsageFlags::TRANSFER_DST | vk::ImageUsageFlags::TRANSFER_SRC;
+    let color = host_image(
+        &host,
+        vk::Format::B8G8R8A8_UNORM,
+        w,
+        h,
+        usage | vk::ImageUsageFlags::COLOR_ATTACHMENT,
+    );
+    let depth = host_image(
+        &host,
+        vk::Format::D32_SFLOAT,
+        w,
+        h,
+        usage | vk::ImageUsageFlags::DEPTH_STENCIL_ATTACHMENT,
+    );
+    let (readback, readback_mem) = host_buffer(&host, 8 * n as u64);
+    let target = |image: vk::Image, format| VwImageTarget {
+        struct_size: size_of::<VwImageTarget>() as u32,
+        image,
+        format,
+        width: w,
+        height: h,
+        usage,
+        layout: vk::ImageLayout::UNDEFINED,
+        stage: vk::PipelineStageFlags2::NONE,
+        access: vk::AccessFlags2::NONE,
+        final_layout: vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
+        final_stage: vk::PipelineStageFlags2::COPY,
+        final_access: vk::AccessFlags2::TRANSFER_READ,
+    };
+    let (tc, td) = (
+        target(color.image, vk::Format::B8G8R8A8_UNORM),
+        target(depth.image, vk::Format::D32_SFLOAT),
+    );
+    let range = VwDepthRange {
+        struct_size: size_of::<VwDepthRange>() as u32,
+        near_plane: near,
+        far_plane: far,
+        reversed_z: 0,
+    };
+    unsafe {
+        let pool = dev
+            .create_command_pool(
+                &vk::CommandPoolCreateInfo::default()
+                    .queue_family_index(host.family)
+                    .flags(vk::CommandPoolCreateFlags::RESET_COMMAND_BUFFER),
+                None,
+            )
+            .unwrap();
+        let cmd = dev
+            .allocate_command_buffers(
+                &vk::CommandBufferAllocateInfo::default()
+                    .command_pool(pool)
+                    .command_buffer_count(1),
+            )
+            .unwrap()[0];
+        dev.begin_command_buffer(cmd, &vk::CommandBufferBeginInfo::default())
+            .unwrap();
+        // Wrong images and arguments, each named, nothing recorded.
+        let cases: [(VwImageTarget, *const VwImageTarget, *const VwDepthRange, &str); 7] = [
+            (
+                VwImageTarget {
+                    format: vk::Format::R16G16B16A16_SFLOAT,
+                    ..tc
+                },
+                null(),
+                null(),
+                "format",
+            ),
+            (
+                VwImageTarget {
+                    usage: vk::ImageUsageFlags::SAMPLED,
+                    ..tc
+                },
+                null(),
+                null(),
+                "TRANSFER_DST",
+            ),
+            (
+                VwImageTarget { width: w - 1, ..tc },
+                null(),
+                null(),
+                "smaller than the camera",
+            ),
+            (
+                VwImageTarget {
+                    final_layout: vk::ImageLayout::from_raw(777),
+                    ..tc
+                },
+                null(),
+                null(),
+                "final layout",
+            ),
+            (VwImageTarget { struct_size: 4, ..tc }, null(), null(), "struct_size"),
+            (tc, &tc, null(), "depth image: format"),
+            (tc, &td, &range, "projection sets the depth"),
+        ];
+        for (c, d, r, needle) in cases {
+            assert_eq!(
+                vw_frame_record_images(frame, cmd, &c, d, r),
+                VwStatus::InvalidArgument,
+                "{needle}"
+            );
+            assert!(last_error().contains(needle), "{needle}: {}", last_error());
+        }
+        assert_eq!(
+            vw_frame_record_images(frame, cmd, null(), null(), null()),
+            VwStatus::InvalidArgument
+        );
+        assert!(last_error().contains("NULL"), "{}", last_error());
+
+        assert_eq!(
+            vw_frame_record_images(frame, cmd, &tc, &td, null()),
+            VwStatus::Ok,
+            "{}",
+            last_error()
+        );
+        // In flight: recording again is an error, not a wait.
+        assert_eq!(
+            vw_frame_record_images(frame, cmd, &tc, &td, null()),
+            VwStatus::InvalidArgument
+        );
+        assert!(last_error().contains("has not completed"), "{}", last_error());
+        // The host's own copies of its images, after the frame handed them over.
+        let layers = |aspect| vk::ImageSubresourceLayers::default().aspect_mask(aspect).layer_count(1);
+        let extent = vk::Extent3D {
+            width: w,
+            height: h,
+            depth: 1,
+        };
+        let copy = |img: vk::Image, aspect, offset: u64| {
+            let region = vk::BufferImageCopy::default()
+                .buffer_offset(offset)
+                .image_subresource(layers(aspect))
+                .image_extent(extent);
+            dev.cmd_copy_image_to_buffer(cmd, img, vk::ImageLayout::TRANSFER_SRC_OPTIMAL, readback, &[region]);
+        };
+        copy(color.image, vk::ImageAspectFlags::COLOR, 0);
+        copy(depth.image, vk::ImageAspectFlags::DEPTH, 4 * n as u64);
+        let to_host = vk::MemoryBarrier2::default()
+            .src_stage_mask(vk::PipelineStageFlags2::COPY)
+            .src_access_mask(vk::AccessFlags2::TRANSFER_WRITE)
+            .dst_stage_mask(vk::PipelineStageFlags2::HOST)
+            .dst_access_mask(vk::AccessFlags2::HOST_READ);
+        dev.cmd_pipeline_barrier2(cmd, &vk::DependencyInfo::default().memory_barriers(&[to_host]));
+        dev.end_command_buffer(cmd).unwrap();
+        let mut tl = vk::SemaphoreTypeCreateInfo::default().semaphore_type(vk::SemaphoreType::TIMELINE);
+        let sem = dev
+            .create_semaphore(&vk::SemaphoreCreateInfo::default().push_next(&mut tl), None)
+            .unwrap();
+        assert_eq!(vw_frame_completed_timeline(frame, sem, 1), VwStatus::InvalidArgument);
+        assert!(last_error().contains("timeline is at 0"), "{}", last_error());
+        let signal = [vk::SemaphoreSubmitInfo::default()
+            .semaphore(sem)
+            .value(1)
+            .stage_mask(vk::PipelineStageFlags2::ALL_COMMANDS)];
+        let cmds = [vk::CommandBufferSubmitInfo::default().command_buffer(cmd)];
+        let submit = vk::SubmitInfo2::default()
+            .command_buffer_infos(&cmds)
+            .signal_semaphore_infos(&signal);
+        dev.queue_submit2(host.queue, &[submit], vk::Fence::null()).unwrap();
+        let sems = [sem];
+        let values = [1u64];
+        dev.wait_semaphores(
+            &vk::SemaphoreWaitInfo::default().semaphores(&sems).values(&values),
+            u64::MAX,
+        )
+        .unwrap();
+        assert_eq!(
+            vw_frame_completed_timeline(frame, sem, 1),
+            VwStatus::Ok,
+            "{}",
+            last_error()
+        );
+        assert_eq!(vw_frame_completed(frame), VwStatus::InvalidArgument);
+        assert!(last_error().contains("already completed"), "{}", last_error());
+        let p = dev
+            .map_memory(readback_mem, 0, 8 * n as u64, vk::MemoryMapFlags::empty())
+            .unwrap();
+        let words = std::slice::from_raw_parts(p as *const u32, 2 * n).to_vec();
+        dev.unmap_memory(readback_mem);
+        let (got_c, got_d) = (&words[..n], &words[n..]);
+
+        // The Rust API, on a context of its own: the camera from the same matrices.
+        let o = TraceOptions {
+            shadows: true,
+            gi_samples: 4,
+            ..Default::default()
+        };
+        let (cam, conv) = vastworld::ffi::camera_from_matrices(&m, |v| v).unwrap();
+        gpu_test("gpu_ffi_records_into_the_hosts_images (Rust API)", |rctx| {
+            let pass = DagRaycastPass::new(rctx)?;
+            let gdag = GpuDag::upload(rctx, &dag, EncodeOptions::all(), AttrLayout::Palette)?;
+            let img = pass.render(rctx, &gdag, &cam, &o)?;
+            let words: Vec<u32> = img
+                .color
+                .iter()
+                .zip(&img.hits)
+                .flat_map(|(&c, hit)| match hit {
+                    Some((v, l, i, t)) => [c, v[0], v[1], v[2], *l, *i as u32, (*i >> 32) as u32, t.to_bits()],
+                    None => [c, 0, 0, 0, u32::MAX, 0, 0, 0],
+                })
+                .collect();
+            let (want_c, want_d) = reference(&words, &ResolvePush::new(&cam, 1.0, &conv, true));
+            assert_eq!(got_c, &want_c[..], "color");
+            let want_d: Vec<u32> = want_d.iter().map(|d| d.to_bits()).collect();
+            assert_eq!(got_d, &want_d[..], "depth");
+            assert!(want_d.iter().any(|&d| d != 1f32.to_bits()), "something is hit");
+            Ok(())
+        });
+        // The matrices' camera is the eye/target one.
+        let eye_target = Camera::look_at(
+            Vec3::from(camera(w, h).eye),
+            Vec3::from(camera(w, h).target),
+            Vec3::Y,
+            camera(w, h).fovy_degrees,
+            w,
+            h,
+        )
+        .unwrap();
+        assert!((cam.eye - eye_target.eye).length() < 1e-3 && (cam.forward - eye_target.forward).length() < 1e-5);
+        assert!(
+            (cam.up - eye_target.up).length() < 1e-5,
+            "Vulkan's flipped y is the image's up"
+        );
+
+        // Completed: it may be recorded again (color only).
+        dev.reset_command_buffer(cmd, vk::CommandBufferResetFlags::empty())
+            .unwrap();
+        dev.begin_command_buffer(cmd, &vk::CommandBufferBeginInfo::default())
+            .unwrap();
+        let again = VwImageTarget {
+            layout: vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
+            stage: vk::PipelineStageFlags2::COPY,
+            access: vk::AccessFlags2::TRANSFER_READ,
+            ..tc
+        };
+        assert_eq!(
+            vw_frame_record_images(frame, cmd, &again, null(), null()),
+            VwStatus::Ok,
+            "{}",
+            last_error()
+        );
+        dev.end_command_buffer(cmd).unwrap();
+        let fence = dev.create_fence(&vk::FenceCreateInfo::default(), None).unwrap();
+        dev.queue_submit2(
+            host.queue,
+            &[vk::SubmitInfo2::default().command_buffer_infos(&cmds)],
+            fence,
+        )
+        .unwrap();
+        dev.wait_for_fences(&[fence], true, u64::MAX).unwrap();
+        assert_eq!(vw_frame_completed(frame), VwStatus::Ok, "{}", last_error());
+        vw_frame_destroy(frame);
+        dev.destroy_fence(fence, None);
+        dev.destroy_semaphore(sem, None);
+        dev.destroy_command_pool(pool, None);
+        for i in [&color, &depth] {
+            dev.destroy_image(i.image, None);
+            dev.free_memory(i.memory, None);
+        }
+        dev.destroy_buffer(readback, None);
+        dev.free_memory(readback_mem, None);
+    }
+    unsafe { vw_scene_destroy(scene) };
+    let messages = unsafe { vw_context_validation_messages(ctx) };
+    unsafe { vw_context_destroy(ctx) };
+    assert_eq!(messages, 0, "validation messages on the adopted device");
+    unsafe {
+        dev.device_wait_idle().expect("host device still valid");
+        dev.destroy_device(None);
+        host.instance.destroy_instance(None);
+    }
 }

@@ -13,6 +13,8 @@ use crate::passes::dag_raycast::DagRaycastPass;
 pub(crate) struct Shared {
     pub ctx: GpuContext,
     pub raycast: DagRaycastPass,
+    /// Resolves frames into host images (vw_frame_record_images).
+    pub resolve: crate::passes::dag_raycast::gpu_resolve::ResolvePass,
     name: CString,
     /// Held by every call that submits: the context's one command pool and queue are used
     /// by one thread at a time, whichever threads the host calls from.
@@ -68,10 +70,12 @@ pub const VW_FEATURE_VERTEX_STORES_AND_ATOMICS: u32 = 2;
 
 fn finish(ctx: GpuContext) -> Result<VwContext, Fail> {
     let raycast = DagRaycastPass::new(&ctx)?;
+    let resolve = crate::passes::dag_raycast::gpu_resolve::ResolvePass::new(&ctx)?;
     let name = CString::new(ctx.info().name.replace('\0', " ")).unwrap_or_default();
     Ok(VwContext(Arc::new(Shared {
         ctx,
         raycast,
+        resolve,
         name,
         lock: Default::default(),
     })))

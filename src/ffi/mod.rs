@@ -9,10 +9,12 @@
 //! the host destroys them.
 
 mod context;
+mod images;
 mod render;
 mod scene;
 
 pub use context::*;
+pub use images::*;
 pub use render::*;
 pub use scene::*;
 
@@ -21,7 +23,7 @@ use std::ffi::{CStr, CString, c_char};
 use std::panic::{AssertUnwindSafe, catch_unwind};
 
 /// Bumped whenever a struct or signature of the header changes.
-pub const VW_ABI_VERSION: u32 = 1;
+pub const VW_ABI_VERSION: u32 = 2;
 
 /// The result of every fallible call.
 #[repr(C)]

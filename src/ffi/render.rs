@@ -6,7 +6,7 @@ use ash::vk;
 use glam::Vec3;
 
 use super::scene::{SceneData, VwScene};
-use super::{Fail, VwStatus, call, desc, give, invalid, non_null};
+use super::{Fail, VwStatus, call, desc, invalid, non_null};
 use crate::camera::Camera;
 use crate::gpu::{Frame, Recorded};
 use crate::passes::dag_raycast::{GpuImage, RaycastFrame, TraceOptions};
@@ -49,11 +49,16 @@ pub struct VwTraceOptions {
 pub struct VwFrame {
     /// The recorded work, waiting for the host's command buffer to complete. Declared first:
     /// dropped before the frame and scene it borrows.
-    recorded: Option<Recorded<'static>>,
-    /// Recorded once (and maybe read) already.
-    used: bool,
-    frame: RaycastFrame,
-    scene: Arc<SceneData>,
+    pub(crate) recorded: Option<Recorded<'static>>,
+    /// Recorded (and not yet reported complete).
+    pub(crate) used: bool,
+    pub(crate) frame: RaycastFrame,
+    pub(crate) scene: Arc<SceneData>,
+    /// The camera (grid space) and grid units per unit of the camera's space.
+    pub(crate) camera: Camera,
+    pub(crate) grid_scale: f32,
+    /// The host's depth convention, when the camera came from its projection matrix.
+    pub(crate) depth: Option<crate::passes::dag_raycast::resolve::DepthConvention>,
 }
 
 /// Fills `out` with the defaults (shadows and reflections off, no color bleeding).
@@ -77,7 +82,12 @@ pub unsafe extern "C" fn vw_trace_options_default(out: *mut VwTraceOptions) {
     }
 }
 
-fn camera(s: &SceneData, c: &VwCamera) -> Result<Camera, Fail> {
+/// Grid units per unit of a camera's space (1 in grid space).
+pub(crate) fn grid_scale(s: &SceneData, grid_space: u32) -> f32 {
+    if grid_space != 0 { 1.0 } else { s.dag.grid.scale as f32 }
+}
+
+pub(crate) fn camera(s: &SceneData, c: &VwCamera) -> Result<Camera, Fail> {
     let (eye, target) = (Vec3::from(c.eye), Vec3::from(c.target));
     let to_grid = |v: Vec3| {
         if c.grid_space != 0 {
@@ -97,7 +107,7 @@ fn camera(s: &SceneData, c: &VwCamera) -> Result<Camera, Fail> {
     .map_err(|e| invalid(format!("VwCamera: {e}")))
 }
 
-fn options(o: &VwTraceOptions) -> Result<TraceOptions, Fail> {
+pub(crate) fn options(o: &VwTraceOptions) -> Result<TraceOptions, Fail> {
     let light = Vec3::from(o.light_dir);
     if !(light.is_finite() && light.length_squared() > 0.0) {
         return Err(invalid("VwTraceOptions.light_dir must be finite and non-zero"));
@@ -204,26 +214,10 @@ pub unsafe extern "C" fn vw_frame_create(
     unsafe { super::clear(out) };
     call(|| {
         let s = &unsafe { non_null(scene, "the scene")? }.0;
-        let camera = camera(s, unsafe { desc(cam, "VwCamera")? })?;
+        let c = unsafe { desc(cam, "VwCamera")? };
+        let camera = camera(s, c)?;
         let o = options(unsafe { desc(opts, "VwTraceOptions")? })?;
-        if out.is_null() {
-            return Err(invalid("the output handle pointer is NULL"));
-        }
-        let frame = {
-            let _serial = s.shared.serial();
-            s.shared.raycast.prepare(&s.shared.ctx, &s.gpu, &camera, &o)?
-        };
-        unsafe {
-            give(
-                out,
-                VwFrame {
-                    recorded: None,
-                    used: false,
-                    frame,
-                    scene: s.clone(),
-                },
-            )
-        }
+        unsafe { super::images::create_frame(s, camera, grid_scale(s, c.grid_space), None, &o, out) }
     })
 }
 
@@ -242,8 +236,11 @@ pub unsafe extern "C" fn vw_frame_record(frame: *mut VwFrame, cmd: vk::CommandBu
         if cmd == vk::CommandBuffer::null() {
             return Err(invalid("the command buffer is VK_NULL_HANDLE"));
         }
-        if f.used {
-            return Err(invalid("the frame is already recorded; create a new one"));
+        if f.recorded.is_some() {
+            return Err(invalid(
+                "the frame is recorded and has not completed (vw_frame_read, vw_frame_completed or \
+                 vw_frame_completed_timeline report that)",
+            ));
         }
         let s = &*f.scene;
         let mut rec = Frame::record_into(&s.shared.ctx, cmd);

@@ -128,10 +128,14 @@ fn make_host() -> Result<Host, String> {
     let app = vk::ApplicationInfo::default().api_version(vk::API_VERSION_1_3);
     let layers = [c"VK_LAYER_KHRONOS_validation".as_ptr()];
     let exts = [ash::ext::debug_utils::NAME.as_ptr()];
+    // The host validates as the library's own contexts do: synchronization validation on.
+    let enables = [vk::ValidationFeatureEnableEXT::SYNCHRONIZATION_VALIDATION];
+    let mut features = vk::ValidationFeaturesEXT::default().enabled_validation_features(&enables);
     let ci = vk::InstanceCreateInfo::default()
         .application_info(&app)
         .enabled_layer_names(&layers)
-        .enabled_extension_names(&exts);
+        .enabled_extension_names(&exts)
+        .push_next(&mut features);
     let instance = unsafe { entry.create_instance(&ci, None) }.map_err(|e| format!("no Vulkan instance: {e}"))?;
     let picked = device::enumerate(&instance, REQUIRED_FEATURES)
         .and_then(|list| device::select(&list, &vastworld::gpu::testing::test_options().device));
