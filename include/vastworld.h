@@ -228,6 +228,41 @@ VwStatus vw_frame_completed(VwFrame* frame);
  * timeline short of it is VW_ERROR_INVALID_ARGUMENT. */
 VwStatus vw_frame_completed_timeline(VwFrame* frame, VkSemaphore semaphore, uint64_t value);
 
+/* ---- MegaViews: many depth maps at once ------------------------------------------- */
+
+#define VW_VIEWS_MEGAVIEWS 0u
+#define VW_VIEWS_MANYLODS 1u
+#define VW_VIEWS_BRUTE_FORCE 2u
+
+/* `count` views (1..=2^20): positions, and per view a unit direction and the half angle phi
+ * of its cone; NULL directions: omnidirectional (phi = pi); NULL phi: pi/2 (hemispheres,
+ * as VPLs). Positions must lie inside the scene's grid. */
+typedef struct VwViews {
+    uint32_t struct_size; /* sizeof(VwViews) */
+    uint32_t grid_space;  /* 0: world space (depths in world units); 1: grid space */
+    uint32_t count;
+    const float* positions;  /* 3 * count */
+    const float* directions; /* NULL, or 3 * count */
+    const float* phi;        /* NULL, or count, each in (0, pi] */
+} VwViews;
+
+typedef struct VwViewsOptions {
+    uint32_t struct_size; /* sizeof(VwViewsOptions) */
+    uint32_t method;      /* VW_VIEWS_MEGAVIEWS, VW_VIEWS_MANYLODS or VW_VIEWS_BRUTE_FORCE */
+    uint32_t resolution;  /* R: R x R texels per hemisphere; a power of two, 4..=256 */
+} VwViewsOptions;
+
+/*
+ * Renders the views' fused depth maps and waits. `maps` holds `floats` = count * 2 * R * R
+ * values: per view, in the caller's order, two R x R hemispheres of a dual paraboloid with
+ * one orientation for all views: h = 0 holds the directions with x >= 0, h = 1 those with
+ * x < 0; unit direction d falls in texel h * R*R + j * R + i, with
+ * i = floor(((d.y / (1 + |d.x|)) + 1) / 2 * R) and j likewise from d.z. A texel holds the
+ * distance from the view to the nearest surface seen through it, +INFINITY where none is.
+ */
+VwStatus vw_views_render(const VwScene* scene, const VwViews* views, const VwViewsOptions* options,
+                         float* maps, size_t floats);
+
 #ifdef __cplusplus
 }
 #endif

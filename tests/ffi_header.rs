@@ -13,7 +13,7 @@ use vastworld::ffi::{VW_ABI_VERSION, VW_FEATURE_GEOMETRY_SHADER};
 fn header_matches_the_exported_abi() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let header = std::fs::read_to_string(root.join("include/vastworld.h")).unwrap();
-    let rust: String = ["mod.rs", "context.rs", "scene.rs", "render.rs", "images.rs"]
+    let rust: String = ["mod.rs", "context.rs", "scene.rs", "render.rs", "images.rs", "views.rs"]
         .iter()
         .map(|f| std::fs::read_to_string(root.join("src/ffi").join(f)).unwrap())
         .collect();
@@ -45,6 +45,8 @@ fn header_matches_the_exported_abi() {
         "VwMatrixCamera",
         "VwDepthRange",
         "VwImageTarget",
+        "VwViews",
+        "VwViewsOptions",
     ] {
         let c = &header[header.find(&format!("typedef struct {s} {{")).unwrap()..];
         let c = &c[..c.find('}').unwrap()];
@@ -69,4 +71,11 @@ fn header_matches_the_exported_abi() {
     }
     assert!(header.contains(&format!("#define VW_ABI_VERSION {}u", VW_ABI_VERSION)));
     assert!(header.contains(&format!("VW_FEATURE_GEOMETRY_SHADER {VW_FEATURE_GEOMETRY_SHADER}u")));
+    for (name, v) in [
+        ("VW_VIEWS_MEGAVIEWS", vastworld::ffi::VW_VIEWS_MEGAVIEWS),
+        ("VW_VIEWS_MANYLODS", vastworld::ffi::VW_VIEWS_MANYLODS),
+        ("VW_VIEWS_BRUTE_FORCE", vastworld::ffi::VW_VIEWS_BRUTE_FORCE),
+    ] {
+        assert!(header.contains(&format!("#define {name} {v}u")), "{name}");
+    }
 }

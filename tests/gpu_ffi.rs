@@ -978,3 +978,218 @@ fn gpu_ffi_records_into_the_hosts_images() {
         host.instance.destroy_instance(None);
     }
 }
+
+/// vw_views_render's fused maps are the Rust API's, bit for bit, for MegaViews, ManyLoDs
+/// and brute force; world-space views get world-unit depths; bad views are named errors.
+#[test]
+fn gpu_ffi_views_render_what_the_rust_api_renders() {
+    use vastworld::passes::megaviews::View;
+    use vastworld::passes::megaviews::gpu_traverse::{
+        GpuOptions, GpuScene, GpuSceneDag, GpuViews, MegaViewsGpu, Method,
+    };
+    use vastworld::passes::megaviews::gpu_view_tree::GpuViewTreeBuilder;
+    let dir = tempfile::tempdir().unwrap();
+    let (path, dag) = scene_file(dir.path());
+    let Some(ctx) = context("gpu_ffi_views_render_what_the_rust_api_renders") else {
+        return;
+    };
+    let scene = load(ctx, &path);
+    let size = (1u32 << dag.levels) as f32;
+    let n = 12usize;
+    let positions: Vec<f32> = (0..n)
+        .flat_map(|k| {
+            [
+                size * (0.1 + 0.07 * k as f32),
+                size * 0.8,
+                size * (0.15 + 0.06 * k as f32),
+            ]
+        })
+        .collect();
+    let directions: Vec<f32> = (0..n).flat_map(|_| [0.0f32, -1.0, 0.0]).collect();
+    let r = 16u32;
+    let floats = n * 2 * (r * r) as usize;
+    let views = |dirs: bool| VwViews {
+        struct_size: size_of::<VwViews>() as u32,
+        grid_space: 1,
+        count: n as u32,
+        positions: positions.as_ptr(),
+        directions: if dirs { directions.as_ptr() } else { null() },
+        phi: null(),
+    };
+    let vo = |method| VwViewsOptions {
+        struct_size: size_of::<VwViewsOptions>() as u32,
+        method,
+        resolution: r,
+    };
+    let mut got: Vec<Vec<f32>> = Vec::new();
+    for (method, dirs) in [
+        (VW_VIEWS_MEGAVIEWS, false),
+        (VW_VIEWS_MANYLODS, false),
+        (VW_VIEWS_BRUTE_FORCE, false),
+        (VW_VIEWS_MEGAVIEWS, true),
+    ] {
+        let mut maps = vec![0f32; floats];
+        let s = unsafe { vw_views_render(scene, &views(dirs), &vo(method), maps.as_mut_ptr(), floats) };
+        assert_eq!(s, VwStatus::Ok, "{}", last_error());
+        got.push(maps);
+    }
+    let seen = got[0].iter().filter(|d| d.is_finite()).count();
+    assert!(
+        seen > floats / 10 && seen < floats,
+        "the maps see something: {seen} of {floats}"
+    );
+    // The same views in world space: world-unit depths (this scene's grid is the identity,
+    // so they are the same numbers), through the world → grid transform.
+    let mut world = vec![0f32; floats];
+    let wv = VwViews {
+        grid_space: 0,
+        ..views(false)
+    };
+    assert_eq!(
+        unsafe { vw_views_render(scene, &wv, &vo(VW_VIEWS_MEGAVIEWS), world.as_mut_ptr(), floats) },
+        VwStatus::Ok,
+        "{}",
+        last_error()
+    );
+    let scale = dag.grid.scale as f32;
+    assert!(world.iter().zip(&got[0]).all(|(w, g)| w.to_bits()
+        == if g.is_finite() {
+            (g / scale).to_bits()
+        } else {
+            g.to_bits()
+        }));
+
+    // Bad views and options.
+    let mut maps = vec![0f32; floats];
+    let mut bad_pos = positions.clone();
+    bad_pos[4] = f32::NAN;
+    let outside: Vec<f32> = positions.iter().map(|p| p + 2.0 * size).collect();
+    let phi_bad = vec![0.0f32; n];
+    let cases: Vec<(VwViews, VwViewsOptions, usize, &str)> = vec![
+        (
+            VwViews {
+                count: 0,
+                ..views(false)
+            },
+            vo(0),
+            floats,
+            "count is 0",
+        ),
+        (
+            VwViews {
+                positions: null(),
+                ..views(false)
+            },
+            vo(0),
+            floats,
+            "positions is NULL",
+        ),
+        (
+            VwViews {
+                positions: bad_pos.as_ptr(),
+                ..views(false)
+            },
+            vo(0),
+            floats,
+            "finite",
+        ),
+        (
+            VwViews {
+                positions: outside.as_ptr(),
+                ..views(false)
+            },
+            vo(0),
+            floats,
+            "VwViews",
+        ),
+        (
+            VwViews {
+                phi: phi_bad.as_ptr(),
+                ..views(true)
+            },
+            vo(0),
+            floats,
+            "phi[0]",
+        ),
+        (
+            VwViews {
+                struct_size: 3,
+                ..views(false)
+            },
+            vo(0),
+            floats,
+            "struct_size",
+        ),
+        (views(false), vo(7), floats, "method 7"),
+        (
+            views(false),
+            VwViewsOptions {
+                resolution: 24,
+                ..vo(0)
+            },
+            floats,
+            "resolution 24",
+        ),
+        (views(false), vo(0), floats - 1, "need"),
+    ];
+    for (v, o, fl, needle) in cases {
+        assert_eq!(
+            unsafe { vw_views_render(scene, &v, &o, maps.as_mut_ptr(), fl) },
+            VwStatus::InvalidArgument,
+            "{needle}"
+        );
+        assert!(last_error().contains(needle), "{needle}: {}", last_error());
+    }
+    assert_eq!(
+        unsafe { vw_views_render(scene, &views(false), &vo(0), null_mut(), floats) },
+        VwStatus::InvalidArgument
+    );
+    unsafe { vw_scene_destroy(scene) };
+    let messages = unsafe { vw_context_validation_messages(ctx) };
+    unsafe { vw_context_destroy(ctx) };
+    assert_eq!(messages, 0);
+
+    // The Rust API.
+    let list: Vec<View> = positions.chunks(3).map(|p| View::omni(Vec3::from_slice(p))).collect();
+    let hemis: Vec<View> = positions
+        .chunks(3)
+        .map(|p| View {
+            pos: Vec3::from_slice(p),
+            dir: Vec3::NEG_Y,
+            phi: std::f32::consts::FRAC_PI_2,
+        })
+        .collect();
+    gpu_test("gpu_ffi_views_render_what_the_rust_api_renders (Rust API)", |rctx| {
+        let pass = MegaViewsGpu::new(rctx)?;
+        let builder = GpuViewTreeBuilder::new(rctx)?;
+        let scene: GpuScene = GpuSceneDag::upload(rctx, &dag, EncodeOptions::all(), true)?.into();
+        let opts = GpuOptions {
+            res: r,
+            ..Default::default()
+        };
+        for (i, (method, views)) in [
+            (Method::MegaViews, &list),
+            (Method::ManyLods, &list),
+            (Method::BruteForce, &list),
+            (Method::MegaViews, &hemis),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let gv = match method {
+                Method::MegaViews => {
+                    GpuViews::build(rctx, &builder, views, scene.levels()).map_err(|e| anyhow::anyhow!("{e}"))?
+                }
+                _ => GpuViews::flat(rctx, views)?,
+            };
+            let mut frame = match method {
+                Method::BruteForce => pass.brute_force(rctx, &scene, &gv, &opts)?,
+                m => pass.traverse_and_fuse(rctx, &scene, &gv, &opts, m)?,
+            };
+            let want = frame.read_fused(rctx)?;
+            let same = want.iter().zip(&got[i]).all(|(a, b)| a.to_bits() == b.to_bits());
+            assert!(same, "{} maps differ from the Rust API's", method.name());
+        }
+        Ok(())
+    });
+}

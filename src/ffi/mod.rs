@@ -12,11 +12,13 @@ mod context;
 mod images;
 mod render;
 mod scene;
+mod views;
 
 pub use context::*;
 pub use images::*;
 pub use render::*;
 pub use scene::*;
+pub use views::*;
 
 use std::cell::RefCell;
 use std::ffi::{CStr, CString, c_char};

@@ -10,6 +10,8 @@ use crate::dag::format;
 use crate::passes::dag_raycast::{AttrLayout, GpuDag};
 
 pub(crate) struct SceneData {
+    /// MegaViews' pipelines and traversal upload (vw_views_render), made on first use.
+    pub views: super::views::ViewsCell,
     pub shared: Arc<Shared>,
     pub dag: Dag,
     pub gpu: GpuDag,
@@ -65,7 +67,17 @@ pub unsafe extern "C" fn vw_scene_load(ctx: *const VwContext, path: *const c_cha
             let _serial = shared.serial();
             GpuDag::upload_with(&shared.ctx, &dag, geometry, layout, &compressed)?
         };
-        unsafe { give(out, VwScene(Arc::new(SceneData { shared, dag, gpu }))) }
+        unsafe {
+            give(
+                out,
+                VwScene(Arc::new(SceneData {
+                    views: Default::default(),
+                    shared,
+                    dag,
+                    gpu,
+                })),
+            )
+        }
     })
 }
 
