@@ -45,6 +45,8 @@ typedef enum VwStatus {
 typedef struct VwContext VwContext;
 typedef struct VwScene VwScene;
 typedef struct VwFrame VwFrame;
+typedef struct VwCity VwCity;
+typedef struct VwCityFrame VwCityFrame;
 
 uint32_t vw_abi_version(void);
 const char* vw_version(void);
@@ -227,6 +229,37 @@ VwStatus vw_frame_completed(VwFrame* frame);
 /* The same, once the host's timeline semaphore has reached `value`; never waits: a
  * timeline short of it is VW_ERROR_INVALID_ARGUMENT. */
 VwStatus vw_frame_completed_timeline(VwFrame* frame, VkSemaphore semaphore, uint64_t value);
+
+/* ---- canonical-angle city views --------------------------------------------------- */
+
+/* A city view, world space of the city (x east, y up, z south of its origin). */
+typedef struct VwCityView {
+    uint32_t struct_size; /* sizeof(VwCityView) */
+    float eye[3];
+    float target[3];
+    float up[3];
+    float fovy_degrees;
+    uint32_t width;
+    uint32_t height;
+    uint32_t canonical;    /* 1: buildings sheared toward the canonical angle; 0: plain view */
+    float canonical_angle; /* radians, [0, pi/2) */
+} VwCityView;
+
+/* A .vwcity (vastworld city prep) as saved, or a CityJSON file prepared on the fly. */
+VwStatus vw_city_load(const VwContext* ctx, const char* path, VwCity** out);
+/* Renders and waits: `pixels` = width * height packed sRGB8 values (r in the low byte). */
+VwStatus vw_city_render(const VwCity* city, const VwCityView* view, uint32_t* rgba, size_t pixels);
+/*
+ * Records the view into `cmd`: color into `color` (VK_FORMAT_R8G8B8A8_UNORM or _SRGB) and,
+ * unless NULL, depth into `depth` (D32_SFLOAT, standard Z between `range`'s planes, then
+ * required; reversed Z is refused). Checked before anything is recorded. Destroy `*out`
+ * once `cmd` has finished executing.
+ */
+VwStatus vw_city_record_images(const VwCity* city, const VwCityView* view, VkCommandBuffer cmd,
+                               const VwImageTarget* color, const VwImageTarget* depth,
+                               const VwDepthRange* range, VwCityFrame** out);
+void vw_city_frame_destroy(VwCityFrame* frame);
+void vw_city_destroy(VwCity* city);
 
 /* ---- MegaViews: many depth maps at once ------------------------------------------- */
 

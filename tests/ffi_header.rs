@@ -13,10 +13,18 @@ use vastworld::ffi::{VW_ABI_VERSION, VW_FEATURE_GEOMETRY_SHADER};
 fn header_matches_the_exported_abi() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let header = std::fs::read_to_string(root.join("include/vastworld.h")).unwrap();
-    let rust: String = ["mod.rs", "context.rs", "scene.rs", "render.rs", "images.rs", "views.rs"]
-        .iter()
-        .map(|f| std::fs::read_to_string(root.join("src/ffi").join(f)).unwrap())
-        .collect();
+    let rust: String = [
+        "mod.rs",
+        "context.rs",
+        "scene.rs",
+        "render.rs",
+        "images.rs",
+        "views.rs",
+        "city.rs",
+    ]
+    .iter()
+    .map(|f| std::fs::read_to_string(root.join("src/ffi").join(f)).unwrap())
+    .collect();
     let names = |text: &str, after: &str| -> BTreeSet<String> {
         text.match_indices(after)
             .map(|(i, _)| {
@@ -47,6 +55,7 @@ fn header_matches_the_exported_abi() {
         "VwImageTarget",
         "VwViews",
         "VwViewsOptions",
+        "VwCityView",
     ] {
         let c = &header[header.find(&format!("typedef struct {s} {{")).unwrap()..];
         let c = &c[..c.find('}').unwrap()];

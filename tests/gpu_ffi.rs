@@ -1193,3 +1193,281 @@ fn gpu_ffi_views_render_what_the_rust_api_renders() {
         Ok(())
     });
 }
+
+/// A city through the ABI: vw_city_render is `CityPass::render`, bit for bit, canonical and
+/// plain; recorded into the host's own color and depth images (adopted device, validation
+/// with synchronization validation) it is the Rust API's view with the host's depth planes;
+/// images the city cannot write are named errors.
+#[test]
+fn gpu_ffi_city_views() {
+    use vastworld::passes::city::frame::CityView;
+    use vastworld::passes::city::gpu_view::{CityPass, GpuCity};
+    let Some(host) = common::host("gpu_ffi_city_views") else {
+        return;
+    };
+    let dev = host.device.clone();
+    let desc = VwAdoptDesc {
+        struct_size: size_of::<VwAdoptDesc>() as u32,
+        get_instance_proc_addr: Some(host.entry.static_fn().get_instance_proc_addr),
+        instance: host.instance.handle(),
+        physical_device: host.info.raw,
+        device: dev.handle(),
+        queue_family: host.family,
+        queue: host.queue,
+        attach_messenger: 1,
+        optional_features: 0,
+        force_staging: 0,
+    };
+    let mut ctx = null_mut();
+    assert_eq!(
+        unsafe { vw_context_adopt(&desc, &mut ctx) },
+        VwStatus::Ok,
+        "{}",
+        last_error()
+    );
+    let json = common::data("city/delft.json");
+    let p = CString::new(json.to_str().unwrap()).unwrap();
+    let mut city = null_mut();
+    assert_eq!(
+        unsafe { vw_city_load(ctx, p.as_ptr(), &mut city) },
+        VwStatus::Ok,
+        "{}",
+        last_error()
+    );
+    let missing = CString::new("/nonexistent/city.vwcity").unwrap();
+    let mut none = null_mut();
+    assert_eq!(
+        unsafe { vw_city_load(ctx, missing.as_ptr(), &mut none) },
+        VwStatus::Format
+    );
+    assert!(
+        none.is_null() && last_error().contains("city.vwcity"),
+        "{}",
+        last_error()
+    );
+    let (w, h) = (64u32, 48u32);
+    let n = (w * h) as usize;
+    let cv = |canonical| VwCityView {
+        struct_size: size_of::<VwCityView>() as u32,
+        eye: [30.0, 90.0, 70.0],
+        target: [0.0, 0.0, -10.0],
+        up: [0.0, 1.0, 0.0],
+        fovy_degrees: 60.0,
+        width: w,
+        height: h,
+        canonical,
+        canonical_angle: 0.3,
+    };
+    let mut got = [vec![0u32; n], vec![0u32; n]];
+    for c in 0..2 {
+        assert_eq!(
+            unsafe { vw_city_render(city, &cv(c as u32), got[c].as_mut_ptr(), n) },
+            VwStatus::Ok,
+            "{}",
+            last_error()
+        );
+    }
+    let bad = VwCityView {
+        canonical_angle: 2.0,
+        ..cv(1)
+    };
+    assert_eq!(
+        unsafe { vw_city_render(city, &bad, got[0].as_mut_ptr(), n) },
+        VwStatus::InvalidArgument
+    );
+    assert!(last_error().contains("canonical angle"), "{}", last_error());
+    assert_eq!(
+        unsafe { vw_city_render(city, &cv(1), got[0].as_mut_ptr(), n - 1) },
+        VwStatus::InvalidArgument
+    );
+
+    let usage = vk::ImageUsageFlags::TRANSFER_DST | vk::ImageUsageFlags::TRANSFER_SRC;
+    let color = host_image(&host, vk::Format::R8G8B8A8_UNORM, w, h, usage);
+    let depth = host_image(
+        &host,
+        vk::Format::D32_SFLOAT,
+        w,
+        h,
+        usage | vk::ImageUsageFlags::DEPTH_STENCIL_ATTACHMENT,
+    );
+    let (readback, readback_mem) = host_buffer(&host, 8 * n as u64);
+    let target = |image: vk::Image, format| VwImageTarget {
+        struct_size: size_of::<VwImageTarget>() as u32,
+        image,
+        format,
+        width: w,
+        height: h,
+        usage,
+        layout: vk::ImageLayout::UNDEFINED,
+        stage: vk::PipelineStageFlags2::NONE,
+        access: vk::AccessFlags2::NONE,
+        final_layout: vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
+        final_stage: vk::PipelineStageFlags2::COPY,
+        final_access: vk::AccessFlags2::TRANSFER_READ,
+    };
+    let (tc, td) = (
+        target(color.image, vk::Format::R8G8B8A8_UNORM),
+        target(depth.image, vk::Format::D32_SFLOAT),
+    );
+    let range = VwDepthRange {
+        struct_size: size_of::<VwDepthRange>() as u32,
+        near_plane: 1.0,
+        far_plane: 500.0,
+        reversed_z: 0,
+    };
+    let words = unsafe {
+        let pool = dev
+            .create_command_pool(
+                &vk::CommandPoolCreateInfo::default().queue_family_index(host.family),
+                None,
+            )
+            .unwrap();
+        let cmd = dev
+            .allocate_command_buffers(
+                &vk::CommandBufferAllocateInfo::default()
+                    .command_pool(pool)
+                    .command_buffer_count(1),
+            )
+            .unwrap()[0];
+        dev.begin_command_buffer(cmd, &vk::CommandBufferBeginInfo::default())
+            .unwrap();
+        let mut frame = null_mut();
+        let reversed = VwDepthRange { reversed_z: 1, ..range };
+        let cases: [(VwImageTarget, *const VwImageTarget, *const VwDepthRange, &str); 3] = [
+            (
+                VwImageTarget {
+                    format: vk::Format::B8G8R8A8_UNORM,
+                    ..tc
+                },
+                null(),
+                null(),
+                "R8G8B8A8",
+            ),
+            (tc, &td, null(), "VwDepthRange"),
+            (tc, &td, &reversed, "reversed Z"),
+        ];
+        for (c, d, r, needle) in cases {
+            assert_eq!(
+                vw_city_record_images(city, &cv(1), cmd, &c, d, r, &mut frame),
+                VwStatus::InvalidArgument,
+                "{needle}"
+            );
+            assert!(
+                last_error().contains(needle) && frame.is_null(),
+                "{needle}: {}",
+                last_error()
+            );
+        }
+        assert_eq!(
+            vw_city_record_images(city, &cv(1), cmd, &tc, &td, &range, &mut frame),
+            VwStatus::Ok,
+            "{}",
+            last_error()
+        );
+        let layers = |aspect| vk::ImageSubresourceLayers::default().aspect_mask(aspect).layer_count(1);
+        let extent = vk::Extent3D {
+            width: w,
+            height: h,
+            depth: 1,
+        };
+        for (img, aspect, offset) in [
+            (color.image, vk::ImageAspectFlags::COLOR, 0),
+            (depth.image, vk::ImageAspectFlags::DEPTH, 4 * n as u64),
+        ] {
+            let region = vk::BufferImageCopy::default()
+                .buffer_offset(offset)
+                .image_subresource(layers(aspect))
+                .image_extent(extent);
+            dev.cmd_copy_image_to_buffer(cmd, img, vk::ImageLayout::TRANSFER_SRC_OPTIMAL, readback, &[region]);
+        }
+        let to_host = vk::MemoryBarrier2::default()
+            .src_stage_mask(vk::PipelineStageFlags2::COPY)
+            .src_access_mask(vk::AccessFlags2::TRANSFER_WRITE)
+            .dst_stage_mask(vk::PipelineStageFlags2::HOST)
+            .dst_access_mask(vk::AccessFlags2::HOST_READ);
+        dev.cmd_pipeline_barrier2(cmd, &vk::DependencyInfo::default().memory_barriers(&[to_host]));
+        dev.end_command_buffer(cmd).unwrap();
+        let fence = dev.create_fence(&vk::FenceCreateInfo::default(), None).unwrap();
+        let cmds = [vk::CommandBufferSubmitInfo::default().command_buffer(cmd)];
+        dev.queue_submit2(
+            host.queue,
+            &[vk::SubmitInfo2::default().command_buffer_infos(&cmds)],
+            fence,
+        )
+        .unwrap();
+        dev.wait_for_fences(&[fence], true, u64::MAX).unwrap();
+        vw_city_frame_destroy(frame);
+        let m = dev
+            .map_memory(readback_mem, 0, 8 * n as u64, vk::MemoryMapFlags::empty())
+            .unwrap();
+        let words = std::slice::from_raw_parts(m as *const u32, 2 * n).to_vec();
+        dev.unmap_memory(readback_mem);
+        dev.destroy_fence(fence, None);
+        dev.destroy_command_pool(pool, None);
+        for i in [&color, &depth] {
+            dev.destroy_image(i.image, None);
+            dev.free_memory(i.memory, None);
+        }
+        dev.destroy_buffer(readback, None);
+        dev.free_memory(readback_mem, None);
+        words
+    };
+    unsafe { vw_city_destroy(city) };
+    let messages = unsafe { vw_context_validation_messages(ctx) };
+    unsafe { vw_context_destroy(ctx) };
+    assert_eq!(messages, 0, "validation messages on the adopted device");
+
+    // The Rust API.
+    let c = vastworld::city::prep::prepare(&json, &Default::default()).unwrap().0;
+    let cam = Camera::look_at(
+        Vec3::new(30.0, 90.0, 70.0),
+        Vec3::new(0.0, 0.0, -10.0),
+        Vec3::Y,
+        60.0,
+        w,
+        h,
+    )
+    .unwrap();
+    gpu_test("gpu_ffi_city_views (Rust API)", |rctx| {
+        let pass = CityPass::new(rctx)?;
+        let gc = GpuCity::upload(rctx, &c)?;
+        let packed = |v: &[u8]| -> Vec<u32> {
+            v.chunks_exact(4)
+                .map(|p| u32::from_le_bytes([p[0], p[1], p[2], p[3]]))
+                .collect()
+        };
+        for canonical in [false, true] {
+            let mut v = CityView::new(cam, canonical);
+            v.canonical_angle = 0.3;
+            let img = pass.render(rctx, &gc, &v)?;
+            assert_eq!(packed(&img.color), got[canonical as usize], "canonical {canonical}");
+        }
+        // With the host's planes: its color, and its depth read from the city pass.
+        let mut v = CityView::new(cam, true);
+        v.canonical_angle = 0.3;
+        v.planes = Some((1.0, 500.0));
+        let t = vastworld::passes::city::gpu_view::CityTargets::new(rctx, w, h)?;
+        let mut f = vastworld::gpu::Frame::begin(rctx)?;
+        pass.record(&mut f, &gc, &v, &t)?;
+        f.submit()?;
+        let want_c: Vec<u32> = packed(&rctx.read_image::<u8>(
+            &t.color,
+            vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL,
+            vastworld::gpu::Scope::COLOR_WRITE,
+        )?);
+        let want_d: Vec<u32> = rctx.read_image::<u32>(
+            &t.depth,
+            vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL,
+            vastworld::gpu::Scope::DEPTH_WRITE,
+        )?;
+        assert_eq!(&words[..n], &want_c[..], "recorded color");
+        assert_eq!(&words[n..], &want_d[..], "recorded depth");
+        assert!(want_d.iter().any(|&d| f32::from_bits(d) < 1.0), "something is drawn");
+        Ok(())
+    });
+    unsafe {
+        dev.device_wait_idle().unwrap();
+        dev.destroy_device(None);
+        host.instance.destroy_instance(None);
+    }
+}

@@ -189,7 +189,7 @@ pub unsafe extern "C" fn vw_frame_create_from_matrices(
     })
 }
 
-fn host_image(t: &VwImageTarget) -> HostImage {
+pub(crate) fn host_image(t: &VwImageTarget) -> HostImage {
     HostImage {
         image: RawImage {
             image: t.image,

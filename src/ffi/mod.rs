@@ -8,12 +8,14 @@
 //! counted inside, so a scene or frame keeps its context alive whatever the order in which
 //! the host destroys them.
 
+mod city;
 mod context;
 mod images;
 mod render;
 mod scene;
 mod views;
 
+pub use city::*;
 pub use context::*;
 pub use images::*;
 pub use render::*;

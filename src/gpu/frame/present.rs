@@ -85,6 +85,49 @@ impl<'a> Frame<'a> {
         Ok(())
     }
 
+    /// Copies the corner of `src` the size of `dst.extent` into `dst` (texels of the same
+    /// size, raw bytes: no format conversion).
+    pub fn copy_image(&mut self, src: &'a crate::gpu::Image, dst: &RawImage) -> GpuResult<()> {
+        let (s, d) = (
+            crate::gpu::image::texel_size(src.format),
+            crate::gpu::image::texel_size(dst.format),
+        );
+        if s.is_none() || s != d || src.aspect != dst.aspect() {
+            return Err(GpuError::Invalid(format!(
+                "copying {:?} into {:?}: the formats' texels differ",
+                src.format, dst.format
+            )));
+        }
+        if dst.extent.width > src.extent.width || dst.extent.height > src.extent.height {
+            return Err(GpuError::Invalid("copying an image into a larger region".into()));
+        }
+        self.use_image(src, vk::ImageLayout::TRANSFER_SRC_OPTIMAL, transfer_read());
+        self.use_raw(dst, vk::ImageLayout::TRANSFER_DST_OPTIMAL, transfer_write());
+        self.flush();
+        let layers = vk::ImageSubresourceLayers::default()
+            .aspect_mask(dst.aspect())
+            .layer_count(1);
+        let region = vk::ImageCopy::default()
+            .src_subresource(layers)
+            .dst_subresource(layers)
+            .extent(vk::Extent3D {
+                width: dst.extent.width,
+                height: dst.extent.height,
+                depth: 1,
+            });
+        unsafe {
+            self.ctx.device().cmd_copy_image(
+                self.cmd,
+                src.raw,
+                vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
+                dst.image,
+                vk::ImageLayout::TRANSFER_DST_OPTIMAL,
+                &[region],
+            )
+        };
+        Ok(())
+    }
+
     /// Copies all of color image `src` into `dst` from offset 0, tightly packed.
     pub fn copy_raw_image_to_buffer(&mut self, src: &RawImage, dst: impl Into<Buf<'a>>) -> GpuResult<()> {
         let (raw, size) = self.raw(dst.into());

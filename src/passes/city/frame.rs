@@ -18,6 +18,9 @@ pub struct CityView {
     /// Unit direction towards the light.
     pub light_dir: Vec3,
     pub ambient: f32,
+    /// The near and far planes of the depth buffer (standard Z, [0, 1]); None: chosen from
+    /// the city's bounds. A host engine that composites against the view's depth sets its own.
+    pub planes: Option<(f32, f32)>,
 }
 
 impl CityView {
@@ -28,6 +31,7 @@ impl CityView {
             canonical,
             light_dir: Vec3::new(0.35, 0.85, 0.4).normalize(),
             ambient: 0.3,
+            planes: None,
         }
     }
 
@@ -41,6 +45,11 @@ impl CityView {
         }
         if !(0.0..=1.0).contains(&self.ambient) {
             return Err(format!("ambient {} must lie in [0, 1]", self.ambient));
+        }
+        if let Some((n, f)) = self.planes
+            && !(n.is_finite() && f.is_finite() && n > 0.0 && f > n)
+        {
+            return Err(format!("depth planes {n}..{f}: need 0 < near < far, both finite"));
         }
         Ok(())
     }
@@ -88,8 +97,10 @@ pub fn setup(geo: &CityGeometry, view: &CityView) -> Result<FrameSetup, String> 
         far = far.max((c - cam.eye).length());
         horizontal = horizontal.max(glam::Vec2::new(c.x - cam.eye.x, c.z - cam.eye.z).length());
     }
-    let far = far * 1.01 + 1.0;
-    let near = (far * 1e-4).max(0.05).min(far * 0.5);
+    let (near, far) = view.planes.unwrap_or_else(|| {
+        let far = far * 1.01 + 1.0;
+        ((far * 1e-4).max(0.05).min(far * 0.5), far)
+    });
     let inv_depth_range = 1.0 / (horizontal * 1.01 + 1.0);
     let view_proj = cam.view_proj(near, far).map_err(|e| e.to_string())?;
     let t = (cam.fovy * 0.5).tan();

@@ -136,34 +136,46 @@ impl CityPass {
 
     /// Renders `view` of `city` (both passes when canonical) and reads the targets back.
     pub fn render(&self, ctx: &GpuContext, city: &GpuCity, view: &CityView) -> GpuResult<CityImage> {
+        let t = CityTargets::new(ctx, view.camera.width, view.camera.height)?;
+        let mut f = Frame::begin(ctx)?;
+        self.record(&mut f, city, view, &t)?;
+        let timings = f.submit()?.timings;
+        t.read(ctx, view.canonical, timings)
+    }
+
+    /// Records `view` of `city` into `t` (of the camera's size): pass 1's footprint mask
+    /// when canonical, then the shaded pass. The targets end as color attachments (mask:
+    /// GENERAL), written.
+    pub fn record<'a>(
+        &'a self,
+        f: &mut Frame<'a>,
+        city: &'a GpuCity,
+        view: &CityView,
+        t: &'a CityTargets,
+    ) -> GpuResult<()> {
         let setup = frame::setup(&city.geometry, view).map_err(GpuError::Invalid)?;
         let (w, h) = (view.camera.width, view.camera.height);
+        if (w, h) != (t.color.extent.width, t.color.extent.height) {
+            return Err(GpuError::Invalid(format!(
+                "city targets of {}x{} for a {w}x{h} view",
+                t.color.extent.width, t.color.extent.height
+            )));
+        }
         let extent = vk::Extent2D { width: w, height: h };
-        let frame_buf = ctx.buffer_from(
-            "city frame",
-            vk::BufferUsageFlags::STORAGE_BUFFER,
-            std::slice::from_ref(&setup.gpu),
-        )?;
-        let attach = vk::ImageUsageFlags::COLOR_ATTACHMENT;
-        let color = Image::new_2d(ctx, "city color", COLOR_FORMAT, w, h, attach)?;
-        let ids = Image::new_2d(ctx, "city ids", ID_FORMAT, w, h, attach)?;
-        let mask = Image::new_2d(ctx, "city mask", ID_FORMAT, w, h, attach | vk::ImageUsageFlags::STORAGE)?;
-        let ds = vk::ImageUsageFlags::DEPTH_STENCIL_ATTACHMENT;
-        let mask_depth = Image::new_2d(ctx, "city footprint depth", DEPTH_FORMAT, w, h, ds)?;
-        let depth = Image::new_2d(ctx, "city depth", DEPTH_FORMAT, w, h, ds)?;
+        // The view's parameters, written in the frame (the targets may serve many frames).
+        f.update(&t.frame, 0, std::slice::from_ref(&setup.gpu));
+        let frame_buf = &t.frame;
         let geo = &city.geometry;
-        let color_att = vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL;
         let clear_id = vk::ClearColorValue { uint32: [NONE_ID; 4] };
         let geometry = [&city.vertices, &city.vertex_building];
-        let mut f = Frame::begin(ctx)?;
         if view.canonical {
             let mut pass = RenderPass::new(extent)
                 .named("city pass 1: footprint mask")
-                .color(&mask, clear_id)
-                .depth(&mask_depth, 1.0);
+                .color(&t.mask, clear_id)
+                .depth(&t.mask_depth, 1.0);
             if geo.building_indices > 0 {
                 pass.draw(&self.mask)
-                    .buffer(0, &frame_buf)
+                    .buffer(0, frame_buf)
                     .buffer(1, &city.buildings)
                     .buffer(2, &city.edges)
                     .vertices(&geometry)
@@ -181,29 +193,67 @@ impl CityPass {
         };
         let mut pass = RenderPass::new(extent)
             .named(name)
-            .color(&color, color_clear)
-            .color(&ids, clear_id)
-            .depth(&depth, 1.0);
+            .color(&t.color, color_clear)
+            .color(&t.ids, clear_id)
+            .depth(&t.depth, 1.0);
         // The plain view binds the mask too (never read there).
         pass.draw(&self.shade)
-            .buffer(0, &frame_buf)
+            .buffer(0, frame_buf)
             .buffer(1, &city.buildings)
             .buffer(2, &city.edges)
-            .image(3, &mask, vk::ImageLayout::GENERAL, None)
+            .image(3, &t.mask, vk::ImageLayout::GENERAL, None)
             .vertices(&geometry)
             .indexed(&city.indices, geo.indices.len() as u32);
-        f.render(pass)?;
-        let timings = f.submit()?.timings;
-        let mask_ids = if view.canonical {
-            ctx.read_image(&mask, vk::ImageLayout::GENERAL, Scope::FRAGMENT_READ)?
+        f.render(pass)
+    }
+}
+
+/// The images a city view renders into, and its parameters.
+pub struct CityTargets {
+    pub frame: crate::gpu::Buffer,
+    pub color: Image,
+    pub ids: Image,
+    pub mask: Image,
+    pub mask_depth: Image,
+    /// Standard Z between the view's planes (D32_SFLOAT).
+    pub depth: Image,
+}
+
+impl CityTargets {
+    pub fn new(ctx: &GpuContext, w: u32, h: u32) -> GpuResult<Self> {
+        let attach = vk::ImageUsageFlags::COLOR_ATTACHMENT;
+        let ds = vk::ImageUsageFlags::DEPTH_STENCIL_ATTACHMENT;
+        let frame = crate::gpu::Buffer::new(
+            ctx,
+            "city frame",
+            std::mem::size_of::<frame::GpuFrame>() as u64,
+            vk::BufferUsageFlags::STORAGE_BUFFER,
+            crate::gpu::MemoryLocation::GpuOnly,
+        )?;
+        Ok(Self {
+            frame,
+            color: Image::new_2d(ctx, "city color", COLOR_FORMAT, w, h, attach)?,
+            ids: Image::new_2d(ctx, "city ids", ID_FORMAT, w, h, attach)?,
+            mask: Image::new_2d(ctx, "city mask", ID_FORMAT, w, h, attach | vk::ImageUsageFlags::STORAGE)?,
+            mask_depth: Image::new_2d(ctx, "city footprint depth", DEPTH_FORMAT, w, h, ds)?,
+            depth: Image::new_2d(ctx, "city depth", DEPTH_FORMAT, w, h, ds)?,
+        })
+    }
+
+    /// The targets of a completed frame, read back.
+    pub fn read(&self, ctx: &GpuContext, canonical: bool, timings: Vec<crate::gpu::Timing>) -> GpuResult<CityImage> {
+        let (w, h) = (self.color.extent.width, self.color.extent.height);
+        let color_att = vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL;
+        let mask_ids = if canonical {
+            ctx.read_image(&self.mask, vk::ImageLayout::GENERAL, Scope::FRAGMENT_READ)?
         } else {
             vec![NONE_ID; (w * h) as usize]
         };
         Ok(CityImage {
             width: w,
             height: h,
-            color: ctx.read_image(&color, color_att, Scope::COLOR_WRITE)?,
-            ids: ctx.read_image(&ids, color_att, Scope::COLOR_WRITE)?,
+            color: ctx.read_image(&self.color, color_att, Scope::COLOR_WRITE)?,
+            ids: ctx.read_image(&self.ids, color_att, Scope::COLOR_WRITE)?,
             mask: mask_ids,
             timings,
         })
