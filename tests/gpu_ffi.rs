@@ -1259,9 +1259,9 @@ fn gpu_ffi_city_views() {
         canonical_angle: 0.3,
     };
     let mut got = [vec![0u32; n], vec![0u32; n]];
-    for c in 0..2 {
+    for (c, g) in got.iter_mut().enumerate() {
         assert_eq!(
-            unsafe { vw_city_render(city, &cv(c as u32), got[c].as_mut_ptr(), n) },
+            unsafe { vw_city_render(city, &cv(c as u32), g.as_mut_ptr(), n) },
             VwStatus::Ok,
             "{}",
             last_error()
