@@ -396,6 +396,15 @@ fn gpu_ffi_bad_input_is_an_error_not_a_crash() {
         VwStatus::InvalidArgument,
         "output handle",
     );
+    // A device name that names no device: the caller's argument, not a GPU failure.
+    let nowhere = CString::new("no such device anywhere").unwrap();
+    let mut other = null_mut();
+    expect(
+        unsafe { vw_context_create(&context_desc(&nowhere, 0), &mut other) },
+        VwStatus::InvalidArgument,
+        "no such device anywhere",
+    );
+    assert!(other.is_null());
     let dir = tempfile::tempdir().unwrap();
     let mut scene = null_mut();
     expect(

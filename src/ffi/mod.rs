@@ -56,7 +56,8 @@ pub(crate) fn invalid(m: impl Into<String>) -> Fail {
 impl From<crate::gpu::GpuError> for Fail {
     fn from(e: crate::gpu::GpuError) -> Self {
         let status = match e {
-            crate::gpu::GpuError::Invalid(_) => VwStatus::InvalidArgument,
+            // A device name that names no device is the caller's argument, not a GPU failure.
+            crate::gpu::GpuError::Invalid(_) | crate::gpu::GpuError::DeviceNotFound { .. } => VwStatus::InvalidArgument,
             _ => VwStatus::Gpu,
         };
         Fail(status, e.to_string())
