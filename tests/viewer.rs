@@ -125,7 +125,8 @@ const PATH: &str = "8,5,9,0,0.8,0\n7,4,8,0,0.8,0,50\n-6,3,7,0,1,0\n5,6,-8,0,0.5,
 
 /// A 5-frame camera path played back with a screenshot per frame: every screenshot is the
 /// image `vastworld render` writes for that camera, with shadows, reflections and color
-/// bleeding; `--record` writes the cameras it showed.
+/// bleeding, whether the frame stays on the GPU (the default) or is read back
+/// (`--read-back`); `--record` writes the cameras it showed.
 #[test]
 fn playback_screenshots_equal_render_bit_for_bit() {
     let Some(x) = xvfb() else { return };
@@ -179,6 +180,34 @@ fn playback_screenshots_equal_render_bit_for_bit() {
         );
     }
     assert!(!shots.join("view_0005.png").exists());
+    // Frames read back and copied up again (the path light shafts and cities take) are the
+    // same images as frames kept on the GPU.
+    let shots2 = dir.path().join("shots_read_back");
+    let o = vastworld()
+        .env("DISPLAY", &x.display)
+        .arg("view")
+        .arg(&dag)
+        .args([
+            "--validation",
+            "--no-overlay",
+            "--render-scale",
+            "1",
+            "--size",
+            "160x120",
+            "--read-back",
+        ])
+        .args(["--frames", "5", "--camera-path"])
+        .arg(&path)
+        .arg("--screenshot-dir")
+        .arg(&shots2)
+        .args(effects)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    for i in 0..5 {
+        let n = format!("view_{i:04}.png");
+        assert_same_images(&shots2.join(&n), &shots.join(&n));
+    }
     // The recording is the path it played (the 6-number lines with the default fovy).
     let rec = std::fs::read_to_string(&rec).unwrap();
     let want: Vec<Vec<f32>> = PATH

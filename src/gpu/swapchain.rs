@@ -252,6 +252,8 @@ pub struct Acquired {
     pub slot: usize,
     pub image: u32,
     pub cmd: vk::CommandBuffer,
+    /// The GPU spans of the frame this slot ran before (completed now).
+    pub previous: Vec<super::Timing>,
 }
 
 /// N frames in flight: the CPU prepares frame k + N − 1 while the GPU runs frame k; a slot
@@ -312,10 +314,11 @@ impl FramesInFlight {
         let i = self.next;
         let slot = &mut self.slots[i];
         wait_fence(dev, slot.fence)?;
-        if let Some(r) = slot.pending.take() {
+        let previous = match slot.pending.take() {
             // SAFETY: the fence of the submission that executed it has signaled.
-            unsafe { r.completed() }?;
-        }
+            Some(r) => unsafe { r.completed() }?.timings,
+            None => Vec::new(),
+        };
         let image = match unsafe {
             swapchain.loader.acquire_next_image(
                 swapchain.raw,
@@ -350,6 +353,7 @@ impl FramesInFlight {
             slot: i,
             image,
             cmd: slot.cmd,
+            previous,
         }))
     }
 

@@ -19,8 +19,9 @@ use vastworld::gpu::{Buffer, ContextOptions, Frame, GpuContext, Image, InstanceO
 
 use super::fly::{Fly, Held};
 use super::overlay::{Overlay, OverlayInput, Stats};
-use super::scene::{Rendered, Scene, Settings};
+use super::scene::{Prepared, Scene, Settings};
 use super::{Present, ViewArgs};
+use vastworld::passes::dag_raycast::gpu_resolve::HostImage;
 
 /// Frames the CPU may prepare ahead of the GPU.
 const IN_FLIGHT: usize = 2;
@@ -29,8 +30,11 @@ const IN_FLIGHT: usize = 2;
 /// copied into before it is scaled to the window (one per slot: a frame's copy must not
 /// overwrite an image the previous frame is still scaling).
 struct SlotImages {
-    staging: Buffer,
+    /// A frame read back is copied up through it.
+    staging: Option<Buffer>,
     image: Image,
+    /// A frame kept on the GPU: its ray caster's output, read by the resolve.
+    raycast: Option<vastworld::passes::dag_raycast::RaycastFrame>,
 }
 
 /// Everything that lives with the window, dropped in this order.
@@ -268,27 +272,9 @@ impl App<'_> {
         if self.path.is_none() {
             self.fly.step(self.held, dt);
         }
-        let (eye, target, fovy) = self.camera();
-        let scale = self.render_scale;
-        let size = (
-            ((extent.width as f32 * scale).round() as u32).max(1),
-            ((extent.height as f32 * scale).round() as u32).max(1),
-        );
-        let t0 = Instant::now();
-        let rendered = self
-            .scene
-            .render(self.ctx, eye, target, fovy, size, &self.settings)
-            .with_context(|| format!("frame {}", self.frame))?;
-        let render_ms = t0.elapsed().as_secs_f64() * 1e3;
-        if self.a.record.is_some() {
-            self.recorded.push(Fly::new(eye, target, fovy, 1.0).csv_line());
-        }
-        self.stats.render_ms = render_ms;
-        self.stats.gpu_ms = rendered.gpu_ms;
-        self.stats.internal = size;
-        self.stats.window = (extent.width, extent.height);
+        // The overlay shows the previous frame's figures; its controls apply to this one.
         let overlay_on = self.overlay_on;
-        let input = if overlay_on {
+        if overlay_on {
             let w = self.win.as_mut().expect("a window");
             let mut input = OverlayInput {
                 settings: &mut self.settings,
@@ -298,24 +284,46 @@ impl App<'_> {
             };
             w.overlay
                 .build(&w.window, self.scene, &self.stats, self.ctx, &mut input)?;
-            Some(input.actions)
-        } else {
-            None
-        };
-        if let Some(act) = input {
+            let act = input.actions;
             self.apply(act)?;
+        }
+        let (eye, target, fovy) = self.camera();
+        let scale = self.render_scale;
+        let size = (
+            ((extent.width as f32 * scale).round() as u32).max(1),
+            ((extent.height as f32 * scale).round() as u32).max(1),
+        );
+        if self.a.record.is_some() {
+            self.recorded.push(Fly::new(eye, target, fovy, 1.0).csv_line());
         }
         let shot = self.screenshot || self.a.screenshot_dir.is_some() && self.a.frames.is_some();
         self.screenshot = false;
-        let presented = self.submit(&rendered, shot)?;
+        let t0 = Instant::now();
+        let prepared = self
+            .scene
+            .prepare(self.ctx, (eye, target, fovy), size, &self.settings, !self.a.read_back)
+            .with_context(|| format!("frame {}", self.frame))?;
+        let render_ms = t0.elapsed().as_secs_f64() * 1e3;
+        let host_gpu_ms = match &prepared {
+            Prepared::Host(r) => Some(r.gpu_ms),
+            Prepared::Gpu(_) => None,
+        };
+        let w = self.win.as_mut().expect("a window");
+        let (presented, previous) = submit(self.ctx, self.a, w, overlay_on, prepared, shot, &mut self.screenshots)?;
         if presented == Presented::Stale {
             self.stale = true;
         }
+        // A frame kept on the GPU reports its time when its slot comes round again.
+        let gpu_ms = host_gpu_ms.unwrap_or_else(|| previous.iter().map(|t| t.ms).sum());
+        self.stats.render_ms = render_ms;
+        self.stats.gpu_ms = gpu_ms;
+        self.stats.internal = size;
+        self.stats.window = (extent.width, extent.height);
         self.stats.frame_ms = t0.elapsed().as_secs_f64() * 1e3;
         if self.frame > 0 {
             self.sums.0 += self.stats.frame_ms;
             self.sums.1 += render_ms;
-            self.sums.2 += rendered.gpu_ms;
+            self.sums.2 += gpu_ms;
             self.timed += 1;
         }
         self.frame += 1;
@@ -323,120 +331,6 @@ impl App<'_> {
             el.exit();
         }
         Ok(())
-    }
-
-    /// Records the frame: the rendered bytes copied up and scaled to the swapchain image,
-    /// the overlay drawn over them, the image read back for a screenshot; then presents.
-    fn submit(&mut self, r: &Rendered, shot: bool) -> Result<Presented> {
-        let ctx = self.ctx;
-        let overlay_on = self.overlay_on;
-        let w = self.win.as_mut().expect("a window");
-        let sc = w.swapchain.as_ref().expect("checked by redraw");
-        let Some(acq) = w.frames.begin(sc)? else {
-            return Ok(Presented::Stale);
-        };
-        let target = sc.images[acq.image as usize];
-        let format = target.format;
-        // This slot's previous frame has completed (begin waited for it): its buffers and
-        // image may be rewritten or replaced.
-        let slot = &mut w.slots[acq.slot];
-        let bytes = r.rgba.len() as u64;
-        if slot.as_ref().is_none_or(|s| {
-            s.staging.size < bytes
-                || s.image.extent.width != r.width
-                || s.image.extent.height != r.height
-                || s.image.format != format
-        }) {
-            *slot = Some(SlotImages {
-                staging: Buffer::new(
-                    ctx,
-                    "viewer frame upload",
-                    bytes,
-                    vk::BufferUsageFlags::TRANSFER_SRC,
-                    MemoryLocation::CpuToGpu,
-                )?,
-                image: Image::new_2d(
-                    ctx,
-                    "viewer frame",
-                    format,
-                    r.width,
-                    r.height,
-                    vk::ImageUsageFlags::SAMPLED,
-                )?,
-            });
-        }
-        let s = slot.as_mut().expect("made above");
-        let mut pixels = r.rgba.clone();
-        if is_bgra(format) {
-            swap_red_blue(&mut pixels);
-        }
-        ctx.upload(&mut s.staging, 0, &pixels)?;
-        let readback = if shot {
-            let n = target.extent.width as u64 * target.extent.height as u64 * 4;
-            Some(Buffer::new(
-                ctx,
-                "viewer screenshot",
-                n,
-                vk::BufferUsageFlags::TRANSFER_DST,
-                MemoryLocation::GpuToCpu,
-            )?)
-        } else {
-            None
-        };
-        let s = &*s;
-        let frame_image = RawImage {
-            image: s.image.raw,
-            view: s.image.view,
-            format,
-            extent: s.image.extent,
-        };
-        let mut f = Frame::record_into(ctx, acq.cmd);
-        f.import_image(
-            frame_image.image,
-            vk::ImageAspectFlags::COLOR,
-            1,
-            vk::ImageLayout::UNDEFINED,
-            vastworld::gpu::Scope::NONE,
-        );
-        FramesInFlight::import(&mut f, &target);
-        f.copy_buffer_to_image(&s.staging, &frame_image)?;
-        let filter = if frame_image.extent == target.extent {
-            vk::Filter::NEAREST
-        } else {
-            vk::Filter::LINEAR
-        };
-        f.blit(&frame_image, &target, filter);
-        if overlay_on {
-            let ov = &mut w.overlay;
-            f.draw_over(&target, |cmd| ov.draw(cmd, target.extent))?;
-        }
-        if let Some(buf) = &readback {
-            f.copy_raw_image_to_buffer(&target, buf)?;
-        }
-        // SAFETY: the frame borrows the slot's staging buffer and image, which are replaced
-        // only after this slot's fence (begin), and the readback, which is waited for below.
-        let presented = unsafe { w.frames.submit(ctx, sc, acq, f)? };
-        if let Some(mut buf) = readback {
-            w.frames.idle()?;
-            let n = buf.size as usize;
-            let mut px: Vec<u8> = ctx.readback(&mut buf, 0, n)?;
-            if is_bgra(format) {
-                swap_red_blue(&mut px);
-            }
-            let dir = self.a.screenshot_dir.clone().unwrap_or_else(|| PathBuf::from("."));
-            let p = dir.join(format!("view_{:04}.png", self.screenshots));
-            vastworld::image_io::write_png_rgba8(&p, target.extent.width, target.extent.height, &px)?;
-            self.screenshots += 1;
-            if self.a.frames.is_none() {
-                println!("screenshot -> {}", p.display());
-            }
-        }
-        w.overlay.frame_done();
-        if w.overlay.has_textures_to_free() {
-            w.frames.idle()?;
-            w.overlay.free_textures()?;
-        }
-        Ok(presented)
     }
 
     /// What the overlay's buttons asked for.
@@ -576,4 +470,156 @@ impl ApplicationHandler for App<'_> {
             w.window.request_redraw();
         }
     }
+}
+
+/// Records the frame into the next slot: a frame read back is copied up from the slot's
+/// staging buffer, a frame kept on the GPU is recorded (ray caster and resolve) into the
+/// slot's image; either is scaled to the swapchain image, the overlay drawn over it, and
+/// the result read back for a screenshot; then presents. Returns what presenting found and
+/// the GPU spans of the frame the slot ran before.
+fn submit(
+    ctx: &GpuContext,
+    a: &ViewArgs,
+    w: &mut Windowed,
+    overlay_on: bool,
+    prepared: Prepared<'_>,
+    shot: bool,
+    screenshots: &mut usize,
+) -> Result<(Presented, Vec<vastworld::gpu::Timing>)> {
+    let sc = w.swapchain.as_ref().expect("checked by redraw");
+    let Some(mut acq) = w.frames.begin(sc)? else {
+        return Ok((Presented::Stale, Vec::new()));
+    };
+    let previous = std::mem::take(&mut acq.previous);
+    let target = sc.images[acq.image as usize];
+    let format = target.format;
+    let (width, height) = match &prepared {
+        Prepared::Host(r) => (r.width, r.height),
+        Prepared::Gpu(g) => (g.push.width, g.push.height),
+    };
+    // This slot's previous frame has completed (begin waited for it): its buffers, image
+    // and ray-cast frame may be checked, rewritten or replaced.
+    let slot = &mut w.slots[acq.slot];
+    if let Some(rf) = slot.as_mut().and_then(|s| s.raycast.as_mut()) {
+        rf.check(ctx)?;
+    }
+    if slot
+        .as_ref()
+        .is_none_or(|s| s.image.extent.width != width || s.image.extent.height != height || s.image.format != format)
+    {
+        *slot = Some(SlotImages {
+            staging: None,
+            image: Image::new_2d(ctx, "viewer frame", format, width, height, vk::ImageUsageFlags::SAMPLED)?,
+            raycast: None,
+        });
+    }
+    let s = slot.as_mut().expect("made above");
+    let gpu = match prepared {
+        Prepared::Host(r) => {
+            let bytes = r.rgba.len() as u64;
+            if s.staging.as_ref().is_none_or(|b| b.size < bytes) {
+                s.staging = Some(Buffer::new(
+                    ctx,
+                    "viewer frame upload",
+                    bytes,
+                    vk::BufferUsageFlags::TRANSFER_SRC,
+                    MemoryLocation::CpuToGpu,
+                )?);
+            }
+            let mut pixels = r.rgba;
+            if is_bgra(format) {
+                swap_red_blue(&mut pixels);
+            }
+            ctx.upload(s.staging.as_mut().expect("made above"), 0, &pixels)?;
+            s.raycast = None;
+            None
+        }
+        Prepared::Gpu(g) => {
+            s.raycast = Some(g.frame);
+            Some((g.push, g.pass, g.resolve, g.dag))
+        }
+    };
+    let readback = if shot {
+        let n = target.extent.width as u64 * target.extent.height as u64 * 4;
+        Some(Buffer::new(
+            ctx,
+            "viewer screenshot",
+            n,
+            vk::BufferUsageFlags::TRANSFER_DST,
+            MemoryLocation::GpuToCpu,
+        )?)
+    } else {
+        None
+    };
+    let s = &*s;
+    let frame_image = RawImage {
+        image: s.image.raw,
+        view: s.image.view,
+        format,
+        extent: s.image.extent,
+    };
+    let mut f = Frame::record_into(ctx, acq.cmd);
+    FramesInFlight::import(&mut f, &target);
+    match gpu {
+        None => {
+            f.import_image(
+                frame_image.image,
+                vk::ImageAspectFlags::COLOR,
+                1,
+                vk::ImageLayout::UNDEFINED,
+                vastworld::gpu::Scope::NONE,
+            );
+            f.copy_buffer_to_image(s.staging.as_ref().expect("uploaded above"), &frame_image)?;
+        }
+        Some((push, pass, resolve, dag)) => {
+            let host = HostImage {
+                image: frame_image,
+                usage: vk::ImageUsageFlags::TRANSFER_DST | vk::ImageUsageFlags::TRANSFER_SRC,
+                layout: vk::ImageLayout::UNDEFINED,
+                before: vastworld::gpu::Scope::NONE,
+                final_layout: vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
+                after: vastworld::gpu::Scope::TRANSFER_READ,
+            };
+            let rf = s.raycast.as_ref().expect("stored above");
+            resolve.record_to_images(&mut f, pass, dag, rf, &push, &host, None)?;
+        }
+    }
+    let filter = if frame_image.extent == target.extent {
+        vk::Filter::NEAREST
+    } else {
+        vk::Filter::LINEAR
+    };
+    f.blit(&frame_image, &target, filter);
+    if overlay_on {
+        let ov = &mut w.overlay;
+        f.draw_over(&target, |cmd| ov.draw(cmd, target.extent))?;
+    }
+    if let Some(buf) = &readback {
+        f.copy_raw_image_to_buffer(&target, buf)?;
+    }
+    // SAFETY: the frame borrows the slot's staging buffer, image and ray-cast frame, which
+    // are replaced only after this slot's fence (begin), the scene's passes and DAG, which
+    // outlive the window, and the readback, which is waited for below.
+    let presented = unsafe { w.frames.submit(ctx, sc, acq, f)? };
+    if let Some(mut buf) = readback {
+        w.frames.idle()?;
+        let n = buf.size as usize;
+        let mut px: Vec<u8> = ctx.readback(&mut buf, 0, n)?;
+        if is_bgra(format) {
+            swap_red_blue(&mut px);
+        }
+        let dir = a.screenshot_dir.clone().unwrap_or_else(|| PathBuf::from("."));
+        let p = dir.join(format!("view_{:04}.png", *screenshots));
+        vastworld::image_io::write_png_rgba8(&p, target.extent.width, target.extent.height, &px)?;
+        *screenshots += 1;
+        if a.frames.is_none() {
+            println!("screenshot -> {}", p.display());
+        }
+    }
+    w.overlay.frame_done();
+    if w.overlay.has_textures_to_free() {
+        w.frames.idle()?;
+        w.overlay.free_textures()?;
+    }
+    Ok((presented, previous))
 }

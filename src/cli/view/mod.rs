@@ -71,6 +71,10 @@ pub struct ViewArgs {
     /// Start with the overlay hidden (Tab toggles it).
     #[arg(long)]
     pub no_overlay: bool,
+    /// Read every frame back and copy it up again, as light shafts and cities always are
+    /// (default: a ray-cast frame stays on the GPU, resolved into the window's image).
+    #[arg(long)]
+    pub read_back: bool,
     /// Camera position and target, world units (default: framing the scene).
     #[arg(long, allow_hyphen_values = true, value_parser = parse_vec3)]
     pub eye: Option<Vec3>,

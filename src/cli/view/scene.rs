@@ -61,10 +61,28 @@ pub struct Rendered {
     pub gpu_ms: f64,
 }
 
+/// A frame as the viewer gets it: rendered and read back (light shafts, cities), or
+/// prepared to be recorded into the window's frame, its output staying on the GPU.
+pub enum Prepared<'s> {
+    Host(Rendered),
+    Gpu(GpuFrame<'s>),
+}
+
+/// A ray-cast frame to record: the ray caster's dispatches, then the resolve of its output
+/// into the window's image (the same bytes `render` writes).
+pub struct GpuFrame<'s> {
+    pub frame: vastworld::passes::dag_raycast::RaycastFrame,
+    pub push: vastworld::passes::dag_raycast::resolve::ResolvePush,
+    pub pass: &'s DagRaycastPass,
+    pub resolve: &'s vastworld::passes::dag_raycast::gpu_resolve::ResolvePass,
+    pub dag: &'s GpuDag,
+}
+
 pub struct DagScene {
     pub dag: Dag,
     gdag: GpuDag,
     pass: DagRaycastPass,
+    resolve: vastworld::passes::dag_raycast::gpu_resolve::ResolvePass,
     /// Made on the first frame with shafts: the shafts' pipelines and their copy of the DAG.
     shafts: Option<(RaycastShaftsPass, DagShaftScene)>,
     tf: Option<GpuTf>,
@@ -128,6 +146,7 @@ impl Scene {
             dag,
             gdag,
             pass: DagRaycastPass::new(ctx)?,
+            resolve: vastworld::passes::dag_raycast::gpu_resolve::ResolvePass::new(ctx)?,
             shafts: None,
             tf: None,
             tf_path: None,
@@ -198,6 +217,37 @@ impl Scene {
             Scene::Dag(d) => d.gpu_bytes(),
             Scene::City(c) => c.gcity.bytes(),
         }
+    }
+
+    /// One frame seen from `eye` toward `target` (world units), as `render` makes it: a ray
+    /// cast without light shafts stays on the GPU (`gpu_resident`), anything else is
+    /// rendered and read back.
+    pub fn prepare(
+        &mut self,
+        ctx: &GpuContext,
+        (eye, target, fovy): (Vec3, Vec3, f32),
+        size: (u32, u32),
+        s: &Settings,
+        gpu_resident: bool,
+    ) -> Result<Prepared<'_>> {
+        if gpu_resident
+            && !s.shafts
+            && let Scene::Dag(d) = self
+        {
+            use vastworld::passes::dag_raycast::resolve::{DepthConvention, ResolvePush};
+            let g = |v: Vec3| d.dag.grid.to_grid(v.as_dvec3()).as_vec3();
+            let cam = Camera::look_at(g(eye), g(target), Vec3::Y, fovy, size.0, size.1)?;
+            // Color only: the depth convention is unused.
+            let conv = DepthConvention::new(1.0, 2.0, false).map_err(anyhow::Error::msg)?;
+            return Ok(Prepared::Gpu(GpuFrame {
+                frame: d.pass.prepare(ctx, &d.gdag, &cam, &s.trace())?,
+                push: ResolvePush::new(&cam, d.dag.grid.scale as f32, &conv, false),
+                pass: &d.pass,
+                resolve: &d.resolve,
+                dag: &d.gdag,
+            }));
+        }
+        self.render(ctx, eye, target, fovy, size, s).map(Prepared::Host)
     }
 
     /// One frame seen from `eye` toward `target` (world units), as `render` makes it.

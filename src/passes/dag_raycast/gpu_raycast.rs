@@ -766,6 +766,12 @@ impl RaycastFrame {
         &self.out
     }
 
+    /// Once the recorded work has completed: an error if a pixel ran past lavapipe's loop
+    /// limit (for frames whose output stays on the GPU; [`Self::read`] checks it too).
+    pub fn check(&mut self, ctx: &GpuContext) -> GpuResult<()> {
+        self.guard.check(ctx, "dag raycast")
+    }
+
     /// The image, once the recorded work has completed (the loop guard checked), with the
     /// frame's `timings`.
     pub fn read(&mut self, ctx: &GpuContext, timings: Vec<Timing>) -> GpuResult<GpuImage> {
