@@ -65,7 +65,7 @@ pub struct Rendered {
 /// prepared to be recorded into the window's frame, its output staying on the GPU.
 pub enum Prepared<'s> {
     Host(Rendered),
-    Gpu(GpuFrame<'s>),
+    Gpu(Box<GpuFrame<'s>>),
 }
 
 /// A ray-cast frame to record: the ray caster's dispatches, then the resolve of its output
@@ -239,13 +239,13 @@ impl Scene {
             let cam = Camera::look_at(g(eye), g(target), Vec3::Y, fovy, size.0, size.1)?;
             // Color only: the depth convention is unused.
             let conv = DepthConvention::new(1.0, 2.0, false).map_err(anyhow::Error::msg)?;
-            return Ok(Prepared::Gpu(GpuFrame {
+            return Ok(Prepared::Gpu(Box::new(GpuFrame {
                 frame: d.pass.prepare(ctx, &d.gdag, &cam, &s.trace())?,
                 push: ResolvePush::new(&cam, d.dag.grid.scale as f32, &conv, false),
                 pass: &d.pass,
                 resolve: &d.resolve,
                 dag: &d.gdag,
-            }));
+            })));
         }
         self.render(ctx, eye, target, fovy, size, s).map(Prepared::Host)
     }
