@@ -125,8 +125,8 @@ const PATH: &str = "8,5,9,0,0.8,0\n7,4,8,0,0.8,0,50\n-6,3,7,0,1,0\n5,6,-8,0,0.5,
 
 /// A 5-frame camera path played back with a screenshot per frame: every screenshot is the
 /// image `vastworld render` writes for that camera, with shadows, reflections and color
-/// bleeding, whether the frame stays on the GPU (the default) or is read back
-/// (`--read-back`); `--record` writes the cameras it showed.
+/// bleeding, whether the frame stays on the GPU (`--frame-path gpu`) or is read back
+/// (`--frame-path host`); `--record` writes the cameras it showed.
 #[test]
 fn playback_screenshots_equal_render_bit_for_bit() {
     let Some(x) = xvfb() else { return };
@@ -150,7 +150,7 @@ fn playback_screenshots_equal_render_bit_for_bit() {
             "--size",
             "160x120",
         ])
-        .args(["--frames", "5", "--camera-path"])
+        .args(["--frame-path", "gpu", "--frames", "5", "--camera-path"])
         .arg(&path)
         .arg("--screenshot-dir")
         .arg(&shots)
@@ -194,7 +194,8 @@ fn playback_screenshots_equal_render_bit_for_bit() {
             "1",
             "--size",
             "160x120",
-            "--read-back",
+            "--frame-path",
+            "host",
         ])
         .args(["--frames", "5", "--camera-path"])
         .arg(&path)

@@ -56,6 +56,8 @@ struct App<'s> {
     held: Held,
     path: Option<Vec<(Vec3, Vec3, f32)>>,
     render_scale: f32,
+    /// Ray-cast frames are recorded into the window's frame, not read back.
+    gpu_resident: bool,
     win: Option<Windowed>,
     /// The swapchain no longer matches the window.
     stale: bool,
@@ -123,6 +125,11 @@ pub fn run(a: &ViewArgs, settings: Settings, path: Option<Vec<(Vec3, Vec3, f32)>
         held: Held::default(),
         path,
         render_scale,
+        gpu_resident: match a.frame_path {
+            super::FramePath::Gpu => true,
+            super::FramePath::Host => false,
+            super::FramePath::Auto => ctx.info().device_type != vk::PhysicalDeviceType::CPU,
+        },
         win: None,
         stale: false,
         overlay_on: !a.no_overlay,
@@ -301,7 +308,7 @@ impl App<'_> {
         let t0 = Instant::now();
         let prepared = self
             .scene
-            .prepare(self.ctx, (eye, target, fovy), size, &self.settings, !self.a.read_back)
+            .prepare(self.ctx, (eye, target, fovy), size, &self.settings, self.gpu_resident)
             .with_context(|| format!("frame {}", self.frame))?;
         let render_ms = t0.elapsed().as_secs_f64() * 1e3;
         let host_gpu_ms = match &prepared {

@@ -27,6 +27,13 @@ pub enum Present {
     Mailbox,
 }
 
+#[derive(Copy, Clone, PartialEq, Eq, ValueEnum)]
+pub enum FramePath {
+    Auto,
+    Gpu,
+    Host,
+}
+
 #[derive(Args)]
 pub struct ViewArgs {
     /// A .vwdag, a .vwcity (or CityJSON), or a mesh/.vox/@courtyard built on the fly at
@@ -71,10 +78,12 @@ pub struct ViewArgs {
     /// Start with the overlay hidden (Tab toggles it).
     #[arg(long)]
     pub no_overlay: bool,
-    /// Read every frame back and copy it up again, as light shafts and cities always are
-    /// (default: a ray-cast frame stays on the GPU, resolved into the window's image).
-    #[arg(long)]
-    pub read_back: bool,
+    /// How a ray-cast frame reaches the window: `gpu` records it into the window's frame
+    /// (resolved into its image on the GPU), `host` reads it back and copies it up again, as
+    /// light shafts and cities always are; `auto`: host on a CPU device (lavapipe, where the
+    /// two frames in flight only contend for the same cores), gpu elsewhere.
+    #[arg(long, value_enum, default_value = "auto")]
+    pub frame_path: FramePath,
     /// Camera position and target, world units (default: framing the scene).
     #[arg(long, allow_hyphen_values = true, value_parser = parse_vec3)]
     pub eye: Option<Vec3>,
