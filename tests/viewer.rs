@@ -360,7 +360,7 @@ fn wait_for<T>(what: &str, child: &mut Child, mut f: impl FnMut() -> Option<T>) 
     }
 }
 
-/// With the overlay on, the window is resized from outside mid-run (the swapchain is
+/// With the overlay on and frames kept on the GPU, the window is resized from outside mid-run (the swapchain is
 /// recreated: later frames have the new size), minimized (unmapped) and shown again, then
 /// closed as a window manager closes it
 /// (WM_DELETE_WINDOW): the viewer exits cleanly, without a validation message.
@@ -382,6 +382,8 @@ fn resize_mid_run_then_close_the_window() {
             "0.5",
             "--frames",
             "100000",
+            "--frame-path",
+            "gpu",
         ])
         .arg("--screenshot-dir")
         .arg(&shots)
