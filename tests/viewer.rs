@@ -36,9 +36,12 @@ impl Drop for Xvfb {
     }
 }
 
-/// A fresh Xvfb on a free display number, or None (skipped loudly) when there is no Xvfb
-/// and VASTWORLD_ALLOW_NO_GPU=1; without that, a missing Xvfb fails the test.
+/// A fresh Xvfb on a display number it picks itself (`-displayfd`: no race with other
+/// tests or runs for a number), or None (skipped loudly) when there is no Xvfb and
+/// VASTWORLD_ALLOW_NO_GPU=1; without that, a missing Xvfb fails the test.
 fn xvfb() -> Option<Xvfb> {
+    use std::io::Read;
+    use std::os::fd::FromRawFd;
     let exe = ["/usr/bin/Xvfb", "/usr/local/bin/Xvfb"]
         .into_iter()
         .find(|p| Path::new(p).exists());
@@ -49,44 +52,44 @@ fn xvfb() -> Option<Xvfb> {
         }
         panic!("the viewer's tests need Xvfb: run scripts/install-deps (Debian package xvfb)");
     };
-    // Display numbers from the process id, so parallel tests and runs do not collide.
-    let base = 100 + (std::process::id() % 400) * 8;
-    for n in base..base + 64 {
-        let lock = PathBuf::from(format!("/tmp/.X{n}-lock"));
-        let socket = PathBuf::from(format!("/tmp/.X11-unix/X{n}"));
-        if lock.exists() || socket.exists() {
-            continue;
-        }
-        let child = Command::new(exe)
-            .args([
-                format!(":{n}").as_str(),
-                "-screen",
-                "0",
-                "1024x768x24",
-                "-nolisten",
-                "tcp",
-            ])
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("start Xvfb");
-        let mut x = Xvfb {
-            child,
-            display: format!(":{n}"),
-        };
-        let t0 = Instant::now();
-        while t0.elapsed() < Duration::from_secs(20) {
-            if socket.exists() && x11rb::connect(Some(&x.display)).is_ok() {
-                return Some(x);
-            }
-            if let Ok(Some(_)) = x.child.try_wait() {
-                break; // lost a race for the number: try the next
-            }
-            std::thread::sleep(Duration::from_millis(50));
-        }
-        let _ = x.child.kill();
+    let mut fds = [0i32; 2];
+    assert_eq!(unsafe { libc::pipe(fds.as_mut_ptr()) }, 0, "pipe");
+    let child = Command::new(exe)
+        .args([
+            "-displayfd",
+            &fds[1].to_string(),
+            "-screen",
+            "0",
+            "1024x768x24",
+            "-nolisten",
+            "tcp",
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("start Xvfb");
+    // Only the server keeps the write end: its exit ends the read below.
+    unsafe { libc::close(fds[1]) };
+    let mut reader = unsafe { std::fs::File::from_raw_fd(fds[0]) };
+    let mut number = String::new();
+    let mut byte = [0u8; 1];
+    while reader.read(&mut byte).unwrap_or(0) == 1 && byte[0] != b'\n' {
+        number.push(byte[0] as char);
     }
-    panic!("could not start Xvfb on any display in {base}..{}", base + 64);
+    let n: u32 = number
+        .trim()
+        .parse()
+        .unwrap_or_else(|_| panic!("Xvfb gave no display number (`{number}`)"));
+    let x = Xvfb {
+        child,
+        display: format!(":{n}"),
+    };
+    assert!(
+        x11rb::connect(Some(&x.display)).is_ok(),
+        "Xvfb on {} takes no connection",
+        x.display
+    );
+    Some(x)
 }
 
 /// The embedded courtyard at L = 8 (a second to build).

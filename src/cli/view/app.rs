@@ -210,10 +210,7 @@ impl App<'_> {
         let surface = unsafe { Surface::new(self.ctx, display, handle)? };
         let frames = FramesInFlight::new(self.ctx, IN_FLIGHT)?;
         let size = window.inner_size();
-        let mode = match self.a.present {
-            Present::Fifo => PresentMode::Fifo,
-            Present::Mailbox => PresentMode::Mailbox,
-        };
+        let mode = self.present_mode();
         let want = vk::Extent2D {
             width: size.width,
             height: size.height,
