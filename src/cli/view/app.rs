@@ -147,10 +147,17 @@ pub fn run(a: &ViewArgs, settings: Settings, path: Option<Vec<(Vec3, Vec3, f32)>
     event_loop.set_control_flow(ControlFlow::Poll);
     let r = event_loop.run_app(&mut app);
     // The window's GPU objects go before the context (and its validation verdict).
+    let mut teardown = Ok(());
     if let Some(mut w) = app.win.take() {
-        let _ = w.frames.idle();
+        teardown = w.frames.idle().map_err(anyhow::Error::from);
+        // The last frames kept on the GPU: their loop guards, as a slot's next frame would.
+        for rf in w.slots.iter_mut().flatten().filter_map(|s| s.raycast.as_mut()) {
+            if teardown.is_ok() {
+                teardown = rf.check(&ctx).map_err(anyhow::Error::from);
+            }
+        }
     }
-    let error = app.error.take();
+    let error = app.error.take().or(teardown.err());
     let recorded = std::mem::take(&mut app.recorded);
     r.context("the window's event loop")?;
     if let Some(p) = &a.record {
