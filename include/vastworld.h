@@ -163,6 +163,40 @@ VwStatus vw_frame_output(const VwFrame* frame, VkBuffer* buffer, VkDeviceSize* s
 VwStatus vw_frame_read(VwFrame* frame, uint32_t* rgba, float* depth, size_t pixels);
 void vw_frame_destroy(VwFrame* frame);
 
+/* ---- light shafts over the ray-cast frame ----------------------------------------- */
+
+/* The medium and the stylization; vw_shaft_options_default fills `render --shafts`' defaults. */
+typedef struct VwShaftOptions {
+    uint32_t struct_size;     /* sizeof(VwShaftOptions) */
+    uint32_t shadow_size;     /* scattering shadow map, 16..=16384 */
+    float sigma_t;            /* extinction per voxel; 0: 0.75 / the occupied box's diagonal */
+    float albedo;
+    float g;                  /* Henyey-Greenstein anisotropy, (-1, 1) */
+    float light_radiance;
+    float sun;                /* sun irradiance of the surfaces */
+    float bias;
+    float fill;               /* hole filling: 2D closing radius in texels (0: off) */
+    uint32_t epipolar_dilate; /* 1D epipolar dilation kernel in texels (0: off) */
+    uint32_t epipolar_close;  /* 1D epipolar closure kernel (0: off; not with dilation) */
+    uint32_t holes_octaves;   /* hole creation (Perlin fBm) when > 0, 1..=16 */
+    float holes_frequency;
+    float holes_persistence;
+    float holes_threshold;
+    float holes_grid;
+    uint64_t holes_seed;
+} VwShaftOptions;
+
+void vw_shaft_options_default(VwShaftOptions* out);
+/*
+ * Renders the scene with light shafts from the sun (VwTraceOptions.light_dir) composed over
+ * it, in one submission, and waits: the image `vastworld render --shafts` writes, as packed
+ * sRGB8 values. tf_json: NULL, or a transfer function as JSON text (layers; or key frames
+ * {"keys": [...]} evaluated at tf_time).
+ */
+VwStatus vw_render_shafts(const VwScene* scene, const VwCamera* camera, const VwTraceOptions* options,
+                          const VwShaftOptions* shafts, const char* tf_json, float tf_time,
+                          uint32_t* rgba, size_t pixels);
+
 /* ---- frames into the host's images ------------------------------------------------- */
 
 /*

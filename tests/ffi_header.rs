@@ -21,6 +21,7 @@ fn header_matches_the_exported_abi() {
         "images.rs",
         "views.rs",
         "city.rs",
+        "shafts.rs",
     ]
     .iter()
     .map(|f| std::fs::read_to_string(root.join("src/ffi").join(f)).unwrap())
@@ -56,6 +57,7 @@ fn header_matches_the_exported_abi() {
         "VwViews",
         "VwViewsOptions",
         "VwCityView",
+        "VwShaftOptions",
     ] {
         let c = &header[header.find(&format!("typedef struct {s} {{")).unwrap()..];
         let c = &c[..c.find('}').unwrap()];

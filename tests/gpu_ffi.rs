@@ -1480,3 +1480,166 @@ fn gpu_ffi_city_views() {
         host.instance.destroy_instance(None);
     }
 }
+
+/// vw_render_shafts is the Rust API's composed frame bit for bit, and with the default
+/// options plus a stylization it is the PNG `vastworld render --shafts` writes; bad shaft
+/// options and transfer functions are named errors.
+#[test]
+fn gpu_ffi_light_shafts() {
+    use vastworld::passes::shafts::dag_source::dag_bounds;
+    use vastworld::passes::shafts::gpu_dag_source::DagShaftScene;
+    use vastworld::passes::shafts::gpu_over_raycast::RaycastShaftsPass;
+    let dir = tempfile::tempdir().unwrap();
+    let (path, dag) = scene_file(dir.path());
+    let Some(ctx) = context("gpu_ffi_light_shafts") else {
+        return;
+    };
+    let scene = load(ctx, &path);
+    let (w, h) = (40u32, 32u32);
+    let n = (w * h) as usize;
+    // World space (this scene's grid is the identity), as the CLI's --eye/--target.
+    let cam = VwCamera {
+        grid_space: 0,
+        ..camera(w, h)
+    };
+    let mut trace = options();
+    trace.gi_samples = 0;
+    let mut so = VwShaftOptions {
+        struct_size: 0,
+        shadow_size: 0,
+        sigma_t: 0.0,
+        albedo: 0.0,
+        g: 0.0,
+        light_radiance: 0.0,
+        sun: 0.0,
+        bias: 0.0,
+        fill: 0.0,
+        epipolar_dilate: 0,
+        epipolar_close: 0,
+        holes_octaves: 0,
+        holes_frequency: 0.0,
+        holes_persistence: 0.0,
+        holes_threshold: 0.0,
+        holes_grid: 0.0,
+        holes_seed: 0,
+    };
+    unsafe { vw_shaft_options_default(&mut so) };
+    so.shadow_size = 128;
+    so.fill = 2.0;
+    so.epipolar_dilate = 4;
+    let mut got = vec![0u32; n];
+    let s = unsafe { vw_render_shafts(scene, &cam, &trace, &so, null(), 0.0, got.as_mut_ptr(), n) };
+    assert_eq!(s, VwStatus::Ok, "{}", last_error());
+    let tf = CString::new(
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/shafts/sunset_tf.json")).unwrap(),
+    )
+    .unwrap();
+    let mut tinted = vec![0u32; n];
+    let s = unsafe { vw_render_shafts(scene, &cam, &trace, &so, tf.as_ptr(), 0.0, tinted.as_mut_ptr(), n) };
+    assert_eq!(s, VwStatus::Ok, "{}", last_error());
+    assert_ne!(got, tinted, "the transfer function tints the scattering");
+
+    let mut out = vec![0u32; n];
+    let bad_json = c"{ not json";
+    let cases: Vec<(VwShaftOptions, *const std::ffi::c_char, &str)> = vec![
+        (VwShaftOptions { shadow_size: 8, ..so }, null(), "shadow_size 8"),
+        (
+            VwShaftOptions {
+                epipolar_close: 3,
+                ..so
+            },
+            null(),
+            "exclude each other",
+        ),
+        (
+            VwShaftOptions {
+                holes_octaves: 99,
+                ..so
+            },
+            null(),
+            "holes",
+        ),
+        (VwShaftOptions { fill: f32::NAN, ..so }, null(), "fill"),
+        (VwShaftOptions { struct_size: 12, ..so }, null(), "struct_size"),
+        (so, bad_json.as_ptr(), "tf_json"),
+    ];
+    for (o, tfp, needle) in cases {
+        assert_eq!(
+            unsafe { vw_render_shafts(scene, &cam, &trace, &o, tfp, 0.0, out.as_mut_ptr(), n) },
+            VwStatus::InvalidArgument,
+            "{needle}"
+        );
+        assert!(last_error().contains(needle), "{needle}: {}", last_error());
+    }
+    unsafe { vw_scene_destroy(scene) };
+    let messages = unsafe { vw_context_validation_messages(ctx) };
+    unsafe { vw_context_destroy(ctx) };
+    assert_eq!(messages, 0);
+
+    // The CLI: the same frame, written as a PNG.
+    let png = dir.path().join("shafts.png");
+    let v = |a: [f32; 3]| format!("{},{},{}", a[0], a[1], a[2]);
+    let c = camera(w, h);
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_vastworld"))
+        .arg("render")
+        .arg(&path)
+        .args([
+            "--eye",
+            &v(c.eye),
+            "--target",
+            &v(c.target),
+            "--fovy",
+            &c.fovy_degrees.to_string(),
+        ])
+        .args([
+            "--size",
+            &format!("{w}x{h}"),
+            "--shadows",
+            "--shafts",
+            "--fill",
+            "2",
+            "--epipolar-dilate",
+            "4",
+        ])
+        .args(["--shadow-size", "128", "-o"])
+        .arg(&png)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let img = image::open(&png).unwrap().to_rgba8();
+    let cli: Vec<u32> = img
+        .into_raw()
+        .chunks_exact(4)
+        .map(|p| u32::from_le_bytes([p[0], p[1], p[2], p[3]]))
+        .collect();
+    assert_eq!(cli, got, "vw_render_shafts is `render --shafts`");
+
+    // The Rust API.
+    let t = TraceOptions {
+        shadows: true,
+        ..Default::default()
+    };
+    gpu_test("gpu_ffi_light_shafts (Rust API)", |rctx| {
+        let pass = RaycastShaftsPass::new(rctx)?;
+        let gdag = GpuDag::upload(rctx, &dag, EncodeOptions::all(), AttrLayout::Palette)?;
+        let ds = DagShaftScene::upload(rctx, &dag)?;
+        let rcam = Camera::look_at(Vec3::from(c.eye), Vec3::from(c.target), Vec3::Y, c.fovy_degrees, w, h)?;
+        let frame =
+            vastworld::ffi::shaft_frame(rcam, t.light_dir, dag_bounds(&dag), &so).map_err(anyhow::Error::msg)?;
+        let mut opts = vastworld::passes::shafts::render::ShaftOptions {
+            shadow_size: 128,
+            visibility: vastworld::passes::shafts::render::Visibility::Epipolar(256),
+            ..Default::default()
+        };
+        opts.occluders.fill = Some(2.0);
+        opts.occluders.epipolar = Some(vastworld::passes::shafts::render::Epipolar::Dilate(4));
+        let r = pass.render(rctx, &gdag, &ds, &frame, &t, &opts, None)?;
+        let linear: Vec<[f32; 4]> = r.shafts.color.iter().map(|c| c.to_array()).collect();
+        let want: Vec<u32> = vastworld::image_io::linear_to_srgb8(&linear)
+            .chunks_exact(4)
+            .map(|p| u32::from_le_bytes([p[0], p[1], p[2], p[3]]))
+            .collect();
+        assert_eq!(want, got, "vw_render_shafts is the Rust API's frame");
+        Ok(())
+    });
+}

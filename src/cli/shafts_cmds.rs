@@ -170,7 +170,7 @@ pub fn load_scene(path: &std::path::Path) -> Result<ShaftScene> {
 
 /// The default σt of a scene with bounds [lo, hi]: 0.75 / diagonal (`bench shafts`' rule).
 pub fn scene_sigma_t(lo: Vec3, hi: Vec3) -> f32 {
-    0.75 / (hi - lo).length().max(1e-6)
+    vastworld::passes::shafts::frame::default_sigma_t(lo, hi)
 }
 
 pub fn context(device: &DeviceSelector, validation: bool) -> Result<GpuContext> {

@@ -13,6 +13,7 @@ mod context;
 mod images;
 mod render;
 mod scene;
+mod shafts;
 mod views;
 
 pub use city::*;
@@ -20,6 +21,7 @@ pub use context::*;
 pub use images::*;
 pub use render::*;
 pub use scene::*;
+pub use shafts::*;
 pub use views::*;
 
 use std::cell::RefCell;

@@ -12,6 +12,8 @@ use crate::passes::dag_raycast::{AttrLayout, GpuDag};
 pub(crate) struct SceneData {
     /// MegaViews' pipelines and traversal upload (vw_views_render), made on first use.
     pub views: super::views::ViewsCell,
+    /// Light shafts' pipelines and the scene's shaft upload (vw_render_shafts), on first use.
+    pub shafts: super::shafts::ShaftsCell,
     pub shared: Arc<Shared>,
     pub dag: Dag,
     pub gpu: GpuDag,
@@ -72,6 +74,7 @@ pub unsafe extern "C" fn vw_scene_load(ctx: *const VwContext, path: *const c_cha
                 out,
                 VwScene(Arc::new(SceneData {
                     views: Default::default(),
+                    shafts: Default::default(),
                     shared,
                     dag,
                     gpu,

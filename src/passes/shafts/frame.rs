@@ -8,6 +8,11 @@ use super::scatter::Medium;
 use super::shadow_map::LightView;
 use crate::camera::Camera;
 
+/// The default σt of a scene with bounds [lo, hi]: 0.75 / diagonal (`bench shafts`' rule).
+pub fn default_sigma_t(lo: Vec3, hi: Vec3) -> f32 {
+    0.75 / (hi - lo).length().max(1e-6)
+}
+
 /// Everything one light-shaft frame needs besides the scene and the maps.
 #[derive(Clone, Copy, Debug)]
 pub struct ShaftFrame {
