@@ -14,3 +14,7 @@ target_compile_options(render PRIVATE -Wall -Wextra -Werror)
 add_executable(render_static render.cpp)
 target_link_libraries(render_static PRIVATE vastworld::vastworld_static)
 target_compile_options(render_static PRIVATE -Wall -Wextra -Werror)
+
+add_executable(views views.cpp)
+target_link_libraries(views PRIVATE vastworld::vastworld)
+target_compile_options(views PRIVATE -Wall -Wextra -Werror)
