@@ -61,6 +61,8 @@ typedef struct VwContextDesc {
                                the device name, case-insensitive (e.g. "llvmpipe") */
     uint32_t validation;    /* Khronos validation + synchronization validation */
     uint32_t force_staging; /* every upload and readback through a staging buffer */
+    uint32_t frames_in_flight; /* frames recorded and not yet reported complete at once,
+                                  1..=64, 0 for 2: one more is an error, not a wait */
 } VwContextDesc;
 
 VwStatus vw_context_create(const VwContextDesc* desc, VwContext** out);
@@ -87,6 +89,7 @@ typedef struct VwAdoptDesc {
     uint32_t attach_messenger;  /* count validation messages (host enabled debug utils) */
     uint32_t optional_features; /* VW_FEATURE_* */
     uint32_t force_staging;
+    uint32_t frames_in_flight; /* as VwContextDesc's */
 } VwAdoptDesc;
 
 VwStatus vw_context_adopt(const VwAdoptDesc* desc, VwContext** out);

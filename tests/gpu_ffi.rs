@@ -54,6 +54,7 @@ fn context_desc(dev: &CString, validation: u32) -> VwContextDesc {
         device: dev.as_ptr(),
         validation,
         force_staging: 0,
+        frames_in_flight: 0,
     }
 }
 
@@ -233,6 +234,7 @@ fn gpu_ffi_adopts_a_host_device_and_records_into_its_command_buffer() {
         attach_messenger: 1,
         optional_features: optional,
         force_staging: 1,
+        frames_in_flight: 0,
     };
     let mut ctx = null_mut();
     let wrong_family = VwAdoptDesc {
@@ -356,11 +358,21 @@ fn gpu_ffi_bad_input_is_an_error_not_a_crash() {
         device: null(),
         validation: 0,
         force_staging: 0,
+        frames_in_flight: 0,
     };
     expect(
         unsafe { vw_context_create(&bad, &mut ctx) },
         VwStatus::InvalidArgument,
         "struct_size 8",
+    );
+    let many = VwContextDesc {
+        frames_in_flight: 65,
+        ..context_desc(&device(), 0)
+    };
+    expect(
+        unsafe { vw_context_create(&many, &mut ctx) },
+        VwStatus::InvalidArgument,
+        "frames_in_flight 65",
     );
     let adopt = VwAdoptDesc {
         struct_size: size_of::<VwAdoptDesc>() as u32,
@@ -373,6 +385,7 @@ fn gpu_ffi_bad_input_is_an_error_not_a_crash() {
         attach_messenger: 0,
         optional_features: 0,
         force_staging: 0,
+        frames_in_flight: 0,
     };
     expect(
         unsafe { vw_context_adopt(&adopt, &mut ctx) },
@@ -655,6 +668,7 @@ fn gpu_ffi_records_into_the_hosts_images() {
         attach_messenger: 1,
         optional_features: 0,
         force_staging: 0,
+        frames_in_flight: 1,
     };
     let mut ctx = null_mut();
     assert_eq!(
@@ -836,6 +850,21 @@ fn gpu_ffi_records_into_the_hosts_images() {
             VwStatus::InvalidArgument
         );
         assert!(last_error().contains("has not completed"), "{}", last_error());
+        // The context was made for one frame in flight: a second frame is refused until the
+        // first is reported complete (its re-recording below succeeds).
+        let mut second = null_mut();
+        assert_eq!(
+            vw_frame_create_from_matrices(scene, &m, &opts, &mut second),
+            VwStatus::Ok,
+            "{}",
+            last_error()
+        );
+        assert_eq!(
+            vw_frame_record_images(second, cmd, &tc, &td, null()),
+            VwStatus::InvalidArgument
+        );
+        assert!(last_error().contains("1 frame(s) in flight"), "{}", last_error());
+        vw_frame_destroy(second);
         // The host's own copies of its images, after the frame handed them over.
         let layers = |aspect| vk::ImageSubresourceLayers::default().aspect_mask(aspect).layer_count(1);
         let extent = vk::Extent3D {
@@ -1226,6 +1255,7 @@ fn gpu_ffi_city_views() {
         attach_messenger: 1,
         optional_features: 0,
         force_staging: 0,
+        frames_in_flight: 0,
     };
     let mut ctx = null_mut();
     assert_eq!(

@@ -46,6 +46,8 @@ pub struct VwCityView {
 pub struct VwCityFrame {
     /// Declared first: dropped before what it borrows.
     recorded: Option<Recorded<'static>>,
+    /// Counts the frame in its context's frames in flight until it is destroyed.
+    _flight: super::context::InFlight,
     /// What the recorded work reads and writes, kept alive until it has completed.
     _targets: Box<CityTargets>,
     _city: Arc<CityData>,
@@ -186,6 +188,7 @@ pub unsafe extern "C" fn vw_city_record_images(
             cv.validate().map_err(|e| invalid(format!("VwDepthRange: {e}")))?;
             Some(d)
         };
+        let flight = c.shared.begin_frame()?;
         let _serial = c.shared.serial();
         let ctx = &c.shared.ctx;
         let targets = Box::new(CityTargets::new(ctx, w, h)?);
@@ -212,6 +215,7 @@ pub unsafe extern "C" fn vw_city_record_images(
                 out,
                 VwCityFrame {
                     recorded: Some(recorded),
+                    _flight: flight,
                     _targets: targets,
                     _city: c.clone(),
                 },

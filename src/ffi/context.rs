@@ -15,6 +15,9 @@ pub(crate) struct Shared {
     pub raycast: DagRaycastPass,
     /// Resolves frames into host images (vw_frame_record_images).
     pub resolve: crate::passes::dag_raycast::gpu_resolve::ResolvePass,
+    /// Frames recorded and not reported complete, and how many may be (set at creation).
+    in_flight: std::sync::atomic::AtomicU32,
+    max_in_flight: u32,
     name: CString,
     /// Held by every call that submits: the context's one command pool and queue are used
     /// by one thread at a time, whichever threads the host calls from.
@@ -24,6 +27,40 @@ pub(crate) struct Shared {
 impl Shared {
     pub fn serial(&self) -> std::sync::MutexGuard<'_, ()> {
         self.lock.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// One more frame in flight, or an error when the context's count is reached.
+    pub fn begin_frame(self: &Arc<Self>) -> Result<InFlight, Fail> {
+        use std::sync::atomic::Ordering;
+        self.in_flight
+            .fetch_update(Ordering::AcqRel, Ordering::Acquire, |n| {
+                (n < self.max_in_flight).then_some(n + 1)
+            })
+            .map_err(|n| {
+                invalid(format!(
+                    "{n} frame(s) in flight, as many as the context was created for (frames_in_flight); \
+                     report one complete first"
+                ))
+            })?;
+        Ok(InFlight(self.clone()))
+    }
+}
+
+/// A frame in flight: counted until dropped (when the host reports it complete).
+pub(crate) struct InFlight(Arc<Shared>);
+
+impl Drop for InFlight {
+    fn drop(&mut self) {
+        self.0.in_flight.fetch_sub(1, std::sync::atomic::Ordering::AcqRel);
+    }
+}
+
+/// `frames_in_flight` of a description: 0 is the default, 2.
+fn frames_in_flight(n: u32) -> Result<u32, Fail> {
+    match n {
+        0 => Ok(2),
+        1..=64 => Ok(n),
+        _ => Err(invalid(format!("frames_in_flight {n}: 1..=64 (0: 2)"))),
     }
 }
 
@@ -42,6 +79,8 @@ pub struct VwContextDesc {
     pub validation: u32,
     /// Every upload and readback through a staging buffer.
     pub force_staging: u32,
+    /// How many frames may be recorded and not yet reported complete at once (0: 2).
+    pub frames_in_flight: u32,
 }
 
 /// `vw_context_adopt`'s description: a host engine's handles. The device must have been
@@ -62,13 +101,15 @@ pub struct VwAdoptDesc {
     /// `VW_FEATURE_*` bits of the optional features the host enabled.
     pub optional_features: u32,
     pub force_staging: u32,
+    /// How many frames may be recorded and not yet reported complete at once (0: 2).
+    pub frames_in_flight: u32,
 }
 
 /// Optional feature bits of [`VwAdoptDesc::optional_features`].
 pub const VW_FEATURE_GEOMETRY_SHADER: u32 = 1;
 pub const VW_FEATURE_VERTEX_STORES_AND_ATOMICS: u32 = 2;
 
-fn finish(ctx: GpuContext) -> Result<VwContext, Fail> {
+fn finish(ctx: GpuContext, max_in_flight: u32) -> Result<VwContext, Fail> {
     let raycast = DagRaycastPass::new(&ctx)?;
     let resolve = crate::passes::dag_raycast::gpu_resolve::ResolvePass::new(&ctx)?;
     let name = CString::new(ctx.info().name.replace('\0', " ")).unwrap_or_default();
@@ -76,6 +117,8 @@ fn finish(ctx: GpuContext) -> Result<VwContext, Fail> {
         ctx,
         raycast,
         resolve,
+        in_flight: Default::default(),
+        max_in_flight,
         name,
         lock: Default::default(),
     })))
@@ -90,6 +133,7 @@ pub unsafe extern "C" fn vw_context_create(d: *const VwContextDesc, out: *mut *m
     unsafe { super::clear(out) };
     call(|| {
         let d = unsafe { desc(d, "VwContextDesc")? };
+        let max_in_flight = frames_in_flight(d.frames_in_flight)?;
         let device = if d.device.is_null() {
             "auto"
         } else {
@@ -105,7 +149,7 @@ pub unsafe extern "C" fn vw_context_create(d: *const VwContextDesc, out: *mut *m
             force_staging: d.force_staging != 0,
             ..Default::default()
         })?;
-        unsafe { give(out, finish(ctx)?) }
+        unsafe { give(out, finish(ctx, max_in_flight)?) }
     })
 }
 
@@ -120,6 +164,7 @@ pub unsafe extern "C" fn vw_context_adopt(d: *const VwAdoptDesc, out: *mut *mut 
     unsafe { super::clear(out) };
     call(|| {
         let d = unsafe { desc(d, "VwAdoptDesc")? };
+        let max_in_flight = frames_in_flight(d.frames_in_flight)?;
         if d.instance == vk::Instance::null()
             || d.physical_device == vk::PhysicalDevice::null()
             || d.device == vk::Device::null()
@@ -166,7 +211,7 @@ pub unsafe extern "C" fn vw_context_adopt(d: *const VwAdoptDesc, out: *mut *mut 
                 d.force_staging != 0,
             )
         }?;
-        unsafe { give(out, finish(ctx)?) }
+        unsafe { give(out, finish(ctx, max_in_flight)?) }
     })
 }
 

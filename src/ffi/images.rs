@@ -83,6 +83,7 @@ pub(crate) unsafe fn create_frame(
             out,
             VwFrame {
                 recorded: None,
+                flight: None,
                 used: false,
                 frame,
                 scene: s.clone(),
@@ -262,6 +263,7 @@ pub unsafe extern "C" fn vw_frame_record_images(
             ));
         }
         let s = &*f.scene;
+        let flight = s.shared.begin_frame()?;
         let push = ResolvePush::new(&f.camera, f.grid_scale, &conv, false);
         let mut rec = Frame::record_into(&s.shared.ctx, cmd);
         s.shared.resolve.record_to_images(
@@ -276,6 +278,7 @@ pub unsafe extern "C" fn vw_frame_record_images(
         let rec = rec.finish()?;
         // Safety: the frame and its scene (held by `f`) outlive `recorded`, dropped first.
         f.recorded = Some(unsafe { rec.detach() });
+        f.flight = Some(flight);
         f.used = true;
         Ok(())
     })
@@ -294,6 +297,7 @@ pub unsafe extern "C" fn vw_frame_completed(frame: *mut VwFrame) -> VwStatus {
             .recorded
             .take()
             .ok_or_else(|| invalid("the frame is not recorded (or already completed)"))?;
+        f.flight = None;
         unsafe { rec.completed()? };
         Ok(())
     })
@@ -327,6 +331,7 @@ pub unsafe extern "C" fn vw_frame_completed_timeline(
             )));
         }
         let rec = f.recorded.take().expect("checked above");
+        f.flight = None;
         unsafe { rec.completed()? };
         Ok(())
     })

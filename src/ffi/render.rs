@@ -50,6 +50,8 @@ pub struct VwFrame {
     /// The recorded work, waiting for the host's command buffer to complete. Declared first:
     /// dropped before the frame and scene it borrows.
     pub(crate) recorded: Option<Recorded<'static>>,
+    /// Counts the frame in its context's frames in flight while `recorded` is Some.
+    pub(crate) flight: Option<super::context::InFlight>,
     /// Recorded (and not yet reported complete).
     pub(crate) used: bool,
     pub(crate) frame: RaycastFrame,
@@ -243,11 +245,13 @@ pub unsafe extern "C" fn vw_frame_record(frame: *mut VwFrame, cmd: vk::CommandBu
             ));
         }
         let s = &*f.scene;
+        let flight = s.shared.begin_frame()?;
         let mut rec = Frame::record_into(&s.shared.ctx, cmd);
         f.frame.record(&s.shared.raycast, &s.gpu, &mut rec)?;
         let rec = rec.finish()?;
         // Safety: the frame and its scene (held by `f`) outlive `recorded`, dropped first.
         f.recorded = Some(unsafe { rec.detach() });
+        f.flight = Some(flight);
         f.used = true;
         Ok(())
     })
@@ -297,7 +301,10 @@ pub unsafe extern "C" fn vw_frame_read(
                 ));
             }
             // Safety: its timestamps are written, so the command buffer has executed.
-            Some(rec) => unsafe { rec.completed()? }.timings,
+            Some(rec) => {
+                f.flight = None;
+                unsafe { rec.completed()? }.timings
+            }
             None => Vec::new(),
         };
         let img = {
