@@ -306,19 +306,11 @@ fn demo(gpu: &GpuArgs, out: &Path) -> Result<()> {
     use cli::voxel_cmds::{BuildArgs, RenderArgs, Space, build_cmd, render_cmd};
     let dag = out.join("courtyard.vwdag");
     let dag_path = dag.clone();
-    build_cmd(&BuildArgs {
-        input: PathBuf::from("@courtyard"),
-        levels: Some(10),
-        output: dag.clone(),
-        sub_levels: 8,
-        summary_json: false,
-        color_bits: 12,
-        normal_bits: 12,
-        geometry: "all".into(),
-        palette: true,
-        shard: None,
-        resources: Default::default(),
-    })?;
+    build_cmd(&BuildArgs::compressed(
+        PathBuf::from("@courtyard"),
+        Some(10),
+        dag.clone(),
+    ))?;
     render_cmd(&RenderArgs {
         validation: true,
         timings: true,

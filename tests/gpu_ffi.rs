@@ -556,6 +556,24 @@ fn gpu_ffi_bad_input_is_an_error_not_a_crash() {
     assert_eq!(messages, 0);
 }
 
+/// The adoption of a test host's device: its messenger counted, no optional features,
+/// the default frames in flight.
+fn adopt_desc(h: &common::Host) -> VwAdoptDesc {
+    VwAdoptDesc {
+        struct_size: size_of::<VwAdoptDesc>() as u32,
+        get_instance_proc_addr: Some(h.entry.static_fn().get_instance_proc_addr),
+        instance: h.instance.handle(),
+        physical_device: h.info.raw,
+        device: h.device.handle(),
+        queue_family: h.family,
+        queue: h.queue,
+        attach_messenger: 1,
+        optional_features: 0,
+        force_staging: 0,
+        frames_in_flight: 0,
+    }
+}
+
 /// A host's image with its own memory (device-local where it can).
 struct HostImg {
     image: vk::Image,
@@ -626,6 +644,40 @@ fn host_buffer(h: &common::Host, bytes: u64) -> (vk::Buffer, vk::DeviceMemory) {
     }
 }
 
+/// Records the host's copies of its color and depth images (TRANSFER_SRC_OPTIMAL, w × h)
+/// into `readback`, color first, then makes them visible to the host.
+fn record_readback(
+    dev: &ash::Device,
+    cmd: vk::CommandBuffer,
+    (color, depth): (vk::Image, vk::Image),
+    readback: vk::Buffer,
+    (w, h): (u32, u32),
+) {
+    let layers = |aspect| vk::ImageSubresourceLayers::default().aspect_mask(aspect).layer_count(1);
+    let extent = vk::Extent3D {
+        width: w,
+        height: h,
+        depth: 1,
+    };
+    let n = w as u64 * h as u64;
+    for (img, aspect, offset) in [
+        (color, vk::ImageAspectFlags::COLOR, 0),
+        (depth, vk::ImageAspectFlags::DEPTH, 4 * n),
+    ] {
+        let region = vk::BufferImageCopy::default()
+            .buffer_offset(offset)
+            .image_subresource(layers(aspect))
+            .image_extent(extent);
+        unsafe { dev.cmd_copy_image_to_buffer(cmd, img, vk::ImageLayout::TRANSFER_SRC_OPTIMAL, readback, &[region]) };
+    }
+    let to_host = vk::MemoryBarrier2::default()
+        .src_stage_mask(vk::PipelineStageFlags2::COPY)
+        .src_access_mask(vk::AccessFlags2::TRANSFER_WRITE)
+        .dst_stage_mask(vk::PipelineStageFlags2::HOST)
+        .dst_access_mask(vk::AccessFlags2::HOST_READ);
+    unsafe { dev.cmd_pipeline_barrier2(cmd, &vk::DependencyInfo::default().memory_barriers(&[to_host])) };
+}
+
 /// The grid-space camera of [`camera`] as a host holds it: glam's look-at and a Vulkan
 /// perspective (y flipped) with planes `near`..`far`.
 fn matrices(w: u32, h: u32, near: f32, far: f32) -> VwMatrixCamera {
@@ -658,17 +710,8 @@ fn gpu_ffi_records_into_the_hosts_images() {
     };
     let dev = host.device.clone();
     let desc = VwAdoptDesc {
-        struct_size: size_of::<VwAdoptDesc>() as u32,
-        get_instance_proc_addr: Some(host.entry.static_fn().get_instance_proc_addr),
-        instance: host.instance.handle(),
-        physical_device: host.info.raw,
-        device: dev.handle(),
-        queue_family: host.family,
-        queue: host.queue,
-        attach_messenger: 1,
-        optional_features: 0,
-        force_staging: 0,
         frames_in_flight: 1,
+        ..adopt_desc(&host)
     };
     let mut ctx = null_mut();
     assert_eq!(
@@ -866,27 +909,7 @@ fn gpu_ffi_records_into_the_hosts_images() {
         assert!(last_error().contains("1 frame(s) in flight"), "{}", last_error());
         vw_frame_destroy(second);
         // The host's own copies of its images, after the frame handed them over.
-        let layers = |aspect| vk::ImageSubresourceLayers::default().aspect_mask(aspect).layer_count(1);
-        let extent = vk::Extent3D {
-            width: w,
-            height: h,
-            depth: 1,
-        };
-        let copy = |img: vk::Image, aspect, offset: u64| {
-            let region = vk::BufferImageCopy::default()
-                .buffer_offset(offset)
-                .image_subresource(layers(aspect))
-                .image_extent(extent);
-            dev.cmd_copy_image_to_buffer(cmd, img, vk::ImageLayout::TRANSFER_SRC_OPTIMAL, readback, &[region]);
-        };
-        copy(color.image, vk::ImageAspectFlags::COLOR, 0);
-        copy(depth.image, vk::ImageAspectFlags::DEPTH, 4 * n as u64);
-        let to_host = vk::MemoryBarrier2::default()
-            .src_stage_mask(vk::PipelineStageFlags2::COPY)
-            .src_access_mask(vk::AccessFlags2::TRANSFER_WRITE)
-            .dst_stage_mask(vk::PipelineStageFlags2::HOST)
-            .dst_access_mask(vk::AccessFlags2::HOST_READ);
-        dev.cmd_pipeline_barrier2(cmd, &vk::DependencyInfo::default().memory_barriers(&[to_host]));
+        record_readback(&dev, cmd, (color.image, depth.image), readback, (w, h));
         dev.end_command_buffer(cmd).unwrap();
         let mut tl = vk::SemaphoreTypeCreateInfo::default().semaphore_type(vk::SemaphoreType::TIMELINE);
         let sem = dev
@@ -1244,19 +1267,7 @@ fn gpu_ffi_city_views() {
         return;
     };
     let dev = host.device.clone();
-    let desc = VwAdoptDesc {
-        struct_size: size_of::<VwAdoptDesc>() as u32,
-        get_instance_proc_addr: Some(host.entry.static_fn().get_instance_proc_addr),
-        instance: host.instance.handle(),
-        physical_device: host.info.raw,
-        device: dev.handle(),
-        queue_family: host.family,
-        queue: host.queue,
-        attach_messenger: 1,
-        optional_features: 0,
-        force_staging: 0,
-        frames_in_flight: 0,
-    };
+    let desc = adopt_desc(&host);
     let mut ctx = null_mut();
     assert_eq!(
         unsafe { vw_context_adopt(&desc, &mut ctx) },
@@ -1403,28 +1414,7 @@ fn gpu_ffi_city_views() {
             "{}",
             last_error()
         );
-        let layers = |aspect| vk::ImageSubresourceLayers::default().aspect_mask(aspect).layer_count(1);
-        let extent = vk::Extent3D {
-            width: w,
-            height: h,
-            depth: 1,
-        };
-        for (img, aspect, offset) in [
-            (color.image, vk::ImageAspectFlags::COLOR, 0),
-            (depth.image, vk::ImageAspectFlags::DEPTH, 4 * n as u64),
-        ] {
-            let region = vk::BufferImageCopy::default()
-                .buffer_offset(offset)
-                .image_subresource(layers(aspect))
-                .image_extent(extent);
-            dev.cmd_copy_image_to_buffer(cmd, img, vk::ImageLayout::TRANSFER_SRC_OPTIMAL, readback, &[region]);
-        }
-        let to_host = vk::MemoryBarrier2::default()
-            .src_stage_mask(vk::PipelineStageFlags2::COPY)
-            .src_access_mask(vk::AccessFlags2::TRANSFER_WRITE)
-            .dst_stage_mask(vk::PipelineStageFlags2::HOST)
-            .dst_access_mask(vk::AccessFlags2::HOST_READ);
-        dev.cmd_pipeline_barrier2(cmd, &vk::DependencyInfo::default().memory_barriers(&[to_host]));
+        record_readback(&dev, cmd, (color.image, depth.image), readback, (w, h));
         dev.end_command_buffer(cmd).unwrap();
         let fence = dev.create_fence(&vk::FenceCreateInfo::default(), None).unwrap();
         let cmds = [vk::CommandBufferSubmitInfo::default().command_buffer(cmd)];

@@ -59,6 +59,26 @@ pub struct BuildArgs {
 }
 
 /// `--geometry` → None (NODES section) or the encode options.
+impl BuildArgs {
+    /// A one-machine build of `input` at `levels` into `output`, fully compressed: palettes,
+    /// every geometry compression, 12-bit colors and normals (the demo's and the viewer's).
+    pub fn compressed(input: PathBuf, levels: Option<u32>, output: PathBuf) -> Self {
+        Self {
+            input,
+            levels,
+            output,
+            sub_levels: 8,
+            summary_json: false,
+            color_bits: 12,
+            normal_bits: 12,
+            geometry: "all".into(),
+            palette: true,
+            shard: None,
+            resources: Default::default(),
+        }
+    }
+}
+
 pub fn parse_geometry(s: &str) -> Result<Option<vastworld::dag::encode::EncodeOptions>> {
     use vastworld::dag::encode::EncodeOptions;
     Ok(match s {

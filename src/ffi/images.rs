@@ -12,8 +12,8 @@ use super::render::{VwFrame, VwTraceOptions, grid_scale, options};
 use super::scene::{SceneData, VwScene};
 use super::{Fail, VwStatus, call, desc, give, invalid, non_null};
 use crate::camera::Camera;
+use crate::gpu::Scope;
 use crate::gpu::frame::RawImage;
-use crate::gpu::{Frame, Scope};
 use crate::passes::dag_raycast::TraceOptions;
 use crate::passes::dag_raycast::gpu_resolve::HostImage;
 use crate::passes::dag_raycast::resolve::{DepthConvention, ResolvePush};
@@ -257,30 +257,12 @@ pub unsafe extern "C" fn vw_frame_record_images(
             // Color only: the depth convention is unused.
             (None, true) => DepthConvention::new(1.0, 2.0, false).expect("valid"),
         };
-        if f.recorded.is_some() {
-            return Err(invalid(
-                "the frame is recorded and has not completed (vw_frame_completed*)",
-            ));
-        }
-        let s = &*f.scene;
-        let flight = s.shared.begin_frame()?;
         let push = ResolvePush::new(&f.camera, f.grid_scale, &conv, false);
-        let mut rec = Frame::record_into(&s.shared.ctx, cmd);
-        s.shared.resolve.record_to_images(
-            &mut rec,
-            &s.shared.raycast,
-            &s.gpu,
-            &f.frame,
-            &push,
-            &color,
-            depth.as_ref(),
-        )?;
-        let rec = rec.finish()?;
-        // Safety: the frame and its scene (held by `f`) outlive `recorded`, dropped first.
-        f.recorded = Some(unsafe { rec.detach() });
-        f.flight = Some(flight);
-        f.used = true;
-        Ok(())
+        f.record_with(cmd, |rec, frame, s| {
+            let sh = &s.shared;
+            sh.resolve
+                .record_to_images(rec, &sh.raycast, &s.gpu, frame, &push, &color, depth.as_ref())
+        })
     })
 }
 

@@ -238,23 +238,35 @@ pub unsafe extern "C" fn vw_frame_record(frame: *mut VwFrame, cmd: vk::CommandBu
         if cmd == vk::CommandBuffer::null() {
             return Err(invalid("the command buffer is VK_NULL_HANDLE"));
         }
-        if f.recorded.is_some() {
+        f.record_with(cmd, |rec, frame, s| frame.record(&s.shared.raycast, &s.gpu, rec))
+    })
+}
+
+impl VwFrame {
+    /// Records the frame into the host's `cmd` with `record`, once it has no recording in
+    /// flight, and counts it in its context's frames in flight until completion is reported.
+    pub(crate) fn record_with(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        record: impl for<'a> FnOnce(&mut Frame<'a>, &'a RaycastFrame, &'a SceneData) -> crate::gpu::GpuResult<()>,
+    ) -> Result<(), Fail> {
+        if self.recorded.is_some() {
             return Err(invalid(
                 "the frame is recorded and has not completed (vw_frame_read, vw_frame_completed or \
                  vw_frame_completed_timeline report that)",
             ));
         }
-        let s = &*f.scene;
+        let s = &*self.scene;
         let flight = s.shared.begin_frame()?;
         let mut rec = Frame::record_into(&s.shared.ctx, cmd);
-        f.frame.record(&s.shared.raycast, &s.gpu, &mut rec)?;
+        record(&mut rec, &self.frame, s)?;
         let rec = rec.finish()?;
-        // Safety: the frame and its scene (held by `f`) outlive `recorded`, dropped first.
-        f.recorded = Some(unsafe { rec.detach() });
-        f.flight = Some(flight);
-        f.used = true;
+        // Safety: the frame and its scene (held by `self`) outlive `recorded`, dropped first.
+        self.recorded = Some(unsafe { rec.detach() });
+        self.flight = Some(flight);
+        self.used = true;
         Ok(())
-    })
+    }
 }
 
 /// The frame's output buffer and size: per pixel 8 u32 (packed sRGB8 color, voxel x, y, z,

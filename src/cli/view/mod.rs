@@ -212,18 +212,10 @@ fn scene_file(a: &ViewArgs) -> Result<(PathBuf, Option<tempfile::TempDir>)> {
         None => Some(10),
     };
     println!("building {} into a DAG (at --levels {:?})", a.scene.display(), levels);
-    super::voxel_cmds::build_cmd(&super::voxel_cmds::BuildArgs {
-        input: a.scene.clone(),
+    super::voxel_cmds::build_cmd(&super::voxel_cmds::BuildArgs::compressed(
+        a.scene.clone(),
         levels,
-        output: out.clone(),
-        sub_levels: 8,
-        summary_json: false,
-        color_bits: 12,
-        normal_bits: 12,
-        geometry: "all".into(),
-        palette: true,
-        shard: None,
-        resources: Default::default(),
-    })?;
+        out.clone(),
+    ))?;
     Ok((out, Some(dir)))
 }
